@@ -1,0 +1,1 @@
+"""The world: tunnel geometry, obstacles, and the one place frames are converted."""
