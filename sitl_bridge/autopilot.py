@@ -1,0 +1,427 @@
+"""The sans-IO MAVLink responder of one emulated vehicle (design rule 1).
+
+``Autopilot.receive_bytes(data, now_s, link)`` and ``Autopilot.tick(now_s)`` take bytes and
+sim time in and return ``[(link, bytes), ...]`` out; nothing here opens a socket or reads a
+clock. The shared protocol (HEARTBEAT, streams, commands, params, signing) lives here; what
+differs between PX4 and ArduPilot is asked of ``self.personality``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarmgcs.world.frames import GeoOrigin, NedFrame, mission_to_geodetic
+
+from . import telemetry
+from .config import BridgeConfig
+from .mav import mavlink, new_codec
+from .personalities.base import (
+    ACCEPTED, DENIED, FAILED, FORCE_MAGIC, HOLD, IDLE, LAND, TAKEOFF, TEMPORARILY_REJECTED,
+    UNSUPPORTED, Mode, Personality, Setpoint,
+)
+from .signing import Signing
+from .vehicle import GRAVITY_MPS2, Fleet
+
+M = mavlink
+Out = list[tuple[int, bytes]]
+
+#: How far above its ground a vehicle must be to count as airborne (m). Reason: anything
+#: smaller than a landing gear's compression is still "on the ground".
+AIRBORNE_ALT_M = 0.05
+
+
+@dataclass
+class Link:
+    """Per-link protocol state: codec (sequence numbers, signing), streams, GCS presence."""
+
+    codec: mavlink.MAVLink
+    streams: dict[int, list[float]] = field(default_factory=dict)  # msgid -> [interval_s, next_s]
+    gcs_seen: bool = False
+    connected: bool = True
+
+
+@dataclass
+class Counters:
+    """What the vehicle dropped instead of raising (design rule 7)."""
+
+    bad_data: int = 0
+    unsigned_rejected: int = 0
+    bad_signature: int = 0
+    rejected_setpoints: int = 0
+    unhandled: int = 0
+    internal_errors: int = 0
+    packets: int = 0
+
+
+class Autopilot:
+    """One vehicle's autopilot: state machine, MAVLink endpoints on ``n_links`` links."""
+
+    def __init__(self, cfg: BridgeConfig, index: int, fleet: Fleet, personality_cls: type[Personality],
+                 origin: GeoOrigin, n_links: int = 2) -> None:
+        self.cfg = cfg
+        self.index = index
+        self.sysid = index + 1
+        self.fleet = fleet
+        self.origin = origin
+        self.home_m = tuple(float(c) for c in fleet.p[index])
+        self.ned_frame = NedFrame(self.home_m, origin.x_bearing_deg)  # type: ignore[arg-type]
+        lat, lon, alt = mission_to_geodetic(np.array(self.home_m), origin)
+        self.home_geodetic = (float(lat), float(lon), float(alt))
+        self.links = [Link(new_codec(self.sysid)) for _ in range(n_links)]
+        self.counters = Counters()
+        self.personality = personality_cls(self)
+        p = self.personality
+        self.params: dict[str, float] = {k: v.value for k, v in p.default_params().items()}
+        self.param_types = {k: v.type for k, v in p.default_params().items()}
+        self.param_names = sorted(self.params)
+        for name, value in cfg.params:
+            if name in self.params:
+                self.params[name] = float(value)
+        t = cfg.timing
+        self.ekf_origin_delay_s = p.default_ekf_origin_delay_s if t.ekf_origin_delay_s is None else t.ekf_origin_delay_s
+        self.land_disarm_delay_s = p.default_land_disarm_delay_s if t.land_disarm_delay_s is None else t.land_disarm_delay_s
+        wait = p.default_wait_for_client if t.wait_for_client is None else t.wait_for_client
+        self.signing = Signing(self.links)
+        # Flight state.
+        self.booted = not wait
+        self.boot_s = 0.0
+        self.now_s = 0.0
+        self.armed = False
+        self.arm_s = 0.0
+        self.took_off = False
+        self.armed_time_s = 0.0
+        self.crashed = False
+        self.crash_reason = ""
+        self.powered = True
+        self.mode: Mode = p.boot_mode()
+        self.behaviour = IDLE
+        self.hold_m = self.home_m
+        self.rtl_start_alt_m = 0.0
+        self.takeoff_alt_m = 0.0
+        self.setpoint: Setpoint | None = None
+        self.last_setpoint_s = -math.inf
+        self.setpoint_stream_start_s = -math.inf
+        self.failsafe: str | None = None
+        self.touchdown_s: float | None = None
+        self.last_gcs_heartbeat_s: float | None = None
+        self.gcs_lost = False
+        self.yaw_rad = 0.0
+        self.yaw_rate_rps = 0.0
+        self.statustexts: list[tuple[float, int, str]] = []
+        self._out: Out = []
+        self._ned_cache: tuple[float, tuple, tuple] | None = None
+        for i in range(n_links):
+            self._reset_streams(i)
+
+    # ------------------------------------------------------------------ state views
+    @property
+    def position_true(self) -> tuple[float, float, float]:
+        p = self.fleet.p[self.index]
+        return (float(p[0]), float(p[1]), float(p[2]))
+
+    @property
+    def velocity(self) -> tuple[float, float, float]:
+        v = self.fleet.v[self.index]
+        return (float(v[0]), float(v[1]), float(v[2]))
+
+    position_m = position_true
+    velocity_m = velocity
+
+    @property
+    def landed(self) -> bool:
+        return bool(self.fleet.landed[self.index])
+
+    @property
+    def alt_rel_m(self) -> float:
+        return float(self.fleet.p[self.index, 2]) - self.home_m[2]
+
+    @property
+    def airborne(self) -> bool:
+        return not self.landed and self.alt_rel_m > AIRBORNE_ALT_M
+
+    @property
+    def mode_name(self) -> str:
+        return self.mode.name
+
+    @property
+    def has_position(self) -> bool:
+        return self.booted and (self.now_s - self.boot_s) >= self.ekf_origin_delay_s
+
+    @property
+    def time_boot_ms(self) -> int:
+        return int((self.now_s - self.boot_s) * 1000) & 0xFFFFFFFF
+
+    @property
+    def time_usec(self) -> int:
+        return int((self.now_s - self.boot_s) * 1e6)
+
+    @property
+    def base_mode(self) -> int:
+        return self.personality.base_mode(self.mode, self.armed)
+
+    @property
+    def custom_mode(self) -> int:
+        return self.mode.custom_mode
+
+    @property
+    def system_status(self) -> int:
+        if self.crashed:
+            return M.MAV_STATE_EMERGENCY
+        if self.failsafe:
+            return M.MAV_STATE_CRITICAL
+        return M.MAV_STATE_ACTIVE if self.armed and not self.landed else M.MAV_STATE_STANDBY
+
+    @property
+    def landed_state(self) -> int:
+        if self.landed:
+            return M.MAV_LANDED_STATE_ON_GROUND
+        if self.behaviour == TAKEOFF:
+            return M.MAV_LANDED_STATE_TAKEOFF
+        if self.behaviour in (LAND, "descend"):
+            return M.MAV_LANDED_STATE_LANDING
+        return M.MAV_LANDED_STATE_IN_AIR
+
+    def ned(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """Reported LOCAL_NED position (with estimate noise) and velocity, cached per step."""
+        c = self._ned_cache
+        if c is not None and c[0] == self.now_s:
+            return c[1], c[2]
+        n = self.ned_frame.position_to_ned(self.fleet.measured_position(self.index))
+        vn = self.ned_frame.vector_to_ned(self.fleet.v[self.index])
+        pos = (float(n[0]), float(n[1]), float(n[2]))
+        vel = (float(vn[0]), float(vn[1]), float(vn[2]))
+        self._ned_cache = (self.now_s, pos, vel)
+        return pos, vel
+
+    def geodetic(self) -> tuple[float, float, float]:
+        n, _ = self.ned()
+        lat, lon, alt = mission_to_geodetic(self.ned_frame.position_to_mission(np.array(n)), self.origin)
+        return float(lat), float(lon), float(alt)
+
+    def tilt_rad(self) -> tuple[float, float]:
+        """Roll and pitch a multicopter needs for its horizontal acceleration (rad)."""
+        a = self.ned_frame.vector_to_ned(self.fleet.a[self.index])
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        fwd = c * a[0] + s * a[1]
+        right = -s * a[0] + c * a[1]
+        return math.atan2(right, GRAVITY_MPS2), -math.atan2(fwd, GRAVITY_MPS2)
+
+    # ------------------------------------------------------------------ outputs
+    def emit(self, link: int, msg: M.MAVLink_message) -> None:
+        if not self.powered or not self.links[link].connected:
+            return
+        self._out.append((link, msg.pack(self.links[link].codec)))
+
+    def emit_all(self, msg: M.MAVLink_message) -> None:
+        for i in range(len(self.links)):
+            self.emit(i, msg)
+
+    def statustext(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
+        """STATUSTEXT on every link the personality allows (PX4: links with a GCS heartbeat)."""
+        self.statustexts.append((self.now_s, severity, text))
+        msg = M.MAVLink_statustext_message(severity, text.encode()[:50])
+        for i in range(len(self.links)):
+            if self.personality.statustext_allowed(i):
+                self.emit(i, msg)
+
+    def _take(self) -> Out:
+        out, self._out = self._out, []
+        return out
+
+    # ------------------------------------------------------------------ state changes
+    def set_mode(self, mode: Mode, behaviour: str | None = None, text: bool = True) -> None:
+        changed = mode != self.mode
+        self.mode = mode
+        b = behaviour or mode.behaviour
+        if b != self.behaviour:
+            self.hold_m = self.position_true if self.airborne or self.armed else self.hold_m
+            if b == "rtl":
+                self.rtl_start_alt_m = self.alt_rel_m
+        self.behaviour = b if self.armed or b == IDLE else self.behaviour_when_disarmed(b)
+        if changed and text:
+            self.statustext(f"Mode {mode.name}")
+
+    @staticmethod
+    def behaviour_when_disarmed(b: str) -> str:
+        return b
+
+    def arm(self) -> None:
+        self.armed = True
+        self.arm_s = self.now_s
+        self.took_off = False
+        self.touchdown_s = None
+        if self.behaviour != TAKEOFF:
+            self.hold_m = self.position_true
+        self.fleet.thrust[self.index] = True
+        self.behaviour = self.mode.behaviour if self.behaviour == IDLE else self.behaviour
+        self.statustext("Armed", M.MAV_SEVERITY_INFO)
+
+    def disarm(self, reason: str = "") -> None:
+        if not self.armed:
+            return
+        self.armed = False
+        self.fleet.thrust[self.index] = False
+        self.fleet.a_cmd[self.index] = 0.0
+        self.failsafe = None
+        self.statustext("Disarmed" + (f": {reason}" if reason else ""), M.MAV_SEVERITY_INFO)
+
+    def crash(self, what: str) -> None:
+        """Collision: disarmed, falls; STATUSTEXT says what it hit."""
+        if self.crashed:
+            return
+        self.crashed = True
+        self.crash_reason = what
+        self.armed = False
+        self.fleet.thrust[self.index] = False
+        self.behaviour = IDLE
+        self.statustext(f"Crash: hit {what}, disarming", M.MAV_SEVERITY_EMERGENCY)
+
+    def fail(self, kind: str) -> None:
+        """Injected vehicle failure: ``motor`` (falls, keeps talking) or ``power`` (silent)."""
+        if kind == "power":
+            self.crash("nothing (power failure)")
+            self.powered = False
+        else:
+            self.crash("nothing (motor failure)")
+
+    def client_connected(self, link: int, now_s: float) -> None:
+        """Transport: a TCP client connected on ``link``; ArduPilot SITL boots on the first."""
+        self.links[link].connected = True
+        if not self.booted:
+            self.booted = True
+            self.boot_s = now_s
+            self.now_s = now_s
+            for i in range(len(self.links)):
+                self._reset_streams(i)
+
+    # ------------------------------------------------------------------ per step
+    def control(self, now_s: float) -> None:
+        """Before the physics step: failsafes, then write this vehicle's a_cmd into the fleet."""
+        self.now_s = now_s
+        if not self.booted or self.crashed or not self.powered:
+            return
+        try:
+            self.personality.tick(now_s)
+            if self.armed:
+                a = self.personality.acceleration(now_s)
+                self.fleet.a_cmd[self.index] = a
+                self.yaw_rad += self.yaw_rate_rps * self.fleet.dyn.step_s
+        except Exception:  # noqa: BLE001 - the vehicle must keep flying (design rule 7)
+            self.counters.internal_errors += 1
+
+    def after_step(self, now_s: float, impact_mps: float) -> None:
+        """After the physics step: landing detection, auto-disarm."""
+        self.now_s = now_s
+        if self.armed:
+            self.armed_time_s += self.fleet.dyn.step_s
+            if self.airborne:
+                self.took_off = True
+                self.touchdown_s = None
+            elif self.landed and self.took_off:
+                if self.touchdown_s is None:
+                    self.touchdown_s = now_s
+                if self.behaviour in (LAND, "descend", "rtl") and now_s - self.touchdown_s >= self.land_disarm_delay_s - 1e-9:
+                    self.disarm("landed")
+                    self.behaviour = IDLE
+            elif self.landed and not self.took_off:
+                limit = self.personality.preflight_disarm_s()
+                if limit > 0 and now_s - self.arm_s >= limit and self.behaviour != TAKEOFF:
+                    self.disarm("auto disarm (not taken off)")
+                    self.behaviour = IDLE
+
+    def tick(self, now_s: float) -> Out:
+        """Streams due at ``now_s`` on every link; returns everything queued since last call."""
+        self.now_s = now_s
+        if not self.booted or not self.powered:
+            return self._take()
+        try:
+            for i, link in enumerate(self.links):
+                if not link.connected:
+                    continue
+                for msgid, slot in link.streams.items():
+                    if now_s + 1e-9 >= slot[1]:
+                        slot[1] = max(slot[1] + slot[0], now_s - slot[0] * 0.5)
+                        msg = telemetry.BUILDERS[msgid](self)
+                        if msg is not None:
+                            self.emit(i, msg)
+        except Exception:  # noqa: BLE001
+            self.counters.internal_errors += 1
+        return self._take()
+
+    def _reset_streams(self, link: int) -> None:
+        rates = self.personality.boot_streams(link, self.cfg.telemetry_rate_hz)
+        self.links[link].streams = {m: [1.0 / r, self.now_s] for m, r in rates.items() if r > 0}
+
+    def set_stream(self, link: int, msgid: int, rate_hz: float) -> None:
+        if rate_hz <= 0:
+            self.links[link].streams.pop(msgid, None)
+        else:
+            self.links[link].streams[msgid] = [1.0 / rate_hz, self.now_s]
+
+    # ------------------------------------------------------------------ input
+    def receive_bytes(self, data: bytes, now_s: float, link: int = 0) -> Out:
+        """Parse ``data`` that arrived on ``link`` at sim time ``now_s``; returns replies."""
+        from .handlers import dispatch
+
+        self.now_s = now_s
+        if not self.powered or not self.booted:
+            return []
+        codec = self.links[link].codec
+        try:
+            before = (codec.signing.reject_count, codec.signing.badsig_count)
+            msgs = codec.parse_buffer(bytes(data)) or []
+        except Exception:  # noqa: BLE001
+            self.counters.bad_data += 1
+            msgs = []
+        sig = codec.signing
+        self.counters.unsigned_rejected += sig.reject_count - before[0]
+        self.counters.bad_signature += sig.badsig_count - before[1]
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                self.counters.bad_data += 1
+                continue
+            self.counters.packets += 1
+            try:
+                dispatch(self, msg, link)
+            except Exception:  # noqa: BLE001 - malformed input never raises out (rule 7)
+                self.counters.internal_errors += 1
+        return self._take()
+
+    def drop_partial(self, link: int) -> None:
+        """UDP: a datagram is self-contained; forget any partial packet left in the parser."""
+        codec = self.links[link].codec
+        codec.buf = bytearray()
+        codec.buf_index = 0
+        codec.expected_length = 8
+
+    # ------------------------------------------------------------------ helpers for handlers
+    def ack(self, link: int, msg: M.MAVLink_message, command: int, result: int) -> None:
+        self.emit(link, M.MAVLink_command_ack_message(
+            command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+
+    def request_arm(self, arm: bool, force: bool, now_s: float) -> tuple[int, str | None]:
+        if arm:
+            if self.armed:
+                return ACCEPTED, None
+            if self.crashed:
+                return FAILED, "Arming denied: vehicle crashed"
+            if not force:
+                result, text = self.personality.arm_check(now_s)
+                if result != ACCEPTED:
+                    return result, text
+            self.arm()
+            return ACCEPTED, None
+        if not self.armed:
+            return ACCEPTED, None
+        if self.airborne and not force:
+            return DENIED, "Disarming denied: not landed"
+        self.disarm()
+        self.behaviour = IDLE
+        return ACCEPTED, None
+
+
+__all__ = ["Autopilot", "Counters", "ACCEPTED", "DENIED", "FAILED", "TEMPORARILY_REJECTED",
+           "UNSUPPORTED", "FORCE_MAGIC", "HOLD"]

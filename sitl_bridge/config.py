@@ -1,0 +1,214 @@
+"""Frozen configuration of the bridge: vehicles, dynamics, ports, timings and faults.
+
+All times are *simulated* seconds unless a name says ``wall``. With ``speedup`` K, one simulated
+second passes in 1/K wall seconds, and every autopilot timeout (COM_OF_LOSS_T, GUID_TIMEOUT,
+heartbeat-loss failsafes) is counted in simulated time, as it would be inside a lock-stepped
+SITL. A client running against a sped-up bridge must scale its own timers by K too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from swarmgcs.world.frames import GeoOrigin
+
+Personality = Literal["px4", "ardupilot"]
+
+#: PX4 SITL's default home (``PX4_HOME_LAT/LON/ALT`` in PX4's ``rcS``): Zurich, 488 m AMSL.
+#: Used when no mission gives an origin.
+DEFAULT_ORIGIN = GeoOrigin(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0, x_bearing_deg=0.0)
+
+#: Spacing of default homes (m along mission y) when none are given: far enough apart that
+#: vehicles standing on the ground never touch (reason: a 0.5 m vehicle radius, twice over).
+DEFAULT_HOME_SPACING_M = 2.0
+
+
+@dataclass(frozen=True)
+class LinkFault:
+    """Faults on one direction of a link, applied to whole datagrams / byte chunks.
+
+    ``loss``: probability in [0, 1] that a datagram is dropped. ``latency_s``: added delay
+    (sim s). ``outages_s``: ``(start_s, end_s)`` windows of sim time (since bridge start) when
+    nothing passes.
+    """
+
+    loss: float = 0.0
+    latency_s: float = 0.0
+    outages_s: tuple[tuple[float, float], ...] = ()
+
+    @property
+    def is_clean(self) -> bool:
+        return self.loss <= 0.0 and self.latency_s <= 0.0 and not self.outages_s
+
+
+@dataclass(frozen=True)
+class LinkFaultRule:
+    """Where a :class:`LinkFault` applies.
+
+    ``vehicle``: sysid (1..N) or ``None`` for all; ``link``: 0 = the offboard / SERIAL0 link,
+    1 = the GCS / second link, ``None`` for both; ``direction``: ``"up"`` (client → vehicle),
+    ``"down"`` (vehicle → client) or ``"both"``.
+    """
+
+    fault: LinkFault
+    vehicle: int | None = None
+    link: int | None = None
+    direction: Literal["up", "down", "both"] = "both"
+
+    def matches(self, vehicle: int, link: int, direction: str) -> bool:
+        return (
+            (self.vehicle is None or self.vehicle == vehicle)
+            and (self.link is None or self.link == link)
+            and (self.direction == "both" or self.direction == direction)
+        )
+
+
+@dataclass(frozen=True)
+class VehicleFailure:
+    """A vehicle failure at sim time ``at_s`` (since bridge start).
+
+    ``kind="motor"``: motors stop; the vehicle disarms, falls and keeps reporting (a STATUSTEXT
+    says so). ``kind="power"``: it falls and goes silent (no more bytes out, none processed).
+    """
+
+    vehicle: int
+    at_s: float
+    kind: Literal["motor", "power"] = "motor"
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """Faults on demand: link rules (first match wins) and vehicle failures; ``seed`` for loss."""
+
+    links: tuple[LinkFaultRule, ...] = ()
+    failures: tuple[VehicleFailure, ...] = ()
+    seed: int = 0
+
+    def link_fault(self, vehicle: int, link: int, direction: str) -> LinkFault:
+        for rule in self.links:
+            if rule.matches(vehicle, link, direction):
+                return rule.fault
+        return LinkFault()
+
+
+@dataclass(frozen=True)
+class PortPlan:
+    """Loopback ports, as the real simulators use them, for vehicle index ``i`` (0-based).
+
+    PX4 SITL (``px4-rc.mavlink``): the offboard link sends from UDP ``14580+i`` to
+    ``14540+i``; the GCS link sends from ``18570+i`` to ``14550`` (shared by all instances).
+    ArduPilot SITL: SERIAL0 serves TCP on ``5760+10·i``, SERIAL1 (the second link) on
+    ``5762+10·i``. ``offset`` shifts every port (tests use it to stay clear of a real SITL).
+    """
+
+    px4_offboard_local: int = 14580
+    px4_offboard_remote: int = 14540
+    px4_gcs_local: int = 18570
+    px4_gcs_remote: int = 14550
+    ap_serial0: int = 5760
+    ap_serial1: int = 5762
+    ap_instance_step: int = 10
+    offset: int = 0
+    host: str = "127.0.0.1"
+
+    def __post_init__(self) -> None:
+        if self.host not in ("127.0.0.1", "localhost"):
+            raise ValueError("sitl_bridge binds and sends on loopback only (127.0.0.1)")
+
+    def px4(self, i: int) -> tuple[tuple[int, int], tuple[int, int]]:
+        """``((offboard_local, offboard_remote), (gcs_local, gcs_remote))`` for PX4 instance i."""
+        o = self.offset
+        return (
+            (self.px4_offboard_local + i + o, self.px4_offboard_remote + i + o),
+            (self.px4_gcs_local + i + o, self.px4_gcs_remote + o),
+        )
+
+    def ardupilot(self, i: int) -> tuple[int, int]:
+        """``(serial0, serial1)`` TCP ports for ArduPilot instance i."""
+        o = self.offset + self.ap_instance_step * i
+        return self.ap_serial0 + o, self.ap_serial1 + o
+
+
+@dataclass(frozen=True)
+class DynamicsConfig:
+    """The point mass (article §2.1) and its optional embellishments.
+
+    ``physics_rate_hz``: fixed physics step. 100 Hz: twice the fastest telemetry stream (50 Hz),
+    10 ms resolution for failsafe timers (the ±1 tick of the tests), and cheap enough for 100+
+    vehicles per core; the point mass has no stiff dynamics that would need PX4's 250 Hz or
+    ArduPilot's 400 Hz loop. ``tau_s``: first-order lag of the realised acceleration (0 = none,
+    the article's point mass). ``wind_mps`` with ``wind_drag_per_s``: a linear-drag pull toward
+    the wind velocity, m/s² = drag·(wind − v). ``position_noise_m``: σ of white noise on the
+    reported (not true) position. ``seed`` seeds noise.
+    """
+
+    physics_rate_hz: float = 100.0
+    v_max_mps: float = 12.0  # PX4 MPC_XY_VEL_MAX default 12 m/s
+    a_max_mps2: float = 5.0  # PX4 MPC_ACC_HOR_MAX default 5 m/s²
+    tau_s: float = 0.0
+    wind_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    wind_drag_per_s: float = 0.0
+    position_noise_m: float = 0.0
+    seed: int = 0
+
+    @property
+    def step_s(self) -> float:
+        return 1.0 / self.physics_rate_hz
+
+
+@dataclass(frozen=True)
+class TimingConfig:
+    """Autopilot timings a test may want to shorten; ``None`` takes the personality's default.
+
+    ``ekf_origin_delay_s``: sim s after boot until the EKF has an origin (ArduPilot ~40 s fresh).
+    ``land_disarm_delay_s``: sim s from touchdown in a landing mode to the automatic disarm.
+    ``wait_for_client``: ArduPilot SITL does not start until a TCP client connects on SERIAL0.
+    """
+
+    ekf_origin_delay_s: float | None = None
+    land_disarm_delay_s: float | None = None
+    wait_for_client: bool | None = None
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """Everything a :class:`sitl_bridge.bridge.Bridge` needs.
+
+    ``homes_m``: mission-frame home (spawn point) of each vehicle, on the ground; default: a row
+    along +y, ``DEFAULT_HOME_SPACING_M`` apart. ``world``: an optional ``swarmgcs`` World whose
+    ``contacts()`` crash vehicles. ``telemetry_rate_hz``: LOCAL_POSITION_NED / GLOBAL_POSITION_INT
+    rate on the primary link (PX4 streams it from boot; ArduPilot once asked, at the asked rate).
+    ``params``: parameter overrides applied at boot (``(name, value)`` pairs).
+    """
+
+    count: int = 1
+    personality: Personality = "px4"
+    speedup: float = 1.0
+    homes_m: tuple[tuple[float, float, float], ...] | None = None
+    origin: GeoOrigin = DEFAULT_ORIGIN
+    world: Any = None
+    telemetry_rate_hz: float = 50.0
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
+    faults: FaultConfig = field(default_factory=FaultConfig)
+    ports: PortPlan = field(default_factory=PortPlan)
+    params: tuple[tuple[str, float], ...] = ()
+    ardupilot_version: tuple[int, int, int] = (4, 7, 0)
+
+    def __post_init__(self) -> None:
+        if self.count < 1:
+            raise ValueError("count must be >= 1")
+        if self.personality not in ("px4", "ardupilot"):
+            raise ValueError(f"unknown personality {self.personality!r} (px4 | ardupilot)")
+        if self.speedup <= 0:
+            raise ValueError("speedup must be > 0")
+        if self.homes_m is not None and len(self.homes_m) != self.count:
+            raise ValueError(f"{len(self.homes_m)} homes for {self.count} vehicles")
+
+    def home_of(self, i: int) -> tuple[float, float, float]:
+        """Mission-frame home of vehicle index i (0-based)."""
+        if self.homes_m is not None:
+            h = self.homes_m[i]
+            return (float(h[0]), float(h[1]), float(h[2]))
+        return (0.0, DEFAULT_HOME_SPACING_M * i, 0.0)

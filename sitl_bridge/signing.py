@@ -1,0 +1,64 @@
+"""MAVLink 2 signing for one vehicle, on all its links at once.
+
+SETUP_SIGNING installs a 32-byte key (an all-zero key removes it), as ArduPilot's
+``GCS_MAVLINK::handle_setup_signing`` does for every channel. With a key: outgoing packets are
+signed; incoming unsigned, badly signed or replayed (timestamp not newer than the last one of
+the same stream) packets are dropped and counted, except RADIO_STATUS, which both autopilots
+accept unsigned (a radio cannot sign). pymavlink's ``MAVLink.signing`` does the checking.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from .mav import mavlink
+
+if TYPE_CHECKING:
+    from .autopilot import Link
+
+#: Messages accepted unsigned while a key is installed (ArduPilot ``accept_unsigned_callback``).
+UNSIGNED_ALLOWED = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS})
+
+
+def _allow_unsigned(_codec: Any, msgid: int) -> bool:
+    return msgid in UNSIGNED_ALLOWED
+
+
+class Signing:
+    """The vehicle's signing key, applied to every link's codec."""
+
+    def __init__(self, links: list["Link"]) -> None:
+        self._links = links
+        self.key: bytes | None = None
+
+    @property
+    def active(self) -> bool:
+        return self.key is not None
+
+    def setup(self, key: bytes, initial_timestamp: int) -> None:
+        """Install ``key`` (32 bytes) with the given timestamp (10 µs units since 2015-01-01)."""
+        key = bytes(key)[:32].ljust(32, b"\0")
+        if key == bytes(32):
+            self.key = None
+            for i, link in enumerate(self._links):
+                s = link.codec.signing
+                s.secret_key = None
+                s.sign_outgoing = False
+                s.allow_unsigned_callback = None
+            return
+        self.key = key
+        for i, link in enumerate(self._links):
+            s = link.codec.signing
+            s.secret_key = key
+            s.link_id = i
+            s.timestamp = max(int(initial_timestamp), s.timestamp)
+            s.sign_outgoing = True
+            s.allow_unsigned_callback = _allow_unsigned
+            s.stream_timestamps = {}
+
+    def advance_time(self, unix_s: float) -> None:
+        """Keep the signing clock at least at wall-clock time, as MAVLink 2 signing requires."""
+        ts = int((unix_s - 1420070400) * 1e5)
+        for link in self._links:
+            if link.codec.signing.timestamp < ts:
+                link.codec.signing.timestamp = ts
