@@ -1,0 +1,153 @@
+# The article's tunnel scenario: Hao, Zhou, Wang, Yan, "Event-Triggered Impulsive Formation
+# Control for Cooperative Obstacle Avoidance of UAV Swarms in Tunnel Environments", Drones 2025,
+# 9(6), 421 ("the article"), as restored in shared/spec/AETIPC.md ("the spec").
+# Mission frame: x along the tunnel, y left, z up, metres. Units are in the key names.
+# "Source:" = the article gives the value. "Reason:" = the article leaves it out; the value is
+# the project's choice (tuned on training seeds 0-999 only; see docs/decisions.md).
+name: tunnel
+seed: 42                      # Source: §3.3, the article's figures use random seed 42
+
+origin:                       # Reason: the article has no geodetic anchor; PX4 SITL's default
+  lat_deg: 47.397742          #   home (Zurich), so the emulator and real SITL agree by default.
+  lon_deg: 8.545594
+  alt_m: 488.0
+  x_bearing_deg: 0.0          # Reason: mission x points north; any bearing works.
+
+control:
+  rate_hz: 50.0               # Source: issue 2 (50 Hz control)
+  time_limit_s: 240.0         # Reason: 2.5x the ~95 s nominal mission; ends runs that stall.
+  goal_tolerance_m: 1.0       # Source: issue 2 (within 1 m of P_e / of the slot)
+  goal_hold_s: 2.0            # Source: issue 2 (held for 2 s)
+
+tunnel:
+  start_m: [10.0, 0.0, 20.0]  # Source: Table 1, P_s
+  end_m: [90.0, 0.0, 20.0]    # Source: Table 1, P_e
+  bend_m: 20.0                # Source: Table 1, h
+  base_radius_m: 20.0         # Source: Table 1, R_b
+  radius_variation: 0.3       # Source: Table 1, alpha_r
+  min_radius_m: 15.0          # Source: Table 1, r_min
+  mesh_path_points: 80        # Source: Table 1, N_path
+  mesh_segments: 30           # Source: Table 1, N_seg
+
+obstacles:
+  radius_m: 1.0               # Source: §3.1.2, r_o
+  bands:                      # Source: §3.1.2, four groups by arc length from the entrance
+    - {count: 3, from_m: 15.0, to_m: 25.0}   # entrance region
+    - {count: 2, from_m: 30.0, to_m: 36.0}   # variable-radius sections (4 in all)
+    - {count: 5, from_m: 40.0, to_m: 60.0}   # maximum curvature, minimum radius
+    - {count: 2, from_m: 62.0, to_m: 66.0}   # variable-radius sections
+    - {count: 3, from_m: 72.0, to_m: 83.0}   # exit approach
+  radial_fraction_max: 0.6    # Reason: centres within 0.6 R of the centreline (9-12 m), the band
+                              #   the cross formation (8 m arms) sweeps: every obstacle is a hazard.
+  min_spacing_m: 4.0          # Reason: centre-to-centre; leaves >= 2 m between surfaces, so a
+                              #   1 m vehicle always has a gap (the article: "slalom" layouts).
+  density_sigma_m: 5.0        # Source: §3.1.2, sigma
+
+limits:
+  v_max_mps: 12.0             # Source: Table 1
+  a_max_mps2: 10.0            # Source: Table 1
+  uav_radius_m: 0.5           # Source: §3.1.2, r_uav
+  safety_margin_m: 0.2        # Source: §3.1.2, delta (d_safe = 1 + 0.5 + 0.2 = 1.7 m)
+
+# Source: §3.1.4, cross of five: UAV 3 leads in the centre, 1 up, 4 down, 2 right, 5 left.
+# slot = standard offset from the leader in spacings (forward, left, up), rotated by the
+# leader's heading. home_m: takeoff point on the ground. staging_m: airborne, 12 m before the
+# entrance plane on its axis, line abreast 5 m apart: outside the tunnel, not yet in formation.
+# Reason (homes, staging): the article starts in formation at the entrance; the issue asks
+# for a take-off and form-up first. Each vehicle boots at its own home (own LOCAL_NED origin).
+vehicles:
+  - {id: 1, slot: [0.0, 0.0, 1.0],  home_m: [-2.03, -4.95, 0.0],  staging_m: [-2.03, -4.95, 20.0]}
+  - {id: 2, slot: [0.0, -1.0, 0.0], home_m: [8.58, -15.56, 0.0],  staging_m: [8.58, -15.56, 20.0]}
+  - {id: 3, slot: [0.0, 0.0, 0.0],  home_m: [1.51, -8.49, 0.0],   staging_m: [1.51, -8.49, 20.0]}
+  - {id: 4, slot: [0.0, 0.0, -1.0], home_m: [5.05, -12.02, 0.0],  staging_m: [5.05, -12.02, 20.0]}
+  - {id: 5, slot: [0.0, 1.0, 0.0],  home_m: [-5.56, -1.41, 0.0],  staging_m: [-5.56, -1.41, 20.0]}
+
+formation:
+  leader_id: 3                # Source: §3.1.4
+  spacing_m: 8.0              # Source: Table 1, §3.1.4 d_spacing
+  sigma_base: 1.0             # Reason: full-size formation where the tunnel has its base radius.
+  ref_radius_m: 20.0          # Reason: r_ref = R_b, so sigma = R(t)/R_b: the cross shrinks with the
+                              #   tunnel (to 6 m arms at r_min = 15 m) and keeps its wall clearance.
+  beta_v: 0.0                 # Reason: at the 1.5 m/s cruise, gamma_v would shrink the cross by
+                              #   beta_v/3; speed-scaling a cross that lies in the cross-section buys
+                              #   nothing, so it is off (configurable).
+  stretch_speed_mps: 5.0      # Source: §3.1.4, v_thresh
+  stretch_spm: 0.02           # Source: §3.1.4, kappa
+  stretch_max: 0.2            # Source: §3.1.4, "up to 20 %"
+  recovery_distance_m: 35.0   # Source: §3.1.4, d_recovery
+  slowdown_alpha: 1.2         # Source: §3.1.4, alpha_slowdown
+  slowdown_min: 0.5           # Source: §3.1.4, eta = max(0.5, ...)
+  formup_tolerance_m: 1.5     # Reason: the traverse starts once every follower is within 1.5 m
+                              #   of its slot (below the 2.5 m p90 target, above hover noise).
+  formup_timeout_s: 30.0      # Reason: a follower that cannot form up in 30 s will not; go anyway
+                              #   and let the leader slowdown hold the formation together.
+
+leader:
+  cruise_speed_mps: 1.5       # Reason: the article's time axes span ~100 s for ~92 m of tunnel.
+  accel_mps2: 0.5             # Reason: the reference ramps to cruise in 3 s, far inside a_max.
+
+trigger:
+  delta_base_m: 0.5           # Source: Table 1
+  delta_max_m: 3.0            # Source: Table 1
+  delta_min_m: 0.15           # Source: Table 1
+  alpha_inc: 0.04             # Source: Table 1
+  alpha_dec: 0.25             # Source: Table 1
+  cooldown_s: 0.6             # Source: Table 1, T_cool
+  window: 10                  # Source: Table 1, W
+  beta_per_m: 1.0             # Reason: exp(-beta |e|) halves the decrease rate at 0.7 m error:
+                              #   the threshold tightens fastest once the error is already small.
+  c_g: 1.0                    # Reason: the progress blend xi reaches 1 at T_total (the mission end).
+  c_t: 0.5                    # Reason: final threshold delta_base (1 - c_t) = 0.25 m near the goal,
+                              #   well inside the 1 m goal tolerance.
+
+impulse:
+  k_base: 6.5                 # Source: Table 1
+  c_e_per_m: 0.5              # Reason: gamma = clip(0.5 |e|, 0.5, 1): full gain from 2 m error.
+  c_o: 1.0                    # Reason: mu = 1/(1 + e^(-d/d_ref)) halves the impulse at contact,
+  d_ref_m: 3.0                #   is 0.95 at 3 d_ref; d_ref = the 3 m perception blind zone.
+
+gains:
+  k_p: 2.0                    # Source: Table 1
+  k_d: 1.5                    # Source: Table 1 (k_v)
+  k_i: 0.15                   # Source: Table 1
+  k_f: 0.6                    # Source: Table 1
+  k_c: 0.0                    # Reason: consensus is off until the bus issue supplies neighbour
+                              #   states; the leader-follower law already closes the formation.
+  i_max_ms: 2.0               # Reason: k_i I_max = 0.3 m/s^2, a bias trim that cannot saturate.
+  c_v_s2pm2: 0.5              # Reason: lambda = 1/(1 + 0.5 v^2) halves the integral at 1.4 m/s.
+
+terminal:
+  d_term_m: 0.3               # Reason: below delta_base: terminal control takes over only once
+                              #   the trigger has nothing left to do.
+  k_t0: 2.0                   # Reason: = k_p, so the law is continuous with the between-trigger one.
+  k_t1: 0.1                   # Reason: +2 1/s^2 stiffness at the target (k_t1/epsilon), bounded.
+  k_b0: 1.5                   # Reason: = k_d, continuity with the between-trigger law.
+  k_b1: 0.5                   # Reason: extra damping near the target against overshoot.
+  sigma_m: 0.3                # Reason: the damping boost acts within ~d_term.
+  c_d_per_s: 2.0              # Reason: relative speed capped at 2 |e| m/s: arrives in ~0.5 s, no overshoot.
+  epsilon_m: 0.05             # Reason: bounds k_t1/(|e| + eps); 5 cm is below position noise.
+
+consensus:
+  w1: 1.0                     # Reason: equal weight to offset error (used once k_c > 0).
+  w2: 0.5                     # Reason: velocity agreement at half weight.
+
+transmission:
+  policy: event               # Source: the article's method; `--policy periodic` sends every tick
+  command_tolerance_mps2: 0.6 # Reason: tuned on training seeds (docs/decisions.md): resend when the
+                              #   command drifts 0.6 m/s^2 from what the vehicle holds.
+  keepalive_s: 0.4            # Reason: PX4 leaves offboard below 2 Hz; 0.4 s keeps a 20 % margin.
+
+communication:
+  range_m: 20.0               # Source: Table 1
+  loss: 0.15                  # Source: Table 1
+  delay_base_s: 0.01          # Source: Table 1
+  topology_period_s: 10.0     # Source: Table 1
+
+perception:
+  r_sense_m: 25.0             # Source: Table 1
+  r_blind_m: 3.0              # Source: Table 1
+  fov_deg: 270.0              # Source: Table 1
+  sectors: 8                  # Source: Table 1
+
+autopilot:
+  personality: px4            # Reason: PX4 is the more common SITL; `--personality` overrides.

@@ -1,0 +1,271 @@
+"""The mission schema: immutable, typed configuration (design rule 4).
+
+Defaults are the article's values where it gives them (source in the comment) and otherwise
+the project's choice (reason in the comment; tuned on training seeds 0–999 only). Units are in
+the names. ``missions/tunnel.yaml`` spells every value out with its source.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+from swarmgcs.mission.loader import param
+from swarmgcs.world.frames import GeoOrigin
+
+if TYPE_CHECKING:
+    from swarmgcs.world.world import World
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class OriginConfig:
+    """Geodetic anchor of the mission frame (mission (0,0,0)), and the bearing of its x axis."""
+
+    lat_deg: float = param(ge=-90.0, le=90.0)
+    lon_deg: float = param(ge=-180.0, le=180.0)
+    alt_m: float = param(ge=-500.0, le=9000.0)
+    x_bearing_deg: float = param(0.0, ge=-360.0, le=360.0)
+
+    def geo(self) -> GeoOrigin:
+        return GeoOrigin(self.lat_deg, self.lon_deg, self.alt_m, self.x_bearing_deg)
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    rate_hz: float = param(50.0, gt=0.0, le=1000.0)  # issue 2: 50 Hz control
+    time_limit_s: float = param(240.0, gt=0.0)  # ends a run that never reaches the goal
+    goal_tolerance_m: float = param(1.0, gt=0.0)  # issue 2: leader within 1 m of P_e, followers of their slots
+    goal_hold_s: float = param(2.0, ge=0.0)  # issue 2: held for 2 s
+
+
+@dataclass(frozen=True)
+class TunnelConfig:
+    start_m: Vec3 = (10.0, 0.0, 20.0)  # Table 1 P_s
+    end_m: Vec3 = (90.0, 0.0, 20.0)  # Table 1 P_e
+    bend_m: float = param(20.0, ge=0.0)  # Table 1 h
+    base_radius_m: float = param(20.0, gt=0.0)  # Table 1 R_b
+    radius_variation: float = param(0.3, ge=0.0, lt=1.0)  # Table 1 α_r
+    min_radius_m: float = param(15.0, gt=0.0)  # Table 1 r_min
+    mesh_path_points: int = param(80, ge=2)  # Table 1 N_path
+    mesh_segments: int = param(30, ge=3)  # Table 1 N_seg
+
+    def __post_init__(self) -> None:
+        if self.start_m == self.end_m:
+            raise ValueError("end_m: must differ from start_m")
+
+
+@dataclass(frozen=True)
+class ObstacleBandConfig:
+    count: int = param(ge=0)
+    from_m: float = param(ge=0.0)
+    to_m: float = param(ge=0.0)
+
+    def __post_init__(self) -> None:
+        if self.to_m < self.from_m:
+            raise ValueError(f"to_m: must be >= from_m ({self.from_m}), got {self.to_m}")
+
+
+@dataclass(frozen=True)
+class ObstaclesConfig:
+    radius_m: float = param(1.0, gt=0.0)  # §3.1.2 r_o
+    bands: tuple[ObstacleBandConfig, ...] = ()  # §3.1.2 groups
+    radial_fraction_max: float = param(0.6, ge=0.0, lt=1.0)
+    min_spacing_m: float = param(4.0, ge=0.0)
+    density_sigma_m: float = param(5.0, gt=0.0)  # §3.1.2 σ
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    v_max_mps: float = param(12.0, gt=0.0)  # Table 1
+    a_max_mps2: float = param(10.0, gt=0.0)  # Table 1
+    uav_radius_m: float = param(0.5, gt=0.0)  # §3.1.2 r_uav
+    safety_margin_m: float = param(0.2, ge=0.0)  # §3.1.2 δ (d_safe = r_o + r_uav + δ)
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    id: int = param(ge=1, le=255)  # MAVLink system id and the article's UAV number
+    slot: Vec3 = (0.0, 0.0, 0.0)  # standard offset from the leader in spacings: forward, left, up
+    home_m: Vec3 = (0.0, 0.0, 0.0)  # takeoff point (mission frame, on the ground)
+    staging_m: Vec3 = (0.0, 0.0, 0.0)  # airborne start point outside the entrance
+    url: str | None = None  # MAVLink URL of this vehicle (``swarmgcs fly``); none: the emulator
+
+
+@dataclass(frozen=True)
+class FormationConfig:
+    leader_id: int = param(3, ge=1)  # §3.1.4: UAV 3 leads
+    spacing_m: float = param(8.0, gt=0.0)  # Table 1, §3.1.4 d_spacing
+    sigma_base: float = param(1.0, gt=0.0)  # §2.5.1 σ_base
+    ref_radius_m: float = param(20.0, gt=0.0)  # §2.5.1 r_ref
+    beta_v: float = param(0.0, ge=0.0, le=1.0)  # §2.5.1 β_v
+    stretch_speed_mps: float = param(5.0, ge=0.0)  # §3.1.4 v_thresh
+    stretch_spm: float = param(0.02, ge=0.0)  # §3.1.4 κ (s/m)
+    stretch_max: float = param(0.2, ge=0.0)  # §3.1.4 "up to 20 %"
+    recovery_distance_m: float = param(35.0, gt=0.0)  # §3.1.4 d_recovery
+    slowdown_alpha: float = param(1.2, gt=0.0)  # §3.1.4 α_slowdown
+    slowdown_min: float = param(0.5, gt=0.0, le=1.0)  # §3.1.4 lower clip of η
+    formup_tolerance_m: float = param(1.5, gt=0.0)
+    formup_timeout_s: float = param(30.0, ge=0.0)
+
+
+@dataclass(frozen=True)
+class LeaderConfig:
+    cruise_speed_mps: float = param(1.5, gt=0.0)
+    accel_mps2: float = param(0.5, gt=0.0)
+
+
+@dataclass(frozen=True)
+class TriggerConfig:
+    delta_base_m: float = param(0.5, gt=0.0)  # Table 1 δ_base
+    delta_max_m: float = param(3.0, gt=0.0)  # Table 1 δ_max
+    delta_min_m: float = param(0.15, gt=0.0)  # Table 1 δ_min
+    alpha_inc: float = param(0.04, ge=0.0)  # Table 1 α_inc
+    alpha_dec: float = param(0.25, ge=0.0, le=1.0)  # Table 1 α_dec
+    cooldown_s: float = param(0.6, ge=0.0)  # Table 1 T_cool
+    window: int = param(10, ge=1)  # Table 1 W
+    beta_per_m: float = param(1.0, ge=0.0)  # §2.3.6 β
+    c_g: float = param(1.0, ge=0.0)  # §2.3.6 c_g
+    c_t: float = param(0.5, ge=0.0, le=1.0)  # §2.3.6 c_t
+
+    def __post_init__(self) -> None:
+        if not self.delta_min_m <= self.delta_base_m <= self.delta_max_m:
+            raise ValueError("delta_base_m: must lie between delta_min_m and delta_max_m")
+
+
+@dataclass(frozen=True)
+class ImpulseConfig:
+    k_base: float = param(6.5, ge=0.0)  # Table 1 k_base (m/s² per unit direction)
+    c_e_per_m: float = param(0.5, ge=0.0)  # §2.3.7 c_e
+    c_o: float = param(1.0, ge=0.0)  # §2.3.7 c_o
+    d_ref_m: float = param(3.0, gt=0.0)  # §2.3.7 d_ref
+
+
+@dataclass(frozen=True)
+class GainsConfig:
+    k_p: float = param(2.0, ge=0.0)  # Table 1 (1/s²)
+    k_d: float = param(1.5, ge=0.0)  # Table 1 k_v (1/s)
+    k_i: float = param(0.15, ge=0.0)  # Table 1 (1/s³)
+    k_f: float = param(0.6, ge=0.0)  # Table 1 optical-flow gain
+    k_c: float = param(0.0, ge=0.0)  # §2.3.8 consensus gain
+    i_max_ms: float = param(2.0, gt=0.0)  # §2.3.8 I_max (m·s)
+    c_v_s2pm2: float = param(0.5, ge=0.0)  # §2.3.8 c_v (s²/m²)
+
+
+@dataclass(frozen=True)
+class TerminalConfig:
+    d_term_m: float = param(0.3, ge=0.0)  # §2.3.9 d_term
+    k_t0: float = param(2.0, ge=0.0)  # §2.3.9 (1/s²)
+    k_t1: float = param(0.1, ge=0.0)  # §2.3.9 (m/s²)
+    k_b0: float = param(1.5, ge=0.0)  # §2.3.9 (1/s)
+    k_b1: float = param(0.5, ge=0.0)  # §2.3.9 (1/s)
+    sigma_m: float = param(0.3, gt=0.0)  # §2.3.9 σ
+    c_d_per_s: float = param(2.0, gt=0.0)  # §2.3.9 c_d
+    epsilon_m: float = param(0.05, gt=0.0)  # §2.3.9 ε
+
+
+@dataclass(frozen=True)
+class ConsensusConfig:
+    w1: float = param(1.0, ge=0.0)  # §2.3.8 w1
+    w2: float = param(0.5, ge=0.0)  # §2.3.8 w2
+
+
+@dataclass(frozen=True)
+class TransmissionConfig:
+    policy: Literal["event", "periodic"] = "event"
+    command_tolerance_mps2: float = param(0.6, ge=0.0)
+    keepalive_s: float = param(0.4, gt=0.0)
+
+
+@dataclass(frozen=True)
+class CommunicationConfig:
+    range_m: float = param(20.0, gt=0.0)  # Table 1
+    loss: float = param(0.15, ge=0.0, lt=1.0)  # Table 1
+    delay_base_s: float = param(0.01, ge=0.0)  # Table 1, §3.3.2 τ_base
+    topology_period_s: float = param(10.0, gt=0.0)  # Table 1
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    r_sense_m: float = param(25.0, gt=0.0)  # Table 1
+    r_blind_m: float = param(3.0, ge=0.0)  # Table 1
+    fov_deg: float = param(270.0, gt=0.0, le=360.0)  # Table 1
+    sectors: int = param(8, ge=1)  # Table 1
+
+    def __post_init__(self) -> None:
+        if self.r_blind_m >= self.r_sense_m:
+            raise ValueError("r_blind_m: must be smaller than r_sense_m")
+
+
+@dataclass(frozen=True)
+class AutopilotConfig:
+    personality: Literal["px4", "ardupilot"] = "px4"
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A whole mission file. Build the world with :meth:`build_world`."""
+
+    name: str
+    origin: OriginConfig
+    vehicles: tuple[VehicleConfig, ...]
+    seed: int = param(42, ge=0)  # obstacle seed when none is given (the article's figures use 42)
+    control: ControlConfig = ControlConfig()
+    tunnel: TunnelConfig = TunnelConfig()
+    obstacles: ObstaclesConfig = ObstaclesConfig()
+    limits: LimitsConfig = LimitsConfig()
+    formation: FormationConfig = FormationConfig()
+    leader: LeaderConfig = LeaderConfig()
+    trigger: TriggerConfig = TriggerConfig()
+    impulse: ImpulseConfig = ImpulseConfig()
+    gains: GainsConfig = GainsConfig()
+    terminal: TerminalConfig = TerminalConfig()
+    consensus: ConsensusConfig = ConsensusConfig()
+    transmission: TransmissionConfig = TransmissionConfig()
+    communication: CommunicationConfig = CommunicationConfig()
+    perception: PerceptionConfig = PerceptionConfig()
+    autopilot: AutopilotConfig = AutopilotConfig()
+
+    def __post_init__(self) -> None:
+        ids = [v.id for v in self.vehicles]
+        if not ids:
+            raise ValueError("vehicles: must list at least one vehicle")
+        if len(set(ids)) != len(ids):
+            raise ValueError("vehicles: ids must be unique")
+        if self.formation.leader_id not in ids:
+            raise ValueError(f"formation.leader_id: {self.formation.leader_id} is not a vehicle id")
+        if any(abs(c) > 0 for c in self.leader_vehicle.slot):
+            raise ValueError("vehicles: the leader's slot must be [0, 0, 0]")
+
+    @property
+    def leader_index(self) -> int:
+        return [v.id for v in self.vehicles].index(self.formation.leader_id)
+
+    @property
+    def leader_vehicle(self) -> VehicleConfig:
+        return self.vehicles[self.leader_index]
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.control.rate_hz
+
+    def build_world(self, seed: int | None = None) -> "World":
+        """The tunnel and the obstacles placed by ``seed`` (default: the mission's)."""
+        from swarmgcs.world.obstacles import ObstacleBand, generate_obstacles
+        from swarmgcs.world.tunnel import Tunnel
+        from swarmgcs.world.world import World
+
+        t = self.tunnel
+        tunnel = Tunnel(
+            t.start_m, t.end_m, t.bend_m, t.base_radius_m, t.radius_variation,
+            t.min_radius_m, t.mesh_path_points, t.mesh_segments,
+        )
+        o = self.obstacles
+        bands = tuple(ObstacleBand(b.count, b.from_m, b.to_m) for b in o.bands)
+        obstacles = generate_obstacles(
+            tunnel, bands, o.radius_m, o.radial_fraction_max, o.min_spacing_m,
+            self.seed if seed is None else seed,
+        )
+        return World(tunnel, obstacles, self.limits.uav_radius_m)
+

@@ -1,0 +1,188 @@
+"""The curved tunnel of the article (§2.2.1, §3.1.1): centreline, radius profile, frames, queries.
+
+Mission frame: x along the tunnel, y left, z up, metres. The centreline is the article's parabola
+``C(t) = P_s + (P_e − P_s)·t + [0, h·4t(1−t), 0]``, ``t ∈ [0, 1]``; the radius is
+``R(t) = max(r_min, R_b·(1 − α_r·sin²(πt)))``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:  # trimesh is imported lazily: only the mesh and the plots need it
+    import trimesh
+
+Array = NDArray[np.float64]
+
+#: Samples of the coarse grid the closest-point search starts from. The distance along the
+#: parabola has a single minimum for every point within the tunnel; 129 samples (0.7 m apart)
+#: also pick the right basin for points tens of metres outside, which the brute-force test checks.
+_COARSE_SAMPLES = 129
+#: Newton iterations after the coarse grid: quadratic convergence from < 0.4 m away gives
+#: sub-micrometre error after 4 (tested against a 10⁶-point brute force to 1 mm).
+_NEWTON_ITERATIONS = 4
+#: Newton iterations from a warm start (last tick's t*, < 0.01 apart at 50 Hz): 2 give < 1 µm.
+_NEWTON_ITERATIONS_WARM = 2
+#: Samples of the arc-length table; the parabola is smooth, so linear interpolation between
+#: 4001 samples is exact to well under a millimetre.
+_ARC_SAMPLES = 4001
+
+
+class Closest(NamedTuple):
+    """Closest-point query result for points ``(..., 3)``; every field has shape ``(...)`` or ``(..., 3)``."""
+
+    t: Array  #: parameter t* ∈ [0, 1] of the closest centreline point
+    point: Array  #: C(t*), ``(..., 3)``
+    d_tunnel: Array  #: ‖p − C(t*)‖, m (§2.2.2)
+    d_wall: Array  #: R(t*) − d_tunnel, m (§2.2.2); negative outside the wall
+    radius: Array  #: R(t*), m
+    in_section: Array  #: bool, 0 < t* < 1: the point is between the entrance and exit planes
+
+
+@dataclass(frozen=True)
+class Tunnel:
+    """Tunnel geometry (§2.2.1, Table 1). Immutable; all queries are vectorised."""
+
+    start_m: tuple[float, float, float]
+    end_m: tuple[float, float, float]
+    bend_m: float
+    base_radius_m: float
+    radius_variation: float
+    min_radius_m: float
+    mesh_path_points: int = 80
+    mesh_segments: int = 30
+    _arc: Array = field(init=False, repr=False, compare=False)
+    _coarse_t: Array = field(init=False, repr=False, compare=False)
+    _coarse_c: Array = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        ts = np.linspace(0.0, 1.0, _ARC_SAMPLES)
+        pts = self.centreline(ts)
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        object.__setattr__(self, "_arc", np.concatenate([[0.0], np.cumsum(seg)]))
+        coarse = np.linspace(0.0, 1.0, _COARSE_SAMPLES)
+        object.__setattr__(self, "_coarse_t", coarse)
+        object.__setattr__(self, "_coarse_c", self.centreline(coarse))
+
+    # --- centreline and its derivatives -------------------------------------------------------
+    @property
+    def _p0(self) -> Array:
+        return np.asarray(self.start_m, dtype=float)
+
+    @property
+    def _d(self) -> Array:
+        return np.asarray(self.end_m, dtype=float) - self._p0
+
+    def centreline(self, t: ArrayLike) -> Array:
+        """``C(t)`` (§2.2.1), ``(..., 3)`` m for ``t`` of shape ``(...)``."""
+        t = np.asarray(t, dtype=float)
+        c = self._p0 + self._d * t[..., None]
+        c[..., 1] += self.bend_m * 4.0 * t * (1.0 - t)
+        return c
+
+    def tangent_raw(self, t: ArrayLike) -> Array:
+        """``dC/dt``, ``(..., 3)`` m per unit t."""
+        t = np.asarray(t, dtype=float)
+        d = np.broadcast_to(self._d, t.shape + (3,)).copy()
+        d[..., 1] += self.bend_m * 4.0 * (1.0 - 2.0 * t)
+        return d
+
+    def tangent(self, t: ArrayLike) -> Array:
+        """Unit tangent ``T(t) = C'/‖C'‖`` (§2.2.1)."""
+        d = self.tangent_raw(t)
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+    def frame(self, t: ArrayLike) -> tuple[Array, Array, Array]:
+        """Local frame ``(T, L, U)`` (§2.2.1): tangent, lateral ``(U0 × T)^`` (to the left), up ``T × L``."""
+        tan = self.tangent(t)
+        up0 = np.array([0.0, 0.0, 1.0])
+        lat = np.cross(up0, tan)
+        lat /= np.linalg.norm(lat, axis=-1, keepdims=True)
+        up = np.cross(tan, lat)
+        return tan, lat, up
+
+    def radius(self, t: ArrayLike) -> Array:
+        """``R(t) = max(r_min, R_b·(1 − α_r·sin²(πt)))`` (§2.2.1, Table 1), m."""
+        t = np.asarray(t, dtype=float)
+        r = self.base_radius_m * (1.0 - self.radius_variation * np.sin(np.pi * t) ** 2)
+        return np.maximum(self.min_radius_m, r)
+
+    # --- arc length ----------------------------------------------------------------------------
+    @property
+    def length_m(self) -> float:
+        """Arc length of the centreline, m (≈ 92 m for Table 1)."""
+        return float(self._arc[-1])
+
+    def arc_length(self, t: ArrayLike) -> Array:
+        """Arc length from the entrance to ``C(t)``, m."""
+        return np.interp(np.asarray(t, float), np.linspace(0.0, 1.0, _ARC_SAMPLES), self._arc)
+
+    def param_at(self, s_m: ArrayLike) -> Array:
+        """Parameter ``t`` at arc length ``s_m`` from the entrance (clamped to [0, 1])."""
+        return np.interp(np.asarray(s_m, float), self._arc, np.linspace(0.0, 1.0, _ARC_SAMPLES))
+
+    # --- queries ------------------------------------------------------------------------------
+    def closest(self, p: ArrayLike, t_guess: ArrayLike | None = None) -> Closest:
+        """Closest centreline point for points ``(..., 3)`` (§2.2.2: t*, d_tunnel, d_wall).
+
+        Starts from the coarse grid (or from ``t_guess``, e.g. last tick's t*, which skips the
+        grid), then Newton on ``f(t) = (C(t) − p)·C'(t)`` clamped to [0, 1]. Inside the tunnel
+        the minimum is unique, so a warm start converges to the same point as the grid.
+        """
+        p = np.asarray(p, dtype=float)
+        if t_guess is None:
+            diff = p[..., None, :] - self._coarse_c
+            d2 = np.einsum("...ki,...ki->...k", diff, diff)
+            t = self._coarse_t[np.argmin(d2, axis=-1)]
+            iterations = _NEWTON_ITERATIONS
+        else:
+            t = np.asarray(t_guess, dtype=float)
+            iterations = _NEWTON_ITERATIONS_WARM
+        # Component form of the parabola: C = p0 + d·t + [0, 4h·t(1−t), 0] (faster than vectors).
+        p0, d, h4 = self._p0, self._d, 4.0 * self.bend_m
+        rx0, ry0, rz0 = p0[0] - p[..., 0], p0[1] - p[..., 1], p0[2] - p[..., 2]
+        dd = float(d @ d)
+        for _ in range(iterations):
+            bend = h4 * t * (1.0 - t)
+            rx, ry, rz = rx0 + d[0] * t, ry0 + d[1] * t + bend, rz0 + d[2] * t
+            c1y = d[1] + h4 * (1.0 - 2.0 * t)
+            f = rx * d[0] + ry * c1y + rz * d[2]
+            fp = dd - d[1] ** 2 + c1y * c1y - 2.0 * h4 * ry
+            t = np.clip(t - f / fp, 0.0, 1.0)
+        point = self.centreline(t)
+        d_tunnel = np.linalg.norm(p - point, axis=-1)
+        radius = self.radius(t)
+        return Closest(t, point, d_tunnel, radius - d_tunnel, radius, (t > 0.0) & (t < 1.0))
+
+    def surface(self, t: ArrayLike, theta: ArrayLike) -> Array:
+        """Surface point ``S(t, θ) = C(t) + R(t)·(cos θ·L + sin θ·U)`` (§2.2.1), broadcast over t, θ."""
+        t = np.asarray(t, float)
+        theta = np.asarray(theta, float)
+        _, lat, up = self.frame(t)
+        r = self.radius(t)[..., None]
+        return self.centreline(t) + r * (np.cos(theta)[..., None] * lat + np.sin(theta)[..., None] * up)
+
+    def mesh_vertices(self) -> Array:
+        """Mesh vertices ``(N_path, N_seg, 3)`` sampled at regular t and θ (§3.1.1: 80 × 30)."""
+        t = np.linspace(0.0, 1.0, self.mesh_path_points)[:, None]
+        theta = np.linspace(0.0, 2.0 * np.pi, self.mesh_segments, endpoint=False)[None, :]
+        return self.surface(t, theta)
+
+    def mesh(self) -> "trimesh.Trimesh":
+        """Triangulated tunnel surface (open at both ends) as a ``trimesh.Trimesh``."""
+        import trimesh
+
+        n_p, n_s = self.mesh_path_points, self.mesh_segments
+        verts = self.mesh_vertices().reshape(-1, 3)
+        i = np.arange(n_p - 1)[:, None]
+        j = np.arange(n_s)[None, :]
+        a = i * n_s + j
+        b = i * n_s + (j + 1) % n_s
+        c = (i + 1) * n_s + j
+        d = (i + 1) * n_s + (j + 1) % n_s
+        faces = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
+        return trimesh.Trimesh(vertices=verts, faces=faces, process=False)
