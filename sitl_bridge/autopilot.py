@@ -290,7 +290,7 @@ class Autopilot:
     def client_connected(self, link: int, now_s: float) -> None:
         """Transport: a TCP client connected on ``link``; ArduPilot SITL boots on the first."""
         self.links[link].connected = True
-        if not self.booted:
+        if not self.booted and link == 0:
             self.booted = True
             self.boot_s = now_s
             self.now_s = now_s
