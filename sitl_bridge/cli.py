@@ -1,0 +1,153 @@
+"""``sitl-bridge`` / ``python -m sitl_bridge``: run N emulated vehicles until interrupted.
+
+Examples::
+
+    sitl-bridge --count 5 --personality px4 --speedup 10
+    sitl-bridge --mission missions/tunnel.yaml --personality ardupilot
+    sitl-bridge --count 2 --link-fault loss=0.2,vehicle=1,dir=up --fail 2@30:motor
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import sys
+from dataclasses import replace
+
+from .config import (
+    BridgeConfig, DynamicsConfig, FaultConfig, LinkFault, LinkFaultRule, PortPlan, TimingConfig,
+    VehicleFailure,
+)
+
+
+def _vec(text: str) -> tuple[float, float, float]:
+    parts = [float(x) for x in text.split(",")]
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected x,y,z, got {text!r}")
+    return (parts[0], parts[1], parts[2])
+
+
+def parse_link_fault(text: str) -> LinkFaultRule:
+    """``loss=0.2,latency_s=0.05,outage=10-15,vehicle=1,link=0,dir=up`` (all optional)."""
+    kw: dict[str, str] = {}
+    for item in text.split(","):
+        if "=" not in item:
+            raise argparse.ArgumentTypeError(f"expected key=value in {text!r}")
+        k, v = item.split("=", 1)
+        kw[k.strip()] = v.strip()
+    outages = []
+    for w in kw.pop("outage", "").split(";") if "outage" in kw else []:
+        a, b = w.split("-")
+        outages.append((float(a), float(b)))
+    fault = LinkFault(float(kw.pop("loss", 0.0)), float(kw.pop("latency_s", 0.0)), tuple(outages))
+    vehicle = int(kw.pop("vehicle")) if "vehicle" in kw else None
+    link = int(kw.pop("link")) if "link" in kw else None
+    direction = kw.pop("dir", "both")
+    if kw or direction not in ("up", "down", "both"):
+        raise argparse.ArgumentTypeError(f"unknown keys or direction in {text!r}")
+    return LinkFaultRule(fault, vehicle, link, direction)  # type: ignore[arg-type]
+
+
+def parse_failure(text: str) -> VehicleFailure:
+    """``VEHICLE@AT_S[:motor|power]``."""
+    who, _, rest = text.partition("@")
+    at, _, kind = rest.partition(":")
+    if kind not in ("", "motor", "power"):
+        raise argparse.ArgumentTypeError(f"failure kind must be motor or power, got {kind!r}")
+    return VehicleFailure(int(who), float(at), kind or "motor")  # type: ignore[arg-type]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="sitl-bridge", description="MAVLink point-mass vehicle emulator "
+                                 "that clients take for PX4 or ArduPilot SITL (loopback only).")
+    ap.add_argument("--count", type=int, default=None, help="number of vehicles (default 1, or the mission's)")
+    ap.add_argument("--personality", choices=("px4", "ardupilot"), default=None)
+    ap.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
+    ap.add_argument("--mission", help="swarmgcs mission YAML: homes, origin, limits, tunnel and obstacles")
+    ap.add_argument("--seed", type=int, default=None, help="obstacle seed (mission) and noise seed")
+    ap.add_argument("--spawn", type=_vec, action="append", default=None, metavar="X,Y,Z",
+                    help="mission-frame home of the next vehicle (repeat once per vehicle)")
+    ap.add_argument("--port-offset", type=int, default=0, help="shift every port (avoid a real SITL)")
+    ap.add_argument("--telemetry-rate-hz", type=float, default=50.0)
+    ap.add_argument("--tau-s", type=float, default=0.0, help="acceleration lag time constant")
+    ap.add_argument("--wind", type=_vec, default=(0.0, 0.0, 0.0), metavar="X,Y,Z", help="wind, m/s")
+    ap.add_argument("--wind-drag-per-s", type=float, default=0.0)
+    ap.add_argument("--noise-m", type=float, default=0.0, help="position-estimate noise σ, m")
+    ap.add_argument("--ekf-origin-delay-s", type=float, default=None)
+    ap.add_argument("--land-disarm-delay-s", type=float, default=None)
+    ap.add_argument("--no-wait-for-client", action="store_true", help="ArduPilot: start without a client")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+    ap.add_argument("--link-fault", type=parse_link_fault, action="append", default=[],
+                    metavar="loss=P,latency_s=S,outage=A-B,vehicle=N,link=0|1,dir=up|down|both")
+    ap.add_argument("--fail", type=parse_failure, action="append", default=[], metavar="VEHICLE@AT_S[:KIND]")
+    return ap
+
+
+def config_from_args(args: argparse.Namespace) -> BridgeConfig:
+    params = []
+    for item in args.param:
+        name, _, value = item.partition("=")
+        params.append((name, float(value)))
+    seed = args.seed if args.seed is not None else 0
+    cfg = BridgeConfig(
+        count=args.count or (len(args.spawn) if args.spawn else 1),
+        personality=args.personality or "px4",
+        speedup=args.speedup,
+        homes_m=tuple(args.spawn) if args.spawn else None,
+        telemetry_rate_hz=args.telemetry_rate_hz,
+        dynamics=DynamicsConfig(tau_s=args.tau_s, wind_mps=args.wind, wind_drag_per_s=args.wind_drag_per_s,
+                                position_noise_m=args.noise_m, seed=seed),
+        timing=TimingConfig(args.ekf_origin_delay_s, args.land_disarm_delay_s,
+                            False if args.no_wait_for_client else None),
+        faults=FaultConfig(tuple(args.link_fault), tuple(args.fail), seed),
+        ports=PortPlan(offset=args.port_offset),
+        params=tuple(params),
+    )
+    if args.mission:
+        from swarmgcs.mission import load_mission
+
+        from .mission_config import config_from_mission
+
+        mission = load_mission(args.mission)
+        cfg = config_from_mission(mission, replace(cfg, homes_m=None, count=1), seed=args.seed,
+                                  personality=args.personality)
+        if args.count is not None and args.count != cfg.count:
+            raise SystemExit(f"sitl-bridge: --count {args.count} but the mission has {cfg.count} vehicles")
+    return cfg
+
+
+async def _serve(cfg: BridgeConfig) -> None:
+    from .bridge import Bridge
+
+    bridge = Bridge(cfg)
+    await bridge.start()
+    print(f"sitl-bridge: {cfg.count} x {cfg.personality} at speedup {cfg.speedup:g}", file=sys.stderr)
+    for i, url in enumerate(bridge.urls()):
+        print(f"  vehicle {i + 1}: {url}", file=sys.stderr)
+    try:
+        while True:
+            await asyncio.sleep(10.0)
+            if bridge.slip_wall_s > 0:
+                print(f"sitl-bridge: host too slow, sim time {bridge.slip_wall_s:.2f} wall s behind",
+                      file=sys.stderr)
+    finally:
+        await bridge.stop()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from swarmgcs.errors import SwarmgcsError
+
+    try:
+        cfg = config_from_args(args)
+    except (ValueError, OSError, SwarmgcsError) as exc:
+        print(f"sitl-bridge: {exc}", file=sys.stderr)
+        return 2
+    try:
+        asyncio.run(_serve(cfg))
+    except KeyboardInterrupt:
+        pass
+    except OSError as exc:
+        print(f"sitl-bridge: {exc}", file=sys.stderr)
+        return 1
+    return 0

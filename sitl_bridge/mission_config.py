@@ -1,0 +1,34 @@
+"""A :class:`BridgeConfig` from a swarmgcs mission: homes, origin, limits and the world.
+
+Each vehicle's home is its mission ``home_m`` (its own LOCAL_NED origin, as a real vehicle
+boots where it stands); the mission's geodetic origin anchors them; ``limits`` bound the point
+mass; the world (tunnel + obstacles placed by ``seed``) crashes vehicles that touch it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from .config import BridgeConfig, DynamicsConfig
+
+
+def config_from_mission(mission: Any, base: BridgeConfig | None = None, seed: int | None = None,
+                        personality: str | None = None) -> BridgeConfig:
+    """Mission → bridge config. ``base`` supplies everything the mission does not say."""
+    base = base or BridgeConfig()
+    vehicles = sorted(mission.vehicles, key=lambda v: v.id)
+    ids = [v.id for v in vehicles]
+    if ids != list(range(1, len(ids) + 1)):
+        raise ValueError(f"mission vehicle ids must be 1..N for the emulator, got {ids}")
+    dyn: DynamicsConfig = replace(base.dynamics, v_max_mps=mission.limits.v_max_mps,
+                                  a_max_mps2=mission.limits.a_max_mps2)
+    return replace(
+        base,
+        count=len(vehicles),
+        personality=personality or mission.autopilot.personality,
+        homes_m=tuple(tuple(float(c) for c in v.home_m) for v in vehicles),
+        origin=mission.origin.geo(),
+        world=mission.build_world(seed),
+        dynamics=dyn,
+    )
