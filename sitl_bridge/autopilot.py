@@ -111,6 +111,8 @@ class Autopilot:
         self.yaw_rad = 0.0
         self.yaw_rate_rps = 0.0
         self.statustexts: list[tuple[float, int, str]] = []
+        #: (sim time, what) of every failsafe and automatic transition, for tests and the GCS.
+        self.events: list[tuple[float, str]] = []
         self._out: Out = []
         self._ned_cache: tuple[float, tuple, tuple] | None = None
         for i in range(n_links):
@@ -247,6 +249,9 @@ class Autopilot:
     @staticmethod
     def behaviour_when_disarmed(b: str) -> str:
         return b
+
+    def event(self, what: str) -> None:
+        self.events.append((self.now_s, what))
 
     def arm(self) -> None:
         self.armed = True

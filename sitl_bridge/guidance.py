@@ -20,6 +20,10 @@ KV_VEL_PER_S = 2.0
 #: Velocity gain (1/s) of climbs and descents at a set speed: tight enough to reach the speed
 #: within ~1 s, like a multicopter's vertical velocity loop.
 KV_VERTICAL_PER_S = 3.0
+#: Fraction of the acceleration limit the speed shaping plans to brake with, leaving the rest
+#: to the velocity loop so it stops without overshoot (reason: with KV_VERTICAL_PER_S the loop
+#: lags ~0.3 s; planning at half the limit keeps the overshoot under 5 cm).
+SHAPING_DECEL_FRACTION = 0.5
 
 
 def add(a: Vec, b: Vec) -> Vec:
@@ -51,6 +55,7 @@ def sqrt_speed(err_m: float, a_mps2: float, v_max_mps: float) -> float:
     """Speed toward a target that lets a constant deceleration ``a`` stop on it (ArduPilot's
     ``sqrt_controller`` shape, linear near zero), capped at ``v_max``."""
     e = abs(err_m)
+    a_mps2 = a_mps2 * SHAPING_DECEL_FRACTION
     v = min(v_max_mps, math.sqrt(2.0 * a_mps2 * e) if e > 0.05 else a_mps2 * e / math.sqrt(0.1 * a_mps2))
     return math.copysign(v, err_m)
 

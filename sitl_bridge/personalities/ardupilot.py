@@ -284,6 +284,7 @@ class ArduPilotPersonality(Personality):
                 self.submode = "hold"
                 self.vel_target = self.acc_target = (0.0, 0.0, 0.0)
                 ap.behaviour = BRAKE
+                ap.event("guid_timeout")
         if ap.behaviour == BRAKE:
             v = ap.velocity
             if math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2) < 0.05:
@@ -301,6 +302,7 @@ class ArduPilotPersonality(Personality):
         lost = now_s - ap.last_gcs_heartbeat_s > float(ap.params["FS_GCS_TIMEOUT"]) + 1e-9
         if lost and not self.gcs_failsafe:
             self.gcs_failsafe = True
+            ap.event("gcs_failsafe")
             ap.statustext("GCS Failsafe", M.MAV_SEVERITY_CRITICAL)
             if ap.landed:
                 ap.disarm("GCS failsafe")

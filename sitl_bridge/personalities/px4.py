@@ -286,12 +286,14 @@ class PX4Personality(Personality):
         elif ap.failsafe == "offboard" and self._stream_alive(now_s) and (
                 now_s - ap.setpoint_stream_start_s >= OFFBOARD_RECOVER_S - 1e-9):
             ap.failsafe = None
+            ap.event("offboard_resumed")
             ap.set_mode(OFFBOARD, TRACK)
         self._gcs_check(now_s)
 
     def _offboard_lost(self) -> None:
         ap = self.ap
         act = int(ap.params["COM_OBL_RC_ACT"])
+        ap.event("offboard_loss")
         ap.statustext("Failsafe activated", M.MAV_SEVERITY_CRITICAL)
         ap.failsafe = "offboard"
         # COM_OBL_RC_ACT: 0 position, 1 altitude, 2 manual, 3 return, 4 land, 5 hold. With no
@@ -313,6 +315,7 @@ class PX4Personality(Personality):
         lost = now_s - ap.last_gcs_heartbeat_s > float(ap.params["COM_DL_LOSS_T"]) + 1e-9
         if lost and not self.gcs_failsafe:
             self.gcs_failsafe = True
+            ap.event("gcs_failsafe")
             ap.statustext("Failsafe activated: no connection to ground station", M.MAV_SEVERITY_CRITICAL)
             self.offboard_intended = False
             ap.failsafe = "gcs"
