@@ -204,7 +204,7 @@ def test_gcs_failsafe_rtl_after_fs_gcs_timeout():
     d.run(3.0, every=lambda: d.heartbeat(), every_s=1.0)
     d.run(6.0, every=lambda: d.setpoint(0x0DF8, pos=(8.0, 0, -5.0)) + d.heartbeat())
     assert d.vehicle().position_m[0] == pytest.approx(8.0, abs=0.2)
-    last = d.sim.now_s
+    last = d.vehicle().last_gcs_heartbeat_s
     d.run(5.5)
     fired = [t for t, _, text in d.vehicle().statustexts if text == "GCS Failsafe"]
     assert len(fired) == 1 and abs(fired[0] - (last + 5.0)) <= TICK + 1e-9
