@@ -86,7 +86,7 @@ def command(ap: "Autopilot", msg: M.MAVLink_message, link: int, cmd: int,
             result, text = ap.personality.request_mode(mode, now)
     elif cmd == CMD_REQUEST_MESSAGE:
         mid = int(p[0])
-        builder = telemetry.BUILDERS.get(mid)
+        builder = telemetry.BUILDERS.get(mid) if mid not in ap.personality.unsupported_messages else None
         built = builder(ap) if builder is not None else None
         if built is None:
             result = DENIED
@@ -97,7 +97,7 @@ def command(ap: "Autopilot", msg: M.MAVLink_message, link: int, cmd: int,
         result, after = ACCEPTED, telemetry.autopilot_version(ap)
     elif cmd == CMD_SET_MESSAGE_INTERVAL:
         mid, interval_us = int(p[0]), p[1]
-        if mid not in telemetry.BUILDERS:
+        if mid not in telemetry.BUILDERS or mid in ap.personality.unsupported_messages:
             result = DENIED
         else:
             if interval_us < -0.5:

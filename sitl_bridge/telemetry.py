@@ -157,6 +157,18 @@ def autopilot_version(ap: "Autopilot") -> M.MAVLink_message:
     )
 
 
+#: EKF_STATUS_REPORT flags once the EKF has an origin (ArduPilot; MAVSDK's health reads them).
+EKF_OK_FLAGS = (
+    M.EKF_ATTITUDE | M.EKF_VELOCITY_HORIZ | M.EKF_VELOCITY_VERT | M.EKF_POS_HORIZ_REL
+    | M.EKF_POS_HORIZ_ABS | M.EKF_POS_VERT_ABS | M.EKF_PRED_POS_HORIZ_REL | M.EKF_PRED_POS_HORIZ_ABS
+)
+
+
+def ekf_status_report(ap: "Autopilot") -> M.MAVLink_message:
+    flags = EKF_OK_FLAGS if ap.has_position else M.EKF_ATTITUDE | M.EKF_VELOCITY_VERT
+    return M.MAVLink_ekf_status_report_message(flags, 0.02, 0.02, 0.02, 0.02, 0.0)
+
+
 def system_time(ap: "Autopilot") -> M.MAVLink_message:
     return M.MAVLink_system_time_message(0, ap.time_boot_ms)
 
@@ -176,6 +188,7 @@ BUILDERS: dict[int, Callable[["Autopilot"], M.MAVLink_message | None]] = {
     M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: autopilot_version,
     M.MAVLINK_MSG_ID_HOME_POSITION: home_position,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: extended_sys_state,
+    M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: ekf_status_report,
 }
 
 #: ArduPilot's REQUEST_DATA_STREAM groups (GCS_Common.cpp ``ap_message`` stream lists, trimmed
@@ -184,6 +197,7 @@ DATA_STREAMS: dict[int, tuple[int, ...]] = {
     M.MAV_DATA_STREAM_EXTENDED_STATUS: (
         M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT,
         M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+        M.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
     ),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
     M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),

@@ -261,8 +261,8 @@ class ArduPilotPersonality(Personality):
         sp = Setpoint(pos, vel, acc, yaw, yaw_rate, mask, frame, now_s)  # type: ignore[arg-type]
         ap.setpoint = sp
         ap.last_setpoint_s = now_s
-        if ap.behaviour != TAKEOFF and ap.armed:
-            ap.behaviour = TRACK
+        if ap.armed:
+            ap.behaviour = TRACK  # a new target replaces the guided takeoff (ModeGuided::set_*)
         return sp
 
     def _stop(self) -> None:

@@ -107,6 +107,8 @@ class Personality(ABC):
     default_land_disarm_delay_s: float
     default_wait_for_client: bool
     honours_request_data_stream: bool = False
+    #: Message ids this autopilot never sends (requests for them are denied).
+    unsupported_messages: frozenset[int] = frozenset()
 
     def __init__(self, ap: "Autopilot") -> None:
         self.ap = ap
