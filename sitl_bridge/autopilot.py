@@ -382,11 +382,14 @@ class Autopilot:
             self.counters.bad_data += 1
             msgs = []
         sig = codec.signing
-        self.counters.unsigned_rejected += sig.reject_count - before[0]
-        self.counters.bad_signature += sig.badsig_count - before[1]
+        bad_sig = sig.badsig_count - before[1]
+        # pymavlink counts a bad signature in both counters; keep them apart.
+        self.counters.unsigned_rejected += max(0, sig.reject_count - before[0] - bad_sig)
+        self.counters.bad_signature += bad_sig
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
-                self.counters.bad_data += 1
+                if getattr(msg, "reason", "") != "Invalid signature":
+                    self.counters.bad_data += 1
                 continue
             self.counters.packets += 1
             try:

@@ -9,6 +9,9 @@ accept unsigned (a radio cannot sign). pymavlink's ``MAVLink.signing`` does the 
 
 from __future__ import annotations
 
+import hashlib
+import struct
+import types
 from typing import TYPE_CHECKING, Any
 
 from .mav import mavlink
@@ -22,6 +25,38 @@ UNSIGNED_ALLOWED = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS})
 
 def _allow_unsigned(_codec: Any, msgid: int) -> bool:
     return msgid in UNSIGNED_ALLOWED
+
+
+#: A new stream's first timestamp may lag ours by at most one minute (MAVLink 2 signing spec;
+#: 6,000,000 units of 10 µs), as in pymavlink and the C library.
+NEW_STREAM_WINDOW = 6_000_000
+
+
+def _check_signature(codec: Any, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+    """Verify the signature *before* touching the replay state, as the C library does.
+
+    pymavlink's own ``check_signature`` records a stream's timestamp before comparing the
+    signature, so one forged packet with a high timestamp would lock out the genuine sender.
+    """
+    sig = codec.signing
+    link_id = msgbuf[-13]
+    tlow, thigh = struct.unpack("<IH", bytes(msgbuf[-12:-6]))
+    timestamp = tlow + (thigh << 32)
+    h = hashlib.new("sha256")
+    h.update(sig.secret_key)
+    h.update(bytes(msgbuf[:-6]))
+    if h.digest()[:6] != bytes(msgbuf[-6:]):
+        return False
+    key = (link_id, src_system, src_component)
+    last = sig.stream_timestamps.get(key)
+    if last is not None:
+        if timestamp <= last:
+            return False
+    elif timestamp + NEW_STREAM_WINDOW < sig.timestamp:
+        return False
+    sig.stream_timestamps[key] = timestamp
+    sig.timestamp = max(sig.timestamp, timestamp)
+    return True
 
 
 class Signing:
@@ -55,6 +90,7 @@ class Signing:
             s.sign_outgoing = True
             s.allow_unsigned_callback = _allow_unsigned
             s.stream_timestamps = {}
+            link.codec.check_signature = types.MethodType(_check_signature, link.codec)
 
     def advance_time(self, unix_s: float) -> None:
         """Keep the signing clock at least at wall-clock time, as MAVLink 2 signing requires."""
