@@ -115,6 +115,7 @@ class Autopilot:
         self.events: list[tuple[float, str]] = []
         self._out: Out = []
         self._ned_cache: tuple[float, tuple, tuple] | None = None
+        self._origin_announced = False
         for i in range(n_links):
             self._reset_streams(i)
 
@@ -343,6 +344,11 @@ class Autopilot:
         if not self.booted or not self.powered:
             return self._take()
         try:
+            if not self._origin_announced and self.has_position:
+                # Both autopilots send these once when the EKF origin / home gets set.
+                self._origin_announced = True
+                self.emit_all(telemetry.gps_global_origin(self))
+                self.emit_all(telemetry.home_position(self))
             for i, link in enumerate(self.links):
                 if not link.connected:
                     continue

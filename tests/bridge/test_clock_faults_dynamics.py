@@ -1,0 +1,133 @@
+"""Lock-step clock, byte-channel faults and the point-mass physics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sitl_bridge.clock import LockstepClock
+from sitl_bridge.config import DynamicsConfig, LinkFault
+from sitl_bridge.faults import FaultyPipe
+from sitl_bridge.vehicle import GRAVITY_MPS2, Fleet
+
+
+class FakeWall:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def test_lockstep_runs_whole_steps_at_speedup():
+    wall = FakeWall()
+    c = LockstepClock(step_s=0.01, speedup=10.0, wall=wall)
+    c.start()
+    wall.t += 0.0049  # 49 ms sim: 4 whole steps due
+    n = c.steps_due()
+    assert n == 4
+    for _ in range(n):
+        c.advance()
+    assert c.now_s == pytest.approx(0.04)
+    wall.t += 0.001
+    assert c.steps_due() == 1
+    c.advance()
+    assert c.slip_wall_s == 0.0
+
+
+def test_slow_host_slows_sim_time_instead_of_skipping_steps():
+    wall = FakeWall()
+    c = LockstepClock(step_s=0.01, speedup=1.0, wall=wall)
+    c.start()
+    ran = 0
+    for _ in range(10):
+        wall.t += 0.2  # each loop iteration takes 200 ms of wall time
+        n = c.steps_due()
+        for _ in range(n):
+            c.advance()
+            ran += 1
+    # Never more than the burst limit (50 ms = 5 steps) per iteration, every step run in order.
+    assert ran == c.steps == 10 * 5
+    assert c.now_s == pytest.approx(0.5)
+    assert c.slip_wall_s == pytest.approx(2.0 - 0.5, abs=1e-6)  # wall time lost for good
+    assert c.lag_s == 0.0  # re-anchored: not "behind", just slower
+
+
+def test_faulty_pipe_loss_is_seeded_and_about_right():
+    a = FaultyPipe(LinkFault(loss=0.3), seed=7)
+    b = FaultyPipe(LinkFault(loss=0.3), seed=7)
+    pa = [bool(a.push(b"x", 0.0)) for _ in range(5000)]
+    pb = [bool(b.push(b"x", 0.0)) for _ in range(5000)]
+    assert pa == pb
+    assert 0.27 <= a.dropped / 5000 <= 0.33
+
+
+def test_faulty_pipe_latency_keeps_order_and_outage_drops():
+    p = FaultyPipe(LinkFault(latency_s=0.1, outages_s=((1.0, 2.0),)), seed=0)
+    assert p.push(b"a", 0.00) == [] and p.push(b"b", 0.01) == []
+    assert p.due(0.099) == []
+    assert p.due(0.10) == [b"a"]
+    assert p.due(0.2) == [b"b"]
+    assert p.push(b"c", 1.5) == [] and p.dropped == 1  # in the window
+    p.push(b"d", 0.95)  # sent before the window, due inside it: lost
+    assert p.due(1.05) == [] and p.dropped == 2
+    p.push(b"e", 2.0)
+    assert p.due(2.1) == [b"e"]
+
+
+def test_fleet_stays_on_ground_until_upward_command():
+    f = Fleet(np.zeros((1, 3)), DynamicsConfig())
+    f.thrust[:] = True
+    f.a_cmd[:] = (3.0, 0.0, 0.0)  # horizontal only: no lift-off, no sliding
+    for _ in range(100):
+        f.step(0.01)
+    assert f.landed[0] and np.allclose(f.p, 0.0)
+    f.a_cmd[:] = (0.0, 0.0, 2.0)
+    for _ in range(100):
+        f.step(0.01)
+    assert not f.landed[0] and f.p[0, 2] == pytest.approx(1.0, abs=0.02)
+
+
+def test_fleet_saturates_acceleration_and_speed():
+    f = Fleet(np.array([[0, 0, 10.0]]), DynamicsConfig(v_max_mps=3.0, a_max_mps2=2.0))
+    f.landed[:] = False
+    f.ground_z[:] = 0.0  # homes given airborne here; the ground is at z = 0
+    f.thrust[:] = True
+    f.a_cmd[:] = (50.0, 0.0, 0.0)
+    f.step(0.5)
+    assert f.v[0, 0] == pytest.approx(1.0)  # a_max 2 m/s² for 0.5 s
+    for _ in range(10):
+        f.step(0.5)
+    assert np.linalg.norm(f.v[0]) == pytest.approx(3.0)
+
+
+def test_fleet_lag_tracks_command_with_tau():
+    f = Fleet(np.array([[0, 0, 10.0]]), DynamicsConfig(tau_s=0.2))
+    f.landed[:] = False
+    f.ground_z[:] = 0.0  # homes given airborne here; the ground is at z = 0
+    f.thrust[:] = True
+    f.a_cmd[:] = (1.0, 0.0, 0.0)
+    for _ in range(20):  # 0.2 s = one time constant
+        f.step(0.01)
+    assert f.a[0, 0] == pytest.approx(1 - np.exp(-1), abs=0.01)
+
+
+def test_fleet_falls_with_motors_off_and_wind_pulls():
+    f = Fleet(np.array([[0, 0, 20.0], [0, 5, 20.0]]), DynamicsConfig(wind_mps=(2.0, 0, 0), wind_drag_per_s=0.5))
+    f.landed[:] = False
+    f.ground_z[:] = 0.0  # homes given airborne here; the ground is at z = 0
+    f.thrust[:] = [False, True]
+    for _ in range(100):
+        f.step(0.01)
+    assert f.p[0, 2] == pytest.approx(20.0 - 0.5 * GRAVITY_MPS2, abs=0.1)
+    assert f.v[1, 0] > 0.5 and f.p[1, 2] == pytest.approx(20.0)  # drifts downwind, holds height
+
+
+def test_position_noise_is_seeded_and_reported_only():
+    f1 = Fleet(np.zeros((1, 3)), DynamicsConfig(position_noise_m=0.5, seed=3))
+    f2 = Fleet(np.zeros((1, 3)), DynamicsConfig(position_noise_m=0.5, seed=3))
+    s1 = np.array([f1.measured_position(0) for _ in range(2000)])
+    s2 = np.array([f2.measured_position(0) for _ in range(2000)])
+    assert np.array_equal(s1, s2)
+    assert s1.std(axis=0) == pytest.approx([0.5, 0.5, 0.5], rel=0.1)
+    assert np.allclose(f1.p, 0.0)
