@@ -25,9 +25,12 @@ def guided_airborne(d: Driver, alt_m: float = 5.0) -> None:
 
 
 def test_only_heartbeat_until_streams_requested():
-    d = Driver(ap_cfg())
+    d = Driver(ap_cfg(timing=TimingConfig(ekf_origin_delay_s=3.5, wait_for_client=False)))
     msgs = d.run(3.0)
     assert {m.get_type() for m in msgs} == {"HEARTBEAT"}
+    # When the EKF gets its origin, the origin and home are announced once (MSG_ORIGIN, MSG_HOME).
+    msgs = d.run(1.0)
+    assert {m.get_type() for m in msgs} == {"HEARTBEAT", "GPS_GLOBAL_ORIGIN", "HOME_POSITION"}
     hb = d.last("HEARTBEAT", msgs)
     assert hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.type == M.MAV_TYPE_QUADROTOR
     assert hb.custom_mode == 0 and hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED

@@ -143,6 +143,12 @@ def test_fuzz_over_the_px4_udp_port():
                 time.sleep(0.01)
             assert ap.counters.internal_errors == 0 and ap.counters.bad_data > 1000
             assert ap.armed and ap.position_m[2] > 1.0
+            s.setblocking(False)  # drop the backlog of answers to the fuzz's valid queries
+            try:
+                while True:
+                    s.recvfrom(65536)
+            except BlockingIOError:
+                pass
             s.settimeout(0.2)
             send(M.MAVLink_command_long_message(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0))
             got_ack = False
