@@ -17,6 +17,7 @@ from swarmgcs.world.frames import GeoOrigin, NedFrame, mission_to_geodetic
 
 from . import telemetry
 from .config import BridgeConfig
+from .estimate import SwarmEstimate
 from .mav import mavlink, new_codec
 from .personalities.base import (
     ACCEPTED, DENIED, FAILED, FORCE_MAGIC, HOLD, IDLE, LAND, TAKEOFF, TEMPORARILY_REJECTED,
@@ -60,7 +61,7 @@ class Autopilot:
     """One vehicle's autopilot: state machine, MAVLink endpoints on ``n_links`` links."""
 
     def __init__(self, cfg: BridgeConfig, index: int, fleet: Fleet, personality_cls: type[Personality],
-                 origin: GeoOrigin, n_links: int = 2) -> None:
+                 origin: GeoOrigin, n_links: int = 2, estimate: SwarmEstimate | None = None) -> None:
         self.cfg = cfg
         self.index = index
         self.sysid = index + 1
@@ -70,6 +71,7 @@ class Autopilot:
         self.ned_frame = NedFrame(self.home_m, origin.x_bearing_deg)  # type: ignore[arg-type]
         lat, lon, alt = mission_to_geodetic(np.array(self.home_m), origin)
         self.home_geodetic = (float(lat), float(lon), float(alt))
+        self.estimate = estimate or SwarmEstimate(fleet, fleet.p.copy(), origin)
         self.links = [Link(new_codec(self.sysid)) for _ in range(n_links)]
         self.counters = Counters()
         self.personality = personality_cls(self)
@@ -114,7 +116,6 @@ class Autopilot:
         #: (sim time, what) of every failsafe and automatic transition, for tests and the GCS.
         self.events: list[tuple[float, str]] = []
         self._out: Out = []
-        self._ned_cache: tuple[float, tuple, tuple] | None = None
         self._origin_announced = False
         for i in range(n_links):
             self._reset_streams(i)
@@ -188,25 +189,23 @@ class Autopilot:
         return M.MAV_LANDED_STATE_IN_AIR
 
     def ned(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        """Reported LOCAL_NED position (with estimate noise) and velocity, cached per step."""
-        c = self._ned_cache
-        if c is not None and c[0] == self.now_s:
-            return c[1], c[2]
-        n = self.ned_frame.position_to_ned(self.fleet.measured_position(self.index))
-        vn = self.ned_frame.vector_to_ned(self.fleet.v[self.index])
-        pos = (float(n[0]), float(n[1]), float(n[2]))
-        vel = (float(vn[0]), float(vn[1]), float(vn[2]))
-        self._ned_cache = (self.now_s, pos, vel)
-        return pos, vel
+        """Reported LOCAL_NED position (the noisy estimate) and velocity, m and m/s."""
+        e = self.estimate
+        e.refresh()
+        n, v = e.pos_ned[self.index], e.vel_ned[self.index]
+        return (float(n[0]), float(n[1]), float(n[2])), (float(v[0]), float(v[1]), float(v[2]))
 
     def geodetic(self) -> tuple[float, float, float]:
-        n, _ = self.ned()
-        lat, lon, alt = mission_to_geodetic(self.ned_frame.position_to_mission(np.array(n)), self.origin)
-        return float(lat), float(lon), float(alt)
+        """Reported position: latitude, longitude (deg), altitude AMSL (m)."""
+        e = self.estimate
+        e.refresh()
+        g = e.geo[self.index]
+        return float(g[0]), float(g[1]), float(g[2])
 
     def tilt_rad(self) -> tuple[float, float]:
         """Roll and pitch a multicopter needs for its horizontal acceleration (rad)."""
-        a = self.ned_frame.vector_to_ned(self.fleet.a[self.index])
+        self.estimate.refresh()
+        a = self.estimate.acc_ned[self.index]
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
         fwd = c * a[0] + s * a[1]
         right = -s * a[0] + c * a[1]

@@ -13,6 +13,7 @@ import numpy as np
 
 from .autopilot import Autopilot
 from .config import BridgeConfig
+from .estimate import SwarmEstimate
 from .personalities import PERSONALITIES
 from .vehicle import Fleet
 
@@ -40,7 +41,9 @@ class SwarmSim:
         homes = np.array([cfg.home_of(i) for i in range(cfg.count)], dtype=float)
         self.fleet = Fleet(homes, cfg.dynamics)
         cls = PERSONALITIES[cfg.personality]
-        self.vehicles = [Autopilot(cfg, i, self.fleet, cls, cfg.origin, n_links) for i in range(cfg.count)]
+        self.estimate = SwarmEstimate(self.fleet, homes, cfg.origin)
+        self.vehicles = [Autopilot(cfg, i, self.fleet, cls, cfg.origin, n_links, self.estimate)
+                         for i in range(cfg.count)]
         self.step_s = cfg.dynamics.step_s
         self.steps = 0
         self.world = cfg.world

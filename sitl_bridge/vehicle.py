@@ -41,6 +41,7 @@ class Fleet:
         self.landed = np.ones(self.n, dtype=bool)
         self.thrust = np.zeros(self.n, dtype=bool)
         self.a_cmd = np.zeros_like(self.p)
+        self.steps = 0
         self._wind = np.asarray(dyn.wind_mps, dtype=float)
         self._rng = np.random.default_rng(dyn.seed)
 
@@ -71,6 +72,7 @@ class Fleet:
         a_eff[below] = 0.0
         self.p, self.v, self.a = p_next, v_next, a_eff
         self.landed = stay | below
+        self.steps += 1
         return impact
 
     def measured_position(self, i: int) -> Array:
@@ -78,3 +80,9 @@ class Fleet:
         if self.dyn.position_noise_m <= 0.0:
             return self.p[i]
         return self.p[i] + self._rng.normal(0.0, self.dyn.position_noise_m, 3)
+
+    def measured_positions(self) -> Array:
+        """Position estimates of all vehicles, ``(N, 3)`` (one noise draw per call)."""
+        if self.dyn.position_noise_m <= 0.0:
+            return self.p
+        return self.p + self._rng.normal(0.0, self.dyn.position_noise_m, self.p.shape)
