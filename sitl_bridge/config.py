@@ -124,6 +124,25 @@ class PortPlan:
             (self.px4_gcs_local + i + o, self.px4_gcs_remote + o),
         )
 
+    def check(self, count: int, personality: str) -> None:
+        """Raise ValueError if ``count`` vehicles' ports collide or leave 1..65535.
+
+        PX4's own scheme collides from instance 40 on (14540+40 = 14580, instance 0's source
+        port), exactly as PX4 SITL would; move ``px4_offboard_local`` to fly more.
+        """
+        if personality == "px4":
+            local = [p for i in range(count) for p in (self.px4(i)[0][0], self.px4(i)[1][0])]
+            remote = {self.px4(i)[0][1] for i in range(count)} | {self.px4(0)[1][1]}
+        else:
+            local = [p for i in range(count) for p in self.ardupilot(i)]
+            remote = set()
+        ports = local + sorted(remote)
+        if len(set(ports)) != len(ports):
+            raise ValueError(f"{count} {personality} vehicles: ports collide with this PortPlan "
+                             "(PX4's scheme allows 40 instances; set px4_offboard_local elsewhere)")
+        if min(ports) < 1 or max(ports) > 65535:
+            raise ValueError(f"{count} vehicles: ports out of range with offset {self.offset}")
+
     def ardupilot(self, i: int) -> tuple[int, int]:
         """``(serial0, serial1)`` TCP ports for ArduPilot instance i."""
         o = self.offset + self.ap_instance_step * i
@@ -205,6 +224,7 @@ class BridgeConfig:
             raise ValueError("speedup must be > 0")
         if self.homes_m is not None and len(self.homes_m) != self.count:
             raise ValueError(f"{len(self.homes_m)} homes for {self.count} vehicles")
+        self.ports.check(self.count, self.personality)
 
     def home_of(self, i: int) -> tuple[float, float, float]:
         """Mission-frame home of vehicle index i (0-based)."""
