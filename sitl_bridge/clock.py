@@ -18,9 +18,11 @@ class LockstepClock:
 
     step_s: float
     speedup: float
-    #: Largest wall-time backlog worked off in a burst (reason: 50 ms keeps a 50 Hz stream's
-    #: spacing intact at K=1 while absorbing scheduler jitter on a shared 2-core host).
-    max_catchup_wall_s: float = 0.05
+    #: Largest wall-time backlog worked off in a burst. Reason: on a shared 2-core host with two
+    #: CPU-bound neighbours the bridge was descheduled for up to ~150 ms at a time (measured
+    #: with tools/bench_bridge.py); 200 ms absorbs that, while a burst still bunches at most
+    #: 10 samples of a 50 Hz stream. Longer stalls slow sim time instead (``slip_wall_s``).
+    max_catchup_wall_s: float = 0.2
     wall: "callable[[], float]" = field(default=time.monotonic)  # type: ignore[valid-type]
     steps: int = 0
     slip_wall_s: float = 0.0

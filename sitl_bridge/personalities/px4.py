@@ -213,7 +213,6 @@ class PX4Personality(Personality):
             rel = alt_param - ap.home_geodetic[2]
         else:
             rel = float(ap.params["MIS_TAKEOFF_ALT"])
-        rel = max(rel, float(ap.params["MIS_TAKEOFF_ALT"]) if not math.isfinite(alt_param) else rel)
         if rel <= 0.0:
             return DENIED, "Takeoff denied: altitude below home"
         ap.takeoff_alt_m = rel

@@ -41,15 +41,15 @@ def test_slow_host_slows_sim_time_instead_of_skipping_steps():
     c.start()
     ran = 0
     for _ in range(10):
-        wall.t += 0.2  # each loop iteration takes 200 ms of wall time
+        wall.t += 0.5  # each loop iteration takes 500 ms of wall time
         n = c.steps_due()
         for _ in range(n):
             c.advance()
             ran += 1
-    # Never more than the burst limit (50 ms = 5 steps) per iteration, every step run in order.
-    assert ran == c.steps == 10 * 5
-    assert c.now_s == pytest.approx(0.5)
-    assert c.slip_wall_s == pytest.approx(2.0 - 0.5, abs=1e-6)  # wall time lost for good
+    # Never more than the burst limit (200 ms = 20 steps) per iteration, every step run in order.
+    assert ran == c.steps == 10 * 20
+    assert c.now_s == pytest.approx(2.0)
+    assert c.slip_wall_s == pytest.approx(5.0 - 2.0, abs=1e-6)  # wall time lost for good
     assert c.lag_s == 0.0  # re-anchored: not "behind", just slower
 
 
