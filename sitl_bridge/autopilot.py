@@ -242,13 +242,9 @@ class Autopilot:
             self.hold_m = self.position_true if self.airborne or self.armed else self.hold_m
             if b == "rtl":
                 self.rtl_start_alt_m = self.alt_rel_m
-        self.behaviour = b if self.armed or b == IDLE else self.behaviour_when_disarmed(b)
+        self.behaviour = b
         if changed and text:
             self.statustext(f"Mode {mode.name}")
-
-    @staticmethod
-    def behaviour_when_disarmed(b: str) -> str:
-        return b
 
     def event(self, what: str) -> None:
         self.events.append((self.now_s, what))

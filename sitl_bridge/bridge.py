@@ -192,7 +192,11 @@ class Bridge:
         self._loop = loop
         self._thread = threading.Thread(target=loop.run_forever, name="sitl-bridge", daemon=True)
         self._thread.start()
-        asyncio.run_coroutine_threadsafe(self.start(), loop).result(timeout=10)
+        try:
+            asyncio.run_coroutine_threadsafe(self.start(), loop).result(timeout=10)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
         return self
 
     def __exit__(self, *exc: object) -> None:

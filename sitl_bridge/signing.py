@@ -91,10 +91,3 @@ class Signing:
             s.allow_unsigned_callback = _allow_unsigned
             s.stream_timestamps = {}
             link.codec.check_signature = types.MethodType(_check_signature, link.codec)
-
-    def advance_time(self, unix_s: float) -> None:
-        """Keep the signing clock at least at wall-clock time, as MAVLink 2 signing requires."""
-        ts = int((unix_s - 1420070400) * 1e5)
-        for link in self._links:
-            if link.codec.signing.timestamp < ts:
-                link.codec.signing.timestamp = ts
