@@ -7,10 +7,10 @@
 name: tunnel
 seed: 42                      # Source: §3.3, the article's figures use random seed 42
 
-origin:                       # Reason: the article has no geodetic anchor; PX4 SITL's default
-  lat_deg: 47.397742          #   home (Zurich), so the emulator and real SITL agree by default.
-  lon_deg: 8.545594
-  alt_m: 488.0
+origin:                       # the article has no geodetic anchor:
+  lat_deg: 47.397742          # Reason: PX4 SITL's default home (Zurich), so the emulator and
+  lon_deg: 8.545594           # Reason:   real SITL agree by default (as lat_deg)
+  alt_m: 488.0                # Reason:   as lat_deg (AMSL)
   x_bearing_deg: 0.0          # Reason: mission x points north; any bearing works.
 
 control:
@@ -103,8 +103,9 @@ trigger:
 impulse:
   k_base: 6.5                 # Source: Table 1
   c_e_per_m: 0.5              # Reason: gamma = clip(0.5 |e|, 0.5, 1): full gain from 2 m error.
-  c_o: 1.0                    # Reason: mu = 1/(1 + e^(-d/d_ref)) halves the impulse at contact,
-  d_ref_m: 3.0                #   is 0.95 at 3 d_ref; d_ref = the 3 m perception blind zone.
+  c_o: 1.0                    # Reason: mu = 1/(1 + c_o e^(-d/d_ref)) halves the impulse at contact
+                              #   and is 0.95 at 3 d_ref.
+  d_ref_m: 3.0                # Reason: the 3 m perception blind zone: obstacles closer than that soften it.
 
 gains:
   k_p: 2.0                    # Source: Table 1
@@ -115,6 +116,8 @@ gains:
                               #   states; the leader-follower law already closes the formation.
   i_max_ms: 2.0               # Reason: k_i I_max = 0.3 m/s^2, a bias trim that cannot saturate.
   c_v_s2pm2: 0.5              # Reason: lambda = 1/(1 + 0.5 v^2) halves the integral at 1.4 m/s.
+  damping: velocity_error     # Reason: the spec's Choice, k_d (v_d - v); `absolute` is the article's
+                              #   printed k_d (-v), which lags a moving leader (docs/decisions.md).
 
 terminal:
   d_term_m: 0.3               # Reason: below delta_base: terminal control takes over only once

@@ -51,7 +51,7 @@ class _Lines:
                 return self.by_path[path]
             cut = max(path.rfind("."), path.rfind("["))
             path = path[:cut] if cut > 0 else ""
-        return None
+        return self.by_path.get("")
 
 
 def _to_python(node: yaml.Node, path: str, lines: _Lines, file: str) -> Any:

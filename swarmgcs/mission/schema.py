@@ -151,6 +151,8 @@ class GainsConfig:
     k_c: float = param(0.0, ge=0.0)  # §2.3.8 consensus gain
     i_max_ms: float = param(2.0, gt=0.0)  # §2.3.8 I_max (m·s)
     c_v_s2pm2: float = param(0.5, ge=0.0)  # §2.3.8 c_v (s²/m²)
+    # §2.3.8/§2.3.9 print k_d·(−v); the spec's Choice damps the velocity error (docs/decisions.md)
+    damping: Literal["velocity_error", "absolute"] = "velocity_error"
 
 
 @dataclass(frozen=True)

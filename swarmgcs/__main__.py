@@ -1,0 +1,5 @@
+import sys
+
+from swarmgcs.cli.main import main
+
+sys.exit(main())

@@ -1,0 +1,155 @@
+"""The ``swarmgcs`` command: parse, load the mission, hand over. Heavy imports are lazy."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from swarmgcs.errors import SwarmgcsError, UsageError
+
+
+def _seed_range(text: str) -> range:
+    try:
+        a, b = (int(x) for x in text.split(":"))
+    except ValueError:
+        raise UsageError(f"--seeds: expected A:B (e.g. 10000:10100), got {text!r}") from None
+    if a < 0 or b <= a:
+        raise UsageError(f"--seeds: need 0 <= A < B, got {text!r}")
+    return range(a, b)
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="swarmgcs", description="Fly a multicopter swarm through a tunnel (AETIPC).")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    sim = sub.add_parser("sim", help="fly a mission in the fast deterministic simulator")
+    sim.add_argument("mission", type=Path)
+    sim.add_argument("--seed", type=int, default=None, help="obstacle seed (default: the mission's)")
+    sim.add_argument("--policy", choices=["event", "periodic"], default=None,
+                     help="setpoint transmission policy (default: the mission's)")
+    sim.add_argument("--out", type=Path, default=None, help="folder for metrics, trajectories and plots")
+    sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object on stdout")
+
+    bench = sub.add_parser("bench", help="Monte Carlo over a range of seeds")
+    bench.add_argument("mission", type=Path)
+    bench.add_argument("--seeds", required=True, help="half-open range A:B")
+    bench.add_argument("--policy", choices=["event", "periodic"], default=None)
+    bench.add_argument("--jobs", type=int, default=None, help="parallel processes (default: all cores)")
+    bench.add_argument("--out", type=Path, default=None, help="folder for per-run metrics and the summary")
+    bench.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
+    return ap
+
+
+def _progress_sim(t_s: float, limit_s: float) -> None:
+    print(f"\rsim: t = {t_s:6.1f} s (limit {limit_s:.0f} s)", end="", file=sys.stderr, flush=True)
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    from swarmgcs.mission import load_mission
+    from swarmgcs.sim.simulator import simulate
+
+    mission = load_mission(args.mission)
+    seed = mission.seed if args.seed is None else args.seed
+    if seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {seed}")
+    progress = _progress_sim if sys.stderr.isatty() else None
+    result = simulate(mission, seed, args.policy, progress=progress)
+    if progress:
+        print(file=sys.stderr)
+    metrics = dict(result.metrics)
+    if args.out is not None:
+        from swarmgcs.sim.plots import write_plots
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        result.trajectory.save(args.out)
+        write_plots(result.trajectory, result.world, args.out)
+    if args.json:
+        print(json.dumps(metrics))
+    else:
+        _print_summary(mission.name, seed, metrics, args.out)
+    return 0
+
+
+def _print_summary(name: str, seed: int, m: dict[str, Any], out: Path | None) -> None:
+    c = m["collisions"]
+
+    def f(x: float | None, unit: str = "") -> str:
+        return "n/a" if x is None else f"{x:.3f}{unit}"
+
+    lines = [
+        f"mission {name}, seed {seed}: {'reached the goal' if m['reached_goal'] else 'did NOT reach the goal'}"
+        f" in {m['mission_time_s']:.1f} s (form-up {f(m.get('formup_time_s'), ' s')})",
+        f"  collisions: {c['total']} (obstacle {c['obstacle']}, wall {c['wall']}, uav {c['uav']})",
+        f"  clearance: obstacle {f(m['min_obstacle_clearance_m'], ' m')}, wall {f(m['min_wall_clearance_m'], ' m')},"
+        f" vehicles {f(m['min_uav_separation_m'], ' m')} apart at least",
+        f"  formation error: E_form {f(m['formation_error_mean_m'], ' m')}, followers p50 {f(m['formation_error_p50_m'], ' m')},"
+        f" p90 {f(m['formation_error_p90_m'], ' m')}",
+        f"  stability: Lyapunov exponent {f(m['lyapunov_exponent'], ' 1/s')}, tau_c {f(m['convergence_time_s'], ' s')}",
+        f"  control: {m['triggers']} triggers, {m['setpoints_sent']} setpoints, {m['setpoint_rate_hz']:.2f} Hz per vehicle",
+        f"  simulated in {m['wall_time_s']:.2f} s ({m['mission_time_s'] / max(m['wall_time_s'], 1e-9):.0f}x real time)",
+    ]
+    if out is not None:
+        lines.append(f"  wrote {out}/ (metrics.json, trajectory.npz/.csv, flight_3d.png, formation_error.png, lyapunov.png)")
+    print("\n".join(lines))
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from swarmgcs.mission import load_mission
+    from swarmgcs.sim.bench import run_bench
+
+    seeds = _seed_range(args.seeds)
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError(f"--jobs: must be >= 1, got {args.jobs}")
+    mission = load_mission(args.mission)
+    tty = sys.stderr.isatty()
+    step = max(1, len(seeds) // 10)
+
+    def progress(done: int, total: int) -> None:
+        if tty:
+            print(f"\rbench: {done}/{total} runs", end="" if done < total else "\n", file=sys.stderr, flush=True)
+        elif done % step == 0 or done == total:
+            print(f"bench: {done}/{total} runs", file=sys.stderr, flush=True)
+
+    summary, runs = run_bench(mission, seeds, args.policy, args.jobs, progress)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        with open(args.out / "runs.jsonl", "w") as fh:
+            for r in runs:
+                fh.write(json.dumps(r) + "\n")
+        (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        s = summary
+        print(f"{s['runs']} runs (seeds {seeds.start}:{seeds.stop}, policy {s['policy']}): "
+              f"{s['runs_reached_goal']} reached the goal, {s['runs_with_collision']} with a collision")
+        for key in ("formation_error_p50_m", "formation_error_p90_m", "min_obstacle_clearance_m",
+                    "setpoint_rate_hz", "mission_time_s", "wall_time_s"):
+            st = s.get(key, {})
+            if st.get("median") is not None:
+                print(f"  {key:28s} median {st['median']:.3f}  p90 {st['p90']:.3f}  min {st['min']:.3f}  max {st['max']:.3f}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "sim":
+            return _cmd_sim(args)
+        if args.command == "bench":
+            return _cmd_bench(args)
+    except SwarmgcsError as exc:
+        print(f"swarmgcs: {exc}", file=sys.stderr)
+        return exc.exit_status
+    except KeyboardInterrupt:
+        print("swarmgcs: interrupted", file=sys.stderr)
+        return 130
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,92 @@
+"""One AETIPC control step for every vehicle (article §2.3.6–§2.3.9): the core's entry point.
+
+The simulator, the bench and the live runtime call :func:`aetipc_step` with the same arrays; it
+composes the trigger, the impulse, the anti-windup between-trigger law and the terminal law.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmgcs.core.dynamics import saturate
+from swarmgcs.core.laws import (
+    between_trigger_law,
+    composite_law,
+    impulse_law,
+    integral_decay,
+    integral_update,
+    norm,
+    terminal_law,
+)
+from swarmgcs.core.trigger import TriggerState, trigger_init, trigger_step
+from swarmgcs.mission.schema import GainsConfig, ImpulseConfig, Mission, TerminalConfig, TriggerConfig
+
+Array = NDArray[np.float64]
+
+
+class AetipcParams(NamedTuple):
+    """The parameters one control step needs (from the mission)."""
+
+    trigger: TriggerConfig
+    impulse: ImpulseConfig
+    gains: GainsConfig
+    terminal: TerminalConfig
+    a_max_mps2: float
+    dt_s: float
+
+    @classmethod
+    def from_mission(cls, m: Mission) -> "AetipcParams":
+        return cls(m.trigger, m.impulse, m.gains, m.terminal, m.limits.a_max_mps2, m.dt_s)
+
+
+class ControllerState(NamedTuple):
+    trigger: TriggerState
+    integral_ms: Array  #: anti-windup integral I_i, ``(..., N, 3)`` m·s
+
+
+class StepOutput(NamedTuple):
+    command_mps2: Array  #: tracking command after saturation, ``(..., N, 3)``
+    fired: NDArray[np.bool_]  #: the trigger fired this step, ``(..., N)``
+    threshold_m: Array  #: δ^final used this step, ``(..., N)``
+    error_m: Array  #: ‖e_i‖, ``(..., N)``
+
+
+def controller_init(shape: tuple[int, ...], params: AetipcParams, first_error_m: Array | None = None) -> ControllerState:
+    """Fresh controller memory for vehicles of shape ``shape`` (e.g. ``(N,)`` or ``(B, N)``)."""
+    return ControllerState(trigger_init(shape, params.trigger, first_error_m), np.zeros(shape + (3,)))
+
+
+def aetipc_step(
+    state: ControllerState,
+    e: Array,
+    ev: Array,
+    v: Array,
+    d_obs_m: Array,
+    t_s: float,
+    xi: Array | float,
+    params: AetipcParams,
+    f_optical: Array | float = 0.0,
+    f_consensus: Array | float = 0.0,
+) -> tuple[ControllerState, StepOutput]:
+    """The composite AETIPC law for all vehicles at once (§2.3.9, Eq. 50).
+
+    ``e = p^d − p`` and ``ev = v^d − v`` ``(..., N, 3)``; ``v`` the vehicles' velocities;
+    ``d_obs_m`` distance to the nearest obstacle surface ``(..., N)``; ``xi`` the progress
+    factor of §2.3.6 (``gains.damping: absolute`` replaces ``ev`` by ``−v``, the article's
+    literal law); ``f_optical``/``f_consensus`` the §2.3.8 inputs (zero until perception and
+    the bus supply them). Returns the new state and the saturated command.
+    """
+    if params.gains.damping == "absolute":  # the article as printed: k_d·(−v), k_b·(−v)
+        ev = -v
+    e_norm = norm(e)
+    trig, fired, threshold = trigger_step(state.trigger, e_norm, t_s, xi, params.trigger)
+    integral = integral_update(state.integral_ms, e, params.dt_s, params.gains.i_max_ms)
+    integral_eff = integral * integral_decay(v, params.gains.c_v_s2pm2)[..., None]
+    u_nt = between_trigger_law(e, ev, integral_eff, np.asarray(f_optical), np.asarray(f_consensus), params.gains)
+    u_imp = impulse_law(e, e_norm, d_obs_m, params.impulse, params.a_max_mps2)
+    u_term = terminal_law(e, e_norm, ev, params.terminal)
+    u = composite_law(fired, e_norm, u_imp, u_term, u_nt, params.terminal.d_term_m)
+    return ControllerState(trig, integral), StepOutput(saturate(u, params.a_max_mps2), fired, threshold, e_norm)

@@ -1,0 +1,172 @@
+"""Leader–follower formation (article §2.5.1, §3.1.4) and the leader's reference.
+
+Follower targets ``p_i^d = p_l + R_z(θ_l)·σ(t)·δ_il^0`` with the elastic factor, the speed stretch,
+recovery near the goal and the leader slowdown. Arrays ``(..., N, 3)`` / ``(..., N)``; SI units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from swarmgcs.mission.schema import FormationConfig
+from swarmgcs.world.tunnel import Tunnel
+
+Array = NDArray[np.float64]
+
+#: Samples of the approach segment of a reference path; it is straight, so 2 would do, but a
+#: few more keep the arc-length table uniform for interpolation.
+_APPROACH_SAMPLES = 32
+#: Samples of the tunnel part of a reference path: 0.023 m apart over 92 m; chord error < 1 µm.
+_TUNNEL_SAMPLES = 4001
+
+
+@dataclass(frozen=True)
+class ReferencePath:
+    """A path sampled by arc length: the leader's way from its start through the tunnel.
+
+    ``s_m`` ``(K,)`` increasing arc lengths, ``points_m`` ``(K, 3)``, ``tangents`` ``(K, 3)`` unit.
+    """
+
+    s_m: Array
+    points_m: Array
+    tangents: Array
+
+    @classmethod
+    def through_tunnel(cls, start_m: ArrayLike, tunnel: Tunnel) -> "ReferencePath":
+        """Straight from ``start_m`` to the entrance ``C(0)``, then along the centreline to ``C(1)``.
+
+        The spec leaves the leader's reference undefined (§2.5); this is its Choice: the centreline.
+        """
+        start = np.asarray(start_m, float)
+        entry = tunnel.centreline(0.0)
+        approach = start + np.linspace(0.0, 1.0, _APPROACH_SAMPLES)[:, None] * (entry - start)
+        ts = np.linspace(0.0, 1.0, _TUNNEL_SAMPLES)
+        inside = tunnel.centreline(ts)
+        pts = np.concatenate([approach, inside[1:]])
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        keep = np.concatenate([[True], seg > 1e-9])  # a start on the entrance adds no length
+        pts = pts[keep]
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        tan = np.gradient(pts, s, axis=0)
+        tan /= np.linalg.norm(tan, axis=1, keepdims=True)
+        return cls(s, pts, tan)
+
+    @property
+    def length_m(self) -> float:
+        return float(self.s_m[-1])
+
+    def at(self, s_m: float) -> tuple[Array, Array]:
+        """Point ``(3,)`` and unit tangent ``(3,)`` at arc length ``s_m`` (clamped to the path)."""
+        s = min(max(float(s_m), 0.0), self.length_m)
+        k = int(np.searchsorted(self.s_m, s, side="right")) - 1
+        k = min(max(k, 0), len(self.s_m) - 2)
+        w = (s - self.s_m[k]) / (self.s_m[k + 1] - self.s_m[k])
+        point = self.points_m[k] * (1.0 - w) + self.points_m[k + 1] * w
+        return point, self.tangents[k] * (1.0 - w) + self.tangents[k + 1] * w
+
+
+class ReferenceState(NamedTuple):
+    """The leader's reference: arc length along the path (m) and its speed (m/s)."""
+
+    s_m: float
+    speed_mps: float
+
+
+def leader_reference_step(
+    ref: ReferenceState, go: bool, eta: float, cruise_mps: float, accel_mps2: float, length_m: float, dt_s: float
+) -> ReferenceState:
+    """Advance the leader's reference point (spec §2.5 Choice; slowdown η of §3.1.4).
+
+    The speed ramps at ``accel_mps2`` toward ``η·cruise`` (0 before ``go``), never faster than
+    it can still stop at the path's end, and the point advances by it. The article scales the
+    leader's *acceleration* by η; scaling the reference speed instead keeps the leader's full
+    braking and avoidance authority (docs/decisions.md).
+    """
+    target = eta * cruise_mps if go else 0.0
+    remaining = max(length_m - ref.s_m, 0.0)
+    # Largest speed that still stops by the end when it falls by a·Δt per step:
+    # v²/(2a) + v·Δt/2 = remaining (the discrete stopping distance).
+    half_step = 0.5 * accel_mps2 * dt_s
+    target = min(target, float(np.sqrt(2.0 * accel_mps2 * remaining + half_step**2)) - half_step)
+    dv = np.clip(target - ref.speed_mps, -accel_mps2 * dt_s, accel_mps2 * dt_s)
+    speed = max(ref.speed_mps + float(dv), 0.0)
+    s = min(ref.s_m + speed * dt_s, length_m)
+    if s >= length_m:  # arrived: finish braking within the ramp (a few mm/s left at most)
+        speed = max(ref.speed_mps - accel_mps2 * dt_s, 0.0)
+    return ReferenceState(s, speed)
+
+
+def heading_from_tangent(tangent: Array) -> Array:
+    """Leader heading ``θ_l`` (rad, about z, from x toward y) of a direction ``(..., 3)`` (§2.5.1)."""
+    return np.arctan2(tangent[..., 1], tangent[..., 0])
+
+
+def rotate_z(vectors: Array, heading_rad: Array | float) -> Array:
+    """``R_z(θ)·δ`` for vectors ``(..., N, 3)`` and headings ``(...)`` (§2.5.1, Eq. 76)."""
+    c = np.cos(heading_rad)[..., None]
+    s = np.sin(heading_rad)[..., None]
+    x, y, z = vectors[..., 0], vectors[..., 1], vectors[..., 2]
+    return np.stack([c * x - s * y, s * x + c * y, np.broadcast_to(z, (c * x).shape)], axis=-1)
+
+
+def elastic_factor(radius_at_leader_m: Array | float, leader_speed_mps: Array | float, cfg: FormationConfig, v_max_mps: float) -> Array:
+    """``σ = σ_base·min(1, R(t_l*)/r_ref)·γ_v``, ``γ_v = 1 + β_v(‖v_l‖/v_max − 0.5)`` (§2.5.1, Eqs. 77–78)."""
+    gamma_v = 1.0 + cfg.beta_v * (np.asarray(leader_speed_mps, float) / v_max_mps - 0.5)
+    return cfg.sigma_base * np.minimum(1.0, np.asarray(radius_at_leader_m, float) / cfg.ref_radius_m) * gamma_v
+
+
+def stretch_factor(leader_speed_mps: Array | float, cfg: FormationConfig) -> Array:
+    """Speed stretch ``μ(v_l)`` (§3.1.4): 1 below ``v_thresh``, else ``1 + κ(‖v_l‖ − v_thresh)``, ≤ 1 + max."""
+    over = np.maximum(np.asarray(leader_speed_mps, float) - cfg.stretch_speed_mps, 0.0)
+    return 1.0 + np.minimum(cfg.stretch_spm * over, cfg.stretch_max)
+
+
+def slot_offsets(slots: Array, spacing_m: float, heading_rad: Array | float, sigma: Array | float = 1.0, stretch: Array | float = 1.0) -> Array:
+    """Offsets from the leader ``R_z(θ_l)·σ·δ^0`` (§2.5.1), with the stretch on the forward part (§3.1.4).
+
+    ``slots``: ``(N, 3)`` standard offsets in spacings (forward, left, up) in the leader's
+    heading frame. Returns ``(..., N, 3)`` mission-frame offsets in metres.
+    """
+    sigma = np.asarray(sigma, float)
+    stretch = np.asarray(stretch, float)
+    base = slots * spacing_m
+    scaled = base * sigma[..., None, None]
+    scaled = scaled.copy() if scaled.base is not None else scaled
+    scaled[..., 0] = scaled[..., 0] * stretch[..., None]
+    return rotate_z(scaled, np.asarray(heading_rad, float))
+
+
+def recovery_weight(p: Array, p_goal: Array, recovery_distance_m: float) -> Array:
+    """Recovery factor ``λ = clip(1 − ‖p_i − p_goal,i‖/d_recovery, 0, 1)`` (§3.1.4), ``(..., N)``."""
+    d = np.sqrt(np.einsum("...i,...i->...", p - p_goal, p - p_goal))
+    return np.clip(1.0 - d / recovery_distance_m, 0.0, 1.0)
+
+
+def follower_offsets(
+    slots: Array, cfg: FormationConfig, heading_rad: Array | float, sigma: Array | float, stretch: Array | float,
+    p: Array, p_goal: Array,
+) -> Array:
+    """Offsets of every vehicle from the leader with recovery: ``(1 − λ)·dynamic + λ·standard`` (§3.1.4).
+
+    ``dynamic`` is the elastic, stretched slot of §2.5.1; ``standard`` the plain slot. Both are
+    rotated by the leader heading; the rotation is linear, so it is applied once to the blend.
+    """
+    sigma = np.asarray(sigma, float)[..., None, None]
+    stretch = np.asarray(stretch, float)[..., None]
+    base = slots * cfg.spacing_m
+    lam = recovery_weight(p, p_goal, cfg.recovery_distance_m)[..., None]
+    scale = (1.0 - lam) * sigma + lam  # (..., N, 1): elastic factor blended toward 1
+    blended = base * scale
+    # The stretch acts on the forward part of the dynamic slot only (§3.1.4).
+    blended[..., 0] = base[..., 0] * ((1.0 - lam[..., 0]) * sigma[..., 0] * stretch + lam[..., 0])
+    return rotate_z(blended, np.asarray(heading_rad, float))
+
+
+def leader_slowdown(follower_error_m: Array, cfg: FormationConfig) -> Array:
+    """``η = clip(d_spacing·α_slow / max_{i≠l}‖e_i‖, η_min, 1)`` (§3.1.4); input ``(..., N−1)``."""
+    worst = np.max(follower_error_m, axis=-1)
+    return np.clip(cfg.spacing_m * cfg.slowdown_alpha / np.maximum(worst, 1e-9), cfg.slowdown_min, 1.0)

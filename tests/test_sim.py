@@ -1,0 +1,176 @@
+"""The simulator: determinism, the goal, event vs periodic transmission, honest metrics, CLI contract."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from swarmgcs.sim.bench import aggregate, run_bench
+from swarmgcs.sim.metrics import flight_metrics
+from swarmgcs.sim.simulator import simulate
+from swarmgcs.sim.trajectory import Trajectory
+from swarmgcs.world.obstacles import Obstacles
+from swarmgcs.world.world import World
+
+from .conftest import TUNNEL_YAML
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def runs(mission):
+    return {
+        "event": simulate(mission, 42, "event"),
+        "event_again": simulate(mission, 42, "event"),
+        "periodic": simulate(mission, 42, "periodic"),
+    }
+
+
+def _strip(m):
+    return {k: v for k, v in m.items() if k != "wall_time_s"}
+
+
+def test_same_seed_same_numbers_to_the_bit(runs):
+    a, b = runs["event"], runs["event_again"]
+    assert _strip(a.metrics) == _strip(b.metrics)
+    assert np.array_equal(a.trajectory.p, b.trajectory.p)
+    assert np.array_equal(a.trajectory.held, b.trajectory.held)
+
+
+def test_reaches_the_goal_from_staging(runs, mission):
+    r = runs["event"]
+    assert r.metrics["reached_goal"]
+    tr = r.trajectory
+    staging = np.array([v.staging_m for v in mission.vehicles])
+    assert np.array_equal(tr.p[0], staging)  # starts airborne at the staging positions
+    li = mission.leader_index
+    assert np.linalg.norm(tr.p[-1, li] - np.array(mission.tunnel.end_m)) < 1.0
+    err = np.linalg.norm(tr.p_d[-1] - tr.p[-1], axis=1)
+    assert (err < 1.0).all()
+    # the goal was held for 2 s: the last 100 ticks all within tolerance
+    hold = int(mission.control.goal_hold_s * mission.control.rate_hz)
+    tail = np.linalg.norm(tr.p_d[-hold:] - tr.p[-hold:], axis=-1)
+    assert (tail < 1.0).all()
+    # the followers were NOT in formation at the start, and formed up before the traverse
+    assert np.linalg.norm(tr.p_d[0] - tr.p[0], axis=1).max() > 5.0
+    assert r.formup_time_s is not None and r.formup_time_s < mission.formation.formup_timeout_s
+
+
+def test_event_policy_saves_setpoints_without_losing_accuracy(runs):
+    ev, per = runs["event"].metrics, runs["periodic"].metrics
+    assert per["setpoint_rate_hz"] == pytest.approx(50.0)
+    assert ev["setpoint_rate_hz"] <= 10.0
+    assert ev["formation_error_p50_m"] <= 1.1 * per["formation_error_p50_m"]
+
+
+def test_vehicle_holds_setpoints_between_transmissions(runs):
+    tr = runs["event"].trajectory
+    held, sent = tr.held, tr.sent
+    changed = np.any(held[1:] != held[:-1], axis=-1)
+    assert not np.any(changed & ~sent[1:])  # the held setpoint changes only when one is sent
+    assert sent.mean() < 0.2  # and most ticks send nothing
+
+
+def test_keepalive_bounds_gaps_between_setpoints(runs, mission):
+    tr = runs["event"].trajectory
+    for i in range(len(tr.ids)):
+        times = tr.t[tr.sent[:, i]]
+        assert np.diff(times).max() <= mission.transmission.keepalive_s + 1e-9
+
+
+def test_metrics_agree_with_the_trajectory(runs, mission, world):
+    r = runs["event"]
+    m, tr = r.metrics, r.trajectory
+    assert m["setpoints_sent"] == int(tr.sent.sum())
+    assert m["triggers"] == int(tr.fired.sum())
+    assert m["setpoint_rate_hz"] == pytest.approx(tr.sent.sum() / 5 / m["mission_time_s"])
+    d = r.world.obstacles.centre_distances(tr.p)
+    assert m["min_obstacle_clearance_m"] == pytest.approx(d.min() - 1.0 - 0.5)
+    c = m["collisions"]
+    assert c["total"] == c["obstacle"] + c["wall"] + c["uav"]
+    # without avoidance the formation flies into obstacles; they must be counted
+    touching = (d < 1.5).any(axis=-1)
+    assert (c["obstacle"] > 0) == bool(touching.any())
+
+
+def _straight_line_trajectory(points):
+    tr = Trajectory((1, 2), 0, len(points))
+    for k, p in enumerate(points):
+        z = np.zeros((2, 3))
+        tr.record(k * 0.02, p, z, p, z, z, np.zeros(2), np.zeros(2, bool), np.zeros(2, bool))
+    return tr
+
+
+def test_collision_events_counted_once_per_contact(world):
+    w = World(world.tunnel, Obstacles(np.array([[50.0, 20.0, 20.0]]), np.array([1.0])), 0.5)
+    xs = np.linspace(45, 55, 501)
+    pts = []
+    for x in xs:  # vehicle 1 flies straight through the obstacle; vehicle 2 passes 3 m away
+        pts.append(np.array([[x, 20.0, 20.0], [x, 20.0, 23.0]]))
+    for x in xs[::-1]:  # and back again: a second contact
+        pts.append(np.array([[x, 20.0, 20.0], [x, 20.0, 23.0]]))
+    m = flight_metrics(_straight_line_trajectory(pts), w, False, 20.0, 0.0)
+    assert m["collisions"] == {"obstacle": 2, "wall": 0, "uav": 0, "total": 2}
+    assert m["min_obstacle_clearance_m"] == pytest.approx(-1.5)
+    assert m["min_uav_separation_m"] == pytest.approx(3.0)
+
+
+def test_wall_and_uav_collisions_counted(world):
+    w = World(world.tunnel, Obstacles(np.zeros((0, 3)), np.zeros(0)), 0.5)
+    pts = [np.array([[50.0, 20.0, 20.0 + z], [50.0, 20.0, 20.0 + z - 0.6]]) for z in np.linspace(0, 14.8, 200)]
+    m = flight_metrics(_straight_line_trajectory(pts), w, False, 4.0, 0.0)
+    assert m["collisions"]["wall"] == 1  # vehicle 1 reaches d_wall = 0.2 ≤ r_uav
+    assert m["collisions"]["uav"] == 1  # 0.6 m apart < 2 r_uav the whole time: one event
+    assert m["min_wall_clearance_m"] == pytest.approx(15.0 - 14.8 - 0.5)
+
+
+SIM_KEYS = {
+    "reached_goal", "mission_time_s", "collisions", "min_obstacle_clearance_m", "min_wall_clearance_m",
+    "min_uav_separation_m", "formation_error_mean_m", "formation_error_p50_m", "formation_error_p90_m",
+    "lyapunov_exponent", "convergence_time_s", "triggers", "setpoints_sent", "setpoint_rate_hz", "wall_time_s",
+}
+
+
+def test_cli_sim_json_is_exactly_one_object(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "swarmgcs", "sim", str(TUNNEL_YAML), "--seed", "42", "--json",
+                           "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    obj = json.loads(proc.stdout)  # the whole of stdout is one JSON document
+    assert SIM_KEYS <= obj.keys()
+    assert set(obj["collisions"]) == {"obstacle", "wall", "uav", "total"}
+    assert obj["reached_goal"] is True
+    out = tmp_path / "run"
+    for name in ("metrics.json", "trajectory.npz", "trajectory.csv", "flight_3d.png", "formation_error.png", "lyapunov.png"):
+        assert (out / name).stat().st_size > 0
+    npz = np.load(out / "trajectory.npz")
+    assert npz["p"].shape[1:] == (5, 3)
+    assert (out / "flight_3d.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "t_s" and "uav3_p_x" in header
+
+
+def test_bench_aggregates_over_seeds(mission):
+    summary, runs = run_bench(mission, range(3, 6), jobs=2)
+    assert summary["runs"] == 3 and [r["seed"] for r in runs] == [3, 4, 5]
+    assert summary["runs_reached_goal"] == sum(r["reached_goal"] for r in runs)
+    assert summary["runs_with_collision"] == sum(r["collisions"]["total"] > 0 for r in runs)
+    p50 = [r["formation_error_p50_m"] for r in runs]
+    assert summary["formation_error_p50_m"]["median"] == pytest.approx(np.median(p50))
+    assert summary["formation_error_p50_m"]["max"] == pytest.approx(max(p50))
+    assert summary["collisions"]["total"]["min"] == min(r["collisions"]["total"] for r in runs)
+    assert "seed" not in summary and "reached_goal" not in summary
+    # a run in the pool gives the same numbers as one in this process
+    alone = simulate(mission, 4).metrics
+    assert _strip(alone) == {k: v for k, v in _strip(runs[1]).items() if k != "seed"}
+
+
+def test_aggregate_skips_undefined_values():
+    runs = [
+        {"reached_goal": True, "collisions": {"total": 0}, "convergence_time_s": None, "x": 1.0},
+        {"reached_goal": False, "collisions": {"total": 2}, "convergence_time_s": 4.0, "x": 3.0},
+    ]
+    s = aggregate(runs)
+    assert s["runs_reached_goal"] == 1 and s["runs_with_collision"] == 1
+    assert s["convergence_time_s"] == {"median": 4.0, "p90": 4.0, "min": 4.0, "max": 4.0, "defined": 1}

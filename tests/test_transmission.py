@@ -1,0 +1,63 @@
+"""Event-triggered transmission: trigger, drift tolerance, keep-alive; periodic sends every tick."""
+
+from dataclasses import replace
+
+import numpy as np
+from numpy.testing import assert_allclose
+
+from swarmgcs.core.transmission import transmission_init, transmission_step
+
+
+def test_first_tick_sends_then_holds(mission):
+    cfg = mission.transmission  # tolerance 0.6 m/s², keep-alive 0.4 s
+    st = transmission_init((2,))
+    cmd = np.array([[1.0, 0, 0], [0, 0, 0]])
+    st, sent = transmission_step(st, cmd, np.zeros(2, bool), 0.0, cfg)
+    assert sent.tolist() == [True, True]  # nothing held yet: deadline already passed
+    st, sent = transmission_step(st, cmd + [[0.5, 0, 0], [0, 0.59, 0]], np.zeros(2, bool), 0.02, cfg)
+    assert sent.tolist() == [False, False]  # within tolerance
+    assert_allclose(st.held_mps2, cmd)  # the vehicles still hold the old setpoints
+
+
+def test_drift_and_trigger_send(mission):
+    cfg = mission.transmission
+    st = transmission_init((3,))
+    st, _ = transmission_step(st, np.zeros((3, 3)), np.zeros(3, bool), 0.0, cfg)
+    cmd = np.array([[0.61, 0, 0], [0.1, 0, 0], [0.1, 0, 0]])
+    st, sent = transmission_step(st, cmd, np.array([False, True, False]), 0.02, cfg)
+    assert sent.tolist() == [True, True, False]
+    assert_allclose(st.held_mps2[2], 0.0)
+
+
+def test_keepalive_deadline(mission):
+    cfg = mission.transmission
+    st = transmission_init((1,))
+    st, _ = transmission_step(st, np.zeros((1, 3)), np.zeros(1, bool), 0.0, cfg)
+    times = []
+    for k in range(1, 101):
+        st, sent = transmission_step(st, np.zeros((1, 3)), np.zeros(1, bool), k * 0.02, cfg)
+        if sent[0]:
+            times.append(k * 0.02)
+    # a still formation: one keep-alive every 0.4 s (PX4 needs > 2 Hz), never a gap above it
+    assert_allclose(np.diff([0.0] + times), 0.4, atol=1e-9)
+    # a strategy can impose its own (e.g. a shorter bound for a stale-command budget)
+    st2 = transmission_init((1,))
+    st2, _ = transmission_step(st2, np.zeros((1, 3)), np.zeros(1, bool), 0.0, cfg)
+    st2, sent = transmission_step(st2, np.zeros((1, 3)), np.zeros(1, bool), 0.2, cfg, keepalive_s=0.2)
+    assert sent[0]
+
+
+def test_periodic_sends_every_tick(mission):
+    cfg = replace(mission.transmission, policy="periodic")
+    st = transmission_init((4,))
+    for k in range(5):
+        st, sent = transmission_step(st, np.zeros((4, 3)), np.zeros(4, bool), k * 0.02, cfg)
+        assert sent.all()
+
+
+def test_urgent_sends(mission):
+    st = transmission_init((2,))
+    st, _ = transmission_step(st, np.zeros((2, 3)), np.zeros(2, bool), 0.0, mission.transmission)
+    st, sent = transmission_step(st, np.zeros((2, 3)), np.zeros(2, bool), 0.02, mission.transmission,
+                                 urgent=np.array([True, False]))
+    assert sent.tolist() == [True, False]
