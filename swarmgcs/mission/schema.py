@@ -202,7 +202,18 @@ class PerceptionConfig:
 
 @dataclass(frozen=True)
 class AutopilotConfig:
-    personality: Literal["px4", "ardupilot"] = "px4"
+    """How the ground station drives real autopilots (``swarmgcs fly``)."""
+
+    personality: Literal["px4", "ardupilot"] = "px4"  # the emulated autopilot when no URL is given
+    setpoint_timeout_s: float = param(1.0, gt=0.0, le=10.0)  # PX4 COM_OF_LOSS_T / ArduPilot GUID_TIMEOUT
+    on_setpoint_loss: Literal["hold", "land"] = "hold"  # PX4 COM_OBL_RC_ACT 5 / 4
+    ardupilot_raw_accel: bool = True  # GUID_OPTIONS bits 4, 5: fly accelerations without re-stabilising
+    finish: Literal["land", "hold"] = "land"  # after the goal
+    connect_timeout_s: float = param(15.0, gt=0.0)
+    preflight_timeout_s: float = param(90.0, gt=0.0)
+    takeoff_timeout_s: float = param(60.0, gt=0.0)
+    land_timeout_s: float = param(120.0, gt=0.0)
+    telemetry_stale_s: float = param(0.5, gt=0.0)  # issue 5: flagged within 0.5 s
 
 
 @dataclass(frozen=True)

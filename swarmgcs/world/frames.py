@@ -118,6 +118,20 @@ class NedFrame:
         home = geodetic_to_mission(lat_deg, lon_deg, alt_m, origin)
         return cls(tuple(float(c) for c in home), origin.x_bearing_deg)  # type: ignore[arg-type]
 
+    @classmethod
+    def from_reference(
+        cls, lat_deg: float, lon_deg: float, alt_m: float, ref_ned: ArrayLike, origin: GeoOrigin
+    ) -> "NedFrame":
+        """The frame in which the geodetic point (lat, lon, alt) has LOCAL_NED coordinates ``ref_ned``.
+
+        With ``ref_ned = 0`` that point is the EKF origin (GPS_GLOBAL_ORIGIN); HOME_POSITION gives
+        home's geodetic position and its local x, y, z, from which the origin follows.
+        """
+        ref_m = geodetic_to_mission(lat_deg, lon_deg, alt_m, origin)
+        rot = _enu_to_mission_matrix(origin.x_bearing_deg) @ _NED_TO_ENU
+        home = ref_m - np.asarray(ref_ned, float) @ rot.T
+        return cls(tuple(float(c) for c in home), origin.x_bearing_deg)  # type: ignore[arg-type]
+
     def _ned_to_mission(self) -> Array:
         return _enu_to_mission_matrix(self.x_bearing_deg) @ _NED_TO_ENU
 

@@ -1,0 +1,389 @@
+"""One vehicle's MAVLink link, sans-IO: bytes and time in, telemetry, results and bytes out.
+
+The runtime feeds received bytes with :meth:`VehicleLink.receive`, calls :meth:`VehicleLink.poll`
+on a timer (GCS heartbeat, retries, timeouts) and sends whatever :meth:`take_outgoing` returns.
+Requests (commands, parameters) state their timeout and retries and end ``done`` or ``failed``
+with a reason a user can act on. Telemetry stays in the vehicle's NED; the one conversion into
+the mission frame is :meth:`VehicleLink.state_m`, through the vehicle's own origin.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmgcs.mavlink.codec import Codec, MAVLinkMessage, mavlink
+from swarmgcs.world.frames import GeoOrigin, NedFrame
+
+Array = NDArray[np.float64]
+ParamEncoding = Literal["bytewise", "cast"]
+
+#: SET_POSITION_TARGET_LOCAL_NED type_mask for acceleration only: ignore position (1|2|4),
+#: velocity (8|16|32), yaw (1024) and yaw rate (2048) = 0x0C3F = 3135 (MAVLink common.xml).
+ACCEL_ONLY_TYPE_MASK = 0x0C3F
+#: MAVSDK's command defaults: 0.5 s per attempt, 3 retries (MavlinkCommandSender).
+COMMAND_TIMEOUT_S = 0.5
+COMMAND_RETRIES = 3
+#: A COMMAND_ACK of IN_PROGRESS (e.g. a long calibration) extends the wait by this much each time.
+IN_PROGRESS_EXTENSION_S = 3.0
+#: How far back a STATUSTEXT still explains a refusal ("Arm: Need Position Estimate").
+REASON_WINDOW_S = 2.0
+
+
+class Request:
+    """A command or parameter transaction awaiting its answer."""
+
+    def __init__(self, kind: str, label: str, key: Any, build: Callable[[int], MAVLinkMessage],
+                 timeout_s: float, retries: int) -> None:
+        self.kind = kind
+        self.label = label
+        self.key = key
+        self.build = build
+        self.timeout_s = timeout_s
+        self.retries = retries
+        self.attempts = 0
+        self.deadline_s = -math.inf
+        self.state: Literal["pending", "done", "failed"] = "pending"
+        self.result: Any = None
+        self.error: str | None = None
+        self._callbacks: list[Callable[[Request], None]] = []
+
+    @property
+    def done(self) -> bool:
+        return self.state != "pending"
+
+    def add_done_callback(self, fn: Callable[["Request"], None]) -> None:
+        if self.done:
+            fn(self)
+        else:
+            self._callbacks.append(fn)
+
+    def _finish(self, state: Literal["done", "failed"], result: Any = None, error: str | None = None) -> None:
+        if self.done:
+            return
+        self.state, self.result, self.error = state, result, error
+        for fn in self._callbacks:
+            fn(self)
+        self._callbacks.clear()
+
+
+@dataclass
+class Telemetry:
+    """What the ground station knows of one vehicle, as the vehicle reported it (NED, SI units)."""
+
+    heartbeat_s: float | None = None
+    autopilot: int | None = None
+    mav_type: int | None = None
+    base_mode: int = 0
+    custom_mode: int = 0
+    system_status: int = 0
+    position_ned: Array | None = None
+    velocity_ned: Array | None = None
+    position_s: float | None = None  #: receive time of the last LOCAL_POSITION_NED
+    global_position: tuple[float, float, float] | None = None  #: lat, lon (deg), alt AMSL (m)
+    relative_alt_m: float | None = None
+    home: tuple[float, float, float, tuple[float, float, float]] | None = None  #: lat, lon, alt, local NED
+    origin: tuple[float, float, float] | None = None  #: GPS_GLOBAL_ORIGIN lat, lon, alt
+    landed_state: int = 0
+    sensors_health: int = 0
+    sensors_present: int = 0
+    statustexts: deque[tuple[float, int, str]] = field(default_factory=lambda: deque(maxlen=50))
+    params: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+def _float_bits_of_int(value: int) -> float:
+    return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+
+
+def _int_of_float_bits(value: float) -> int:
+    return struct.unpack("<i", struct.pack("<f", value))[0]
+
+
+_INT_TYPES = {mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT16,
+              mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT32}
+
+
+class VehicleLink:
+    """The ground station's end of one vehicle's MAVLink link (sans-IO).
+
+    ``name`` (the URL) appears in every error. The link binds to the first autopilot that sends
+    a HEARTBEAT from component 1 and ignores every other system afterwards.
+    """
+
+    def __init__(self, name: str, mission_origin: GeoOrigin, codec: Codec | None = None,
+                 heartbeat_period_s: float = 1.0) -> None:
+        self.name = name
+        self.codec = codec or Codec()
+        self.mission_origin = mission_origin
+        self.telemetry = Telemetry()
+        self.target: tuple[int, int] | None = None
+        self.param_encoding: ParamEncoding = "cast"
+        self.heartbeat_period_s = heartbeat_period_s
+        self._next_heartbeat_s = -math.inf
+        self._outbox: list[bytes] = []
+        self._sent: list[bytes] = []
+        self._requests: list[Request] = []
+        self._frame: NedFrame | None = None
+        #: Vectors need only the mission's bearing, so setpoints can go out before the origin is known.
+        self._vectors = NedFrame((0.0, 0.0, 0.0), mission_origin.x_bearing_deg)
+        self.ignored_foreign = 0
+        self._handlers: dict[str, Callable[[MAVLinkMessage, float], None] | None] = {
+            "HEARTBEAT": self._on_heartbeat,
+            "LOCAL_POSITION_NED": self._on_local_position,
+            "GLOBAL_POSITION_INT": self._on_global_position,
+            "HOME_POSITION": self._on_home,
+            "GPS_GLOBAL_ORIGIN": self._on_origin,
+            "EXTENDED_SYS_STATE": self._on_extended_state,
+            "SYS_STATUS": self._on_sys_status,
+            "STATUSTEXT": self._on_statustext,
+            "COMMAND_ACK": self._on_command_ack,
+            "PARAM_VALUE": self._on_param_value,
+            # Seen and deliberately ignored: nothing in the ground station uses them.
+            "ATTITUDE": None, "GPS_RAW_INT": None, "BATTERY_STATUS": None, "TIMESYNC": None,
+            "POSITION_TARGET_LOCAL_NED": None, "AUTOPILOT_VERSION": None, "EKF_STATUS_REPORT": None,
+            "VFR_HUD": None, "SYSTEM_TIME": None, "RADIO_STATUS": None,
+        }
+
+    # --- bytes in ---------------------------------------------------------------------------
+    def receive(self, data: bytes, now_s: float, datagram: bool = False) -> list[MAVLinkMessage]:
+        """Feed received bytes (``datagram=True`` for one whole UDP datagram); returns the decoded
+        messages (for the tlog), telemetry updated."""
+        msgs = self.codec.decode(data, datagram)
+        for msg in msgs:
+            src = (msg.get_srcSystem(), msg.get_srcComponent())
+            mtype = msg.get_type()
+            if self.target is None:
+                if mtype == "HEARTBEAT" and src[1] == mavlink.MAV_COMP_ID_AUTOPILOT1 and msg.type != mavlink.MAV_TYPE_GCS:
+                    self.target = src
+                else:
+                    continue
+            if src[0] != self.target[0]:
+                self.ignored_foreign += 1
+                continue
+            handler = self._handlers.get(mtype)
+            if handler is not None:
+                handler(msg, now_s)
+        return msgs
+
+    # --- timers -----------------------------------------------------------------------------
+    def poll(self, now_s: float) -> None:
+        """Queue the 1 Hz GCS heartbeat and any retries due; fail requests out of retries."""
+        if now_s >= self._next_heartbeat_s:
+            self.send(self.codec.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                      mavlink.MAV_STATE_ACTIVE))
+            self._next_heartbeat_s = now_s + self.heartbeat_period_s
+        for req in list(self._requests):
+            if req.done:
+                self._requests.remove(req)
+            elif now_s >= req.deadline_s:
+                if req.attempts > req.retries:
+                    req._finish("failed", error=f"{self.name}: {req.label}: no answer after {req.attempts} tries "
+                                                f"({req.timeout_s:g} s each)")
+                    self._requests.remove(req)
+                else:
+                    self._attempt(req, now_s)
+
+    def take_outgoing(self) -> list[bytes]:
+        """Bytes to send, in order; the caller owns them now."""
+        out, self._outbox = self._outbox, []
+        return out
+
+    def send(self, msg: MAVLinkMessage) -> bytes:
+        data = self.codec.encode(msg)
+        self._outbox.append(data)
+        return data
+
+    # --- requests ---------------------------------------------------------------------------
+    def _attempt(self, req: Request, now_s: float) -> None:
+        self.send(req.build(req.attempts))
+        req.attempts += 1
+        req.deadline_s = now_s + req.timeout_s
+
+    def _start(self, req: Request, now_s: float) -> Request:
+        self._requests.append(req)
+        self._attempt(req, now_s)
+        return req
+
+    def _target_ids(self) -> tuple[int, int]:
+        if self.target is None:
+            raise RuntimeError(f"{self.name}: no vehicle heard yet")
+        return self.target
+
+    def command_long(self, command: int, params: tuple[float, ...], now_s: float, label: str | None = None,
+                     timeout_s: float = COMMAND_TIMEOUT_S, retries: int = COMMAND_RETRIES) -> Request:
+        """COMMAND_LONG with acknowledgement: done on ACCEPTED, failed with the reason otherwise."""
+        sysid, compid = self._target_ids()
+        p = tuple(params) + (0.0,) * (7 - len(params))
+        known = mavlink.enums["MAV_CMD"]
+        name = label or (known[command].name if command in known else f"MAV_CMD {command}")
+
+        def build(attempt: int) -> MAVLinkMessage:
+            return self.codec.mav.command_long_encode(sysid, compid, command, min(attempt, 255), *p)
+
+        return self._start(Request("command", name, command, build, timeout_s, retries), now_s)
+
+    def param_set(self, name: str, value: float, param_type: int, now_s: float,
+                  timeout_s: float = 1.0, retries: int = 3) -> Request:
+        """PARAM_SET, done when the vehicle echoes the new value in PARAM_VALUE (its read-back)."""
+        sysid, compid = self._target_ids()
+        wire = self._encode_param(value, param_type)
+
+        def build(attempt: int) -> MAVLinkMessage:
+            return self.codec.mav.param_set_encode(sysid, compid, name.encode(), wire, param_type)
+
+        req = Request("param_set", f"PARAM_SET {name}={value:g}", name, build, timeout_s, retries)
+        req.result = value
+        return self._start(req, now_s)
+
+    def param_read(self, name: str, now_s: float, timeout_s: float = 1.0, retries: int = 3) -> Request:
+        sysid, compid = self._target_ids()
+
+        def build(attempt: int) -> MAVLinkMessage:
+            return self.codec.mav.param_request_read_encode(sysid, compid, name.encode(), -1)
+
+        return self._start(Request("param_read", f"PARAM_REQUEST_READ {name}", name, build, timeout_s, retries), now_s)
+
+    def set_message_interval(self, message_id: int, rate_hz: float, now_s: float) -> Request:
+        """MAV_CMD_SET_MESSAGE_INTERVAL (511): stream ``message_id`` at ``rate_hz``."""
+        interval_us = 1e6 / rate_hz if rate_hz > 0 else -1.0
+        return self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (float(message_id), interval_us), now_s,
+                                 label=f"SET_MESSAGE_INTERVAL {message_id}")
+
+    def accel_setpoint(self, accel_m: Array, now_s: float) -> bytes:
+        """Queue SET_POSITION_TARGET_LOCAL_NED with a mission-frame acceleration (type_mask 0x0C3F).
+
+        The acceleration is converted into this vehicle's NED here, at the link boundary.
+        """
+        sysid, compid = self._target_ids()
+        a = self._vectors.vector_to_ned(accel_m)
+        msg = self.codec.mav.set_position_target_local_ned_encode(
+            int(now_s * 1000) & 0xFFFFFFFF, sysid, compid, mavlink.MAV_FRAME_LOCAL_NED, ACCEL_ONLY_TYPE_MASK,
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, float(a[0]), float(a[1]), float(a[2]), 0.0, 0.0)
+        return self.send(msg)
+
+    # --- parameter encoding -------------------------------------------------------------------
+    def _encode_param(self, value: float, param_type: int) -> float:
+        if param_type in _INT_TYPES and self.param_encoding == "bytewise":
+            return _float_bits_of_int(int(value))
+        return float(value)
+
+    def _decode_param(self, value: float, param_type: int) -> float:
+        if param_type in _INT_TYPES and self.param_encoding == "bytewise":
+            return float(_int_of_float_bits(value))
+        return float(value)
+
+    # --- handlers ---------------------------------------------------------------------------
+    def _on_heartbeat(self, msg: MAVLinkMessage, now_s: float) -> None:
+        if msg.get_srcComponent() != self.target[1]:  # type: ignore[index]
+            return
+        t = self.telemetry
+        t.heartbeat_s, t.autopilot, t.mav_type = now_s, msg.autopilot, msg.type
+        t.base_mode, t.custom_mode, t.system_status = msg.base_mode, msg.custom_mode, msg.system_status
+
+    def _on_local_position(self, msg: MAVLinkMessage, now_s: float) -> None:
+        t = self.telemetry
+        t.position_ned = np.array([msg.x, msg.y, msg.z], dtype=float)
+        t.velocity_ned = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+        t.position_s = now_s
+
+    def _on_global_position(self, msg: MAVLinkMessage, now_s: float) -> None:
+        self.telemetry.global_position = (msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
+        self.telemetry.relative_alt_m = msg.relative_alt * 1e-3
+
+    def _on_home(self, msg: MAVLinkMessage, now_s: float) -> None:
+        self.telemetry.home = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3, (msg.x, msg.y, msg.z))
+        if self.telemetry.origin is None:  # EKF origin = home minus home's local position
+            lat, lon, alt, ned = self.telemetry.home
+            self._frame = NedFrame.from_reference(lat, lon, alt, ned, self.mission_origin)
+
+    def _on_origin(self, msg: MAVLinkMessage, now_s: float) -> None:
+        self.telemetry.origin = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        self._frame = NedFrame.from_reference(*self.telemetry.origin, (0.0, 0.0, 0.0), self.mission_origin)
+
+    def _on_extended_state(self, msg: MAVLinkMessage, now_s: float) -> None:
+        self.telemetry.landed_state = msg.landed_state
+
+    def _on_sys_status(self, msg: MAVLinkMessage, now_s: float) -> None:
+        self.telemetry.sensors_health = msg.onboard_control_sensors_health
+        self.telemetry.sensors_present = msg.onboard_control_sensors_present
+
+    def _on_statustext(self, msg: MAVLinkMessage, now_s: float) -> None:
+        text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+        self.telemetry.statustexts.append((now_s, msg.severity, text.rstrip("\x00")))
+
+    def _on_command_ack(self, msg: MAVLinkMessage, now_s: float) -> None:
+        if getattr(msg, "target_system", 0) not in (0, self.codec.mav.srcSystem):
+            return
+        for req in self._requests:
+            if req.kind == "command" and req.key == msg.command and not req.done:
+                if msg.result == mavlink.MAV_RESULT_ACCEPTED:
+                    req._finish("done", result=msg.result)
+                elif msg.result == mavlink.MAV_RESULT_IN_PROGRESS:
+                    req.deadline_s = now_s + IN_PROGRESS_EXTENSION_S
+                else:
+                    result = mavlink.enums["MAV_RESULT"][msg.result].name if msg.result in mavlink.enums["MAV_RESULT"] else str(msg.result)
+                    reason = self.recent_text(now_s)
+                    req._finish("failed", result=msg.result,
+                                error=f"{self.name}: {req.label} refused: {result}" + (f" ({reason})" if reason else ""))
+                break
+
+    def _on_param_value(self, msg: MAVLinkMessage, now_s: float) -> None:
+        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+        name = name.rstrip("\x00")
+        value = self._decode_param(msg.param_value, msg.param_type)
+        self.telemetry.params[name] = value
+        for req in self._requests:
+            if req.key == name and not req.done:
+                if req.kind == "param_read":
+                    req._finish("done", result=value)
+                elif req.kind == "param_set":
+                    if math.isclose(value, req.result, rel_tol=1e-6, abs_tol=1e-6):
+                        req._finish("done", result=value)
+                    else:  # the vehicle answered with another value: it clamped or refused it
+                        req._finish("failed", result=value, error=f"{self.name}: {req.label}: the vehicle kept {value:g}")
+
+    # --- derived state ----------------------------------------------------------------------
+    def recent_text(self, now_s: float) -> str:
+        """The newest STATUSTEXT of the last few seconds (the autopilot's reason for a refusal)."""
+        for t, _sev, text in reversed(self.telemetry.statustexts):
+            if now_s - t <= REASON_WINDOW_S:
+                return text
+            break
+        return ""
+
+    @property
+    def frame(self) -> NedFrame:
+        if self._frame is None:
+            raise RuntimeError(f"{self.name}: the vehicle has not reported its origin yet")
+        return self._frame
+
+    @property
+    def has_origin(self) -> bool:
+        return self._frame is not None
+
+    def telemetry_age_s(self, now_s: float) -> float:
+        t = self.telemetry.position_s
+        return math.inf if t is None else now_s - t
+
+    def heartbeat_age_s(self, now_s: float) -> float:
+        t = self.telemetry.heartbeat_s
+        return math.inf if t is None else now_s - t
+
+    def state_m(self) -> tuple[Array, Array]:
+        """Position and velocity in the mission frame (the one conversion, through this vehicle's origin)."""
+        t = self.telemetry
+        if t.position_ned is None or t.velocity_ned is None:
+            raise RuntimeError(f"{self.name}: no LOCAL_POSITION_NED yet")
+        return self.frame.position_to_mission(t.position_ned), self.frame.vector_to_mission(t.velocity_ned)
+
