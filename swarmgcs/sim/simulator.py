@@ -16,21 +16,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmgcs.core.aetipc import AetipcParams, aetipc_step, controller_init
 from swarmgcs.core.dynamics import point_mass_step
-from swarmgcs.core.formation import (
-    ReferencePath,
-    ReferenceState,
-    elastic_factor,
-    follower_offsets,
-    heading_from_tangent,
-    leader_reference_step,
-    leader_slowdown,
-    slot_offsets,
-    stretch_factor,
-)
-from swarmgcs.core.transmission import transmission_init, transmission_step
-from swarmgcs.core.trigger import progress_factor
+from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 from swarmgcs.mission.schema import Mission
 from swarmgcs.sim.metrics import flight_metrics
 from swarmgcs.sim.trajectory import Trajectory
@@ -48,23 +35,6 @@ class SimResult:
     formup_time_s: float | None
 
 
-class FormationGeometry:
-    """Per-mission constants of the formation: slots, goal slots, the leader's path."""
-
-    def __init__(self, mission: Mission, world: World, leader_start_m: Array) -> None:
-        m = mission
-        self.slots = np.array([v.slot for v in m.vehicles], dtype=float)
-        self.leader = m.leader_index
-        self.followers = np.array([i for i in range(len(m.vehicles)) if i != self.leader])
-        self.path = ReferencePath.through_tunnel(leader_start_m, world.tunnel)
-        end_point, end_tangent = self.path.at(self.path.length_m)
-        #: Each vehicle's standard slot at the goal (the recovery target of §3.1.4).
-        self.goal_m = end_point + slot_offsets(self.slots, m.formation.spacing_m, heading_from_tangent(end_tangent))
-        self.end_m = end_point
-        #: T_total of §2.3.6: the nominal traverse time at cruise speed.
-        self.t_total_s = self.path.length_m / m.leader.cruise_speed_mps
-
-
 def simulate(
     mission: Mission,
     seed: int | None = None,
@@ -79,95 +49,29 @@ def simulate(
     wall_start = time.perf_counter()
     m = mission if policy is None else replace(mission, transmission=replace(mission.transmission, policy=policy))
     world = m.build_world(seed)
-    tunnel = world.tunnel
-    dt = m.dt_s
-    n = len(m.vehicles)
-    params = AetipcParams.from_mission(m)
     lim = m.limits
-    fc = m.formation
-
     p = np.array([v.staging_m for v in m.vehicles], dtype=float)
     v = np.zeros_like(p)
-    geo = FormationGeometry(m, world, p[m.leader_index])
-    li, fol = geo.leader, geo.followers
-    max_ticks = int(np.ceil(m.control.time_limit_s / dt)) + 1
-    tr = Trajectory(tuple(v_.id for v_ in m.vehicles), li, max_ticks)
-
-    ctrl = controller_init((n,), params)
-    tx = transmission_init((n,))
-    ref = ReferenceState(0.0, 0.0)
-    t_guess = None
-    offsets_prev: Array | None = None
-    go = False
-    formup_time: float | None = None
-    goal_since: float | None = None
+    plan = SwarmPlan.build(m, world, p[m.leader_index])
+    max_ticks = int(np.ceil(m.control.time_limit_s / m.dt_s)) + 1
+    tr = Trajectory(tuple(v_.id for v_ in m.vehicles), plan.leader, max_ticks)
+    state = swarm_init(len(p), plan)
     reached = False
-    radii = world.obstacles.radii_m
     next_progress = 1.0
-
     for k in range(max_ticks):
-        t = k * dt
-        # --- targets: the leader's reference, the followers' slots (§2.5, §3.1.4) -------------
-        closest = tunnel.closest(p, t_guess)
-        t_guess = closest.t
-        p_l, v_l = p[li], v[li]
-        speed_l = float(np.sqrt(v_l @ v_l))
-        heading = heading_from_tangent(tunnel.tangent(closest.t[li]))
-        sigma = elastic_factor(closest.radius[li], speed_l, fc, lim.v_max_mps)
-        offsets = follower_offsets(geo.slots, fc, heading, sigma, stretch_factor(speed_l, fc), p, geo.goal_m)
-        if offsets_prev is None:
-            offsets_prev = offsets
-        p_d = p_l + offsets
-        v_d = v_l + (offsets - offsets_prev) / dt
-        offsets_prev = offsets
-        ref_point, ref_tangent = geo.path.at(ref.s_m)
-        p_d[li] = ref_point
-        v_d[li] = ref.speed_mps * ref_tangent
-
-        # --- control core ----------------------------------------------------------------------
-        e = p_d - p
-        ev = v_d - v
-        if len(radii):
-            diff = p[:, None, :] - world.obstacles.centres_m
-            d_obs = (np.sqrt(np.einsum("nmi,nmi->nm", diff, diff)) - radii).min(axis=1)
-        else:
-            d_obs = np.full(n, np.inf)
-        xi = progress_factor(t, geo.t_total_s, m.trigger)
-        ctrl, out = aetipc_step(ctrl, e, ev, v, d_obs, t, xi, params)
-        tx, sent = transmission_step(tx, out.command_mps2, out.fired, t, m.transmission)
-        tr.record(t, p, v, p_d, v_d, tx.held_mps2, out.threshold_m, out.fired, sent)
-
-        # --- goal: leader within tolerance of P_e, followers of their slots, held -----------
-        follower_err = out.error_m[fol]
-        at_goal = (
-            ref.s_m >= geo.path.length_m
-            and float(np.linalg.norm(p_l - geo.end_m)) < m.control.goal_tolerance_m
-            and bool((follower_err < m.control.goal_tolerance_m).all())
-        )
-        if at_goal:
-            goal_since = t if goal_since is None else goal_since
-            if t - goal_since >= m.control.goal_hold_s:
-                reached = True
-                break
-        else:
-            goal_since = None
-
-        # --- vehicles fly what they hold (§2.1) ---------------------------------------------
-        p, v = point_mass_step(p, v, tx.held_mps2, dt, lim.v_max_mps, lim.a_max_mps2)
-
-        # --- the leader's reference: form up, then traverse with slowdown (§3.1.4) -----------
-        if not go and (bool((follower_err < fc.formup_tolerance_m).all()) or t >= fc.formup_timeout_s):
-            go, formup_time = True, t
-        eta = float(leader_slowdown(follower_err, fc)) if len(fol) else 1.0
-        ref = leader_reference_step(ref, go, eta, m.leader.cruise_speed_mps, m.leader.accel_mps2, geo.path.length_m, dt)
-
+        t = k * m.dt_s
+        state, tick = swarm_step(state, plan, p, v, t)
+        tr.record(t, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent)
+        if tick.reached:
+            reached = True
+            break
+        # The vehicles fly what they hold (§2.1).
+        p, v = point_mass_step(p, v, tick.held_mps2, m.dt_s, lim.v_max_mps, lim.a_max_mps2)
         if progress is not None and t >= next_progress:
             progress(t, m.control.time_limit_s)
             next_progress += 1.0
-
-    mission_time = tr.t[tr.length - 1] + dt if tr.length else 0.0
-    wall = time.perf_counter() - wall_start
-    metrics = flight_metrics(tr, world, reached, mission_time, wall)
-    metrics["formup_time_s"] = formup_time
+    mission_time = tr.t[tr.length - 1] + m.dt_s if tr.length else 0.0
+    metrics = flight_metrics(tr, world, reached, mission_time, 0.0)
+    metrics["formup_time_s"] = state.formup_time_s
     metrics["wall_time_s"] = time.perf_counter() - wall_start
-    return SimResult(metrics, tr.view(), world, formup_time)
+    return SimResult(metrics, tr.view(), world, state.formup_time_s)

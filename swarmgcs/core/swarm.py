@@ -1,0 +1,161 @@
+"""One control tick for the whole swarm: targets, AETIPC, transmission (§2.3, §2.5, §3.1.4).
+
+The simulator and the live ground station call :func:`swarm_step` with the vehicles' positions
+and velocities (true state in the simulator, telemetry in the ground station) and the mission
+time; it returns what each vehicle should now hold and which setpoints go out. Pure: the state
+goes in and comes out, nothing is read from a clock.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmgcs.core.aetipc import AetipcParams, ControllerState, aetipc_step, controller_init
+from swarmgcs.core.formation import (
+    ReferencePath,
+    ReferenceState,
+    elastic_factor,
+    follower_offsets,
+    heading_from_tangent,
+    leader_reference_step,
+    leader_slowdown,
+    slot_offsets,
+    stretch_factor,
+)
+from swarmgcs.core.transmission import TransmissionState, transmission_init, transmission_step
+from swarmgcs.core.trigger import progress_factor
+from swarmgcs.mission.schema import Mission
+from swarmgcs.world.tunnel import Closest
+from swarmgcs.world.world import World
+
+Array = NDArray[np.float64]
+
+#: An avoidance layer (issue 3): ``(p, v, command, closest, progress, sigma, held) -> (command, urgent)``.
+Avoidance = Callable[[Array, Array, Array, Closest, float, float, Array], tuple[Array, NDArray[np.bool_] | None]]
+
+
+@dataclass(frozen=True)
+class SwarmPlan:
+    """Per-flight constants: the mission, its world, the slots, the leader's path, the goal."""
+
+    mission: Mission
+    world: World
+    params: AetipcParams
+    slots: Array  #: (N, 3) standard offsets in spacings (forward, left, up)
+    leader: int  #: index of the leader
+    followers: NDArray[np.int64]
+    path: ReferencePath
+    goal_m: Array  #: (N, 3) every vehicle's standard slot at the goal (§3.1.4 recovery target)
+    end_m: Array  #: P_e, where the leader's path ends
+    t_total_s: float  #: T_total of §2.3.6: the nominal traverse time at cruise speed
+
+    @classmethod
+    def build(cls, mission: Mission, world: World, leader_start_m: Array) -> "SwarmPlan":
+        m = mission
+        slots = np.array([v.slot for v in m.vehicles], dtype=float)
+        leader = m.leader_index
+        path = ReferencePath.through_tunnel(leader_start_m, world.tunnel)
+        end_point, end_tangent = path.at(path.length_m)
+        goal = end_point + slot_offsets(slots, m.formation.spacing_m, heading_from_tangent(end_tangent))
+        followers = np.array([i for i in range(len(m.vehicles)) if i != leader], dtype=np.int64)
+        return cls(m, world, AetipcParams.from_mission(m), slots, leader, followers, path, goal, end_point,
+                   path.length_m / m.leader.cruise_speed_mps)
+
+
+class SwarmState(NamedTuple):
+    controller: ControllerState
+    transmission: TransmissionState
+    reference: ReferenceState
+    t_guess: Array | None  #: last tick's closest-point parameters (warm start)
+    offsets_prev: Array | None  #: last tick's slot offsets, for the target velocity
+    go: bool  #: form-up done, the traverse has begun
+    formup_time_s: float | None
+    goal_since_s: float | None
+
+
+class SwarmTick(NamedTuple):
+    command_mps2: Array  #: (N, 3) what the control core asks for this tick
+    held_mps2: Array  #: (N, 3) what each vehicle holds after this tick's transmissions
+    sent: NDArray[np.bool_]  #: (N,) a setpoint goes out to this vehicle now
+    fired: NDArray[np.bool_]  #: (N,) AETIPC trigger
+    threshold_m: Array  #: (N,) δ^final
+    error_m: Array  #: (N,) ‖p^d − p‖
+    p_d: Array  #: (N, 3) targets
+    v_d: Array  #: (N, 3) target velocities
+    closest: Closest
+    reached: bool  #: the goal has been held for goal_hold_s
+
+
+def swarm_init(n: int, plan: SwarmPlan) -> SwarmState:
+    return SwarmState(controller_init((n,), plan.params), transmission_init((n,)), ReferenceState(0.0, 0.0),
+                      None, None, False, None, None)
+
+
+def swarm_step(
+    state: SwarmState, plan: SwarmPlan, p: Array, v: Array, t_s: float,
+    keepalive_s: float | None = None, avoidance: Avoidance | None = None,
+) -> tuple[SwarmState, SwarmTick]:
+    """One tick for every vehicle: the leader's reference and the followers' slots (§2.5,
+    §3.1.4), the composite AETIPC law (§2.3.9), optional avoidance blending (§2.5.2), the
+    transmission decision, then the goal test, the form-up test and the leader's reference
+    advance (with the slowdown of §3.1.4) for the next tick.
+    """
+    m = plan.mission
+    fc, lim = m.formation, m.limits
+    world = plan.world
+    li, fol = plan.leader, plan.followers
+    dt = plan.params.dt_s
+
+    closest = world.tunnel.closest(p, state.t_guess)
+    p_l, v_l = p[li], v[li]
+    speed_l = float(np.sqrt(v_l @ v_l))
+    heading = heading_from_tangent(world.tunnel.tangent(closest.t[li]))
+    sigma = elastic_factor(closest.radius[li], speed_l, fc, lim.v_max_mps)
+    offsets = follower_offsets(plan.slots, fc, heading, sigma, stretch_factor(speed_l, fc), p, plan.goal_m)
+    offsets_prev = offsets if state.offsets_prev is None else state.offsets_prev
+    p_d = p_l + offsets
+    v_d = v_l + (offsets - offsets_prev) / dt
+    ref = state.reference
+    ref_point, ref_tangent = plan.path.at(ref.s_m)
+    p_d[li] = ref_point
+    v_d[li] = ref.speed_mps * ref_tangent
+
+    e = p_d - p
+    ev = v_d - v
+    obstacles = world.obstacles
+    if len(obstacles):
+        diff = p[:, None, :] - obstacles.centres_m
+        d_obs = (np.sqrt(np.einsum("nmi,nmi->nm", diff, diff)) - obstacles.radii_m).min(axis=1)
+    else:
+        d_obs = np.full(len(p), np.inf)
+    xi = progress_factor(t_s, plan.t_total_s, m.trigger)
+    ctrl, out = aetipc_step(state.controller, e, ev, v, d_obs, t_s, xi, plan.params)
+    command, urgent = out.command_mps2, None
+    if avoidance is not None:  # §2.5.2: blend avoidance in after the composite law
+        command, urgent = avoidance(p, v, command, closest, t_s / plan.t_total_s, float(sigma),
+                                    state.transmission.held_mps2)
+    tx, sent = transmission_step(state.transmission, command, out.fired, t_s, m.transmission, keepalive_s, urgent)
+
+    # Goal: the leader within tolerance of P_e and every follower of its slot, held.
+    follower_err = out.error_m[fol]
+    tol = m.control.goal_tolerance_m
+    at_goal = (ref.s_m >= plan.path.length_m and float(np.linalg.norm(p_l - plan.end_m)) < tol
+               and bool((follower_err < tol).all()))
+    goal_since = (t_s if state.goal_since_s is None else state.goal_since_s) if at_goal else None
+    reached = goal_since is not None and t_s - goal_since >= m.control.goal_hold_s
+
+    # Form up, then traverse with the slowdown (§3.1.4).
+    go, formup_time = state.go, state.formup_time_s
+    if not go and (bool((follower_err < fc.formup_tolerance_m).all()) or t_s >= fc.formup_timeout_s):
+        go, formup_time = True, t_s
+    eta = float(leader_slowdown(follower_err, fc)) if len(fol) else 1.0
+    ref = leader_reference_step(ref, go, eta, m.leader.cruise_speed_mps, m.leader.accel_mps2, plan.path.length_m, dt)
+
+    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since)
+    tick = SwarmTick(command, tx.held_mps2, sent, out.fired, out.threshold_m, out.error_m, p_d, v_d, closest, reached)
+    return new_state, tick
