@@ -18,6 +18,7 @@ class ArduPilotStrategy(AutopilotStrategy):
     name = "ardupilot"
     param_encoding = "cast"  # ArduPilot sends every parameter value as a float
     launch = ("offboard", "arm", "takeoff")
+    stream_before_offboard = False
     safe_stop = "brake"
 
     def loss_params(self) -> tuple[ParamSpec, ...]:

@@ -53,6 +53,9 @@ class AutopilotStrategy(ABC):
     launch: ClassVar[tuple[LaunchStep, ...]]
     #: Mode for a safe stop before landing (PX4 hold = AUTO.LOITER, ArduPilot BRAKE).
     safe_stop: ClassVar[Mode]
+    #: PX4 enters OFFBOARD only while setpoints already stream; ArduPilot takes GUIDED without,
+    #: and a guided target sent during its take-off would replace the take-off.
+    stream_before_offboard: ClassVar[bool]
 
     def __init__(self, cfg: AutopilotConfig) -> None:
         self.cfg = cfg

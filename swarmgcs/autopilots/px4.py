@@ -20,6 +20,7 @@ class PX4Strategy(AutopilotStrategy):
     name = "px4"
     param_encoding = "bytewise"  # PX4 sends integer parameters bit-cast into param_value
     launch = ("arm", "takeoff", "offboard")
+    stream_before_offboard = True
     safe_stop = "hold"
 
     @property

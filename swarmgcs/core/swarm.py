@@ -114,7 +114,7 @@ def swarm_step(
     closest = world.tunnel.closest(p, state.t_guess)
     p_l, v_l = p[li], v[li]
     speed_l = float(np.sqrt(v_l @ v_l))
-    heading = heading_from_tangent(world.tunnel.tangent(closest.t[li]))
+    heading = world.tunnel.heading(float(closest.t[li]))
     sigma = elastic_factor(closest.radius[li], speed_l, fc, lim.v_max_mps)
     offsets = follower_offsets(plan.slots, fc, heading, sigma, stretch_factor(speed_l, fc), p, plan.goal_m)
     offsets_prev = offsets if state.offsets_prev is None else state.offsets_prev

@@ -7,6 +7,7 @@ Mission frame: x along the tunnel, y left, z up, metres. The centreline is the a
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -77,6 +78,10 @@ class Tunnel:
     def _d(self) -> Array:
         return np.asarray(self.end_m, dtype=float) - self._p0
 
+    @property
+    def _d_floats(self) -> tuple[float, float, float]:
+        return tuple(float(e) - float(s) for s, e in zip(self.start_m, self.end_m))  # type: ignore[return-value]
+
     def centreline(self, t: ArrayLike) -> Array:
         """``C(t)`` (§2.2.1), ``(..., 3)`` m for ``t`` of shape ``(...)``."""
         t = np.asarray(t, dtype=float)
@@ -143,9 +148,9 @@ class Tunnel:
             t = np.asarray(t_guess, dtype=float)
             iterations = _NEWTON_ITERATIONS_WARM
         # Component form of the parabola: C = p0 + d·t + [0, 4h·t(1−t), 0] (faster than vectors).
-        p0, d, h4 = self._p0, self._d, 4.0 * self.bend_m
-        rx0, ry0, rz0 = p0[0] - p[..., 0], p0[1] - p[..., 1], p0[2] - p[..., 2]
-        dd = float(d @ d)
+        (p0x, p0y, p0z), d, h4 = self.start_m, self._d_floats, 4.0 * self.bend_m
+        rx0, ry0, rz0 = p0x - p[..., 0], p0y - p[..., 1], p0z - p[..., 2]
+        dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
         for _ in range(iterations):
             bend = h4 * t * (1.0 - t)
             rx, ry, rz = rx0 + d[0] * t, ry0 + d[1] * t + bend, rz0 + d[2] * t
@@ -153,10 +158,19 @@ class Tunnel:
             f = rx * d[0] + ry * c1y + rz * d[2]
             fp = dd - d[1] ** 2 + c1y * c1y - 2.0 * h4 * ry
             t = np.clip(t - f / fp, 0.0, 1.0)
-        point = self.centreline(t)
-        d_tunnel = np.linalg.norm(p - point, axis=-1)
-        radius = self.radius(t)
+        # C(t*) − p by components, then the point: cheaper than rebuilding vectors.
+        bend = h4 * t * (1.0 - t)
+        rx, ry, rz = rx0 + d[0] * t, ry0 + d[1] * t + bend, rz0 + d[2] * t
+        d_tunnel = np.sqrt(rx * rx + ry * ry + rz * rz)
+        point = p + np.stack([rx, ry, rz], axis=-1)
+        sin = np.sin(np.pi * t)
+        radius = np.maximum(self.min_radius_m, self.base_radius_m * (1.0 - self.radius_variation * sin * sin))
         return Closest(t, point, d_tunnel, radius - d_tunnel, radius, (t > 0.0) & (t < 1.0))
+
+    def heading(self, t: float) -> float:
+        """Heading (rad, about z from x toward y) of the centreline's tangent at scalar ``t``."""
+        d = self._d_floats
+        return math.atan2(d[1] + 4.0 * self.bend_m * (1.0 - 2.0 * t), d[0])
 
     def surface(self, t: ArrayLike, theta: ArrayLike) -> Array:
         """Surface point ``S(t, θ) = C(t) + R(t)·(cos θ·L + sin θ·U)`` (§2.2.1), broadcast over t, θ."""

@@ -1,0 +1,485 @@
+"""The mission, phase by phase, as a sans-IO state machine (issue 5 §3–§5).
+
+Phases: connect → preflight → configure (loss-of-setpoint behaviour set and read back) → launch
+(arm, take off to the staging altitude; the strategy orders the steps) → staging → formation
+(form up and traverse, the same :func:`~swarmgcs.core.swarm.swarm_step` as the simulator) →
+finish (land or hold). Any failure, an interrupt or a lost vehicle switches to the shutdown:
+every airborne vehicle is commanded to its safe stop (PX4 hold, ArduPilot BRAKE), then to land,
+each command acknowledged or retried, before the runner is done.
+
+The phases are generators: each ``yield`` hands control back until the next :meth:`step`, so
+the sequence reads top to bottom yet needs no event loop and no clock of its own.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Generator, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmgcs.autopilots import AutopilotStrategy, strategy_for
+from swarmgcs.autopilots.base import CommandSpec, UnsupportedAutopilot
+from swarmgcs.core.aetipc import aetipc_step, controller_init
+from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
+from swarmgcs.core.transmission import transmission_init, transmission_step
+from swarmgcs.flight.outcome import FlightError, Outcome
+from swarmgcs.mavlink.codec import mavlink
+from swarmgcs.mavlink.link import Request, VehicleLink
+from swarmgcs.mission.schema import Mission
+from swarmgcs.sim.trajectory import Trajectory
+from swarmgcs.world.world import World
+
+Array = NDArray[np.float64]
+Phase = Generator[None, None, Any]
+EventSink = Callable[..., None]
+
+#: Staging is reached within 1 m and 0.5 m/s of every staging point (the form-up then closes it).
+_STAGING_TOLERANCE_M = 1.0
+_STAGING_SPEED_MPS = 0.5
+#: Take-off counts as done 1 m below the staging altitude: the staging phase flies the rest.
+_TAKEOFF_MARGIN_M = 1.0
+#: PX4 accepts OFFBOARD only once setpoints stream at more than 2 Hz; stream this long first.
+_PRE_OFFBOARD_STREAM_S = 1.0
+#: A vehicle whose telemetry has been stale this many times `telemetry_stale_s` is lost.
+_LOST_FACTOR = 2.0
+#: Extra ticks of trajectory room beyond the mission time limit (staging, hold at the goal).
+_TRAJECTORY_MARGIN_S = 60.0
+
+
+@dataclass
+class VehicleSnapshot:
+    id: int
+    role: str
+    link_ok: bool
+    telemetry_age_s: float
+    mode: str
+    armed: bool
+    error_m: float | None
+    triggers: int
+    setpoints: int
+    flags: tuple[str, ...] = ()
+
+
+@dataclass
+class Snapshot:
+    phase: str
+    mission_time_s: float
+    leader_progress: float
+    vehicles: list[VehicleSnapshot] = field(default_factory=list)
+    message: str = ""
+
+
+class FlightRunner:
+    """Flies ``mission`` over one :class:`VehicleLink` per vehicle (mission order).
+
+    ``names``: each vehicle's MAVLink URL, used in every message. ``events(kind, t_s, **fields)``
+    receives phase changes, triggers, transmissions and failsafes (for the JSON-lines log).
+    """
+
+    def __init__(self, mission: Mission, world: World, names: list[str], events: EventSink | None = None) -> None:
+        if len(names) != len(mission.vehicles):
+            raise ValueError(f"{len(names)} links for {len(mission.vehicles)} vehicles")
+        self.mission = mission
+        self.world = world
+        self.names = names
+        self.links = [VehicleLink(name, mission.origin.geo()) for name in names]
+        self.strategies: list[AutopilotStrategy | None] = [None] * len(names)
+        self._events = events or (lambda kind, t_s, **f: None)
+        self.now_s = 0.0
+        self.phase = "connect"
+        self.outcome: Outcome | None = None
+        self.error: str | None = None
+        self.done = False
+        self._gen: Phase = self._main()
+        self._in_shutdown = False
+        self._interrupt: Outcome | None = None
+        # Setpoint streaming: what each vehicle holds and when it was last sent.
+        self._streaming = np.zeros(len(names), dtype=bool)
+        self._held = np.zeros((len(names), 3))
+        self._last_sent_s = np.full(len(names), -math.inf)
+        self.setpoints_sent = np.zeros(len(names), dtype=np.int64)
+        self.triggers = np.zeros(len(names), dtype=np.int64)
+        self._error_m: Array | None = None
+        self._stale = np.zeros(len(names), dtype=bool)
+        self.trajectory: Trajectory | None = None
+        self.reached_goal = False
+        self.formation_time_s = 0.0
+        self.tick_misses = 0
+        self.ticks = 0
+        self._progress = 0.0
+
+    # --- the I/O boundary -----------------------------------------------------------------
+    def receive(self, index: int, data: bytes, now_s: float, datagram: bool = False) -> list[Any]:
+        """Bytes from vehicle ``index``; returns the decoded messages (the caller logs them)."""
+        return self.links[index].receive(data, now_s, datagram)
+
+    def take_outgoing(self) -> list[tuple[int, bytes]]:
+        out: list[tuple[int, bytes]] = []
+        for i, link in enumerate(self.links):
+            out.extend((i, data) for data in link.take_outgoing())
+        return out
+
+    def interrupt(self, outcome: Outcome = Outcome.INTERRUPTED) -> None:
+        """Ctrl+C / SIGTERM: stop the mission at the next step and bring every vehicle down safely."""
+        if self._interrupt is None:
+            self._interrupt = outcome
+
+    def step(self, now_s: float) -> None:
+        """Advance the mission to ``now_s`` (mission seconds)."""
+        if self.done:
+            return
+        self.now_s = now_s
+        for link in self.links:
+            link.poll(now_s)
+        if self._interrupt is not None and not self._in_shutdown:
+            self._gen.close()
+            self._begin_shutdown(FlightError("interrupted: bringing every vehicle to a safe stop", self._interrupt))
+        self._keepalive()
+        try:
+            next(self._gen)
+        except StopIteration:
+            if self._in_shutdown:
+                self.done = True
+            else:  # the mission itself finished
+                self.outcome = Outcome.COMPLETED
+                self.done = True
+                self._event("done", outcome=self.outcome.name)
+        except FlightError as exc:
+            if self._in_shutdown:  # a failure while shutting down: report, stop
+                self.error = f"{self.error}; {exc}" if self.error else str(exc)
+                self.done = True
+            else:
+                self._begin_shutdown(exc)
+        except UnsupportedAutopilot as exc:
+            self._begin_shutdown(FlightError(str(exc), Outcome.FAILED))
+
+    def _begin_shutdown(self, exc: FlightError) -> None:
+        self._in_shutdown = True
+        self.outcome = exc.outcome
+        self.error = str(exc)
+        self._event("abort", reason=str(exc), outcome=exc.outcome.name)
+        self._gen = self._shutdown()
+
+    # --- helpers ----------------------------------------------------------------------------
+    def _event(self, kind: str, **fields: Any) -> None:
+        self._events(kind, self.now_s, **fields)
+
+    def _set_phase(self, phase: str) -> None:
+        self.phase = phase
+        self._event("phase", phase=phase)
+
+    def _wait(self, ready: Callable[[], bool], timeout_s: float, why: Callable[[], str],
+              outcome: Outcome = Outcome.FAILED) -> Phase:
+        deadline = self.now_s + timeout_s
+        while not ready():
+            if self.now_s >= deadline:
+                raise FlightError(why(), outcome)
+            yield
+
+    def _await(self, requests: Iterable[Request]) -> Phase:
+        reqs = list(requests)
+        while not all(r.done for r in reqs):
+            yield
+        failed = [r for r in reqs if r.state == "failed"]
+        if failed:
+            raise FlightError("; ".join(r.error or r.label for r in failed))
+
+    def _command(self, i: int, spec: CommandSpec) -> Request:
+        self._event("command", vehicle=self.mission.vehicles[i].id, command=spec.label)
+        return self.links[i].command_long(spec.command, spec.params, self.now_s, label=spec.label)
+
+    def _strategy(self, i: int) -> AutopilotStrategy:
+        s = self.strategies[i]
+        assert s is not None
+        return s
+
+    def _home_amsl_m(self, i: int) -> float:
+        home = self.links[i].telemetry.home
+        if home is not None:
+            return home[2]
+        origin = self.links[i].telemetry.origin
+        return origin[2] if origin is not None else self.mission.origin.alt_m
+
+    def _airborne(self, i: int) -> bool:
+        t = self.links[i].telemetry
+        if t.landed_state:
+            return t.landed_state != mavlink.MAV_LANDED_STATE_ON_GROUND
+        return t.armed
+
+    def _send_setpoint(self, i: int, accel_m: Array) -> None:
+        self._held[i] = accel_m
+        self._last_sent_s[i] = self.now_s
+        self.setpoints_sent[i] += 1
+        self.links[i].accel_setpoint(accel_m, self.now_s)
+
+    def _keepalive(self) -> None:
+        """Outside the control loop (before OFFBOARD, between phases) keep the held setpoint alive."""
+        for i in np.flatnonzero(self._streaming):
+            s = self.strategies[i]
+            if s is not None and self.now_s - self._last_sent_s[i] >= s.keepalive_s - 1e-9:
+                self._send_setpoint(int(i), self._held[i])
+
+    # --- the mission --------------------------------------------------------------------------
+    def _main(self) -> Phase:
+        m = self.mission
+        ap = m.autopilot
+        n = len(self.links)
+
+        self._set_phase("connect")
+        yield from self._wait(lambda: all(l.telemetry.heartbeat_s is not None for l in self.links),
+                              ap.connect_timeout_s,
+                              lambda: "no heartbeat within {:g} s from: {}".format(
+                                  ap.connect_timeout_s,
+                                  ", ".join(self.names[i] for i, l in enumerate(self.links) if l.telemetry.heartbeat_s is None)),
+                              Outcome.CONNECT_FAILED)
+        for i, link in enumerate(self.links):
+            s = strategy_for(link.telemetry.autopilot or 0, ap, self.names[i])
+            self.strategies[i] = s
+            link.param_encoding = s.param_encoding
+            self._event("autopilot", vehicle=m.vehicles[i].id, autopilot=s.name, sysid=link.target[0] if link.target else None)
+
+        self._set_phase("preflight")
+        reqs = [self.links[i].set_message_interval(msgid, hz, self.now_s)
+                for i in range(n) for msgid, hz in self._strategy(i).streams()]
+        while not all(r.done for r in reqs):
+            yield
+        for r in reqs:
+            if r.state == "failed":  # not fatal: the vehicle may stream it anyway
+                self._event("warning", message=r.error)
+        yield from self._wait(
+            lambda: all(self._strategy(i).preflight_problem(l.telemetry, l.has_origin) is None for i, l in enumerate(self.links)),
+            ap.preflight_timeout_s,
+            lambda: "pre-flight checks failed: " + "; ".join(
+                f"{self.names[i]}: {p}" for i, l in enumerate(self.links)
+                if (p := self._strategy(i).preflight_problem(l.telemetry, l.has_origin)) is not None))
+
+        self._set_phase("configure")
+        specs = [(i, p) for i in range(n) for p in self._strategy(i).loss_params()]
+        yield from self._await(self.links[i].param_set(p.name, p.value, p.param_type, self.now_s) for i, p in specs)
+        reads = [(i, p, self.links[i].param_read(p.name, self.now_s)) for i, p in specs]
+        yield from self._await(r for _, _, r in reads)
+        for i, p, r in reads:
+            if not math.isclose(r.result, p.value, rel_tol=1e-6, abs_tol=1e-6):
+                raise FlightError(f"{self.names[i]}: {p.name} reads back {r.result:g}, not {p.value:g}")
+            self._event("param", vehicle=m.vehicles[i].id, name=p.name, value=r.result)
+
+        self._set_phase("launch")
+        orders = {self._strategy(i).launch for i in range(n)}
+        if len(orders) > 1:
+            raise FlightError("a swarm mixing PX4 and ArduPilot vehicles is not supported yet (their launch orders differ)")
+        for step in orders.pop():  # every vehicle at once; each strategy builds its own commands
+            yield from self._launch_step(step)
+
+        self._set_phase("staging")
+        yield from self._staging()
+
+        self._set_phase("formation")
+        yield from self._formation()
+
+        self._set_phase("finish")
+        mode = "land" if ap.finish == "land" else "hold"
+        yield from self._await(self._command(i, self._strategy(i).set_mode(mode)) for i in range(n))
+        self._streaming[:] = False
+        if mode == "land":
+            yield from self._wait(lambda: not any(self._airborne(i) for i in range(n)), ap.land_timeout_s,
+                                  lambda: "vehicles still airborne after the landing timeout")
+
+    def _launch_step(self, step: str) -> Phase:
+        m = self.mission
+        n = len(self.links)
+        ap = m.autopilot
+        if step == "offboard":
+            # PX4 wants the setpoint stream first (zero acceleration holds the hover: the
+            # autopilot compensates gravity); ArduPilot takes GUIDED on the ground without one.
+            streams = np.array([self._strategy(i).stream_before_offboard for i in range(n)])
+            if streams.any():
+                self._held[streams] = 0.0
+                self._streaming |= streams
+                start = self.now_s
+                yield from self._wait(lambda: self.now_s - start >= _PRE_OFFBOARD_STREAM_S, math.inf, lambda: "")
+            yield from self._await(self._command(i, self._strategy(i).set_mode("offboard")) for i in range(n))
+            yield from self._wait(
+                lambda: all(self._strategy(i).in_mode(l.telemetry.custom_mode, "offboard") for i, l in enumerate(self.links)),
+                5.0, lambda: "vehicles did not report the offboard/guided mode: " + ", ".join(
+                    f"{self.names[i]} in {self._strategy(i).mode_name(l.telemetry.custom_mode)}"
+                    for i, l in enumerate(self.links) if not self._strategy(i).in_mode(l.telemetry.custom_mode, "offboard")))
+        elif step == "arm":
+            yield from self._await(self._command(i, self._strategy(i).arm()) for i in range(n))
+            yield from self._wait(lambda: all(l.telemetry.armed for l in self.links), 5.0,
+                                  lambda: "vehicles did not report armed: " + ", ".join(
+                                      self.names[i] for i, l in enumerate(self.links) if not l.telemetry.armed))
+            self._event("armed")
+        elif step == "takeoff":
+            targets = [v.staging_m[2] - v.home_m[2] for v in m.vehicles]
+            yield from self._await(
+                self._command(i, self._strategy(i).takeoff(targets[i], self._home_amsl_m(i))) for i in range(n))
+
+            def low() -> list[int]:
+                return [i for i, l in enumerate(self.links)
+                        if l.telemetry.relative_alt_m is None or l.telemetry.relative_alt_m < targets[i] - _TAKEOFF_MARGIN_M]
+
+            yield from self._wait(lambda: not low(), ap.takeoff_timeout_s,
+                                  lambda: "take-off not complete: " + ", ".join(self.names[i] for i in low()))
+            self._event("airborne")
+
+    def _states(self) -> tuple[Array, Array]:
+        """Every vehicle's mission-frame position and velocity, and the staleness check."""
+        n = len(self.links)
+        p = np.empty((n, 3))
+        v = np.empty((n, 3))
+        limit = self.mission.autopilot.telemetry_stale_s
+        for i, link in enumerate(self.links):
+            p[i], v[i] = link.state_m()
+            age = link.telemetry_age_s(self.now_s)
+            if age > limit and not self._stale[i]:
+                self._stale[i] = True
+                self._event("telemetry_stale", vehicle=self.mission.vehicles[i].id, age_s=age)
+            elif age <= limit and self._stale[i]:
+                self._stale[i] = False
+                self._event("telemetry_resumed", vehicle=self.mission.vehicles[i].id)
+            if age > _LOST_FACTOR * limit:
+                raise FlightError(f"{self.names[i]}: telemetry lost ({age:.2f} s without LOCAL_POSITION_NED)")
+        return p, v
+
+    def _check_modes(self) -> None:
+        for i, link in enumerate(self.links):
+            s = self._strategy(i)
+            t = link.telemetry
+            if not s.in_mode(t.custom_mode, "offboard"):
+                self._event("failsafe", vehicle=self.mission.vehicles[i].id, mode=s.mode_name(t.custom_mode))
+                reason = link.recent_text(self.now_s)
+                raise FlightError(f"{self.names[i]}: left offboard control, now {s.mode_name(t.custom_mode)}"
+                                  + (f" ({reason})" if reason else ""))
+            if not t.armed:
+                raise FlightError(f"{self.names[i]}: disarmed in flight" + (f" ({link.recent_text(self.now_s)})" if link.recent_text(self.now_s) else ""))
+
+    def _ticks(self) -> Generator[float, None, None]:
+        """Yield once per control tick (mission rate) with the tick's time; counts deadline misses."""
+        dt = self.mission.dt_s
+        next_tick = self.now_s
+        while True:
+            while self.now_s < next_tick:
+                yield -1.0
+            late = self.now_s - next_tick
+            if late > dt:  # a whole tick late: count it and resynchronise
+                self.tick_misses += int(late // dt)
+                next_tick = self.now_s
+            self.ticks += 1
+            yield next_tick
+            next_tick += dt
+
+    def _staging(self) -> Phase:
+        """Fly from the take-off point to the staging positions with the same AETIPC law."""
+        m = self.mission
+        n = len(self.links)
+        plan = SwarmPlan.build(m, self.world, np.array(m.leader_vehicle.staging_m))
+        targets = np.array([v.staging_m for v in m.vehicles], dtype=float)
+        ctrl = controller_init((n,), plan.params)
+        tx = transmission_init((n,))
+        keep = min(self._strategy(i).keepalive_s for i in range(n))
+        start = self.now_s
+        self._streaming[:] = False  # the control loop sends from here on
+        for t in self._ticks():
+            if t < 0:
+                yield
+                continue
+            self._check_modes()
+            p, v = self._states()
+            e = targets - p
+            if (np.linalg.norm(e, axis=1) < _STAGING_TOLERANCE_M).all() and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all():
+                return
+            if t - start > m.autopilot.takeoff_timeout_s:
+                raise FlightError("staging positions not reached in time")
+            d_obs = np.full(n, np.inf)
+            ctrl, out = aetipc_step(ctrl, e, -v, v, d_obs, t - start, 0.0, plan.params)
+            tx, sent = transmission_step(tx, out.command_mps2, out.fired, t, m.transmission, keep)
+            for i in np.flatnonzero(sent):
+                self._send_setpoint(int(i), tx.held_mps2[i])
+            self._error_m = out.error_m
+            yield
+
+    def _formation(self) -> Phase:
+        """Form up and traverse: the simulator's swarm step on telemetry (issue 5 §4)."""
+        m = self.mission
+        n = len(self.links)
+        p0, _ = self._states()
+        plan = SwarmPlan.build(m, self.world, p0[m.leader_index])
+        state = swarm_init(n, plan)
+        state = state._replace(transmission=state.transmission._replace(held_mps2=self._held.copy(),
+                                                                         t_sent_s=self._last_sent_s.copy()))
+        keep = min(self._strategy(i).keepalive_s for i in range(n))
+        cap = int((m.control.time_limit_s + _TRAJECTORY_MARGIN_S) * m.control.rate_hz) + 2
+        self.trajectory = tr = Trajectory(tuple(v.id for v in m.vehicles), plan.leader, cap)
+        start = self.now_s
+        for t in self._ticks():
+            if t < 0:
+                yield
+                continue
+            self._check_modes()
+            p, v = self._states()
+            tm = t - start
+            if tm > m.control.time_limit_s:
+                raise FlightError(f"the goal was not reached within the mission time limit ({m.control.time_limit_s:g} s)")
+            # The swarm step's transmission clock is mission time; keep-alive from the strategies.
+            state, tick = swarm_step(state, plan, p, v, t, keep)
+            for i in np.flatnonzero(tick.sent):
+                self._send_setpoint(int(i), tick.held_mps2[i])
+                self._event("setpoint", vehicle=m.vehicles[i].id, accel_m=tick.held_mps2[i].round(4).tolist(),
+                            trigger=bool(tick.fired[i]))
+            self.triggers += tick.fired
+            self._error_m = tick.error_m
+            self._progress = float(state.reference.s_m / plan.path.length_m)
+            if tr.length < tr.capacity:
+                tr.record(tm, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent)
+            self.formation_time_s = tm
+            if tick.reached:
+                self.reached_goal = True
+                self._event("goal", mission_time_s=tm)
+                return
+            yield
+
+    def _shutdown(self) -> Phase:
+        """Safe stop then land for every airborne vehicle, each command acknowledged or retried."""
+        self._set_phase("shutdown")
+        n = len(self.links)
+        airborne = [i for i in range(n) if self.links[i].target is not None and self.strategies[i] is not None
+                    and self._airborne(i)]
+        # Keep the vehicles' setpoint stream alive at zero acceleration until the stop is acknowledged,
+        # so PX4 does not fall into its own loss-of-offboard failsafe first.
+        self._held[:] = 0.0
+        for i in airborne:
+            self._streaming[i] = True
+        failures: list[str] = []
+        for mode_of in (lambda s: s.safe_stop, lambda s: "land"):
+            reqs = {i: self._command(i, self._strategy(i).set_mode(mode_of(self._strategy(i)))) for i in airborne}
+            while not all(r.done for r in reqs.values()):
+                yield
+            for i, r in reqs.items():
+                if r.state == "failed":
+                    failures.append(r.error or r.label)
+                    self._event("shutdown_failed", vehicle=self.mission.vehicles[i].id, reason=r.error)
+            self._streaming[:] = False
+        self._event("shutdown_done", vehicles=[self.mission.vehicles[i].id for i in airborne], failures=failures)
+        if failures:
+            raise FlightError("safe stop incomplete: " + "; ".join(failures), self.outcome or Outcome.FAILED)
+
+    # --- status ------------------------------------------------------------------------------
+    def snapshot(self) -> Snapshot:
+        snap = Snapshot(self.phase, self.formation_time_s, self._progress, message=self.error or "")
+        limit = self.mission.autopilot.telemetry_stale_s
+        for i, (vc, link) in enumerate(zip(self.mission.vehicles, self.links)):
+            s = self.strategies[i]
+            t = link.telemetry
+            age = link.telemetry_age_s(self.now_s)
+            flags = tuple(f for f, on in (("STALE", age > limit and t.position_s is not None),
+                                          ("NO-HEARTBEAT", link.heartbeat_age_s(self.now_s) > 3.0)) if on)
+            snap.vehicles.append(VehicleSnapshot(
+                vc.id, "leader" if i == self.mission.leader_index else "follower",
+                link.heartbeat_age_s(self.now_s) < 3.0, age, s.mode_name(t.custom_mode) if s else "?", t.armed,
+                None if self._error_m is None else float(self._error_m[i]), int(self.triggers[i]),
+                int(self.setpoints_sent[i]), flags))
+        return snap
