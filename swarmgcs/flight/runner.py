@@ -111,6 +111,7 @@ class FlightRunner:
         self.tick_misses = 0
         self.ticks = 0
         self._progress = 0.0
+        self._arm_commanded = False
 
     # --- the I/O boundary -----------------------------------------------------------------
     def receive(self, index: int, data: bytes, now_s: float, datagram: bool = False) -> list[Any]:
@@ -308,6 +309,7 @@ class FlightRunner:
                     f"{self.names[i]} in {self._strategy(i).mode_name(l.telemetry.custom_mode)}"
                     for i, l in enumerate(self.links) if not self._strategy(i).in_mode(l.telemetry.custom_mode, "offboard")))
         elif step == "arm":
+            self._arm_commanded = True
             yield from self._await(self._command(i, self._strategy(i).arm()) for i in range(n))
             yield from self._wait(lambda: all(l.telemetry.armed for l in self.links), 5.0,
                                   lambda: "vehicles did not report armed: " + ", ".join(
@@ -443,27 +445,37 @@ class FlightRunner:
             yield
 
     def _shutdown(self) -> Phase:
-        """Safe stop then land for every airborne vehicle, each command acknowledged or retried."""
+        """Safe stop then land for every airborne vehicle, each command acknowledged or retried;
+        a vehicle armed on the ground is disarmed."""
         self._set_phase("shutdown")
         n = len(self.links)
-        airborne = [i for i in range(n) if self.links[i].target is not None and self.strategies[i] is not None
-                    and self._airborne(i)]
-        # Keep the vehicles' setpoint stream alive at zero acceleration until the stop is acknowledged,
-        # so PX4 does not fall into its own loss-of-offboard failsafe first.
+        known = [i for i in range(n) if self.links[i].target is not None and self.strategies[i] is not None]
+        airborne = [i for i in known if self._airborne(i)]
+        # Armed on the ground, by telemetry or because we asked (the heartbeat lags up to 1 s).
+        grounded = [i for i in known if i not in airborne and (self.links[i].telemetry.armed or self._arm_commanded)]
+        # Keep the setpoint stream alive at zero acceleration until the stop is acknowledged, so
+        # PX4 does not fall into its own loss-of-offboard failsafe first.
         self._held[:] = 0.0
-        for i in airborne:
-            self._streaming[i] = True
+        self._streaming[:] = False
+        self._streaming[airborne] = True
         failures: list[str] = []
+        stages: list[dict[int, Request]] = [
+            {i: self._command(i, self._strategy(i).arm(False)) for i in grounded},
+        ]
+        while not all(r.done for r in stages[0].values()):
+            yield
         for mode_of in (lambda s: s.safe_stop, lambda s: "land"):
-            reqs = {i: self._command(i, self._strategy(i).set_mode(mode_of(self._strategy(i)))) for i in airborne}
-            while not all(r.done for r in reqs.values()):
+            stages.append({i: self._command(i, self._strategy(i).set_mode(mode_of(self._strategy(i)))) for i in airborne})
+            while not all(r.done for r in stages[-1].values()):
                 yield
-            for i, r in reqs.items():
+            self._streaming[:] = False
+        for stage in stages:
+            for i, r in stage.items():
                 if r.state == "failed":
                     failures.append(r.error or r.label)
                     self._event("shutdown_failed", vehicle=self.mission.vehicles[i].id, reason=r.error)
-            self._streaming[:] = False
-        self._event("shutdown_done", vehicles=[self.mission.vehicles[i].id for i in airborne], failures=failures)
+        self._event("shutdown_done", airborne=[self.mission.vehicles[i].id for i in airborne],
+                    disarmed=[self.mission.vehicles[i].id for i in grounded], failures=failures)
         if failures:
             raise FlightError("safe stop incomplete: " + "; ".join(failures), self.outcome or Outcome.FAILED)
 

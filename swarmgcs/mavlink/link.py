@@ -35,6 +35,9 @@ COMMAND_RETRIES = 3
 IN_PROGRESS_EXTENSION_S = 3.0
 #: How far back a STATUSTEXT still explains a refusal ("Arm: Need Position Estimate").
 REASON_WINDOW_S = 2.0
+#: Autopilots often send the reason for a refusal just *after* the COMMAND_ACK (PX4 queues its
+#: STATUSTEXT separately): a refusal waits this long for it before it is reported.
+REASON_GRACE_S = 0.3
 
 
 class Request:
@@ -53,6 +56,7 @@ class Request:
         self.state: Literal["pending", "done", "failed"] = "pending"
         self.result: Any = None
         self.error: str | None = None
+        self.refusal: str | None = None  #: set on a refusing ACK while the reason may still come
         self._callbacks: list[Callable[[Request], None]] = []
 
     @property
@@ -187,7 +191,10 @@ class VehicleLink:
             if req.done:
                 self._requests.remove(req)
             elif now_s >= req.deadline_s:
-                if req.attempts > req.retries:
+                if req.refusal is not None:
+                    self._refuse(req, now_s)
+                    self._requests.remove(req)
+                elif req.attempts > req.retries:
                     req._finish("failed", error=f"{self.name}: {req.label}: no answer after {req.attempts} tries "
                                                 f"({req.timeout_s:g} s each)")
                     self._requests.remove(req)
@@ -321,6 +328,9 @@ class VehicleLink:
     def _on_statustext(self, msg: MAVLinkMessage, now_s: float) -> None:
         text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
         self.telemetry.statustexts.append((now_s, msg.severity, text.rstrip("\x00")))
+        for req in self._requests:  # the reason for a refusal that is waiting for one
+            if req.refusal is not None and not req.done:
+                self._refuse(req, now_s)
 
     def _on_command_ack(self, msg: MAVLinkMessage, now_s: float) -> None:
         if getattr(msg, "target_system", 0) not in (0, self.codec.mav.srcSystem):
@@ -332,11 +342,18 @@ class VehicleLink:
                 elif msg.result == mavlink.MAV_RESULT_IN_PROGRESS:
                     req.deadline_s = now_s + IN_PROGRESS_EXTENSION_S
                 else:
-                    result = mavlink.enums["MAV_RESULT"][msg.result].name if msg.result in mavlink.enums["MAV_RESULT"] else str(msg.result)
-                    reason = self.recent_text(now_s)
-                    req._finish("failed", result=msg.result,
-                                error=f"{self.name}: {req.label} refused: {result}" + (f" ({reason})" if reason else ""))
+                    known = mavlink.enums["MAV_RESULT"]
+                    req.result = msg.result
+                    req.refusal = known[msg.result].name if msg.result in known else str(msg.result)
+                    req.deadline_s = now_s + REASON_GRACE_S  # the reason may follow the ACK
+                    if self.recent_text(now_s):
+                        self._refuse(req, now_s)
                 break
+
+    def _refuse(self, req: Request, now_s: float) -> None:
+        reason = self.recent_text(now_s)
+        req._finish("failed", result=req.result,
+                    error=f"{self.name}: {req.label} refused: {req.refusal}" + (f" ({reason})" if reason else ""))
 
     def _on_param_value(self, msg: MAVLinkMessage, now_s: float) -> None:
         name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")

@@ -1,0 +1,70 @@
+"""Wire the ground station's FlightRunner to the emulator's sans-IO swarm, in memory.
+
+No sockets, no event loop: both sides take bytes and time and give bytes back, so a whole
+mission flies deterministically in a test, on simulated time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from sitl_bridge.config import BridgeConfig, DynamicsConfig, FaultConfig, TimingConfig
+from sitl_bridge.sim import SwarmSim
+from swarmgcs.flight.runner import FlightRunner
+from swarmgcs.mission.schema import Mission
+
+#: Short autopilot timings so tests need not wait ArduPilot's 40 s EKF start.
+FAST_TIMING = TimingConfig(ekf_origin_delay_s=2.0, land_disarm_delay_s=2.0)
+
+
+class InMemoryFlight:
+    def __init__(self, mission: Mission, seed: int | None = None, personality: str = "px4",
+                 timing: TimingConfig = FAST_TIMING, faults: FaultConfig | None = None,
+                 bridge_params: tuple[tuple[str, float], ...] = ()) -> None:
+        self.mission = mission
+        self.world = mission.build_world(seed)
+        lim = mission.limits
+        cfg = BridgeConfig(
+            count=len(mission.vehicles), personality=personality,  # type: ignore[arg-type]
+            homes_m=tuple(v.home_m for v in mission.vehicles), origin=mission.origin.geo(), world=self.world,
+            dynamics=DynamicsConfig(v_max_mps=lim.v_max_mps, a_max_mps2=lim.a_max_mps2),
+            timing=timing, faults=faults or FaultConfig(), params=bridge_params,
+        )
+        self.sim = SwarmSim(cfg)
+        for ap in self.sim.vehicles:
+            if not ap.booted:
+                ap.client_connected(0, self.sim.now_s)
+        names = [f"mem:{personality}:{i + 1}" for i in range(len(mission.vehicles))]
+        self.events: list[tuple[str, float, dict]] = []
+        self.runner = FlightRunner(mission, self.world, names, lambda k, t, **f: self.events.append((k, t, f)))
+        self.uplink_alive = [True] * len(mission.vehicles)
+        self.downlink_alive = [True] * len(mission.vehicles)
+
+    @property
+    def now_s(self) -> float:
+        return self.sim.now_s
+
+    def _deliver(self, out) -> None:
+        for i, link, data in out:
+            if link == 0 and self.downlink_alive[i]:
+                self.runner.receive(i, data, self.sim.now_s, datagram=True)
+
+    def step(self) -> None:
+        self._deliver(self.sim.step())
+        self.runner.step(self.sim.now_s)
+        for i, data in self.runner.take_outgoing():
+            if self.uplink_alive[i]:
+                self._deliver(self.sim.receive(i, data, 0))
+
+    def run(self, max_s: float, until=None) -> None:
+        end = self.sim.now_s + max_s
+        while self.sim.now_s < end and not self.runner.done:
+            self.step()
+            if until is not None and until(self):
+                return
+
+    def kinds(self) -> list[str]:
+        return [k for k, _, _ in self.events]
+
+    def phases(self) -> list[str]:
+        return [f["phase"] for k, _, f in self.events if k == "phase"]

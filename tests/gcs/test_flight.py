@@ -1,0 +1,119 @@
+"""Whole flights of the ground station against the emulator, in memory (sans-IO both sides)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from sitl_bridge.personalities.base import DENIED
+from swarmgcs.flight.outcome import Outcome
+from swarmgcs.sim.metrics import flight_metrics
+from swarmgcs.sim.simulator import simulate
+
+from .harness import InMemoryFlight
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def clear_mission(mission):
+    """The tunnel without obstacles: until avoidance lands, a formation that flies straight
+    through an obstacle crashes in the emulator (as it should)."""
+    return replace(mission, obstacles=replace(mission.obstacles, bands=()))
+
+
+def _modes(flight):
+    return [ap.mode_name for ap in flight.sim.vehicles]
+
+
+@pytest.mark.parametrize("personality", ["px4", "ardupilot"])
+def test_full_mission_lands_every_vehicle(clear_mission, personality):
+    f = InMemoryFlight(clear_mission, personality=personality)
+    f.run(400)
+    r = f.runner
+    assert r.done and r.outcome is Outcome.COMPLETED, r.error
+    assert r.reached_goal
+    assert f.phases() == ["connect", "preflight", "configure", "launch", "staging", "formation", "finish"]
+    # every vehicle went through the tunnel and is down, disarmed, near the goal
+    for ap, goal in zip(f.sim.vehicles, ("goal",) * 5):
+        assert ap.landed and not ap.armed
+    p = np.array([ap.position_true for ap in f.sim.vehicles])
+    assert np.linalg.norm(p[2, :2] - [90.0, 0.0]) < 1.5  # the leader over P_e
+    # the loss-of-setpoint behaviour was set and read back
+    params = {(e["vehicle"], e["name"]): e["value"] for k, _, e in f.events if k == "param"}
+    if personality == "px4":
+        assert params[(1, "COM_OF_LOSS_T")] == 1.0 and params[(1, "COM_OBL_RC_ACT")] == 5
+    else:
+        assert params[(1, "GUID_TIMEOUT")] == 1.0 and params[(1, "GUID_OPTIONS")] == 48
+    # metrics from telemetry, the sim's definitions
+    m = flight_metrics(r.trajectory, f.world, r.reached_goal, r.formation_time_s, 0.0)
+    assert m["collisions"]["total"] == 0
+    assert m["setpoint_rate_hz"] <= 10.0
+    sim = simulate(clear_mission).metrics
+    assert m["formation_error_p50_m"] <= 1.25 * sim["formation_error_p50_m"] + 0.05
+
+
+def test_silent_url_fails_with_one_line_naming_it(clear_mission):
+    f = InMemoryFlight(clear_mission)
+    f.downlink_alive[2] = False
+    f.run(60)
+    r = f.runner
+    assert r.outcome is Outcome.CONNECT_FAILED
+    assert r.error == "no heartbeat within 15 s from: mem:px4:3"
+    assert f.now_s == pytest.approx(15.0, abs=0.05)
+
+
+def test_refused_arm_aborts_cleanly_with_the_autopilots_reason(clear_mission):
+    f = InMemoryFlight(clear_mission)
+    f.sim.vehicles[1].personality.arm_check = lambda now: (DENIED, "Arming denied: battery too low")
+    f.run(60)
+    r = f.runner
+    assert r.outcome is Outcome.FAILED
+    assert "mem:px4:2: ARM refused: MAV_RESULT_DENIED (Arming denied: battery too low)" in r.error
+    assert "takeoff" not in " ".join(e.get("command", "") for _, _, e in f.events).lower()
+    # the vehicles that did arm were disarmed again on the ground
+    assert not any(ap.armed for ap in f.sim.vehicles)
+    assert all(ap.landed for ap in f.sim.vehicles)
+
+
+def test_telemetry_stop_is_flagged_within_half_a_second_then_the_swarm_stops(clear_mission):
+    f = InMemoryFlight(clear_mission)
+    f.run(400, until=lambda fl: fl.runner.phase == "formation" and fl.now_s > 25.0)
+    cut = f.now_s
+    f.downlink_alive[3] = False
+    f.run(10)
+    stale = [t for k, t, e in f.events if k == "telemetry_stale" and e["vehicle"] == 4]
+    assert stale and stale[0] - cut <= 0.5 + 0.03  # within 0.5 s (+ the tick that notices)
+    assert f.runner.outcome is Outcome.FAILED and "telemetry lost" in f.runner.error
+    # everyone was commanded to hold, then to land, each acknowledged (vehicle 4 too: its uplink works)
+    assert all(m in ("AUTO.LAND",) for m in _modes(f)), _modes(f)
+
+
+def test_interrupt_mid_flight_brings_every_vehicle_to_a_safe_stop_then_landing(clear_mission):
+    for personality, landing in (("px4", "AUTO.LAND"), ("ardupilot", "LAND")):
+        f = InMemoryFlight(clear_mission, personality=personality)
+        f.run(400, until=lambda fl: fl.runner.phase == "formation" and fl.now_s > 30.0)
+        f.runner.interrupt()
+        f.run(5)
+        assert f.runner.done and f.runner.outcome is Outcome.INTERRUPTED
+        cmds = [e["command"] for k, _, e in f.events if k == "command" and e["vehicle"] == 1]
+        stop = "DO_SET_MODE HOLD" if personality == "px4" else "DO_SET_MODE BRAKE"
+        assert cmds[-2:] == [stop, "DO_SET_MODE LAND"]
+        assert all(m == landing for m in _modes(f)), _modes(f)
+
+
+@pytest.mark.parametrize("personality", ["px4", "ardupilot"])
+def test_keepalive_holds_offboard_while_the_formation_sits_still(clear_mission, personality):
+    still = replace(clear_mission, formation=replace(clear_mission.formation, formup_tolerance_m=1e-6,
+                                                     formup_timeout_s=40.0))
+    f = InMemoryFlight(still, personality=personality)
+    f.run(400, until=lambda fl: fl.runner.phase == "formation")
+    start = f.now_s
+    f.run(30.0)
+    assert f.runner.phase == "formation" and f.runner.outcome is None  # no failsafe in 30 s
+    offboard = "OFFBOARD" if personality == "px4" else "GUIDED"
+    assert all(m == offboard for m in _modes(f))
+    sends = [(e["vehicle"], t) for k, t, e in f.events if k == "setpoint" and t >= start]
+    for vid in range(1, 6):
+        times = np.array([t for v, t in sends if v == vid])
+        assert len(times) > 30 and np.diff(times).max() <= 0.4 + 0.011  # keep-alive every 0.4 s
