@@ -1,0 +1,224 @@
+"""``swarmgcs fly``: the asyncio ground station around the sans-IO flight runner (issue 5).
+
+This layer only moves bytes and runs timers: transports deliver bytes to the runner, a timer
+steps it at the mission rate and sends what it wants sent, every message goes to the tlog, and
+Ctrl+C / SIGTERM / a fatal error turn into the runner's safe shutdown before the process exits.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import signal
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from swarmgcs.errors import UsageError
+from swarmgcs.flight.outcome import Outcome
+from swarmgcs.flight.runner import FlightRunner, Snapshot
+from swarmgcs.mission.schema import Mission
+from swarmgcs.world.world import World
+
+#: After an interrupt the shutdown gets this long (wall s) before the process gives up.
+_SHUTDOWN_WALL_S = 20.0
+#: The live view redraws at about 4 Hz; snapshots more often would be wasted.
+_VIEW_PERIOD_S = 0.25
+
+
+@dataclass(frozen=True)
+class FlyOptions:
+    urls: tuple[str, ...] | None = None  #: one per vehicle, mission order; None: the mission's or the emulator
+    speedup: float = 1.0
+    personality: str | None = None  #: the emulated autopilot (default: the mission's)
+    seed: int | None = None
+    out: Path | None = None
+    quiet: bool = False
+    port_offset: int = 0  #: shifts the emulator's ports (tests run beside a real SITL)
+    emulator_timing: Any = None  #: sitl_bridge TimingConfig override (tests shorten the EKF start)
+
+
+@dataclass
+class FlyResult:
+    outcome: Outcome
+    error: str | None
+    metrics: dict[str, Any] | None
+    folder: Path
+
+
+class MissionClock:
+    """Mission seconds: wall seconds since start × speedup (the emulator runs as fast)."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, speedup: float) -> None:
+        self._loop = loop
+        self._t0 = loop.time()
+        self.speedup = speedup
+
+    def now_s(self) -> float:
+        return (self._loop.time() - self._t0) * self.speedup
+
+    def wall_s(self, mission_s: float) -> float:
+        return mission_s / self.speedup
+
+
+def resolve_urls(mission: Mission, options: FlyOptions) -> tuple[str, ...] | None:
+    """URLs from the command line, else from the mission, else None (fly the emulator)."""
+    if options.urls:
+        if len(options.urls) != len(mission.vehicles):
+            raise UsageError(f"--connect: {len(options.urls)} URLs for {len(mission.vehicles)} vehicles "
+                             "(give one per vehicle, in mission order)")
+        return tuple(options.urls)
+    urls = [v.url for v in mission.vehicles]
+    if all(urls):
+        return tuple(u for u in urls if u)
+    if any(urls):
+        raise UsageError("vehicles[].url: give a URL for every vehicle or for none (none flies the emulator)")
+    return None
+
+
+def emulator_for(mission: Mission, world: World, personality: str, speedup: float, port_offset: int = 0,
+                 timing: Any = None):
+    """The embedded emulator: the mission's vehicles at their homes, its world, its limits."""
+    from sitl_bridge.bridge import Bridge
+    from sitl_bridge.config import BridgeConfig, DynamicsConfig, PortPlan, TimingConfig
+
+    lim = mission.limits
+    cfg = BridgeConfig(
+        count=len(mission.vehicles), personality=personality,  # type: ignore[arg-type]
+        speedup=speedup, homes_m=tuple(v.home_m for v in mission.vehicles), origin=mission.origin.geo(),
+        world=world, dynamics=DynamicsConfig(v_max_mps=lim.v_max_mps, a_max_mps2=lim.a_max_mps2),
+        timing=timing or TimingConfig(), ports=PortPlan(offset=port_offset),
+    )
+    return Bridge(cfg)
+
+
+def _status(mission: Mission, snap: Snapshot, mission_elapsed_s: float):
+    from swarmgcs.runtime.liveview import SwarmStatus, VehicleStatus
+
+    elapsed = max(mission_elapsed_s, 1e-9)
+    vehicles = tuple(
+        VehicleStatus(v.id, v.role, v.link_ok, v.telemetry_age_s if math.isfinite(v.telemetry_age_s) else 0.0,  # type: ignore[arg-type]
+                      v.mode, v.armed, v.error_m, v.triggers, v.setpoints / elapsed, v.flags)
+        for v in snap.vehicles)
+    return SwarmStatus(mission.name, snap.phase, snap.mission_time_s, snap.leader_progress, vehicles, snap.message)
+
+
+async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
+    """Fly ``mission`` over MAVLink; returns how it ended. Every exit path runs the runner's
+    safe shutdown first, so no vehicle is left airborne and uncommanded."""
+    from swarmgcs.runtime.liveview import LiveView
+    from swarmgcs.runtime.recorder import RunRecorder
+    from swarmgcs.runtime.transport import open_transport, parse_url
+
+    loop = asyncio.get_running_loop()
+    world = mission.build_world(options.seed)
+    urls = resolve_urls(mission, options)
+    for u in urls or ():
+        parse_url(u)  # a bad URL fails before anything starts
+    bridge = None
+    if urls is None:
+        bridge = emulator_for(mission, world, options.personality or mission.autopilot.personality,
+                              options.speedup, options.port_offset, options.emulator_timing)
+        await bridge.start()
+        urls = tuple(bridge.urls())
+    folder = options.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S-{mission.name}")
+    ids = [v.id for v in mission.vehicles]
+    recorder = RunRecorder(folder, ids)
+    clock = MissionClock(loop, options.speedup)
+    runner = FlightRunner(mission, world, list(urls), recorder.event)
+    recorder.event("start", 0.0, urls=list(urls), speedup=options.speedup, emulator=bridge is not None,
+                   seed=mission.seed if options.seed is None else options.seed)
+    datagram = [parse_url(u).kind in ("udpin", "udpout") for u in urls]
+    transports: list[Any] = [None] * len(urls)
+
+    def flush() -> None:
+        now_unix = time.time()
+        for i, data in runner.take_outgoing():
+            tr = transports[i]
+            if tr is not None:
+                tr.send(data)
+            recorder.record_mavlink(ids[i], data, now_unix)
+
+    def on_bytes(i: int):
+        def handler(data: bytes) -> None:
+            msgs = runner.receive(i, data, clock.now_s(), datagram[i])
+            now_unix = time.time()
+            for msg in msgs:
+                recorder.record_mavlink(ids[i], bytes(msg.get_msgbuf()), now_unix)
+        return handler
+
+    def on_signal(outcome: Outcome) -> None:
+        recorder.event("signal", clock.now_s(), outcome=outcome.name)
+        runner.interrupt(outcome)
+
+    installed = []
+    for sig, outcome in ((signal.SIGINT, Outcome.INTERRUPTED), (signal.SIGTERM, Outcome.TERMINATED)):
+        try:
+            loop.add_signal_handler(sig, on_signal, outcome)
+            installed.append(sig)
+        except (NotImplementedError, RuntimeError, ValueError):  # not the main thread: no signals
+            pass
+
+    view = LiveView(enabled=not options.quiet)
+    view.start()
+    ending_since: float | None = None
+    try:
+        for i, url in enumerate(urls):
+            transports[i] = await open_transport(url, on_bytes(i))
+        period_s = clock.wall_s(mission.dt_s) / 2.0  # step twice per control tick
+        next_view = 0.0
+        while not runner.done:
+            try:
+                runner.step(clock.now_s())
+                flush()
+            except Exception as exc:  # a bug or an I/O failure here: still bring the swarm down
+                recorder.event("fatal", clock.now_s(), error=repr(exc))
+                runner.interrupt(Outcome.FAILED)
+            if runner.outcome is not None and ending_since is None:
+                ending_since = loop.time()
+            if ending_since is not None and loop.time() - ending_since > _SHUTDOWN_WALL_S:
+                recorder.event("shutdown_timeout", clock.now_s())
+                break
+            if loop.time() >= next_view:
+                view.update(_status(mission, runner.snapshot(), clock.now_s()))
+                next_view = loop.time() + _VIEW_PERIOD_S
+            await asyncio.sleep(period_s)
+    finally:
+        view.stop()
+        for sig in installed:
+            loop.remove_signal_handler(sig)
+        for tr in transports:
+            if tr is not None:
+                await tr.close()
+        if bridge is not None:
+            await bridge.stop()
+        outcome = runner.outcome or Outcome.FAILED
+        recorder.event("end", clock.now_s(), outcome=outcome.name, error=runner.error)
+        recorder.close()
+
+    metrics = _report(runner, world, folder, loop.time() - clock._t0)
+    return FlyResult(outcome, runner.error, metrics, folder)
+
+
+def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float) -> dict[str, Any] | None:
+    """The sim contract's metrics computed from telemetry, with the trajectory and the plots."""
+    tr = runner.trajectory
+    if tr is None or tr.length < 2:
+        return None
+    from swarmgcs.sim.metrics import flight_metrics
+    from swarmgcs.sim.plots import write_plots
+
+    view = tr.view()
+    metrics = flight_metrics(view, world, runner.reached_goal, runner.formation_time_s + runner.mission.dt_s, wall_s)
+    metrics["control_ticks"] = runner.ticks
+    metrics["control_tick_misses"] = runner.tick_misses
+    (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    view.save(folder)
+    write_plots(view, world, folder)
+    return metrics
+
+
+def run_fly(mission: Mission, options: FlyOptions) -> FlyResult:
+    return asyncio.run(fly(mission, options))
