@@ -33,6 +33,19 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=Path, default=None, help="folder for metrics, trajectories and plots")
     sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object on stdout")
 
+    fly = sub.add_parser("fly", help="fly the mission over MAVLink (the built-in emulator when no URL is given)")
+    fly.add_argument("mission", type=Path)
+    fly.add_argument("--connect", action="append", metavar="URL", default=None,
+                     help="MAVLink URL of a vehicle, once per vehicle in mission order "
+                          "(udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyX:BAUD)")
+    fly.add_argument("--speedup", type=float, default=1.0, help="run the emulator and the ground station K times faster")
+    fly.add_argument("--personality", choices=["px4", "ardupilot"], default=None, help="the emulated autopilot")
+    fly.add_argument("--seed", type=int, default=None, help="obstacle seed (as swarmgcs sim --seed)")
+    fly.add_argument("--out", type=Path, default=None, help="run folder (default: runs/<time>-<mission>)")
+    fly.add_argument("--quiet", action="store_true", help="no live view")
+    fly.add_argument("--json", action="store_true", help="print the metrics as one JSON object on stdout at the end")
+    fly.add_argument("--port-offset", type=int, default=0, help="shift the embedded emulator's ports")
+
     bench = sub.add_parser("bench", help="Monte Carlo over a range of seeds")
     bench.add_argument("mission", type=Path)
     bench.add_argument("--seeds", required=True, help="half-open range A:B")
@@ -135,11 +148,39 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_fly(args: argparse.Namespace) -> int:
+    from swarmgcs.mission import load_mission
+    from swarmgcs.runtime.app import FlyOptions, run_fly
+
+    if args.speedup <= 0:
+        raise UsageError(f"--speedup: must be > 0, got {args.speedup}")
+    if args.seed is not None and args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    mission = load_mission(args.mission)
+    options = FlyOptions(urls=tuple(args.connect) if args.connect else None, speedup=args.speedup,
+                         personality=args.personality, seed=args.seed, out=args.out, quiet=args.quiet or args.json,
+                         port_offset=args.port_offset)
+    result = run_fly(mission, options)
+    if args.json and result.metrics is not None:
+        print(json.dumps(result.metrics))
+    if result.error:
+        print(f"swarmgcs: {result.outcome.name.lower()}: {result.error}", file=sys.stderr)
+    elif not args.json:
+        m = result.metrics or {}
+        print(f"mission {mission.name}: {result.outcome.name.lower()}"
+              + (f", formation error p50 {m['formation_error_p50_m']:.3f} m, {m['setpoint_rate_hz']:.2f} setpoints/s per vehicle"
+                 if m.get("formation_error_p50_m") is not None else "")
+              + f"; logs in {result.folder}/")
+    return result.outcome.value
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "sim":
             return _cmd_sim(args)
+        if args.command == "fly":
+            return _cmd_fly(args)
         if args.command == "bench":
             return _cmd_bench(args)
     except SwarmgcsError as exc:
