@@ -1,0 +1,77 @@
+"""The deterministic in-process simulator (issue 2 §6): the control core flying the mission.
+
+Same mission, seed and policy give the same numbers to the bit: nothing here reads a clock
+except ``wall_time_s``, and every random draw comes from generators seeded by the run's seed.
+The vehicles start airborne at their staging positions, form up, and fly the tunnel; each holds
+the last acceleration setpoint it was sent, exactly as PX4 offboard or ArduPilot GUIDED would.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmgcs.core.dynamics import point_mass_step
+from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
+from swarmgcs.mission.schema import Mission
+from swarmgcs.sim.metrics import flight_metrics
+from swarmgcs.sim.trajectory import Trajectory
+from swarmgcs.world.world import World
+
+Array = NDArray[np.float64]
+Policy = Literal["event", "periodic"]
+
+
+@dataclass
+class SimResult:
+    metrics: dict[str, Any]
+    trajectory: Trajectory
+    world: World
+    formup_time_s: float | None
+
+
+def simulate(
+    mission: Mission,
+    seed: int | None = None,
+    policy: Policy | None = None,
+    progress: Callable[[float, float], None] | None = None,
+) -> SimResult:
+    """Fly ``mission`` with obstacles placed by ``seed``; returns metrics and the trajectory.
+
+    ``policy`` overrides the mission's transmission policy. ``progress(t_s, time_limit_s)`` is
+    called about once per simulated second.
+    """
+    wall_start = time.perf_counter()
+    m = mission if policy is None else replace(mission, transmission=replace(mission.transmission, policy=policy))
+    world = m.build_world(seed)
+    lim = m.limits
+    p = np.array([v.staging_m for v in m.vehicles], dtype=float)
+    v = np.zeros_like(p)
+    plan = SwarmPlan.build(m, world, p[m.leader_index])
+    max_ticks = int(np.ceil(m.control.time_limit_s / m.dt_s)) + 1
+    tr = Trajectory(tuple(v_.id for v_ in m.vehicles), plan.leader, max_ticks)
+    state = swarm_init(len(p), plan)
+    reached = False
+    next_progress = 1.0
+    for k in range(max_ticks):
+        t = k * m.dt_s
+        state, tick = swarm_step(state, plan, p, v, t)
+        tr.record(t, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent)
+        if tick.reached:
+            reached = True
+            break
+        # The vehicles fly what they hold (§2.1).
+        p, v = point_mass_step(p, v, tick.held_mps2, m.dt_s, lim.v_max_mps, lim.a_max_mps2)
+        if progress is not None and t >= next_progress:
+            progress(t, m.control.time_limit_s)
+            next_progress += 1.0
+    mission_time = tr.t[tr.length - 1] + m.dt_s if tr.length else 0.0
+    metrics = flight_metrics(tr, world, reached, mission_time, 0.0)
+    metrics["formup_time_s"] = state.formup_time_s
+    metrics["wall_time_s"] = time.perf_counter() - wall_start
+    return SimResult(metrics, tr.view(), world, state.formup_time_s)
