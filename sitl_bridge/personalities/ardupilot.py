@@ -87,6 +87,7 @@ class ArduPilotPersonality(Personality):
         self.flight_sw_version = (major << 24) | (minor << 16) | (patch << 8) | 0  # DEV
         self.submode = "hold"  # guided: hold | pos | velaccel | accel
         self.vel_target: Vec = (0.0, 0.0, 0.0)
+        self.vel_cmd: Vec = (0.0, 0.0, 0.0)  # velocity asked for; vel_target is shaped toward it
         self.acc_target: Vec = (0.0, 0.0, 0.0)
         self.gcs_failsafe = False
 
@@ -246,7 +247,7 @@ class ArduPilotPersonality(Personality):
         if sub == "accel":
             self.acc_target = acc  # type: ignore[assignment]
         elif sub == "velaccel":
-            self.vel_target = vel  # type: ignore[assignment]
+            self.vel_cmd = vel  # type: ignore[assignment]
             self.acc_target = acc if acc is not None else (0.0, 0.0, 0.0)
         else:
             ap.hold_m = pos  # type: ignore[assignment]
@@ -268,7 +269,7 @@ class ArduPilotPersonality(Personality):
     def _stop(self) -> None:
         ap = self.ap
         self.submode = "hold"
-        self.vel_target = self.acc_target = (0.0, 0.0, 0.0)
+        self.vel_target = self.vel_cmd = self.acc_target = (0.0, 0.0, 0.0)
         ap.hold_m = ap.position_true
         if ap.armed and ap.behaviour != TAKEOFF:
             ap.behaviour = HOLD
@@ -282,7 +283,7 @@ class ArduPilotPersonality(Personality):
             if now_s - ap.last_setpoint_s > float(ap.params["GUID_TIMEOUT"]) + 1e-9:
                 # GUID_TIMEOUT: targets zeroed, the copter brakes to a stop, stays GUIDED.
                 self.submode = "hold"
-                self.vel_target = self.acc_target = (0.0, 0.0, 0.0)
+                self.vel_target = self.vel_cmd = self.acc_target = (0.0, 0.0, 0.0)
                 ap.behaviour = BRAKE
                 ap.event("guid_timeout")
         if ap.behaviour == BRAKE:
@@ -359,11 +360,22 @@ class ArduPilotPersonality(Personality):
         if self.submode == "hold":
             return to_point(p, v, ap.hold_m, self.limits())
         a, vt, pt = self.acc_target, self.vel_target, ap.hold_m
-        if self.submode in ("accel", "velaccel"):
-            if self.submode == "accel":
-                vt = (vt[0] + a[0] * dt, vt[1] + a[1] * dt, vt[2] + a[2] * dt)
-            pt = (pt[0] + vt[0] * dt, pt[1] + vt[1] * dt, pt[2] + vt[2] * dt)
-            self.vel_target, ap.hold_m = vt, pt
+        if self.submode == "pos" and vt == (0.0, 0.0, 0.0) and a == (0.0, 0.0, 0.0):
+            return to_point(p, v, pt, self.limits())  # set_destination: shaped flight to a point
+        if self.submode == "velaccel":
+            # input_vel_accel(): the velocity target moves toward the command within the
+            # acceleration limit, and that change is fed forward.
+            lim = self.limits()
+            dv = tuple(c - t for c, t in zip(self.vel_cmd, vt))
+            n = math.sqrt(sum(x * x for x in dv))
+            step = min(1.0, lim.a_xy_mps2 * dt / n) if n > 0 else 0.0
+            new_vt = tuple(t + x * step for t, x in zip(vt, dv))
+            a = tuple(ai + (nv - t) / dt for ai, nv, t in zip(a, new_vt, vt))  # type: ignore[assignment]
+            vt = new_vt  # type: ignore[assignment]
+        elif self.submode == "accel":
+            vt = (vt[0] + a[0] * dt, vt[1] + a[1] * dt, vt[2] + a[2] * dt)
+        pt = (pt[0] + vt[0] * dt, pt[1] + vt[1] * dt, pt[2] + vt[2] * dt)
+        self.vel_target, ap.hold_m = vt, pt
         opts = int(ap.params["GUID_OPTIONS"])
         kp_xy = 0.0 if opts & (1 << 4) else KP_POS_PER_S  # bit 4: don't stabilise position XY
         kv_xy = 0.0 if opts & (1 << 5) else KV_VEL_PER_S  # bit 5: don't stabilise velocity XY
