@@ -222,3 +222,15 @@ def test_guided_options_bits_disable_xy_stabilisation():
     guided_airborne(d)
     d.run(1.0, every=lambda: d.accel((1.0, 0, 0)))
     assert d.vehicle().velocity_m[0] == pytest.approx(1.0, abs=0.05)
+
+
+def test_land_from_ten_metres_disarms_about_27_s_later_with_default_timing():
+    d = Driver(ap_cfg(timing=TimingConfig(ekf_origin_delay_s=0.0, wait_for_client=False)))
+    guided_airborne(d, alt_m=10.0)
+    ap = d.vehicle()
+    assert d.command(M.MAV_CMD_NAV_LAND).result == 0
+    t0 = d.sim.now_s
+    while ap.armed and d.sim.now_s - t0 < 40:
+        d.run(0.1)
+    assert 25.0 <= d.sim.now_s - t0 <= 29.0
+    assert ap.landed and ap.mode_name == "LAND"
