@@ -55,6 +55,7 @@ class Counters:
     unhandled: int = 0
     internal_errors: int = 0
     packets: int = 0
+    chunks: int = 0  # datagrams / TCP reads handed to receive_bytes
 
 
 class Autopilot:
@@ -375,6 +376,7 @@ class Autopilot:
         self.now_s = now_s
         if not self.powered or not self.booted:
             return []
+        self.counters.chunks += 1
         codec = self.links[link].codec
         try:
             before = (codec.signing.reject_count, codec.signing.badsig_count)

@@ -133,15 +133,22 @@ def test_fuzz_over_the_px4_udp_port():
             send(M.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
             time.sleep(0.05)
             assert ap.armed
-            for n in range(N_DATAGRAMS):
+            # Send until 10,000 fuzz datagrams have reached the vehicle (the kernel drops some
+            # when the receive buffer is full; those do not count).
+            start = ap.counters.chunks
+            sent = n = 0
+            while ap.counters.chunks - start - sent // 50 < N_DATAGRAMS and n < 3 * N_DATAGRAMS:
                 s.sendto(_mutant(rng, corpus), ("127.0.0.1", local))
+                n += 1
                 if n % 50 == 0:
                     send(sp(-1.0 if ap.position_m[2] < 3 else 0.0))
-                    time.sleep(0.001)
+                    sent += 50
+                    time.sleep(0.002)
             for _ in range(20):
                 send(sp(-1.0))
                 time.sleep(0.01)
             assert ap.counters.internal_errors == 0 and ap.counters.bad_data > 1000
+            assert ap.counters.chunks - start - sent // 50 >= N_DATAGRAMS
             assert ap.armed and ap.position_m[2] > 1.0
             s.setblocking(False)  # drop the backlog of answers to the fuzz's valid queries
             try:
