@@ -117,21 +117,37 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
 
 
 async def _serve(cfg: BridgeConfig) -> None:
+    """Run until SIGINT or SIGTERM (how a parent process such as ``swarmgcs fly`` stops it)."""
+    import signal
+
     from .bridge import Bridge
 
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.add_signal_handler(sig, stop.set)
+        except (NotImplementedError, RuntimeError):  # not on this platform / thread
+            pass
     bridge = Bridge(cfg)
     await bridge.start()
-    print(f"sitl-bridge: {cfg.count} x {cfg.personality} at speedup {cfg.speedup:g}", file=sys.stderr)
+    print(f"sitl-bridge: {cfg.count} x {cfg.personality} at speedup {cfg.speedup:g}", file=sys.stderr, flush=True)
     for i, url in enumerate(bridge.urls()):
-        print(f"  vehicle {i + 1}: {url}", file=sys.stderr)
+        print(f"  vehicle {i + 1}: {url}", file=sys.stderr, flush=True)
+    reported = 0.0
     try:
-        while True:
-            await asyncio.sleep(10.0)
-            if bridge.slip_wall_s > 0:
-                print(f"sitl-bridge: host too slow, sim time {bridge.slip_wall_s:.2f} wall s behind",
-                      file=sys.stderr)
+        while not stop.is_set():
+            try:
+                await asyncio.wait_for(stop.wait(), timeout=10.0)
+            except asyncio.TimeoutError:
+                pass
+            if bridge.slip_wall_s > reported + 1e-3:
+                reported = bridge.slip_wall_s
+                print(f"sitl-bridge: host too slow: sim time has fallen {reported:.2f} wall s behind "
+                      f"(sim {bridge.now_s:.1f} s)", file=sys.stderr, flush=True)
     finally:
         await bridge.stop()
+        print(f"sitl-bridge: stopped at sim {bridge.now_s:.1f} s", file=sys.stderr, flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -121,3 +121,4 @@ def test_python_m_sitl_bridge_runs_and_serves():
         proc.terminate()
         _, err = proc.communicate(timeout=10)
     assert "vehicle 1: udpin:127.0.0.1:" in err
+    assert "stopped at sim" in err and proc.returncode == 0  # SIGTERM stops it cleanly
