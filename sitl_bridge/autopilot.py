@@ -32,6 +32,10 @@ Out = list[tuple[int, bytes]]
 #: How far above its ground a vehicle must be to count as airborne (m). Reason: anything
 #: smaller than a landing gear's compression is still "on the ground".
 AIRBORNE_ALT_M = 0.05
+#: Vertical speed at touchdown above which the vehicle crashes (m/s). Reason: landings are
+#: flown at 0.5–0.7 m/s (LAND_SPEED, MPC_LAND_SPEED); a multicopter's gear takes ~2 m/s; 3 m/s
+#: into the ground breaks props, as a real vehicle or a Gazebo/SIM model would flip.
+CRASH_IMPACT_MPS = 3.0
 
 
 @dataclass
@@ -315,8 +319,11 @@ class Autopilot:
             self.counters.internal_errors += 1
 
     def after_step(self, now_s: float, impact_mps: float) -> None:
-        """After the physics step: landing detection, auto-disarm."""
+        """After the physics step: hard-impact crash, landing detection, auto-disarm."""
         self.now_s = now_s
+        if impact_mps > CRASH_IMPACT_MPS and not self.crashed and self.powered:
+            self.crash(f"the ground at {impact_mps:.1f} m/s")
+            return
         if self.armed:
             self.armed_time_s += self.fleet.dyn.step_s
             if self.airborne:

@@ -127,3 +127,17 @@ def test_injected_failure_at_given_time(kind):
         assert out == [] and not ap.powered  # silent
     else:
         assert d.last("HEARTBEAT", out).system_status == M.MAV_STATE_EMERGENCY
+
+
+def test_hitting_the_ground_hard_crashes_but_landing_does_not():
+    d = Driver(px4_cfg())
+    ap = d.vehicle()
+    _takeoff_offboard(d, 1, 6.0)
+    d.run(3.0, every=lambda: d.send(M.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, 0, 0, 3.0, 0, 0)))  # 3 m/s² down, no flare
+    assert ap.crashed and ap.crash_reason.startswith("the ground at")
+    d2 = Driver(px4_cfg())
+    _takeoff_offboard(d2, 1, 3.0)
+    d2.command(M.MAV_CMD_NAV_LAND)
+    d2.run(10.0)
+    assert d2.vehicle().landed and not d2.vehicle().crashed
