@@ -112,6 +112,7 @@ class FlightRunner:
         self.ticks = 0
         self._progress = 0.0
         self._arm_commanded = False
+        self.tick_inputs_s: list[float] = []  #: receive times of the telemetry the last tick used
 
     # --- the I/O boundary -----------------------------------------------------------------
     def receive(self, index: int, data: bytes, now_s: float, datagram: bool = False) -> list[Any]:
@@ -360,18 +361,30 @@ class FlightRunner:
                 raise FlightError(f"{self.names[i]}: disarmed in flight" + (f" ({link.recent_text(self.now_s)})" if link.recent_text(self.now_s) else ""))
 
     def _ticks(self) -> Generator[float, None, None]:
-        """Yield once per control tick (mission rate) with the tick's time; counts deadline misses."""
+        """Yield once per control tick with its time (else −1 while waiting).
+
+        A tick runs as soon as every vehicle has sent fresh telemetry within half a period of
+        when it is due (so the freshest state is used at once: low telemetry-to-setpoint
+        latency), and at the latest half a period after it was due. A tick that runs a whole
+        period or more late is a deadline miss; the schedule then restarts from now.
+        """
         dt = self.mission.dt_s
         next_tick = self.now_s
+        seen = [l.telemetry.position_s or -math.inf for l in self.links]
         while True:
-            while self.now_s < next_tick:
+            while True:
+                fresh = all((l.telemetry.position_s or -math.inf) > s for l, s in zip(self.links, seen))
+                if self.now_s >= next_tick + 0.5 * dt or (fresh and self.now_s >= next_tick - 0.5 * dt):
+                    break
                 yield -1.0
             late = self.now_s - next_tick
-            if late > dt:  # a whole tick late: count it and resynchronise
-                self.tick_misses += int(late // dt)
+            if late >= dt:
+                self.tick_misses += 1
                 next_tick = self.now_s
+            seen = [l.telemetry.position_s or -math.inf for l in self.links]
             self.ticks += 1
-            yield next_tick
+            self.tick_inputs_s = seen
+            yield self.now_s
             next_tick += dt
 
     def _staging(self) -> Phase:

@@ -141,12 +141,36 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
                 tr.send(data)
             recorder.record_mavlink(ids[i], data, now_unix)
 
+    latencies_ms: list[float] = []
+    counters = {"ticks": 0, "sent": 0}
+    pending = {"scheduled": False}
+
+    def pump() -> None:
+        """Step the runner now and send what it wants sent; measure telemetry-to-setpoint latency."""
+        pending["scheduled"] = False
+        if runner.done:
+            return
+        try:
+            runner.step(clock.now_s())
+            flush()
+        except Exception as exc:  # a bug or an I/O failure here: still bring the swarm down
+            recorder.event("fatal", clock.now_s(), error=repr(exc))
+            runner.interrupt(Outcome.FAILED)
+        sent = int(runner.setpoints_sent.sum())
+        if runner.ticks != counters["ticks"] and sent != counters["sent"] and runner.tick_inputs_s:
+            newest = max(runner.tick_inputs_s)
+            latencies_ms.append((clock.now_s() - newest) / options.speedup * 1e3)
+        counters["ticks"], counters["sent"] = runner.ticks, sent
+
     def on_bytes(i: int):
         def handler(data: bytes) -> None:
             msgs = runner.receive(i, data, clock.now_s(), datagram[i])
             now_unix = time.time()
             for msg in msgs:
                 recorder.record_mavlink(ids[i], bytes(msg.get_msgbuf()), now_unix)
+            if msgs and not pending["scheduled"]:  # fresh telemetry: step as soon as the burst is in
+                pending["scheduled"] = True
+                loop.call_soon(pump)
         return handler
 
     def on_signal(outcome: Outcome) -> None:
@@ -167,15 +191,10 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     try:
         for i, url in enumerate(urls):
             transports[i] = await open_transport(url, on_bytes(i))
-        period_s = clock.wall_s(mission.dt_s) / 2.0  # step twice per control tick
+        period_s = clock.wall_s(mission.dt_s) / 2.0  # also step on a timer: retries, deadlines
         next_view = 0.0
         while not runner.done:
-            try:
-                runner.step(clock.now_s())
-                flush()
-            except Exception as exc:  # a bug or an I/O failure here: still bring the swarm down
-                recorder.event("fatal", clock.now_s(), error=repr(exc))
-                runner.interrupt(Outcome.FAILED)
+            pump()
             if runner.outcome is not None and ending_since is None:
                 ending_since = loop.time()
             if ending_since is not None and loop.time() - ending_since > _SHUTDOWN_WALL_S:
@@ -198,11 +217,12 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         recorder.event("end", clock.now_s(), outcome=outcome.name, error=runner.error)
         recorder.close()
 
-    metrics = _report(runner, world, folder, loop.time() - clock._t0)
+    metrics = _report(runner, world, folder, loop.time() - clock._t0, latencies_ms)
     return FlyResult(outcome, runner.error, metrics, folder)
 
 
-def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float) -> dict[str, Any] | None:
+def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float,
+            latencies_ms: list[float]) -> dict[str, Any] | None:
     """The sim contract's metrics computed from telemetry, with the trajectory and the plots."""
     tr = runner.trajectory
     if tr is None or tr.length < 2:
@@ -214,6 +234,11 @@ def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float) -> 
     metrics = flight_metrics(view, world, runner.reached_goal, runner.formation_time_s + runner.mission.dt_s, wall_s)
     metrics["control_ticks"] = runner.ticks
     metrics["control_tick_misses"] = runner.tick_misses
+    if latencies_ms:
+        import numpy as np
+
+        p50, p99 = np.percentile(latencies_ms, [50, 99])
+        metrics["telemetry_to_setpoint_ms"] = {"p50": float(p50), "p99": float(p99), "count": len(latencies_ms)}
     (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     view.save(folder)
     write_plots(view, world, folder)
