@@ -188,10 +188,10 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     view = LiveView(enabled=not options.quiet)
     view.start()
     ending_since: float | None = None
+    period_s = clock.wall_s(mission.dt_s) / 2.0  # also step on a timer: retries, deadlines
     try:
         for i, url in enumerate(urls):
             transports[i] = await open_transport(url, on_bytes(i))
-        period_s = clock.wall_s(mission.dt_s) / 2.0  # also step on a timer: retries, deadlines
         next_view = 0.0
         while not runner.done:
             pump()
@@ -204,6 +204,18 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
                 view.update(_status(mission, runner.snapshot(), clock.now_s()))
                 next_view = loop.time() + _VIEW_PERIOD_S
             await asyncio.sleep(period_s)
+    except BaseException as exc:  # cancelled, KeyboardInterrupt, a bug: the safe stop still runs
+        recorder.event("fatal", clock.now_s(), error=repr(exc))
+        runner.interrupt(Outcome.INTERRUPTED if isinstance(exc, (asyncio.CancelledError, KeyboardInterrupt))
+                         else Outcome.FAILED)
+        deadline = loop.time() + _SHUTDOWN_WALL_S
+        while not runner.done and loop.time() < deadline:
+            pump()
+            try:
+                await asyncio.sleep(period_s)
+            except asyncio.CancelledError:
+                continue
+        raise
     finally:
         view.stop()
         for sig in installed:
