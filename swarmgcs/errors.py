@@ -35,3 +35,16 @@ class UsageError(SwarmgcsError):
     """Bad command-line arguments that argparse could not catch (e.g. a bad seed range)."""
 
     exit_status = 2
+
+
+class TransportError(SwarmgcsError):
+    """A MAVLink link URL is malformed, or its socket or serial device cannot be opened.
+
+    The message is one line naming the URL and what is wrong (for a bad URL, also the accepted forms).
+    """
+
+
+class RecorderError(SwarmgcsError):
+    """The run record cannot be written: the run folder or a log file cannot be created, a log of
+    that name already exists (a previous run is never overwritten), or the recorder is misused
+    (closed, unknown vehicle, not one whole MAVLink frame)."""

@@ -1,0 +1,6 @@
+"""Asyncio runtime of ``swarmgcs fly``: byte transports, the per-run record and the live view.
+
+The asyncio layer only moves bytes and runs timers; MAVLink protocol logic lives in sans-IO
+objects elsewhere. Import the submodules directly (``swarmgcs.runtime.transport`` ...): rich is
+only imported by :mod:`swarmgcs.runtime.liveview`.
+"""
