@@ -1,0 +1,644 @@
+"""MAVLink byte transports opened from MAVProxy-style URLs, for asyncio.
+
+A transport only moves bytes: it hands whatever arrives to ``on_bytes`` and writes what it is
+given. It knows nothing of MAVLink framing; the caller's MAVLink parser reassembles messages.
+UDP datagrams are delivered whole; TCP and serial deliver chunks as the OS returns them.
+
+Accepted URLs (see :func:`parse_url`)::
+
+    udpin:HOST:PORT     bind HOST:PORT, reply to the peer heard most recently
+    udpout:HOST:PORT    send to HOST:PORT from an ephemeral local port, receive its replies
+    tcp:HOST:PORT       connect; reconnect with backoff when refused or dropped (ArduPilot SITL)
+    tcpin:HOST:PORT     listen; one client at a time (a new client replaces the old one)
+    serial:DEVICE:BAUD  serial port, e.g. serial:/dev/ttyUSB0:57600
+    DEVICE:BAUD         the same, e.g. /dev/ttyACM0:115200 (also DEVICE,BAUD as pymavlink takes)
+
+Sending never blocks and never raises for a link that is down: MAVLink is lossy by design (every
+stream is periodic, every command is retried by the layer above), so a message that cannot go
+out now is dropped and counted in :attr:`Transport.stats`, never queued for later.
+"""
+
+from __future__ import annotations
+
+import abc
+import asyncio
+import contextlib
+import ipaddress
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from swarmgcs.errors import TransportError
+
+try:  # POSIX only; without it a serial URL still parses but cannot be opened
+    import termios
+except ImportError:  # pragma: no cover - Windows
+    termios = None  # type: ignore[assignment]
+
+__all__ = [
+    "ACCEPTED_FORMS",
+    "Endpoint",
+    "ReconnectPolicy",
+    "Transport",
+    "TransportError",
+    "TransportStats",
+    "open_transport",
+    "parse_url",
+]
+
+Kind = Literal["udpin", "udpout", "tcp", "tcpin", "serial"]
+OnBytes = Callable[[bytes], None]
+
+ACCEPTED_FORMS = (
+    "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, "
+    "serial:DEVICE:BAUD, DEVICE:BAUD (e.g. /dev/ttyACM0:115200)"
+)
+_NET_KINDS = ("udpin", "udpout", "tcp", "tcpin")
+_STANDARD_BAUDS = (
+    1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000,
+    921600, 1000000, 1152000, 1500000, 2000000, 2500000, 3000000, 3500000, 4000000,
+)  # fmt: skip
+#: Bytes a stream transport may hold unsent before it drops new messages: at 57600 baud that is
+#: about 9 s of radio time, beyond which queued setpoints are stale and only add latency.
+WRITE_BUFFER_LIMIT_BYTES = 64 * 1024
+_READ_CHUNK_BYTES = 4096
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """Where a link goes: ``host``/``port`` for network kinds, ``device``/``baud`` for serial.
+
+    The fields not used by ``kind`` are ``None``.
+    """
+
+    kind: Kind
+    host: str | None = None
+    port: int | None = None
+    device: str | None = None
+    baud: int | None = None
+
+
+@dataclass(frozen=True)
+class ReconnectPolicy:
+    """Exponential backoff for ``tcp:`` (and reopening a lost serial device).
+
+    The wait after the n-th consecutive failure is ``min(initial_s * factor**(n-1), max_s)``;
+    it resets once a connection is made. ``connect_timeout_s`` bounds one connect attempt
+    (a black-holed host would otherwise take the OS's ~2 min SYN timeout).
+    """
+
+    initial_s: float = 0.2
+    max_s: float = 5.0
+    factor: float = 2.0
+    connect_timeout_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not (0 < self.initial_s <= self.max_s) or self.factor < 1 or self.connect_timeout_s <= 0:
+            raise ValueError(f"invalid ReconnectPolicy {self}")
+
+    def delay_s(self, failures: int) -> float:
+        """Wait in s after ``failures`` (>= 1) consecutive failed attempts."""
+        return float(min(self.initial_s * self.factor ** max(failures - 1, 0), self.max_s))
+
+
+@dataclass(frozen=True)
+class TransportStats:
+    """Counters of one transport since it was opened (a snapshot).
+
+    ``datagrams_in``/``datagrams_out`` count UDP datagrams, or for TCP and serial the chunks read
+    and the :meth:`Transport.send` calls written. ``dropped``/``bytes_dropped`` count sends that
+    were discarded (link down, no peer yet, write buffer full, closed). ``connections`` counts
+    links established: TCP connects or accepts, serial opens, udpin peer changes (the first peer
+    counts), 1 for udpout. ``connect_failures`` counts failed connect/reopen attempts, and
+    ``errors`` socket errors reported by the OS (e.g. ICMP port unreachable) and exceptions
+    raised by ``on_bytes`` (reported to the event loop's exception handler, the link stays up).
+    """
+
+    bytes_in: int = 0
+    bytes_out: int = 0
+    datagrams_in: int = 0
+    datagrams_out: int = 0
+    dropped: int = 0
+    bytes_dropped: int = 0
+    connections: int = 0
+    connect_failures: int = 0
+    errors: int = 0
+
+
+def _bad(url: str, what: str) -> TransportError:
+    return TransportError(f"bad MAVLink URL {url!r}: {what}; accepted forms: {ACCEPTED_FORMS}")
+
+
+def _parse_port(url: str, text: str, kind: str) -> int:
+    if not text.isdecimal():
+        raise _bad(url, f"port {text!r} is not a number" if text else "port missing")
+    port = int(text)
+    if port > 65535:
+        raise _bad(url, f"port {port} is out of range 1..65535")
+    if port == 0 and kind in ("udpout", "tcp"):
+        raise _bad(url, f"{kind} needs the remote's port, not 0")
+    return port
+
+
+def _parse_host(url: str, text: str) -> str:
+    if text.startswith("//"):
+        raise _bad(url, "no '//' after the scheme (write tcp:127.0.0.1:5760, not tcp://...)")
+    if text.startswith("[") and text.endswith("]"):
+        text = text[1:-1]
+        try:
+            ipaddress.IPv6Address(text)
+        except ValueError:
+            raise _bad(url, f"{text!r} in brackets is not an IPv6 address") from None
+        return text
+    if not text:
+        raise _bad(url, "host missing (e.g. 127.0.0.1)")
+    if ":" in text:
+        raise _bad(url, f"host {text!r} contains ':' (write IPv6 addresses in brackets)")
+    if any(c.isspace() for c in text):
+        raise _bad(url, f"host {text!r} contains whitespace")
+    return text
+
+
+def _parse_serial(url: str, rest: str) -> Endpoint:
+    sep = max(rest.rfind(":"), rest.rfind(","))
+    device, baud_text = (rest[:sep], rest[sep + 1 :]) if sep >= 0 else (rest, "")
+    if not device:
+        raise _bad(url, "serial device missing (e.g. /dev/ttyUSB0)")
+    if not baud_text:
+        raise _bad(url, "baud rate missing (e.g. /dev/ttyUSB0:57600)")
+    if not baud_text.isdecimal():
+        raise _bad(url, f"baud rate {baud_text!r} is not a number")
+    baud = int(baud_text)
+    if baud not in _STANDARD_BAUDS:
+        raise _bad(url, f"baud rate {baud} is not a standard rate ({', '.join(map(str, _STANDARD_BAUDS))})")
+    return Endpoint("serial", device=device, baud=baud)
+
+
+def parse_url(url: str) -> Endpoint:
+    """Parse a link URL (forms in the module docstring) into an :class:`Endpoint`.
+
+    Port 0 is allowed for ``udpin``/``tcpin`` (the OS picks a free port; see
+    :attr:`Transport.local_address`). Host names are resolved when the link opens.
+
+    Raises:
+        TransportError: one line naming the URL, what is wrong and the accepted forms.
+    """
+    text = url.strip()
+    if not text:
+        raise _bad(url, "empty")
+    if text.startswith("/"):
+        return _parse_serial(url, text)
+    scheme, sep, rest = text.partition(":")
+    if not sep:
+        raise _bad(url, "no scheme")
+    if scheme == "serial":
+        return _parse_serial(url, rest)
+    if scheme not in _NET_KINDS:
+        hint = " (say udpin: to listen or udpout: to send)" if scheme == "udp" else ""
+        raise _bad(url, f"unknown scheme {scheme!r}{hint}")
+    host_text, sep, port_text = rest.rpartition(":")
+    if not sep:
+        if rest.startswith("//"):
+            _parse_host(url, rest)
+        raise _bad(url, "port missing")
+    return Endpoint(scheme, host=_parse_host(url, host_text), port=_parse_port(url, port_text, scheme))  # type: ignore[arg-type]
+
+
+def _is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class Transport(abc.ABC):
+    """A MAVLink byte link. Create with :func:`open_transport`; close with :meth:`close`."""
+
+    def __init__(self, endpoint: Endpoint, on_bytes: OnBytes) -> None:
+        self.endpoint = endpoint
+        self._on_bytes = on_bytes
+        self._c: dict[str, int] = dict.fromkeys(TransportStats.__dataclass_fields__, 0)
+        self._closed = False
+
+    @property
+    @abc.abstractmethod
+    def connected(self) -> bool:
+        """True while bytes can go out: TCP/serial connected, udpin has heard a peer."""
+
+    @property
+    def stats(self) -> TransportStats:
+        """Snapshot of the counters (see :class:`TransportStats`)."""
+        return TransportStats(**self._c)
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        """Bound (host, port) of a socket transport (useful with port 0); None for serial."""
+        return None
+
+    def send(self, data: bytes) -> None:
+        """Queue ``data`` for sending without blocking.
+
+        If the link is not connected yet (or any more), has no peer to reply to, is closed, or
+        its write buffer is full, ``data`` is dropped and counted — MAVLink is lossy anyway, and
+        the layer above resends. Never raises for a down link.
+        """
+        if self._closed or not self.connected or not self._write(data):
+            self._drop(data)
+            return
+        self._c["bytes_out"] += len(data)
+        self._c["datagrams_out"] += 1
+
+    async def close(self) -> None:
+        """Stop reconnecting and close the socket or device. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        await self._close()
+
+    @abc.abstractmethod
+    def _write(self, data: bytes) -> bool:
+        """Hand ``data`` to the OS or asyncio; False means it was not taken (count a drop)."""
+
+    @abc.abstractmethod
+    async def _close(self) -> None: ...
+
+    def _drop(self, data: bytes) -> None:
+        self._c["dropped"] += 1
+        self._c["bytes_dropped"] += len(data)
+
+    def _deliver(self, data: bytes) -> None:
+        self._c["bytes_in"] += len(data)
+        self._c["datagrams_in"] += 1
+        try:
+            self._on_bytes(data)
+        except Exception as exc:  # a parser bug must not take the link down
+            self._c["errors"] += 1
+            asyncio.get_running_loop().call_exception_handler(
+                {"message": f"on_bytes raised for {self!r}", "exception": exc}
+            )
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.endpoint}>"
+
+
+# ----------------------------------------------------------------------------------------- UDP
+
+
+class _DatagramProtocol(asyncio.DatagramProtocol):
+    def __init__(self, owner: _Udp) -> None:
+        self.owner = owner
+
+    def datagram_received(self, data: bytes, addr: Any) -> None:
+        self.owner._received(data, addr)
+
+    def error_received(self, exc: Exception) -> None:
+        self.owner._c["errors"] += 1
+
+
+class _Udp(Transport):
+    _transport: asyncio.DatagramTransport
+
+    async def _open(self, **kwargs: Any) -> None:
+        loop = asyncio.get_running_loop()
+        try:
+            self._transport, _ = await loop.create_datagram_endpoint(
+                lambda: _DatagramProtocol(self), **kwargs
+            )
+        except OSError as exc:
+            raise TransportError(f"cannot open {_url(self.endpoint)}: {exc.strerror or exc}") from exc
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        return self._transport.get_extra_info("sockname")[:2]
+
+    def _received(self, data: bytes, addr: Any) -> None:
+        self._deliver(data)
+
+    async def _close(self) -> None:
+        self._transport.close()
+
+
+class _UdpIn(_Udp):
+    """Replies go to the peer heard most recently only: pymavlink's udpin fans out to every peer
+    ever heard, which with one link per vehicle would send one vehicle's setpoints to another."""
+
+    peer: tuple[Any, ...] | None = None
+
+    @property
+    def connected(self) -> bool:
+        return self.peer is not None and not self._closed
+
+    def _received(self, data: bytes, addr: Any) -> None:
+        if addr != self.peer:
+            self.peer = addr
+            self._c["connections"] += 1
+        self._deliver(data)
+
+    def _write(self, data: bytes) -> bool:
+        self._transport.sendto(data, self.peer)
+        return True
+
+
+class _UdpOut(_Udp):
+    """UDP is connectionless: ``connected`` is True while the socket is open. The socket is
+    ``connect()``-ed, so the kernel only passes up datagrams from HOST:PORT."""
+
+    @property
+    def connected(self) -> bool:
+        return not self._closed
+
+    def _write(self, data: bytes) -> bool:
+        self._transport.sendto(data)
+        return True
+
+
+# ------------------------------------------------------------------------------------- streams
+
+
+class _StreamProtocol(asyncio.Protocol):
+    def __init__(self, owner: _Stream) -> None:
+        self.owner = owner
+        self.lost: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self.transport: asyncio.Transport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+        self.owner._attach(self)
+
+    def data_received(self, data: bytes) -> None:
+        if self.owner._current is self:
+            self.owner._deliver(data)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self.owner._detach(self)
+        if not self.lost.done():
+            self.lost.set_result(None)
+
+
+class _Stream(Transport):
+    """Common part of ``tcp`` and ``tcpin``: one current connection at a time."""
+
+    _current: _StreamProtocol | None = None
+
+    @property
+    def connected(self) -> bool:
+        return self._current is not None and not self._closed
+
+    def _attach(self, proto: _StreamProtocol) -> None:
+        old, self._current = self._current, proto
+        if old is not None and old.transport is not None:
+            old.transport.close()
+        self._c["connections"] += 1
+
+    def _detach(self, proto: _StreamProtocol) -> None:
+        if self._current is proto:
+            self._current = None
+
+    def _write(self, data: bytes) -> bool:
+        t = self._current.transport if self._current else None
+        if t is None or t.is_closing() or t.get_write_buffer_size() > WRITE_BUFFER_LIMIT_BYTES:
+            return False
+        t.write(data)
+        return True
+
+    def _close_current(self) -> None:
+        if self._current is not None and self._current.transport is not None:
+            self._current.transport.close()
+
+
+class _TcpClient(_Stream):
+    def __init__(self, endpoint: Endpoint, on_bytes: OnBytes, policy: ReconnectPolicy) -> None:
+        super().__init__(endpoint, on_bytes)
+        self._policy = policy
+        self._task = asyncio.get_running_loop().create_task(self._run(), name=repr(self))
+        self._sockname: tuple[str, int] | None = None
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        return self._sockname
+
+    async def _run(self) -> None:
+        loop = asyncio.get_running_loop()
+        failures = 0
+        while not self._closed:
+            try:
+                transport, proto = await asyncio.wait_for(
+                    loop.create_connection(
+                        lambda: _StreamProtocol(self), self.endpoint.host, self.endpoint.port
+                    ),
+                    self._policy.connect_timeout_s,
+                )
+            except (OSError, TimeoutError):
+                failures += 1
+                self._c["connect_failures"] += 1
+                await asyncio.sleep(self._policy.delay_s(failures))
+                continue
+            failures = 0
+            self._sockname = transport.get_extra_info("sockname")[:2]
+            await proto.lost
+
+    async def _close(self) -> None:
+        self._task.cancel()
+        self._close_current()
+        with contextlib.suppress(asyncio.CancelledError):
+            await self._task
+
+
+class _TcpServer(_Stream):
+    """Listens; a new client replaces the current one, whose connection is closed. Rejecting the
+    newcomer instead would lock out a vehicle that rebooted and left a half-open connection."""
+
+    _server: asyncio.Server
+
+    async def _open(self) -> None:
+        loop = asyncio.get_running_loop()
+        try:
+            self._server = await loop.create_server(
+                lambda: _StreamProtocol(self), self.endpoint.host, self.endpoint.port
+            )
+        except OSError as exc:
+            raise TransportError(f"cannot open {_url(self.endpoint)}: {exc.strerror or exc}") from exc
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        return self._server.sockets[0].getsockname()[:2]
+
+    async def _close(self) -> None:
+        self._server.close()
+        self._close_current()
+        await self._server.wait_closed()
+
+
+# -------------------------------------------------------------------------------------- serial
+
+
+def _configure_tty(fd: int, baud: int) -> None:
+    """Raw 8N1, no flow control, ignore modem lines, at ``baud`` (the equivalent of cfmakeraw)."""
+    speed = getattr(termios, f"B{baud}", None)
+    if speed is None:
+        raise OSError(f"baud rate {baud} not supported by this system's termios")
+    iflag, oflag, cflag, lflag, _, _, cc = termios.tcgetattr(fd)
+    iflag &= ~(termios.IGNBRK | termios.BRKINT | termios.PARMRK | termios.ISTRIP | termios.INLCR
+               | termios.IGNCR | termios.ICRNL | termios.IXON | termios.IXOFF | termios.IXANY)  # fmt: skip
+    oflag &= ~termios.OPOST
+    lflag &= ~(termios.ECHO | termios.ECHONL | termios.ICANON | termios.ISIG | termios.IEXTEN)
+    cflag &= ~(termios.CSIZE | termios.PARENB | termios.CSTOPB | getattr(termios, "CRTSCTS", 0))
+    cflag |= termios.CS8 | termios.CREAD | termios.CLOCAL
+    cc[termios.VMIN], cc[termios.VTIME] = 1, 0
+    termios.tcsetattr(fd, termios.TCSANOW, [iflag, oflag, cflag, lflag, speed, speed, cc])
+
+
+class _Serial(Transport):
+    """Stdlib serial port: a non-blocking fd watched with ``loop.add_reader``; writes that the
+    tty cannot take yet wait in a bounded buffer drained by ``loop.add_writer``. If the device
+    goes away (USB radio unplugged: read gives EIO or EOF), it is reopened with backoff."""
+
+    def __init__(self, endpoint: Endpoint, on_bytes: OnBytes, policy: ReconnectPolicy) -> None:
+        super().__init__(endpoint, on_bytes)
+        self._policy = policy
+        self._loop = asyncio.get_running_loop()
+        self._fd: int | None = None
+        self._out = bytearray()
+        self._reopen_task: asyncio.Task[None] | None = None
+
+    @property
+    def connected(self) -> bool:
+        return self._fd is not None and not self._closed
+
+    def _open_fd(self) -> None:
+        assert self.endpoint.device is not None and self.endpoint.baud is not None
+        fd = os.open(self.endpoint.device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        try:
+            _configure_tty(fd, self.endpoint.baud)
+        except (OSError, termios.error):
+            os.close(fd)
+            raise
+        self._fd = fd
+        self._c["connections"] += 1
+        self._loop.add_reader(fd, self._on_readable)
+
+    def _on_readable(self) -> None:
+        assert self._fd is not None
+        try:
+            data = os.read(self._fd, _READ_CHUNK_BYTES)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b""
+        if not data:  # EOF or EIO: the device is gone
+            self._lose()
+            return
+        self._deliver(data)
+
+    def _write(self, data: bytes) -> bool:
+        if len(self._out) + len(data) > WRITE_BUFFER_LIMIT_BYTES:
+            return False
+        was_empty = not self._out
+        self._out += data
+        if was_empty:
+            self._flush()
+            if self._out and self._fd is not None:
+                self._loop.add_writer(self._fd, self._flush)
+        return True
+
+    def _flush(self) -> None:
+        if self._fd is None:
+            return
+        try:
+            n = os.write(self._fd, self._out)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            self._lose()
+            return
+        del self._out[:n]
+        if not self._out:
+            self._loop.remove_writer(self._fd)
+
+    def _close_fd(self) -> None:
+        if self._fd is not None:
+            self._loop.remove_reader(self._fd)
+            self._loop.remove_writer(self._fd)
+            os.close(self._fd)
+            self._fd = None
+        self._out.clear()
+
+    def _lose(self) -> None:
+        self._close_fd()
+        if not self._closed and self._reopen_task is None:
+            self._reopen_task = self._loop.create_task(self._reopen(), name=f"reopen {self!r}")
+
+    async def _reopen(self) -> None:
+        failures = 0
+        while not self._closed:
+            failures += 1
+            await asyncio.sleep(self._policy.delay_s(failures))
+            try:
+                self._open_fd()
+            except (OSError, termios.error):
+                self._c["connect_failures"] += 1
+                continue
+            break
+        self._reopen_task = None
+
+    async def _close(self) -> None:
+        if self._reopen_task is not None:
+            self._reopen_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._reopen_task
+        self._close_fd()
+
+
+# ------------------------------------------------------------------------------------ open
+
+
+def _url(ep: Endpoint) -> str:
+    if ep.kind == "serial":
+        return f"serial:{ep.device}:{ep.baud}"
+    host = f"[{ep.host}]" if ep.host and ":" in ep.host else ep.host
+    return f"{ep.kind}:{host}:{ep.port}"
+
+
+async def open_transport(
+    url: str, on_bytes: OnBytes, *, reconnect: ReconnectPolicy | None = None
+) -> Transport:
+    """Open the link ``url`` (forms in :func:`parse_url`); ``on_bytes`` gets every arrival.
+
+    ``on_bytes(data)`` runs in the event loop for each datagram (whole) or stream chunk (any
+    size); it must not block. ``tcp:`` returns at once and keeps connecting in the background
+    (with ``reconnect``, default :class:`ReconnectPolicy()`); sockets that listen are bound
+    before this returns. A serial device that later disappears is reopened with ``reconnect``.
+
+    Raises:
+        TransportError: bad URL; cannot bind (address in use, ...); serial device cannot be
+            opened or configured, or this platform has no termios.
+    """
+    ep = parse_url(url)
+    policy = reconnect or ReconnectPolicy()
+    if ep.kind == "udpin":
+        t: Transport = _UdpIn(ep, on_bytes)
+        await t._open(local_addr=(ep.host, ep.port))  # type: ignore[attr-defined]
+    elif ep.kind == "udpout":
+        t = _UdpOut(ep, on_bytes)
+        local = ("127.0.0.1", 0) if ep.host and _is_loopback(ep.host) else None
+        await t._open(remote_addr=(ep.host, ep.port), local_addr=local)  # type: ignore[attr-defined]
+        t._c["connections"] = 1
+    elif ep.kind == "tcp":
+        t = _TcpClient(ep, on_bytes, policy)
+    elif ep.kind == "tcpin":
+        t = _TcpServer(ep, on_bytes)
+        await t._open()  # type: ignore[attr-defined]
+    else:
+        if termios is None:  # pragma: no cover - Windows
+            raise TransportError(f"cannot open {url!r}: serial ports need POSIX termios (Linux, macOS)")
+        t = _Serial(ep, on_bytes, policy)
+        try:
+            t._open_fd()  # type: ignore[attr-defined]
+        except (OSError, termios.error) as exc:
+            why = getattr(exc, "strerror", None) or exc
+            raise TransportError(f"cannot open serial device {ep.device!r} ({url!r}): {why}") from exc
+    return t
+
