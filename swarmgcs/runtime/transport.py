@@ -13,6 +13,8 @@ Accepted URLs (see :func:`parse_url`)::
     serial:DEVICE:BAUD  serial port, e.g. serial:/dev/ttyUSB0:57600
     DEVICE:BAUD         the same, e.g. /dev/ttyACM0:115200 (also DEVICE,BAUD as pymavlink takes)
 
+Serial ports are implemented with the standard library in :mod:`swarmgcs.runtime.serialport`.
+
 Sending never blocks and never raises for a link that is down: MAVLink is lossy by design (every
 stream is periodic, every command is retried by the layer above), so a message that cannot go
 out now is dropped and counted in :attr:`Transport.stats`, never queued for later.
@@ -24,17 +26,11 @@ import abc
 import asyncio
 import contextlib
 import ipaddress
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
 from swarmgcs.errors import TransportError
-
-try:  # POSIX only; without it a serial URL still parses but cannot be opened
-    import termios
-except ImportError:  # pragma: no cover - Windows
-    termios = None  # type: ignore[assignment]
 
 __all__ = [
     "ACCEPTED_FORMS",
@@ -62,7 +58,9 @@ _STANDARD_BAUDS = (
 #: Bytes a stream transport may hold unsent before it drops new messages: at 57600 baud that is
 #: about 9 s of radio time, beyond which queued setpoints are stale and only add latency.
 WRITE_BUFFER_LIMIT_BYTES = 64 * 1024
-_READ_CHUNK_BYTES = 4096
+#: A TCP connection that lasted less than this (s) counts as a failure for the backoff, so a
+#: server that accepts and drops at once is not hammered in a tight loop.
+_STABLE_CONNECTION_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -436,9 +434,14 @@ class _TcpClient(_Stream):
                 self._c["connect_failures"] += 1
                 await asyncio.sleep(self._policy.delay_s(failures))
                 continue
-            failures = 0
             self._sockname = transport.get_extra_info("sockname")[:2]
+            t_up_s = loop.time()
             await proto.lost
+            if loop.time() - t_up_s >= _STABLE_CONNECTION_S:
+                failures = 0
+            else:  # accepted then dropped at once (a crashing SITL): back off as for a refusal
+                failures += 1
+                await asyncio.sleep(self._policy.delay_s(failures))
 
     async def _close(self) -> None:
         self._task.cancel()
@@ -470,126 +473,6 @@ class _TcpServer(_Stream):
         self._server.close()
         self._close_current()
         await self._server.wait_closed()
-
-
-# -------------------------------------------------------------------------------------- serial
-
-
-def _configure_tty(fd: int, baud: int) -> None:
-    """Raw 8N1, no flow control, ignore modem lines, at ``baud`` (the equivalent of cfmakeraw)."""
-    speed = getattr(termios, f"B{baud}", None)
-    if speed is None:
-        raise OSError(f"baud rate {baud} not supported by this system's termios")
-    iflag, oflag, cflag, lflag, _, _, cc = termios.tcgetattr(fd)
-    iflag &= ~(termios.IGNBRK | termios.BRKINT | termios.PARMRK | termios.ISTRIP | termios.INLCR
-               | termios.IGNCR | termios.ICRNL | termios.IXON | termios.IXOFF | termios.IXANY)  # fmt: skip
-    oflag &= ~termios.OPOST
-    lflag &= ~(termios.ECHO | termios.ECHONL | termios.ICANON | termios.ISIG | termios.IEXTEN)
-    cflag &= ~(termios.CSIZE | termios.PARENB | termios.CSTOPB | getattr(termios, "CRTSCTS", 0))
-    cflag |= termios.CS8 | termios.CREAD | termios.CLOCAL
-    cc[termios.VMIN], cc[termios.VTIME] = 1, 0
-    termios.tcsetattr(fd, termios.TCSANOW, [iflag, oflag, cflag, lflag, speed, speed, cc])
-
-
-class _Serial(Transport):
-    """Stdlib serial port: a non-blocking fd watched with ``loop.add_reader``; writes that the
-    tty cannot take yet wait in a bounded buffer drained by ``loop.add_writer``. If the device
-    goes away (USB radio unplugged: read gives EIO or EOF), it is reopened with backoff."""
-
-    def __init__(self, endpoint: Endpoint, on_bytes: OnBytes, policy: ReconnectPolicy) -> None:
-        super().__init__(endpoint, on_bytes)
-        self._policy = policy
-        self._loop = asyncio.get_running_loop()
-        self._fd: int | None = None
-        self._out = bytearray()
-        self._reopen_task: asyncio.Task[None] | None = None
-
-    @property
-    def connected(self) -> bool:
-        return self._fd is not None and not self._closed
-
-    def _open_fd(self) -> None:
-        assert self.endpoint.device is not None and self.endpoint.baud is not None
-        fd = os.open(self.endpoint.device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-        try:
-            _configure_tty(fd, self.endpoint.baud)
-        except (OSError, termios.error):
-            os.close(fd)
-            raise
-        self._fd = fd
-        self._c["connections"] += 1
-        self._loop.add_reader(fd, self._on_readable)
-
-    def _on_readable(self) -> None:
-        assert self._fd is not None
-        try:
-            data = os.read(self._fd, _READ_CHUNK_BYTES)
-        except (BlockingIOError, InterruptedError):
-            return
-        except OSError:
-            data = b""
-        if not data:  # EOF or EIO: the device is gone
-            self._lose()
-            return
-        self._deliver(data)
-
-    def _write(self, data: bytes) -> bool:
-        if len(self._out) + len(data) > WRITE_BUFFER_LIMIT_BYTES:
-            return False
-        was_empty = not self._out
-        self._out += data
-        if was_empty:
-            self._flush()
-            if self._out and self._fd is not None:
-                self._loop.add_writer(self._fd, self._flush)
-        return True
-
-    def _flush(self) -> None:
-        if self._fd is None:
-            return
-        try:
-            n = os.write(self._fd, self._out)
-        except (BlockingIOError, InterruptedError):
-            return
-        except OSError:
-            self._lose()
-            return
-        del self._out[:n]
-        if not self._out:
-            self._loop.remove_writer(self._fd)
-
-    def _close_fd(self) -> None:
-        if self._fd is not None:
-            self._loop.remove_reader(self._fd)
-            self._loop.remove_writer(self._fd)
-            os.close(self._fd)
-            self._fd = None
-        self._out.clear()
-
-    def _lose(self) -> None:
-        self._close_fd()
-        if not self._closed and self._reopen_task is None:
-            self._reopen_task = self._loop.create_task(self._reopen(), name=f"reopen {self!r}")
-
-    async def _reopen(self) -> None:
-        failures = 0
-        while not self._closed:
-            failures += 1
-            await asyncio.sleep(self._policy.delay_s(failures))
-            try:
-                self._open_fd()
-            except (OSError, termios.error):
-                self._c["connect_failures"] += 1
-                continue
-            break
-        self._reopen_task = None
-
-    async def _close(self) -> None:
-        if self._reopen_task is not None:
-            self._reopen_task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._reopen_task
-        self._close_fd()
 
 
 # ------------------------------------------------------------------------------------ open
@@ -632,13 +515,8 @@ async def open_transport(
         t = _TcpServer(ep, on_bytes)
         await t._open()  # type: ignore[attr-defined]
     else:
-        if termios is None:  # pragma: no cover - Windows
-            raise TransportError(f"cannot open {url!r}: serial ports need POSIX termios (Linux, macOS)")
-        t = _Serial(ep, on_bytes, policy)
-        try:
-            t._open_fd()  # type: ignore[attr-defined]
-        except (OSError, termios.error) as exc:
-            why = getattr(exc, "strerror", None) or exc
-            raise TransportError(f"cannot open serial device {ep.device!r} ({url!r}): {why}") from exc
+        from swarmgcs.runtime.serialport import open_serial  # termios is POSIX-only
+
+        t = open_serial(ep, on_bytes, policy, url)
     return t
 

@@ -17,9 +17,12 @@ async def eventually(condition: Callable[[], bool], timeout_s: float = 3.0, what
         await asyncio.sleep(0.005)
 
 
-def free_tcp_port() -> int:
-    """A loopback TCP port that was free a moment ago (ephemeral range, not the MAVLink ones)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+def free_tcp_port(kind: int = socket.SOCK_STREAM) -> int:
+    """A loopback port (TCP, or UDP with ``socket.SOCK_DGRAM``) that was free a moment ago.
+
+    The OS picks it from the ephemeral range, well away from the MAVLink ports others test on.
+    """
+    with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
 

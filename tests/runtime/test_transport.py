@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+import socket
 
 import pytest
 
@@ -353,5 +354,43 @@ async def test_serial_missing_device_is_a_clear_transport_error(tmp_path):
 async def test_serial_device_that_is_not_a_tty_is_a_clear_transport_error(tmp_path):
     f = tmp_path / "plain"
     f.write_bytes(b"")
-    with pytest.raises(TransportError, match="cannot open serial device"):
+    with pytest.raises(TransportError, match="cannot open serial device .*not a serial device"):
         await open_transport(f"{f}:57600", Sink())
+
+
+@pytest.mark.network
+@run
+async def test_tcp_server_that_accepts_and_drops_at_once_is_retried_with_backoff():
+    port = free_tcp_port()
+    accepts = []
+
+    async def slam(reader, writer):
+        accepts.append(asyncio.get_running_loop().time())
+        writer.close()
+
+    server = await asyncio.start_server(slam, "127.0.0.1", port)
+    client = await open_transport(f"tcp:127.0.0.1:{port}", Sink(), reconnect=FAST)
+    try:
+        await asyncio.sleep(0.5)
+    finally:
+        await client.close()
+        server.close()
+        await server.wait_closed()
+    # Backoff 0.02, 0.04, 0.08, then 0.1 s: about 7 accepts in 0.5 s, not thousands.
+    assert 3 <= len(accepts) <= 12, len(accepts)
+    assert client.stats.connections == len(accepts)
+
+
+@pytest.mark.network
+@run
+async def test_udpout_to_a_closed_port_counts_the_icmp_error_and_keeps_going():
+    port = free_tcp_port(socket.SOCK_DGRAM)
+    t = await open_transport(f"udpout:127.0.0.1:{port}", Sink())
+    try:
+        for _ in range(3):
+            t.send(b"anyone?")
+            await asyncio.sleep(0.01)
+        await eventually(lambda: t.stats.errors >= 1, what="ICMP port unreachable")
+        assert t.connected and t.stats.datagrams_out == 3
+    finally:
+        await t.close()
