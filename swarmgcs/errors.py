@@ -40,7 +40,8 @@ class UsageError(SwarmgcsError):
 class TransportError(SwarmgcsError):
     """A MAVLink link URL is malformed, or its socket or serial device cannot be opened.
 
-    The message is one line naming the URL and what is wrong (for a bad URL, also the accepted forms).
+    The message is one line naming the URL and what is wrong (for a bad URL, also the accepted
+    forms).
     """
 
 

@@ -70,7 +70,9 @@ class VehicleStatus:
 
     def __post_init__(self) -> None:
         if self.role not in ("leader", "follower"):
-            raise ValueError(f"vehicle {self.id}: role must be 'leader' or 'follower', got {self.role!r}")
+            raise ValueError(
+                f"vehicle {self.id}: role must be 'leader' or 'follower', got {self.role!r}"
+            )
         if self.telemetry_age_s < 0 or self.triggers < 0 or self.setpoint_rate_hz < 0:
             raise ValueError(f"vehicle {self.id}: age, triggers and setpoint rate must be >= 0")
 
@@ -110,7 +112,9 @@ def _header(status: SwarmStatus) -> Table:
     grid.add_column(no_wrap=True)
     grid.add_row(
         Text.assemble(
-            (status.mission, "bold"), "  phase ", (status.phase, "bold cyan"),
+            (status.mission, "bold"),
+            "  phase ",
+            (status.phase, "bold cyan"),
             f"  t {status.mission_time_s:7.1f} s  leader in tunnel",
         ),  # fmt: skip
         ProgressBar(total=1.0, completed=p, width=30),
@@ -125,7 +129,7 @@ def _vehicle_table(status: SwarmStatus, stale_after_s: float) -> Table:
         ("id", "right"), ("role", "left"), ("link", "left"), ("mode", "left"),
         ("armed", "left"), ("err m", "right"), ("trig", "right"), ("sp Hz", "right"),
     ):  # fmt: skip
-        table.add_column(name, justify=justify, no_wrap=True)  # type: ignore[arg-type]
+        table.add_column(name, justify=justify, no_wrap=True)
     table.add_column("flags", min_width=8)  # the only column that may wrap
     for v in status.vehicles:
         link_text, link_style = link_state(v, stale_after_s)
@@ -213,7 +217,9 @@ class LiveView:
             if status.phase != self._last_phase:
                 self._last_phase = status.phase
                 if not self.console.is_terminal:
-                    self.console.print(phase_line(status), markup=False, highlight=False, soft_wrap=True)
+                    self.console.print(
+                        phase_line(status), markup=False, highlight=False, soft_wrap=True
+                    )
             return
         self._last_phase = status.phase
         self._pending = status

@@ -106,7 +106,9 @@ class RunRecorder:
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise RecorderError(f"cannot create run folder {self.folder}: {exc.strerror or exc}") from exc
+            raise RecorderError(
+                f"cannot create run folder {self.folder}: {exc.strerror or exc}"
+            ) from exc
         try:
             for i in ids:
                 self._tlogs[int(i)] = self._create(self.folder / tlog_name(int(i)))
@@ -120,9 +122,7 @@ class RunRecorder:
         try:
             return open(path, "xb", buffering=0)  # noqa: SIM115 - closed in close()
         except FileExistsError:
-            raise RecorderError(
-                f"{path} already exists: record each run in a new folder"
-            ) from None
+            raise RecorderError(f"{path} already exists: record each run in a new folder") from None
         except OSError as exc:
             raise RecorderError(f"cannot create {path}: {exc.strerror or exc}") from exc
 

@@ -36,8 +36,10 @@ def _configure_tty(fd: int, baud: int) -> None:
     if speed is None:
         raise OSError(f"baud rate {baud} not supported by this system's termios")
     iflag, oflag, cflag, lflag, _, _, cc = termios.tcgetattr(fd)
-    iflag &= ~(termios.IGNBRK | termios.BRKINT | termios.PARMRK | termios.ISTRIP | termios.INLCR
-               | termios.IGNCR | termios.ICRNL | termios.IXON | termios.IXOFF | termios.IXANY)  # fmt: skip
+    iflag &= ~(
+        termios.IGNBRK | termios.BRKINT | termios.PARMRK | termios.ISTRIP | termios.INLCR
+        | termios.IGNCR | termios.ICRNL | termios.IXON | termios.IXOFF | termios.IXANY
+    )  # fmt: skip
     oflag &= ~termios.OPOST
     lflag &= ~(termios.ECHO | termios.ECHONL | termios.ICANON | termios.ISIG | termios.IEXTEN)
     cflag &= ~(termios.CSIZE | termios.PARENB | termios.CSTOPB | getattr(termios, "CRTSCTS", 0))
@@ -147,7 +149,9 @@ class SerialTransport(Transport):
         self._close_fd()
 
 
-def open_serial(ep: Endpoint, on_bytes: OnBytes, policy: ReconnectPolicy, url: str) -> SerialTransport:
+def open_serial(
+    ep: Endpoint, on_bytes: OnBytes, policy: ReconnectPolicy, url: str
+) -> SerialTransport:
     """Open and configure the serial device of ``ep`` (kind ``serial``); see ``open_transport``.
 
     Raises:

@@ -28,7 +28,7 @@ import contextlib
 import ipaddress
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 from swarmgcs.errors import TransportError
 
@@ -169,7 +169,9 @@ def _parse_serial(url: str, rest: str) -> Endpoint:
         raise _bad(url, f"baud rate {baud_text!r} is not a number")
     baud = int(baud_text)
     if baud not in _STANDARD_BAUDS:
-        raise _bad(url, f"baud rate {baud} is not a standard rate ({', '.join(map(str, _STANDARD_BAUDS))})")
+        raise _bad(
+            url, f"baud rate {baud} is not a standard rate ({', '.join(map(str, _STANDARD_BAUDS))})"
+        )
     return Endpoint("serial", device=device, baud=baud)
 
 
@@ -200,7 +202,8 @@ def parse_url(url: str) -> Endpoint:
         if rest.startswith("//"):
             _parse_host(url, rest)
         raise _bad(url, "port missing")
-    return Endpoint(scheme, host=_parse_host(url, host_text), port=_parse_port(url, port_text, scheme))  # type: ignore[arg-type]
+    kind = cast(Kind, scheme)
+    return Endpoint(kind, host=_parse_host(url, host_text), port=_parse_port(url, port_text, kind))
 
 
 def _is_loopback(host: str) -> bool:
@@ -306,7 +309,9 @@ class _Udp(Transport):
                 lambda: _DatagramProtocol(self), **kwargs
             )
         except OSError as exc:
-            raise TransportError(f"cannot open {_url(self.endpoint)}: {exc.strerror or exc}") from exc
+            raise TransportError(
+                f"cannot open {_url(self.endpoint)}: {exc.strerror or exc}"
+            ) from exc
 
     @property
     def local_address(self) -> tuple[str, int] | None:
@@ -424,9 +429,7 @@ class _TcpClient(_Stream):
         while not self._closed:
             try:
                 transport, proto = await asyncio.wait_for(
-                    loop.create_connection(
-                        lambda: _StreamProtocol(self), self.endpoint.host, self.endpoint.port
-                    ),
+                    loop.create_connection(lambda: _StreamProtocol(self), *_address(self.endpoint)),
                     self._policy.connect_timeout_s,
                 )
             except (OSError, TimeoutError):
@@ -460,10 +463,12 @@ class _TcpServer(_Stream):
         loop = asyncio.get_running_loop()
         try:
             self._server = await loop.create_server(
-                lambda: _StreamProtocol(self), self.endpoint.host, self.endpoint.port
+                lambda: _StreamProtocol(self), *_address(self.endpoint)
             )
         except OSError as exc:
-            raise TransportError(f"cannot open {_url(self.endpoint)}: {exc.strerror or exc}") from exc
+            raise TransportError(
+                f"cannot open {_url(self.endpoint)}: {exc.strerror or exc}"
+            ) from exc
 
     @property
     def local_address(self) -> tuple[str, int] | None:
@@ -476,6 +481,11 @@ class _TcpServer(_Stream):
 
 
 # ------------------------------------------------------------------------------------ open
+
+
+def _address(ep: Endpoint) -> tuple[str, int]:
+    assert ep.host is not None and ep.port is not None, ep
+    return ep.host, ep.port
 
 
 def _url(ep: Endpoint) -> str:
@@ -502,21 +512,22 @@ async def open_transport(
     ep = parse_url(url)
     policy = reconnect or ReconnectPolicy()
     if ep.kind == "udpin":
-        t: Transport = _UdpIn(ep, on_bytes)
-        await t._open(local_addr=(ep.host, ep.port))  # type: ignore[attr-defined]
-    elif ep.kind == "udpout":
-        t = _UdpOut(ep, on_bytes)
-        local = ("127.0.0.1", 0) if ep.host and _is_loopback(ep.host) else None
-        await t._open(remote_addr=(ep.host, ep.port), local_addr=local)  # type: ignore[attr-defined]
-        t._c["connections"] = 1
-    elif ep.kind == "tcp":
-        t = _TcpClient(ep, on_bytes, policy)
-    elif ep.kind == "tcpin":
-        t = _TcpServer(ep, on_bytes)
-        await t._open()  # type: ignore[attr-defined]
-    else:
-        from swarmgcs.runtime.serialport import open_serial  # termios is POSIX-only
+        udpin = _UdpIn(ep, on_bytes)
+        await udpin._open(local_addr=_address(ep))
+        return udpin
+    if ep.kind == "udpout":
+        udpout = _UdpOut(ep, on_bytes)
+        host, port = _address(ep)
+        local = ("127.0.0.1", 0) if _is_loopback(host) else None
+        await udpout._open(remote_addr=(host, port), local_addr=local)
+        udpout._c["connections"] = 1
+        return udpout
+    if ep.kind == "tcp":
+        return _TcpClient(ep, on_bytes, policy)
+    if ep.kind == "tcpin":
+        server = _TcpServer(ep, on_bytes)
+        await server._open()
+        return server
+    from swarmgcs.runtime.serialport import open_serial  # termios is POSIX-only
 
-        t = open_serial(ep, on_bytes, policy, url)
-    return t
-
+    return open_serial(ep, on_bytes, policy, url)

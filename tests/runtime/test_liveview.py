@@ -50,7 +50,11 @@ def _text(renderable, width: int = 100) -> str:
 
 
 def _row(text: str, vehicle_id: int) -> str:
-    (line,) = [ln for ln in text.splitlines() if ln.split("│")[1:2] and ln.split("│")[1].strip() == str(vehicle_id)]
+    (line,) = [
+        ln
+        for ln in text.splitlines()
+        if ln.split("│")[1:2] and ln.split("│")[1].strip() == str(vehicle_id)
+    ]
     return line
 
 
@@ -80,7 +84,10 @@ def test_render_fits_and_clamps_progress():
 def test_link_state_colours():
     assert link_state(_vehicle(1)) == ("ok", "green")
     assert link_state(_vehicle(1, telemetry_age_s=0.7)) == ("stale 0.7 s", "yellow")
-    assert link_state(_vehicle(1, link_ok=False, telemetry_age_s=3.24)) == ("lost 3.2 s", "bold red")
+    assert link_state(_vehicle(1, link_ok=False, telemetry_age_s=3.24)) == (
+        "lost 3.2 s",
+        "bold red",
+    )
     colour = Console(file=io.StringIO(), width=100, force_terminal=True, color_system="truecolor")
     colour.print(render(_status()))
     out = colour.file.getvalue()
@@ -89,7 +96,11 @@ def test_link_state_colours():
 
 @pytest.mark.parametrize(
     "kw,needle",
-    [({"role": "wingman"}, "role"), ({"telemetry_age_s": -1.0}, ">= 0"), ({"triggers": -1}, ">= 0")],
+    [
+        ({"role": "wingman"}, "role"),
+        ({"telemetry_age_s": -1.0}, ">= 0"),
+        ({"triggers": -1}, ">= 0"),
+    ],
 )
 def test_vehicle_status_validates(kw, needle):
     with pytest.raises(ValueError, match=needle):

@@ -33,12 +33,30 @@ def _traffic(sysid: int):
     v, g = _vehicle(sysid), _gcs()
     msgs = [
         v.heartbeat_encode(
-            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 157, 6 << 16, mavlink.MAV_STATE_ACTIVE
+            mavlink.MAV_TYPE_QUADROTOR,
+            mavlink.MAV_AUTOPILOT_PX4,
+            157,
+            6 << 16,
+            mavlink.MAV_STATE_ACTIVE,
         ),
         v.local_position_ned_encode(12345, 1.5, -2.25, -3.0, 0.5, 0.0, -0.125),
         g.set_position_target_local_ned_encode(
-            12400, sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, 0b0000_1111_1111_1000, 2.0, -2.0, -3.5,
-            0, 0, 0, 0, 0, 0, 0.0, 0.0,
+            12400,
+            sysid,
+            1,
+            mavlink.MAV_FRAME_LOCAL_NED,
+            0b0000_1111_1111_1000,
+            2.0,
+            -2.0,
+            -3.5,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0.0,
+            0.0,
         ),
         v.local_position_ned_encode(12445, 1.6, -2.2, -3.1, 0.5, 0.1, -0.1),
         g.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0),
@@ -183,7 +201,8 @@ def test_a_previous_run_is_never_overwritten(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "ids,needle", [([1, 1], "distinct"), ([-1], "non-negative"), ([True], "integers"), (["1"], "integers")]
+    "ids,needle",
+    [([1, 1], "distinct"), ([-1], "non-negative"), ([True], "integers"), (["1"], "integers")],
 )
 def test_bad_vehicle_ids(tmp_path, ids, needle):
     with pytest.raises(RecorderError, match=needle):
