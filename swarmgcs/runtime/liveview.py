@@ -127,7 +127,7 @@ def _vehicle_table(status: SwarmStatus, stale_after_s: float) -> Table:
     table = Table(expand=False, header_style="bold")
     for name, justify in (
         ("id", "right"), ("role", "left"), ("link", "left"), ("mode", "left"),
-        ("armed", "left"), ("err m", "right"), ("trig", "right"), ("sp Hz", "right"),
+        ("armed", "left"), ("err m", "right"), ("trig", "right"), ("setpt Hz", "right"),
     ):  # fmt: skip
         table.add_column(name, justify=justify, no_wrap=True)
     table.add_column("flags", min_width=8)  # the only column that may wrap

@@ -206,13 +206,16 @@ def parse_url(url: str) -> Endpoint:
     return Endpoint(kind, host=_parse_host(url, host_text), port=_parse_port(url, port_text, kind))
 
 
-def _is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
+def _loopback_bind(host: str) -> dict[str, Any]:
+    """Keyword arguments binding a udpout socket to the loopback interface when the remote is on
+    it, so that it does not listen on every interface; none for a remote elsewhere."""
     try:
-        return ipaddress.ip_address(host).is_loopback
+        ip = ipaddress.ip_address(host)
     except ValueError:
-        return False
+        return {}
+    if not ip.is_loopback:
+        return {}
+    return {"local_addr": ("::1" if ip.version == 6 else "127.0.0.1", 0)}
 
 
 class Transport(abc.ABC):
@@ -308,10 +311,9 @@ class _Udp(Transport):
             self._transport, _ = await loop.create_datagram_endpoint(
                 lambda: _DatagramProtocol(self), **kwargs
             )
-        except OSError as exc:
-            raise TransportError(
-                f"cannot open {_url(self.endpoint)}: {exc.strerror or exc}"
-            ) from exc
+        except (OSError, ValueError) as exc:  # ValueError: asyncio found no usable address
+            why = getattr(exc, "strerror", None) or exc
+            raise TransportError(f"cannot open {_url(self.endpoint)}: {why}") from exc
 
     @property
     def local_address(self) -> tuple[str, int] | None:
@@ -465,10 +467,9 @@ class _TcpServer(_Stream):
             self._server = await loop.create_server(
                 lambda: _StreamProtocol(self), *_address(self.endpoint)
             )
-        except OSError as exc:
-            raise TransportError(
-                f"cannot open {_url(self.endpoint)}: {exc.strerror or exc}"
-            ) from exc
+        except (OSError, ValueError) as exc:  # ValueError: asyncio found no usable address
+            why = getattr(exc, "strerror", None) or exc
+            raise TransportError(f"cannot open {_url(self.endpoint)}: {why}") from exc
 
     @property
     def local_address(self) -> tuple[str, int] | None:
@@ -484,8 +485,10 @@ class _TcpServer(_Stream):
 
 
 def _address(ep: Endpoint) -> tuple[str, int]:
+    """(host, port) to bind or connect; ``localhost`` is taken as 127.0.0.1, as MAVProxy and
+    SITL mean it (resolvers that put ::1 first would otherwise split a link across families)."""
     assert ep.host is not None and ep.port is not None, ep
-    return ep.host, ep.port
+    return ("127.0.0.1" if ep.host == "localhost" else ep.host), ep.port
 
 
 def _url(ep: Endpoint) -> str:
@@ -518,8 +521,7 @@ async def open_transport(
     if ep.kind == "udpout":
         udpout = _UdpOut(ep, on_bytes)
         host, port = _address(ep)
-        local = ("127.0.0.1", 0) if _is_loopback(host) else None
-        await udpout._open(remote_addr=(host, port), local_addr=local)
+        await udpout._open(remote_addr=(host, port), **_loopback_bind(host))
         udpout._c["connections"] = 1
         return udpout
     if ep.kind == "tcp":

@@ -102,13 +102,14 @@ def test_open_transport_rejects_a_bad_url_before_opening_anything():
 
 
 @pytest.mark.network
+@pytest.mark.parametrize("host", ["127.0.0.1", "localhost"])
 @run
-async def test_udpin_udpout_pair_both_ways_whole_datagrams_in_order():
+async def test_udpin_udpout_pair_both_ways_whole_datagrams_in_order(host):
     server_in, client_in = Sink(), Sink()
-    server = await open_transport("udpin:127.0.0.1:0", server_in)
-    host, port = server.local_address
-    assert host == "127.0.0.1" and port > 0
-    client = await open_transport(f"udpout:127.0.0.1:{port}", client_in)
+    server = await open_transport(f"udpin:{host}:0", server_in)
+    bound, port = server.local_address
+    assert bound == "127.0.0.1" and port > 0
+    client = await open_transport(f"udpout:{host}:{port}", client_in)
     try:
         assert client.local_address[0] == "127.0.0.1"  # loopback, not 0.0.0.0
         assert not server.connected  # no peer heard yet: replies are dropped and counted
@@ -398,5 +399,85 @@ async def test_udpout_to_a_closed_port_counts_the_icmp_error_and_keeps_going():
             await asyncio.sleep(0.01)
         await eventually(lambda: t.stats.errors >= 1, what="ICMP port unreachable")
         assert t.connected and t.stats.datagrams_out == 3
+    finally:
+        await t.close()
+
+
+@pytest.mark.network
+@run
+async def test_tcp_drops_instead_of_queueing_when_the_peer_does_not_read():
+    stalled = asyncio.Event()
+
+    async def never_read(reader, writer):
+        await stalled.wait()
+        writer.close()
+
+    server = await asyncio.start_server(never_read, "127.0.0.1", 0)
+    port = server.sockets[0].getsockname()[1]
+    client = await open_transport(f"tcp:127.0.0.1:{port}", Sink(), reconnect=FAST)
+    try:
+        await eventually(lambda: client.connected, what="connect")
+        chunk = b"\x55" * 10_000
+        for _ in range(2_000):  # 20 MB without yielding: more than kernel buffers hold
+            client.send(chunk)
+        s = client.stats
+        assert s.dropped > 0 and s.bytes_out + s.bytes_dropped == 2_000 * len(chunk)
+        assert client.connected  # a slow peer is not a dead one
+    finally:
+        stalled.set()
+        await client.close()
+        server.close()
+        await server.wait_closed()
+
+
+@run
+async def test_serial_drops_instead_of_queueing_when_the_device_does_not_read():
+    master, slave = os.openpty()
+    t = await open_transport(f"{os.ttyname(slave)}:57600", Sink())
+    try:
+        for _ in range(100):  # 1 MB into a pty nobody reads
+            t.send(b"\xaa" * 10_000)
+        s = t.stats
+        assert s.dropped > 0 and s.bytes_out + s.bytes_dropped == 1_000_000
+        assert s.bytes_out <= 64 * 1024 + 10_000 + 65_536  # our bounded buffer + the pty's own
+    finally:
+        await t.close()
+        os.close(master)
+        os.close(slave)
+
+
+@run
+async def test_serial_device_that_comes_back_is_reopened(tmp_path):
+    """A USB radio unplugged and plugged back: the same path leads to the device again."""
+    link = tmp_path / "ttyRADIO"
+    master1, slave1 = os.openpty()
+    link.symlink_to(os.ttyname(slave1))
+    got = Sink()
+    t = await open_transport(f"serial:{link}:57600", got, reconnect=FAST)
+    os.close(slave1)
+    try:
+        os.write(master1, b"before")
+        await eventually(lambda: got.data == b"before", what="bytes before unplug")
+        os.close(master1)  # unplugged
+        await eventually(lambda: not t.connected, what="loss detected")
+        link.unlink()
+        await eventually(lambda: t.stats.connect_failures >= 1, what="reopen attempts")
+        master2, slave2 = os.openpty()  # plugged back in
+        link.symlink_to(os.ttyname(slave2))
+        await eventually(lambda: t.connected, what="reopened")
+        assert t.stats.connections == 2
+        os.write(master2, b" after")
+        await eventually(lambda: got.data == b"before after", what="bytes after replug")
+        t.send(b"hello again")
+        os.set_blocking(master2, False)
+        received = bytearray()
+
+        def drained() -> bool:
+            received.extend(_read_available(master2))
+            return bytes(received) == b"hello again"
+
+        await eventually(drained, what="bytes to the replugged device")
+        os.close(master2)
+        os.close(slave2)
     finally:
         await t.close()
