@@ -8,6 +8,7 @@ Accepted URLs (see :func:`parse_url`)::
 
     udpin:HOST:PORT     bind HOST:PORT, reply to the peer heard most recently
     udpout:HOST:PORT    send to HOST:PORT from an ephemeral local port, receive its replies
+                        (only datagrams from HOST:PORT: the socket is connect()-ed)
     tcp:HOST:PORT       connect; reconnect with backoff when refused or dropped (ArduPilot SITL)
     tcpin:HOST:PORT     listen; one client at a time (a new client replaces the old one)
     serial:DEVICE:BAUD  serial port, e.g. serial:/dev/ttyUSB0:57600
@@ -56,7 +57,7 @@ _STANDARD_BAUDS = (
     921600, 1000000, 1152000, 1500000, 2000000, 2500000, 3000000, 3500000, 4000000,
 )  # fmt: skip
 #: Bytes a stream transport may hold unsent before it drops new messages: at 57600 baud that is
-#: about 9 s of radio time, beyond which queued setpoints are stale and only add latency.
+#: about 11 s of radio time, beyond which queued setpoints are stale and only add latency.
 WRITE_BUFFER_LIMIT_BYTES = 64 * 1024
 #: A TCP connection that lasted less than this (s) counts as a failure for the backoff, so a
 #: server that accepts and drops at once is not hammered in a tight loop.
@@ -82,8 +83,8 @@ class ReconnectPolicy:
     """Exponential backoff for ``tcp:`` (and reopening a lost serial device).
 
     The wait after the n-th consecutive failure is ``min(initial_s * factor**(n-1), max_s)``;
-    it resets once a connection is made. ``connect_timeout_s`` bounds one connect attempt
-    (a black-holed host would otherwise take the OS's ~2 min SYN timeout).
+    it resets once a connection has stayed up for 1 s. ``connect_timeout_s`` bounds one connect
+    attempt (a black-holed host would otherwise take the OS's ~2 min SYN timeout).
     """
 
     initial_s: float = 0.2
@@ -129,7 +130,7 @@ def _bad(url: str, what: str) -> TransportError:
 
 
 def _parse_port(url: str, text: str, kind: str) -> int:
-    if not text.isdecimal():
+    if not (text.isascii() and text.isdecimal()):
         raise _bad(url, f"port {text!r} is not a number" if text else "port missing")
     port = int(text)
     if port > 65535:
@@ -165,7 +166,7 @@ def _parse_serial(url: str, rest: str) -> Endpoint:
         raise _bad(url, "serial device missing (e.g. /dev/ttyUSB0)")
     if not baud_text:
         raise _bad(url, "baud rate missing (e.g. /dev/ttyUSB0:57600)")
-    if not baud_text.isdecimal():
+    if not (baud_text.isascii() and baud_text.isdecimal()):
         raise _bad(url, f"baud rate {baud_text!r} is not a number")
     baud = int(baud_text)
     if baud not in _STANDARD_BAUDS:
@@ -197,11 +198,23 @@ def parse_url(url: str) -> Endpoint:
     if scheme not in _NET_KINDS:
         hint = " (say udpin: to listen or udpout: to send)" if scheme == "udp" else ""
         raise _bad(url, f"unknown scheme {scheme!r}{hint}")
-    host_text, sep, port_text = rest.rpartition(":")
-    if not sep:
-        if rest.startswith("//"):
-            _parse_host(url, rest)
-        raise _bad(url, "port missing")
+    if rest.startswith("["):  # [IPv6]:PORT
+        close = rest.find("]")
+        if close < 0:
+            raise _bad(url, "'[' without ']' around an IPv6 address")
+        host_text, sep, port_text = (
+            rest[: close + 1],
+            rest[close + 1 : close + 2],
+            rest[close + 2 :],
+        )
+        if sep != ":":
+            raise _bad(url, "port missing" if not sep else "expected ':' after ']'")
+    else:
+        host_text, sep, port_text = rest.rpartition(":")
+        if not sep:
+            if rest.startswith("//"):
+                _parse_host(url, rest)
+            raise _bad(url, "port missing")
     kind = cast(Kind, scheme)
     return Endpoint(kind, host=_parse_host(url, host_text), port=_parse_port(url, port_text, kind))
 
@@ -230,7 +243,8 @@ class Transport(abc.ABC):
     @property
     @abc.abstractmethod
     def connected(self) -> bool:
-        """True while bytes can go out: TCP/serial connected, udpin has heard a peer."""
+        """True while bytes can go out: TCP/serial connected, udpin has heard a peer, udpout
+        open (UDP has no connection: whether anyone listens is the MAVLink layer's question)."""
 
     @property
     def stats(self) -> TransportStats:

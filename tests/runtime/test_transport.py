@@ -39,6 +39,14 @@ FAST = ReconnectPolicy(initial_s=0.02, max_s=0.1, connect_timeout_s=1.0)
         ("/dev/ttyACM0:115200", Endpoint("serial", device="/dev/ttyACM0", baud=115200)),
         ("/dev/ttyACM0,921600", Endpoint("serial", device="/dev/ttyACM0", baud=921600)),
         (
+            "/dev/serial/by-path/pci-0000:00:14.0-usb-0:1:1.0-port0:57600",
+            Endpoint(
+                "serial",
+                device="/dev/serial/by-path/pci-0000:00:14.0-usb-0:1:1.0-port0",
+                baud=57600,
+            ),
+        ),
+        (
             "serial:/dev/serial/by-id/usb-Holybro_Pixhawk-if00:57600",
             Endpoint("serial", device="/dev/serial/by-id/usb-Holybro_Pixhawk-if00", baud=57600),
         ),
@@ -70,6 +78,11 @@ def test_parse_url_accepted_forms(url, expected):
         ("tcp:127.0.0.1:5760:1", "contains ':'"),
         ("tcp:::1:5760", "contains ':'"),
         ("tcp:[not-v6]:5760", "is not an IPv6 address"),
+        ("tcp:[::1]", "port missing"),
+        ("tcp:[::1]5760", "expected ':' after ']'"),
+        ("tcp:[::1:5760", "'[' without ']'"),
+        ("tcp:[::1]:", "port missing"),
+        ("tcp:127.0.0.1:５７６０", "is not a number"),
         ("tcp:my host:5760", "whitespace"),
         ("serial:/dev/ttyUSB0", "baud rate missing"),
         ("/dev/ttyUSB0", "baud rate missing"),
