@@ -97,7 +97,9 @@ class SerialTransport(Transport):
         self._out += data
         if was_empty:
             self._flush()
-            if self._out and self._fd is not None:
+            if self._fd is None:  # the write found the device gone: this data is lost
+                return False
+            if self._out:
                 self._loop.add_writer(self._fd, self._flush)
         return True
 
@@ -169,7 +171,8 @@ def open_serial(
             why = f"not a serial device ({why})"
         raise TransportError(f"cannot open serial device {ep.device!r} ({url!r}): {why}") from exc
     except OSError as exc:
-        raise TransportError(
-            f"cannot open serial device {ep.device!r} ({url!r}): {exc.strerror or exc}"
-        ) from exc
+        why = exc.strerror or str(exc)
+        if exc.errno in (errno.EACCES, errno.EPERM):
+            why += " (on Linux, add your user to the dialout group and log in again)"
+        raise TransportError(f"cannot open serial device {ep.device!r} ({url!r}): {why}") from exc
     return t

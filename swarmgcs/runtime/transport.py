@@ -253,7 +253,14 @@ class Transport(abc.ABC):
 
     @property
     def local_address(self) -> tuple[str, int] | None:
-        """Bound (host, port) of a socket transport (useful with port 0); None for serial."""
+        """Bound (host, port) of a socket transport (useful with port 0); None for serial and
+        for ``tcp:`` before its first connection."""
+        return None
+
+    @property
+    def peer(self) -> tuple[str, int] | None:
+        """(host, port) of the other end bytes go to: udpin's latest peer, udpout's remote, the
+        current TCP connection's peer; None when there is none yet, and for serial."""
         return None
 
     def send(self, data: bytes) -> None:
@@ -344,20 +351,24 @@ class _UdpIn(_Udp):
     """Replies go to the peer heard most recently only: pymavlink's udpin fans out to every peer
     ever heard, which with one link per vehicle would send one vehicle's setpoints to another."""
 
-    peer: tuple[Any, ...] | None = None
+    _peer: Any = None
+
+    @property
+    def peer(self) -> tuple[str, int] | None:
+        return None if self._peer is None else self._peer[:2]
 
     @property
     def connected(self) -> bool:
-        return self.peer is not None and not self._closed
+        return self._peer is not None and not self._closed
 
     def _received(self, data: bytes, addr: Any) -> None:
-        if addr != self.peer:
-            self.peer = addr
+        if addr != self._peer:
+            self._peer = addr
             self._c["connections"] += 1
         self._deliver(data)
 
     def _write(self, data: bytes) -> bool:
-        self._transport.sendto(data, self.peer)
+        self._transport.sendto(data, self._peer)
         return True
 
 
@@ -368,6 +379,10 @@ class _UdpOut(_Udp):
     @property
     def connected(self) -> bool:
         return not self._closed
+
+    @property
+    def peer(self) -> tuple[str, int] | None:
+        return self._transport.get_extra_info("peername")[:2]
 
     def _write(self, data: bytes) -> bool:
         self._transport.sendto(data)
@@ -405,6 +420,11 @@ class _Stream(Transport):
     @property
     def connected(self) -> bool:
         return self._current is not None and not self._closed
+
+    @property
+    def peer(self) -> tuple[str, int] | None:
+        t = self._current.transport if self._current else None
+        return None if t is None else t.get_extra_info("peername")[:2]
 
     def _attach(self, proto: _StreamProtocol) -> None:
         old, self._current = self._current, proto

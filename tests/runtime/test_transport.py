@@ -125,6 +125,7 @@ async def test_udpin_udpout_pair_both_ways_whole_datagrams_in_order(host):
     client = await open_transport(f"udpout:{host}:{port}", client_in)
     try:
         assert client.local_address[0] == "127.0.0.1"  # loopback, not 0.0.0.0
+        assert client.peer == ("127.0.0.1", port)
         assert not server.connected  # no peer heard yet: replies are dropped and counted
         server.send(b"early")
         assert server.stats.dropped == 1 and server.stats.bytes_dropped == 5
@@ -249,6 +250,7 @@ async def test_tcp_client_connects_once_the_server_appears_and_reconnects_after_
         accepted: list = []
         server = await _echo_server(port, accepted)
         await eventually(lambda: client.connected, what="first connect")
+        assert client.peer == ("127.0.0.1", port) and client.local_address[0] == "127.0.0.1"
         payload = os.urandom(100_000)
         for i in range(0, len(payload), 1000):
             client.send(payload[i : i + 1000])
@@ -299,6 +301,7 @@ async def test_tcpin_accepts_one_client_at_a_time_the_newest_wins():
         assert server.stats.dropped == 1 and not server.connected
         r1, w1 = await asyncio.open_connection("127.0.0.1", port)
         await eventually(lambda: server.connected, what="accept")
+        assert server.peer == w1.get_extra_info("sockname")
         w1.write(b"from one")
         await eventually(lambda: got.data == b"from one", what="client 1 bytes")
         server.send(b"to one")
