@@ -28,6 +28,7 @@ __all__ = [
     "SwarmStatus",
     "VehicleStatus",
     "link_state",
+    "phase_line",
     "render",
 ]
 
@@ -168,7 +169,8 @@ def phase_line(status: SwarmStatus) -> str:
 
 
 class LiveView:
-    """Redraws :func:`render` of the latest status, at most every ``min_interval_s``.
+    """Redraws :func:`render` of the latest status, at most every ``min_interval_s`` (and at
+    once on a phase change).
 
     ``console`` defaults to a rich console on stderr. ``enabled=False`` (``--quiet``): nothing is
     ever written. If the console is not a terminal, no live display: one :func:`phase_line` per
@@ -209,8 +211,9 @@ class LiveView:
         self._live.start()
 
     def update(self, status: SwarmStatus) -> None:
-        """Show ``status``: redraw now if the last redraw is ``min_interval_s`` old, else keep
-        it for the next redraw (or :meth:`stop`)."""
+        """Show ``status``: redraw now if the last redraw is ``min_interval_s`` old or the phase
+        changed (a phase change such as an abort must not wait), else keep it for the next
+        redraw (or :meth:`stop`). On a terminal, updates before :meth:`start` are not shown."""
         if not self.enabled:
             return
         if self._live is None:
@@ -221,10 +224,10 @@ class LiveView:
                         phase_line(status), markup=False, highlight=False, soft_wrap=True
                     )
             return
-        self._last_phase = status.phase
+        new_phase, self._last_phase = status.phase != self._last_phase, status.phase
         self._pending = status
         now = self._clock()
-        if now - self._last_draw_s >= self.min_interval_s:
+        if new_phase or now - self._last_draw_s >= self.min_interval_s:
             self._draw(now)
 
     def _draw(self, now: float) -> None:

@@ -27,7 +27,11 @@ def _vehicle(i: int, **kw) -> VehicleStatus:
     return VehicleStatus(**base)
 
 
-def _status(phase: str = "transit", t_s: float = 12.0) -> SwarmStatus:
+def _status(
+    phase: str = "transit",
+    t_s: float = 12.0,
+    message: str = "vehicle 3 lost: holding formation without it",
+) -> SwarmStatus:
     return SwarmStatus(
         mission="tunnel",
         phase=phase,
@@ -39,7 +43,7 @@ def _status(phase: str = "transit", t_s: float = 12.0) -> SwarmStatus:
             _vehicle(3, link_ok=False, telemetry_age_s=3.2, armed=False, flags=("FAILSAFE",)),
             _vehicle(4, mode="POSCTL", flags=("CRASHED", "GEOFENCE")),
         ),
-        message="vehicle 3 lost: holding formation without it",
+        message=message,
     )
 
 
@@ -126,21 +130,34 @@ def test_updates_10_ms_apart_draw_once_then_the_next_after_the_interval():
     view, out = _tty_view(clock)
     view.start()
     assert view.live
-    view.update(_status("climb"))
+    view.update(_status(message="first update"))
     clock.t_s += 0.010
-    view.update(_status("transit"))
+    view.update(_status(message="second update"))
     assert view.draws == 1
-    assert "phase climb" in out.getvalue() and "phase transit" not in out.getvalue()
+    assert "first update" in out.getvalue() and "second update" not in out.getvalue()
     clock.t_s += 0.300
-    view.update(_status("transit", t_s=12.3))
-    assert view.draws == 2 and "phase transit" in out.getvalue()
+    view.update(_status(message="third update"))
+    assert view.draws == 2 and "third update" in out.getvalue()
     clock.t_s += 0.010
-    view.update(_status("exit", t_s=12.31))
-    assert view.draws == 2 and "phase exit" not in out.getvalue()
+    view.update(_status(message="fourth update"))
+    assert view.draws == 2 and "fourth update" not in out.getvalue()
     view.stop()  # the last status is not lost: stop draws it
-    assert view.draws == 3 and "phase exit" in out.getvalue()
+    assert view.draws == 3 and "fourth update" in out.getvalue()
     view.stop()
     assert view.draws == 3 and not view.live
+
+
+def test_a_phase_change_is_drawn_at_once():
+    clock = FakeClock()
+    view, out = _tty_view(clock)
+    with view:
+        view.update(_status("transit"))
+        clock.t_s += 0.010
+        view.update(_status("abort"))
+        assert view.draws == 2 and "phase abort" in out.getvalue()
+        clock.t_s += 0.010
+        view.update(_status("abort"))
+        assert view.draws == 2
 
 
 def test_a_steady_50_hz_stream_redraws_at_4_hz():
