@@ -159,7 +159,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     options = FlyOptions(urls=tuple(args.connect) if args.connect else None, speedup=args.speedup,
                          personality=args.personality, seed=args.seed, out=args.out, quiet=args.quiet or args.json,
-                         port_offset=args.port_offset)
+                         port_offset=args.port_offset, mission_path=args.mission)
     result = run_fly(mission, options)
     if args.json and result.metrics is not None:
         print(json.dumps(result.metrics))

@@ -91,6 +91,7 @@ class Telemetry:
     position_ned: Array | None = None
     velocity_ned: Array | None = None
     position_s: float | None = None  #: receive time of the last LOCAL_POSITION_NED
+    time_boot_s: float | None = None  #: the vehicle's own clock in that message (time_boot_ms)
     global_position: tuple[float, float, float] | None = None  #: lat, lon (deg), alt AMSL (m)
     relative_alt_m: float | None = None
     home: tuple[float, float, float, tuple[float, float, float]] | None = None  #: lat, lon, alt, local NED
@@ -303,6 +304,7 @@ class VehicleLink:
         t.position_ned = np.array([msg.x, msg.y, msg.z], dtype=float)
         t.velocity_ned = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
         t.position_s = now_s
+        t.time_boot_s = msg.time_boot_ms * 1e-3
 
     def _on_global_position(self, msg: MAVLinkMessage, now_s: float) -> None:
         self.telemetry.global_position = (msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)

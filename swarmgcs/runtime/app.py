@@ -37,7 +37,8 @@ class FlyOptions:
     out: Path | None = None
     quiet: bool = False
     port_offset: int = 0  #: shifts the emulator's ports (tests run beside a real SITL)
-    emulator_timing: Any = None  #: sitl_bridge TimingConfig override (tests shorten the EKF start)
+    mission_path: Path | None = None  #: the mission file: the emulator runs in its own process from it
+    emulator_args: tuple[str, ...] = ()  #: extra ``sitl-bridge`` arguments (tests shorten the EKF start)
 
 
 @dataclass
@@ -49,15 +50,44 @@ class FlyResult:
 
 
 class MissionClock:
-    """Mission seconds: wall seconds since start × speedup (the emulator runs as fast)."""
+    """Mission seconds: wall seconds since start × speedup.
 
-    def __init__(self, loop: asyncio.AbstractEventLoop, speedup: float) -> None:
+    With ``follow_vehicles`` (speedup > 1: only the lock-stepped emulator runs faster than real
+    time) the clock never runs more than ``LEAD_S`` ahead of the newest vehicle time seen in
+    telemetry: when a loaded host slows the emulator's simulated time, the ground station slows
+    with it instead of seeing every link go stale. If no vehicle's time has advanced for
+    ``FREE_AFTER_S``, the clock runs free again, so a total loss of telemetry is still detected.
+    Real autopilots run in real time (speedup 1): there the clock is the wall clock.
+    """
+
+    LEAD_S = 0.1  # mission s; well under the 0.5 s staleness limit
+    FREE_AFTER_S = 3.0  # mission s
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, speedup: float, follow_vehicles: bool | None = None) -> None:
         self._loop = loop
         self._t0 = loop.time()
         self.speedup = speedup
+        self.follow = speedup > 1.0 if follow_vehicles is None else follow_vehicles
+        self._offsets: dict[int, float] = {}
+        self._newest: float | None = None
+        self.held_s = 0.0  #: mission seconds the clock was held back for the vehicles
+
+    def _free_s(self) -> float:
+        return (self._loop.time() - self._t0) * self.speedup
+
+    def observe(self, vehicle: int, time_boot_s: float) -> None:
+        """A vehicle reported its own time (LOCAL_POSITION_NED.time_boot_ms)."""
+        if vehicle not in self._offsets:
+            self._offsets[vehicle] = self.now_s() - time_boot_s
+        t = time_boot_s + self._offsets[vehicle]
+        if self._newest is None or t > self._newest:
+            self._newest = t
 
     def now_s(self) -> float:
-        return (self._loop.time() - self._t0) * self.speedup
+        free = self._free_s()
+        if not self.follow or self._newest is None or free - self._newest > self.FREE_AFTER_S:
+            return free
+        return min(free, self._newest + self.LEAD_S)
 
     def wall_s(self, mission_s: float) -> float:
         return mission_s / self.speedup
@@ -78,18 +108,66 @@ def resolve_urls(mission: Mission, options: FlyOptions) -> tuple[str, ...] | Non
     return None
 
 
-def emulator_for(mission: Mission, world: World, personality: str, speedup: float, port_offset: int = 0,
-                 timing: Any = None):
-    """The embedded emulator: the mission's vehicles at their homes, its world, its limits."""
+class EmulatorProcess:
+    """The embedded emulator as a child process, on the real simulators' loopback ports.
+
+    A process of its own, as PX4 or ArduPilot SITL would be: the emulator's physics and the
+    ground station's control loop then run on separate cores and cannot starve each other.
+    """
+
+    def __init__(self, mission_path: Path, personality: str, speedup: float, seed: int | None,
+                 port_offset: int, extra: tuple[str, ...], log_path: Path) -> None:
+        import sys
+
+        self.args = [sys.executable, "-m", "sitl_bridge", "--mission", str(mission_path), "--personality", personality,
+                     "--speedup", repr(speedup), "--port-offset", str(port_offset), *extra]
+        if seed is not None:
+            self.args += ["--seed", str(seed)]
+        self.log_path = log_path
+        self.proc: asyncio.subprocess.Process | None = None
+
+    async def start(self) -> None:
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._log = open(self.log_path, "wb", buffering=0)
+        self.proc = await asyncio.create_subprocess_exec(*self.args, stdin=asyncio.subprocess.DEVNULL,
+                                                         stdout=self._log, stderr=self._log)
+
+    @property
+    def exited(self) -> int | None:
+        return None if self.proc is None else self.proc.returncode
+
+    async def stop(self) -> None:
+        if self.proc is not None and self.proc.returncode is None:
+            self.proc.terminate()
+            try:
+                await asyncio.wait_for(self.proc.wait(), 5.0)
+            except asyncio.TimeoutError:
+                self.proc.kill()
+                await self.proc.wait()
+        self._log.close()
+
+
+def emulator_urls(personality: str, count: int, port_offset: int) -> tuple[str, ...]:
+    """Where the ground station listens or connects for each emulated vehicle (as for real SITL)."""
+    from sitl_bridge.config import PortPlan
+
+    ports = PortPlan(offset=port_offset)
+    if personality == "px4":
+        return tuple(f"udpin:127.0.0.1:{ports.px4(i)[0][1]}" for i in range(count))
+    return tuple(f"tcp:127.0.0.1:{ports.ardupilot(i)[0]}" for i in range(count))
+
+
+def emulator_in_process(mission: Mission, world: World, personality: str, speedup: float, port_offset: int = 0):
+    """The emulator inside this process (API use without a mission file)."""
     from sitl_bridge.bridge import Bridge
-    from sitl_bridge.config import BridgeConfig, DynamicsConfig, PortPlan, TimingConfig
+    from sitl_bridge.config import BridgeConfig, DynamicsConfig, PortPlan
 
     lim = mission.limits
     cfg = BridgeConfig(
         count=len(mission.vehicles), personality=personality,  # type: ignore[arg-type]
         speedup=speedup, homes_m=tuple(v.home_m for v in mission.vehicles), origin=mission.origin.geo(),
         world=world, dynamics=DynamicsConfig(v_max_mps=lim.v_max_mps, a_max_mps2=lim.a_max_mps2),
-        timing=timing or TimingConfig(), ports=PortPlan(offset=port_offset),
+        ports=PortPlan(offset=port_offset),
     )
     return Bridge(cfg)
 
@@ -117,15 +195,23 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     urls = resolve_urls(mission, options)
     for u in urls or ():
         parse_url(u)  # a bad URL fails before anything starts
-    bridge = None
-    if urls is None:
-        bridge = emulator_for(mission, world, options.personality or mission.autopilot.personality,
-                              options.speedup, options.port_offset, options.emulator_timing)
-        await bridge.start()
-        urls = tuple(bridge.urls())
     folder = options.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S-{mission.name}")
     ids = [v.id for v in mission.vehicles]
-    recorder = RunRecorder(folder, ids)
+    recorder = RunRecorder(folder, ids)  # first: a bad folder fails before anything starts
+    bridge: Any = None
+    if urls is None:
+        personality = options.personality or mission.autopilot.personality
+        if options.mission_path is not None:
+            bridge = EmulatorProcess(options.mission_path, personality, options.speedup, options.seed,
+                                     options.port_offset, options.emulator_args, folder / "emulator.log")
+        else:
+            bridge = emulator_in_process(mission, world, personality, options.speedup, options.port_offset)
+        try:
+            await bridge.start()
+        except BaseException:
+            recorder.close()
+            raise
+        urls = emulator_urls(personality, len(mission.vehicles), options.port_offset)
     clock = MissionClock(loop, options.speedup)
     runner = FlightRunner(mission, world, list(urls), recorder.event)
     recorder.event("start", 0.0, urls=list(urls), speedup=options.speedup, emulator=bridge is not None,
@@ -165,6 +251,9 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     def on_bytes(i: int):
         def handler(data: bytes) -> None:
             msgs = runner.receive(i, data, clock.now_s(), datagram[i])
+            boot = runner.links[i].telemetry.time_boot_s
+            if boot is not None:
+                clock.observe(i, boot)
             now_unix = time.time()
             for msg in msgs:
                 recorder.record_mavlink(ids[i], bytes(msg.get_msgbuf()), now_unix)
@@ -194,6 +283,9 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             transports[i] = await open_transport(url, on_bytes(i))
         next_view = 0.0
         while not runner.done:
+            if isinstance(bridge, EmulatorProcess) and bridge.exited is not None and runner.outcome is None:
+                recorder.event("emulator_exited", clock.now_s(), returncode=bridge.exited)
+                runner.interrupt(Outcome.FAILED)
             pump()
             if runner.outcome is not None and ending_since is None:
                 ending_since = loop.time()
