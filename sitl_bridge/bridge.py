@@ -21,6 +21,7 @@ from typing import Any
 from .clock import LockstepClock
 from .config import BridgeConfig
 from .faults import FaultyPipe
+from .personalities import PERSONALITIES
 from .sim import SwarmSim
 from .transport import MAX_DATAGRAM_BYTES, TcpEndpoint, UdpEndpoint
 
@@ -47,6 +48,7 @@ class Bridge:
     def __init__(self, cfg: BridgeConfig) -> None:
         self.cfg = cfg
         self.sim = SwarmSim(cfg)
+        self._udp = PERSONALITIES[cfg.personality].transport == "udp"
         self.clock = LockstepClock(cfg.dynamics.step_s, cfg.speedup)
         self.endpoints: dict[tuple[int, int], Any] = {}
         self._pipes: dict[tuple[int, int, int], FaultyPipe] = {}
@@ -87,7 +89,7 @@ class Bridge:
     def urls(self) -> list[str]:
         """Client MAVLink URLs of the primary link of each vehicle (pymavlink style)."""
         p = self.cfg.ports
-        if self.cfg.personality == "px4":
+        if self._udp:
             return [f"udpin:127.0.0.1:{p.px4(i)[0][1]}" for i in range(self.cfg.count)]
         return [f"tcp:127.0.0.1:{p.ardupilot(i)[0]}" for i in range(self.cfg.count)]
 
@@ -100,7 +102,7 @@ class Bridge:
 
     def _deliver(self, index: int, link: int, data: bytes) -> None:
         out = self.sim.receive(index, data, link)
-        if self.cfg.personality == "px4":
+        if self._udp:
             self.sim.vehicles[index].drop_partial(link)
         self._send(out)
 
@@ -141,7 +143,7 @@ class Bridge:
         """Open every endpoint, then start stepping."""
         p = self.cfg.ports
         for i in range(self.cfg.count):
-            if self.cfg.personality == "px4":
+            if self._udp:
                 for link, (local, remote) in enumerate(p.px4(i)):
                     ep = UdpEndpoint(i, link, local, remote, self._on_receive)
                     await ep.open()

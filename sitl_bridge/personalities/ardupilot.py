@@ -78,6 +78,7 @@ class ArduPilotPersonality(Personality):
     default_land_disarm_delay_s = LAND_DISARM_AFTER_TOUCHDOWN_S
     default_wait_for_client = True  # SITL waits for a TCP client on SERIAL0 before it starts
     honours_request_data_stream = True
+    transport = "tcp"
 
     def __init__(self, ap) -> None:  # noqa: ANN001
         super().__init__(ap)

@@ -107,6 +107,9 @@ class Personality(ABC):
     default_land_disarm_delay_s: float
     default_wait_for_client: bool
     honours_request_data_stream: bool = False
+    #: How the simulator serves its links: ``"udp"`` (PX4 SITL's mavlink UDP instances, one
+    #: datagram = whole packets) or ``"tcp"`` (ArduPilot SITL's TCP serial ports, a byte stream).
+    transport: str = "udp"
     #: Message ids this autopilot never sends (requests for them are denied).
     unsupported_messages: frozenset[int] = frozenset()
 

@@ -85,14 +85,20 @@ async def _fly(personality: str) -> None:
             assert 0.7 * dt <= dv <= 1.05 * dt  # accelerated at ~1 m/s² (setpoint latency aside)
             assert ap.position_m[0] - x0 > 0.3 * dt * dt
 
-            pv = await tel.position_velocity_ned()
-            assert pv.position.north_m == pytest.approx(ap.position_m[0], abs=0.6)
-            assert pv.position.down_m == pytest.approx(-ap.position_m[2], abs=0.6)
-            assert pv.velocity.north_m_s == pytest.approx(ap.velocity_m[0], abs=0.3)
+            pv = await tel.position_velocity_ned()  # moving: MAVSDK's sample lags a little
+            assert pv.velocity.north_m_s == pytest.approx(ap.velocity_m[0], abs=0.5)
+            assert pv.velocity.north_m_s > 2.0
 
             await offboard.set_acceleration_ned(AccelerationNed(-1.0, 0.0, 0.0))
-            await _wait_for(lambda: ap.velocity_m[0] < 0.2, 10.0, 0.01)
+            assert await _wait_for(lambda: ap.velocity_m[0] < 0.1, 10.0, 0.005)
             await offboard.set_acceleration_ned(AccelerationNed(0.0, 0.0, 0.0))
+            await asyncio.sleep(0.5)
+            speed = abs(ap.velocity_m[0])
+            assert speed < 0.5  # stopped where MAVSDK's setpoints stopped it
+            pv = await tel.position_velocity_ned()
+            assert pv.position.north_m == pytest.approx(ap.position_m[0], abs=0.1 + speed)
+            assert pv.position.down_m == pytest.approx(-ap.position_m[2], abs=0.2)
+            assert pv.position.north_m > 2.0  # MAVSDK sees it where it flew: metres north of home
             await offboard.stop()
             await action.land()
             assert await _wait_for(lambda: ap.landed and not ap.armed, 40.0)

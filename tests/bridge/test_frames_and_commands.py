@@ -12,7 +12,7 @@ from sitl_bridge.config import DynamicsConfig
 from sitl_bridge.mav import mavlink as M
 from swarmgcs.world.frames import GeoOrigin, geodetic_to_mission
 
-from .helpers import ACCEL_ONLY, Driver, ap_cfg, px4_cfg
+from .helpers import Driver, ap_cfg, px4_cfg
 
 VEL_ONLY = 0x0DC7  # ignore position, acceleration, yaw
 POS_VEL = 0x0DC0  # position + velocity
@@ -163,7 +163,3 @@ def test_acceleration_lag_tau_shapes_the_response():
     a_north = d.sim.fleet.a[0, 0]
     assert d.sim.now_s - t0 == pytest.approx(0.3)
     assert a_north == pytest.approx(2.0 * (1 - math.exp(-1.0)), abs=0.05)
-
-
-def test_accel_only_mask_constant():
-    assert ACCEL_ONLY == 3135

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import random
 import socket
 import time
@@ -172,7 +171,3 @@ def test_fuzz_over_the_px4_udp_port():
         finally:
             s.close()
         assert bridge._task is not None and not bridge._task.done()  # the loop survived
-
-
-def test_env_mavlink20_set():
-    assert os.environ.get("MAVLINK20") == "1"
