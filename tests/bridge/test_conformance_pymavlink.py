@@ -129,8 +129,11 @@ def test_pymavlink_ardupilot_tcp_streams_guided_takeoff_accel():
             while ap.position_m[2] < 3.9 and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert ap.position_m[2] == pytest.approx(4.0, abs=0.15)
-            _stream_accel(m, 2, (1.0, 0, 0), 0.4)  # 2 s sim of 1 m/s² north
-            assert ap.velocity_m[0] == pytest.approx(2.0, abs=0.4)
+            t0 = bridge.now_s
+            _stream_accel(m, 2, (1.0, 0, 0), 0.4)  # ~2 s sim of 1 m/s² north
+            accel_s = bridge.now_s - t0  # sim time it had (a loaded host may slow sim time)
+            assert accel_s > 1.0
+            assert ap.velocity_m[0] == pytest.approx(accel_s, abs=0.35)  # minus setpoint latency
             lpn = _latest(m, "LOCAL_POSITION_NED")
             assert lpn.vx > 1.0
             # the second link (5762+10·i) serves a watcher too
