@@ -263,7 +263,7 @@ class Autopilot:
             self.hold_m = self.position_true
         self.fleet.thrust[self.index] = True
         self.behaviour = self.mode.behaviour if self.behaviour == IDLE else self.behaviour
-        self.statustext("Armed", M.MAV_SEVERITY_INFO)
+        self.statustext(self.personality.armed_text, M.MAV_SEVERITY_INFO)
 
     def disarm(self, reason: str = "") -> None:
         if not self.armed:
@@ -272,7 +272,8 @@ class Autopilot:
         self.fleet.thrust[self.index] = False
         self.fleet.a_cmd[self.index] = 0.0
         self.failsafe = None
-        self.statustext("Disarmed" + (f": {reason}" if reason else ""), M.MAV_SEVERITY_INFO)
+        text = self.personality.disarmed_text
+        self.statustext(text + (f" ({reason})" if reason else ""), M.MAV_SEVERITY_INFO)
 
     def crash(self, what: str) -> None:
         """Collision: disarmed, falls; STATUSTEXT says what it hit."""

@@ -79,6 +79,8 @@ class ArduPilotPersonality(Personality):
     default_wait_for_client = True  # SITL waits for a TCP client on SERIAL0 before it starts
     honours_request_data_stream = True
     transport = "tcp"
+    armed_text = "Arming motors"  # AP_Arming
+    disarmed_text = "Disarming motors"
 
     def __init__(self, ap) -> None:  # noqa: ANN001
         super().__init__(ap)

@@ -110,6 +110,9 @@ class Personality(ABC):
     #: How the simulator serves its links: ``"udp"`` (PX4 SITL's mavlink UDP instances, one
     #: datagram = whole packets) or ``"tcp"`` (ArduPilot SITL's TCP serial ports, a byte stream).
     transport: str = "udp"
+    #: STATUSTEXT on arming / disarming by command.
+    armed_text: str = "Armed"
+    disarmed_text: str = "Disarmed"
     #: Message ids this autopilot never sends (requests for them are denied).
     unsupported_messages: frozenset[int] = frozenset()
 

@@ -83,6 +83,8 @@ class PX4Personality(Personality):
     default_land_disarm_delay_s = 2.0
     default_wait_for_client = False
     honours_request_data_stream = False
+    armed_text = "Armed by external command"  # commander's message
+    disarmed_text = "Disarmed by external command"
     unsupported_messages = frozenset({M.MAVLINK_MSG_ID_EKF_STATUS_REPORT})  # ArduPilot-only
 
     def __init__(self, ap) -> None:  # noqa: ANN001
