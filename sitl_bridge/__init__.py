@@ -11,11 +11,12 @@ simulators use, loopback only:
 Python API::
 
     from sitl_bridge import Bridge, BridgeConfig
-    cfg = BridgeConfig(count=5, personality="px4", speedup=10.0, homes_m=(...), origin=GeoOrigin(...))
+    cfg = BridgeConfig(count=5, personality="px4", speedup=10.0, homes_m=(...),
+                       origin=GeoOrigin(...))
     bridge = Bridge(cfg)
     await bridge.start()
-    v = bridge.vehicles[i]      # v.position_m, v.velocity_m (mission frame), v.armed, v.mode_name,
-                                # v.landed, v.crashed, v.crash_reason, v.statustexts, v.events, v.counters
+    v = bridge.vehicles[i]  # position_m, velocity_m (mission frame), armed, mode_name, landed,
+                            # crashed, crash_reason, statustexts, events, counters
     bridge.now_s, bridge.lag_s, bridge.slip_wall_s, bridge.urls()
     await bridge.stop()
 
@@ -34,13 +35,28 @@ from __future__ import annotations
 
 from .bridge import Bridge
 from .config import (
-    BridgeConfig, DynamicsConfig, FaultConfig, LinkFault, LinkFaultRule, PortPlan, TimingConfig,
+    BridgeConfig,
+    DynamicsConfig,
+    FaultConfig,
+    LinkFault,
+    LinkFaultRule,
+    PortPlan,
+    TimingConfig,
     VehicleFailure,
 )
 from .mission_config import config_from_mission
 from .sim import SwarmSim
 
 __all__ = [
-    "Bridge", "BridgeConfig", "DynamicsConfig", "FaultConfig", "LinkFault", "LinkFaultRule",
-    "PortPlan", "TimingConfig", "VehicleFailure", "SwarmSim", "config_from_mission",
+    "Bridge",
+    "BridgeConfig",
+    "DynamicsConfig",
+    "FaultConfig",
+    "LinkFault",
+    "LinkFaultRule",
+    "PortPlan",
+    "TimingConfig",
+    "VehicleFailure",
+    "SwarmSim",
+    "config_from_mission",
 ]

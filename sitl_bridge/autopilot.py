@@ -18,10 +18,22 @@ from swarmgcs.world.frames import GeoOrigin, NedFrame, mission_to_geodetic
 from . import telemetry
 from .config import BridgeConfig
 from .estimate import SwarmEstimate
-from .mav import mavlink, new_codec
+from .guidance import Vec
+from .mav import Message, mavlink, new_codec
 from .personalities.base import (
-    ACCEPTED, DENIED, FAILED, FORCE_MAGIC, HOLD, IDLE, LAND, TAKEOFF, TEMPORARILY_REJECTED,
-    UNSUPPORTED, Mode, Personality, Setpoint,
+    ACCEPTED,
+    DENIED,
+    FAILED,
+    FORCE_MAGIC,
+    HOLD,
+    IDLE,
+    LAND,
+    TAKEOFF,
+    TEMPORARILY_REJECTED,
+    UNSUPPORTED,
+    Mode,
+    Personality,
+    Setpoint,
 )
 from .signing import Signing
 from .vehicle import GRAVITY_MPS2, Fleet
@@ -65,15 +77,24 @@ class Counters:
 class Autopilot:
     """One vehicle's autopilot: state machine, MAVLink endpoints on ``n_links`` links."""
 
-    def __init__(self, cfg: BridgeConfig, index: int, fleet: Fleet, personality_cls: type[Personality],
-                 origin: GeoOrigin, n_links: int = 2, estimate: SwarmEstimate | None = None) -> None:
+    def __init__(
+        self,
+        cfg: BridgeConfig,
+        index: int,
+        fleet: Fleet,
+        personality_cls: type[Personality],
+        origin: GeoOrigin,
+        n_links: int = 2,
+        estimate: SwarmEstimate | None = None,
+    ) -> None:
         self.cfg = cfg
         self.index = index
         self.sysid = index + 1
         self.fleet = fleet
         self.origin = origin
-        self.home_m = tuple(float(c) for c in fleet.p[index])
-        self.ned_frame = NedFrame(self.home_m, origin.x_bearing_deg)  # type: ignore[arg-type]
+        h = fleet.p[index]
+        self.home_m: Vec = (float(h[0]), float(h[1]), float(h[2]))
+        self.ned_frame = NedFrame(self.home_m, origin.x_bearing_deg)
         lat, lon, alt = mission_to_geodetic(np.array(self.home_m), origin)
         self.home_geodetic = (float(lat), float(lon), float(alt))
         self.estimate = estimate or SwarmEstimate(fleet, fleet.p.copy(), origin)
@@ -88,8 +109,14 @@ class Autopilot:
             if name in self.params:
                 self.params[name] = float(value)
         t = cfg.timing
-        self.ekf_origin_delay_s = p.default_ekf_origin_delay_s if t.ekf_origin_delay_s is None else t.ekf_origin_delay_s
-        self.land_disarm_delay_s = p.default_land_disarm_delay_s if t.land_disarm_delay_s is None else t.land_disarm_delay_s
+        self.ekf_origin_delay_s = (
+            p.default_ekf_origin_delay_s if t.ekf_origin_delay_s is None else t.ekf_origin_delay_s
+        )
+        self.land_disarm_delay_s = (
+            p.default_land_disarm_delay_s
+            if t.land_disarm_delay_s is None
+            else t.land_disarm_delay_s
+        )
         wait = p.default_wait_for_client if t.wait_for_client is None else t.wait_for_client
         self.signing = Signing(self.links)
         # Flight state.
@@ -105,7 +132,7 @@ class Autopilot:
         self.powered = True
         self.mode: Mode = p.boot_mode()
         self.behaviour = IDLE
-        self.hold_m = self.home_m
+        self.hold_m: Vec = self.home_m
         self.rtl_start_alt_m = 0.0
         self.takeoff_alt_m = 0.0
         self.setpoint: Setpoint | None = None
@@ -217,12 +244,12 @@ class Autopilot:
         return math.atan2(right, GRAVITY_MPS2), -math.atan2(fwd, GRAVITY_MPS2)
 
     # ------------------------------------------------------------------ outputs
-    def emit(self, link: int, msg: M.MAVLink_message) -> None:
+    def emit(self, link: int, msg: Message) -> None:
         if not self.powered or not self.links[link].connected:
             return
         self._out.append((link, msg.pack(self.links[link].codec)))
 
-    def emit_all(self, msg: M.MAVLink_message) -> None:
+    def emit_all(self, msg: Message) -> None:
         for i in range(len(self.links)):
             self.emit(i, msg)
 
@@ -333,7 +360,10 @@ class Autopilot:
             elif self.landed and self.took_off:
                 if self.touchdown_s is None:
                     self.touchdown_s = now_s
-                if self.behaviour in (LAND, "descend", "rtl") and now_s - self.touchdown_s >= self.land_disarm_delay_s - 1e-9:
+                if (
+                    self.behaviour in (LAND, "descend", "rtl")
+                    and now_s - self.touchdown_s >= self.land_disarm_delay_s - 1e-9
+                ):
                     self.disarm("landed")
                     self.behaviour = IDLE
             elif self.landed and not self.took_off:
@@ -417,9 +447,13 @@ class Autopilot:
         codec.expected_length = 8
 
     # ------------------------------------------------------------------ helpers for handlers
-    def ack(self, link: int, msg: M.MAVLink_message, command: int, result: int) -> None:
-        self.emit(link, M.MAVLink_command_ack_message(
-            command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+    def ack(self, link: int, msg: Message, command: int, result: int) -> None:
+        self.emit(
+            link,
+            M.MAVLink_command_ack_message(
+                command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+            ),
+        )
 
     def request_arm(self, arm: bool, force: bool, now_s: float) -> tuple[int, str | None]:
         if arm:
@@ -442,5 +476,14 @@ class Autopilot:
         return ACCEPTED, None
 
 
-__all__ = ["Autopilot", "Counters", "ACCEPTED", "DENIED", "FAILED", "TEMPORARILY_REJECTED",
-           "UNSUPPORTED", "FORCE_MAGIC", "HOLD"]
+__all__ = [
+    "Autopilot",
+    "Counters",
+    "ACCEPTED",
+    "DENIED",
+    "FAILED",
+    "TEMPORARILY_REJECTED",
+    "UNSUPPORTED",
+    "FORCE_MAGIC",
+    "HOLD",
+]

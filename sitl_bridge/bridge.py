@@ -2,7 +2,8 @@
 
 Python API (issue 5 uses it inside ``swarmgcs fly``; tests use the sync form)::
 
-    cfg = BridgeConfig(count=5, personality="px4", speedup=10.0, homes_m=(...), origin=GeoOrigin(...))
+    cfg = BridgeConfig(count=5, personality="px4", speedup=10.0, homes_m=(...),
+                       origin=GeoOrigin(...))
     bridge = Bridge(cfg)
     await bridge.start()
     bridge.vehicles[i].position_m, .velocity_m, .armed, .mode_name, .landed, .crashed
@@ -50,7 +51,7 @@ class Bridge:
         self.sim = SwarmSim(cfg)
         self._udp = PERSONALITIES[cfg.personality].transport == "udp"
         self.clock = LockstepClock(cfg.dynamics.step_s, cfg.speedup)
-        self.endpoints: dict[tuple[int, int], Any] = {}
+        self.endpoints: dict[tuple[int, int], UdpEndpoint | TcpEndpoint] = {}
         self._pipes: dict[tuple[int, int, int], FaultyPipe] = {}
         for i in range(cfg.count):
             for link in (0, 1):
@@ -122,7 +123,7 @@ class Bridge:
                 continue
             pipe = self._pipes.get((index, link, DOWN))
             for dgram in _chunks(packets):
-                for passed in ([dgram] if pipe is None else pipe.push(dgram, now)):
+                for passed in [dgram] if pipe is None else pipe.push(dgram, now):
                     ep.send(passed)
 
     def _drain_delayed(self) -> None:
@@ -145,14 +146,14 @@ class Bridge:
         for i in range(self.cfg.count):
             if self._udp:
                 for link, (local, remote) in enumerate(p.px4(i)):
-                    ep = UdpEndpoint(i, link, local, remote, self._on_receive)
-                    await ep.open()
-                    self.endpoints[(i, link)] = ep
+                    udp = UdpEndpoint(i, link, local, remote, self._on_receive)
+                    await udp.open()
+                    self.endpoints[(i, link)] = udp
             else:
                 for link, port in enumerate(p.ardupilot(i)):
-                    ep = TcpEndpoint(i, link, port, self._on_receive, self._on_connect)
-                    await ep.open()
-                    self.endpoints[(i, link)] = ep
+                    tcp = TcpEndpoint(i, link, port, self._on_receive, self._on_connect)
+                    await tcp.open()
+                    self.endpoints[(i, link)] = tcp
         self._running = True
         self.clock.start()
         self._task = asyncio.create_task(self._run())
@@ -181,7 +182,7 @@ class Bridge:
         self.endpoints.clear()
         await asyncio.sleep(0)
 
-    async def __aenter__(self) -> "Bridge":
+    async def __aenter__(self) -> Bridge:
         await self.start()
         return self
 
@@ -189,7 +190,7 @@ class Bridge:
         await self.stop()
 
     # -- sync form for tests ---------------------------------------------------------------
-    def __enter__(self) -> "Bridge":
+    def __enter__(self) -> Bridge:
         loop = asyncio.new_event_loop()
         self._loop = loop
         self._thread = threading.Thread(target=loop.run_forever, name="sitl-bridge", daemon=True)
@@ -213,6 +214,8 @@ class Bridge:
     def call(self, fn: Any, *args: Any) -> Any:
         """Run ``fn(*args)`` on the bridge's loop thread (sync form) and return its result."""
         assert self._loop is not None
+
         async def _do() -> Any:
             return fn(*args)
+
         return asyncio.run_coroutine_threadsafe(_do(), self._loop).result(timeout=10)

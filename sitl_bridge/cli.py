@@ -15,7 +15,13 @@ import sys
 from dataclasses import replace
 
 from .config import (
-    BridgeConfig, DynamicsConfig, FaultConfig, LinkFault, LinkFaultRule, PortPlan, TimingConfig,
+    BridgeConfig,
+    DynamicsConfig,
+    FaultConfig,
+    LinkFault,
+    LinkFaultRule,
+    PortPlan,
+    TimingConfig,
     VehicleFailure,
 )
 
@@ -58,16 +64,31 @@ def parse_failure(text: str) -> VehicleFailure:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="sitl-bridge", description="MAVLink point-mass vehicle emulator "
-                                 "that clients take for PX4 or ArduPilot SITL (loopback only).")
-    ap.add_argument("--count", type=int, default=None, help="number of vehicles (default 1, or the mission's)")
+    ap = argparse.ArgumentParser(
+        prog="sitl-bridge",
+        description="MAVLink point-mass vehicle emulator "
+        "that clients take for PX4 or ArduPilot SITL (loopback only).",
+    )
+    ap.add_argument(
+        "--count", type=int, default=None, help="number of vehicles (default 1, or the mission's)"
+    )
     ap.add_argument("--personality", choices=("px4", "ardupilot"), default=None)
     ap.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
-    ap.add_argument("--mission", help="swarmgcs mission YAML: homes, origin, limits, tunnel and obstacles")
+    ap.add_argument(
+        "--mission", help="swarmgcs mission YAML: homes, origin, limits, tunnel and obstacles"
+    )
     ap.add_argument("--seed", type=int, default=None, help="obstacle seed (mission) and noise seed")
-    ap.add_argument("--spawn", type=_vec, action="append", default=None, metavar="X,Y,Z",
-                    help="mission-frame home of the next vehicle (repeat once per vehicle)")
-    ap.add_argument("--port-offset", type=int, default=0, help="shift every port (avoid a real SITL)")
+    ap.add_argument(
+        "--spawn",
+        type=_vec,
+        action="append",
+        default=None,
+        metavar="X,Y,Z",
+        help="mission-frame home of the next vehicle (repeat once per vehicle)",
+    )
+    ap.add_argument(
+        "--port-offset", type=int, default=0, help="shift every port (avoid a real SITL)"
+    )
     ap.add_argument("--telemetry-rate-hz", type=float, default=50.0)
     ap.add_argument("--tau-s", type=float, default=0.0, help="acceleration lag time constant")
     ap.add_argument("--wind", type=_vec, default=(0.0, 0.0, 0.0), metavar="X,Y,Z", help="wind, m/s")
@@ -75,11 +96,20 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--noise-m", type=float, default=0.0, help="position-estimate noise σ, m")
     ap.add_argument("--ekf-origin-delay-s", type=float, default=None)
     ap.add_argument("--land-disarm-delay-s", type=float, default=None)
-    ap.add_argument("--no-wait-for-client", action="store_true", help="ArduPilot: start without a client")
+    ap.add_argument(
+        "--no-wait-for-client", action="store_true", help="ArduPilot: start without a client"
+    )
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
-    ap.add_argument("--link-fault", type=parse_link_fault, action="append", default=[],
-                    metavar="loss=P,latency_s=S,outage=A-B,vehicle=N,link=0|1,dir=up|down|both")
-    ap.add_argument("--fail", type=parse_failure, action="append", default=[], metavar="VEHICLE@AT_S[:KIND]")
+    ap.add_argument(
+        "--link-fault",
+        type=parse_link_fault,
+        action="append",
+        default=[],
+        metavar="loss=P,latency_s=S,outage=A-B,vehicle=N,link=0|1,dir=up|down|both",
+    )
+    ap.add_argument(
+        "--fail", type=parse_failure, action="append", default=[], metavar="VEHICLE@AT_S[:KIND]"
+    )
     return ap
 
 
@@ -95,10 +125,18 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
         speedup=args.speedup,
         homes_m=tuple(args.spawn) if args.spawn else None,
         telemetry_rate_hz=args.telemetry_rate_hz,
-        dynamics=DynamicsConfig(tau_s=args.tau_s, wind_mps=args.wind, wind_drag_per_s=args.wind_drag_per_s,
-                                position_noise_m=args.noise_m, seed=seed),
-        timing=TimingConfig(args.ekf_origin_delay_s, args.land_disarm_delay_s,
-                            False if args.no_wait_for_client else None),
+        dynamics=DynamicsConfig(
+            tau_s=args.tau_s,
+            wind_mps=args.wind,
+            wind_drag_per_s=args.wind_drag_per_s,
+            position_noise_m=args.noise_m,
+            seed=seed,
+        ),
+        timing=TimingConfig(
+            args.ekf_origin_delay_s,
+            args.land_disarm_delay_s,
+            False if args.no_wait_for_client else None,
+        ),
         faults=FaultConfig(tuple(args.link_fault), tuple(args.fail), seed),
         ports=PortPlan(offset=args.port_offset),
         params=tuple(params),
@@ -109,10 +147,16 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
         from .mission_config import config_from_mission
 
         mission = load_mission(args.mission)
-        cfg = config_from_mission(mission, replace(cfg, homes_m=None, count=1), seed=args.seed,
-                                  personality=args.personality)
+        cfg = config_from_mission(
+            mission,
+            replace(cfg, homes_m=None, count=1),
+            seed=args.seed,
+            personality=args.personality,
+        )
         if args.count is not None and args.count != cfg.count:
-            raise SystemExit(f"sitl-bridge: --count {args.count} but the mission has {cfg.count} vehicles")
+            raise SystemExit(
+                f"sitl-bridge: --count {args.count} but the mission has {cfg.count} vehicles"
+            )
     return cfg
 
 
@@ -131,7 +175,11 @@ async def _serve(cfg: BridgeConfig) -> None:
             pass
     bridge = Bridge(cfg)
     await bridge.start()
-    print(f"sitl-bridge: {cfg.count} x {cfg.personality} at speedup {cfg.speedup:g}", file=sys.stderr, flush=True)
+    print(
+        f"sitl-bridge: {cfg.count} x {cfg.personality} at speedup {cfg.speedup:g}",
+        file=sys.stderr,
+        flush=True,
+    )
     for i, url in enumerate(bridge.urls()):
         print(f"  vehicle {i + 1}: {url}", file=sys.stderr, flush=True)
     reported = 0.0
@@ -139,12 +187,16 @@ async def _serve(cfg: BridgeConfig) -> None:
         while not stop.is_set():
             try:
                 await asyncio.wait_for(stop.wait(), timeout=10.0)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 pass
             if bridge.slip_wall_s > reported + 1e-3:
                 reported = bridge.slip_wall_s
-                print(f"sitl-bridge: host too slow: sim time has fallen {reported:.2f} wall s behind "
-                      f"(sim {bridge.now_s:.1f} s)", file=sys.stderr, flush=True)
+                print(
+                    f"sitl-bridge: host too slow: sim time has fallen {reported:.2f} wall s behind "
+                    f"(sim {bridge.now_s:.1f} s)",
+                    file=sys.stderr,
+                    flush=True,
+                )
     finally:
         await bridge.stop()
         print(f"sitl-bridge: stopped at sim {bridge.now_s:.1f} s", file=sys.stderr, flush=True)

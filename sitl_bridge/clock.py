@@ -9,6 +9,7 @@ bursting, so simulated time runs slower than K× wall; the wall time so lost is 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 
@@ -23,11 +24,15 @@ class LockstepClock:
     #: with tools/bench_bridge.py); 200 ms absorbs that, while a burst still bunches at most
     #: 10 samples of a 50 Hz stream. Longer stalls slow sim time instead (``slip_wall_s``).
     max_catchup_wall_s: float = 0.2
-    wall: "callable[[], float]" = field(default=time.monotonic)  # type: ignore[valid-type]
+    wall: Callable[[], float] = field(default=time.monotonic)
     steps: int = 0
     slip_wall_s: float = 0.0
     _anchor_wall_s: float | None = None
     _anchor_steps: int = 0
+
+    def _now_wall(self) -> float:
+        clock: Callable[[], float] = self.wall
+        return clock()
 
     @property
     def now_s(self) -> float:
@@ -35,7 +40,7 @@ class LockstepClock:
         return self.steps * self.step_s
 
     def start(self) -> None:
-        self._anchor_wall_s = self.wall()
+        self._anchor_wall_s = self._now_wall()
         self._anchor_steps = self.steps
 
     def _target_steps(self, wall_s: float) -> int:
@@ -47,7 +52,7 @@ class LockstepClock:
         """How many steps to run now (0 if ahead); re-anchors when too far behind."""
         if self._anchor_wall_s is None:
             self.start()
-        now = self.wall()
+        now = self._now_wall()
         due = self._target_steps(now) - self.steps
         max_burst = max(1, int(self.max_catchup_wall_s * self.speedup / self.step_s))
         if due > max_burst:
@@ -67,12 +72,14 @@ class LockstepClock:
         """Wall seconds until the next step is due (≥ 0)."""
         if self._anchor_wall_s is None:
             return 0.0
-        next_wall = self._anchor_wall_s + (self.steps + 1 - self._anchor_steps) * self.step_s / self.speedup
-        return max(0.0, next_wall - self.wall())
+        next_wall = (
+            self._anchor_wall_s + (self.steps + 1 - self._anchor_steps) * self.step_s / self.speedup
+        )
+        return max(0.0, next_wall - self._now_wall())
 
     @property
     def lag_s(self) -> float:
         """Simulated seconds the clock is behind ``speedup × wall`` right now (≥ 0)."""
         if self._anchor_wall_s is None:
             return 0.0
-        return max(0.0, (self._target_steps(self.wall()) - self.steps) * self.step_s)
+        return max(0.0, (self._target_steps(self._now_wall()) - self.steps) * self.step_s)

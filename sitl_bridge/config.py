@@ -138,8 +138,10 @@ class PortPlan:
             remote = set()
         ports = local + sorted(remote)
         if len(set(ports)) != len(ports):
-            raise ValueError(f"{count} {personality} vehicles: ports collide with this PortPlan "
-                             "(PX4's scheme allows 40 instances; set px4_offboard_local elsewhere)")
+            raise ValueError(
+                f"{count} {personality} vehicles: ports collide with this PortPlan "
+                "(PX4's scheme allows 40 instances; set px4_offboard_local elsewhere)"
+            )
         if min(ports) < 1 or max(ports) > 65535:
             raise ValueError(f"{count} vehicles: ports out of range with offset {self.offset}")
 

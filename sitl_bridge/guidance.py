@@ -26,6 +26,11 @@ KV_VERTICAL_PER_S = 3.0
 SHAPING_DECEL_FRACTION = 0.5
 
 
+def vec3(seq) -> Vec:  # noqa: ANN001 - any 3-sequence of numbers (tuple, ndarray)
+    """A 3-sequence of numbers as a float 3-tuple."""
+    return (float(seq[0]), float(seq[1]), float(seq[2]))
+
+
 def add(a: Vec, b: Vec) -> Vec:
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
@@ -56,7 +61,9 @@ def sqrt_speed(err_m: float, a_mps2: float, v_max_mps: float) -> float:
     ``sqrt_controller`` shape, linear near zero), capped at ``v_max``."""
     e = abs(err_m)
     a_mps2 = a_mps2 * SHAPING_DECEL_FRACTION
-    v = min(v_max_mps, math.sqrt(2.0 * a_mps2 * e) if e > 0.05 else a_mps2 * e / math.sqrt(0.1 * a_mps2))
+    v = min(
+        v_max_mps, math.sqrt(2.0 * a_mps2 * e) if e > 0.05 else a_mps2 * e / math.sqrt(0.1 * a_mps2)
+    )
     return math.copysign(v, err_m)
 
 
@@ -89,8 +96,13 @@ def to_point(p: Vec, v: Vec, target: Vec, lim: Limits) -> Vec:
 
 
 def track(
-    p: Vec, v: Vec, pos: Vec | None, vel: Vec | None, acc: Vec | None,
-    kp_xy: float = KP_POS_PER_S, kv_xy: float = KV_VEL_PER_S,
+    p: Vec,
+    v: Vec,
+    pos: Vec | None,
+    vel: Vec | None,
+    acc: Vec | None,
+    kp_xy: float = KP_POS_PER_S,
+    kv_xy: float = KV_VEL_PER_S,
 ) -> Vec:
     """Track an offboard/guided setpoint: any of position, velocity feed-forward, acceleration
     feed-forward. Acceleration alone is passed through unchanged (the point mass)."""

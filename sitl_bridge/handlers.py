@@ -11,7 +11,7 @@ import math
 from typing import TYPE_CHECKING
 
 from . import telemetry
-from .mav import AUTOPILOT_COMPID, mavlink
+from .mav import AUTOPILOT_COMPID, Message, mavlink
 from .personalities.base import ACCEPTED, DENIED, FORCE_MAGIC, UNSUPPORTED
 
 if TYPE_CHECKING:
@@ -25,13 +25,13 @@ CMD_REQUEST_CAPABILITIES = 520
 CMD_SET_MESSAGE_INTERVAL = 511
 
 
-def _for_me(ap: "Autopilot", msg: M.MAVLink_message) -> bool:
+def _for_me(ap: Autopilot, msg: Message) -> bool:
     ts = getattr(msg, "target_system", 0)
     tc = getattr(msg, "target_component", 0)
     return ts in (0, ap.sysid) and tc in (0, AUTOPILOT_COMPID)
 
 
-def dispatch(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
+def dispatch(ap: Autopilot, msg: Message, link: int) -> None:
     mid = msg.get_msgId()
     handler = _HANDLERS.get(mid)
     if handler is None:
@@ -42,30 +42,36 @@ def dispatch(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
     handler(ap, msg, link)
 
 
-def on_heartbeat(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
+def on_heartbeat(ap: Autopilot, msg: Message, link: int) -> None:
     if msg.type == M.MAV_TYPE_GCS:
         ap.links[link].gcs_seen = True
         ap.last_gcs_heartbeat_s = ap.now_s
 
 
-def on_timesync(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
+def on_timesync(ap: Autopilot, msg: Message, link: int) -> None:
     if msg.tc1 == 0:
         ap.emit(link, M.MAVLink_timesync_message(int(ap.time_usec * 1000), msg.ts1))
 
 
-def on_command_long(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
+def on_command_long(ap: Autopilot, msg: Message, link: int) -> None:
     params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
     command(ap, msg, link, msg.command, params, amsl_alt=None)
 
 
-def on_command_int(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
+def on_command_int(ap: Autopilot, msg: Message, link: int) -> None:
     params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
     amsl = msg.frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
     command(ap, msg, link, msg.command, params, amsl_alt=amsl)
 
 
-def command(ap: "Autopilot", msg: M.MAVLink_message, link: int, cmd: int,
-            p: tuple[float, ...], amsl_alt: bool | None) -> None:
+def command(
+    ap: Autopilot,
+    msg: Message,
+    link: int,
+    cmd: int,
+    p: tuple[float, ...],
+    amsl_alt: bool | None,
+) -> None:
     now = ap.now_s
     result, text = UNSUPPORTED, None
     after = None
@@ -74,8 +80,7 @@ def command(ap: "Autopilot", msg: M.MAVLink_message, link: int, cmd: int,
     elif cmd == M.MAV_CMD_NAV_TAKEOFF:
         result, text = ap.personality.takeoff(p[6], bool(amsl_alt), now)
     elif cmd == M.MAV_CMD_NAV_LAND:
-        mode = ap.personality.land_mode()
-        result, text = ap.personality.request_mode(mode, now)
+        result, text = ap.personality.request_mode(ap.personality.land_mode(), now)
     elif cmd == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
         result, text = ap.personality.request_mode(ap.personality.rtl_mode(), now)
     elif cmd == M.MAV_CMD_DO_SET_MODE:
@@ -86,7 +91,9 @@ def command(ap: "Autopilot", msg: M.MAVLink_message, link: int, cmd: int,
             result, text = ap.personality.request_mode(mode, now)
     elif cmd == CMD_REQUEST_MESSAGE:
         mid = int(p[0])
-        builder = telemetry.BUILDERS.get(mid) if mid not in ap.personality.unsupported_messages else None
+        builder = (
+            telemetry.BUILDERS.get(mid) if mid not in ap.personality.unsupported_messages else None
+        )
         built = builder(ap) if builder is not None else None
         if built is None:
             result = DENIED
@@ -115,7 +122,7 @@ def command(ap: "Autopilot", msg: M.MAVLink_message, link: int, cmd: int,
         ap.emit(link, after)
 
 
-def on_set_mode(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
+def on_set_mode(ap: Autopilot, msg: Message, link: int) -> None:
     if not msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
         return
     mode = ap.personality.mode_from_custom(msg.custom_mode)
@@ -127,32 +134,37 @@ def on_set_mode(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
         ap.ack(link, msg, M.MAVLINK_MSG_ID_SET_MODE, result)
 
 
-def on_set_position_target_local_ned(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
+def on_set_position_target_local_ned(ap: Autopilot, msg: Message, link: int) -> None:
     sp = ap.personality.setpoint(msg, ap.now_s)
     if sp is None:
         ap.counters.rejected_setpoints += 1
 
 
-def on_request_data_stream(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
+def on_request_data_stream(ap: Autopilot, msg: Message, link: int) -> None:
     if not ap.personality.honours_request_data_stream:
         return
-    groups = list(telemetry.DATA_STREAMS) if msg.req_stream_id == M.MAV_DATA_STREAM_ALL else [msg.req_stream_id]
+    groups = (
+        list(telemetry.DATA_STREAMS)
+        if msg.req_stream_id == M.MAV_DATA_STREAM_ALL
+        else [msg.req_stream_id]
+    )
     rate = float(msg.req_message_rate) if msg.start_stop else 0.0
     for g in groups:
         for mid in telemetry.DATA_STREAMS.get(g, ()):
             ap.set_stream(link, mid, rate)
 
 
-def on_setup_signing(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
+def on_setup_signing(ap: Autopilot, msg: Message, link: int) -> None:
     ap.signing.setup(bytes(msg.secret_key), msg.initial_timestamp)
 
 
 # -- parameters ---------------------------------------------------------------------------
-def _param_value(ap: "Autopilot", name: str) -> M.MAVLink_message:
+def _param_value(ap: Autopilot, name: str) -> Message:
     ptype = ap.param_types[name]
     raw = ap.personality.encode_param(ap.params[name], ptype)
     return M.MAVLink_param_value_message(
-        name.encode(), raw, ptype, len(ap.param_names), ap.param_names.index(name))
+        name.encode(), raw, ptype, len(ap.param_names), ap.param_names.index(name)
+    )
 
 
 def _param_name(raw: bytes | str) -> str:
@@ -161,12 +173,12 @@ def _param_name(raw: bytes | str) -> str:
     return raw.split("\0", 1)[0]
 
 
-def on_param_request_list(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
+def on_param_request_list(ap: Autopilot, msg: Message, link: int) -> None:
     for name in ap.param_names:
         ap.emit(link, _param_value(ap, name))
 
 
-def on_param_request_read(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
+def on_param_request_read(ap: Autopilot, msg: Message, link: int) -> None:
     if msg.param_index >= 0:
         if msg.param_index < len(ap.param_names):
             ap.emit(link, _param_value(ap, ap.param_names[msg.param_index]))
@@ -176,7 +188,7 @@ def on_param_request_read(ap: "Autopilot", msg: M.MAVLink_message, link: int) ->
         ap.emit(link, _param_value(ap, name))
 
 
-def on_param_set(ap: "Autopilot", msg: M.MAVLink_message, link: int) -> None:
+def on_param_set(ap: Autopilot, msg: Message, link: int) -> None:
     name = _param_name(msg.param_id)
     if name not in ap.params or not math.isfinite(msg.param_value):
         return

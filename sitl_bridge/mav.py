@@ -14,6 +14,7 @@ os.environ["MAVLINK20"] = "1"
 
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+from pymavlink.dialects.v20.ardupilotmega import MAVLink_message as Message  # noqa: E402
 
 mavutil.set_dialect("ardupilotmega")
 
@@ -28,4 +29,4 @@ def new_codec(sysid: int, compid: int = AUTOPILOT_COMPID) -> mavlink.MAVLink:
     return codec
 
 
-__all__ = ["mavlink", "mavutil", "new_codec", "AUTOPILOT_COMPID"]
+__all__ = ["mavlink", "mavutil", "new_codec", "AUTOPILOT_COMPID", "Message"]

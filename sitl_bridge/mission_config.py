@@ -8,26 +8,32 @@ mass; the world (tunnel + obstacles placed by ``seed``) crashes vehicles that to
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any
+from typing import Any, cast
 
-from .config import BridgeConfig, DynamicsConfig
+from .config import BridgeConfig, DynamicsConfig, Personality
+from .guidance import vec3
 
 
-def config_from_mission(mission: Any, base: BridgeConfig | None = None, seed: int | None = None,
-                        personality: str | None = None) -> BridgeConfig:
+def config_from_mission(
+    mission: Any,
+    base: BridgeConfig | None = None,
+    seed: int | None = None,
+    personality: str | None = None,
+) -> BridgeConfig:
     """Mission → bridge config. ``base`` supplies everything the mission does not say."""
     base = base or BridgeConfig()
     vehicles = sorted(mission.vehicles, key=lambda v: v.id)
     ids = [v.id for v in vehicles]
     if ids != list(range(1, len(ids) + 1)):
         raise ValueError(f"mission vehicle ids must be 1..N for the emulator, got {ids}")
-    dyn: DynamicsConfig = replace(base.dynamics, v_max_mps=mission.limits.v_max_mps,
-                                  a_max_mps2=mission.limits.a_max_mps2)
+    dyn: DynamicsConfig = replace(
+        base.dynamics, v_max_mps=mission.limits.v_max_mps, a_max_mps2=mission.limits.a_max_mps2
+    )
     return replace(
         base,
         count=len(vehicles),
-        personality=personality or mission.autopilot.personality,
-        homes_m=tuple(tuple(float(c) for c in v.home_m) for v in vehicles),
+        personality=cast(Personality, personality or mission.autopilot.personality),
+        homes_m=tuple(vec3(v.home_m) for v in vehicles),
         origin=mission.origin.geo(),
         world=mission.build_world(seed),
         dynamics=dyn,

@@ -62,7 +62,7 @@ def _check_signature(codec: Any, msgbuf: bytearray, src_system: int, src_compone
 class Signing:
     """The vehicle's signing key, applied to every link's codec."""
 
-    def __init__(self, links: list["Link"]) -> None:
+    def __init__(self, links: list[Link]) -> None:
         self._links = links
         self.key: bytes | None = None
 
@@ -75,7 +75,7 @@ class Signing:
         key = bytes(key)[:32].ljust(32, b"\0")
         if key == bytes(32):
             self.key = None
-            for i, link in enumerate(self._links):
+            for link in self._links:
                 s = link.codec.signing
                 s.secret_key = None
                 s.sign_outgoing = False

@@ -8,9 +8,10 @@ Field encodings follow common.xml (lat/lon degE7, alt mm, speeds cm/s, angles ra
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Callable
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-from .mav import mavlink
+from .mav import Message, mavlink
 
 if TYPE_CHECKING:
     from .autopilot import Autopilot
@@ -43,54 +44,80 @@ def _deg_e7(x: float) -> int:
     return int(round(x * 1e7))
 
 
-def heartbeat(ap: "Autopilot") -> M.MAVLink_message:
+def heartbeat(ap: Autopilot) -> Message:
     return M.MAVLink_heartbeat_message(
-        M.MAV_TYPE_QUADROTOR, ap.personality.autopilot_type, ap.base_mode, ap.custom_mode,
-        ap.system_status, 3,
+        M.MAV_TYPE_QUADROTOR,
+        ap.personality.autopilot_type,
+        ap.base_mode,
+        ap.custom_mode,
+        ap.system_status,
+        3,
     )
 
 
-def sys_status(ap: "Autopilot") -> M.MAVLink_message:
+def sys_status(ap: Autopilot) -> Message:
     health = SENSORS if ap.has_position else SENSORS & ~NEEDS_POSITION
     v, remaining = battery(ap)
     return M.MAVLink_sys_status_message(
-        SENSORS, SENSORS, health, 200, int(v * 1000), 500 if ap.armed else 50, remaining,
-        0, 0, 0, 0, 0, 0,
+        SENSORS,
+        SENSORS,
+        health,
+        200,
+        int(v * 1000),
+        500 if ap.armed else 50,
+        remaining,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
     )
 
 
-def battery(ap: "Autopilot") -> tuple[float, int]:
+def battery(ap: Autopilot) -> tuple[float, int]:
     frac = max(0.0, 1.0 - ap.armed_time_s / BATTERY_ENDURANCE_S)
     return BATTERY_EMPTY_V + (BATTERY_FULL_V - BATTERY_EMPTY_V) * frac, int(round(100 * frac))
 
 
-def battery_status(ap: "Autopilot") -> M.MAVLink_message:
+def battery_status(ap: Autopilot) -> Message:
     v, remaining = battery(ap)
     cell = int(v * 1000 / 4)
     volts = [cell] * 4 + [65535] * 6
     return M.MAVLink_battery_status_message(
-        0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, volts,
-        500 if ap.armed else 50, int(ap.armed_time_s * 5000 / 3600), -1, remaining,
+        0,
+        M.MAV_BATTERY_FUNCTION_ALL,
+        M.MAV_BATTERY_TYPE_LIPO,
+        2500,
+        volts,
+        500 if ap.armed else 50,
+        int(ap.armed_time_s * 5000 / 3600),
+        -1,
+        remaining,
     )
 
 
-def attitude(ap: "Autopilot") -> M.MAVLink_message:
+def attitude(ap: Autopilot) -> Message:
     roll, pitch = ap.tilt_rad()
-    return M.MAVLink_attitude_message(ap.time_boot_ms, roll, pitch, _wrap(ap.yaw_rad), 0.0, 0.0, ap.yaw_rate_rps)
+    return M.MAVLink_attitude_message(
+        ap.time_boot_ms, roll, pitch, _wrap(ap.yaw_rad), 0.0, 0.0, ap.yaw_rate_rps
+    )
 
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-def local_position_ned(ap: "Autopilot") -> M.MAVLink_message | None:
+def local_position_ned(ap: Autopilot) -> Message | None:
     if not ap.has_position:
         return None
     n, vn = ap.ned()
-    return M.MAVLink_local_position_ned_message(ap.time_boot_ms, n[0], n[1], n[2], vn[0], vn[1], vn[2])
+    return M.MAVLink_local_position_ned_message(
+        ap.time_boot_ms, n[0], n[1], n[2], vn[0], vn[1], vn[2]
+    )
 
 
-def global_position_int(ap: "Autopilot") -> M.MAVLink_message | None:
+def global_position_int(ap: Autopilot) -> Message | None:
     if not ap.has_position:
         return None
     lat, lon, alt = ap.geodetic()
@@ -98,43 +125,70 @@ def global_position_int(ap: "Autopilot") -> M.MAVLink_message | None:
     hdg = int(math.degrees(ap.yaw_rad) % 360 * 100)
     rel = alt - ap.home_geodetic[2]
     return M.MAVLink_global_position_int_message(
-        ap.time_boot_ms, _deg_e7(lat), _deg_e7(lon), int(alt * 1000), int(rel * 1000),
-        int(vn[0] * 100), int(vn[1] * 100), int(vn[2] * 100), hdg,
+        ap.time_boot_ms,
+        _deg_e7(lat),
+        _deg_e7(lon),
+        int(alt * 1000),
+        int(rel * 1000),
+        int(vn[0] * 100),
+        int(vn[1] * 100),
+        int(vn[2] * 100),
+        hdg,
     )
 
 
-def gps_raw_int(ap: "Autopilot") -> M.MAVLink_message:
+def gps_raw_int(ap: Autopilot) -> Message:
     lat, lon, alt = ap.geodetic()
     fix = 3 if ap.has_position else 1
     _, vn = ap.ned()
     speed = int(math.hypot(vn[0], vn[1]) * 100)
     return M.MAVLink_gps_raw_int_message(
-        ap.time_usec, fix, _deg_e7(lat), _deg_e7(lon), int(alt * 1000), 70, 100, speed, 65535, 12,
+        ap.time_usec,
+        fix,
+        _deg_e7(lat),
+        _deg_e7(lon),
+        int(alt * 1000),
+        70,
+        100,
+        speed,
+        65535,
+        12,
     )
 
 
-def home_position(ap: "Autopilot") -> M.MAVLink_message | None:
+def home_position(ap: Autopilot) -> Message | None:
     if not ap.has_position:
         return None
     lat, lon, alt = ap.home_geodetic
     return M.MAVLink_home_position_message(
-        _deg_e7(lat), _deg_e7(lon), int(alt * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
-        0.0, 0.0, 0.0, ap.time_usec,
+        _deg_e7(lat),
+        _deg_e7(lon),
+        int(alt * 1000),
+        0.0,
+        0.0,
+        0.0,
+        [1.0, 0.0, 0.0, 0.0],
+        0.0,
+        0.0,
+        0.0,
+        ap.time_usec,
     )
 
 
-def gps_global_origin(ap: "Autopilot") -> M.MAVLink_message | None:
+def gps_global_origin(ap: Autopilot) -> Message | None:
     if not ap.has_position:
         return None
     lat, lon, alt = ap.home_geodetic
-    return M.MAVLink_gps_global_origin_message(_deg_e7(lat), _deg_e7(lon), int(alt * 1000), ap.time_usec)
+    return M.MAVLink_gps_global_origin_message(
+        _deg_e7(lat), _deg_e7(lon), int(alt * 1000), ap.time_usec
+    )
 
 
-def extended_sys_state(ap: "Autopilot") -> M.MAVLink_message:
+def extended_sys_state(ap: Autopilot) -> Message:
     return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, ap.landed_state)
 
 
-def position_target_local_ned(ap: "Autopilot") -> M.MAVLink_message | None:
+def position_target_local_ned(ap: Autopilot) -> Message | None:
     sp = ap.setpoint
     if sp is None:
         return None
@@ -144,37 +198,59 @@ def position_target_local_ned(ap: "Autopilot") -> M.MAVLink_message | None:
     vel = frame.vector_to_ned(sp.vel) if sp.vel is not None else z3
     acc = frame.vector_to_ned(sp.acc) if sp.acc is not None else z3
     return M.MAVLink_position_target_local_ned_message(
-        ap.time_boot_ms, M.MAV_FRAME_LOCAL_NED, sp.type_mask, *map(float, pos), *map(float, vel),
-        *map(float, acc), sp.yaw_rad or 0.0, sp.yaw_rate_rps or 0.0,
+        ap.time_boot_ms,
+        M.MAV_FRAME_LOCAL_NED,
+        sp.type_mask,
+        *map(float, pos),
+        *map(float, vel),
+        *map(float, acc),
+        sp.yaw_rad or 0.0,
+        sp.yaw_rate_rps or 0.0,
     )
 
 
-def autopilot_version(ap: "Autopilot") -> M.MAVLink_message:
+def autopilot_version(ap: Autopilot) -> Message:
     p = ap.personality
     return M.MAVLink_autopilot_version_message(
-        p.capabilities, p.flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
-        ap.sysid, [ap.sysid] + [0] * 17,
+        p.capabilities,
+        p.flight_sw_version,
+        0,
+        0,
+        0,
+        [0] * 8,
+        [0] * 8,
+        [0] * 8,
+        0,
+        0,
+        ap.sysid,
+        [ap.sysid] + [0] * 17,
     )
 
 
 #: EKF_STATUS_REPORT flags once the EKF has an origin (ArduPilot; MAVSDK's health reads them).
 EKF_OK_FLAGS = (
-    M.EKF_ATTITUDE | M.EKF_VELOCITY_HORIZ | M.EKF_VELOCITY_VERT | M.EKF_POS_HORIZ_REL
-    | M.EKF_POS_HORIZ_ABS | M.EKF_POS_VERT_ABS | M.EKF_PRED_POS_HORIZ_REL | M.EKF_PRED_POS_HORIZ_ABS
+    M.EKF_ATTITUDE
+    | M.EKF_VELOCITY_HORIZ
+    | M.EKF_VELOCITY_VERT
+    | M.EKF_POS_HORIZ_REL
+    | M.EKF_POS_HORIZ_ABS
+    | M.EKF_POS_VERT_ABS
+    | M.EKF_PRED_POS_HORIZ_REL
+    | M.EKF_PRED_POS_HORIZ_ABS
 )
 
 
-def ekf_status_report(ap: "Autopilot") -> M.MAVLink_message:
+def ekf_status_report(ap: Autopilot) -> Message:
     flags = EKF_OK_FLAGS if ap.has_position else M.EKF_ATTITUDE | M.EKF_VELOCITY_VERT
     return M.MAVLink_ekf_status_report_message(flags, 0.02, 0.02, 0.02, 0.02, 0.0)
 
 
-def system_time(ap: "Autopilot") -> M.MAVLink_message:
+def system_time(ap: Autopilot) -> Message:
     return M.MAVLink_system_time_message(0, ap.time_boot_ms)
 
 
 #: Builders by message id: what SET_MESSAGE_INTERVAL / REQUEST_MESSAGE can ask for.
-BUILDERS: dict[int, Callable[["Autopilot"], M.MAVLink_message | None]] = {
+BUILDERS: dict[int, Callable[[Autopilot], Message | None]] = {
     M.MAVLINK_MSG_ID_HEARTBEAT: heartbeat,
     M.MAVLINK_MSG_ID_SYS_STATUS: sys_status,
     M.MAVLINK_MSG_ID_SYSTEM_TIME: system_time,
@@ -195,11 +271,16 @@ BUILDERS: dict[int, Callable[["Autopilot"], M.MAVLink_message | None]] = {
 #: to what the emulator builds).
 DATA_STREAMS: dict[int, tuple[int, ...]] = {
     M.MAV_DATA_STREAM_EXTENDED_STATUS: (
-        M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT,
-        M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+        M.MAVLINK_MSG_ID_SYS_STATUS,
+        M.MAVLINK_MSG_ID_GPS_RAW_INT,
+        M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+        M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
         M.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
     ),
-    M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
+    M.MAV_DATA_STREAM_POSITION: (
+        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    ),
     M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),
     M.MAV_DATA_STREAM_EXTRA3: (M.MAVLINK_MSG_ID_BATTERY_STATUS, M.MAVLINK_MSG_ID_SYSTEM_TIME),
 }

@@ -9,7 +9,8 @@ time, a new one replaces the old, as SITL's TCP serial ports do). 127.0.0.1 only
 from __future__ import annotations
 
 import asyncio
-from typing import Callable
+from collections.abc import Callable
+from typing import Any
 
 LOOPBACK = "127.0.0.1"
 
@@ -26,10 +27,10 @@ def _is_loopback(host: str) -> bool:
 
 
 class _UdpProtocol(asyncio.DatagramProtocol):
-    def __init__(self, endpoint: "UdpEndpoint") -> None:
+    def __init__(self, endpoint: UdpEndpoint) -> None:
         self.endpoint = endpoint
 
-    def datagram_received(self, data: bytes, addr: tuple) -> None:  # type: ignore[override]
+    def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
         if not _is_loopback(addr[0]):
             return
         self.endpoint.remote = (addr[0], addr[1])
@@ -54,7 +55,8 @@ class UdpEndpoint:
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
         self.transport, _ = await loop.create_datagram_endpoint(
-            lambda: _UdpProtocol(self), local_addr=(LOOPBACK, self.local_port))
+            lambda: _UdpProtocol(self), local_addr=(LOOPBACK, self.local_port)
+        )
 
     def send(self, data: bytes) -> None:
         if self.transport is not None and not self.transport.is_closing():
@@ -71,7 +73,9 @@ class UdpEndpoint:
 class TcpEndpoint:
     """One ArduPilot serial port as a TCP server on ``127.0.0.1:port``."""
 
-    def __init__(self, index: int, link: int, port: int, on_receive: Receive, on_connect: Connected) -> None:
+    def __init__(
+        self, index: int, link: int, port: int, on_receive: Receive, on_connect: Connected
+    ) -> None:
         self.index, self.link, self.port = index, link, port
         self.on_receive, self.on_connect = on_receive, on_connect
         self.server: asyncio.base_events.Server | None = None

@@ -9,6 +9,8 @@ article's point mass does not (ground contact, gravity with motors off, wind, es
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -57,14 +59,20 @@ class Fleet:
             a_lagged = a_lagged + dyn.wind_drag_per_s * (self._wind - self.v)
         gravity = np.array([0.0, 0.0, -GRAVITY_MPS2])
         a_eff = np.where(thrust[:, None], a_lagged, gravity)
-        # Free fall is not limited by the autopilot's a_max / v_max.
-        a_lim = np.where(thrust, dyn.a_max_mps2, np.inf)
-        v_lim = np.where(thrust, dyn.v_max_mps, np.inf)
-        p_next, v_next = point_mass_step(self.p, self.v, a_eff, dt_s, v_lim, a_lim)
+        p_next, v_next = point_mass_step(self.p, self.v, a_eff, dt_s, dyn.v_max_mps, dyn.a_max_mps2)
+        falling = ~thrust
+        if falling.any():
+            # Free fall is not limited by the autopilot's a_max / v_max.
+            pf, vf = point_mass_step(
+                self.p[falling], self.v[falling], a_eff[falling], dt_s, math.inf, math.inf
+            )
+            p_next[falling], v_next[falling] = pf, vf
         p_next[stay] = self.p[stay]
         v_next[stay] = 0.0
         a_eff[stay] = 0.0
-        below = (p_next[:, 2] < self.ground_z) | ((p_next[:, 2] <= self.ground_z) & (v_next[:, 2] <= 0.0))
+        below = (p_next[:, 2] < self.ground_z) | (
+            (p_next[:, 2] <= self.ground_z) & (v_next[:, 2] <= 0.0)
+        )
         touch = below & ~stay
         impact = np.where(touch, np.maximum(0.0, -v_next[:, 2]), 0.0)
         p_next[below, 2] = self.ground_z[below]

@@ -70,13 +70,26 @@ def sink(ports: list[int], seconds: float) -> None:
 
 async def run_once(count: int, seconds: float, offset: int) -> dict:
     # PX4's own port scheme stops at 40 instances (14540+40 = 14580): move the source ports.
-    ports = PortPlan(offset=offset, px4_offboard_local=20000 - offset + 10000, px4_gcs_local=21000 - offset + 10000)
-    cfg = BridgeConfig(count=count, personality="px4", speedup=1.0, ports=ports, telemetry_rate_hz=50.0,
-                       homes_m=tuple((0.0, 2.0 * i, 0.0) for i in range(count)))
+    ports = PortPlan(
+        offset=offset,
+        px4_offboard_local=20000 - offset + 10000,
+        px4_gcs_local=21000 - offset + 10000,
+    )
+    cfg = BridgeConfig(
+        count=count,
+        personality="px4",
+        speedup=1.0,
+        ports=ports,
+        telemetry_rate_hz=50.0,
+        homes_m=tuple((0.0, 2.0 * i, 0.0) for i in range(count)),
+    )
     remote = sorted({ports.px4(i)[0][1] for i in range(count)} | {ports.px4(0)[1][1]})
-    child = subprocess.Popen([sys.executable, __file__, "--sink", *map(str, remote), "--seconds", str(seconds + 3)],
-                             stdout=subprocess.PIPE, text=True)
-    if hasattr(os, "sched_setaffinity") and os.cpu_count() and os.cpu_count() > 1:
+    child = subprocess.Popen(
+        [sys.executable, __file__, "--sink", *map(str, remote), "--seconds", str(seconds + 3)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > 1:
         os.sched_setaffinity(child.pid, {1})
     await asyncio.sleep(0.5)
     bridge = Bridge(cfg)
@@ -89,13 +102,22 @@ async def run_once(count: int, seconds: float, offset: int) -> dict:
     await bridge.stop()
     out, _ = child.communicate(timeout=seconds + 10)
     behind = slip + lag
-    return {"count": count, "wall_s": round(wall, 3), "sim_s": round(sim, 3), "slip_wall_s": round(slip, 3),
-            "lag_s": round(lag, 3), "cpu_fraction": round(cpu / wall, 3),
-            "holds": behind <= HOLD_FRACTION * wall, "sink": json.loads(out or "{}")}
+    return {
+        "count": count,
+        "wall_s": round(wall, 3),
+        "sim_s": round(sim, 3),
+        "slip_wall_s": round(slip, 3),
+        "lag_s": round(lag, 3),
+        "cpu_fraction": round(cpu / wall, 3),
+        "holds": behind <= HOLD_FRACTION * wall,
+        "sink": json.loads(out or "{}"),
+    }
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--counts", type=int, nargs="*", default=None)
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--repeat", type=int, default=1)
@@ -107,7 +129,8 @@ def main() -> int:
         return 0
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {0})  # one core
-    results, capacities = [], []
+    results: list[int] = []
+    capacities: list[int] = []
     for _ in range(args.repeat):
         best = 0
         counts = args.counts or [25, 50, 100, 150, 200, 250, 300, 400]
@@ -124,14 +147,21 @@ def main() -> int:
         if len(rows) >= 2:
             xs, ys = [r["count"] for r in rows], [r["cpu_fraction"] for r in rows]
             k = statistics.linear_regression(xs, ys)
-            capacities.append(int((CPU_BUDGET - k.intercept) / k.slope) if k.slope > 0 else None)
-    print(json.dumps({
-        "max_vehicles_holding_speedup_1": statistics.median(results), "runs": results,
-        "one_core_capacity_by_cpu": statistics.median(capacities) if capacities else None,
-        "capacity_runs": capacities,
-        "machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus, "
-                   f"Python {platform.python_version()}", "pinned_to_one_core": hasattr(os, "sched_setaffinity"),
-    }))
+            if k.slope > 0:
+                capacities.append(int((CPU_BUDGET - k.intercept) / k.slope))
+    print(
+        json.dumps(
+            {
+                "max_vehicles_holding_speedup_1": statistics.median(results),
+                "runs": results,
+                "one_core_capacity_by_cpu": statistics.median(capacities) if capacities else None,
+                "capacity_runs": capacities,
+                "machine": f"{platform.machine()} {os.cpu_count()} cpus, "
+                f"Python {platform.python_version()}",
+                "pinned_to_one_core": hasattr(os, "sched_setaffinity"),
+            }
+        )
+    )
     return 0
 
 

@@ -15,11 +15,27 @@ from __future__ import annotations
 
 import math
 
-from ..guidance import KP_POS_PER_S, KV_VEL_PER_S, Limits, Vec, to_point
+from ..guidance import KP_POS_PER_S, KV_VEL_PER_S, Limits, Vec, to_point, vec3
 from ..mav import mavlink
 from .base import (
-    ACCEPTED, BRAKE, DENIED, FAILED, HOLD, IDLE, INT8, INT16, INT32, LAND, REAL32, RTL,
-    TAKEOFF, TRACK, Mode, Param, Personality, Setpoint,
+    ACCEPTED,
+    BRAKE,
+    DENIED,
+    FAILED,
+    HOLD,
+    IDLE,
+    INT8,
+    INT16,
+    INT32,
+    LAND,
+    REAL32,
+    RTL,
+    TAKEOFF,
+    TRACK,
+    Mode,
+    Param,
+    Personality,
+    Setpoint,
 )
 from .px4 import body_to_ned
 
@@ -59,13 +75,18 @@ _YAW_IGNORE = 1 << 10
 _YAW_RATE_IGNORE = 1 << 11
 
 _CAPS = (
-    M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
     | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-    | M.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION | M.MAV_PROTOCOL_CAPABILITY_COMPASS_CALIBRATION
-    | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | M.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION
+    | M.MAV_PROTOCOL_CAPABILITY_COMPASS_CALIBRATION
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 )
 
 
@@ -208,30 +229,46 @@ class ArduPilotPersonality(Personality):
         if ap.mode != GUIDED:
             return None
         frame = int(msg.coordinate_frame)  # type: ignore[attr-defined]
-        if frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED, M.MAV_FRAME_BODY_NED,
-                         M.MAV_FRAME_BODY_OFFSET_NED):
+        if frame not in (
+            M.MAV_FRAME_LOCAL_NED,
+            M.MAV_FRAME_LOCAL_OFFSET_NED,
+            M.MAV_FRAME_BODY_NED,
+            M.MAV_FRAME_BODY_OFFSET_NED,
+        ):
             return None
         mask = int(msg.type_mask)  # type: ignore[attr-defined]
-        pos_ignore, vel_ignore, acc_ignore = bool(mask & _POS_BITS), bool(mask & _VEL_BITS), bool(mask & _ACC_BITS)
+        pos_ignore, vel_ignore, acc_ignore = (
+            bool(mask & _POS_BITS),
+            bool(mask & _VEL_BITS),
+            bool(mask & _ACC_BITS),
+        )
         if mask & _FORCE and not acc_ignore:
             self._stop()  # copter.mode_guided.init(true): hold where it is
             return None
-        g = lambda *names: tuple(float(getattr(msg, n)) for n in names)  # noqa: E731
-        pos_n, vel_n, acc_n = g("x", "y", "z"), g("vx", "vy", "vz"), g("afx", "afy", "afz")
-        for used, comps in ((not pos_ignore, pos_n), (not vel_ignore, vel_n), (not acc_ignore, acc_n)):
+        pos_n = vec3((msg.x, msg.y, msg.z))  # type: ignore[attr-defined]
+        vel_n = vec3((msg.vx, msg.vy, msg.vz))  # type: ignore[attr-defined]
+        acc_n = vec3((msg.afx, msg.afy, msg.afz))  # type: ignore[attr-defined]
+        for used, comps in (
+            (not pos_ignore, pos_n),
+            (not vel_ignore, vel_n),
+            (not acc_ignore, acc_n),
+        ):
             if used and not all(math.isfinite(c) and abs(c) <= MAX_COMPONENT for c in comps):
                 return None
         body = frame in (M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED)
         if body:
-            pos_n, vel_n, acc_n = (body_to_ned(pos_n, ap.yaw_rad), body_to_ned(vel_n, ap.yaw_rad),
-                                   body_to_ned(acc_n, ap.yaw_rad))
+            pos_n, vel_n, acc_n = (
+                body_to_ned(pos_n, ap.yaw_rad),
+                body_to_ned(vel_n, ap.yaw_rad),
+                body_to_ned(acc_n, ap.yaw_rad),
+            )
         if frame != M.MAV_FRAME_LOCAL_NED and not pos_ignore:
             cur, _ = ap.ned()
             pos_n = (cur[0] + pos_n[0], cur[1] + pos_n[1], cur[2] + pos_n[2])
         f = ap.ned_frame
-        pos = None if pos_ignore else tuple(float(c) for c in f.position_to_mission(pos_n))
-        vel = None if vel_ignore else tuple(float(c) for c in f.vector_to_mission(vel_n))
-        acc = None if acc_ignore else tuple(float(c) for c in f.vector_to_mission(acc_n))
+        pos = None if pos_ignore else vec3(f.position_to_mission(pos_n))
+        vel = None if vel_ignore else vec3(f.vector_to_mission(vel_n))
+        acc = None if acc_ignore else vec3(f.vector_to_mission(acc_n))
         if pos is not None and vel is not None:
             sub = "pos"
         elif pos is None and vel is not None:
@@ -247,13 +284,14 @@ class ArduPilotPersonality(Personality):
         if sub in ("accel", "velaccel") and self.submode not in ("accel", "velaccel"):
             # accel_control_start(): targets start at the current position and velocity.
             ap.hold_m, self.vel_target = cur_p, cur_v
+        zero = (0.0, 0.0, 0.0)
         if sub == "accel":
-            self.acc_target = acc  # type: ignore[assignment]
+            self.acc_target = acc if acc is not None else zero
         elif sub == "velaccel":
-            self.vel_cmd = vel  # type: ignore[assignment]
-            self.acc_target = acc if acc is not None else (0.0, 0.0, 0.0)
+            self.vel_cmd = vel if vel is not None else zero
+            self.acc_target = acc if acc is not None else zero
         else:
-            ap.hold_m = pos  # type: ignore[assignment]
+            ap.hold_m = pos if pos is not None else ap.position_true
             self.vel_target = vel if vel is not None else (0.0, 0.0, 0.0)
             self.acc_target = acc if acc is not None else (0.0, 0.0, 0.0)
         self.submode = sub
@@ -262,7 +300,7 @@ class ArduPilotPersonality(Personality):
         if yaw is not None and math.isfinite(yaw):
             ap.yaw_rad = yaw
         ap.yaw_rate_rps = yaw_rate if yaw_rate is not None and math.isfinite(yaw_rate) else 0.0
-        sp = Setpoint(pos, vel, acc, yaw, yaw_rate, mask, frame, now_s)  # type: ignore[arg-type]
+        sp = Setpoint(pos, vel, acc, yaw, yaw_rate, mask, frame, now_s)
         ap.setpoint = sp
         ap.last_setpoint_s = now_s
         if ap.armed:
@@ -294,8 +332,6 @@ class ArduPilotPersonality(Personality):
             if math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2) < 0.05:
                 ap.hold_m = ap.position_true
                 ap.behaviour = HOLD
-        if ap.behaviour in (TRACK, HOLD, TAKEOFF) and ap.landed and not ap.took_off and ap.mode == GUIDED:
-            pass  # is_disarmed_or_landed(): ground handling until NAV_TAKEOFF
         self._gcs_check(now_s)
 
     def _gcs_check(self, now_s: float) -> None:
@@ -313,7 +349,8 @@ class ArduPilotPersonality(Personality):
                 ap.behaviour = IDLE
                 return
             ap.failsafe = "gcs"
-            # FS_GCS_ENABLE: 1 RTL, 2 continue in AUTO else RTL, 3 SmartRTL→RTL, 4 SmartRTL→Land, 5 Land.
+            # FS_GCS_ENABLE: 1 RTL, 2 continue in AUTO else RTL, 3 SmartRTL or RTL,
+            # 4 SmartRTL or Land, 5 Land.
             if enable in (4, 5):
                 ap.set_mode(LAND_MODE)
             else:
@@ -330,7 +367,8 @@ class ArduPilotPersonality(Personality):
         dyn = self.ap.fleet.dyn
         return Limits(
             v_xy_mps=min(p["WPNAV_SPEED"] / 100.0, dyn.v_max_mps),
-            v_up_mps=p["WPNAV_SPEED_UP"] / 100.0, v_down_mps=p["WPNAV_SPEED_DN"] / 100.0,
+            v_up_mps=p["WPNAV_SPEED_UP"] / 100.0,
+            v_down_mps=p["WPNAV_SPEED_DN"] / 100.0,
             a_xy_mps2=min(p["WPNAV_ACCEL"] / 100.0, dyn.a_max_mps2),
             a_z_mps2=min(p["WPNAV_ACCEL_Z"] / 100.0, dyn.a_max_mps2),
         )
@@ -369,12 +407,12 @@ class ArduPilotPersonality(Personality):
             # input_vel_accel(): the velocity target moves toward the command within the
             # acceleration limit, and that change is fed forward.
             lim = self.limits()
-            dv = tuple(c - t for c, t in zip(self.vel_cmd, vt))
+            dv = vec3([c - t for c, t in zip(self.vel_cmd, vt, strict=True)])
             n = math.sqrt(sum(x * x for x in dv))
             step = min(1.0, lim.a_xy_mps2 * dt / n) if n > 0 else 0.0
-            new_vt = tuple(t + x * step for t, x in zip(vt, dv))
-            a = tuple(ai + (nv - t) / dt for ai, nv, t in zip(a, new_vt, vt))  # type: ignore[assignment]
-            vt = new_vt  # type: ignore[assignment]
+            new_vt = vec3([t + x * step for t, x in zip(vt, dv, strict=True)])
+            a = vec3([ai + (nv - t) / dt for ai, nv, t in zip(a, new_vt, vt, strict=True)])
+            vt = new_vt
         elif self.submode == "accel":
             vt = (vt[0] + a[0] * dt, vt[1] + a[1] * dt, vt[2] + a[2] * dt)
         pt = (pt[0] + vt[0] * dt, pt[1] + vt[1] * dt, pt[2] + vt[2] * dt)
@@ -389,4 +427,12 @@ class ArduPilotPersonality(Personality):
         )
 
 
-__all__ = ["ArduPilotPersonality", "MODES", "GUIDED", "LOITER", "LAND_MODE", "BRAKE_MODE", "STABILIZE"]
+__all__ = [
+    "ArduPilotPersonality",
+    "MODES",
+    "GUIDED",
+    "LOITER",
+    "LAND_MODE",
+    "BRAKE_MODE",
+    "STABILIZE",
+]

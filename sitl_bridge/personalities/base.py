@@ -116,7 +116,7 @@ class Personality(ABC):
     #: Message ids this autopilot never sends (requests for them are denied).
     unsupported_messages: frozenset[int] = frozenset()
 
-    def __init__(self, ap: "Autopilot") -> None:
+    def __init__(self, ap: Autopilot) -> None:
         self.ap = ap
 
     # -- tables -----------------------------------------------------------------------------
@@ -210,9 +210,16 @@ class Personality(ABC):
         if b == HOLD:
             return to_point(p, v, ap.hold_m, lim)
         if b == TAKEOFF:
-            return to_point(p, v, (ap.hold_m[0], ap.hold_m[1], ap.home_m[2] + ap.takeoff_alt_m), self.takeoff_limits())
+            return to_point(
+                p,
+                v,
+                (ap.hold_m[0], ap.hold_m[1], ap.home_m[2] + ap.takeoff_alt_m),
+                self.takeoff_limits(),
+            )
         if b in (LAND, DESCEND):
-            return descend(p, v, (ap.hold_m[0], ap.hold_m[1]), self.land_speed_mps(ap.alt_rel_m), lim)
+            return descend(
+                p, v, (ap.hold_m[0], ap.hold_m[1]), self.land_speed_mps(ap.alt_rel_m), lim
+            )
         if b == BRAKE:
             return brake(v, self.brake_gain_per_s(), lim.a_xy_mps2)
         if b == RTL:

@@ -11,11 +11,27 @@ from __future__ import annotations
 
 import math
 
-from ..guidance import Limits, Vec
+from ..guidance import Limits, Vec, vec3
 from ..mav import mavlink
 from .base import (
-    ACCEPTED, BRAKE, DENIED, DESCEND, HOLD, IDLE, INT32, LAND, REAL32, RTL, TAKEOFF,
-    TEMPORARILY_REJECTED, TRACK, Mode, Param, Personality, Setpoint, decode_bytewise,
+    ACCEPTED,
+    BRAKE,
+    DENIED,
+    DESCEND,
+    HOLD,
+    IDLE,
+    INT32,
+    LAND,
+    REAL32,
+    RTL,
+    TAKEOFF,
+    TEMPORARILY_REJECTED,
+    TRACK,
+    Mode,
+    Param,
+    Personality,
+    Setpoint,
+    decode_bytewise,
     encode_bytewise,
 )
 
@@ -37,8 +53,19 @@ AUTO_LAND = Mode("AUTO.LAND", _cm(4, 6), LAND)
 ACRO = Mode("ACRO", _cm(5), DESCEND, needs_position=False)
 OFFBOARD = Mode("OFFBOARD", _cm(6), TRACK)
 STABILIZED = Mode("STABILIZED", _cm(7), DESCEND, needs_position=False)
-MODES = (MANUAL, ALTCTL, POSCTL, AUTO_TAKEOFF, AUTO_LOITER, AUTO_MISSION, AUTO_RTL, AUTO_LAND,
-         ACRO, OFFBOARD, STABILIZED)
+MODES = (
+    MANUAL,
+    ALTCTL,
+    POSCTL,
+    AUTO_TAKEOFF,
+    AUTO_LOITER,
+    AUTO_MISSION,
+    AUTO_RTL,
+    AUTO_LAND,
+    ACRO,
+    OFFBOARD,
+    STABILIZED,
+)
 _MANUAL_MODES = (MANUAL, ALTCTL, POSCTL, ACRO, STABILIZED)
 
 #: PX4 needs setpoints "at more than 2 Hz" for OFFBOARD (PX4 docs, Offboard mode): a gap over
@@ -56,11 +83,16 @@ _IGNORE_YAW_RATE = 1 << 11
 
 # MAV_PROTOCOL_CAPABILITY bits PX4 1.16 reports.
 _CAPS = (
-    M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-    | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+    M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 )
 
 
@@ -120,18 +152,26 @@ class PX4Personality(Personality):
         # (mavlink_main.cpp stream tables, rates rounded; ATTITUDE reduced to keep CPU down).
         if link == 0:
             return {
-                M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 5.0,
-                M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0, M.MAVLINK_MSG_ID_ATTITUDE: 20.0,
+                M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+                M.MAVLINK_MSG_ID_SYS_STATUS: 5.0,
+                M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
+                M.MAVLINK_MSG_ID_ATTITUDE: 20.0,
                 M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: position_rate_hz,
                 M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: position_rate_hz,
-                M.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0, M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
-                M.MAVLINK_MSG_ID_HOME_POSITION: 0.5, M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0,
+                M.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0,
+                M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+                M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+                M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0,
             }
         return {
-            M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0, M.MAVLINK_MSG_ID_ATTITUDE: 10.0,
-            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
-            M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0, M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
+            M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+            M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+            M.MAVLINK_MSG_ID_ATTITUDE: 10.0,
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+            M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+            M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
             M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
         }
 
@@ -159,7 +199,11 @@ class PX4Personality(Personality):
     def base_mode(self, mode: Mode, armed: bool) -> int:
         f = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if mode.custom_mode >> 16 & 0xFF == 4:
-            f |= M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+            f |= (
+                M.MAV_MODE_FLAG_AUTO_ENABLED
+                | M.MAV_MODE_FLAG_GUIDED_ENABLED
+                | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+            )
         elif mode in _MANUAL_MODES:
             f |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
         if armed:
@@ -188,7 +232,10 @@ class PX4Personality(Personality):
         if mode == OFFBOARD and ap.armed and not self._stream_alive(now_s):
             return TEMPORARILY_REJECTED, "Switching to Offboard is currently not possible"
         if mode in _MANUAL_MODES and ap.armed:
-            return TEMPORARILY_REJECTED, f"Switching to {mode.name} is currently not possible: no RC"
+            return (
+                TEMPORARILY_REJECTED,
+                f"Switching to {mode.name} is currently not possible: no RC",
+            )
         if mode in (AUTO_MISSION, AUTO_TAKEOFF):
             return TEMPORARILY_REJECTED, "Switching to mode is currently not possible: no mission"
         self.offboard_intended = mode == OFFBOARD
@@ -241,13 +288,16 @@ class PX4Personality(Personality):
             return None
         if not (use_pos or use_vel or use_acc):
             return None
-        g = lambda *names: tuple(float(getattr(msg, n)) for n in names)  # noqa: E731
-        pos_n, vel_n, acc_n = g("x", "y", "z"), g("vx", "vy", "vz"), g("afx", "afy", "afz")
-        if not all(math.isfinite(c) for c in pos_n + vel_n + acc_n if use_pos or use_vel or use_acc):
+        pos_n = vec3((msg.x, msg.y, msg.z))  # type: ignore[attr-defined]
+        vel_n = vec3((msg.vx, msg.vy, msg.vz))  # type: ignore[attr-defined]
+        acc_n = vec3((msg.afx, msg.afy, msg.afz))  # type: ignore[attr-defined]
+        if not all(
+            math.isfinite(c) for c in pos_n + vel_n + acc_n if use_pos or use_vel or use_acc
+        ):
             # PX4 treats NaN as "axis not controlled"; the emulator holds that axis at zero.
-            pos_n = tuple(c if math.isfinite(c) else 0.0 for c in pos_n)  # type: ignore[assignment]
-            vel_n = tuple(c if math.isfinite(c) else 0.0 for c in vel_n)  # type: ignore[assignment]
-            acc_n = tuple(c if math.isfinite(c) else 0.0 for c in acc_n)  # type: ignore[assignment]
+            pos_n = vec3([c if math.isfinite(c) else 0.0 for c in pos_n])
+            vel_n = vec3([c if math.isfinite(c) else 0.0 for c in vel_n])
+            acc_n = vec3([c if math.isfinite(c) else 0.0 for c in acc_n])
         f = ap.ned_frame
         pos = vel = acc = None
         if frame == M.MAV_FRAME_BODY_NED:
@@ -257,14 +307,14 @@ class PX4Personality(Personality):
                 pos_n = (cur[0] + d[0], cur[1] + d[1], cur[2] + d[2])
             vel_n, acc_n = body_to_ned(vel_n, ap.yaw_rad), body_to_ned(acc_n, ap.yaw_rad)
         if use_pos:
-            pos = tuple(float(c) for c in f.position_to_mission(pos_n))
+            pos = vec3(f.position_to_mission(pos_n))
         if use_vel:
-            vel = tuple(float(c) for c in f.vector_to_mission(vel_n))
+            vel = vec3(f.vector_to_mission(vel_n))
         if use_acc:
-            acc = tuple(float(c) for c in f.vector_to_mission(acc_n))
+            acc = vec3(f.vector_to_mission(acc_n))
         yaw = None if mask & _IGNORE_YAW else float(msg.yaw)  # type: ignore[attr-defined]
         yaw_rate = None if mask & _IGNORE_YAW_RATE else float(msg.yaw_rate)  # type: ignore[attr-defined]
-        sp = Setpoint(pos, vel, acc, yaw, yaw_rate, mask, frame, now_s)  # type: ignore[arg-type]
+        sp = Setpoint(pos, vel, acc, yaw, yaw_rate, mask, frame, now_s)
         if now_s - ap.last_setpoint_s > PROOF_OF_LIFE_S:
             ap.setpoint_stream_start_s = now_s
         ap.last_setpoint_s = now_s
@@ -283,10 +333,17 @@ class PX4Personality(Personality):
         if not ap.armed:
             return
         loss_t = float(ap.params["COM_OF_LOSS_T"])
-        if self.offboard_intended and ap.failsafe is None and now_s - ap.last_setpoint_s > loss_t + 1e-9:
+        if (
+            self.offboard_intended
+            and ap.failsafe is None
+            and now_s - ap.last_setpoint_s > loss_t + 1e-9
+        ):
             self._offboard_lost()
-        elif ap.failsafe == "offboard" and self._stream_alive(now_s) and (
-                now_s - ap.setpoint_stream_start_s >= OFFBOARD_RECOVER_S - 1e-9):
+        elif (
+            ap.failsafe == "offboard"
+            and self._stream_alive(now_s)
+            and (now_s - ap.setpoint_stream_start_s >= OFFBOARD_RECOVER_S - 1e-9)
+        ):
             ap.failsafe = None
             ap.event("offboard_resumed")
             ap.set_mode(OFFBOARD, TRACK)
@@ -318,7 +375,9 @@ class PX4Personality(Personality):
         if lost and not self.gcs_failsafe:
             self.gcs_failsafe = True
             ap.event("gcs_failsafe")
-            ap.statustext("Failsafe activated: no connection to ground station", M.MAV_SEVERITY_CRITICAL)
+            ap.statustext(
+                "Failsafe activated: no connection to ground station", M.MAV_SEVERITY_CRITICAL
+            )
             self.offboard_intended = False
             ap.failsafe = "gcs"
             # NAV_DLL_ACT: 1 hold, 2 return, 3 land, 5 terminate, 6 disarm.
@@ -340,14 +399,21 @@ class PX4Personality(Personality):
         dyn = self.ap.fleet.dyn
         return Limits(
             v_xy_mps=min(float(p["MPC_XY_VEL_MAX"]), dyn.v_max_mps),
-            v_up_mps=float(p["MPC_Z_VEL_MAX_UP"]), v_down_mps=float(p["MPC_Z_VEL_MAX_DN"]),
+            v_up_mps=float(p["MPC_Z_VEL_MAX_UP"]),
+            v_down_mps=float(p["MPC_Z_VEL_MAX_DN"]),
             a_xy_mps2=min(float(p["MPC_ACC_HOR"]), dyn.a_max_mps2),
             a_z_mps2=min(float(p["MPC_ACC_UP_MAX"]), dyn.a_max_mps2),
         )
 
     def takeoff_limits(self) -> Limits:
         lim = self.limits()
-        return Limits(lim.v_xy_mps, float(self.ap.params["MPC_TKO_SPEED"]), lim.v_down_mps, lim.a_xy_mps2, lim.a_z_mps2)
+        return Limits(
+            lim.v_xy_mps,
+            float(self.ap.params["MPC_TKO_SPEED"]),
+            lim.v_down_mps,
+            lim.a_xy_mps2,
+            lim.a_z_mps2,
+        )
 
     def land_speed_mps(self, alt_m: float) -> float:
         return float(self.ap.params["MPC_LAND_SPEED"])
@@ -362,4 +428,13 @@ class PX4Personality(Personality):
         return super().acceleration(now_s)
 
 
-__all__ = ["PX4Personality", "MODES", "OFFBOARD", "AUTO_LOITER", "AUTO_LAND", "POSCTL", "BRAKE", "IDLE"]
+__all__ = [
+    "PX4Personality",
+    "MODES",
+    "OFFBOARD",
+    "AUTO_LOITER",
+    "AUTO_LAND",
+    "POSCTL",
+    "BRAKE",
+    "IDLE",
+]

@@ -35,7 +35,7 @@ class Driver:
         return self.sim.vehicles[sysid - 1]
 
     def _parse(self, out) -> list:
-        msgs = []
+        msgs: list = []
         for _, link, data in out:
             if link not in self.links:
                 continue
@@ -69,17 +69,43 @@ class Driver:
         return acks[-1]
 
     def heartbeat(self, sysid: int = 1, link: int = 0) -> list:
-        return self.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3), sysid, link)
+        return self.send(
+            M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3),
+            sysid,
+            link,
+        )
 
-    def accel(self, ned: tuple[float, float, float], sysid: int = 1, mask: int = ACCEL_ONLY, frame: int = 1,
-              pos=(0.0, 0.0, 0.0), vel=(0.0, 0.0, 0.0)) -> list:
-        return self.send(M.MAVLink_set_position_target_local_ned_message(
-            0, sysid, 1, frame, mask, *pos, *vel, *ned, 0.0, 0.0), sysid)
+    def accel(
+        self,
+        ned: tuple[float, float, float],
+        sysid: int = 1,
+        mask: int = ACCEL_ONLY,
+        frame: int = 1,
+        pos=(0.0, 0.0, 0.0),
+        vel=(0.0, 0.0, 0.0),
+    ) -> list:
+        return self.send(
+            M.MAVLink_set_position_target_local_ned_message(
+                0, sysid, 1, frame, mask, *pos, *vel, *ned, 0.0, 0.0
+            ),
+            sysid,
+        )
 
-    def setpoint(self, mask: int, frame: int = 1, pos=(0.0, 0.0, 0.0), vel=(0.0, 0.0, 0.0),
-                 acc=(0.0, 0.0, 0.0), sysid: int = 1) -> list:
-        return self.send(M.MAVLink_set_position_target_local_ned_message(
-            0, sysid, 1, frame, mask, *pos, *vel, *acc, 0.0, 0.0), sysid)
+    def setpoint(
+        self,
+        mask: int,
+        frame: int = 1,
+        pos=(0.0, 0.0, 0.0),
+        vel=(0.0, 0.0, 0.0),
+        acc=(0.0, 0.0, 0.0),
+        sysid: int = 1,
+    ) -> list:
+        return self.send(
+            M.MAVLink_set_position_target_local_ned_message(
+                0, sysid, 1, frame, mask, *pos, *vel, *acc, 0.0, 0.0
+            ),
+            sysid,
+        )
 
     def last(self, mtype: str, msgs=None):
         src = self.received if msgs is None else msgs
@@ -99,8 +125,12 @@ def px4_cfg(**kw) -> BridgeConfig:
 
 
 def ap_cfg(**kw) -> BridgeConfig:
-    base = BridgeConfig(count=1, personality="ardupilot", telemetry_rate_hz=10.0,
-                        timing=TimingConfig(ekf_origin_delay_s=0.0, wait_for_client=False))
+    base = BridgeConfig(
+        count=1,
+        personality="ardupilot",
+        telemetry_rate_hz=10.0,
+        timing=TimingConfig(ekf_origin_delay_s=0.0, wait_for_client=False),
+    )
     return replace(base, **kw)
 
 

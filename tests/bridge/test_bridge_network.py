@@ -31,7 +31,9 @@ def _count(m, mtype: str, wall_s: float) -> list:
 
 @pytest.mark.network
 def test_speedup_advances_sim_time_k_times_wall_in_whole_steps():
-    cfg = BridgeConfig(count=2, personality="px4", speedup=8.0, ports=free_port_plan(), telemetry_rate_hz=10.0)
+    cfg = BridgeConfig(
+        count=2, personality="px4", speedup=8.0, ports=free_port_plan(), telemetry_rate_hz=10.0
+    )
     with Bridge(cfg) as bridge:
         m = mavutil.mavlink_connection(bridge.urls()[0], source_system=255)
         try:
@@ -55,12 +57,21 @@ def test_speedup_advances_sim_time_k_times_wall_in_whole_steps():
 
 @pytest.mark.network
 def test_uplink_outage_and_downlink_latency_on_a_real_link():
-    faults = FaultConfig(links=(
-        LinkFaultRule(LinkFault(outages_s=((0.0, 4.0),)), vehicle=1, link=0, direction="up"),
-        LinkFaultRule(LinkFault(latency_s=0.5), vehicle=2, link=0, direction="down"),
-    ))
-    cfg = BridgeConfig(count=2, personality="px4", speedup=4.0, ports=free_port_plan(), faults=faults,
-                       homes_m=((0, 0, 0), (0, 3, 0)), telemetry_rate_hz=10.0)
+    faults = FaultConfig(
+        links=(
+            LinkFaultRule(LinkFault(outages_s=((0.0, 4.0),)), vehicle=1, link=0, direction="up"),
+            LinkFaultRule(LinkFault(latency_s=0.5), vehicle=2, link=0, direction="down"),
+        )
+    )
+    cfg = BridgeConfig(
+        count=2,
+        personality="px4",
+        speedup=4.0,
+        ports=free_port_plan(),
+        faults=faults,
+        homes_m=((0, 0, 0), (0, 3, 0)),
+        telemetry_rate_hz=10.0,
+    )
     with Bridge(cfg) as bridge:
         m1 = mavutil.mavlink_connection(bridge.urls()[0], source_system=255)
         m2 = mavutil.mavlink_connection(bridge.urls()[1], source_system=255)
@@ -84,16 +95,33 @@ def test_uplink_outage_and_downlink_latency_on_a_real_link():
 
 
 def test_cli_parses_mission_faults_and_failures():
-    args = build_parser().parse_args([
-        "--mission", "missions/tunnel.yaml", "--personality", "ardupilot", "--speedup", "5",
-        "--link-fault", "loss=0.2,latency_s=0.05,outage=10-15,vehicle=1,link=0,dir=up",
-        "--fail", "2@30:power", "--param", "GUID_TIMEOUT=2", "--ekf-origin-delay-s", "1",
-    ])
+    args = build_parser().parse_args(
+        [
+            "--mission",
+            "missions/tunnel.yaml",
+            "--personality",
+            "ardupilot",
+            "--speedup",
+            "5",
+            "--link-fault",
+            "loss=0.2,latency_s=0.05,outage=10-15,vehicle=1,link=0,dir=up",
+            "--fail",
+            "2@30:power",
+            "--param",
+            "GUID_TIMEOUT=2",
+            "--ekf-origin-delay-s",
+            "1",
+        ]
+    )
     cfg = config_from_args(args)
     assert cfg.count == 5 and cfg.personality == "ardupilot" and cfg.speedup == 5.0
     assert cfg.world is not None and cfg.homes_m[2] == (1.51, -8.49, 0.0)
     rule = cfg.faults.links[0]
-    assert (rule.fault.loss, rule.fault.latency_s, rule.fault.outages_s) == (0.2, 0.05, ((10.0, 15.0),))
+    assert (rule.fault.loss, rule.fault.latency_s, rule.fault.outages_s) == (
+        0.2,
+        0.05,
+        ((10.0, 15.0),),
+    )
     assert (rule.vehicle, rule.link, rule.direction) == (1, 0, "up")
     assert cfg.faults.failures[0].vehicle == 2 and cfg.faults.failures[0].kind == "power"
     assert cfg.params == (("GUID_TIMEOUT", 2.0),) and cfg.timing.ekf_origin_delay_s == 1.0
@@ -110,8 +138,21 @@ def test_cli_spawn_points_and_errors():
 def test_python_m_sitl_bridge_runs_and_serves():
     ports = free_port_plan()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sitl_bridge", "--count", "1", "--speedup", "2", "--port-offset", str(ports.offset)],
-        stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": os.getcwd()})
+        [
+            sys.executable,
+            "-m",
+            "sitl_bridge",
+            "--count",
+            "1",
+            "--speedup",
+            "2",
+            "--port-offset",
+            str(ports.offset),
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONPATH": os.getcwd()},
+    )
     try:
         m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports.px4(0)[0][1]}", source_system=255)
         hb = m.wait_heartbeat(timeout=10)

@@ -113,7 +113,10 @@ def test_fleet_lag_tracks_command_with_tau():
 
 
 def test_fleet_falls_with_motors_off_and_wind_pulls():
-    f = Fleet(np.array([[0, 0, 20.0], [0, 5, 20.0]]), DynamicsConfig(wind_mps=(2.0, 0, 0), wind_drag_per_s=0.5))
+    f = Fleet(
+        np.array([[0, 0, 20.0], [0, 5, 20.0]]),
+        DynamicsConfig(wind_mps=(2.0, 0, 0), wind_drag_per_s=0.5),
+    )
     f.landed[:] = False
     f.ground_z[:] = 0.0  # homes given airborne here; the ground is at z = 0
     f.thrust[:] = [False, True]

@@ -11,15 +11,13 @@ import asyncio
 import time
 
 import pytest
-
-
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.offboard import AccelerationNed, OffboardAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 
 from sitl_bridge.bridge import Bridge  # noqa: E402
-from sitl_bridge.config import BridgeConfig, TimingConfig  # noqa: E402
+from sitl_bridge.config import BridgeConfig, Personality, TimingConfig  # noqa: E402
 
 from .helpers import free_port_plan  # noqa: E402
 
@@ -36,9 +34,15 @@ async def _wait_for(pred, timeout_wall_s: float, period_s: float = 0.05) -> bool
     return pred()
 
 
-async def _fly(personality: str) -> None:
-    cfg = BridgeConfig(count=1, personality=personality, speedup=SPEEDUP, ports=free_port_plan(),
-                       timing=TimingConfig(ekf_origin_delay_s=2.0), telemetry_rate_hz=20.0)
+async def _fly(personality: Personality) -> None:
+    cfg = BridgeConfig(
+        count=1,
+        personality=personality,
+        speedup=SPEEDUP,
+        ports=free_port_plan(),
+        timing=TimingConfig(ekf_origin_delay_s=2.0),
+        telemetry_rate_hz=20.0,
+    )
     bridge = Bridge(cfg)
     await bridge.start()
     ap = bridge.vehicles[0]
@@ -52,17 +56,29 @@ async def _fly(personality: str) -> None:
             await mavsdk.add_any_connection(url)
             system = await mavsdk.first_autopilot(timeout_s=10.0)
             assert system is not None
-            tel, action, offboard = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
+            tel, action, offboard = (
+                TelemetryAsync(system),
+                ActionAsync(system),
+                OffboardAsync(system),
+            )
             if personality == "ardupilot":
                 # ArduPilot streams nothing but HEARTBEAT until asked (SET_MESSAGE_INTERVAL).
-                for name in ("set_rate_position", "set_rate_home", "set_rate_in_air", "set_rate_landed_state",
-                             "set_rate_battery", "set_rate_health", "set_rate_position_velocity_ned"):
+                for name in (
+                    "set_rate_position",
+                    "set_rate_home",
+                    "set_rate_in_air",
+                    "set_rate_landed_state",
+                    "set_rate_battery",
+                    "set_rate_health",
+                    "set_rate_position_velocity_ned",
+                ):
                     await getattr(tel, name)(10.0)
 
             async def healthy() -> None:
                 async for ok in tel.subscribe_health_all_ok():
                     if ok:
                         return
+
             await asyncio.wait_for(healthy(), timeout=20.0)
 
             await action.set_takeoff_altitude(3.0)
@@ -77,7 +93,9 @@ async def _fly(personality: str) -> None:
             await asyncio.sleep(0.5)
             x0, v0 = ap.position_m[0], ap.velocity_m[0]
             t0 = bridge.now_s
-            await offboard.set_acceleration_ned(AccelerationNed(1.0, 0.0, 0.0))  # north = mission +x
+            await offboard.set_acceleration_ned(
+                AccelerationNed(1.0, 0.0, 0.0)
+            )  # north = mission +x
             await asyncio.sleep(1.5)
             dt = bridge.now_s - t0
             await offboard.set_acceleration_ned(AccelerationNed(0.0, 0.0, 0.0))

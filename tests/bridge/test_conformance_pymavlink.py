@@ -24,7 +24,9 @@ SPEEDUP = 5.0
 
 
 def _connect(url: str, sysid: int) -> mavutil.mavfile:
-    m = mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="ardupilotmega")
+    m = mavutil.mavlink_connection(
+        url, source_system=255, source_component=190, dialect="ardupilotmega"
+    )
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline:
         hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=1)
@@ -59,14 +61,24 @@ def _latest(m, mtype: str, wall_s: float = 0.3):
 def _stream_accel(m, sysid: int, ned: tuple[float, float, float], wall_s: float) -> None:
     t0 = time.monotonic()
     while time.monotonic() - t0 < wall_s:
-        m.mav.set_position_target_local_ned_send(0, sysid, 1, 1, ACCEL_ONLY, 0, 0, 0, 0, 0, 0, *ned, 0, 0)
-        m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        m.mav.set_position_target_local_ned_send(
+            0, sysid, 1, 1, ACCEL_ONLY, 0, 0, 0, 0, 0, 0, *ned, 0, 0
+        )
+        m.mav.heartbeat_send(
+            mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
+        )
         time.sleep(0.02)
 
 
 def test_pymavlink_px4_swarm_each_vehicle_on_its_own_port():
-    cfg = BridgeConfig(count=3, personality="px4", speedup=SPEEDUP, ports=free_port_plan(),
-                       homes_m=((0, 0, 0), (0, 5, 0), (0, 10, 0)), telemetry_rate_hz=20.0)
+    cfg = BridgeConfig(
+        count=3,
+        personality="px4",
+        speedup=SPEEDUP,
+        ports=free_port_plan(),
+        homes_m=((0, 0, 0), (0, 5, 0), (0, 10, 0)),
+        telemetry_rate_hz=20.0,
+    )
     with Bridge(cfg) as bridge:
         conns = [_connect(url, i + 1) for i, url in enumerate(bridge.urls())]
         try:
@@ -95,9 +107,13 @@ def test_pymavlink_px4_swarm_each_vehicle_on_its_own_port():
 def test_pymavlink_px4_gcs_link_on_14550_carries_all_vehicles():
     ports = free_port_plan()
     gcs_port = ports.px4(0)[1][1]
-    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255, dialect="ardupilotmega")
+    gcs = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{gcs_port}", source_system=255, dialect="ardupilotmega"
+    )
     try:
-        cfg = BridgeConfig(count=2, personality="px4", speedup=SPEEDUP, ports=ports, homes_m=((0, 0, 0), (0, 5, 0)))
+        cfg = BridgeConfig(
+            count=2, personality="px4", speedup=SPEEDUP, ports=ports, homes_m=((0, 0, 0), (0, 5, 0))
+        )
         with Bridge(cfg):
             seen = set()
             deadline = time.monotonic() + 5
@@ -111,8 +127,14 @@ def test_pymavlink_px4_gcs_link_on_14550_carries_all_vehicles():
 
 
 def test_pymavlink_ardupilot_tcp_streams_guided_takeoff_accel():
-    cfg = BridgeConfig(count=2, personality="ardupilot", speedup=SPEEDUP, ports=free_port_plan(),
-                       homes_m=((0, 0, 0), (0, 5, 0)), timing=TimingConfig(ekf_origin_delay_s=1.0))
+    cfg = BridgeConfig(
+        count=2,
+        personality="ardupilot",
+        speedup=SPEEDUP,
+        ports=free_port_plan(),
+        homes_m=((0, 0, 0), (0, 5, 0)),
+        timing=TimingConfig(ekf_origin_delay_s=1.0),
+    )
     with Bridge(cfg) as bridge:
         url = bridge.urls()[1]
         assert url.endswith(str(cfg.ports.ardupilot(1)[0]))

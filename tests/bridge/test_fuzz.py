@@ -28,8 +28,14 @@ def _corpus(rng: random.Random) -> list[bytes]:
         for cmd in (400, 22, 21, 176, 511, 20, 0, 65535)
     ] + [
         M.MAVLink_command_int_message(2, 1, rng.randrange(20), 176, 0, 0, 1, 4, 3, 0, 0, 0, 0),
-        M.MAVLink_set_position_target_local_ned_message(0, 2, 1, rng.randrange(20), rng.randrange(4096),
-                                                        *(rng.uniform(-2000, 2000) for _ in range(11))),
+        M.MAVLink_set_position_target_local_ned_message(
+            0,
+            2,
+            1,
+            rng.randrange(20),
+            rng.randrange(4096),
+            *(rng.uniform(-2000, 2000) for _ in range(11)),
+        ),
         M.MAVLink_param_set_message(2, 1, b"COM_OF_LOSS_T", float("nan"), 9),
         M.MAVLink_set_mode_message(2, 1, 0xFFFFFFFF),
         M.MAVLink_setup_signing_message(2, 1, bytes(range(32)), 0),
@@ -112,7 +118,9 @@ def test_fuzz_sans_io_vehicle_keeps_flying(cfg):
 
 @pytest.mark.network
 def test_fuzz_over_the_px4_udp_port():
-    cfg = BridgeConfig(count=1, personality="px4", speedup=5.0, ports=free_port_plan(), telemetry_rate_hz=10.0)
+    cfg = BridgeConfig(
+        count=1, personality="px4", speedup=5.0, ports=free_port_plan(), telemetry_rate_hz=10.0
+    )
     rng = random.Random(99)
     corpus = _corpus(rng)
     (local, _remote), _ = cfg.ports.px4(0)
@@ -125,7 +133,8 @@ def test_fuzz_over_the_px4_udp_port():
             send = lambda m: s.sendto(m.pack(gcs), ("127.0.0.1", local))  # noqa: E731
             send(M.MAVLink_command_long_message(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0))
             sp = lambda az: M.MAVLink_set_position_target_local_ned_message(  # noqa: E731
-                0, 1, 1, 1, ACCEL_ONLY, 0, 0, 0, 0, 0, 0, 0, 0, az, 0, 0)
+                0, 1, 1, 1, ACCEL_ONLY, 0, 0, 0, 0, 0, 0, 0, 0, az, 0, 0
+            )
             for _ in range(10):
                 send(sp(0.0))
                 time.sleep(0.01)
@@ -163,7 +172,7 @@ def test_fuzz_over_the_px4_udp_port():
             while time.monotonic() < deadline and not got_ack:
                 try:
                     data, _ = s.recvfrom(65536)
-                except socket.timeout:
+                except TimeoutError:
                     continue
                 for m in parser.parse_buffer(data) or []:
                     got_ack |= m.get_type() == "COMMAND_ACK" and m.command == 512 and m.result == 0

@@ -22,8 +22,12 @@ TICK = 0.01
 
 
 def _fly_to(d: Driver, sysid: int, ned, seconds: float, stop=None) -> None:
-    sp = lambda: d.send(M.MAVLink_set_position_target_local_ned_message(  # noqa: E731
-        0, sysid, 1, 1, POS_ONLY, *ned, 0, 0, 0, 0, 0, 0, 0, 0), sysid)
+    sp = lambda: d.send(  # noqa: E731
+        M.MAVLink_set_position_target_local_ned_message(
+            0, sysid, 1, 1, POS_ONLY, *ned, 0, 0, 0, 0, 0, 0, 0, 0
+        ),
+        sysid,
+    )
     for _ in range(int(seconds / 0.5)):
         d.run(0.5, every=sp)
         if stop is not None and stop():
@@ -133,8 +137,14 @@ def test_hitting_the_ground_hard_crashes_but_landing_does_not():
     d = Driver(px4_cfg())
     ap = d.vehicle()
     _takeoff_offboard(d, 1, 6.0)
-    d.run(3.0, every=lambda: d.send(M.MAVLink_set_position_target_local_ned_message(
-        0, 1, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, 0, 0, 3.0, 0, 0)))  # 3 m/s² down, no flare
+    d.run(
+        3.0,
+        every=lambda: d.send(
+            M.MAVLink_set_position_target_local_ned_message(
+                0, 1, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, 0, 0, 3.0, 0, 0
+            )
+        ),
+    )  # 3 m/s² down, no flare
     assert ap.crashed and ap.crash_reason.startswith("the ground at")
     d2 = Driver(px4_cfg())
     _takeoff_offboard(d2, 1, 3.0)
