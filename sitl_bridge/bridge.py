@@ -16,6 +16,7 @@ Python API (issue 5 uses it inside ``swarmgcs fly``; tests use the sync form)::
 from __future__ import annotations
 
 import asyncio
+import sys
 import threading
 from typing import Any
 
@@ -61,6 +62,8 @@ class Bridge:
                         seed = cfg.faults.seed * 100003 + i * 4 + link * 2 + d
                         self._pipes[(i, link, d)] = FaultyPipe(fault, seed)
         self._task: asyncio.Task | None = None
+        #: Steps that raised (should stay 0; the stepping goes on regardless).
+        self.errors = 0
         self._running = False
         self._thread: threading.Thread | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -161,9 +164,14 @@ class Bridge:
     async def _run(self) -> None:
         while self._running:
             for _ in range(self.clock.steps_due()):
-                if self._pipes:
-                    self._drain_delayed()
-                self._send(self.sim.step())
+                try:
+                    if self._pipes:
+                        self._drain_delayed()
+                    self._send(self.sim.step())
+                except Exception as exc:  # noqa: BLE001 - one bad step must not stop the swarm
+                    self.errors += 1
+                    if self.errors <= 3:
+                        print(f"sitl-bridge: step failed: {exc!r}", file=sys.stderr, flush=True)
                 self.clock.advance()
             await asyncio.sleep(self.clock.wall_until_next_step())
 

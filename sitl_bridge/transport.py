@@ -100,7 +100,7 @@ class TcpEndpoint:
                 if not data:
                     break
                 self.on_receive(self.index, self.link, data)
-        except (ConnectionError, asyncio.CancelledError):
+        except (OSError, asyncio.CancelledError):
             pass
         finally:
             if self.writer is writer:
