@@ -51,6 +51,7 @@ def test_speedup_advances_sim_time_k_times_wall_in_whole_steps():
         assert slip < 0.3 * wall_dt
         assert 6 <= len(hbs) <= 10  # 1 Hz in sim time = ~8 per wall second
         assert bridge.sim.steps == round(bridge.now_s / cfg.dynamics.step_s)  # whole steps only
+        assert bridge.errors == 0
         stamps = [h._timestamp for h in hbs]
         assert stamps == sorted(stamps)
 

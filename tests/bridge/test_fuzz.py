@@ -180,3 +180,4 @@ def test_fuzz_over_the_px4_udp_port():
         finally:
             s.close()
         assert bridge._task is not None and not bridge._task.done()  # the loop survived
+        assert bridge.errors == 0
