@@ -231,9 +231,17 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     counters = {"ticks": 0, "sent": 0}
     pending = {"scheduled": False}
 
+    stalls = {"last": None, "max_ms": 0.0, "over_50ms": 0}
+
     def pump() -> None:
         """Step the runner now and send what it wants sent; measure telemetry-to-setpoint latency."""
         pending["scheduled"] = False
+        wall = loop.time()
+        if stalls["last"] is not None:
+            gap_ms = (wall - stalls["last"]) * 1e3
+            stalls["max_ms"] = max(stalls["max_ms"], gap_ms)
+            stalls["over_50ms"] += gap_ms > 50.0
+        stalls["last"] = wall
         if runner.done:
             return
         try:
@@ -322,6 +330,9 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         recorder.close()
 
     metrics = _report(runner, world, folder, loop.time() - clock._t0, latencies_ms)
+    if metrics is not None:
+        metrics["loop_stall_max_ms"] = stalls["max_ms"]
+        metrics["loop_stalls_over_50ms"] = stalls["over_50ms"]
     return FlyResult(outcome, runner.error, metrics, folder)
 
 
