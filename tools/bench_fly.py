@@ -31,7 +31,11 @@ from swarmgcs.runtime.app import emulator_urls  # noqa: E402
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("mission", type=Path, nargs="?", default=ROOT / "missions" / "grid25.yaml")
-    ap.add_argument("--personality", choices=["px4", "ardupilot"], default="px4")
+    # ArduPilot by default: PX4's SITL port scheme sends instance 10's offboard link to 14550,
+    # the port every instance's GCS link uses, so more than 10 PX4 vehicles share a port.
+    ap.add_argument("--personality", choices=["px4", "ardupilot"], default="ardupilot")
+    ap.add_argument("--ekf-origin-delay-s", type=float, default=13.0,
+                    help="ArduPilot EKF start (13 s: SITL with saved state)")
     ap.add_argument("--speedup", type=float, default=1.0)
     ap.add_argument("--port-offset", type=int, default=4000)
     ap.add_argument("--json", action="store_true")
@@ -42,7 +46,8 @@ def main() -> int:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     emu_log = open(out / "emulator.log", "wb")
     emu = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "--mission", str(args.mission), "--personality",
-                            args.personality, "--speedup", str(args.speedup), "--port-offset", str(args.port_offset)],
+                            args.personality, "--speedup", str(args.speedup), "--port-offset", str(args.port_offset),
+                            "--ekf-origin-delay-s", str(args.ekf_origin_delay_s)],
                            stdout=emu_log, stderr=subprocess.STDOUT, env=env)
     try:
         cmd = [sys.executable, "-m", "swarmgcs", "fly", str(args.mission), "--speedup", str(args.speedup),

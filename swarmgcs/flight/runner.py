@@ -238,6 +238,11 @@ class FlightRunner:
                                   ap.connect_timeout_s,
                                   ", ".join(self.names[i] for i, l in enumerate(self.links) if l.telemetry.heartbeat_s is None)),
                               Outcome.CONNECT_FAILED)
+        shared = [f"{self.names[i]} (systems {', '.join(map(str, sorted({l.target[0]} | l.foreign_systems)))})"
+                  for i, l in enumerate(self.links) if l.foreign_systems and l.target is not None]
+        if shared:
+            raise FlightError("several vehicles answer on one link, so commands could reach the wrong one: "
+                              + "; ".join(shared) + ". Give each vehicle its own port.")
         for i, link in enumerate(self.links):
             s = strategy_for(link.telemetry.autopilot or 0, ap, self.names[i])
             self.strategies[i] = s

@@ -143,6 +143,9 @@ class VehicleLink:
         #: Vectors need only the mission's bearing, so setpoints can go out before the origin is known.
         self._vectors = NedFrame((0.0, 0.0, 0.0), mission_origin.x_bearing_deg)
         self.ignored_foreign = 0
+        #: Other autopilots heard on this link: a port shared by several vehicles (a
+        #: misconfiguration: a ``udpin:`` socket answers whoever spoke last).
+        self.foreign_systems: set[int] = set()
         self._handlers: dict[str, Callable[[MAVLinkMessage, float], None] | None] = {
             "HEARTBEAT": self._on_heartbeat,
             "LOCAL_POSITION_NED": self._on_local_position,
@@ -175,6 +178,8 @@ class VehicleLink:
                     continue
             if src[0] != self.target[0]:
                 self.ignored_foreign += 1
+                if mtype == "HEARTBEAT" and src[1] == mavlink.MAV_COMP_ID_AUTOPILOT1 and msg.type != mavlink.MAV_TYPE_GCS:
+                    self.foreign_systems.add(src[0])
                 continue
             handler = self._handlers.get(mtype)
             if handler is not None:

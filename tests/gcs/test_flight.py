@@ -117,3 +117,22 @@ def test_keepalive_holds_offboard_while_the_formation_sits_still(clear_mission, 
     for vid in range(1, 6):
         times = np.array([t for v, t in sends if v == vid])
         assert len(times) > 30 and np.diff(times).max() <= 0.4 + 0.011  # keep-alive every 0.4 s
+
+
+def test_a_port_shared_by_two_vehicles_is_refused_before_anything_is_commanded(clear_mission):
+    """PX4 SITL's ports collide past 10 instances (instance 10 sends to the GCS port 14550):
+    a udpin socket hearing several autopilots would answer the wrong one."""
+    f = InMemoryFlight(clear_mission)
+    deliver = f._deliver
+
+    def leaky(out):  # vehicle 2's traffic also reaches vehicle 1's link
+        deliver(out)
+        for i, link, data in out:
+            if i == 1 and link == 0:
+                f.runner.receive(0, data, f.sim.now_s, datagram=True)
+
+    f._deliver = leaky  # type: ignore[method-assign]
+    f.run(30)
+    assert f.runner.outcome is Outcome.FAILED
+    assert "several vehicles answer on one link" in f.runner.error and "mem:px4:1 (systems 1, 2)" in f.runner.error
+    assert not any(k == "command" for k in f.kinds())

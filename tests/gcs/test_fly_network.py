@@ -1,0 +1,136 @@
+"""`swarmgcs fly` as a user runs it: real loopback sockets, the emulator in its own process.
+
+These flights run at speedup 4 (a 2-core CI box keeps up with margin); the issue's speedup-10
+command is measured separately and reported in the closing note.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarmgcs.runtime.app import emulator_urls
+from swarmgcs.sim.simulator import simulate
+
+from ..conftest import ROOT, TUNNEL_YAML
+
+pytestmark = [pytest.mark.network, pytest.mark.slow]
+SPEEDUP = "4"
+ENV = dict(os.environ, PYTHONPATH=str(ROOT))
+
+
+@pytest.fixture(scope="module")
+def clear_yaml(tmp_path_factory) -> Path:
+    """The tunnel mission without obstacles (until avoidance lands a formation flies into them)."""
+    text = TUNNEL_YAML.read_text()
+    start = text.index("  bands:")
+    end = text.index("  radial_fraction_max")
+    path = tmp_path_factory.mktemp("missions") / "clear.yaml"
+    path.write_text(text[:start] + "  bands: []\n" + text[end:])
+    return path
+
+
+def _offset() -> int:
+    return random.randrange(50, 90) * 100 + random.randrange(0, 50)
+
+
+def _fly(args: list[str], timeout_s: float = 240) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "swarmgcs", "fly", *args], capture_output=True, text=True,
+                          timeout=timeout_s, env=ENV)
+
+
+def _tlog_messages(path: Path, types: list[str]) -> list:
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(path))
+    out = []
+    while (msg := conn.recv_match(type=types)) is not None:
+        out.append(msg)
+    return out
+
+
+def test_fly_embedded_px4_reaches_the_goal_and_lands(clear_yaml, tmp_path):
+    out = tmp_path / "run"
+    proc = _fly([str(clear_yaml), "--speedup", SPEEDUP, "--json", "--quiet", "--out", str(out),
+                 "--port-offset", str(_offset())])
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads(proc.stdout)
+    assert m["reached_goal"] and m["collisions"]["total"] == 0
+    assert m["setpoint_rate_hz"] <= 10.0
+    from swarmgcs.mission import load_mission
+
+    sim = simulate(load_mission(clear_yaml)).metrics
+    assert m["formation_error_p50_m"] <= 1.25 * sim["formation_error_p50_m"] + 0.02
+    # the run folder: one readable tlog per vehicle, events, metrics, plots
+    for vid in range(1, 6):
+        hb = _tlog_messages(out / f"vehicle{vid}.tlog", ["HEARTBEAT"])
+        assert any(h.get_srcSystem() == vid for h in hb) and any(h.get_srcSystem() == 255 for h in hb)
+    kinds = [json.loads(line)["kind"] for line in (out / "events.jsonl").read_text().splitlines()]
+    assert {"phase", "setpoint", "goal", "end"} <= set(kinds)
+    assert (out / "metrics.json").exists() and (out / "flight_3d.png").exists()
+
+
+def test_fly_connects_to_a_separate_ardupilot_bridge_with_its_own_homes(clear_yaml, tmp_path):
+    offset = _offset()
+    emu = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "--mission", str(clear_yaml), "--personality",
+                            "ardupilot", "--speedup", SPEEDUP, "--port-offset", str(offset),
+                            "--ekf-origin-delay-s", "5"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=ENV)
+    try:
+        args = [str(clear_yaml), "--speedup", SPEEDUP, "--json", "--quiet", "--out", str(tmp_path / "run")]
+        for url in emulator_urls("ardupilot", 5, offset):
+            assert url.startswith("tcp:127.0.0.1:")
+            args += ["--connect", url]
+        proc = _fly(args)
+    finally:
+        emu.terminate()
+        emu.wait(10)
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads(proc.stdout)
+    assert m["reached_goal"] and m["collisions"]["total"] == 0 and m["setpoint_rate_hz"] <= 10.0
+    # every vehicle reported its own EKF origin: the homes differ, so do the origins
+    origins = set()
+    for vid in range(1, 6):
+        msgs = _tlog_messages(tmp_path / "run" / f"vehicle{vid}.tlog", ["GPS_GLOBAL_ORIGIN"])
+        assert msgs
+        origins.add((msgs[-1].latitude, msgs[-1].longitude))
+    assert len(origins) == 5
+
+
+def test_ctrl_c_mid_flight_leaves_every_vehicle_stopped_then_landing(clear_yaml, tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "swarmgcs", "fly", str(clear_yaml), "--speedup", SPEEDUP,
+                             "--quiet", "--out", str(out), "--port-offset", str(_offset())],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    events = out / "events.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if events.exists() and '"phase":"formation"' in events.read_text():
+            break
+        time.sleep(0.2)
+    else:
+        proc.kill()
+        pytest.fail("the flight never reached the formation phase")
+    time.sleep(2.0)  # mid-flight
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    for vid in range(1, 6):
+        tlog = out / f"vehicle{vid}.tlog"
+        acks = [a for a in _tlog_messages(tlog, ["COMMAND_ACK"]) if a.command == 176 and a.get_srcSystem() == vid]
+        assert [a.result for a in acks[-2:]] == [0, 0]  # hold accepted, then land accepted
+        beats = [h for h in _tlog_messages(tlog, ["HEARTBEAT"]) if h.get_srcSystem() == vid]
+        last = beats[-1].custom_mode
+        assert (last >> 16) & 0xFF == 4 and (last >> 24) & 0xFF == 6, f"vehicle {vid} not in AUTO.LAND"
+    kinds = [json.loads(line)["kind"] for line in events.read_text().splitlines()]
+    assert "signal" in kinds and "shutdown_done" in kinds and kinds[-1] == "end"
