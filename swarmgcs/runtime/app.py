@@ -8,6 +8,7 @@ Ctrl+C / SIGTERM / a fatal error turn into the runner's safe shutdown before the
 from __future__ import annotations
 
 import asyncio
+import gc
 import json
 import math
 import signal
@@ -284,6 +285,10 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
 
     view = LiveView(enabled=not options.quiet)
     view.start()
+    # Everything built so far lives for the whole flight: keep it out of the collector's scans,
+    # so a full collection cannot stall the 50 Hz loop (measured: stalls up to 0.2 s at 25 vehicles).
+    gc.collect()
+    gc.freeze()
     ending_since: float | None = None
     period_s = clock.wall_s(mission.dt_s) / 2.0  # also step on a timer: retries, deadlines
     try:

@@ -14,6 +14,7 @@ This module is the only place the project converts between frames (design rule 3
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,13 +75,24 @@ def _reproject(north_m: Array, east_m: Array, ref_lat_deg: float, ref_lon_deg: f
     return np.degrees(lat), np.degrees(lon)
 
 
+@functools.lru_cache(maxsize=256)
 def _enu_to_mission_matrix(x_bearing_deg: float) -> Array:
-    """3×3 rotation taking ENU vectors to mission-frame vectors."""
+    """3×3 rotation taking ENU vectors to mission-frame vectors (cached: conversions run at
+    telemetry rate for every vehicle; read-only, so a cached matrix cannot be altered)."""
     b = np.radians(x_bearing_deg)
     x_axis = np.array([np.sin(b), np.cos(b), 0.0])  # mission x in ENU
     y_axis = np.array([-np.cos(b), np.sin(b), 0.0])  # mission y (left of x) in ENU
     z_axis = np.array([0.0, 0.0, 1.0])
-    return np.stack([x_axis, y_axis, z_axis])
+    m = np.stack([x_axis, y_axis, z_axis])
+    m.setflags(write=False)
+    return m
+
+
+@functools.lru_cache(maxsize=256)
+def _ned_to_mission_matrix(x_bearing_deg: float) -> Array:
+    m = _enu_to_mission_matrix(x_bearing_deg) @ _NED_TO_ENU
+    m.setflags(write=False)
+    return m
 
 
 _NED_TO_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -133,7 +145,7 @@ class NedFrame:
         return cls(tuple(float(c) for c in home), origin.x_bearing_deg)  # type: ignore[arg-type]
 
     def _ned_to_mission(self) -> Array:
-        return _enu_to_mission_matrix(self.x_bearing_deg) @ _NED_TO_ENU
+        return _ned_to_mission_matrix(self.x_bearing_deg)
 
     def vector_to_mission(self, ned: ArrayLike) -> Array:
         """NED vector(s) (velocity, acceleration) to mission-frame vector(s)."""
