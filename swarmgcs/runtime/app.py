@@ -57,12 +57,14 @@ class MissionClock:
     time) the clock never runs more than ``LEAD_S`` ahead of the newest vehicle time seen in
     telemetry: when a loaded host slows the emulator's simulated time, the ground station slows
     with it instead of seeing every link go stale. If no vehicle's time has advanced for
-    ``FREE_AFTER_S``, the clock runs free again, so a total loss of telemetry is still detected.
-    Real autopilots run in real time (speedup 1): there the clock is the wall clock.
+    ``FREE_AFTER_WALL_S`` of wall time, the clock runs free again, so a total loss of telemetry is
+    still detected. Real autopilots run in real time (speedup 1): there the clock is the wall clock.
     """
 
     LEAD_S = 0.1  # mission s; well under the 0.5 s staleness limit
-    FREE_AFTER_S = 3.0  # mission s
+    #: Wall s. The emulator was seen frozen for up to 0.75 s on a shared 2-core box with five
+    #: busy processes; 2 s rides that out and still flags a dead swarm within 2.5 s.
+    FREE_AFTER_WALL_S = 2.0
 
     def __init__(self, loop: asyncio.AbstractEventLoop, speedup: float, follow_vehicles: bool | None = None) -> None:
         self._loop = loop
@@ -71,7 +73,8 @@ class MissionClock:
         self.follow = speedup > 1.0 if follow_vehicles is None else follow_vehicles
         self._offsets: dict[int, float] = {}
         self._newest: float | None = None
-        self.held_s = 0.0  #: mission seconds the clock was held back for the vehicles
+        self._newest_wall = 0.0
+        self._last = 0.0
 
     def _free_s(self) -> float:
         return (self._loop.time() - self._t0) * self.speedup
@@ -83,12 +86,16 @@ class MissionClock:
         t = time_boot_s + self._offsets[vehicle]
         if self._newest is None or t > self._newest:
             self._newest = t
+            self._newest_wall = self._loop.time()
 
     def now_s(self) -> float:
         free = self._free_s()
-        if not self.follow or self._newest is None or free - self._newest > self.FREE_AFTER_S:
-            return free
-        return min(free, self._newest + self.LEAD_S)
+        if not self.follow or self._newest is None or self._loop.time() - self._newest_wall > self.FREE_AFTER_WALL_S:
+            now = free
+        else:
+            now = min(free, self._newest + self.LEAD_S)
+        self._last = max(self._last, now)  # never backwards
+        return self._last
 
     def wall_s(self, mission_s: float) -> float:
         return mission_s / self.speedup
