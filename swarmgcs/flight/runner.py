@@ -46,6 +46,8 @@ _TAKEOFF_MARGIN_M = 1.0
 _PRE_OFFBOARD_STREAM_S = 1.0
 #: A vehicle whose telemetry has been stale this many times `telemetry_stale_s` is lost.
 _LOST_FACTOR = 2.0
+#: After the shutdown's LAND is acknowledged, wait this long for a heartbeat (1 Hz) to show it.
+_CONFIRM_S = 2.5
 #: Extra ticks of trajectory room beyond the mission time limit (staging, hold at the goal).
 _TRAJECTORY_MARGIN_S = 60.0
 
@@ -487,6 +489,12 @@ class FlightRunner:
             while not all(r.done for r in stages[-1].values()):
                 yield
             self._streaming[:] = False
+        # Confirm by heartbeat (1 Hz) that the landing is under way, so the logs end on it.
+        landing = [i for i in airborne if stages[-1][i].state == "done"]
+        deadline = self.now_s + _CONFIRM_S
+        while self.now_s < deadline and not all(
+                self._strategy(i).in_mode(self.links[i].telemetry.custom_mode, "land") for i in landing):
+            yield
         for stage in stages:
             for i, r in stage.items():
                 if r.state == "failed":
