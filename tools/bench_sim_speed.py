@@ -2,7 +2,8 @@
 """How many times faster than real time the simulator flies the 5-vehicle mission on one core.
 
 Runs the mission ``--repeat`` times in this one process (one core) and reports the median of
-simulated-seconds per wall-second, with the per-tick cost. Speed targets are measured here,
+simulated seconds per second, by the wall clock and by this process's CPU time (the honest
+one-core figure on a shared box, where the wall clock also counts time spent descheduled). Speed targets are measured here,
 never by timed assertions in tests.
 
     python tools/bench_sim_speed.py missions/tunnel.yaml --repeat 5
@@ -34,28 +35,31 @@ def main() -> int:
     args = ap.parse_args()
     mission = load_mission(args.mission)
     simulate(mission, args.seed, args.policy)  # warm-up: imports, caches
-    ratios, tick_us = [], []
+    ratios, cpu_ratios, tick_us = [], [], []
     for _ in range(args.repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = simulate(mission, args.seed, args.policy)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         ratios.append(r.metrics["mission_time_s"] / wall)
-        tick_us.append(wall / r.trajectory.length * 1e6)
+        cpu_ratios.append(r.metrics["mission_time_s"] / cpu)
+        tick_us.append(cpu / r.trajectory.length * 1e6)
     out = {
         "vehicles": len(mission.vehicles),
         "mission_time_s": r.metrics["mission_time_s"],
         "ticks": r.trajectory.length,
         "realtime_factor_median": statistics.median(ratios),
         "realtime_factor_all": [round(x, 1) for x in ratios],
-        "tick_us_median": statistics.median(tick_us),
+        "realtime_factor_cpu_median": statistics.median(cpu_ratios),
+        "tick_cpu_us_median": statistics.median(tick_us),
         "machine": f"{platform.machine()} {platform.processor() or ''} python {platform.python_version()}".strip(),
     }
     if args.json:
         print(json.dumps(out))
     else:
         print(f"{out['vehicles']} vehicles, {out['mission_time_s']:.1f} s mission, {out['ticks']} ticks: "
-              f"{out['realtime_factor_median']:.0f}x real time (median of {args.repeat}: {out['realtime_factor_all']}), "
-              f"{out['tick_us_median']:.0f} us per tick")
+              f"{out['realtime_factor_cpu_median']:.0f}x real time by CPU time, "
+              f"{out['realtime_factor_median']:.0f}x by the wall clock (median of {args.repeat}: "
+              f"{out['realtime_factor_all']}), {out['tick_cpu_us_median']:.0f} us CPU per tick")
     return 0
 
 
