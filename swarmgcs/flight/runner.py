@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Generator, Iterable
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -27,6 +26,7 @@ from swarmgcs.core.aetipc import aetipc_step, controller_init
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 from swarmgcs.core.transmission import transmission_init, transmission_step
 from swarmgcs.flight.outcome import FlightError, Outcome
+from swarmgcs.flight.status import SwarmStatus, VehicleStatus
 from swarmgcs.mavlink.codec import mavlink
 from swarmgcs.mavlink.link import Request, VehicleLink
 from swarmgcs.mission.schema import Mission
@@ -50,29 +50,6 @@ _LOST_FACTOR = 2.0
 _CONFIRM_S = 2.5
 #: Extra ticks of trajectory room beyond the mission time limit (staging, hold at the goal).
 _TRAJECTORY_MARGIN_S = 60.0
-
-
-@dataclass
-class VehicleSnapshot:
-    id: int
-    role: str
-    link_ok: bool
-    telemetry_age_s: float
-    mode: str
-    armed: bool
-    error_m: float | None
-    triggers: int
-    setpoints: int
-    flags: tuple[str, ...] = ()
-
-
-@dataclass
-class Snapshot:
-    phase: str
-    mission_time_s: float
-    leader_progress: float
-    vehicles: list[VehicleSnapshot] = field(default_factory=list)
-    message: str = ""
 
 
 class FlightRunner:
@@ -506,18 +483,22 @@ class FlightRunner:
             raise FlightError("safe stop incomplete: " + "; ".join(failures), self.outcome or Outcome.FAILED)
 
     # --- status ------------------------------------------------------------------------------
-    def snapshot(self) -> Snapshot:
-        snap = Snapshot(self.phase, self.formation_time_s, self._progress, message=self.error or "")
+    def status(self) -> SwarmStatus:
+        """What the live view shows: phase, progress, each vehicle's link, mode and error."""
         limit = self.mission.autopilot.telemetry_stale_s
+        elapsed = max(self.now_s, 1e-9)
+        rows = []
         for i, (vc, link) in enumerate(zip(self.mission.vehicles, self.links)):
             s = self.strategies[i]
             t = link.telemetry
             age = link.telemetry_age_s(self.now_s)
-            flags = tuple(f for f, on in (("STALE", age > limit and t.position_s is not None),
-                                          ("NO-HEARTBEAT", link.heartbeat_age_s(self.now_s) > 3.0)) if on)
-            snap.vehicles.append(VehicleSnapshot(
-                vc.id, "leader" if i == self.mission.leader_index else "follower",
-                link.heartbeat_age_s(self.now_s) < 3.0, age, s.mode_name(t.custom_mode) if s else "?", t.armed,
+            hb_ok = link.heartbeat_age_s(self.now_s) < 3.0  # MAVSDK's connection timeout
+            flags = tuple(f for f, on in (("STALE", math.isfinite(age) and age > limit),
+                                          ("LOST", not hb_ok and t.heartbeat_s is not None)) if on)
+            rows.append(VehicleStatus(
+                vc.id, "leader" if i == self.mission.leader_index else "follower", hb_ok,
+                age if math.isfinite(age) else 0.0, s.mode_name(t.custom_mode) if s else "?", t.armed,
                 None if self._error_m is None else float(self._error_m[i]), int(self.triggers[i]),
-                int(self.setpoints_sent[i]), flags))
-        return snap
+                float(self.setpoints_sent[i]) / elapsed, flags))
+        return SwarmStatus(self.mission.name, self.phase, self.formation_time_s, min(max(self._progress, 0.0), 1.0),
+                           tuple(rows), self.error or "")

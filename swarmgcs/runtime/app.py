@@ -10,7 +10,6 @@ from __future__ import annotations
 import asyncio
 import gc
 import json
-import math
 import signal
 import time
 from dataclasses import dataclass
@@ -19,7 +18,7 @@ from typing import Any
 
 from swarmgcs.errors import UsageError
 from swarmgcs.flight.outcome import Outcome
-from swarmgcs.flight.runner import FlightRunner, Snapshot
+from swarmgcs.flight.runner import FlightRunner
 from swarmgcs.mission.schema import Mission
 from swarmgcs.world.world import World
 
@@ -180,17 +179,6 @@ def emulator_in_process(mission: Mission, world: World, personality: str, speedu
     return Bridge(cfg)
 
 
-def _status(mission: Mission, snap: Snapshot, mission_elapsed_s: float):
-    from swarmgcs.runtime.liveview import SwarmStatus, VehicleStatus
-
-    elapsed = max(mission_elapsed_s, 1e-9)
-    vehicles = tuple(
-        VehicleStatus(v.id, v.role, v.link_ok, v.telemetry_age_s if math.isfinite(v.telemetry_age_s) else 0.0,  # type: ignore[arg-type]
-                      v.mode, v.armed, v.error_m, v.triggers, v.setpoints / elapsed, v.flags)
-        for v in snap.vehicles)
-    return SwarmStatus(mission.name, snap.phase, snap.mission_time_s, snap.leader_progress, vehicles, snap.message)
-
-
 async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     """Fly ``mission`` over MAVLink; returns how it ended. Every exit path runs the runner's
     safe shutdown first, so no vehicle is left airborne and uncommanded."""
@@ -313,7 +301,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
                 recorder.event("shutdown_timeout", clock.now_s())
                 break
             if loop.time() >= next_view:
-                view.update(_status(mission, runner.snapshot(), clock.now_s()))
+                view.update(runner.status())
                 next_view = loop.time() + _VIEW_PERIOD_S
             await asyncio.sleep(period_s)
     except BaseException as exc:  # cancelled, KeyboardInterrupt, a bug: the safe stop still runs

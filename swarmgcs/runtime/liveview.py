@@ -11,15 +11,15 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from types import TracebackType
-from typing import Literal
 
 from rich.console import Console, Group, RenderableType
 from rich.live import Live
 from rich.progress_bar import ProgressBar
 from rich.table import Table
 from rich.text import Text
+
+from swarmgcs.flight.status import SwarmStatus, VehicleStatus
 
 __all__ = [
     "REDRAW_INTERVAL_S",
@@ -40,57 +40,6 @@ STALE_AFTER_S = 0.5
 REDRAW_INTERVAL_S = 0.25
 #: Flags shown in red: the pilot must act or the vehicle is lost. Others are shown in yellow.
 ALARM_FLAGS = frozenset({"FAILSAFE", "CRASHED", "COLLISION", "LOST", "EMERGENCY"})
-
-Role = Literal["leader", "follower"]
-
-
-@dataclass(frozen=True)
-class VehicleStatus:
-    """One vehicle's row.
-
-    ``link_ok`` is the link layer's verdict (heartbeats arriving); ``telemetry_age_s`` the time
-    since the last telemetry message, s. ``error_m`` is the formation error, m (None before it is
-    known, e.g. for the leader); ``triggers`` the count of event-triggered transmissions;
-    ``setpoint_rate_hz`` the rate setpoints are being sent at; ``flags`` short upper-case words
-    such as ``FAILSAFE`` or ``CRASHED``.
-
-    Raises:
-        ValueError: unknown role, negative age/triggers/rate.
-    """
-
-    id: int
-    role: Role
-    link_ok: bool
-    telemetry_age_s: float
-    mode: str
-    armed: bool
-    error_m: float | None
-    triggers: int
-    setpoint_rate_hz: float
-    flags: tuple[str, ...] = ()
-
-    def __post_init__(self) -> None:
-        if self.role not in ("leader", "follower"):
-            raise ValueError(
-                f"vehicle {self.id}: role must be 'leader' or 'follower', got {self.role!r}"
-            )
-        if self.telemetry_age_s < 0 or self.triggers < 0 or self.setpoint_rate_hz < 0:
-            raise ValueError(f"vehicle {self.id}: age, triggers and setpoint rate must be >= 0")
-
-
-@dataclass(frozen=True)
-class SwarmStatus:
-    """What the pilot sees at one instant: mission name, phase, mission time (s), the leader's
-    progress through the tunnel (0 at the entrance to 1 at the exit; clamped for display), one
-    :class:`VehicleStatus` per vehicle in display order, and an optional one-line message."""
-
-    mission: str
-    phase: str
-    mission_time_s: float
-    leader_progress: float
-    vehicles: tuple[VehicleStatus, ...]
-    message: str = ""
-
 
 def link_state(v: VehicleStatus, stale_after_s: float = STALE_AFTER_S) -> tuple[str, str]:
     """``(text, rich style)`` of a vehicle's link: ``ok``, ``stale 0.7 s`` or ``lost 3.2 s``."""

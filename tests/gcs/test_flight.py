@@ -80,7 +80,14 @@ def test_telemetry_stop_is_flagged_within_half_a_second_then_the_swarm_stops(cle
     f = InMemoryFlight(clear_mission)
     f.run(400, until=lambda fl: fl.runner.phase == "formation" and fl.now_s > 25.0)
     cut = f.now_s
+    status = f.runner.status()
+    assert status.phase == "formation" and all(v.link_ok and not v.flags for v in status.vehicles)
+    assert 0.0 < status.leader_progress < 1.0 and status.vehicles[2].role == "leader"
     f.downlink_alive[3] = False
+    f.run(0.6)
+    status = f.runner.status()  # what the pilot sees: vehicle 4 stale, the others fine
+    assert status.vehicles[3].flags == ("STALE",) and status.vehicles[3].telemetry_age_s > 0.5
+    assert not any(v.flags for i, v in enumerate(status.vehicles) if i != 3)
     f.run(10)
     stale = [t for k, t, e in f.events if k == "telemetry_stale" and e["vehicle"] == 4]
     assert stale and stale[0] - cut <= 0.5 + 0.03  # within 0.5 s (+ the tick that notices)
