@@ -8,8 +8,8 @@ Ctrl+C / SIGTERM / a fatal error turn into the runner's safe shutdown before the
 from __future__ import annotations
 
 import asyncio
+import gc
 import json
-import math
 import signal
 import time
 from dataclasses import dataclass
@@ -18,7 +18,7 @@ from typing import Any
 
 from swarmgcs.errors import UsageError
 from swarmgcs.flight.outcome import Outcome
-from swarmgcs.flight.runner import FlightRunner, Snapshot
+from swarmgcs.flight.runner import FlightRunner
 from swarmgcs.mission.schema import Mission
 from swarmgcs.world.world import World
 
@@ -56,12 +56,14 @@ class MissionClock:
     time) the clock never runs more than ``LEAD_S`` ahead of the newest vehicle time seen in
     telemetry: when a loaded host slows the emulator's simulated time, the ground station slows
     with it instead of seeing every link go stale. If no vehicle's time has advanced for
-    ``FREE_AFTER_S``, the clock runs free again, so a total loss of telemetry is still detected.
-    Real autopilots run in real time (speedup 1): there the clock is the wall clock.
+    ``FREE_AFTER_WALL_S`` of wall time, the clock runs free again, so a total loss of telemetry is
+    still detected. Real autopilots run in real time (speedup 1): there the clock is the wall clock.
     """
 
     LEAD_S = 0.1  # mission s; well under the 0.5 s staleness limit
-    FREE_AFTER_S = 3.0  # mission s
+    #: Wall s. The emulator was seen frozen for up to 0.75 s on a shared 2-core box with five
+    #: busy processes; 2 s rides that out and still flags a dead swarm within 2.5 s.
+    FREE_AFTER_WALL_S = 2.0
 
     def __init__(self, loop: asyncio.AbstractEventLoop, speedup: float, follow_vehicles: bool | None = None) -> None:
         self._loop = loop
@@ -70,7 +72,8 @@ class MissionClock:
         self.follow = speedup > 1.0 if follow_vehicles is None else follow_vehicles
         self._offsets: dict[int, float] = {}
         self._newest: float | None = None
-        self.held_s = 0.0  #: mission seconds the clock was held back for the vehicles
+        self._newest_wall = 0.0
+        self._last = 0.0
 
     def _free_s(self) -> float:
         return (self._loop.time() - self._t0) * self.speedup
@@ -82,12 +85,16 @@ class MissionClock:
         t = time_boot_s + self._offsets[vehicle]
         if self._newest is None or t > self._newest:
             self._newest = t
+            self._newest_wall = self._loop.time()
 
     def now_s(self) -> float:
         free = self._free_s()
-        if not self.follow or self._newest is None or free - self._newest > self.FREE_AFTER_S:
-            return free
-        return min(free, self._newest + self.LEAD_S)
+        if not self.follow or self._newest is None or self._loop.time() - self._newest_wall > self.FREE_AFTER_WALL_S:
+            now = free
+        else:
+            now = min(free, self._newest + self.LEAD_S)
+        self._last = max(self._last, now)  # never backwards
+        return self._last
 
     def wall_s(self, mission_s: float) -> float:
         return mission_s / self.speedup
@@ -172,17 +179,6 @@ def emulator_in_process(mission: Mission, world: World, personality: str, speedu
     return Bridge(cfg)
 
 
-def _status(mission: Mission, snap: Snapshot, mission_elapsed_s: float):
-    from swarmgcs.runtime.liveview import SwarmStatus, VehicleStatus
-
-    elapsed = max(mission_elapsed_s, 1e-9)
-    vehicles = tuple(
-        VehicleStatus(v.id, v.role, v.link_ok, v.telemetry_age_s if math.isfinite(v.telemetry_age_s) else 0.0,  # type: ignore[arg-type]
-                      v.mode, v.armed, v.error_m, v.triggers, v.setpoints / elapsed, v.flags)
-        for v in snap.vehicles)
-    return SwarmStatus(mission.name, snap.phase, snap.mission_time_s, snap.leader_progress, vehicles, snap.message)
-
-
 async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     """Fly ``mission`` over MAVLink; returns how it ended. Every exit path runs the runner's
     safe shutdown first, so no vehicle is left airborne and uncommanded."""
@@ -231,9 +227,17 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     counters = {"ticks": 0, "sent": 0}
     pending = {"scheduled": False}
 
+    stalls = {"last": None, "max_ms": 0.0, "over_50ms": 0}
+
     def pump() -> None:
         """Step the runner now and send what it wants sent; measure telemetry-to-setpoint latency."""
         pending["scheduled"] = False
+        wall = loop.time()
+        if stalls["last"] is not None:
+            gap_ms = (wall - stalls["last"]) * 1e3
+            stalls["max_ms"] = max(stalls["max_ms"], gap_ms)
+            stalls["over_50ms"] += gap_ms > 50.0
+        stalls["last"] = wall
         if runner.done:
             return
         try:
@@ -276,6 +280,10 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
 
     view = LiveView(enabled=not options.quiet)
     view.start()
+    # Everything built so far lives for the whole flight: keep it out of the collector's scans,
+    # so a full collection cannot stall the 50 Hz loop (measured: stalls up to 0.2 s at 25 vehicles).
+    gc.collect()
+    gc.freeze()
     ending_since: float | None = None
     period_s = clock.wall_s(mission.dt_s) / 2.0  # also step on a timer: retries, deadlines
     try:
@@ -293,7 +301,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
                 recorder.event("shutdown_timeout", clock.now_s())
                 break
             if loop.time() >= next_view:
-                view.update(_status(mission, runner.snapshot(), clock.now_s()))
+                view.update(runner.status())
                 next_view = loop.time() + _VIEW_PERIOD_S
             await asyncio.sleep(period_s)
     except BaseException as exc:  # cancelled, KeyboardInterrupt, a bug: the safe stop still runs
@@ -322,6 +330,9 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         recorder.close()
 
     metrics = _report(runner, world, folder, loop.time() - clock._t0, latencies_ms)
+    if metrics is not None:
+        metrics["loop_stall_max_ms"] = stalls["max_ms"]
+        metrics["loop_stalls_over_50ms"] = stalls["over_50ms"]
     return FlyResult(outcome, runner.error, metrics, folder)
 
 
