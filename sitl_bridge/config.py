@@ -127,20 +127,30 @@ class PortPlan:
     def check(self, count: int, personality: str) -> None:
         """Raise ValueError if ``count`` vehicles' ports collide or leave 1..65535.
 
-        PX4's own scheme collides from instance 40 on (14540+40 = 14580, instance 0's source
-        port), exactly as PX4 SITL would; move ``px4_offboard_local`` to fly more.
+        PX4's own scheme breaks from instance 10 on: instance 10's offboard link would go to
+        14540+10 = 14550, the port every instance's GCS link sends to, so one client would
+        hear two vehicles on one port (PX4 SITL does exactly that). From instance 40 the
+        offboard destination also meets instance 0's source port (14580). Move
+        ``px4_gcs_remote`` (and for 40+ ``px4_offboard_local``) to run more PX4 vehicles.
         """
         if personality == "px4":
             local = [p for i in range(count) for p in (self.px4(i)[0][0], self.px4(i)[1][0])]
-            remote = {self.px4(i)[0][1] for i in range(count)} | {self.px4(0)[1][1]}
+            offboard_remote = [self.px4(i)[0][1] for i in range(count)]
+            gcs_remote = self.px4(0)[1][1]
+            if gcs_remote in offboard_remote:
+                clash = offboard_remote.index(gcs_remote)
+                raise ValueError(
+                    f"{count} px4 vehicles: instance {clash}'s offboard "
+                    f"link would share port {gcs_remote} with the GCS link, as PX4 SITL's port "
+                    "scheme does past 10 instances; set PortPlan.px4_gcs_remote elsewhere"
+                )
+            ports = local + offboard_remote + [gcs_remote]
         else:
-            local = [p for i in range(count) for p in self.ardupilot(i)]
-            remote = set()
-        ports = local + sorted(remote)
+            ports = [p for i in range(count) for p in self.ardupilot(i)]
         if len(set(ports)) != len(ports):
             raise ValueError(
                 f"{count} {personality} vehicles: ports collide with this PortPlan "
-                "(PX4's scheme allows 40 instances; set px4_offboard_local elsewhere)"
+                "(PX4's scheme allows 40 source ports; set px4_offboard_local elsewhere)"
             )
         if min(ports) < 1 or max(ports) > 65535:
             raise ValueError(f"{count} vehicles: ports out of range with offset {self.offset}")

@@ -69,11 +69,13 @@ def sink(ports: list[int], seconds: float) -> None:
 
 
 async def run_once(count: int, seconds: float, offset: int) -> dict:
-    # PX4's own port scheme stops at 40 instances (14540+40 = 14580): move the source ports.
+    # PX4's own port scheme stops at 10 instances (14540+10 = 14550, the GCS port) and at 40
+    # (14540+40 = 14580): move the GCS destination and the source ports out of the way.
     ports = PortPlan(
         offset=offset,
-        px4_offboard_local=20000 - offset + 10000,
-        px4_gcs_local=21000 - offset + 10000,
+        px4_offboard_local=30000 - offset,
+        px4_gcs_local=31000 - offset,
+        px4_gcs_remote=13550,
     )
     cfg = BridgeConfig(
         count=count,

@@ -134,3 +134,17 @@ def test_position_noise_is_seeded_and_reported_only():
     assert np.array_equal(s1, s2)
     assert s1.std(axis=0) == pytest.approx([0.5, 0.5, 0.5], rel=0.1)
     assert np.allclose(f1.p, 0.0)
+
+
+def test_port_plan_refuses_px4_schemes_that_share_a_port():
+    from sitl_bridge.config import BridgeConfig, PortPlan
+
+    BridgeConfig(count=10, personality="px4")  # instances 0..9: fine, as on PX4 SITL
+    with pytest.raises(ValueError, match="instance 10's offboard link would share port 14550"):
+        BridgeConfig(count=11, personality="px4")
+    BridgeConfig(count=39, personality="px4", ports=PortPlan(px4_gcs_remote=13550))
+    with pytest.raises(ValueError, match="collide"):
+        BridgeConfig(count=41, personality="px4", ports=PortPlan(px4_gcs_remote=13550))
+    BridgeConfig(count=100, personality="ardupilot")  # 5760 + 10 i: no collisions
+    with pytest.raises(ValueError):
+        PortPlan(host="0.0.0.0")
