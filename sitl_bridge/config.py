@@ -85,6 +85,40 @@ class FaultConfig:
     failures: tuple[VehicleFailure, ...] = ()
     seed: int = 0
 
+    @classmethod
+    def from_mapping(cls, d: Any) -> FaultConfig:
+        """From plain data, e.g. a mission's future ``emulator:`` section::
+
+            {"seed": 3,
+             "links": [{"vehicle": 1, "link": 0, "direction": "up", "loss": 0.2,
+                        "latency_s": 0.05, "outages_s": [[10, 15]]}],
+             "failures": [{"vehicle": 2, "at_s": 30, "kind": "motor"}]}
+
+        Accepts mappings or objects with those attributes (a frozen schema dataclass).
+        """
+
+        def get(o: Any, key: str, default: Any = None) -> Any:
+            return o.get(key, default) if isinstance(o, dict) else getattr(o, key, default)
+
+        rules = tuple(
+            LinkFaultRule(
+                LinkFault(
+                    float(get(r, "loss", 0.0)),
+                    float(get(r, "latency_s", 0.0)),
+                    tuple((float(a), float(b)) for a, b in get(r, "outages_s", ()) or ()),
+                ),
+                get(r, "vehicle"),
+                get(r, "link"),
+                get(r, "direction", "both"),
+            )
+            for r in get(d, "links", ()) or ()
+        )
+        failures = tuple(
+            VehicleFailure(int(get(f, "vehicle")), float(get(f, "at_s")), get(f, "kind", "motor"))
+            for f in get(d, "failures", ()) or ()
+        )
+        return cls(rules, failures, int(get(d, "seed", 0) or 0))
+
     def link_fault(self, vehicle: int, link: int, direction: str) -> LinkFault:
         for rule in self.links:
             if rule.matches(vehicle, link, direction):

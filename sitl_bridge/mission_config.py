@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any, cast
 
-from .config import BridgeConfig, DynamicsConfig, Personality
+from .config import BridgeConfig, DynamicsConfig, FaultConfig, Personality
 from .guidance import vec3
 
 
@@ -26,6 +26,16 @@ def config_from_mission(
     ids = [v.id for v in vehicles]
     if ids != list(range(1, len(ids) + 1)):
         raise ValueError(f"mission vehicle ids must be 1..N for the emulator, got {ids}")
+    faults = base.faults
+    section = getattr(mission, "emulator", None)  # not in the schema yet; used once it lands
+    if section is not None and getattr(section, "faults", section) is not None:
+        # The mission's faults come after the CLI/API ones: the first matching rule wins.
+        extra = FaultConfig.from_mapping(getattr(section, "faults", section))
+        faults = FaultConfig(
+            base.faults.links + extra.links,
+            base.faults.failures + extra.failures,
+            base.faults.seed or extra.seed,
+        )
     dyn: DynamicsConfig = replace(
         base.dynamics, v_max_mps=mission.limits.v_max_mps, a_max_mps2=mission.limits.a_max_mps2
     )
@@ -37,4 +47,5 @@ def config_from_mission(
         origin=mission.origin.geo(),
         world=mission.build_world(seed),
         dynamics=dyn,
+        faults=faults,
     )

@@ -148,3 +148,28 @@ def test_port_plan_refuses_px4_schemes_that_share_a_port():
     BridgeConfig(count=100, personality="ardupilot")  # 5760 + 10 i: no collisions
     with pytest.raises(ValueError):
         PortPlan(host="0.0.0.0")
+
+
+def test_fault_config_from_plain_data_as_a_mission_section_would_give_it():
+    from sitl_bridge.config import FaultConfig
+
+    fc = FaultConfig.from_mapping(
+        {
+            "seed": 3,
+            "links": [
+                {
+                    "vehicle": 1,
+                    "link": 0,
+                    "direction": "up",
+                    "loss": 0.2,
+                    "latency_s": 0.05,
+                    "outages_s": [[10, 15]],
+                }
+            ],
+            "failures": [{"vehicle": 2, "at_s": 30, "kind": "power"}],
+        }
+    )
+    assert fc.seed == 3
+    assert fc.link_fault(1, 0, "up") == LinkFault(0.2, 0.05, ((10.0, 15.0),))
+    assert fc.link_fault(1, 0, "down").is_clean and fc.link_fault(2, 0, "up").is_clean
+    assert fc.failures[0].vehicle == 2 and fc.failures[0].kind == "power"
