@@ -151,3 +151,19 @@ def test_hitting_the_ground_hard_crashes_but_landing_does_not():
     d2.command(M.MAV_CMD_NAV_LAND)
     d2.run(10.0)
     assert d2.vehicle().landed and not d2.vehicle().crashed
+
+
+def test_mission_emulator_section_faults_follow_cli_faults():
+    import types
+
+    mission = load_mission(MISSION)
+    section = {"failures": [{"vehicle": 3, "at_s": 5.0}], "links": [{"vehicle": 1, "loss": 1.0}]}
+    with_section = types.SimpleNamespace(
+        **{f: getattr(mission, f) for f in ("vehicles", "limits", "origin", "autopilot")},
+        build_world=mission.build_world,
+        emulator=section,
+    )
+    base = replace(px4_cfg(), faults=FaultConfig(failures=(VehicleFailure(2, 1.0, "power"),)))
+    cfg = config_from_mission(with_section, base)
+    assert [f.vehicle for f in cfg.faults.failures] == [2, 3]
+    assert cfg.faults.link_fault(1, 0, "up").loss == 1.0
