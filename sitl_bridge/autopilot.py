@@ -302,8 +302,8 @@ class Autopilot:
         text = self.personality.disarmed_text
         self.statustext(text + (f" ({reason})" if reason else ""), M.MAV_SEVERITY_INFO)
 
-    def crash(self, what: str) -> None:
-        """Collision: disarmed, falls; STATUSTEXT says what it hit."""
+    def crash(self, what: str, text: str | None = None) -> None:
+        """Collision (or failure): disarmed, falls; STATUSTEXT says what it hit."""
         if self.crashed:
             return
         self.crashed = True
@@ -311,15 +311,14 @@ class Autopilot:
         self.armed = False
         self.fleet.thrust[self.index] = False
         self.behaviour = IDLE
-        self.statustext(f"Crash: hit {what}, disarming", M.MAV_SEVERITY_EMERGENCY)
+        self.event("crash")
+        self.statustext(text or f"Crash: hit {what}, disarming", M.MAV_SEVERITY_EMERGENCY)
 
     def fail(self, kind: str) -> None:
         """Injected vehicle failure: ``motor`` (falls, keeps talking) or ``power`` (silent)."""
+        self.crash(f"{kind} failure", f"Failure injected: {kind}, disarming")
         if kind == "power":
-            self.crash("nothing (power failure)")
             self.powered = False
-        else:
-            self.crash("nothing (motor failure)")
 
     def client_connected(self, link: int, now_s: float) -> None:
         """Transport: a TCP client connected on ``link``; ArduPilot SITL boots on the first."""

@@ -124,7 +124,8 @@ def test_injected_failure_at_given_time(kind):
     d.run(20.0 - d.sim.now_s - TICK)
     assert ap.armed
     d.run(2 * TICK)
-    assert not ap.armed and ap.crashed
+    assert not ap.armed and ap.crashed and ap.crash_reason == f"{kind} failure"
+    assert [t for t, what in ap.events if what == "crash"] == [pytest.approx(20.0, abs=TICK + 1e-9)]
     out = d.run(3.0)  # falls 5 m in ~1 s
     assert ap.landed and ap.position_m[2] == 0.0
     if kind == "power":
