@@ -163,7 +163,14 @@ class Bridge:
 
     async def _run(self) -> None:
         while self._running:
-            for _ in range(self.clock.steps_due()):
+            due = self.clock.steps_due()
+            for n in range(due):
+                if n:
+                    # Catching up: let the loop read what arrived before the next step, so
+                    # input is stamped with the sim time it arrived in.
+                    await asyncio.sleep(0)
+                    if not self._running:
+                        return
                 try:
                     if self._pipes:
                         self._drain_delayed()

@@ -24,6 +24,11 @@ class LockstepClock:
     #: with tools/bench_bridge.py); 200 ms absorbs that, while a burst still bunches at most
     #: 10 samples of a 50 Hz stream. Longer stalls slow sim time instead (``slip_wall_s``).
     max_catchup_wall_s: float = 0.2
+    #: ... and never more than this much sim time in one burst. Reason: a burst runs sim time
+    #: faster than wall time, so a client streaming setpoints at wall rate (MAVSDK 20 Hz, a GCS
+    #: keep-alive at 2.5 Hz) would look silent to the autopilot's loss timers, which count sim
+    #: time; 0.1 s stays below PX4's 0.5 s offboard proof-of-life and COM_OF_LOSS_T.
+    max_catchup_sim_s: float = 0.1
     wall: Callable[[], float] = field(default=time.monotonic)
     steps: int = 0
     slip_wall_s: float = 0.0
@@ -54,7 +59,8 @@ class LockstepClock:
             self.start()
         now = self._now_wall()
         due = self._target_steps(now) - self.steps
-        max_burst = max(1, int(self.max_catchup_wall_s * self.speedup / self.step_s))
+        burst_sim_s = min(self.max_catchup_wall_s * self.speedup, self.max_catchup_sim_s)
+        max_burst = max(1, int(burst_sim_s / self.step_s + 1e-9))
         if due > max_burst:
             # Host is late: run a bounded burst and let sim time fall behind wall time.
             self.slip_wall_s += (due - max_burst) * self.step_s / self.speedup

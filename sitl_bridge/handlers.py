@@ -45,6 +45,7 @@ def dispatch(ap: Autopilot, msg: Message, link: int) -> None:
 def on_heartbeat(ap: Autopilot, msg: Message, link: int) -> None:
     if msg.type == M.MAV_TYPE_GCS:
         ap.links[link].gcs_seen = True
+    if ap.personality.gcs_heartbeat_counts(msg):
         ap.last_gcs_heartbeat_s = ap.now_s
 
 

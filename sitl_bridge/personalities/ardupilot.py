@@ -108,6 +108,7 @@ class ArduPilotPersonality(Personality):
         major, minor, patch = ap.cfg.ardupilot_version
         # The sysid parameter is MAV_SYSID on 4.7, SYSID_THISMAV on 4.6 and earlier.
         self.sysid_param = "MAV_SYSID" if (major, minor) >= (4, 7) else "SYSID_THISMAV"
+        self.mygcs_param = "MAV_GCS_SYSID" if (major, minor) >= (4, 7) else "SYSID_MYGCS"
         self.flight_sw_version = (major << 24) | (minor << 16) | (patch << 8) | 0  # DEV
         self.submode = "hold"  # guided: hold | pos | velaccel | accel
         self.vel_target: Vec = (0.0, 0.0, 0.0)
@@ -116,10 +117,9 @@ class ArduPilotPersonality(Personality):
         self.gcs_failsafe = False
 
     def default_params(self) -> dict[str, Param]:
-        mygcs = "MAV_GCS_SYSID" if self.sysid_param == "MAV_SYSID" else "SYSID_MYGCS"
         return {
             self.sysid_param: Param(self.ap.sysid, INT16),
-            mygcs: Param(255, INT16),
+            self.mygcs_param: Param(255, INT16),
             "GUID_TIMEOUT": Param(3.0, REAL32),  # Copter default 3 s
             "GUID_OPTIONS": Param(0, INT32),
             "FS_GCS_ENABLE": Param(0, INT8),  # Copter default 0 (disabled)
@@ -183,6 +183,11 @@ class ArduPilotPersonality(Personality):
 
     def statustext_allowed(self, link: int) -> bool:
         return True
+
+    def gcs_heartbeat_counts(self, msg: object) -> bool:
+        """Copter counts only heartbeats from its own GCS (sysid = SYSID_MYGCS / MAV_GCS_SYSID,
+        default 255) for the GCS failsafe; MAVSDK's default sysid 245 does not reset it."""
+        return msg.get_srcSystem() == int(self.ap.params[self.mygcs_param])  # type: ignore[attr-defined]
 
     # -- decisions --------------------------------------------------------------------------
     def request_mode(self, mode: Mode, now_s: float) -> tuple[int, str | None]:

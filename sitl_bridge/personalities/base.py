@@ -158,6 +158,10 @@ class Personality(ABC):
     def preflight_disarm_s(self) -> float:
         """Armed on the ground without taking off for this long disarms (0 = never)."""
 
+    def gcs_heartbeat_counts(self, msg: object) -> bool:
+        """Whether this HEARTBEAT keeps the GCS-loss failsafe from firing (default: any GCS)."""
+        return int(msg.type) == mavlink.MAV_TYPE_GCS  # type: ignore[attr-defined]
+
     def mode_from_custom(self, custom_mode: int) -> Mode | None:
         for m in self.modes:
             if m.custom_mode == custom_mode:

@@ -8,6 +8,7 @@ import pytest
 
 from sitl_bridge.config import BridgeConfig, TimingConfig
 from sitl_bridge.mav import mavlink as M
+from sitl_bridge.mav import new_codec
 
 from .helpers import ACCEL_ONLY, Driver, ap_cfg
 
@@ -242,3 +243,18 @@ def test_land_from_ten_metres_disarms_about_27_s_later_with_default_timing():
         d.run(0.1)
     assert 25.0 <= d.sim.now_s - t0 <= 29.0
     assert ap.landed and ap.mode_name == "LAND"
+
+
+def test_gcs_failsafe_counts_only_heartbeats_from_its_own_gcs_sysid():
+    d = Driver(ap_cfg())
+    guided_airborne(d, alt_m=5.0)
+    ap = d.vehicle()
+    d.send(M.MAVLink_param_set_message(1, 1, b"FS_GCS_ENABLE", 5, M.MAV_PARAM_TYPE_INT8))
+    other = new_codec(245, 190)  # MAVSDK's default ground-station sysid
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+    d.heartbeat()
+    last_own = d.sim.now_s
+    d.run(6.0, every=lambda: d.send(hb, codec=other), every_s=0.5)
+    fired = [t for t, w in ap.events if w == "gcs_failsafe"]
+    assert len(fired) == 1 and abs(fired[0] - (last_own + 5.0)) <= 0.02
+    assert ap.mode_name == "LAND"

@@ -46,10 +46,11 @@ def test_slow_host_slows_sim_time_instead_of_skipping_steps():
         for _ in range(n):
             c.advance()
             ran += 1
-    # Never more than the burst limit (200 ms = 20 steps) per iteration, every step run in order.
-    assert ran == c.steps == 10 * 20
-    assert c.now_s == pytest.approx(2.0)
-    assert c.slip_wall_s == pytest.approx(5.0 - 2.0, abs=1e-6)  # wall time lost for good
+    # Never more than the burst limit (min(200 ms wall, 0.1 s sim) = 10 steps) per iteration,
+    # every step run in order.
+    assert ran == c.steps == 10 * 10
+    assert c.now_s == pytest.approx(1.0)
+    assert c.slip_wall_s == pytest.approx(5.0 - 1.0, abs=1e-6)  # wall time lost for good
     assert c.lag_s == 0.0  # re-anchored: not "behind", just slower
 
 
