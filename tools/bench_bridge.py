@@ -137,14 +137,16 @@ def main() -> int:
         best = 0
         counts = args.counts or [25, 50, 100, 150, 200, 250, 300, 400]
         rows = []
+        failed = False
         for n in counts:
             r = asyncio.run(run_once(n, args.seconds, args.port_offset))
             rows.append(r)
             print(json.dumps(r), flush=True)
-            if not r["holds"] and not args.counts:
+            failed = failed or not r["holds"]
+            if failed and not args.counts:
                 break
-            if r["holds"]:
-                best = max(best, n)
+            if not failed:
+                best = n  # the largest count up to which every count held
         results.append(best)
         if len(rows) >= 2:
             xs, ys = [r["count"] for r in rows], [r["cpu_fraction"] for r in rows]
