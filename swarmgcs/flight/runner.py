@@ -57,9 +57,12 @@ class FlightRunner:
 
     ``names``: each vehicle's MAVLink URL, used in every message. ``events(kind, t_s, **fields)``
     receives phase changes, triggers, transmissions and failsafes (for the JSON-lines log).
+    ``stall_budget_s``: mission seconds the caller's loop may stall without sending (at speedup
+    K a wall-clock stall costs K times as much mission time); the keep-alive leaves room for it.
     """
 
-    def __init__(self, mission: Mission, world: World, names: list[str], events: EventSink | None = None) -> None:
+    def __init__(self, mission: Mission, world: World, names: list[str], events: EventSink | None = None,
+                 stall_budget_s: float = 0.0) -> None:
         if len(names) != len(mission.vehicles):
             raise ValueError(f"{len(names)} links for {len(mission.vehicles)} vehicles")
         self.mission = mission
@@ -91,6 +94,7 @@ class FlightRunner:
         self.ticks = 0
         self._progress = 0.0
         self._arm_commanded = False
+        self.stall_budget_s = stall_budget_s
         self.tick_inputs_s: list[float] = []  #: receive times of the telemetry the last tick used
 
     # --- the I/O boundary -----------------------------------------------------------------
@@ -197,11 +201,18 @@ class FlightRunner:
         self.setpoints_sent[i] += 1
         self.links[i].accel_setpoint(accel_m, self.now_s)
 
+    def _keepalive_s(self) -> float:
+        """The swarm's keep-alive: every strategy's, and short enough that a loop stall of
+        ``stall_budget_s`` still lands inside the setpoint timeout (never under 0.1 s)."""
+        timeout = self.mission.autopilot.setpoint_timeout_s
+        strategies = [s for s in self.strategies if s is not None]
+        keep = min(s.keepalive_s for s in strategies) if strategies else timeout / 2.5
+        return max(0.1, min(keep, timeout - self.stall_budget_s))
+
     def _keepalive(self) -> None:
         """Outside the control loop (before OFFBOARD, between phases) keep the held setpoint alive."""
         for i in np.flatnonzero(self._streaming):
-            s = self.strategies[i]
-            if s is not None and self.now_s - self._last_sent_s[i] >= s.keepalive_s - 1e-9:
+            if self.strategies[i] is not None and self.now_s - self._last_sent_s[i] >= self._keepalive_s() - 1e-9:
                 self._send_setpoint(int(i), self._held[i])
 
     # --- the mission --------------------------------------------------------------------------
@@ -379,7 +390,7 @@ class FlightRunner:
         targets = np.array([v.staging_m for v in m.vehicles], dtype=float)
         ctrl = controller_init((n,), plan.params)
         tx = transmission_init((n,))
-        keep = min(self._strategy(i).keepalive_s for i in range(n))
+        keep = self._keepalive_s()
         start = self.now_s
         self._streaming[:] = False  # the control loop sends from here on
         for t in self._ticks():
@@ -410,7 +421,7 @@ class FlightRunner:
         state = swarm_init(n, plan)
         state = state._replace(transmission=state.transmission._replace(held_mps2=self._held.copy(),
                                                                          t_sent_s=self._last_sent_s.copy()))
-        keep = min(self._strategy(i).keepalive_s for i in range(n))
+        keep = self._keepalive_s()
         cap = int((m.control.time_limit_s + _TRAJECTORY_MARGIN_S) * m.control.rate_hz) + 2
         self.trajectory = tr = Trajectory(tuple(v.id for v in m.vehicles), plan.leader, cap)
         start = self.now_s

@@ -24,6 +24,10 @@ from swarmgcs.world.world import World
 
 #: After an interrupt the shutdown gets this long (wall s) before the process gives up.
 _SHUTDOWN_WALL_S = 20.0
+#: Wall seconds the loop may stall (a loaded host, a collection) without a vehicle missing its
+#: setpoint timeout: 75 ms covers the longest stall measured on the shared 2-core box with five
+#: busy processes but one (67 ms). It only shortens the keep-alive at speedup > 4.
+_STALL_BUDGET_WALL_S = 0.075
 #: The live view redraws at about 4 Hz; snapshots more often would be wasted.
 _VIEW_PERIOD_S = 0.25
 
@@ -209,7 +213,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             raise
         urls = emulator_urls(personality, len(mission.vehicles), options.port_offset)
     clock = MissionClock(loop, options.speedup)
-    runner = FlightRunner(mission, world, list(urls), recorder.event)
+    runner = FlightRunner(mission, world, list(urls), recorder.event, stall_budget_s=_STALL_BUDGET_WALL_S * options.speedup)
     recorder.event("start", 0.0, urls=list(urls), speedup=options.speedup, emulator=bridge is not None,
                    seed=mission.seed if options.seed is None else options.seed)
     datagram = [parse_url(u).kind in ("udpin", "udpout") for u in urls]

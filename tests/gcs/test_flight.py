@@ -109,11 +109,15 @@ def test_interrupt_mid_flight_brings_every_vehicle_to_a_safe_stop_then_landing(c
         assert all(m == landing for m in _modes(f)), _modes(f)
 
 
-@pytest.mark.parametrize("personality", ["px4", "ardupilot"])
-def test_keepalive_holds_offboard_while_the_formation_sits_still(clear_mission, personality):
+@pytest.mark.parametrize("personality,stall_budget_s,gap_s", [("px4", 0.0, 0.4), ("ardupilot", 0.0, 0.4),
+                                                             ("px4", 0.75, 0.25)])
+def test_keepalive_holds_offboard_while_the_formation_sits_still(clear_mission, personality, stall_budget_s, gap_s):
+    """The last case is speedup 10: a 75 ms wall stall is 0.75 s of mission time, so the
+    keep-alive shortens to 0.25 s to keep inside the 1 s setpoint timeout."""
     still = replace(clear_mission, formation=replace(clear_mission.formation, formup_tolerance_m=1e-6,
                                                      formup_timeout_s=40.0))
     f = InMemoryFlight(still, personality=personality)
+    f.runner.stall_budget_s = stall_budget_s
     f.run(400, until=lambda fl: fl.runner.phase == "formation")
     start = f.now_s
     f.run(30.0)
@@ -123,7 +127,7 @@ def test_keepalive_holds_offboard_while_the_formation_sits_still(clear_mission, 
     sends = [(e["vehicle"], t) for k, t, e in f.events if k == "setpoint" and t >= start]
     for vid in range(1, 6):
         times = np.array([t for v, t in sends if v == vid])
-        assert len(times) > 30 and np.diff(times).max() <= 0.4 + 0.011  # keep-alive every 0.4 s
+        assert len(times) > 30 and np.diff(times).max() <= gap_s + 0.011  # the keep-alive
 
 
 def test_a_port_shared_by_two_vehicles_is_refused_before_anything_is_commanded(clear_mission):
