@@ -39,3 +39,34 @@ def test_lag_is_exact_first_order_and_zero_tau_passes_through():
     a = lag_step(np.zeros(3), np.ones(3), dt_s=0.1, tau_s=0.1)
     assert_allclose(a, np.full(3, 1 - np.exp(-1)))
     assert_allclose(lag_step(np.zeros(3), np.ones(3), 0.1, 0.0), np.ones(3))
+
+
+def _brute(p, v, t0, t1, times, accels, delay, dt=1e-4):
+    p, v = np.array(p, float), np.array(v, float)
+    arrive = np.asarray(times) + delay
+    t = t0
+    while t < t1 - 1e-12:
+        k = np.searchsorted(arrive, t + 1e-12, side="right") - 1
+        a = accels[k] if k >= 0 else np.zeros(3)
+        h = min(dt, t1 - t)
+        p = p + v * h + 0.5 * a * h * h
+        v = v + a * h
+        t += h
+    return p, v
+
+
+def test_predict_held_integrates_the_setpoints_the_vehicle_holds_meanwhile():
+    from swarmgcs.core.dynamics import predict_held
+
+    times = np.array([0.0, 0.3, 0.55, 0.9])
+    accels = np.array([[1.0, 0, 0], [0, 2.0, 0], [0, 0, -1.0], [3.0, 3.0, 3.0]])
+    p0, v0 = np.array([1.0, 2.0, 3.0]), np.array([0.5, 0.0, -0.2])
+    for t0, t1, delay in ((0.1, 0.8, 0.0), (0.2, 1.1, 0.15), (0.95, 1.3, 0.05), (-0.5, 0.2, 0.0)):
+        got = predict_held(p0, v0, t0, t1, times, accels, delay, v_max_mps=100.0)
+        ref = _brute(p0, v0, t0, t1, times, accels, delay)
+        assert_allclose(got[0], ref[0], atol=1e-6)
+        assert_allclose(got[1], ref[1], atol=1e-6)
+    # nothing held yet: constant velocity; zero interval: unchanged
+    got = predict_held(p0, v0, 0.0, 1.0, np.zeros(0), np.zeros((0, 3)), 0.0, 100.0)
+    assert_allclose(got[0], p0 + v0)
+    assert_allclose(predict_held(p0, v0, 2.0, 2.0, times, accels, 0.0, 100.0)[0], p0)

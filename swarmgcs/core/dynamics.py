@@ -47,3 +47,33 @@ def lag_step(a_actual: Array, a_cmd: Array, dt_s: float, tau_s: float) -> Array:
         return np.array(a_cmd, dtype=float, copy=True)
     alpha = 1.0 - np.exp(-dt_s / tau_s)
     return a_actual + (a_cmd - a_actual) * alpha
+
+
+
+def predict_held(
+    p: Array, v: Array, t_from_s: float, t_to_s: float, cmd_times_s: Array, cmd_accels: Array, delay_s: float,
+    v_max_mps: float,
+) -> tuple[Array, Array]:
+    """Carry one vehicle's state ``(3,)`` measured at ``t_from_s`` to ``t_to_s`` under the setpoints
+    it holds meanwhile (a Smith predictor; not in the article, whose simulation has no latency).
+
+    ``cmd_times_s`` ``(K,)`` ascending send times and ``cmd_accels`` ``(K, 3)`` the setpoints; each
+    reaches the vehicle ``delay_s`` after it was sent and is held until the next one arrives.
+    Exact for the point mass of §2.1 while the speed limit is not reached (then it is applied at
+    each breakpoint).
+    """
+    arrive = np.asarray(cmd_times_s, float) + delay_s
+    held_idx = int(np.searchsorted(arrive, t_from_s, side="right")) - 1
+    t = t_from_s
+    p = np.array(p, dtype=float)
+    v = np.array(v, dtype=float)
+    k = held_idx
+    while t < t_to_s - 1e-12:
+        a = cmd_accels[k] if k >= 0 else np.zeros(3)
+        t_next = min(t_to_s, arrive[k + 1]) if k + 1 < len(arrive) else t_to_s
+        tau = t_next - t
+        p = p + v * tau + 0.5 * a * tau * tau
+        v = saturate(v + a * tau, v_max_mps)
+        t = t_next
+        k += 1 if k + 1 < len(arrive) and t >= arrive[k + 1] - 1e-12 else 0
+    return p, v

@@ -14,6 +14,7 @@ the sequence reads top to bottom yet needs no event loop and no clock of its own
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable, Generator, Iterable
 from typing import Any
 
@@ -23,6 +24,7 @@ from numpy.typing import NDArray
 from swarmgcs.autopilots import AutopilotStrategy, strategy_for
 from swarmgcs.autopilots.base import CommandSpec, UnsupportedAutopilot
 from swarmgcs.core.aetipc import aetipc_step, controller_init
+from swarmgcs.core.dynamics import predict_held
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 from swarmgcs.core.transmission import transmission_init, transmission_step
 from swarmgcs.flight.outcome import FlightError, Outcome
@@ -48,6 +50,10 @@ _PRE_OFFBOARD_STREAM_S = 1.0
 _LOST_FACTOR = 2.0
 #: After the shutdown's LAND is acknowledged, wait this long for a heartbeat (1 Hz) to show it.
 _CONFIRM_S = 2.5
+#: Telemetry older than this is not extrapolated further (it is stale, and flagged).
+_MAX_PREDICTION_S = 0.5
+#: Setpoints remembered per vehicle: a second of them even at 50 Hz periodic sending.
+_HISTORY = 64
 #: Extra ticks of trajectory room beyond the mission time limit (staging, hold at the goal).
 _TRAJECTORY_MARGIN_S = 60.0
 
@@ -95,6 +101,9 @@ class FlightRunner:
         self._progress = 0.0
         self._arm_commanded = False
         self.stall_budget_s = stall_budget_s
+        #: Recent setpoints per vehicle (send time, acceleration), for the state prediction.
+        self._sent_times: list[deque[float]] = [deque(maxlen=_HISTORY) for _ in names]
+        self._sent_accels: list[deque[Array]] = [deque(maxlen=_HISTORY) for _ in names]
         self.tick_inputs_s: list[float] = []  #: receive times of the telemetry the last tick used
 
     # --- the I/O boundary -----------------------------------------------------------------
@@ -198,6 +207,8 @@ class FlightRunner:
     def _send_setpoint(self, i: int, accel_m: Array) -> None:
         self._held[i] = accel_m
         self._last_sent_s[i] = self.now_s
+        self._sent_times[i].append(self.now_s)
+        self._sent_accels[i].append(np.array(accel_m, dtype=float))
         self.setpoints_sent[i] += 1
         self.links[i].accel_setpoint(accel_m, self.now_s)
 
@@ -325,22 +336,36 @@ class FlightRunner:
             self._event("airborne")
 
     def _states(self) -> tuple[Array, Array]:
-        """Every vehicle's mission-frame position and velocity, and the staleness check."""
+        """Every vehicle's mission-frame position and velocity now, and the staleness check.
+
+        Telemetry is a little old when it is used (transport, scheduling; at speedup K every
+        wall millisecond is K of mission time), and a setpoint sent now acts half a round trip
+        later: each state is carried forward to then under the acceleration the vehicle holds
+        (:func:`~swarmgcs.core.dynamics.predict`), its age measured through TIMESYNC.
+        """
         n = len(self.links)
         p = np.empty((n, 3))
         v = np.empty((n, 3))
         limit = self.mission.autopilot.telemetry_stale_s
+        v_max = self.mission.limits.v_max_mps
         for i, link in enumerate(self.links):
             p[i], v[i] = link.state_m()
-            age = link.telemetry_age_s(self.now_s)
-            if age > limit and not self._stale[i]:
+            measured = link.telemetry.sample_time_s
+            if measured is not None and self._sent_times[i]:
+                # to when a setpoint sent now takes effect: half a round trip from now
+                uplink = (link.telemetry.rtt_s or 0.0) / 2.0
+                start = max(measured, self.now_s - _MAX_PREDICTION_S)
+                p[i], v[i] = predict_held(p[i], v[i], start, self.now_s + uplink, np.array(self._sent_times[i]),
+                                          np.array(self._sent_accels[i]), uplink, v_max)
+            stale = link.telemetry_age_s(self.now_s)
+            if stale > limit and not self._stale[i]:
                 self._stale[i] = True
-                self._event("telemetry_stale", vehicle=self.mission.vehicles[i].id, age_s=age)
-            elif age <= limit and self._stale[i]:
+                self._event("telemetry_stale", vehicle=self.mission.vehicles[i].id, age_s=stale)
+            elif stale <= limit and self._stale[i]:
                 self._stale[i] = False
                 self._event("telemetry_resumed", vehicle=self.mission.vehicles[i].id)
-            if age > _LOST_FACTOR * limit:
-                raise FlightError(f"{self.names[i]}: telemetry lost ({age:.2f} s without LOCAL_POSITION_NED)")
+            if stale > _LOST_FACTOR * limit:
+                raise FlightError(f"{self.names[i]}: telemetry lost ({stale:.2f} s without LOCAL_POSITION_NED)")
         return p, v
 
     def _check_modes(self) -> None:

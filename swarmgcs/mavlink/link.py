@@ -33,6 +33,11 @@ COMMAND_TIMEOUT_S = 0.5
 COMMAND_RETRIES = 3
 #: A COMMAND_ACK of IN_PROGRESS (e.g. a long calibration) extends the wait by this much each time.
 IN_PROGRESS_EXTENSION_S = 3.0
+#: TIMESYNC every second; the offset comes from the smallest round trip of the last 10.
+TIMESYNC_PERIOD_S = 1.0
+TIMESYNC_WINDOW = 10
+#: A vehicle clock this far behind its usual place on ours has restarted (a reboot).
+_REBOOT_JUMP_S = 5.0
 #: How far back a STATUSTEXT still explains a refusal ("Arm: Need Position Estimate").
 REASON_WINDOW_S = 2.0
 #: Autopilots often send the reason for a refusal just *after* the COMMAND_ACK (PX4 queues its
@@ -92,6 +97,24 @@ class Telemetry:
     velocity_ned: Array | None = None
     position_s: float | None = None  #: receive time of the last LOCAL_POSITION_NED
     time_boot_s: float | None = None  #: the vehicle's own clock in that message (time_boot_ms)
+    #: min over samples of (receive time − time_boot): maps the vehicle's clock onto ours with
+    #: the link's smallest latency, so a sample's own extra delay shows in :meth:`sample_time_s`.
+    boot_offset_s: float | None = None
+
+    #: TIMESYNC: our clock minus the vehicle's, from the round trip with the smallest delay,
+    #: and that round-trip time.
+    clock_offset_s: float | None = None
+    rtt_s: float | None = None
+
+    @property
+    def sample_time_s(self) -> float | None:
+        """When (our clock) the last LOCAL_POSITION_NED was measured, as best known: through
+        TIMESYNC once it has answered, else assuming the link's smallest delay is zero."""
+        if self.time_boot_s is None:
+            return self.position_s
+        if self.clock_offset_s is not None:
+            return self.time_boot_s + self.clock_offset_s
+        return self.time_boot_s + self.boot_offset_s if self.boot_offset_s is not None else self.position_s
     global_position: tuple[float, float, float] | None = None  #: lat, lon (deg), alt AMSL (m)
     relative_alt_m: float | None = None
     home: tuple[float, float, float, tuple[float, float, float]] | None = None  #: lat, lon, alt, local NED
@@ -136,6 +159,9 @@ class VehicleLink:
         self.param_encoding: ParamEncoding = "cast"
         self.heartbeat_period_s = heartbeat_period_s
         self._next_heartbeat_s = -math.inf
+        self._next_timesync_s = -math.inf
+        self._timesync_sent: dict[int, float] = {}
+        self._timesync_samples: deque[tuple[float, float]] = deque(maxlen=TIMESYNC_WINDOW)
         self._outbox: list[bytes] = []
         self._sent: list[bytes] = []
         self._requests: list[Request] = []
@@ -155,10 +181,11 @@ class VehicleLink:
             "EXTENDED_SYS_STATE": self._on_extended_state,
             "SYS_STATUS": self._on_sys_status,
             "STATUSTEXT": self._on_statustext,
+            "TIMESYNC": self._on_timesync,
             "COMMAND_ACK": self._on_command_ack,
             "PARAM_VALUE": self._on_param_value,
             # Seen and deliberately ignored: nothing in the ground station uses them.
-            "ATTITUDE": None, "GPS_RAW_INT": None, "BATTERY_STATUS": None, "TIMESYNC": None,
+            "ATTITUDE": None, "GPS_RAW_INT": None, "BATTERY_STATUS": None,
             "POSITION_TARGET_LOCAL_NED": None, "AUTOPILOT_VERSION": None, "EKF_STATUS_REPORT": None,
             "VFR_HUD": None, "SYSTEM_TIME": None, "RADIO_STATUS": None,
         }
@@ -193,6 +220,13 @@ class VehicleLink:
             self.send(self.codec.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                                       mavlink.MAV_STATE_ACTIVE))
             self._next_heartbeat_s = now_s + self.heartbeat_period_s
+        if self.target is not None and now_s >= self._next_timesync_s:
+            ts1 = int(now_s * 1e9)
+            self._timesync_sent[ts1] = now_s
+            if len(self._timesync_sent) > TIMESYNC_WINDOW:
+                self._timesync_sent.pop(next(iter(self._timesync_sent)))
+            self.send(self.codec.mav.timesync_encode(0, ts1))
+            self._next_timesync_s = now_s + TIMESYNC_PERIOD_S
         for req in list(self._requests):
             if req.done:
                 self._requests.remove(req)
@@ -310,6 +344,9 @@ class VehicleLink:
         t.velocity_ned = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
         t.position_s = now_s
         t.time_boot_s = msg.time_boot_ms * 1e-3
+        offset = now_s - t.time_boot_s
+        if t.boot_offset_s is None or offset < t.boot_offset_s or offset > t.boot_offset_s + _REBOOT_JUMP_S:
+            t.boot_offset_s = offset  # a big jump means the vehicle rebooted: start again
 
     def _on_global_position(self, msg: MAVLinkMessage, now_s: float) -> None:
         self.telemetry.global_position = (msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
@@ -338,6 +375,18 @@ class VehicleLink:
         for req in self._requests:  # the reason for a refusal that is waiting for one
             if req.refusal is not None and not req.done:
                 self._refuse(req, now_s)
+
+    def _on_timesync(self, msg: MAVLinkMessage, now_s: float) -> None:
+        if msg.tc1 == 0:  # the vehicle asks for our time (PX4 does): answer it
+            self.send(self.codec.mav.timesync_encode(int(now_s * 1e9), msg.ts1))
+            return
+        sent = self._timesync_sent.pop(msg.ts1, None)
+        if sent is None:
+            return
+        rtt = now_s - sent
+        self._timesync_samples.append((rtt, sent + rtt / 2.0 - msg.tc1 * 1e-9))
+        best_rtt, offset = min(self._timesync_samples)
+        self.telemetry.rtt_s, self.telemetry.clock_offset_s = best_rtt, offset
 
     def _on_command_ack(self, msg: MAVLinkMessage, now_s: float) -> None:
         if getattr(msg, "target_system", 0) not in (0, self.codec.mav.srcSystem):

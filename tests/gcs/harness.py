@@ -20,7 +20,7 @@ FAST_TIMING = TimingConfig(ekf_origin_delay_s=2.0, land_disarm_delay_s=2.0)
 class InMemoryFlight:
     def __init__(self, mission: Mission, seed: int | None = None, personality: str = "px4",
                  timing: TimingConfig = FAST_TIMING, faults: FaultConfig | None = None,
-                 bridge_params: tuple[tuple[str, float], ...] = ()) -> None:
+                 bridge_params: tuple[tuple[str, float], ...] = (), latency_s: float = 0.0) -> None:
         self.mission = mission
         self.world = mission.build_world(seed)
         lim = mission.limits
@@ -39,6 +39,10 @@ class InMemoryFlight:
         self.runner = FlightRunner(mission, self.world, names, lambda k, t, **f: self.events.append((k, t, f)))
         self.uplink_alive = [True] * len(mission.vehicles)
         self.downlink_alive = [True] * len(mission.vehicles)
+        #: One-way delay added to every datagram, both directions (sim s).
+        self.latency_s = latency_s
+        self._down: list[tuple[float, int, bytes]] = []
+        self._up: list[tuple[float, int, bytes]] = []
 
     @property
     def now_s(self) -> float:
@@ -47,14 +51,30 @@ class InMemoryFlight:
     def _deliver(self, out) -> None:
         for i, link, data in out:
             if link == 0 and self.downlink_alive[i]:
-                self.runner.receive(i, data, self.sim.now_s, datagram=True)
+                if self.latency_s > 0:
+                    self._down.append((self.sim.now_s + self.latency_s, i, data))
+                else:
+                    self.runner.receive(i, data, self.sim.now_s, datagram=True)
+
+    def _due(self, queue: list[tuple[float, int, bytes]]) -> list[tuple[int, bytes]]:
+        now = self.sim.now_s + 1e-9
+        ready = [(i, d) for t, i, d in queue if t <= now]
+        queue[:] = [q for q in queue if q[0] > now]
+        return ready
 
     def step(self) -> None:
         self._deliver(self.sim.step())
+        for i, data in self._due(self._down):
+            self.runner.receive(i, data, self.sim.now_s, datagram=True)
+        for i, data in self._due(self._up):
+            self._deliver(self.sim.receive(i, data, 0))
         self.runner.step(self.sim.now_s)
         for i, data in self.runner.take_outgoing():
             if self.uplink_alive[i]:
-                self._deliver(self.sim.receive(i, data, 0))
+                if self.latency_s > 0:
+                    self._up.append((self.sim.now_s + self.latency_s, i, data))
+                else:
+                    self._deliver(self.sim.receive(i, data, 0))
 
     def run(self, max_s: float, until=None) -> None:
         end = self.sim.now_s + max_s

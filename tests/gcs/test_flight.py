@@ -147,3 +147,18 @@ def test_a_port_shared_by_two_vehicles_is_refused_before_anything_is_commanded(c
     assert f.runner.outcome is Outcome.FAILED
     assert "several vehicles answer on one link" in f.runner.error and "mem:px4:1 (systems 1, 2)" in f.runner.error
     assert not any(k == "command" for k in f.kinds())
+
+
+def test_latency_is_compensated_by_predicting_what_the_vehicles_hold(clear_mission):
+    """0.3 s each way (at speedup 10, 30 ms of wall-clock scheduling delay): the states are carried
+    forward under the setpoints each vehicle holds meanwhile, so the formation flies as with none."""
+    base = InMemoryFlight(clear_mission)
+    base.run(300)
+    late = InMemoryFlight(clear_mission, latency_s=0.3)
+    late.run(300)
+    assert late.runner.outcome is Outcome.COMPLETED, late.runner.error
+    assert late.runner.links[0].telemetry.rtt_s == pytest.approx(0.6, abs=0.02)  # TIMESYNC measured it
+    m0 = flight_metrics(base.runner.trajectory, base.world, True, base.runner.formation_time_s, 0.0)
+    m1 = flight_metrics(late.runner.trajectory, late.world, True, late.runner.formation_time_s, 0.0)
+    assert m1["formation_error_p90_m"] <= 1.25 * m0["formation_error_p90_m"]
+    assert m1["collisions"]["total"] == 0

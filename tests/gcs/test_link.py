@@ -108,7 +108,7 @@ def test_ack_from_another_system_or_for_another_command_is_ignored(pair):
     assert not req.done
     link.receive(vehicle.ack(400, mavlink.MAV_RESULT_IN_PROGRESS), 0.2)
     link.poll(1.0)  # IN_PROGRESS extended the deadline: no retry yet
-    assert [m.get_type() for m in vehicle.decode(link.take_outgoing())] == ["HEARTBEAT"]
+    assert "COMMAND_LONG" not in [m.get_type() for m in vehicle.decode(link.take_outgoing())]
 
 
 def _param_value(vehicle, name, wire, ptype):
@@ -186,3 +186,23 @@ def test_garbage_never_raises_and_the_link_recovers(pair, datagram):
     assert link.telemetry.heartbeat_s is not None and link.telemetry.heartbeat_s >= 2.0
     assert link.telemetry.custom_mode == 6 << 16
     assert link.codec.bad_frames > 0
+
+
+def test_timesync_measures_round_trip_and_clock_offset(pair):
+    link, vehicle = pair
+    vehicle_boot = 100.0  # the vehicle's clock reads 100 s when ours reads 0
+    for k in range(3):
+        t = 10.0 * k
+        link.poll(t)
+        sync = [m for m in vehicle.decode(link.take_outgoing()) if m.get_type() == "TIMESYNC"]
+        assert len(sync) == 1 and sync[0].tc1 == 0
+        rtt = 0.2 if k != 1 else 0.05  # the shortest round trip gives the offset
+        reply_at_vehicle = t + rtt / 2 + vehicle_boot
+        reply = vehicle.codec.encode(vehicle.codec.mav.timesync_encode(int(reply_at_vehicle * 1e9), sync[0].ts1))
+        link.receive(reply, t + rtt)
+    assert link.telemetry.rtt_s == pytest.approx(0.05)
+    assert link.telemetry.clock_offset_s == pytest.approx(-vehicle_boot, abs=1e-6)
+    # a vehicle's own TIMESYNC request is answered with our time
+    link.receive(vehicle.codec.encode(vehicle.codec.mav.timesync_encode(0, 123)), 40.0)
+    (ans,) = [m for m in vehicle.decode(link.take_outgoing()) if m.get_type() == "TIMESYNC"]
+    assert ans.ts1 == 123 and ans.tc1 == int(40.0 * 1e9)
