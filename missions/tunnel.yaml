@@ -154,3 +154,10 @@ perception:
 
 autopilot:
   personality: px4            # Reason: PX4 is the more common SITL; `--personality` overrides.
+
+# Faults on demand in the built-in emulator (sitl_bridge; none by default), for example:
+# emulator:
+#   faults:
+#     seed: 0
+#     links: [{vehicle: 2, link: 0, direction: up, loss: 0.2, latency_s: 0.05, outages_s: [[30.0, 35.0]]}]
+#     failures: [{vehicle: 4, at_s: 60.0, kind: motor}]

@@ -27,7 +27,7 @@ def config_from_mission(
     if ids != list(range(1, len(ids) + 1)):
         raise ValueError(f"mission vehicle ids must be 1..N for the emulator, got {ids}")
     faults = base.faults
-    section = getattr(mission, "emulator", None)  # not in the schema yet; used once it lands
+    section = getattr(mission, "emulator", None)
     if section is not None and getattr(section, "faults", section) is not None:
         # The mission's faults come after the CLI/API ones: the first matching rule wins.
         extra = FaultConfig.from_mapping(getattr(section, "faults", section))

@@ -129,3 +129,29 @@ def test_cli_missing_file_exit_2(capsys, tmp_path):
 def test_cli_bad_seed_range(capsys):
     assert main(["bench", str(TUNNEL_YAML), "--seeds", "5:3"]) == 2
     assert "--seeds" in capsys.readouterr().err
+
+
+def test_emulator_faults_section_loads_typed_and_checked(tmp_path):
+    base = TUNNEL_YAML.read_text()
+    good = tmp_path / "faults.yaml"
+    good.write_text(base + """
+emulator:
+  faults:
+    seed: 3
+    links:
+      - {vehicle: 2, link: 0, direction: up, loss: 0.2, latency_s: 0.05, outages_s: [[10.0, 15.0]]}
+    failures:
+      - {vehicle: 4, at_s: 30.0, kind: power}
+""")
+    m = load_mission(good)
+    assert m.emulator.faults.links[0].outages_s == ((10.0, 15.0),)
+    assert m.emulator.faults.failures[0].kind == "power"
+    from sitl_bridge.mission_config import config_from_mission
+
+    cfg = config_from_mission(m)
+    assert cfg.faults.link_fault(2, 0, "up").loss == 0.2 and cfg.faults.link_fault(1, 0, "up").loss == 0.0
+    assert cfg.faults.failures[0].vehicle == 4
+    bad = tmp_path / "bad_faults.yaml"
+    bad.write_text(base + "\nemulator:\n  faults:\n    links:\n      - {loss: 1.5}\n")
+    with pytest.raises(MissionError, match=r"emulator\.faults\.links\[0\]\.loss: must be <= 1\.0, got 1\.5"):
+        load_mission(bad)

@@ -217,6 +217,39 @@ class AutopilotConfig:
 
 
 @dataclass(frozen=True)
+class LinkFaultConfig:
+    """Faults on one vehicle's link in the emulator (issue 4 §6); every field optional."""
+
+    vehicle: int | None = param(None, ge=1, le=255)  # None: every vehicle
+    link: int | None = param(None, ge=0, le=1)  # 0 offboard / SERIAL0, 1 GCS / second link; None: both
+    direction: Literal["up", "down", "both"] = "both"  # up: ground station → vehicle
+    loss: float = param(0.0, ge=0.0, le=1.0)  # probability a datagram / chunk is dropped
+    latency_s: float = param(0.0, ge=0.0, le=10.0)  # added delay (sim s)
+    outages_s: tuple[tuple[float, float], ...] = ()  # (start, end) windows of sim time, nothing passes
+
+
+@dataclass(frozen=True)
+class FailureConfig:
+    vehicle: int = param(ge=1, le=255)
+    at_s: float = param(ge=0.0)  # sim time since the emulator started
+    kind: Literal["motor", "power"] = "motor"  # motor: falls, keeps talking; power: falls silent
+
+
+@dataclass(frozen=True)
+class EmulatorFaultsConfig:
+    seed: int = param(0, ge=0)  # seeds the loss draws
+    links: tuple[LinkFaultConfig, ...] = ()
+    failures: tuple[FailureConfig, ...] = ()
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """What the built-in emulator (``sitl_bridge``) does beyond the autopilots' behaviour."""
+
+    faults: EmulatorFaultsConfig = EmulatorFaultsConfig()
+
+
+@dataclass(frozen=True)
 class Mission:
     """A whole mission file. Build the world with :meth:`build_world`."""
 
@@ -239,6 +272,7 @@ class Mission:
     communication: CommunicationConfig = CommunicationConfig()
     perception: PerceptionConfig = PerceptionConfig()
     autopilot: AutopilotConfig = AutopilotConfig()
+    emulator: EmulatorConfig = EmulatorConfig()
 
     def __post_init__(self) -> None:
         ids = [v.id for v in self.vehicles]

@@ -168,19 +168,15 @@ def emulator_urls(personality: str, count: int, port_offset: int) -> tuple[str, 
     return tuple(f"tcp:127.0.0.1:{ports.ardupilot(i)[0]}" for i in range(count))
 
 
-def emulator_in_process(mission: Mission, world: World, personality: str, speedup: float, port_offset: int = 0):
+def emulator_in_process(mission: Mission, world: World, personality: str, speedup: float, port_offset: int = 0,
+                        seed: int | None = None):
     """The emulator inside this process (API use without a mission file)."""
     from sitl_bridge.bridge import Bridge
-    from sitl_bridge.config import BridgeConfig, DynamicsConfig, PortPlan
+    from sitl_bridge.config import BridgeConfig, PortPlan
+    from sitl_bridge.mission_config import config_from_mission
 
-    lim = mission.limits
-    cfg = BridgeConfig(
-        count=len(mission.vehicles), personality=personality,  # type: ignore[arg-type]
-        speedup=speedup, homes_m=tuple(v.home_m for v in mission.vehicles), origin=mission.origin.geo(),
-        world=world, dynamics=DynamicsConfig(v_max_mps=lim.v_max_mps, a_max_mps2=lim.a_max_mps2),
-        ports=PortPlan(offset=port_offset),
-    )
-    return Bridge(cfg)
+    base = BridgeConfig(speedup=speedup, ports=PortPlan(offset=port_offset))
+    return Bridge(config_from_mission(mission, base, seed=seed, personality=personality))
 
 
 async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
@@ -205,7 +201,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             bridge = EmulatorProcess(options.mission_path, personality, options.speedup, options.seed,
                                      options.port_offset, options.emulator_args, folder / "emulator.log")
         else:
-            bridge = emulator_in_process(mission, world, personality, options.speedup, options.port_offset)
+            bridge = emulator_in_process(mission, world, personality, options.speedup, options.port_offset, options.seed)
         try:
             await bridge.start()
         except BaseException:

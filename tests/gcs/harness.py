@@ -6,9 +6,8 @@ mission flies deterministically in a test, on simulated time.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
-from sitl_bridge.config import BridgeConfig, DynamicsConfig, FaultConfig, TimingConfig
+from sitl_bridge.config import BridgeConfig, FaultConfig, TimingConfig
+from sitl_bridge.mission_config import config_from_mission
 from sitl_bridge.sim import SwarmSim
 from swarmgcs.flight.runner import FlightRunner
 from swarmgcs.mission.schema import Mission
@@ -23,13 +22,8 @@ class InMemoryFlight:
                  bridge_params: tuple[tuple[str, float], ...] = (), latency_s: float = 0.0) -> None:
         self.mission = mission
         self.world = mission.build_world(seed)
-        lim = mission.limits
-        cfg = BridgeConfig(
-            count=len(mission.vehicles), personality=personality,  # type: ignore[arg-type]
-            homes_m=tuple(v.home_m for v in mission.vehicles), origin=mission.origin.geo(), world=self.world,
-            dynamics=DynamicsConfig(v_max_mps=lim.v_max_mps, a_max_mps2=lim.a_max_mps2),
-            timing=timing, faults=faults or FaultConfig(), params=bridge_params,
-        )
+        base = BridgeConfig(timing=timing, faults=faults or FaultConfig(), params=bridge_params)
+        cfg = config_from_mission(mission, base, seed=seed, personality=personality)
         self.sim = SwarmSim(cfg)
         for ap in self.sim.vehicles:
             if not ap.booted:

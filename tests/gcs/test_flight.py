@@ -162,3 +162,18 @@ def test_latency_is_compensated_by_predicting_what_the_vehicles_hold(clear_missi
     m1 = flight_metrics(late.runner.trajectory, late.world, True, late.runner.formation_time_s, 0.0)
     assert m1["formation_error_p90_m"] <= 1.25 * m0["formation_error_p90_m"]
     assert m1["collisions"]["total"] == 0
+
+
+def test_a_vehicle_failure_from_the_missions_emulator_section_brings_the_swarm_down(clear_mission):
+    from swarmgcs.mission.schema import EmulatorConfig, EmulatorFaultsConfig, FailureConfig
+
+    failing = replace(clear_mission, emulator=EmulatorConfig(EmulatorFaultsConfig(
+        failures=(FailureConfig(vehicle=5, at_s=45.0, kind="motor"),))))
+    f = InMemoryFlight(failing)
+    f.run(120)
+    assert f.runner.outcome is Outcome.FAILED
+    assert "mem:px4:5: disarmed in flight (Failure injected: motor, disarming)" in f.runner.error
+    abort = next(t for k, t, _ in f.events if k == "abort")
+    assert abort == pytest.approx(45.0, abs=1.1)  # the disarm shows in the next 1 Hz heartbeat
+    assert f.sim.vehicles[4].crashed
+    assert [ap.mode_name for i, ap in enumerate(f.sim.vehicles) if i != 4] == ["AUTO.LAND"] * 4
