@@ -49,3 +49,10 @@ class RecorderError(SwarmgcsError):
     """The run record cannot be written: the run folder or a log file cannot be created, a log of
     that name already exists (a previous run is never overwritten), or the recorder is misused
     (closed, unknown vehicle, not one whole MAVLink frame)."""
+
+
+class BusError(SwarmgcsError):
+    """The consensus bus is misconfigured (a Zenoh endpoint that is malformed or listens on a
+    wildcard address, a swarm name that cannot form a key) or a message cannot be encoded
+    (values out of the wire format's range). Received bytes that do not decode are counted and
+    dropped, never raised."""
