@@ -145,6 +145,25 @@ communication:
   loss: 0.15                  # Source: Table 1
   delay_base_s: 0.01          # Source: Table 1
   topology_period_s: 10.0     # Source: Table 1
+  delay_model: basic          # Source: §3.3.2 (basic); `enhanced` adds the wall-multipath term
+  delay_distance_s: 0.01      # Reason: alpha unstated; +tau_base at the edge of range (20 m), so the
+                              #   farthest link takes twice the nearest, like one retransmission.
+  delay_jitter_s: 0.005       # Reason: beta unstated; jitter up to half tau_base keeps tau >= 10 ms
+                              #   and the spread visible without reordering most 20 ms ticks.
+  delay_wall_s: 0.005         # Reason: gamma unstated; = beta, so tau stays >= 5 ms > 0 even at the wall.
+  wall_decay_per_m: 0.5       # Reason: delta_w unstated; multipath fades to 1/e 2 m off the wall and
+                              #   to 8 % at 5 m, about the clearance of the cross in the tunnel.
+  osc_per_m: 0.25             # Reason: f_osc unstated; a 4 m period, half the 8 m spacing, so the 8 m
+                              #   and 11.3 m links of the cross see different multipath phases.
+  keep_connected: true        # Reason: issue 6: when range alone splits the swarm, relay the shortest
+                              #   links between the parts (flagged) rather than lose consensus.
+
+bus:
+  swarm: tunnel               # Reason: the mission name; the key is swarmgcs/tunnel/uav/<id>/state
+  stale_s: 0.5                # Reason: = autopilot.telemetry_stale_s; at 50 Hz and 15 % loss 25 losses
+                              #   in a row have probability 1e-21, so a stale neighbour is gone.
+  listen_endpoints: ["tcp/127.0.0.1:0"]  # Reason: issue 6: loopback only (any free port) by default
+  connect_endpoints: []       # Reason: issue 6: nothing leaves the machine unless configured
 
 perception:
   r_sense_m: 25.0             # Source: Table 1

@@ -27,6 +27,7 @@ import heapq
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -34,6 +35,9 @@ from numpy.typing import ArrayLike, NDArray
 from swarmgcs.bus.codec import peek_state
 from swarmgcs.bus.receiver import StateReceiver
 from swarmgcs.bus.topology import Topology
+
+if TYPE_CHECKING:
+    from swarmgcs.mission.schema import CommunicationConfig
 
 Array = NDArray[np.float64]
 WallDistance = Callable[[Array], Array]  #: positions (K, 3) m -> wall distances (K,) m
@@ -51,6 +55,12 @@ class DelayModel:
     wall_s: float = 0.005  #: γ: amplitude of the multipath term
     wall_decay_per_m: float = 0.5  #: δ_w
     osc_per_m: float = 0.25  #: f_osc, cycles per metre of link length
+
+    @classmethod
+    def from_config(cls, comm: "CommunicationConfig") -> "DelayModel":
+        """The mission's ``communication`` section (Table 1, §3.3.2)."""
+        return cls(comm.delay_base_s, comm.delay_distance_s, comm.delay_jitter_s, comm.range_m,
+                   comm.delay_model == "enhanced", comm.delay_wall_s, comm.wall_decay_per_m, comm.osc_per_m)
 
     def delay_s(self, d_ij_m: ArrayLike, xi: ArrayLike, d_wall_m: ArrayLike = np.inf,
                 relayed: ArrayLike = False) -> Array:

@@ -45,6 +45,8 @@ from swarmgcs.errors import BusError
 if TYPE_CHECKING:
     import zenoh
 
+    from swarmgcs.mission.schema import BusConfig
+
 _ENDPOINT = re.compile(r"^(tcp|udp|tls|quic)/(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9.\-]+):(\d{1,5})$")
 _WILDCARDS = {"0.0.0.0", "[::]", "[0:0:0:0:0:0:0:0]"}
 
@@ -79,6 +81,11 @@ class ZenohConfig:
             _check_endpoint(e, "listen")
         for e in self.connect_endpoints:
             _check_endpoint(e, "connect")
+
+    @classmethod
+    def from_config(cls, bus: "BusConfig") -> "ZenohConfig":
+        """The mission's ``bus`` section."""
+        return cls("peer", bus.listen_endpoints, bus.connect_endpoints)
 
     def with_overrides(self, listen: tuple[str, ...] | None = None,
                        connect: tuple[str, ...] | None = None) -> "ZenohConfig":

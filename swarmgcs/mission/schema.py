@@ -186,6 +186,28 @@ class CommunicationConfig:
     loss: float = param(0.15, ge=0.0, lt=1.0)  # Table 1
     delay_base_s: float = param(0.01, ge=0.0)  # Table 1, §3.3.2 τ_base
     topology_period_s: float = param(10.0, gt=0.0)  # Table 1
+    # §3.3.2 delay model τ = τ_base + α·d/r_comm + β·ξ (+ γ·exp(−δ_w·d_wall)·sin(2π f_osc d) enhanced)
+    delay_model: Literal["basic", "enhanced"] = "basic"  # §3.3.2
+    delay_distance_s: float = param(0.01, ge=0.0)  # §3.3.2 α (unstated)
+    delay_jitter_s: float = param(0.005, ge=0.0)  # §3.3.2 β (unstated)
+    delay_wall_s: float = param(0.005, ge=0.0)  # §3.3.2 γ (unstated)
+    wall_decay_per_m: float = param(0.5, ge=0.0)  # §3.3.2 δ_w (unstated)
+    osc_per_m: float = param(0.25, ge=0.0)  # §3.3.2 f_osc (unstated)
+    keep_connected: bool = True  # relay the shortest inter-component links when range splits the swarm
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """The consensus bus (issue 6): swarm name, receiver staleness, Zenoh endpoints."""
+
+    swarm: str = "tunnel"  # key chunk: swarmgcs/<swarm>/uav/<id>/state
+    stale_s: float = param(0.5, gt=0.0)  # a neighbour sample older than this is not used
+    listen_endpoints: tuple[str, ...] = ("tcp/127.0.0.1:0",)  # loopback only unless configured
+    connect_endpoints: tuple[str, ...] = ()  # peers or a router, e.g. tcp/HOST:7447
+
+    def __post_init__(self) -> None:
+        if not self.swarm or not all(c.isascii() and (c.isalnum() or c in "-_") for c in self.swarm):
+            raise ValueError("swarm: use letters, digits, '-' and '_' only")
 
 
 @dataclass(frozen=True)
@@ -237,6 +259,7 @@ class Mission:
     consensus: ConsensusConfig = ConsensusConfig()
     transmission: TransmissionConfig = TransmissionConfig()
     communication: CommunicationConfig = CommunicationConfig()
+    bus: BusConfig = BusConfig()
     perception: PerceptionConfig = PerceptionConfig()
     autopilot: AutopilotConfig = AutopilotConfig()
 
