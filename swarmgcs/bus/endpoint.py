@@ -9,6 +9,8 @@ shared sans-IO :class:`~swarmgcs.bus.channel.Inbox`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -60,9 +62,11 @@ class BusEndpoint:
         self.inbox.release(now_s)
         return self.inbox.receiver.table(self.ids, now_s)
 
-    def latest(self) -> dict[int, VehicleState]:
-        """Latest accepted sample of every vehicle heard from (no staleness filter)."""
+    def latest(self, now_s: float = math.inf) -> dict[int, VehicleState]:
+        """Latest accepted sample of every vehicle heard from by mission time ``now_s`` (no
+        staleness filter; the default releases every sample still held in the delay line)."""
         self._drain()
+        self.inbox.release(now_s)
         return self.inbox.receiver.latest()
 
     def set_topology(self, topology: Topology | None) -> None:
