@@ -9,7 +9,12 @@ from swarmgcs.bus.codec import TopologyMessage, VehicleState, decode_state, enco
 from swarmgcs.bus.endpoint import BusEndpoint
 from swarmgcs.bus.memory import InMemoryBus, InMemoryNetwork
 from swarmgcs.bus.receiver import DropCounts, NeighbourTable, StateReceiver, Verdict, stack_tables
-from swarmgcs.bus.topology import Topology, TopologyManager, algebraic_connectivity, evaluate_topology
+from swarmgcs.bus.topology import (
+    Topology,
+    TopologyManager,
+    algebraic_connectivity,
+    evaluate_topology,
+)
 
 __all__ = [
     "BusEndpoint", "Channel", "DelayModel", "DropCounts", "InMemoryBus", "InMemoryNetwork", "Inbox",

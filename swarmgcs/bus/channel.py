@@ -57,7 +57,7 @@ class DelayModel:
     osc_per_m: float = 0.25  #: f_osc, cycles per metre of link length
 
     @classmethod
-    def from_config(cls, comm: "CommunicationConfig") -> "DelayModel":
+    def from_config(cls, comm: CommunicationConfig) -> DelayModel:
         """The mission's ``communication`` section (Table 1, §3.3.2)."""
         return cls(comm.delay_base_s, comm.delay_distance_s, comm.delay_jitter_s, comm.range_m,
                    comm.delay_model == "enhanced", comm.delay_wall_s, comm.wall_decay_per_m, comm.osc_per_m)

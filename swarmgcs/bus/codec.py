@@ -82,6 +82,8 @@ class DecodeError(ValueError):
 
 
 def _vec3(x: object) -> Vec3:
+    if type(x) is tuple and len(x) == 3 and all(type(c) is float for c in x):
+        return x  # the decoder's fast path
     a = np.asarray(x, float).reshape(3)
     return (float(a[0]), float(a[1]), float(a[2]))
 
@@ -164,8 +166,8 @@ def decode_state(data: bytes, swarm: int) -> VehicleState:
         raise DecodeError("malformed", f"unknown flag bits {flags:#04x}")
     if vid == 0 or not math.isfinite(t_s) or not all(math.isfinite(x) for x in f):
         raise DecodeError("malformed", "vehicle id 0 or a non-finite number")
-    return VehicleState(vid, seq, t_s, tuple(f[0:3]), tuple(f[3:6]), tuple(f[6:9]), tuple(f[9:12]),  # type: ignore[arg-type]
-                        bool(flags & FLAG_LEADER))
+    p, v, r, t = (tuple(f[k:k + 3]) for k in (0, 3, 6, 9))
+    return VehicleState(vid, seq, t_s, p, v, r, t, bool(flags & FLAG_LEADER))
 
 
 def peek_state(data: bytes, swarm: int) -> VehicleState | None:

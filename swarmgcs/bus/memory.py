@@ -24,7 +24,7 @@ Array = NDArray[np.float64]
 class InMemoryBus(BusEndpoint):
     """One vehicle's endpoint on an :class:`InMemoryNetwork`."""
 
-    def __init__(self, network: "InMemoryNetwork", vehicle_id: int | None, inbox: Inbox) -> None:
+    def __init__(self, network: InMemoryNetwork, vehicle_id: int | None, inbox: Inbox) -> None:
         super().__init__(network.swarm, vehicle_id, network.ids, inbox)
         self.network = network
 

@@ -78,7 +78,7 @@ class NeighbourTable:
     valid: NDArray[np.bool_]
     seq: NDArray[np.int64]
 
-    def same_as(self, other: "NeighbourTable") -> bool:
+    def same_as(self, other: NeighbourTable) -> bool:
         """Equal ids, validity and (NaN-aware) numbers: for comparing two bus implementations."""
         return self.ids == other.ids and all(
             np.array_equal(getattr(self, n), getattr(other, n), equal_nan=True)

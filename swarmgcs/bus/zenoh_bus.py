@@ -83,12 +83,12 @@ class ZenohConfig:
             _check_endpoint(e, "connect")
 
     @classmethod
-    def from_config(cls, bus: "BusConfig") -> "ZenohConfig":
+    def from_config(cls, bus: BusConfig) -> ZenohConfig:
         """The mission's ``bus`` section."""
         return cls("peer", bus.listen_endpoints, bus.connect_endpoints)
 
     def with_overrides(self, listen: tuple[str, ...] | None = None,
-                       connect: tuple[str, ...] | None = None) -> "ZenohConfig":
+                       connect: tuple[str, ...] | None = None) -> ZenohConfig:
         """A copy with the CLI's ``--zenoh-listen``/``--zenoh-connect`` applied (None: keep)."""
         return ZenohConfig(self.mode, self.listen_endpoints if listen is None else tuple(listen),
                            self.connect_endpoints if connect is None else tuple(connect))
@@ -105,7 +105,7 @@ def zenoh_config_entries(cfg: ZenohConfig) -> dict[str, Any]:
     }
 
 
-def build_zenoh_config(cfg: ZenohConfig) -> "zenoh.Config":
+def build_zenoh_config(cfg: ZenohConfig) -> zenoh.Config:
     """A ``zenoh.Config`` from ``cfg``: peer, explicit endpoints, multicast scouting and gossip off."""
     import zenoh
 
@@ -115,7 +115,7 @@ def build_zenoh_config(cfg: ZenohConfig) -> "zenoh.Config":
     return zc
 
 
-def open_session(cfg: ZenohConfig) -> "zenoh.Session":
+def open_session(cfg: ZenohConfig) -> zenoh.Session:
     """``zenoh.open(build_zenoh_config(cfg))``, with a :class:`BusError` a user can act on."""
     import zenoh
 
@@ -134,7 +134,7 @@ class ZenohBus(BusEndpoint):
     is real). Several endpoints may share one session (all vehicles in one ground station).
     """
 
-    def __init__(self, session: "zenoh.Session", swarm_name: str, vehicle_id: int | None,
+    def __init__(self, session: zenoh.Session, swarm_name: str, vehicle_id: int | None,
                  ids: tuple[int, ...] | list[int], clock: Callable[[], float], stale_s: float = 0.5,
                  channel: Channel | None = None, wall_distance: WallDistance | None = None,
                  loop: asyncio.AbstractEventLoop | None = None, record_delays: bool = False) -> None:

@@ -117,8 +117,8 @@ def test_same_seed_same_tables_and_consensus_other_seed_differs():
         return fly(net, 120)
 
     a, b, c = run(11), run(11), run(12)
-    assert all(x.same_as(y) for x, y in zip(a, b))
-    assert not all(x.same_as(y) for x, y in zip(a, c))
+    assert all(x.same_as(y) for x, y in zip(a, b, strict=True))
+    assert not all(x.same_as(y) for x, y in zip(a, c, strict=True))
     v = np.tile([1.5, 0.0, 0.0], (5, 1))
     f = [formation_consensus_received(CROSS, v, CROSS, *stack_tables(t), np.ones((5, 5)), 1.0, 0.5)
          for t in (a, b)]

@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarmgcs.core.consensus import agent_consensus, formation_consensus, formation_consensus_received
+from swarmgcs.core.consensus import (
+    agent_consensus,
+    formation_consensus,
+    formation_consensus_received,
+)
 
 
 def loop_consensus(p, v, o, a, w1, w2):

@@ -76,7 +76,7 @@ def test_zenoh_and_in_memory_give_identical_tables_and_consensus(mesh):
     now = 1.0 + 0.02 * ticks
     t_z = [b.neighbours(now) for b in zb]
     t_m = [mem.endpoint(vid).neighbours(now) for vid in IDS]
-    assert all(a.same_as(b) for a, b in zip(t_z, t_m))
+    assert all(a.same_as(b) for a, b in zip(t_z, t_m, strict=True))
     assert all(t.valid.sum() == 4 for t in t_z)
     f = [formation_consensus_received(CROSS, np.zeros((5, 3)), CROSS, *stack_tables(t), np.ones((5, 5)), 1.0, 0.5)
          for t in (t_z, t_m)]
@@ -113,7 +113,7 @@ def test_an_independent_subscriber_decodes_every_vehicle_at_the_rate(mesh):
     rate_hz, duration_s = 50.0, 1.0
     start = time.monotonic()
     k = 0
-    while (now := time.monotonic()) - start < duration_s:
+    while time.monotonic() - start < duration_s:
         for j, b in enumerate(buses):
             b.publish_now(clock(), CROSS[j] + [0.1 * k, 0, 0], (5.0, 0, 0), leader=j == 2)
         k += 1
@@ -199,7 +199,7 @@ def test_callbacks_only_enqueue_and_wake_the_asyncio_loop(mesh):
             try:
                 await asyncio.wait_for(rx.arrived.wait(), 0.05)
                 break
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 pass
         assert rx.arrived.is_set()
         # The callback ran on a Zenoh thread and left the receiver alone: nothing ingested yet.
