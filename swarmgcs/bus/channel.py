@@ -120,12 +120,13 @@ class Inbox:
     ``channel`` None: no loss, no delay. ``topology`` None (or set later with
     :attr:`topology`): everyone is a neighbour. ``wall_distance`` is needed only for the
     enhanced delay model. ``record_delays`` keeps ``(sender, receiver, d_ij, τ)`` per delivered
-    sample in :attr:`delays` (tests and the bench).
+    sample in :attr:`delays`, ``record_arrivals`` ``(sender, t_sample, arrival)`` per offered
+    sample in :attr:`arrivals` (tests and the bench).
     """
 
     def __init__(self, receiver: StateReceiver, ids: tuple[int, ...] | list[int], channel: Channel | None = None,
                  topology: Topology | None = None, wall_distance: WallDistance | None = None,
-                 record_delays: bool = False) -> None:
+                 record_delays: bool = False, record_arrivals: bool = False) -> None:
         self.receiver = receiver
         self.ids = tuple(ids)
         self.index = {vid: k for k, vid in enumerate(self.ids)}
@@ -134,6 +135,8 @@ class Inbox:
         self.wall_distance = wall_distance
         self.own_p_m: Array | None = None  #: this vehicle's position, for link lengths
         self.delays: list[tuple[int, int, float, float]] | None = [] if record_delays else None
+        #: ``(sender, t_sample, arrival)`` per offered sample: transport latency (the bench)
+        self.arrivals: list[tuple[int, float, float]] | None = [] if record_arrivals else None
         self._heap: list[tuple[float, int, bytes]] = []
         self._tie = itertools.count()
         self._offered = self._unlinked = self._lost = self._delivered = 0
@@ -150,6 +153,8 @@ class Inbox:
             self._push(arrival_s, data)  # the receiver counts it (malformed, own, …) or keeps it (observer)
             return
         self._offered += 1
+        if self.arrivals is not None:
+            self.arrivals.append((s.vehicle_id, s.t_s, arrival_s))
         relayed = False
         if self.topology is not None:
             i, j = self.index[own], self.index[s.vehicle_id]

@@ -137,10 +137,12 @@ class ZenohBus(BusEndpoint):
     def __init__(self, session: zenoh.Session, swarm_name: str, vehicle_id: int | None,
                  ids: tuple[int, ...] | list[int], clock: Callable[[], float], stale_s: float = 0.5,
                  channel: Channel | None = None, wall_distance: WallDistance | None = None,
-                 loop: asyncio.AbstractEventLoop | None = None, record_delays: bool = False) -> None:
+                 loop: asyncio.AbstractEventLoop | None = None, record_delays: bool = False,
+                 record_arrivals: bool = False) -> None:
         sid = swarm_id(swarm_name)
         ids = tuple(ids)
-        inbox = Inbox(StateReceiver(sid, vehicle_id, stale_s), ids, channel, None, wall_distance, record_delays)
+        inbox = Inbox(StateReceiver(sid, vehicle_id, stale_s), ids, channel, None, wall_distance, record_delays,
+                      record_arrivals)
         super().__init__(sid, vehicle_id, ids, inbox)
         self.swarm_name = swarm_name
         self.clock = clock
