@@ -9,6 +9,7 @@ from swarmgcs.bus.codec import TopologyMessage, VehicleState, decode_state, enco
 from swarmgcs.bus.endpoint import BusEndpoint
 from swarmgcs.bus.memory import InMemoryBus, InMemoryNetwork
 from swarmgcs.bus.receiver import DropCounts, NeighbourTable, StateReceiver, Verdict, stack_tables
+from swarmgcs.bus.swarm_bus import BusTick, SwarmBus
 from swarmgcs.bus.topology import (
     Topology,
     TopologyManager,
@@ -17,7 +18,7 @@ from swarmgcs.bus.topology import (
 )
 
 __all__ = [
-    "BusEndpoint", "Channel", "DelayModel", "DropCounts", "InMemoryBus", "InMemoryNetwork", "Inbox",
+    "BusEndpoint", "BusTick", "SwarmBus", "Channel", "DelayModel", "DropCounts", "InMemoryBus", "InMemoryNetwork", "Inbox",
     "InboxCounts", "NeighbourTable", "StateReceiver", "Topology", "TopologyManager", "TopologyMessage",
     "Verdict", "VehicleState", "algebraic_connectivity", "decode_state", "encode_state",
     "evaluate_topology", "stack_tables", "swarm_id",
