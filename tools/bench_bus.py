@@ -58,22 +58,34 @@ def free_ports(n: int) -> list[int]:
     return ports
 
 
-def agent(k: int, ports: list[int], rate_hz: float, start: Any, duration_s: float, burst_s: float,
-          ready: Any, out: Any) -> None:
+def agent(
+    k: int,
+    ports: list[int],
+    rate_hz: float,
+    start: Any,
+    duration_s: float,
+    burst_s: float,
+    ready: Any,
+    out: Any,
+) -> None:
     """One agent process: publish at the rate until it hears every other agent (then it reports
     ready) and the parent sets the common ``start`` time; measure for ``duration_s``; burst."""
     from swarmgcs.bus.zenoh_bus import ZenohBus, ZenohConfig, open_session
 
     ids = tuple(range(1, len(ports) + 1))
-    cfg = ZenohConfig("peer", (f"tcp/127.0.0.1:{ports[k]}",),
-                      tuple(f"tcp/127.0.0.1:{ports[j]}" for j in range(k)))
+    cfg = ZenohConfig(
+        "peer", (f"tcp/127.0.0.1:{ports[k]}",), tuple(f"tcp/127.0.0.1:{ports[j]}" for j in range(k))
+    )
     session = open_session(cfg)
     bus = ZenohBus(session, SWARM, ids[k], ids, time.monotonic, stale_s=10.0, record_arrivals=True)
     period = 1.0 / rate_hz
     p = np.array([10.0 * k, 0.0, 20.0])
     v = np.array([3.0, 0.0, 0.0])
-    # Warm-up and measurement at the rate, on a fixed grid so ticks do not drift.
+    # Warm-up and measurement at the rate, on a fixed grid so ticks do not drift; agents are
+    # spread over the period (independent vehicles are not in phase, and in phase they would
+    # all wake on the same instant of a 2-core machine).
     t_next = time.monotonic()
+    t_next += (k / len(ports)) * period - (t_next % period)
     sent = 0
     said_ready = False
     start_s = end_s = float("inf")
@@ -109,14 +121,18 @@ def agent(k: int, ports: list[int], rate_hz: float, start: Any, duration_s: floa
     got = sum(1 for _, t, _ in bus.inbox.arrivals if burst_start <= t < burst_start + burst_s)
     bus.close()
     session.close()
-    out.put({"k": k, "latency_s": lat, "sent": sent, "burst_sent": burst_sent, "burst_received": got})
+    out.put(
+        {"k": k, "latency_s": lat, "sent": sent, "burst_sent": burst_sent, "burst_received": got}
+    )
 
 
 class _Start:
     value = 0.0
 
 
-def one_run(n: int, rate_hz: float, duration_s: float, burst_s: float, warmup_s: float, mode: str) -> dict:
+def one_run(
+    n: int, rate_hz: float, duration_s: float, burst_s: float, warmup_s: float, mode: str
+) -> dict:
     ports = free_ports(n)
     procs: list[Any]
     if mode == "process":  # one process per agent, as in distributed mode
@@ -124,12 +140,20 @@ def one_run(n: int, rate_hz: float, duration_s: float, burst_s: float, warmup_s:
         q: Any = ctx.Queue()
         ready: Any = ctx.Queue()
         start: Any = ctx.Value("d", 0.0)
-        procs = [ctx.Process(target=agent, args=(k, ports, rate_hz, start, duration_s, burst_s, ready, q))
-                 for k in range(n)]
+        procs = [
+            ctx.Process(
+                target=agent, args=(k, ports, rate_hz, start, duration_s, burst_s, ready, q)
+            )
+            for k in range(n)
+        ]
     else:  # every agent's session in this one process (all vehicles in one ground station)
         q, ready, start = queue.Queue(), queue.Queue(), _Start()
-        procs = [threading.Thread(target=agent, args=(k, ports, rate_hz, start, duration_s, burst_s, ready, q))
-                 for k in range(n)]
+        procs = [
+            threading.Thread(
+                target=agent, args=(k, ports, rate_hz, start, duration_s, burst_s, ready, q)
+            )
+            for k in range(n)
+        ]
     for pr in procs:
         pr.start()
     for _ in procs:
@@ -159,8 +183,10 @@ def one_run(n: int, rate_hz: float, duration_s: float, burst_s: float, warmup_s:
 def receive_cost_us(samples: int = 20000) -> float:
     """Decode + receiver bookkeeping per sample (µs), no network."""
     sw = swarm_id(SWARM)
-    data = [encode_state(sw, VehicleState(2 + (i % 4), i, i * 0.02, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0)))
-            for i in range(samples)]
+    data = [
+        encode_state(sw, VehicleState(2 + (i % 4), i, i * 0.02, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0)))
+        for i in range(samples)
+    ]
     r = StateReceiver(sw, 1, 1e9)
     t0 = time.perf_counter()
     for i, d in enumerate(data):
@@ -172,42 +198,69 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agents", type=int, default=5)
     ap.add_argument("--rate-hz", type=float, default=50.0)
-    ap.add_argument("--duration-s", type=float, default=5.0, help="measured part of each run at the rate")
+    ap.add_argument(
+        "--duration-s", type=float, default=5.0, help="measured part of each run at the rate"
+    )
     ap.add_argument("--burst-s", type=float, default=1.0, help="throughput burst per run")
-    ap.add_argument("--warmup-s", type=float, default=1.0, help="at the rate, after all agents hear all")
+    ap.add_argument(
+        "--warmup-s", type=float, default=1.0, help="at the rate, after all agents hear all"
+    )
     ap.add_argument("--runs", type=int, default=5)
-    ap.add_argument("--mode", choices=["process", "thread"], default="process",
-                    help="one process per agent (distributed mode) or all sessions in one process")
+    ap.add_argument(
+        "--mode",
+        choices=["process", "thread"],
+        default="process",
+        help="one process per agent (distributed mode) or all sessions in one process",
+    )
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     runs = []
     for i in range(args.runs):
-        r = one_run(args.agents, args.rate_hz, args.duration_s, args.burst_s, args.warmup_s, args.mode)
+        r = one_run(
+            args.agents, args.rate_hz, args.duration_s, args.burst_s, args.warmup_s, args.mode
+        )
         runs.append(r)
         if not args.json:
-            print(f"run {i + 1}: p50 {r['latency_p50_ms']:.3f} ms  p99 {r['latency_p99_ms']:.3f} ms  "
-                  f"max {r['latency_max_ms']:.2f} ms  delivered {100 * r['delivered_at_rate']:.2f} %  "
-                  f"burst {r['burst_received_samples_per_s']:.0f} samples/s  load {r['load_avg_1min']:.1f}",
-                  flush=True)
+            print(
+                f"run {i + 1}: p50 {r['latency_p50_ms']:.3f} ms  p99 {r['latency_p99_ms']:.3f} ms  "
+                f"max {r['latency_max_ms']:.2f} ms  delivered {100 * r['delivered_at_rate']:.2f} %  "
+                f"burst {r['burst_received_samples_per_s']:.0f} samples/s  load {r['load_avg_1min']:.1f}",
+                flush=True,
+            )
     med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
     summary = {
         "machine": f"{os.cpu_count()} CPUs ({'shared' if (os.cpu_count() or 0) <= 2 else 'unknown load'})",
-        "mode": args.mode, "agents": args.agents, "rate_hz": args.rate_hz, "runs": args.runs, "duration_s": args.duration_s,
-        "median": med, "receive_cost_us": receive_cost_us(), "p99_target_ms": 2.0,
-        "p99_met": med["latency_p99_ms"] < 2.0, "all_runs": runs,
+        "mode": args.mode,
+        "agents": args.agents,
+        "rate_hz": args.rate_hz,
+        "runs": args.runs,
+        "duration_s": args.duration_s,
+        "median": med,
+        "receive_cost_us": receive_cost_us(),
+        "p99_target_ms": 2.0,
+        "p99_met": med["latency_p99_ms"] < 2.0,
+        "all_runs": runs,
     }
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"median of {args.runs} runs, {args.agents} agents ({args.mode}) at {args.rate_hz:g} Hz on {summary['machine']}:")
-        print(f"  latency p50 {med['latency_p50_ms']:.3f} ms, p99 {med['latency_p99_ms']:.3f} ms "
-              f"(target < 2 ms: {'met' if summary['p99_met'] else 'NOT met'})")
-        print(f"  at rate: {med['rate_samples_per_s']:.0f} samples/s "
-              f"({med['rate_samples_per_s'] * STATE_SIZE / 1e3:.1f} kB/s), "
-              f"{100 * med['delivered_at_rate']:.2f} % delivered")
-        print(f"  burst: {med['burst_received_samples_per_s']:.0f} samples/s received "
-              f"({med['burst_received_bytes_per_s'] / 1e6:.2f} MB/s) of "
-              f"{med['burst_sent_samples_per_s']:.0f} sent per s × {args.agents - 1} links")
+        print(
+            f"median of {args.runs} runs, {args.agents} agents ({args.mode}) at {args.rate_hz:g} Hz on {summary['machine']}:"
+        )
+        print(
+            f"  latency p50 {med['latency_p50_ms']:.3f} ms, p99 {med['latency_p99_ms']:.3f} ms "
+            f"(target < 2 ms: {'met' if summary['p99_met'] else 'NOT met'})"
+        )
+        print(
+            f"  at rate: {med['rate_samples_per_s']:.0f} samples/s "
+            f"({med['rate_samples_per_s'] * STATE_SIZE / 1e3:.1f} kB/s), "
+            f"{100 * med['delivered_at_rate']:.2f} % delivered"
+        )
+        print(
+            f"  burst: {med['burst_received_samples_per_s']:.0f} samples/s received "
+            f"({med['burst_received_bytes_per_s'] / 1e6:.2f} MB/s) of "
+            f"{med['burst_sent_samples_per_s']:.0f} sent per s × {args.agents - 1} links"
+        )
         print(f"  receive cost (decode + bookkeeping): {summary['receive_cost_us']:.1f} µs/sample")
     return 0
 

@@ -59,17 +59,34 @@ class DelayModel:
     @classmethod
     def from_config(cls, comm: CommunicationConfig) -> DelayModel:
         """The mission's ``communication`` section (Table 1, §3.3.2)."""
-        return cls(comm.delay_base_s, comm.delay_distance_s, comm.delay_jitter_s, comm.range_m,
-                   comm.delay_model == "enhanced", comm.delay_wall_s, comm.wall_decay_per_m, comm.osc_per_m)
+        return cls(
+            comm.delay_base_s,
+            comm.delay_distance_s,
+            comm.delay_jitter_s,
+            comm.range_m,
+            comm.delay_model == "enhanced",
+            comm.delay_wall_s,
+            comm.wall_decay_per_m,
+            comm.osc_per_m,
+        )
 
-    def delay_s(self, d_ij_m: ArrayLike, xi: ArrayLike, d_wall_m: ArrayLike = np.inf,
-                relayed: ArrayLike = False) -> Array:
+    def delay_s(
+        self,
+        d_ij_m: ArrayLike,
+        xi: ArrayLike,
+        d_wall_m: ArrayLike = np.inf,
+        relayed: ArrayLike = False,
+    ) -> Array:
         """τ for link lengths ``d_ij_m``, jitter draws ``xi`` in [0, 1), wall distances (vectorised)."""
         d = np.asarray(d_ij_m, float)
-        tau = self.base_s + self.distance_s * d / self.range_m + self.jitter_s * np.asarray(xi, float)
+        tau = (
+            self.base_s + self.distance_s * d / self.range_m + self.jitter_s * np.asarray(xi, float)
+        )
         if self.enhanced:
             dw = np.maximum(np.asarray(d_wall_m, float), 0.0)
-            tau = tau + self.wall_s * np.exp(-self.wall_decay_per_m * dw) * np.sin(2.0 * np.pi * self.osc_per_m * d)
+            tau = tau + self.wall_s * np.exp(-self.wall_decay_per_m * dw) * np.sin(
+                2.0 * np.pi * self.osc_per_m * d
+            )
         tau = tau + self.base_s * np.asarray(relayed, bool)
         return np.maximum(tau, 0.0)
 
@@ -77,8 +94,13 @@ class DelayModel:
 class Channel:
     """Bernoulli loss and the delay model over the ordered links of vehicles ``ids``."""
 
-    def __init__(self, ids: tuple[int, ...] | list[int], loss: float, delay: DelayModel | None,
-                 rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        ids: tuple[int, ...] | list[int],
+        loss: float,
+        delay: DelayModel | None,
+        rng: np.random.Generator,
+    ) -> None:
         self.ids = tuple(ids)
         self.index = {vid: k for k, vid in enumerate(self.ids)}
         self.loss = float(loss)
@@ -86,8 +108,14 @@ class Channel:
         n = len(self.ids)
         self._rng = rng.spawn(n * n)
 
-    def transmit(self, sender: int, receiver: int, d_ij_m: float, d_wall_m: float = np.inf,
-                 relayed: bool = False) -> float | None:
+    def transmit(
+        self,
+        sender: int,
+        receiver: int,
+        d_ij_m: float,
+        d_wall_m: float = np.inf,
+        relayed: bool = False,
+    ) -> float | None:
         """Delay (s) of one sample ``sender → receiver`` (vehicle ids), or None if it is lost."""
         g = self._rng[self.index[receiver] * len(self.ids) + self.index[sender]]
         u_loss, xi = g.random(2)  # always both, so a link's stream stays aligned
@@ -124,9 +152,16 @@ class Inbox:
     sample in :attr:`arrivals` (tests and the bench).
     """
 
-    def __init__(self, receiver: StateReceiver, ids: tuple[int, ...] | list[int], channel: Channel | None = None,
-                 topology: Topology | None = None, wall_distance: WallDistance | None = None,
-                 record_delays: bool = False, record_arrivals: bool = False) -> None:
+    def __init__(
+        self,
+        receiver: StateReceiver,
+        ids: tuple[int, ...] | list[int],
+        channel: Channel | None = None,
+        topology: Topology | None = None,
+        wall_distance: WallDistance | None = None,
+        record_delays: bool = False,
+        record_arrivals: bool = False,
+    ) -> None:
         self.receiver = receiver
         self.ids = tuple(ids)
         self.index = {vid: k for k, vid in enumerate(self.ids)}
@@ -149,8 +184,15 @@ class Inbox:
         """Bytes received at mission time ``arrival_s``; they reach the receiver in :meth:`release`."""
         own = self.receiver.own_id
         s = peek_state(data, self.receiver.swarm)
-        if s is None or s.vehicle_id == own or s.vehicle_id not in self.index or own not in self.index:
-            self._push(arrival_s, data)  # the receiver counts it (malformed, own, …) or keeps it (observer)
+        if (
+            s is None
+            or s.vehicle_id == own
+            or s.vehicle_id not in self.index
+            or own not in self.index
+        ):
+            self._push(
+                arrival_s, data
+            )  # the receiver counts it (malformed, own, …) or keeps it (observer)
             return
         self._offered += 1
         if self.arrivals is not None:
@@ -169,7 +211,11 @@ class Inbox:
         p_i = p_j if self.own_p_m is None else self.own_p_m
         d_ij = float(np.linalg.norm(p_i - p_j))
         d_wall = np.inf
-        if self.wall_distance is not None and self.channel.delay is not None and self.channel.delay.enhanced:
+        if (
+            self.wall_distance is not None
+            and self.channel.delay is not None
+            and self.channel.delay.enhanced
+        ):
             d_wall = float(np.min(self.wall_distance(np.stack([p_i, p_j]))))
         tau = self.channel.transmit(s.vehicle_id, own, d_ij, d_wall, relayed)
         if tau is None:

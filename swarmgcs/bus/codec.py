@@ -138,8 +138,20 @@ class TopologyMessage:
 
 def encode_state(swarm: int, s: VehicleState) -> bytes:
     """The 71-byte kind-1 message for ``s`` in swarm ``swarm`` (see the module docstring)."""
-    return _STATE.pack(MAGIC, VERSION, KIND_STATE, swarm, s.vehicle_id, FLAG_LEADER if s.leader else 0,
-                       s.seq, s.t_s, *s.p_m, *s.v_mps, *s.r_mps2, *s.t_mps2)
+    return _STATE.pack(
+        MAGIC,
+        VERSION,
+        KIND_STATE,
+        swarm,
+        s.vehicle_id,
+        FLAG_LEADER if s.leader else 0,
+        s.seq,
+        s.t_s,
+        *s.p_m,
+        *s.v_mps,
+        *s.r_mps2,
+        *s.t_mps2,
+    )
 
 
 def _check_header(data: bytes, swarm: int, kind: int) -> None:
@@ -166,7 +178,7 @@ def decode_state(data: bytes, swarm: int) -> VehicleState:
         raise DecodeError("malformed", f"unknown flag bits {flags:#04x}")
     if vid == 0 or not math.isfinite(t_s) or not all(math.isfinite(x) for x in f):
         raise DecodeError("malformed", "vehicle id 0 or a non-finite number")
-    p, v, r, t = (tuple(f[k:k + 3]) for k in (0, 3, 6, 9))
+    p, v, r, t = (tuple(f[k : k + 3]) for k in (0, 3, 6, 9))
     return VehicleState(vid, seq, t_s, p, v, r, t, bool(flags & FLAG_LEADER))
 
 
@@ -185,7 +197,12 @@ def encode_topology(swarm: int, m: TopologyMessage) -> bytes:
         raise BusError("topology: ids must be 1..65535 and at most 65535 of them")
     head = _TOPO_FIXED.pack(MAGIC, VERSION, KIND_TOPOLOGY, swarm, m.seq, m.t_s, m.lambda2, n)
     ids = struct.pack(f"<{n}H", *m.ids)
-    return head + ids + np.packbits(m.adjacency.ravel()).tobytes() + np.packbits(m.relayed.ravel()).tobytes()
+    return (
+        head
+        + ids
+        + np.packbits(m.adjacency.ravel()).tobytes()
+        + np.packbits(m.relayed.ravel()).tobytes()
+    )
 
 
 def decode_topology(data: bytes, swarm: int) -> TopologyMessage:

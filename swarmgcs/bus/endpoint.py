@@ -24,7 +24,9 @@ from swarmgcs.errors import BusError
 class BusEndpoint:
     """Base of both implementations. ``vehicle_id`` None: an observer that publishes nothing."""
 
-    def __init__(self, swarm: int, vehicle_id: int | None, ids: tuple[int, ...], inbox: Inbox) -> None:
+    def __init__(
+        self, swarm: int, vehicle_id: int | None, ids: tuple[int, ...], inbox: Inbox
+    ) -> None:
         self.swarm = swarm
         self.vehicle_id = vehicle_id
         self.ids = ids
@@ -35,13 +37,22 @@ class BusEndpoint:
     def publish(self, state: VehicleState) -> None:
         """Send ``state`` (its ``vehicle_id`` must be this endpoint's) to the others."""
         if state.vehicle_id != self.vehicle_id:
-            raise BusError(f"endpoint of vehicle {self.vehicle_id} cannot publish for {state.vehicle_id}")
+            raise BusError(
+                f"endpoint of vehicle {self.vehicle_id} cannot publish for {state.vehicle_id}"
+            )
         self.inbox.own_p_m = np.asarray(state.p_m)
         self._seq = max(self._seq, state.seq + 1)
         self._send(encode_state(self.swarm, state))
 
-    def publish_now(self, t_s: float, p_m: ArrayLike, v_mps: ArrayLike, r_mps2: ArrayLike = (0.0, 0.0, 0.0),
-                    t_mps2: ArrayLike = (0.0, 0.0, 0.0), leader: bool = False) -> VehicleState:
+    def publish_now(
+        self,
+        t_s: float,
+        p_m: ArrayLike,
+        v_mps: ArrayLike,
+        r_mps2: ArrayLike = (0.0, 0.0, 0.0),
+        t_mps2: ArrayLike = (0.0, 0.0, 0.0),
+        leader: bool = False,
+    ) -> VehicleState:
         """Publish with the next sequence number; returns the state sent."""
         if self.vehicle_id is None:
             raise BusError("an observer endpoint publishes nothing")

@@ -39,15 +39,25 @@ class InMemoryNetwork:
     (required when ``loss > 0`` or ``delay`` is given). ``stale_s``: the receivers' stale limit.
     """
 
-    def __init__(self, swarm_name: str, ids: ArrayLike, stale_s: float = 0.5, loss: float = 0.0,
-                 delay: DelayModel | None = None, rng: np.random.Generator | None = None,
-                 wall_distance: WallDistance | None = None, record_delays: bool = False) -> None:
+    def __init__(
+        self,
+        swarm_name: str,
+        ids: ArrayLike,
+        stale_s: float = 0.5,
+        loss: float = 0.0,
+        delay: DelayModel | None = None,
+        rng: np.random.Generator | None = None,
+        wall_distance: WallDistance | None = None,
+        record_delays: bool = False,
+    ) -> None:
         self.swarm_name = swarm_name
         self.swarm = swarm_id(swarm_name)
         self.ids = tuple(int(i) for i in np.asarray(ids).ravel())
         self.stale_s = stale_s
         if (loss > 0 or delay is not None) and rng is None:
-            raise BusError("an in-memory network with loss or delay needs an explicit numpy Generator")
+            raise BusError(
+                "an in-memory network with loss or delay needs an explicit numpy Generator"
+            )
         self.channel = Channel(self.ids, loss, delay, rng) if rng is not None else None
         self.wall_distance = wall_distance
         self.record_delays = record_delays
@@ -55,8 +65,14 @@ class InMemoryNetwork:
         self.observers: list[InMemoryBus] = []
 
     def _make(self, vid: int | None) -> InMemoryBus:
-        inbox = Inbox(StateReceiver(self.swarm, vid, self.stale_s), self.ids,
-                      self.channel if vid is not None else None, None, self.wall_distance, self.record_delays)
+        inbox = Inbox(
+            StateReceiver(self.swarm, vid, self.stale_s),
+            self.ids,
+            self.channel if vid is not None else None,
+            None,
+            self.wall_distance,
+            self.record_delays,
+        )
         return InMemoryBus(self, vid, inbox)
 
     def endpoint(self, vehicle_id: int) -> InMemoryBus:
@@ -85,8 +101,15 @@ class InMemoryNetwork:
         for ep in self.endpoints.values():
             ep.set_topology(topology)
 
-    def exchange(self, t_s: float, p_m: ArrayLike, v_mps: ArrayLike, leader_index: int | None = None,
-                 r_mps2: ArrayLike | None = None, t_mps2: ArrayLike | None = None) -> list[NeighbourTable]:
+    def exchange(
+        self,
+        t_s: float,
+        p_m: ArrayLike,
+        v_mps: ArrayLike,
+        leader_index: int | None = None,
+        r_mps2: ArrayLike | None = None,
+        t_mps2: ArrayLike | None = None,
+    ) -> list[NeighbourTable]:
         """One tick for the whole swarm: every vehicle publishes row k of ``p_m``/``v_mps`` ``(N, 3)``
         (and ``r_mps2``/``t_mps2`` ``(N, 3)``), then every vehicle's table at ``t_s`` is returned,
         in mission order. :func:`~swarmgcs.bus.receiver.stack_tables` turns them into the
@@ -100,7 +123,8 @@ class InMemoryNetwork:
             self.endpoints[vid].publish_now(t_s, p[k], v[k], r[k], t[k], leader_index == k)
         return [self.endpoints[vid].neighbours(t_s) for vid in self.ids]
 
-    def received(self, t_s: float, p_m: ArrayLike, v_mps: ArrayLike,
-                 leader_index: int | None = None) -> tuple[Array, Array, NDArray[np.bool_]]:
+    def received(
+        self, t_s: float, p_m: ArrayLike, v_mps: ArrayLike, leader_index: int | None = None
+    ) -> tuple[Array, Array, NDArray[np.bool_]]:
         """:meth:`exchange`, stacked: ``received_p (N, N, 3)``, ``received_v``, ``valid (N, N)``."""
         return stack_tables(self.exchange(t_s, p_m, v_mps, leader_index))

@@ -156,5 +156,8 @@ class StateReceiver:
 def stack_tables(tables: list[NeighbourTable]) -> tuple[Array, Array, NDArray[np.bool_]]:
     """Row i from vehicle i's table: ``received_p (N, N, 3)``, ``received_v (N, N, 3)``,
     ``valid (N, N)`` for :func:`swarmgcs.core.consensus.formation_consensus_received`."""
-    return (np.stack([t.p_m for t in tables]), np.stack([t.v_mps for t in tables]),
-            np.stack([t.valid for t in tables]))
+    return (
+        np.stack([t.p_m for t in tables]),
+        np.stack([t.v_mps for t in tables]),
+        np.stack([t.valid for t in tables]),
+    )

@@ -53,19 +53,35 @@ class SwarmBus:
         self.topology = full_topology(len(self.ids))
 
     @classmethod
-    def in_memory(cls, mission: Mission, rng: np.random.Generator,
-                  wall_distance: WallDistance | None = None) -> "SwarmBus":
+    def in_memory(
+        cls, mission: Mission, rng: np.random.Generator, wall_distance: WallDistance | None = None
+    ) -> SwarmBus:
         """The simulator's bus: Table 1 loss, the §3.3.2 delay model, range topology, all from
         the mission's ``communication`` and ``bus`` sections, seeded by ``rng``."""
         c = mission.communication
-        net = InMemoryNetwork(mission.bus.swarm, [v.id for v in mission.vehicles], mission.bus.stale_s,
-                              c.loss, DelayModel.from_config(c), rng, wall_distance)
-        return cls([net.endpoint(v.id) for v in mission.vehicles],
-                   TopologyManager(c.range_m, c.topology_period_s, c.keep_connected))
+        net = InMemoryNetwork(
+            mission.bus.swarm,
+            [v.id for v in mission.vehicles],
+            mission.bus.stale_s,
+            c.loss,
+            DelayModel.from_config(c),
+            rng,
+            wall_distance,
+        )
+        return cls(
+            [net.endpoint(v.id) for v in mission.vehicles],
+            TopologyManager(c.range_m, c.topology_period_s, c.keep_connected),
+        )
 
     @classmethod
-    def zenoh(cls, mission: Mission, session: object, clock: Callable[[], float],
-              channel: Channel | None = None, wall_distance: WallDistance | None = None) -> "SwarmBus":
+    def zenoh(
+        cls,
+        mission: Mission,
+        session: object,
+        clock: Callable[[], float],
+        channel: Channel | None = None,
+        wall_distance: WallDistance | None = None,
+    ) -> SwarmBus:
         """The ground station's bus: every vehicle's endpoint on one Zenoh ``session`` (from
         :func:`~swarmgcs.bus.zenoh_bus.open_session`), ``clock`` the mission time. The radio is
         real in the field (``channel`` None); a ``channel`` emulates it on receipt."""
@@ -73,12 +89,30 @@ class SwarmBus:
 
         c = mission.communication
         ids = [v.id for v in mission.vehicles]
-        eps = [ZenohBus(session, mission.bus.swarm, vid, ids, clock, mission.bus.stale_s,  # type: ignore[arg-type]
-                        channel, wall_distance) for vid in ids]
+        eps = [
+            ZenohBus(
+                session,
+                mission.bus.swarm,
+                vid,
+                ids,
+                clock,
+                mission.bus.stale_s,  # type: ignore[arg-type]
+                channel,
+                wall_distance,
+            )
+            for vid in ids
+        ]
         return cls(eps, TopologyManager(c.range_m, c.topology_period_s, c.keep_connected))
 
-    def step(self, t_s: float, p_m: ArrayLike, v_mps: ArrayLike, leader_index: int | None = None,
-             r_mps2: ArrayLike | None = None, t_mps2: ArrayLike | None = None) -> BusTick:
+    def step(
+        self,
+        t_s: float,
+        p_m: ArrayLike,
+        v_mps: ArrayLike,
+        leader_index: int | None = None,
+        r_mps2: ArrayLike | None = None,
+        t_mps2: ArrayLike | None = None,
+    ) -> BusTick:
         """One tick at mission time ``t_s``: topology, publish row k of ``p_m``/``v_mps``/… ``(N, 3)``
         for vehicle k, read every vehicle's table."""
         p = np.asarray(p_m, float)
@@ -99,14 +133,27 @@ class SwarmBus:
         for k, e in enumerate(self.endpoints):
             e.publish_now(t_s, p[k], v[k], r[k], t[k], leader_index == k)
         tabs = [e.neighbours(t_s) for e in self.endpoints]
-        return BusTick(np.stack([x.p_m for x in tabs]), np.stack([x.v_mps for x in tabs]),
-                       np.stack([x.r_mps2 for x in tabs]), np.stack([x.t_mps2 for x in tabs]),
-                       np.stack([x.valid for x in tabs]), np.stack([x.age_s for x in tabs]),
-                       self.topology, changed)
+        return BusTick(
+            np.stack([x.p_m for x in tabs]),
+            np.stack([x.v_mps for x in tabs]),
+            np.stack([x.r_mps2 for x in tabs]),
+            np.stack([x.t_mps2 for x in tabs]),
+            np.stack([x.valid for x in tabs]),
+            np.stack([x.age_s for x in tabs]),
+            self.topology,
+            changed,
+        )
 
     @staticmethod
-    def consensus(tick: BusTick, p_m: ArrayLike, v_mps: ArrayLike, offsets_m: ArrayLike, w1: float, w2: float,
-                  leader_index: int | None = None) -> Array:
+    def consensus(
+        tick: BusTick,
+        p_m: ArrayLike,
+        v_mps: ArrayLike,
+        offsets_m: ArrayLike,
+        w1: float,
+        w2: float,
+        leader_index: int | None = None,
+    ) -> Array:
         """``F_consensus`` ``(N, 3)`` (§2.3.8) over the topology in use, from what was received.
 
         ``offsets_m`` ``(N, 3)``: each vehicle's desired offset from the leader (leader row 0).
@@ -116,8 +163,9 @@ class SwarmBus:
         a = tick.topology.adjacency.copy()
         if leader_index is not None:
             a[leader_index] = False
-        return formation_consensus_received(p_m, v_mps, offsets_m, tick.received_p_m, tick.received_v_mps,
-                                            tick.valid, a, w1, w2)
+        return formation_consensus_received(
+            p_m, v_mps, offsets_m, tick.received_p_m, tick.received_v_mps, tick.valid, a, w1, w2
+        )
 
     def close(self) -> None:
         for e in self.endpoints:

@@ -54,10 +54,14 @@ _WILDCARDS = {"0.0.0.0", "[::]", "[0:0:0:0:0:0:0:0]"}
 def _check_endpoint(e: str, what: str) -> str:
     m = _ENDPOINT.match(e)
     if m is None or int(m.group(3)) > 65535:
-        raise BusError(f"zenoh {what} endpoint {e!r}: expected PROTO/HOST:PORT, e.g. tcp/127.0.0.1:7447")
+        raise BusError(
+            f"zenoh {what} endpoint {e!r}: expected PROTO/HOST:PORT, e.g. tcp/127.0.0.1:7447"
+        )
     if m.group(2) in _WILDCARDS:
-        raise BusError(f"zenoh {what} endpoint {e!r}: wildcard addresses are refused; name the interface "
-                       "address to listen on, or connect to a router (tcp/HOST:7447)")
+        raise BusError(
+            f"zenoh {what} endpoint {e!r}: wildcard addresses are refused; name the interface "
+            "address to listen on, or connect to a router (tcp/HOST:7447)"
+        )
     return e
 
 
@@ -76,7 +80,9 @@ class ZenohConfig:
 
     def __post_init__(self) -> None:
         if self.mode != "peer":
-            raise BusError(f"zenoh mode {self.mode!r}: only 'peer' is supported (a router is reached by connect)")
+            raise BusError(
+                f"zenoh mode {self.mode!r}: only 'peer' is supported (a router is reached by connect)"
+            )
         for e in self.listen_endpoints:
             _check_endpoint(e, "listen")
         for e in self.connect_endpoints:
@@ -87,11 +93,15 @@ class ZenohConfig:
         """The mission's ``bus`` section."""
         return cls("peer", bus.listen_endpoints, bus.connect_endpoints)
 
-    def with_overrides(self, listen: tuple[str, ...] | None = None,
-                       connect: tuple[str, ...] | None = None) -> ZenohConfig:
+    def with_overrides(
+        self, listen: tuple[str, ...] | None = None, connect: tuple[str, ...] | None = None
+    ) -> ZenohConfig:
         """A copy with the CLI's ``--zenoh-listen``/``--zenoh-connect`` applied (None: keep)."""
-        return ZenohConfig(self.mode, self.listen_endpoints if listen is None else tuple(listen),
-                           self.connect_endpoints if connect is None else tuple(connect))
+        return ZenohConfig(
+            self.mode,
+            self.listen_endpoints if listen is None else tuple(listen),
+            self.connect_endpoints if connect is None else tuple(connect),
+        )
 
 
 def zenoh_config_entries(cfg: ZenohConfig) -> dict[str, Any]:
@@ -122,8 +132,10 @@ def open_session(cfg: ZenohConfig) -> zenoh.Session:
     try:
         return zenoh.open(build_zenoh_config(cfg))
     except zenoh.ZError as exc:
-        raise BusError(f"cannot open a zenoh session (listen {list(cfg.listen_endpoints)}, "
-                       f"connect {list(cfg.connect_endpoints)}): {exc}") from exc
+        raise BusError(
+            f"cannot open a zenoh session (listen {list(cfg.listen_endpoints)}, "
+            f"connect {list(cfg.connect_endpoints)}): {exc}"
+        ) from exc
 
 
 class ZenohBus(BusEndpoint):
@@ -134,15 +146,31 @@ class ZenohBus(BusEndpoint):
     is real). Several endpoints may share one session (all vehicles in one ground station).
     """
 
-    def __init__(self, session: zenoh.Session, swarm_name: str, vehicle_id: int | None,
-                 ids: tuple[int, ...] | list[int], clock: Callable[[], float], stale_s: float = 0.5,
-                 channel: Channel | None = None, wall_distance: WallDistance | None = None,
-                 loop: asyncio.AbstractEventLoop | None = None, record_delays: bool = False,
-                 record_arrivals: bool = False) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        swarm_name: str,
+        vehicle_id: int | None,
+        ids: tuple[int, ...] | list[int],
+        clock: Callable[[], float],
+        stale_s: float = 0.5,
+        channel: Channel | None = None,
+        wall_distance: WallDistance | None = None,
+        loop: asyncio.AbstractEventLoop | None = None,
+        record_delays: bool = False,
+        record_arrivals: bool = False,
+    ) -> None:
         sid = swarm_id(swarm_name)
         ids = tuple(ids)
-        inbox = Inbox(StateReceiver(sid, vehicle_id, stale_s), ids, channel, None, wall_distance, record_delays,
-                      record_arrivals)
+        inbox = Inbox(
+            StateReceiver(sid, vehicle_id, stale_s),
+            ids,
+            channel,
+            None,
+            wall_distance,
+            record_delays,
+            record_arrivals,
+        )
         super().__init__(sid, vehicle_id, ids, inbox)
         self.swarm_name = swarm_name
         self.clock = clock
@@ -151,8 +179,11 @@ class ZenohBus(BusEndpoint):
         self.topology_drops = 0
         self._topology: TopologyMessage | None = None
         self._q: queue.SimpleQueue[tuple[int, bytes, float]] = queue.SimpleQueue()
-        self._pub = (session.declare_publisher(state_key(swarm_name, vehicle_id), express=True)
-                     if vehicle_id is not None else None)
+        self._pub = (
+            session.declare_publisher(state_key(swarm_name, vehicle_id), express=True)
+            if vehicle_id is not None
+            else None
+        )
         self._topo_pub: Any = None
         self._session = session
         self._subs = [
@@ -187,15 +218,27 @@ class ZenohBus(BusEndpoint):
                 except DecodeError:
                     self.topology_drops += 1
                     continue
-                if self._topology is None or m.seq > self._topology.seq or m.t_s > self._topology.t_s:
+                if (
+                    self._topology is None
+                    or m.seq > self._topology.seq
+                    or m.t_s > self._topology.t_s
+                ):
                     self._topology = m
 
     def publish_topology(self, topology: Topology) -> None:
         """Put the adjacency in use on ``swarmgcs/<swarm>/topology`` (the ground station or the leader)."""
         if self._topo_pub is None:
-            self._topo_pub = self._session.declare_publisher(topology_key(self.swarm_name), express=True)
-        m = TopologyMessage(topology.seq, topology.t_s, topology.lambda2, self.ids,
-                            topology.adjacency, topology.relayed)
+            self._topo_pub = self._session.declare_publisher(
+                topology_key(self.swarm_name), express=True
+            )
+        m = TopologyMessage(
+            topology.seq,
+            topology.t_s,
+            topology.lambda2,
+            self.ids,
+            topology.adjacency,
+            topology.relayed,
+        )
         self._topo_pub.put(encode_topology(self.swarm, m))
 
     def latest_topology(self) -> TopologyMessage | None:

@@ -22,7 +22,12 @@ Array = NDArray[np.float64]
 
 
 def formation_consensus(
-    p_m: ArrayLike, v_mps: ArrayLike, offsets_m: ArrayLike, adjacency: ArrayLike, w1: float, w2: float
+    p_m: ArrayLike,
+    v_mps: ArrayLike,
+    offsets_m: ArrayLike,
+    adjacency: ArrayLike,
+    w1: float,
+    w2: float,
 ) -> Array:
     """``F_consensus`` (§2.3.8, spec's Choice) from the true (or locally known) states.
 
@@ -34,7 +39,9 @@ def formation_consensus(
     a = np.asarray(adjacency, float).copy()
     n = p.shape[-2]
     a[..., np.arange(n), np.arange(n)] = 0.0
-    q = p - np.asarray(offsets_m, float)  # formation-corrected positions: q_j − q_i = (p_j − p_i) − δ_ij
+    q = p - np.asarray(
+        offsets_m, float
+    )  # formation-corrected positions: q_j − q_i = (p_j − p_i) − δ_ij
     deg = a.sum(axis=-1)[..., None]
     return w1 * (a @ q - deg * q) + w2 * (a @ v - deg * v)
 

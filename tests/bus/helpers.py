@@ -26,8 +26,14 @@ def free_port() -> int:
 def loopback_configs(n: int) -> list[ZenohConfig]:
     """``n`` peers in a full mesh: each listens on its own loopback port and dials all earlier ones."""
     ports = [free_port() for _ in range(n)]
-    return [ZenohConfig("peer", (f"tcp/127.0.0.1:{ports[k]}",),
-                        tuple(f"tcp/127.0.0.1:{ports[j]}" for j in range(k))) for k in range(n)]
+    return [
+        ZenohConfig(
+            "peer",
+            (f"tcp/127.0.0.1:{ports[k]}",),
+            tuple(f"tcp/127.0.0.1:{ports[j]}" for j in range(k)),
+        )
+        for k in range(n)
+    ]
 
 
 def read_json(zc, key: str):

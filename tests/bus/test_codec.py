@@ -24,7 +24,9 @@ from swarmgcs.bus.codec import (
 from swarmgcs.errors import BusError, SwarmgcsError
 
 SW = swarm_id("tunnel")
-S = VehicleState(3, 77, 12.5, (40.25, -1.5, 20.0), (3.0, 0.0, -0.25), (0.5, 0.0, 0.0), (0.0, 0.125, 0.0), True)
+S = VehicleState(
+    3, 77, 12.5, (40.25, -1.5, 20.0), (3.0, 0.0, -0.25), (0.5, 0.0, 0.0), (0.0, 0.125, 0.0), True
+)
 
 
 def test_swarm_id_is_crc32_of_the_name():
@@ -50,7 +52,12 @@ def test_state_is_71_bytes_at_the_documented_offsets():
 def test_state_round_trip_within_float32():
     s = VehicleState(200, 2**32 - 1, 1234.000001, (91.123456, 0.1, 19.9), (-11.9, 0.3, 0.0))
     back = decode_state(encode_state(SW, s), SW)
-    assert (back.vehicle_id, back.seq, back.t_s, back.leader) == (200, 2**32 - 1, 1234.000001, False)
+    assert (back.vehicle_id, back.seq, back.t_s, back.leader) == (
+        200,
+        2**32 - 1,
+        1234.000001,
+        False,
+    )
     np.testing.assert_allclose(back.p_m, s.p_m, atol=1e-5)
     np.testing.assert_allclose(back.v_mps, s.v_mps, atol=1e-6)
     assert back.r_mps2 == (0.0, 0.0, 0.0)
@@ -103,7 +110,9 @@ def test_topology_round_trip_and_layout():
     assert data[3] == 2
     assert struct.unpack_from("<IddH", data, 8) == (9, 20.0, 0.381966, 5)
     assert struct.unpack_from("<5H", data, 30) == ids
-    np.testing.assert_array_equal(np.unpackbits(np.frombuffer(data, np.uint8, 4, 40), count=25).reshape(5, 5), adj)
+    np.testing.assert_array_equal(
+        np.unpackbits(np.frombuffer(data, np.uint8, 4, 40), count=25).reshape(5, 5), adj
+    )
     back = decode_topology(data, SW)
     assert (back.seq, back.t_s, back.lambda2, back.ids) == (9, 20.0, 0.381966, ids)
     np.testing.assert_array_equal(back.adjacency, adj)
@@ -111,7 +120,9 @@ def test_topology_round_trip_and_layout():
 
 
 def test_bad_topology_bytes():
-    m = TopologyMessage(1, 0.0, 1.0, (1, 2), np.array([[0, 1], [1, 0]], bool), np.zeros((2, 2), bool))
+    m = TopologyMessage(
+        1, 0.0, 1.0, (1, 2), np.array([[0, 1], [1, 0]], bool), np.zeros((2, 2), bool)
+    )
     data = encode_topology(SW, m)
     with pytest.raises(DecodeError, match="cannot be"):
         decode_topology(data[:-1], SW)

@@ -53,15 +53,19 @@ def test_matches_plain_loop_with_weights_and_batches():
     f = formation_consensus(p, v, o, a, 0.8, 0.3)
     assert f.shape == (b, n, 3)
     for k in range(b):
-        np.testing.assert_allclose(f[k], loop_consensus(p[k], v[k], o[k], a[k], 0.8, 0.3), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            f[k], loop_consensus(p[k], v[k], o[k], a[k], 0.8, 0.3), rtol=1e-12, atol=1e-12
+        )
 
 
 def test_diagonal_of_adjacency_is_ignored():
     rng = np.random.default_rng(1)
     p, v, o = rng.normal(size=(3, 4, 3))
     a = np.ones((4, 4))
-    np.testing.assert_allclose(formation_consensus(p, v, o, a, 1, 1),
-                               formation_consensus(p, v, o, a * ~np.eye(4, dtype=bool), 1, 1))
+    np.testing.assert_allclose(
+        formation_consensus(p, v, o, a, 1, 1),
+        formation_consensus(p, v, o, a * ~np.eye(4, dtype=bool), 1, 1),
+    )
 
 
 def test_received_equals_true_state_version_when_tables_are_exact():
@@ -72,8 +76,11 @@ def test_received_equals_true_state_version_when_tables_are_exact():
     rp = np.broadcast_to(p, (n, n, 3)).copy()
     rv = np.broadcast_to(v, (n, n, 3)).copy()
     valid = ~np.eye(n, dtype=bool)
-    np.testing.assert_allclose(formation_consensus_received(p, v, o, rp, rv, valid, a, 1.0, 0.5),
-                               formation_consensus(p, v, o, a, 1.0, 0.5), atol=1e-12)
+    np.testing.assert_allclose(
+        formation_consensus_received(p, v, o, rp, rv, valid, a, 1.0, 0.5),
+        formation_consensus(p, v, o, a, 1.0, 0.5),
+        atol=1e-12,
+    )
 
 
 def test_received_ignores_invalid_entries_even_if_nan():
@@ -91,7 +98,9 @@ def test_received_ignores_invalid_entries_even_if_nan():
     assert np.isfinite(f).all()
     a_without = a.copy()
     a_without[0, 2] = False
-    np.testing.assert_allclose(f[0], formation_consensus(p, v, o, a_without, 1.0, 0.5)[0], atol=1e-12)
+    np.testing.assert_allclose(
+        f[0], formation_consensus(p, v, o, a_without, 1.0, 0.5)[0], atol=1e-12
+    )
 
 
 def test_received_uses_the_stale_values_it_holds_not_the_truth():

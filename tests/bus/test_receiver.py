@@ -39,11 +39,23 @@ def test_every_drop_is_counted_by_reason():
     assert r.ingest(st(1, 0, 1.0), 1.0) is Verdict.OWN
     assert r.ingest(b"\x00" * 71, 1.0) is Verdict.MALFORMED
     assert r.ingest(st(2, 6, 1.0)[:2] + b"\x07" + st(2, 6, 1.0)[3:], 1.0) is Verdict.UNKNOWN_VERSION
-    assert r.ingest(encode_state(swarm_id("grid25"), VehicleState(2, 6, 1.0, (0, 0, 0), (0, 0, 0))), 1.0) \
+    assert (
+        r.ingest(
+            encode_state(swarm_id("grid25"), VehicleState(2, 6, 1.0, (0, 0, 0), (0, 0, 0))), 1.0
+        )
         is Verdict.FOREIGN_SWARM
+    )
     c = r.counts
-    assert (c.accepted, c.duplicate, c.out_of_order, c.stale, c.own, c.malformed, c.unknown_version,
-            c.foreign_swarm) == (1, 1, 1, 1, 1, 1, 1, 1)
+    assert (
+        c.accepted,
+        c.duplicate,
+        c.out_of_order,
+        c.stale,
+        c.own,
+        c.malformed,
+        c.unknown_version,
+        c.foreign_swarm,
+    ) == (1, 1, 1, 1, 1, 1, 1, 1)
     assert c.dropped == 7
     assert r.latest()[2].seq == 5  # none of the drops replaced the held sample
 

@@ -33,7 +33,9 @@ def test_held_formation_gives_zero_consensus_and_a_displaced_vehicle_is_pulled_b
         tick = bus.step(0.02 * k, p2, v, leader_index=2)
     f = bus.consensus(tick, p2, v, OFFSETS, 1.0, 0.0, leader_index=2)
     assert tick.valid[0].sum() == 4
-    np.testing.assert_allclose(f[0], [0.0, 0.0, -2.0 * 4], atol=1e-4)  # four neighbours pull it down
+    np.testing.assert_allclose(
+        f[0], [0.0, 0.0, -2.0 * 4], atol=1e-4
+    )  # four neighbours pull it down
     np.testing.assert_allclose(f[2], 0.0)  # the leader does not listen
     assert f[1][2] == pytest.approx(2.0, abs=1e-4)  # the others are pulled toward it a little
     # With everything valid the result is the true-state consensus of the leader-less graph.
@@ -69,9 +71,11 @@ def test_zenoh_swarm_bus_in_one_ground_station_session(mission):
     bus = SwarmBus.zenoh(mission, session, clock)
     p = OFFSETS + [30.0, 0.0, 20.0]
     try:
+
         def ticked():
             tick = bus.step(clock(), p, np.zeros((5, 3)), leader_index=2)
             return tick.valid.sum() == 20
+
         assert wait_until(ticked, 5.0, 0.02)
         topo = bus.endpoints[0].latest_topology()  # type: ignore[attr-defined]
         assert topo is not None and topo.ids == (1, 2, 3, 4, 5) and topo.adjacency.sum() == 20

@@ -12,8 +12,12 @@ from .helpers import assert_loopback_only, loopback_configs, read_json
 
 
 def test_every_default_is_loopback_only_with_scouting_off(mission):
-    for cfg in (ZenohConfig(), ZenohConfig.from_config(BusConfig()), ZenohConfig.from_config(mission.bus),
-                *loopback_configs(3)):
+    for cfg in (
+        ZenohConfig(),
+        ZenohConfig.from_config(BusConfig()),
+        ZenohConfig.from_config(mission.bus),
+        *loopback_configs(3),
+    ):
         assert_loopback_only(cfg)
     assert ZenohConfig().connect_endpoints == () and mission.bus.connect_endpoints == ()
 
@@ -33,7 +37,10 @@ def test_a_router_endpoint_for_swarms_across_machines():
     assert read_json(zc, "listen/endpoints") == ["tcp/127.0.0.1:0"]  # still not listening outside
     assert read_json(zc, "scouting/multicast/enabled") is False
     lst = cfg.with_overrides(listen=("tcp/192.168.1.5:7448",))
-    assert lst.listen_endpoints == ("tcp/192.168.1.5:7448",) and lst.connect_endpoints == cfg.connect_endpoints
+    assert (
+        lst.listen_endpoints == ("tcp/192.168.1.5:7448",)
+        and lst.connect_endpoints == cfg.connect_endpoints
+    )
 
 
 @pytest.mark.parametrize("bad", ["tcp/0.0.0.0:7447", "tcp/[::]:7447", "udp/0.0.0.0:1"])
@@ -44,7 +51,9 @@ def test_wildcard_listen_or_connect_is_refused(bad):
         ZenohConfig(connect_endpoints=(bad,))
 
 
-@pytest.mark.parametrize("bad", ["127.0.0.1:7447", "tcp/127.0.0.1", "tcp/127.0.0.1:99999", "serial//dev/tty"])
+@pytest.mark.parametrize(
+    "bad", ["127.0.0.1:7447", "tcp/127.0.0.1", "tcp/127.0.0.1:99999", "serial//dev/tty"]
+)
 def test_malformed_endpoints_are_refused(bad):
     with pytest.raises(BusError, match="PROTO/HOST:PORT"):
         ZenohConfig(connect_endpoints=(bad,))
