@@ -91,12 +91,12 @@ class SwarmBus:
         ids = [v.id for v in mission.vehicles]
         eps = [
             ZenohBus(
-                session,
+                session,  # type: ignore[arg-type]
                 mission.bus.swarm,
                 vid,
                 ids,
                 clock,
-                mission.bus.stale_s,  # type: ignore[arg-type]
+                mission.bus.stale_s,
                 channel,
                 wall_distance,
             )
