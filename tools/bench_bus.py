@@ -180,6 +180,19 @@ def one_run(
     }
 
 
+def wake_up_floor_ms(seconds: float = 2.0) -> dict[str, float]:
+    """How late this machine wakes a sleeping thread (a 2 ms sleep), p50/p99/max in ms: the floor
+    under any latency figure here, since one sample crosses at least two wake-ups."""
+    late = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        t = time.monotonic()
+        time.sleep(0.002)
+        late.append(time.monotonic() - t - 0.002)
+    a = np.asarray(late) * 1e3
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+
+
 def receive_cost_us(samples: int = 20000) -> float:
     """Decode + receiver bookkeeping per sample (µs), no network."""
     sw = swarm_id(SWARM)
@@ -214,6 +227,7 @@ def main() -> int:
     )
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    floor_before = wake_up_floor_ms()
     runs = []
     for i in range(args.runs):
         r = one_run(
@@ -239,6 +253,8 @@ def main() -> int:
         "receive_cost_us": receive_cost_us(),
         "p99_target_ms": 2.0,
         "p99_met": med["latency_p99_ms"] < 2.0,
+        "wake_up_late_ms_before": floor_before,
+        "wake_up_late_ms_after": wake_up_floor_ms(),
         "all_runs": runs,
     }
     if args.json:
@@ -262,6 +278,10 @@ def main() -> int:
             f"{med['burst_sent_samples_per_s']:.0f} sent per s × {args.agents - 1} links"
         )
         print(f"  receive cost (decode + bookkeeping): {summary['receive_cost_us']:.1f} µs/sample")
+        for when in ("before", "after"):
+            w = summary[f"wake_up_late_ms_{when}"]
+            print(f"  machine floor {when}: a 2 ms sleep wakes late by p50 {w['p50']:.3f} ms, "
+                  f"p99 {w['p99']:.2f} ms, max {w['max']:.1f} ms; load {os.getloadavg()[0]:.1f}")
     return 0
 
 

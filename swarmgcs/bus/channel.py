@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -32,7 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmgcs.bus.codec import peek_state
+from swarmgcs.bus.codec import VehicleState, peek_state
 from swarmgcs.bus.receiver import StateReceiver
 from swarmgcs.bus.topology import Topology
 
@@ -69,6 +70,22 @@ class DelayModel:
             comm.wall_decay_per_m,
             comm.osc_per_m,
         )
+
+    def delay_one_s(
+        self, d_ij_m: float, xi: float, d_wall_m: float = math.inf, relayed: bool = False
+    ) -> float:
+        """:meth:`delay_s` for one link, in plain floats (the per-sample path)."""
+        tau = self.base_s + self.distance_s * d_ij_m / self.range_m + self.jitter_s * xi
+        if self.enhanced:
+            dw = max(d_wall_m, 0.0)
+            tau += (
+                self.wall_s
+                * math.exp(-self.wall_decay_per_m * dw)
+                * math.sin(2.0 * math.pi * self.osc_per_m * d_ij_m)
+            )
+        if relayed:
+            tau += self.base_s
+        return max(tau, 0.0)
 
     def delay_s(
         self,
@@ -123,7 +140,7 @@ class Channel:
             return None
         if self.delay is None:
             return 0.0
-        return float(self.delay.delay_s(d_ij_m, xi, d_wall_m, relayed))
+        return self.delay.delay_one_s(d_ij_m, float(xi), d_wall_m, relayed)
 
 
 @dataclass(frozen=True)
@@ -172,7 +189,8 @@ class Inbox:
         self.delays: list[tuple[int, int, float, float]] | None = [] if record_delays else None
         #: ``(sender, t_sample, arrival)`` per offered sample: transport latency (the bench)
         self.arrivals: list[tuple[int, float, float]] | None = [] if record_arrivals else None
-        self._heap: list[tuple[float, int, bytes]] = []
+        # (release time, tie, bytes, the decoded state or None: decoded once, on offer)
+        self._heap: list[tuple[float, int, bytes, VehicleState | None]] = []
         self._tie = itertools.count()
         self._offered = self._unlinked = self._lost = self._delivered = 0
 
@@ -180,10 +198,14 @@ class Inbox:
     def counts(self) -> InboxCounts:
         return InboxCounts(self._offered, self._unlinked, self._lost, self._delivered)
 
-    def offer(self, data: bytes, arrival_s: float) -> None:
-        """Bytes received at mission time ``arrival_s``; they reach the receiver in :meth:`release`."""
+    def offer(self, data: bytes, arrival_s: float, state: VehicleState | None = None) -> None:
+        """Bytes received at mission time ``arrival_s``; they reach the receiver in :meth:`release`.
+
+        ``state``: the bytes already decoded for this swarm (the in-memory network decodes each
+        publish once for all receivers); None: decoded here.
+        """
         own = self.receiver.own_id
-        s = peek_state(data, self.receiver.swarm)
+        s = peek_state(data, self.receiver.swarm) if state is None else state
         if (
             s is None
             or s.vehicle_id == own
@@ -205,11 +227,11 @@ class Inbox:
                 return
             relayed = bool(self.topology.relayed[i, j])
         if self.channel is None:
-            self._push(arrival_s, data)
+            self._push(arrival_s, data, s)
             return
         p_j = np.asarray(s.p_m)
         p_i = p_j if self.own_p_m is None else self.own_p_m
-        d_ij = float(np.linalg.norm(p_i - p_j))
+        d_ij = math.dist(p_i, p_j)
         d_wall = np.inf
         if (
             self.wall_distance is not None
@@ -223,17 +245,20 @@ class Inbox:
             return
         if self.delays is not None:
             self.delays.append((s.vehicle_id, own, d_ij, tau))
-        self._push(max(arrival_s, s.t_s + tau), data)
+        self._push(max(arrival_s, s.t_s + tau), data, s)
 
-    def _push(self, release_s: float, data: bytes) -> None:
-        heapq.heappush(self._heap, (release_s, next(self._tie), data))
+    def _push(self, release_s: float, data: bytes, state: VehicleState | None = None) -> None:
+        heapq.heappush(self._heap, (release_s, next(self._tie), data, state))
 
     def release(self, now_s: float) -> int:
         """Hand every sample due by ``now_s`` to the receiver (in due order); returns how many."""
         k = 0
         while self._heap and self._heap[0][0] <= now_s:
-            t, _, data = heapq.heappop(self._heap)
-            self.receiver.ingest(data, t)
+            t, _, data, state = heapq.heappop(self._heap)
+            if state is None:
+                self.receiver.ingest(data, t)
+            else:
+                self.receiver.ingest_state(state, t)
             k += 1
         self._delivered += k
         return k

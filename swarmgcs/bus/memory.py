@@ -89,7 +89,7 @@ class InMemoryNetwork:
         arrival = s.t_s if s is not None else 0.0
         for ep in list(self.endpoints.values()) + self.observers:
             if ep is not sender:
-                ep.inbox.offer(data, arrival)
+                ep.inbox.offer(data, arrival, s)
 
     def inject(self, data: bytes, arrival_s: float) -> None:
         """Raw bytes onto the air (tests: malformed, foreign-swarm or replayed samples)."""

@@ -179,8 +179,12 @@ class ZenohBus(BusEndpoint):
         self.topology_drops = 0
         self._topology: TopologyMessage | None = None
         self._q: queue.SimpleQueue[tuple[int, bytes, float]] = queue.SimpleQueue()
+        # express=False lets Zenoh batch what queues up while its TX thread is not scheduled; with
+        # express every sample takes a batch slot, and a stall of a few tens of ms on a loaded
+        # machine filled the queue and dropped bursts of samples (measured: 3 runs in 8 lost 5 of
+        # 50 in a row). Congestion control stays "drop": a publisher never blocks the control loop.
         self._pub = (
-            session.declare_publisher(state_key(swarm_name, vehicle_id), express=True)
+            session.declare_publisher(state_key(swarm_name, vehicle_id), express=False)
             if vehicle_id is not None
             else None
         )
@@ -229,7 +233,7 @@ class ZenohBus(BusEndpoint):
         """Put the adjacency in use on ``swarmgcs/<swarm>/topology`` (the ground station or the leader)."""
         if self._topo_pub is None:
             self._topo_pub = self._session.declare_publisher(
-                topology_key(self.swarm_name), express=True
+                topology_key(self.swarm_name), express=False
             )
         m = TopologyMessage(
             topology.seq,

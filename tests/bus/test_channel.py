@@ -214,3 +214,17 @@ def test_lossy_network_without_a_generator_is_refused():
         InMemoryNetwork("tunnel", IDS).endpoint(1).publish(
             VehicleState(2, 0, 0.0, (0, 0, 0), (0, 0, 0))
         )
+
+
+def test_the_per_sample_delay_path_equals_the_vectorised_model():
+    rng = np.random.default_rng(4)
+    d, xi, dw = rng.uniform(0, 40, 200), rng.random(200), rng.uniform(-1, 10, 200)
+    rel = rng.random(200) < 0.3
+    for enhanced in (False, True):
+        dm = DelayModel(enhanced=enhanced)
+        vec = dm.delay_s(d, xi, dw, rel)
+        one = [
+            dm.delay_one_s(float(a), float(b), float(c), bool(r))
+            for a, b, c, r in zip(d, xi, dw, rel, strict=True)
+        ]
+        np.testing.assert_allclose(one, vec, rtol=1e-12, atol=1e-15)
