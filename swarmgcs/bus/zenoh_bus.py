@@ -181,8 +181,8 @@ class ZenohBus(BusEndpoint):
         self._q: queue.SimpleQueue[tuple[int, bytes, float]] = queue.SimpleQueue()
         # express=False lets Zenoh batch what queues up while its TX thread is not scheduled; with
         # express every sample takes a batch slot, and a stall of a few tens of ms on a loaded
-        # machine filled the queue and dropped bursts of samples (measured: 3 runs in 8 lost 5 of
-        # 50 in a row). Congestion control stays "drop": a publisher never blocks the control loop.
+        # machine filled the queue and dropped bursts of samples (3 of 8 test runs lost 2–5 of 50,
+        # in a row). Congestion control stays "drop": a publisher never blocks the control loop.
         self._pub = (
             session.declare_publisher(state_key(swarm_name, vehicle_id), express=False)
             if vehicle_id is not None
