@@ -175,7 +175,9 @@ class ZenohBus(BusEndpoint):
         self.swarm_name = swarm_name
         self.clock = clock
         self.loop = loop
-        self.arrived = asyncio.Event()  #: set (on ``loop``) whenever a sample arrives
+        #: Set on ``loop`` (thread-safely) whenever a sample arrives; the consumer clears it before
+        #: awaiting it again (``arrived.clear(); await arrived.wait(); bus.neighbours(now)``).
+        self.arrived = asyncio.Event()
         self.topology_drops = 0
         self._topology: TopologyMessage | None = None
         self._q: queue.SimpleQueue[tuple[int, bytes, float]] = queue.SimpleQueue()
