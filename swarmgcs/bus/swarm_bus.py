@@ -22,6 +22,7 @@ from swarmgcs.bus.endpoint import BusEndpoint
 from swarmgcs.bus.memory import InMemoryNetwork
 from swarmgcs.bus.topology import Topology, TopologyManager, full_topology
 from swarmgcs.core.consensus import formation_consensus_received
+from swarmgcs.errors import BusError
 from swarmgcs.mission.schema import Mission
 
 Array = NDArray[np.float64]
@@ -48,7 +49,7 @@ class SwarmBus:
         self.endpoints = list(endpoints)
         self.ids = tuple(int(e.vehicle_id) for e in self.endpoints if e.vehicle_id is not None)
         if len(self.ids) != len(self.endpoints):
-            raise ValueError("every endpoint of a SwarmBus must belong to a vehicle")
+            raise BusError("every endpoint of a SwarmBus must belong to a vehicle")
         self.manager = manager
         self.topology = full_topology(len(self.ids))
 
