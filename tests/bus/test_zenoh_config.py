@@ -11,6 +11,7 @@ from swarmgcs.mission.schema import BusConfig
 from .helpers import assert_loopback_only, loopback_configs, read_json
 
 
+@pytest.mark.network  # loopback_configs binds 127.0.0.1 sockets to find free ports
 def test_every_default_is_loopback_only_with_scouting_off(mission):
     for cfg in (
         ZenohConfig(),
