@@ -1,0 +1,285 @@
+"""Tunnel-aware avoidance field (article §2.4.2–2.4.4), vectorised over vehicles × targets.
+
+Pure numpy over ``(..., N, 3)`` vehicle arrays and ``(..., N, M, 3)`` target arrays (mission frame,
+m, m/s, m/s²). The tunnel geometry comes in as arrays (closest centreline point ``C(t*)``, radius
+``R(t*)``, look-ahead point), so nothing here depends on the ``Tunnel`` class.
+
+Readings taken where the article is silent or ambiguous (``docs/decisions.md``):
+
+- ``O_close`` is decided by distance alone (as printed), not by the perception shell: an obstacle
+  inside the 3 m blind zone still repels. Distances are centre to centre.
+- ``R``: ``form="linear"`` is the printed ``κ_r(1 − d/r_safe)²``; ``form="inverse"`` is the APF
+  baseline's ``κ_r(1/d − 1/r_safe)²`` (κ_r then in m³/s²). Chosen by Monte Carlo.
+- ``T``: the printed unit vector ``((p_i − p_j) × v_i)^`` is undefined when the obstacle is dead
+  ahead or behind (``sin∠ < dead_ahead_sin``); then it points left of the heading
+  (``(ẑ × v̂)^``, or +y for vertical flight). Zero below ``v_min_mps`` (no heading, no rotation).
+- ``W`` points inward (from ``p_i`` toward ``C(t*)``); the printed outward sign is a lost minus.
+- ``f_env`` raises a field's weight by ``1 + e_x·exp(−d/ℓ_env)`` with ``d`` the nearest-obstacle
+  distance (R, T, C) or the wall distance (W); ``f_task = 1 + s_x·τ``, ``τ = t/T_total`` clipped to
+  [0, 1] (default: only the look-ahead fades out toward the goal).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+#: Order of the five fields in ``alpha_base`` and friends: R, T, W, G, C.
+FIELDS = ("r", "t", "w", "g", "c")
+
+
+@dataclass(frozen=True)
+class AvoidanceParams:
+    """Parameters of §2.4.2–2.4.4. None is given by the article; each default says why."""
+
+    # Emergency repulsion. r_safe: starts 4.3 m before d_safe (1.7 m, §2.2); at the leader's
+    # ~1.5 m/s that is ~3 s of warning, and 6 m < 8 m spacing keeps a nominal cross repulsion-free.
+    r_safe_m: float = 6.0
+    # κ_r: at d_safe the linear law gives 0.51·κ_r; 20 m/s² there saturates a_max = 10 (Table 1).
+    kappa_r_mps2: float = 20.0
+    repulsion_form: str = "linear"  # "linear" | "inverse"; Monte Carlo choice (decisions.md)
+    # Rotational field: a sideways push a fifth of the repulsion, decaying over r_rot = 3 m.
+    kappa_t_mps2: float = 4.0
+    r_rot_m: float = 3.0
+    dead_ahead_sin: float = 0.05  # ~3°: below this the printed cross product is numerically noise
+    v_min_mps: float = 0.1  # below this there is no heading to rotate about
+    # Wall: (d_tunnel/R)^η; η = 4 keeps it under 10 % of κ_w until 56 % of the radius.
+    kappa_w_mps2: float = 6.0
+    eta_wall: float = 4.0
+    # Curve look-ahead: a weak pull toward the look-ahead point (Δs is applied by the caller).
+    kappa_g_mps2: float = 0.5
+    lookahead_m: float = 10.0
+    # Local minimum: repulsion within ~37° of straight against the velocity → double T.
+    lambda_th: float = 0.8
+    mu_local: float = 2.0
+    eps: float = 1e-6  # the printed ε of λ_i
+    # Hybrid weights α_x^base for (R, T, W, G, C); C halves the neighbours' (stale) fields.
+    alpha_base: tuple[float, float, float, float, float] = (1.0, 1.0, 1.0, 1.0, 0.5)
+    # f_env: §2.5.3 raises avoidance 25–35 % where obstacles are dense; 0.3 at contact, e^-1 at ℓ_env.
+    env_gain: tuple[float, float, float, float, float] = (0.3, 0.3, 0.3, 0.0, 0.3)
+    env_length_m: float = 5.0  # σ of the §3.1.2 density: the scale the article uses for "near"
+    # f_task: the look-ahead fades to 0 at the goal (terminal phase belongs to formation recovery).
+    task_gain: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, -1.0, 0.0)
+    k_of: float = 0.6  # Table 1 k_f (optical-flow gain, the same role as k_OF)
+
+    def __post_init__(self) -> None:
+        if self.repulsion_form not in ("linear", "inverse"):
+            raise ValueError("repulsion_form must be 'linear' or 'inverse'")
+        if self.r_safe_m <= 0 or self.r_rot_m <= 0:
+            raise ValueError("r_safe_m and r_rot_m must be positive")
+
+
+def _norm(x: Array) -> Array:
+    return np.sqrt(np.sum(x * x, axis=-1))
+
+
+def _unit(x: Array) -> Array:
+    n = _norm(x)
+    return x / np.maximum(n, 1e-12)[..., None]
+
+
+def repulsion(p: Array, tgt_p: Array, mask: Array, params: AvoidanceParams) -> tuple[Array, Array]:
+    """Emergency repulsion ``R_i`` of §2.4.2, m/s².
+
+    ``p``: ``(..., N, 3)``; ``tgt_p``: ``(..., N, M, 3)``; ``mask``: ``(..., N, M)`` bool, targets
+    that may repel (obstacles, other vehicles). ``O_close = {j : d_ij < r_safe}``;
+    ``R_i = Σ κ_r·g(d)·(p_i − p_j)^`` with ``g = (1 − d/r_safe)²`` (linear) or
+    ``(1/d − 1/r_safe)²`` (inverse). Returns ``(R (..., N, 3), close (..., N, M) bool)``.
+    """
+    away = p[..., None, :] - tgt_p
+    d = _norm(away)
+    close = mask & (d < params.r_safe_m)
+    if params.repulsion_form == "linear":
+        g = (1.0 - d / params.r_safe_m) ** 2
+    else:
+        g = (1.0 / np.maximum(d, 1e-6) - 1.0 / params.r_safe_m) ** 2
+    mag = np.where(close, params.kappa_r_mps2 * g / np.maximum(d, 1e-9), 0.0)
+    return np.sum(mag[..., None] * away, axis=-2), close
+
+
+def _left_of(v: Array) -> Array:
+    """``(ẑ × v̂)^``: horizontal left of the heading; +y when ``v`` is vertical. ``(..., 3)``."""
+    left = np.stack([-v[..., 1], v[..., 0], np.zeros_like(v[..., 0])], axis=-1)
+    n = _norm(left)
+    fallback = np.broadcast_to(np.array([0.0, 1.0, 0.0]), left.shape)
+    return np.where((n > 1e-9)[..., None], left / np.maximum(n, 1e-12)[..., None], fallback)
+
+
+def rotational(p: Array, v: Array, tgt_p: Array, close: Array, params: AvoidanceParams) -> Array:
+    """Rotational field ``T_i`` of §2.4.2, m/s².
+
+    ``T_i = κ_t·Σ_{j∈O_close} exp(−d_ij/r_rot)·((p_i − p_j) × v_i)^``, with the dead-ahead side
+    (module docstring) where the cross product degenerates. ``p, v``: ``(..., N, 3)``;
+    ``tgt_p``: ``(..., N, M, 3)``; ``close``: ``(..., N, M)`` from :func:`repulsion`.
+    """
+    away = p[..., None, :] - tgt_p
+    d = _norm(away)
+    vb = np.broadcast_to(v[..., None, :], away.shape)
+    cross = np.cross(away, vb)
+    speed = _norm(v)
+    cn = _norm(cross)
+    sin = cn / np.maximum(d * speed[..., None], 1e-12)
+    side = np.broadcast_to(_left_of(v)[..., None, :], away.shape)
+    direction = np.where(
+        (sin >= params.dead_ahead_sin)[..., None], cross / np.maximum(cn, 1e-12)[..., None], side
+    )
+    active = close & (speed[..., None] >= params.v_min_mps)
+    mag = np.where(active, params.kappa_t_mps2 * np.exp(-d / params.r_rot_m), 0.0)
+    return np.sum(mag[..., None] * direction, axis=-2)
+
+
+def cooperative(r_nb: Array, t_nb: Array, adjacency: Array) -> Array:
+    """Cooperative term ``C_i = Σ_m A_im·(R_m + T_m)/|N_i|`` of §2.4.2, m/s².
+
+    ``r_nb, t_nb``: ``(..., N, 3)`` the fields each vehicle last broadcast (stale is allowed);
+    ``adjacency``: ``(..., N, N)`` ``A_im ≥ 0`` (diagonal ignored); ``|N_i|`` counts the
+    neighbours with ``A_im > 0``. Zero for a vehicle without neighbours.
+    """
+    a = np.array(adjacency, dtype=float, copy=True)
+    n = a.shape[-1]
+    a[..., np.arange(n), np.arange(n)] = 0.0
+    deg = np.sum(a > 0, axis=-1)
+    s = a @ (r_nb + t_nb)
+    return s / np.maximum(deg, 1)[..., None]
+
+
+def wall_repulsion(p: Array, closest: Array, radius_m: Array, params: AvoidanceParams) -> Array:
+    """Wall repulsion ``W_i = κ_w·(d_tunnel/R(t*))^η·(C(t*) − p_i)^`` of §2.4.3, m/s².
+
+    ``p, closest``: ``(..., N, 3)`` vehicle and closest centreline point ``C(t*)``; ``radius_m``:
+    ``(..., N)`` ``R(t*)``. ``(R − d_wall)/R = d_tunnel/R``. Points toward the centreline; the
+    ratio is clipped to [0, 1] so a vehicle outside the tube gets at most ``κ_w``.
+    """
+    inward = closest - p
+    d_t = _norm(inward)
+    ratio = np.clip(d_t / np.maximum(radius_m, 1e-9), 0.0, 1.0)
+    mag = params.kappa_w_mps2 * ratio**params.eta_wall
+    return (mag / np.maximum(d_t, 1e-12))[..., None] * inward
+
+
+def lookahead(p: Array, look_point: Array, params: AvoidanceParams) -> Array:
+    """Curve look-ahead ``G_i = κ_g·(C(t* + Δs) − p_i)^`` of §2.4.3, m/s².
+
+    ``p, look_point``: ``(..., N, 3)``; the caller computes the look-ahead point (Δs =
+    ``lookahead_m`` along the centreline). Zero when ``p`` is on the point.
+    """
+    return params.kappa_g_mps2 * _unit(look_point - p)
+
+
+def local_minimum(r: Array, w: Array, v: Array, params: AvoidanceParams) -> tuple[Array, Array]:
+    """Local-minimum indicator of §2.4.3: ``λ_i = −(R_i + W_i)·v_i/(‖R_i + W_i‖‖v_i‖ + ε)``.
+
+    ``r, w, v``: ``(..., N, 3)``. Returns ``(λ (..., N), trapped (..., N) bool = λ > λ_th)``:
+    ``λ → 1`` when the repulsion points straight against the motion.
+    """
+    rw = r + w
+    lam = -np.sum(rw * v, axis=-1) / (_norm(rw) * _norm(v) + params.eps)
+    return lam, lam > params.lambda_th
+
+
+def nearest_distance(p: Array, centres: Array) -> Array:
+    """Centre distance from each vehicle to its nearest obstacle, ``(..., N)`` m (inf if none).
+
+    ``p``: ``(..., N, 3)``; ``centres``: ``(K, 3)`` or ``(..., K, 3)``.
+    """
+    if centres.shape[-2] == 0:
+        return np.full(p.shape[:-1], np.inf)
+    diff = p[..., :, None, :] - centres[..., None, :, :]
+    return np.sqrt(np.min(np.sum(diff * diff, axis=-1), axis=-1))
+
+
+def obstacle_density(p: Array, centres: Array, sigma_m: float = 5.0) -> Array:
+    """§3.1.2 density ``ρ(x) = Σ_j exp(−‖x − c_j‖²/(2σ²))`` at each vehicle, ``(..., N)``.
+
+    ``σ = 5`` m as printed. ``p``: ``(..., N, 3)``; ``centres``: ``(K, 3)`` or ``(..., K, 3)``.
+    """
+    diff = p[..., :, None, :] - centres[..., None, :, :]
+    return np.sum(np.exp(-np.sum(diff * diff, axis=-1) / (2.0 * sigma_m**2)), axis=-1)
+
+
+def field_weights(
+    d_obs_m: Array, d_wall_m: Array, progress: Array | float, params: AvoidanceParams
+) -> Array:
+    """``α_x = α_x^base·f_env(d_obs, d_wall)·f_task(t/T_total)`` of §2.4.4, ``(..., N, 5)``.
+
+    ``d_obs_m, d_wall_m``: ``(..., N)`` m; ``progress``: ``t/T_total``, scalar or ``(..., N)``,
+    clipped to [0, 1]. Columns in :data:`FIELDS` order (R, T, W, G, C). See the module docstring
+    for ``f_env`` and ``f_task``.
+    """
+    base = np.asarray(params.alpha_base)
+    e = np.asarray(params.env_gain)
+    s = np.asarray(params.task_gain)
+    near_obs = np.exp(-np.maximum(d_obs_m, 0.0) / params.env_length_m)
+    near_wall = np.exp(-np.maximum(d_wall_m, 0.0) / params.env_length_m)
+    prox = np.stack([near_obs, near_obs, near_wall, np.zeros_like(near_obs), near_obs], axis=-1)
+    f_env = 1.0 + e * prox
+    tau = np.clip(np.asarray(progress, dtype=float), 0.0, 1.0)
+    f_task = np.maximum(1.0 + s * np.asarray(tau)[..., None], 0.0)
+    return base * f_env * f_task
+
+
+@dataclass(frozen=True)
+class AvoidanceField:
+    """The §2.4.2–2.4.4 fields of every vehicle, each ``(..., N, 3)`` m/s² (``lam``, ``trapped``:
+    ``(..., N)``; ``alpha``: ``(..., N, 5)``). ``t`` is after the local-minimum enhancement;
+    ``f_avoid = α_r R + α_t T + α_w W + α_g G + α_c C``."""
+
+    r: Array
+    t: Array
+    w: Array
+    g: Array
+    c: Array
+    lam: Array
+    trapped: Array
+    alpha: Array
+    f_avoid: Array
+
+
+def avoidance_field(
+    p: Array,
+    v: Array,
+    tgt_p: Array,
+    mask: Array,
+    closest: Array,
+    radius_m: Array,
+    look_point: Array,
+    r_nb: Array,
+    t_nb: Array,
+    adjacency: Array,
+    d_obs_m: Array,
+    progress: Array | float,
+    params: AvoidanceParams,
+) -> AvoidanceField:
+    """Hybrid avoidance field ``F_avoid`` of §2.4.4 with all of its parts.
+
+    Shapes: ``p, v, closest, look_point, r_nb, t_nb`` ``(..., N, 3)``; ``tgt_p`` ``(..., N, M, 3)``
+    and ``mask`` ``(..., N, M)`` (repelling targets); ``radius_m, d_obs_m`` ``(..., N)``;
+    ``adjacency`` ``(..., N, N)``; ``progress`` scalar or ``(..., N)``. ``r_nb, t_nb`` are what
+    the neighbours broadcast (e.g. the previous tick's ``r`` and ``t``).
+    """
+    r, close = repulsion(p, tgt_p, mask, params)
+    t = rotational(p, v, tgt_p, close, params)
+    w = wall_repulsion(p, closest, radius_m, params)
+    g = lookahead(p, look_point, params)
+    c = cooperative(r_nb, t_nb, adjacency)
+    lam, trapped = local_minimum(r, w, v, params)
+    t = np.where(trapped[..., None], params.mu_local * t, t)
+    d_wall = radius_m - _norm(closest - p)
+    alpha = field_weights(d_obs_m, d_wall, progress, params)
+    f = (
+        alpha[..., 0:1] * r
+        + alpha[..., 1:2] * t
+        + alpha[..., 2:3] * w
+        + alpha[..., 3:4] * g
+        + alpha[..., 4:5] * c
+    )
+    return AvoidanceField(r, t, w, g, c, lam, trapped, alpha, f)
+
+
+def optical_flow_force(of: Array, f_avoid: Array, params: AvoidanceParams) -> Array:
+    """``F_OF = k_OF·OF_i + F_avoid`` of §2.4.4, ``(..., N, 3)`` m/s²."""
+    return params.k_of * of + f_avoid

@@ -1,0 +1,213 @@
+"""Sector optical-flow perception (article §2.4.1), vectorised over vehicles × targets.
+
+Every function is pure numpy over ``(..., N, 3)`` vehicle arrays and ``(..., N, M, 3)``
+per-vehicle target arrays (mission frame: x along the tunnel, y left, z up; m, m/s). A leading
+batch axis ``...`` is allowed everywhere. No I/O, no clock, no globals.
+
+Targets of vehicle ``i`` are the other vehicles, the obstacles (static) and the nearest wall point
+(static, the spec's **Choice** for ``OF_env``); :func:`gather_targets` lays them out as one
+``M = N + K + 1`` axis with a validity mask that removes ``i`` itself.
+
+Readings taken where the article is silent (``docs/decisions.md``, *Perception and avoidance*):
+
+- **Heading.** Sectors and the field of view are measured about the velocity. Below
+  ``v_heading_min_mps`` the heading falls back to +x (along the tunnel), so a hovering vehicle
+  still perceives deterministically; the horizontal sector yaw falls back to 0 when the horizontal
+  speed is below the same threshold.
+- **Sectors.** ``θ_rel = atan2(Δy, Δx) − ψ + π`` wrapped to ``[0, 2π)``, sector ``k`` (1-based)
+  holds ``θ_k ≤ θ_rel < θ_{k+1}``, ``θ_k = 2π(k−1)/n_s``: sectors ``n_s/2`` and ``n_s/2 + 1``
+  straddle straight ahead, 1 and ``n_s`` straddle straight behind (spec **Choice**).
+- **Target weight.** ``w_ij = 1/(1 + (d/d_w)²)`` with ``d_w = 3.5`` m: the article calls it
+  "inverse quadratic" and says it makes "a detection priority sphere of about 3.5 m".
+- **Occlusion** applies once (``w ← w·(1 − γ_occ)``) however many closer targets hide ``j``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+#: Kinds on the target axis of :func:`gather_targets`.
+KIND_VEHICLE, KIND_OBSTACLE, KIND_WALL = 0, 1, 2
+
+# §2.4.1 prints the 8-sector weights by angular distance of the sector centre from straight ahead:
+# forward (4,5) 0.18, side (3,6) 0.15, rear (1,8) 0.12; (2,7) unstated, 0.135 = midway (spec Choice).
+_PROFILE_DEG = np.array([22.5, 67.5, 112.5, 157.5])
+_PROFILE_W = np.array([0.18, 0.15, 0.135, 0.12])
+
+
+@dataclass(frozen=True)
+class PerceptionParams:
+    """Parameters of §2.4.1. Lengths in m, angles in degrees."""
+
+    r_blind_m: float = 3.0  # Table 1 (perception, blind zone)
+    r_sense_m: float = 25.0  # Table 1 (perception, range)
+    fov_deg: float = 270.0  # Table 1 (perception, FOV)
+    n_sectors: int = 8  # Table 1, §2.4.1 (n_s = 8)
+    # None → the §2.4.1 profile interpolated at the sector centres (exactly the article's at n_s = 8).
+    sector_weights: tuple[float, ...] | None = None
+    alpha_d_per_m: float = 0.35  # §2.4.1 (α_d = 0.35)
+    w_ref_m: float = 3.5  # §2.4.1: "detection priority sphere extending approximately 3.5 m"
+    # Unstated. cos 18°: a 1 m sphere at 3–6 m subtends 10–20°, so a closer target within ~18° of the
+    # same bearing hides it; the weight of a hidden target drops to 5 %.
+    gamma_occ: float = 0.95
+    # Unstated. Below 0.1 m/s the velocity direction is noise (hover); fall back to +x.
+    v_heading_min_mps: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.r_blind_m < self.r_sense_m:
+            raise ValueError("need 0 <= r_blind_m < r_sense_m")
+        if self.n_sectors < 1:
+            raise ValueError("n_sectors must be >= 1")
+        if self.sector_weights is not None and len(self.sector_weights) != self.n_sectors:
+            raise ValueError("sector_weights needs one weight per sector")
+        if not 0.0 < self.fov_deg <= 360.0:
+            raise ValueError("fov_deg must be in (0, 360]")
+
+
+def sector_weights(n_sectors: int) -> Array:
+    """β_k of §2.4.1 for ``n_sectors`` heading-relative sectors, shape ``(n_s,)``.
+
+    At ``n_s = 8`` this is the article's ``[0.12, 0.135, 0.15, 0.18, 0.18, 0.15, 0.135, 0.12]``;
+    other counts interpolate the same profile at each sector centre's angle from straight ahead.
+    """
+    width = 2.0 * np.pi / n_sectors
+    centre = (np.arange(n_sectors) + 0.5) * width  # θ_rel of each centre; π is straight ahead
+    off_deg = np.degrees(np.abs(centre - np.pi))
+    return np.interp(off_deg, _PROFILE_DEG, _PROFILE_W)
+
+
+def _beta(params: PerceptionParams) -> Array:
+    if params.sector_weights is not None:
+        return np.asarray(params.sector_weights, dtype=float)
+    return sector_weights(params.n_sectors)
+
+
+def heading(v: Array, v_min_mps: float) -> tuple[Array, Array]:
+    """Field-of-view axis and sector yaw of each vehicle (§2.4.1 with the zero-velocity Choice).
+
+    ``v``: ``(..., N, 3)`` m/s. Returns ``(axis (..., N, 3) unit, yaw (..., N) rad)``: ``axis`` is
+    ``v̂`` or +x below ``v_min_mps``; ``yaw`` is ``atan2(v_y, v_x)`` or 0 when the horizontal speed
+    is below ``v_min_mps``.
+    """
+    speed = np.sqrt(np.sum(v * v, axis=-1))
+    slow = speed < v_min_mps
+    axis = np.where(slow[..., None], np.array([1.0, 0.0, 0.0]), v / np.maximum(speed, 1e-12)[..., None])
+    hspeed = np.hypot(v[..., 0], v[..., 1])
+    yaw = np.where(hspeed < v_min_mps, 0.0, np.arctan2(v[..., 1], v[..., 0]))
+    return axis, yaw
+
+
+def gather_targets(
+    p: Array, v: Array, obstacle_centres: Array, wall_points: Array | None = None
+) -> tuple[Array, Array, Array, Array]:
+    """Lay out every vehicle's targets on one axis (§2.4.1: other vehicles, obstacles, wall).
+
+    ``p, v``: ``(..., N, 3)``; ``obstacle_centres``: ``(K, 3)`` or ``(..., K, 3)`` (static);
+    ``wall_points``: ``(..., N, 3)`` nearest wall point of each vehicle, or None.
+    Returns ``(tgt_p (..., N, M, 3), tgt_v (..., N, M, 3), valid (..., N, M) bool, kind (M,))``
+    with ``M = N + K (+ 1)``; ``valid`` is False only for a vehicle's own entry.
+    """
+    n = p.shape[-2]
+    batch = p.shape[:-2]
+    obs = np.broadcast_to(obstacle_centres, batch + obstacle_centres.shape[-2:])
+    k = obs.shape[-2]
+    parts_p = [np.broadcast_to(p[..., None, :, :], batch + (n, n, 3)),
+               np.broadcast_to(obs[..., None, :, :], batch + (n, k, 3))]
+    parts_v = [np.broadcast_to(v[..., None, :, :], batch + (n, n, 3)),
+               np.zeros(batch + (n, k, 3))]
+    kinds = [np.full(n, KIND_VEHICLE), np.full(k, KIND_OBSTACLE)]
+    if wall_points is not None:
+        parts_p.append(wall_points[..., :, None, :])
+        parts_v.append(np.zeros(batch + (n, 1, 3)))
+        kinds.append(np.array([KIND_WALL]))
+    tgt_p = np.concatenate(parts_p, axis=-2)
+    tgt_v = np.concatenate(parts_v, axis=-2)
+    m = tgt_p.shape[-2]
+    valid = np.ones(batch + (n, m), dtype=bool)
+    valid[..., np.arange(n), np.arange(n)] = False
+    return tgt_p, tgt_v, valid, np.concatenate(kinds)
+
+
+@dataclass(frozen=True)
+class Perception:
+    """What :func:`perceive` sees; every array keeps the leading ``(..., N)`` axes.
+
+    ``rel`` ``(..., N, M, 3)`` m: ``p_j − p_i``; ``dist`` ``(..., N, M)`` m; ``visible``
+    ``(..., N, M)`` bool: valid, inside the shell and the FOV; ``sector`` ``(..., N, M)`` int,
+    0-based (the article's ``k − 1``); ``occluded`` ``(..., N, M)`` bool; ``weight``
+    ``(..., N, M)``: ``w_ij`` after occlusion, 0 where not visible; ``flow`` ``(..., N, M, 3)``
+    (1/(m·s)): ``w_ij·(v_j − v_i)·D_ij/d²`` per target; ``of`` ``(..., N, 3)`` 1/(m·s): ``OF_i``.
+    """
+
+    rel: Array
+    dist: Array
+    visible: Array
+    sector: Array
+    occluded: Array
+    weight: Array
+    flow: Array
+    of: Array
+
+    def sector_flow(self, n_sectors: int) -> Array:
+        """``OF_i^k`` of §2.4.1 per sector, ``(..., N, n_s, 3)`` (unweighted by β_k)."""
+        onehot = self.sector[..., None] == np.arange(n_sectors)
+        return np.einsum("...mk,...mc->...kc", onehot.astype(float), self.flow)
+
+
+def perceive(
+    p: Array, v: Array, tgt_p: Array, tgt_v: Array, valid: Array, params: PerceptionParams
+) -> Perception:
+    """Sector optical flow of §2.4.1 for every vehicle against its targets.
+
+    ``p, v``: ``(..., N, 3)`` m, m/s; ``tgt_p, tgt_v``: ``(..., N, M, 3)``; ``valid``:
+    ``(..., N, M)`` bool (see :func:`gather_targets`). A target is perceived when
+    ``r_blind < d ≤ r_sense`` and ``angle(p_j − p_i, axis_i) ≤ FOV/2``. Its sector comes from its
+    horizontal bearing relative to the heading yaw; its flow is ``w_ij·(v_j − v_i)·D_ij/d²``,
+    ``D_ij = exp(−α_d d)``, with ``w_ij`` cut by ``(1 − γ_occ)`` when a closer perceived target in
+    the same sector lies within ``acos γ_occ`` of its bearing. ``OF_i = Σ_j β_{k(j)}·flow_ij``
+    (the wall, when present among the targets, is the ``OF_env`` term).
+    """
+    rel = tgt_p - p[..., None, :]
+    dist = np.sqrt(np.sum(rel * rel, axis=-1))
+    inv_d = 1.0 / np.maximum(dist, 1e-9)
+    unit = rel * inv_d[..., None]
+    axis, yaw = heading(v, params.v_heading_min_mps)
+    cos_fov = np.cos(np.radians(params.fov_deg) / 2.0)
+    in_fov = np.sum(unit * axis[..., None, :], axis=-1) >= cos_fov - 1e-12
+    visible = valid & (dist > params.r_blind_m) & (dist <= params.r_sense_m) & in_fov
+
+    n_s = params.n_sectors
+    width = 2.0 * np.pi / n_s
+    theta = np.mod(np.arctan2(rel[..., 1], rel[..., 0]) - yaw[..., None] + np.pi, 2.0 * np.pi)
+    sector = np.minimum((theta // width).astype(np.int64), n_s - 1)
+
+    # Occlusion: pairs (j hidden, l closer) both visible and in one sector.
+    cos_jl = np.einsum("...jc,...lc->...jl", unit, unit)
+    hides = (
+        (cos_jl > params.gamma_occ)
+        & (dist[..., None, :] < dist[..., :, None])
+        & (sector[..., :, None] == sector[..., None, :])
+        & visible[..., None, :]
+    )
+    occluded = visible & np.any(hides, axis=-1)
+
+    w = 1.0 / (1.0 + (dist / params.w_ref_m) ** 2)
+    w = np.where(occluded, w * (1.0 - params.gamma_occ), w)
+    w = np.where(visible, w, 0.0)
+    gain = w * np.exp(-params.alpha_d_per_m * dist) * inv_d * inv_d
+    flow = gain[..., None] * (tgt_v - v[..., None, :])
+    beta = _beta(params)[sector]
+    of = np.sum(beta[..., None] * flow, axis=-2)
+    return Perception(rel, dist, visible, sector, occluded, w, flow, of)
+
+
+def optical_flow(
+    p: Array, v: Array, tgt_p: Array, tgt_v: Array, valid: Array, params: PerceptionParams
+) -> Array:
+    """``OF_i`` of §2.4.1, ``(..., N, 3)`` in 1/(m·s) (see :func:`perceive`)."""
+    return perceive(p, v, tgt_p, tgt_v, valid, params).of
