@@ -82,9 +82,9 @@ def test_repulsion_mask_excludes_targets():
 
 # ---------------------------------------------------------------- rotational field T
 
-def test_rotational_is_perpendicular_to_motion_and_offset():
+def test_printed_rotational_is_perpendicular_to_motion_and_offset():
     p, v, q = [0, 0, 0], [2, 0, 0], [[3, 1, 0]]
-    t = t_one(p, v, q)
+    t = t_one(p, v, q, AvoidanceParams(rotation="printed"))
     away = np.array(p) - np.array(q[0])
     expected_dir = np.cross(away, v) / np.linalg.norm(np.cross(away, v))
     mag = A.kappa_t_mps2 * math.exp(-math.sqrt(10) / A.r_rot_m)
@@ -92,15 +92,35 @@ def test_rotational_is_perpendicular_to_motion_and_offset():
     assert abs(t @ np.array(v)) < 1e-12 and abs(t @ away) < 1e-12
 
 
-def test_rotational_dead_ahead_picks_left_of_heading():
-    t = t_one([0, 0, 0], [2, 0, 0], [[3, 0, 0]])
+def test_tangential_rotational_slides_round_on_the_side_already_taken():
+    # Obstacle ahead and 1 m to the right (−y): T points left-forward, tangent to the sphere
+    # about the obstacle, in the plane of offset and motion, perpendicular to the offset.
+    p, v, q = np.zeros(3), np.array([2.0, 0, 0]), np.array([3.0, -1, 0])
+    t = t_one(p, v, [q])
+    away = p - q
+    mag = A.kappa_t_mps2 * math.exp(-math.sqrt(10) / A.r_rot_m)
+    expected = np.cross(np.cross(away, v), away)
+    np.testing.assert_allclose(t, mag * expected / np.linalg.norm(expected), rtol=1e-12)
+    assert abs(t @ away) < 1e-12 and abs(t[2]) < 1e-12
+    assert t[1] > 0 and t[0] > 0
+    # Mirror image: obstacle to the left → T to the right.
+    assert t_one(p, v, [[3.0, 1, 0]])[1] < 0
+
+
+@pytest.mark.parametrize("rotation", ["tangential", "printed"])
+def test_rotational_dead_ahead_picks_left_of_heading(rotation):
+    prm = AvoidanceParams(rotation=rotation)
+    t = t_one([0, 0, 0], [2, 0, 0], [[3, 0, 0]], prm)
     mag = A.kappa_t_mps2 * math.exp(-3 / A.r_rot_m)
     np.testing.assert_allclose(t, [0, mag, 0], rtol=1e-12)
     # Heading +y: left is −x. Vertical flight: +y.
-    np.testing.assert_allclose(t_one([0, 0, 0], [0, 2, 0], [[0, 3, 0]]), [-mag, 0, 0], rtol=1e-12)
-    np.testing.assert_allclose(t_one([0, 0, 0], [0, 0, 2], [[0, 0, 3]]), [0, mag, 0], rtol=1e-12)
+    np.testing.assert_allclose(t_one([0, 0, 0], [0, 2, 0], [[0, 3, 0]], prm), [-mag, 0, 0],
+                               rtol=1e-12)
+    np.testing.assert_allclose(t_one([0, 0, 0], [0, 0, 2], [[0, 0, 3]], prm), [0, mag, 0],
+                               rtol=1e-12)
     # Dead behind too.
-    np.testing.assert_allclose(t_one([0, 0, 0], [2, 0, 0], [[-3, 0, 0]]), [0, mag, 0], rtol=1e-12)
+    np.testing.assert_allclose(t_one([0, 0, 0], [2, 0, 0], [[-3, 0, 0]], prm), [0, mag, 0],
+                               rtol=1e-12)
 
 
 def test_rotational_zero_at_hover_and_outside_r_safe():
@@ -200,8 +220,12 @@ def reference_field(p, v, tgt_p, mask, closest, radius, look, r_nb, t_nb, adj, d
             r += prm.kappa_r_mps2 * g * away / d
             if speed >= prm.v_min_mps:
                 cr = np.cross(away, v[i])
+                if prm.rotation == "tangential":
+                    cr_dir = np.cross(cr, away)
+                else:
+                    cr_dir = cr
                 if np.linalg.norm(cr) / (d * speed) >= prm.dead_ahead_sin:
-                    direction = cr / np.linalg.norm(cr)
+                    direction = cr_dir / np.linalg.norm(cr_dir)
                 else:
                     left = np.array([-v[i, 1], v[i, 0], 0.0])
                     direction = left / np.linalg.norm(left) if np.linalg.norm(left) > 1e-9 \
@@ -232,9 +256,10 @@ def reference_field(p, v, tgt_p, mask, closest, radius, look, r_nb, t_nb, adj, d
 
 
 @pytest.mark.parametrize("form", ["linear", "inverse"])
-def test_avoidance_field_vectorised_matches_loop(form):
+@pytest.mark.parametrize("rotation", ["tangential", "printed"])
+def test_avoidance_field_vectorised_matches_loop(form, rotation):
     rng = np.random.default_rng(3)
-    prm = AvoidanceParams(repulsion_form=form)
+    prm = AvoidanceParams(repulsion_form=form, rotation=rotation)
     n, m = 5, 19
     p = rng.uniform([0, -5, 15], [20, 5, 25], (n, 3))
     v = rng.normal(0, 2, (n, 3))
@@ -290,3 +315,5 @@ def test_optical_flow_force_sum():
 def test_params_reject_unknown_form():
     with pytest.raises(ValueError):
         AvoidanceParams(repulsion_form="quadratic")
+    with pytest.raises(ValueError):
+        AvoidanceParams(rotation="clockwise")

@@ -10,9 +10,16 @@ Readings taken where the article is silent or ambiguous (``docs/decisions.md``):
   inside the 3 m blind zone still repels. Distances are centre to centre.
 - ``R``: ``form="linear"`` is the printed ``κ_r(1 − d/r_safe)²``; ``form="inverse"`` is the APF
   baseline's ``κ_r(1/d − 1/r_safe)²`` (κ_r then in m³/s²). Chosen by Monte Carlo.
-- ``T``: the printed unit vector ``((p_i − p_j) × v_i)^`` is undefined when the obstacle is dead
-  ahead or behind (``sin∠ < dead_ahead_sin``); then it points left of the heading
-  (``(ẑ × v̂)^``, or +y for vertical flight). Zero below ``v_min_mps`` (no heading, no rotation).
+- ``T``: the printed ``((p_i − p_j) × v_i)^`` is perpendicular to the plane of the offset and the
+  velocity: read literally it swirls the vehicle about the line through the obstacle along
+  ``v_i`` and never widens the miss distance (a vehicle behind a dead-ahead sphere circles and
+  stalls). The default (``rotation="tangential"``) treats the printed cross product as the axis
+  of rotation and pushes along the direction of rotation about it,
+  ``(((p_i − p_j) × v_i) × (p_i − p_j))^``: tangent to the sphere about the obstacle, in the
+  plane of the offset and the motion, the classic vortex field; ``"printed"`` keeps the literal
+  one. Both are undefined when the obstacle is dead ahead or behind (``sin∠ < dead_ahead_sin``):
+  then ``T`` points left of the heading (``(ẑ × v̂)^``, or +y for vertical flight). Zero below
+  ``v_min_mps`` (no heading, no rotation).
 - ``W`` points inward (from ``p_i`` toward ``C(t*)``); the printed outward sign is a lost minus.
 - ``f_env`` raises a field's weight by ``1 + e_x·exp(−d/ℓ_env)`` with ``d`` the nearest-obstacle
   distance (R, T, C) or the wall distance (W); ``f_task = 1 + s_x·τ``, ``τ = t/T_total`` clipped to
@@ -45,6 +52,10 @@ class AvoidanceParams:
     # Rotational field: a sideways push a fifth of the repulsion, decaying over r_rot = 3 m.
     kappa_t_mps2: float = 4.0
     r_rot_m: float = 3.0
+    # "tangential": ((p_i − p_j) × v_i) × (p_i − p_j), the direction of rotation about the printed
+    # cross product; "printed": the cross product itself (a swirl about v_i, which traps a vehicle
+    # behind a dead-ahead obstacle: tests/test_avoidance_command.py). Monte Carlo choice.
+    rotation: str = "tangential"
     dead_ahead_sin: float = 0.05  # ~3°: below this the printed cross product is numerically noise
     v_min_mps: float = 0.1  # below this there is no heading to rotate about
     # Wall: (d_tunnel/R)^η; η = 4 keeps it under 10 % of κ_w until 56 % of the radius.
@@ -67,6 +78,8 @@ class AvoidanceParams:
     k_of: float = 0.6  # Table 1 k_f (optical-flow gain, the same role as k_OF)
 
     def __post_init__(self) -> None:
+        if self.rotation not in ("tangential", "printed"):
+            raise ValueError("rotation must be 'tangential' or 'printed'")
         if self.repulsion_form not in ("linear", "inverse"):
             raise ValueError("repulsion_form must be 'linear' or 'inverse'")
         if self.r_safe_m <= 0 or self.r_rot_m <= 0:
@@ -82,6 +95,26 @@ def _unit(x: Array) -> Array:
     return x / np.maximum(n, 1e-12)[..., None]
 
 
+def _geometry(p: Array, tgt_p: Array) -> tuple[Array, Array]:
+    """``away = p_i − p_j`` ``(..., N, M, 3)`` and its norm ``d`` ``(..., N, M)``."""
+    away = p[..., None, :] - tgt_p
+    return away, np.sqrt(np.einsum("...i,...i->...", away, away))
+
+
+def _repulsion_from(
+    away: Array, d: Array, mask: Array, params: AvoidanceParams
+) -> tuple[Array, Array]:
+    close = mask & (d < params.r_safe_m)
+    if params.repulsion_form == "linear":
+        g = 1.0 - d * (1.0 / params.r_safe_m)
+        g *= g
+    else:
+        g = 1.0 / np.maximum(d, 1e-6) - 1.0 / params.r_safe_m
+        g *= g
+    mag = np.where(close, g * (params.kappa_r_mps2 / np.maximum(d, 1e-9)), 0.0)
+    return np.einsum("...m,...mi->...i", mag, away), close
+
+
 def repulsion(p: Array, tgt_p: Array, mask: Array, params: AvoidanceParams) -> tuple[Array, Array]:
     """Emergency repulsion ``R_i`` of §2.4.2, m/s².
 
@@ -90,46 +123,62 @@ def repulsion(p: Array, tgt_p: Array, mask: Array, params: AvoidanceParams) -> t
     ``R_i = Σ κ_r·g(d)·(p_i − p_j)^`` with ``g = (1 − d/r_safe)²`` (linear) or
     ``(1/d − 1/r_safe)²`` (inverse). Returns ``(R (..., N, 3), close (..., N, M) bool)``.
     """
-    away = p[..., None, :] - tgt_p
-    d = _norm(away)
-    close = mask & (d < params.r_safe_m)
-    if params.repulsion_form == "linear":
-        g = (1.0 - d / params.r_safe_m) ** 2
-    else:
-        g = (1.0 / np.maximum(d, 1e-6) - 1.0 / params.r_safe_m) ** 2
-    mag = np.where(close, params.kappa_r_mps2 * g / np.maximum(d, 1e-9), 0.0)
-    return np.sum(mag[..., None] * away, axis=-2), close
+    away, d = _geometry(p, tgt_p)
+    return _repulsion_from(away, d, mask, params)
+
+
+def _cross(a: Array, b: Array) -> Array:
+    """``a × b`` over the last axis of ``(..., 3)`` arrays (np.cross is slow on small arrays)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 def _left_of(v: Array) -> Array:
     """``(ẑ × v̂)^``: horizontal left of the heading; +y when ``v`` is vertical. ``(..., 3)``."""
-    left = np.stack([-v[..., 1], v[..., 0], np.zeros_like(v[..., 0])], axis=-1)
-    n = _norm(left)
-    fallback = np.broadcast_to(np.array([0.0, 1.0, 0.0]), left.shape)
-    return np.where((n > 1e-9)[..., None], left / np.maximum(n, 1e-12)[..., None], fallback)
+    h = np.hypot(v[..., 0], v[..., 1])
+    vertical = h <= 1e-9
+    inv = 1.0 / np.where(vertical, 1.0, h)
+    out = np.zeros(v.shape)
+    out[..., 0] = np.where(vertical, 0.0, -v[..., 1] * inv)
+    out[..., 1] = np.where(vertical, 1.0, v[..., 0] * inv)
+    return out
+
+
+def _rotational_from(
+    away: Array, d: Array, v: Array, close: Array, params: AvoidanceParams
+) -> Array:
+    # Σ_j c_j·(a_j × v) = (Σ_j c_j·a_j) × v, and ‖a × v‖² = ‖a‖²‖v‖² − (a·v)²: no per-target cross.
+    speed2 = np.einsum("...i,...i->...", v, v)
+    speed = np.sqrt(speed2)
+    av = np.einsum("...mi,...i->...m", away, v)
+    dv = d * speed[..., None]
+    cn = np.sqrt(np.maximum(dv * dv - av * av, 0.0))
+    dead = cn < params.dead_ahead_sin * dv
+    active = close & (speed[..., None] >= params.v_min_mps)
+    mag = np.where(active, params.kappa_t_mps2 * np.exp(-d * (1.0 / params.r_rot_m)), 0.0)
+    side = np.where(dead, mag, 0.0).sum(axis=-1)[..., None] * _left_of(v)
+    if params.rotation == "printed":
+        coef = np.where(dead, 0.0, mag / np.maximum(cn, 1e-12))
+        return _cross(np.einsum("...m,...mi->...i", coef, away), v) + side
+    # Tangential: ((a × v) × a) = v‖a‖² − a(a·v), of norm ‖a × v‖·‖a‖.
+    coef = np.where(dead, 0.0, mag / np.maximum(cn * d, 1e-12))
+    along = np.einsum("...m,...m->...", coef, d * d)[..., None] * v
+    return along - np.einsum("...m,...mi->...i", coef * av, away) + side
 
 
 def rotational(p: Array, v: Array, tgt_p: Array, close: Array, params: AvoidanceParams) -> Array:
     """Rotational field ``T_i`` of §2.4.2, m/s².
 
-    ``T_i = κ_t·Σ_{j∈O_close} exp(−d_ij/r_rot)·((p_i − p_j) × v_i)^``, with the dead-ahead side
-    (module docstring) where the cross product degenerates. ``p, v``: ``(..., N, 3)``;
+    ``T_i = κ_t·Σ_{j∈O_close} exp(−d_ij/r_rot)·τ_ij`` with ``τ_ij = ((p_i − p_j) × v_i)^`` as
+    printed or, by default, ``((p_i − p_j) × v_i) × (p_i − p_j)`` normalised (module docstring),
+    and the dead-ahead side where the cross product degenerates. ``p, v``: ``(..., N, 3)``;
     ``tgt_p``: ``(..., N, M, 3)``; ``close``: ``(..., N, M)`` from :func:`repulsion`.
     """
-    away = p[..., None, :] - tgt_p
-    d = _norm(away)
-    vb = np.broadcast_to(v[..., None, :], away.shape)
-    cross = np.cross(away, vb)
-    speed = _norm(v)
-    cn = _norm(cross)
-    sin = cn / np.maximum(d * speed[..., None], 1e-12)
-    side = np.broadcast_to(_left_of(v)[..., None, :], away.shape)
-    direction = np.where(
-        (sin >= params.dead_ahead_sin)[..., None], cross / np.maximum(cn, 1e-12)[..., None], side
-    )
-    active = close & (speed[..., None] >= params.v_min_mps)
-    mag = np.where(active, params.kappa_t_mps2 * np.exp(-d / params.r_rot_m), 0.0)
-    return np.sum(mag[..., None] * direction, axis=-2)
+    away, d = _geometry(p, tgt_p)
+    return _rotational_from(away, d, v, close, params)
 
 
 def cooperative(r_nb: Array, t_nb: Array, adjacency: Array) -> Array:
@@ -213,12 +262,16 @@ def field_weights(
     base = np.asarray(params.alpha_base)
     e = np.asarray(params.env_gain)
     s = np.asarray(params.task_gain)
-    near_obs = np.exp(-np.maximum(d_obs_m, 0.0) / params.env_length_m)
+    d_obs = np.asarray(d_obs_m, dtype=float)
+    near_obs = np.exp(-np.maximum(d_obs, 0.0) / params.env_length_m)
     near_wall = np.exp(-np.maximum(d_wall_m, 0.0) / params.env_length_m)
-    prox = np.stack([near_obs, near_obs, near_wall, np.zeros_like(near_obs), near_obs], axis=-1)
+    prox = np.empty(d_obs.shape + (5,))
+    prox[..., 0] = prox[..., 1] = prox[..., 4] = near_obs
+    prox[..., 2] = near_wall
+    prox[..., 3] = 0.0
     f_env = 1.0 + e * prox
     tau = np.clip(np.asarray(progress, dtype=float), 0.0, 1.0)
-    f_task = np.maximum(1.0 + s * np.asarray(tau)[..., None], 0.0)
+    f_task = np.maximum(1.0 + s * tau[..., None], 0.0)
     return base * f_env * f_task
 
 
@@ -261,8 +314,32 @@ def avoidance_field(
     ``adjacency`` ``(..., N, N)``; ``progress`` scalar or ``(..., N)``. ``r_nb, t_nb`` are what
     the neighbours broadcast (e.g. the previous tick's ``r`` and ``t``).
     """
-    r, close = repulsion(p, tgt_p, mask, params)
-    t = rotational(p, v, tgt_p, close, params)
+    away, d = _geometry(p, tgt_p)
+    return _field_from(
+        away, d, p, v, mask, closest, radius_m, look_point, r_nb, t_nb, adjacency, d_obs_m,
+        progress, params,
+    )
+
+
+def _field_from(
+    away: Array,
+    d: Array,
+    p: Array,
+    v: Array,
+    mask: Array,
+    closest: Array,
+    radius_m: Array,
+    look_point: Array,
+    r_nb: Array,
+    t_nb: Array,
+    adjacency: Array,
+    d_obs_m: Array,
+    progress: Array | float,
+    params: AvoidanceParams,
+) -> AvoidanceField:
+    """:func:`avoidance_field` from precomputed ``away = p_i − p_j`` and ``d = ‖away‖``."""
+    r, close = _repulsion_from(away, d, mask, params)
+    t = _rotational_from(away, d, v, close, params)
     w = wall_repulsion(p, closest, radius_m, params)
     g = lookahead(p, look_point, params)
     c = cooperative(r_nb, t_nb, adjacency)
@@ -270,13 +347,7 @@ def avoidance_field(
     t = np.where(trapped[..., None], params.mu_local * t, t)
     d_wall = radius_m - _norm(closest - p)
     alpha = field_weights(d_obs_m, d_wall, progress, params)
-    f = (
-        alpha[..., 0:1] * r
-        + alpha[..., 1:2] * t
-        + alpha[..., 2:3] * w
-        + alpha[..., 3:4] * g
-        + alpha[..., 4:5] * c
-    )
+    f = np.einsum("...x,x...i->...i", alpha, np.stack([r, t, w, g, c]))
     return AvoidanceField(r, t, w, g, c, lam, trapped, alpha, f)
 
 

@@ -25,6 +25,7 @@ Readings taken where the article is silent (``docs/decisions.md``, *Perception a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -81,10 +82,15 @@ def sector_weights(n_sectors: int) -> Array:
     return np.interp(off_deg, _PROFILE_DEG, _PROFILE_W)
 
 
+@lru_cache(maxsize=64)
+def _beta_cached(n_sectors: int, weights: tuple[float, ...] | None) -> Array:
+    b = sector_weights(n_sectors) if weights is None else np.asarray(weights, dtype=float)
+    b.flags.writeable = False
+    return b
+
+
 def _beta(params: PerceptionParams) -> Array:
-    if params.sector_weights is not None:
-        return np.asarray(params.sector_weights, dtype=float)
-    return sector_weights(params.n_sectors)
+    return _beta_cached(params.n_sectors, params.sector_weights)
 
 
 def heading(v: Array, v_min_mps: float) -> tuple[Array, Array]:
@@ -94,11 +100,15 @@ def heading(v: Array, v_min_mps: float) -> tuple[Array, Array]:
     ``v̂`` or +x below ``v_min_mps``; ``yaw`` is ``atan2(v_y, v_x)`` or 0 when the horizontal speed
     is below ``v_min_mps``.
     """
-    speed = np.sqrt(np.sum(v * v, axis=-1))
+    speed = np.sqrt(np.einsum("...i,...i->...", v, v))
+    axis = v / np.maximum(speed, 1e-12)[..., None]
     slow = speed < v_min_mps
-    axis = np.where(slow[..., None], np.array([1.0, 0.0, 0.0]), v / np.maximum(speed, 1e-12)[..., None])
-    hspeed = np.hypot(v[..., 0], v[..., 1])
-    yaw = np.where(hspeed < v_min_mps, 0.0, np.arctan2(v[..., 1], v[..., 0]))
+    if np.any(slow):
+        axis = np.where(slow[..., None], np.array([1.0, 0.0, 0.0]), axis)
+    yaw = np.arctan2(v[..., 1], v[..., 0])
+    hslow = np.hypot(v[..., 0], v[..., 1]) < v_min_mps
+    if np.any(hslow):
+        yaw = np.where(hslow, 0.0, yaw)
     return axis, yaw
 
 
@@ -114,23 +124,21 @@ def gather_targets(
     """
     n = p.shape[-2]
     batch = p.shape[:-2]
-    obs = np.broadcast_to(obstacle_centres, batch + obstacle_centres.shape[-2:])
-    k = obs.shape[-2]
-    parts_p = [np.broadcast_to(p[..., None, :, :], batch + (n, n, 3)),
-               np.broadcast_to(obs[..., None, :, :], batch + (n, k, 3))]
-    parts_v = [np.broadcast_to(v[..., None, :, :], batch + (n, n, 3)),
-               np.zeros(batch + (n, k, 3))]
-    kinds = [np.full(n, KIND_VEHICLE), np.full(k, KIND_OBSTACLE)]
+    k = obstacle_centres.shape[-2]
+    m = n + k + (0 if wall_points is None else 1)
+    tgt_p = np.empty(batch + (n, m, 3))
+    tgt_p[..., :n, :] = p[..., None, :, :]
+    tgt_p[..., n : n + k, :] = obstacle_centres[..., None, :, :]
+    tgt_v = np.zeros(batch + (n, m, 3))
+    tgt_v[..., :n, :] = v[..., None, :, :]
+    kinds = np.full(m, KIND_OBSTACLE)
+    kinds[:n] = KIND_VEHICLE
     if wall_points is not None:
-        parts_p.append(wall_points[..., :, None, :])
-        parts_v.append(np.zeros(batch + (n, 1, 3)))
-        kinds.append(np.array([KIND_WALL]))
-    tgt_p = np.concatenate(parts_p, axis=-2)
-    tgt_v = np.concatenate(parts_v, axis=-2)
-    m = tgt_p.shape[-2]
+        tgt_p[..., -1, :] = wall_points
+        kinds[-1] = KIND_WALL
     valid = np.ones(batch + (n, m), dtype=bool)
     valid[..., np.arange(n), np.arange(n)] = False
-    return tgt_p, tgt_v, valid, np.concatenate(kinds)
+    return tgt_p, tgt_v, valid, kinds
 
 
 @dataclass(frozen=True)
@@ -173,36 +181,43 @@ def perceive(
     (the wall, when present among the targets, is the ``OF_env`` term).
     """
     rel = tgt_p - p[..., None, :]
-    dist = np.sqrt(np.sum(rel * rel, axis=-1))
+    dist = np.sqrt(np.einsum("...i,...i->...", rel, rel))
+    return _perceive_from(rel, dist, v, tgt_v, valid, params)
+
+
+def _perceive_from(
+    rel: Array, dist: Array, v: Array, tgt_v: Array, valid: Array, params: PerceptionParams
+) -> Perception:
+    """:func:`perceive` from precomputed ``rel = p_j − p_i`` and ``dist = ‖rel‖``."""
     inv_d = 1.0 / np.maximum(dist, 1e-9)
-    unit = rel * inv_d[..., None]
     axis, yaw = heading(v, params.v_heading_min_mps)
-    cos_fov = np.cos(np.radians(params.fov_deg) / 2.0)
-    in_fov = np.sum(unit * axis[..., None, :], axis=-1) >= cos_fov - 1e-12
-    visible = valid & (dist > params.r_blind_m) & (dist <= params.r_sense_m) & in_fov
+    cos_fov = np.cos(np.radians(params.fov_deg) / 2.0) - 1e-12
+    cos_axis = np.einsum("...mi,...i->...m", rel, axis)
+    visible = valid & (dist > params.r_blind_m) & (dist <= params.r_sense_m)
+    visible &= cos_axis >= cos_fov * dist
 
     n_s = params.n_sectors
-    width = 2.0 * np.pi / n_s
-    theta = np.mod(np.arctan2(rel[..., 1], rel[..., 0]) - yaw[..., None] + np.pi, 2.0 * np.pi)
-    sector = np.minimum((theta // width).astype(np.int64), n_s - 1)
+    theta = np.arctan2(rel[..., 1], rel[..., 0])
+    theta -= yaw[..., None]
+    theta += np.pi
+    theta %= 2.0 * np.pi
+    sector = np.minimum(theta // (2.0 * np.pi / n_s), n_s - 1).astype(np.int64)
 
-    # Occlusion: pairs (j hidden, l closer) both visible and in one sector.
-    cos_jl = np.einsum("...jc,...lc->...jl", unit, unit)
-    hides = (
-        (cos_jl > params.gamma_occ)
-        & (dist[..., None, :] < dist[..., :, None])
-        & (sector[..., :, None] == sector[..., None, :])
-        & visible[..., None, :]
-    )
-    occluded = visible & np.any(hides, axis=-1)
+    # Occlusion: j is hidden when a closer target l, visible and in j's sector, lies within
+    # acos γ_occ of its bearing. Zeroing the unit vectors of invisible targets makes their cosines
+    # 0 < γ_occ, so they neither hide nor are hidden.
+    unit = rel * (inv_d * visible)[..., None]
+    hides = (unit @ np.swapaxes(unit, -1, -2)) > params.gamma_occ
+    hides &= sector[..., :, None] == sector[..., None, :]
+    hides &= dist[..., None, :] < dist[..., :, None]
+    occluded = hides.any(axis=-1)
 
-    w = 1.0 / (1.0 + (dist / params.w_ref_m) ** 2)
-    w = np.where(occluded, w * (1.0 - params.gamma_occ), w)
-    w = np.where(visible, w, 0.0)
+    w = visible / (1.0 + (dist * (1.0 / params.w_ref_m)) ** 2)
+    w *= 1.0 - params.gamma_occ * occluded
     gain = w * np.exp(-params.alpha_d_per_m * dist) * inv_d * inv_d
-    flow = gain[..., None] * (tgt_v - v[..., None, :])
-    beta = _beta(params)[sector]
-    of = np.sum(beta[..., None] * flow, axis=-2)
+    dv = tgt_v - v[..., None, :]
+    flow = gain[..., None] * dv
+    of = np.einsum("...m,...mi->...i", _beta(params)[sector] * gain, dv)
     return Perception(rel, dist, visible, sector, occluded, w, flow, of)
 
 

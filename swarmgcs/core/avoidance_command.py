@@ -1,0 +1,126 @@
+"""One tick of perception → avoidance field → blending (article §2.4.1–2.4.4, §2.5.2–2.5.3).
+
+The composition the simulator (and later the ground station) calls once per control tick. It is
+pure: arrays and parameters in, an :class:`AvoidanceCommand` out. The relative geometry of every
+vehicle to every target is computed once and shared by perception and the field, which is what
+keeps the whole step near 100 µs for 5 vehicles × (4 others + 15 obstacles + wall).
+
+Shapes: ``N`` vehicles, ``K`` obstacles, optional leading batch axes ``...``; mission frame, m,
+m/s, m/s². The tunnel geometry comes in as arrays (``C(t*)``, ``R(t*)``, the look-ahead point).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmgcs.core.avoidance import AvoidanceField, AvoidanceParams, _field_from
+from swarmgcs.core.blending import BlendingParams, avoidance_weight, blend, spatial_factor
+from swarmgcs.core.perception import (
+    KIND_OBSTACLE,
+    KIND_WALL,
+    PerceptionParams,
+    _perceive_from,
+    gather_targets,
+)
+
+Array = NDArray[np.float64]
+
+
+def wall_points(p: Array, closest: Array, radius_m: Array) -> Array:
+    """Nearest wall point ``C(t*) + R(t*)·(p − C(t*))^`` of each vehicle, ``(..., N, 3)`` m.
+
+    The static target that stands for ``OF_env`` (§2.4.1, spec Choice). On the centreline the
+    direction is undefined; +y (left) is used.
+    """
+    out = p - closest
+    d = np.sqrt(np.einsum("...i,...i->...", out, out))
+    on_axis = d < 1e-9
+    if np.any(on_axis):
+        out = np.where(on_axis[..., None], np.array([0.0, 1.0, 0.0]), out)
+        d = np.where(on_axis, 1.0, d)
+    return closest + out * (radius_m / d)[..., None]
+
+
+@dataclass(frozen=True)
+class AvoidanceCommand:
+    """Result of :func:`avoidance_command`.
+
+    ``u`` ``(..., N, 3)`` m/s²: the command to send, ``sat(ρ_form·u_track + ρ_avoid·F_OF, a_max)``;
+    ``rho_form, rho_avoid`` ``(..., N)``; ``f_of`` ``(..., N, 3)`` m/s²; ``of`` ``(..., N, 3)``;
+    ``field``: the §2.4.2–2.4.4 parts (broadcast ``field.r`` and ``field.t`` to the neighbours);
+    ``d_obs_m`` ``(..., N)`` nearest-obstacle centre distance; ``density`` ``(..., N)`` §3.1.2 ρ(x).
+    """
+
+    u: Array
+    rho_form: Array
+    rho_avoid: Array
+    f_of: Array
+    of: Array
+    field: AvoidanceField
+    d_obs_m: Array
+    density: Array
+
+
+def avoidance_command(
+    p: Array,
+    v: Array,
+    u_track: Array,
+    obstacle_centres: Array,
+    closest: Array,
+    radius_m: Array,
+    look_point: Array,
+    r_nb: Array,
+    t_nb: Array,
+    adjacency: Array,
+    progress: Array | float,
+    formation_diameter_m: float,
+    perception: PerceptionParams,
+    avoidance: AvoidanceParams,
+    blending: BlendingParams,
+    density_sigma_m: float = 5.0,
+) -> AvoidanceCommand:
+    """Perceive, build ``F_OF`` and blend it with the tracking command (§2.4.1–2.5.2).
+
+    ``p, v, u_track``: ``(..., N, 3)`` (``u_track`` the composite tracking law without its optical
+    term); ``obstacle_centres``: ``(K, 3)`` or ``(..., K, 3)``; ``closest``: ``C(t*)`` and
+    ``look_point``: ``(..., N, 3)``; ``radius_m``: ``R(t*)`` ``(..., N)``; ``r_nb, t_nb``: the
+    fields each vehicle last broadcast, ``(..., N, 3)``; ``adjacency``: ``(..., N, N)``;
+    ``progress``: ``t/T_total``; ``formation_diameter_m``: for the §2.5.3 narrow-section factor
+    ``γ_spatial`` with ``D_tunnel = 2R(t*)``; ``density_sigma_m``: σ of the §3.1.2 density (5 m).
+
+    Targets that repel (``R``, ``T``) are the other vehicles and the obstacles; perception sees
+    those and the nearest wall point. ``d_obs`` for ``f_env`` and ``ρ_avoid`` is the nearest
+    obstacle (centre distance), not the nearest vehicle: the cross's own 6–8 m spacing would
+    otherwise hold ``ρ_avoid`` near 0.3 all the way.
+    """
+    wall = wall_points(p, closest, radius_m)
+    tgt_p, tgt_v, valid, kind = gather_targets(p, v, obstacle_centres, wall)
+    rel = tgt_p - p[..., None, :]
+    dist = np.sqrt(np.einsum("...i,...i->...", rel, rel))
+    perc = _perceive_from(rel, dist, v, tgt_v, valid, perception)
+
+    obs_cols = kind == KIND_OBSTACLE
+    d_obs_all = dist[..., obs_cols]
+    if d_obs_all.shape[-1]:
+        d_obs = d_obs_all.min(axis=-1)
+        density = np.exp(d_obs_all * d_obs_all * (-0.5 / density_sigma_m**2)).sum(axis=-1)
+    else:
+        d_obs = np.full(dist.shape[:-1], np.inf)
+        density = np.zeros(dist.shape[:-1])
+
+    mask = valid & (kind != KIND_WALL)
+    fld = _field_from(
+        -rel, dist, p, v, mask, closest, radius_m, look_point, r_nb, t_nb, adjacency, d_obs,
+        progress, avoidance,
+    )
+    f_of = avoidance.k_of * perc.of + fld.f_avoid
+    d_tunnel = np.sqrt(np.einsum("...i,...i->...", p - closest, p - closest))
+    gamma = spatial_factor(2.0 * np.asarray(radius_m), formation_diameter_m)
+    rho_form, rho_avoid = avoidance_weight(
+        d_obs, np.asarray(radius_m) - d_tunnel, blending, density=density, gamma_spatial=gamma
+    )
+    u = blend(u_track, f_of, rho_form, rho_avoid, blending.a_max_mps2)
+    return AvoidanceCommand(u, rho_form, rho_avoid, f_of, perc.of, fld, d_obs, density)
