@@ -29,6 +29,7 @@ Readings taken where the article is silent or ambiguous (``docs/decisions.md``):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -77,6 +78,11 @@ class AvoidanceParams:
     task_gain: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, -1.0, 0.0)
     k_of: float = 0.6  # Table 1 k_f (optical-flow gain, the same role as k_OF)
 
+    @cached_property
+    def _weight_arrays(self) -> tuple[Array, Array, Array]:
+        return (np.asarray(self.alpha_base, dtype=float), np.asarray(self.env_gain, dtype=float),
+                np.asarray(self.task_gain, dtype=float))
+
     def __post_init__(self) -> None:
         if self.rotation not in ("tangential", "printed"):
             raise ValueError("rotation must be 'tangential' or 'printed'")
@@ -105,13 +111,15 @@ def _repulsion_from(
     away: Array, d: Array, mask: Array, params: AvoidanceParams
 ) -> tuple[Array, Array]:
     close = mask & (d < params.r_safe_m)
+    if not close.any():  # the common case away from obstacles: skip the arithmetic
+        return np.zeros(away.shape[:-2] + (3,)), close
     if params.repulsion_form == "linear":
         g = 1.0 - d * (1.0 / params.r_safe_m)
         g *= g
     else:
         g = 1.0 / np.maximum(d, 1e-6) - 1.0 / params.r_safe_m
         g *= g
-    mag = np.where(close, g * (params.kappa_r_mps2 / np.maximum(d, 1e-9)), 0.0)
+    mag = close * g * (params.kappa_r_mps2 / np.maximum(d, 1e-9))
     return np.einsum("...m,...mi->...i", mag, away), close
 
 
@@ -151,6 +159,8 @@ def _rotational_from(
     away: Array, d: Array, v: Array, close: Array, params: AvoidanceParams
 ) -> Array:
     # Σ_j c_j·(a_j × v) = (Σ_j c_j·a_j) × v, and ‖a × v‖² = ‖a‖²‖v‖² − (a·v)²: no per-target cross.
+    if not close.any():
+        return np.zeros(v.shape)
     speed2 = np.einsum("...i,...i->...", v, v)
     speed = np.sqrt(speed2)
     av = np.einsum("...mi,...i->...m", away, v)
@@ -159,7 +169,10 @@ def _rotational_from(
     dead = cn < params.dead_ahead_sin * dv
     active = close & (speed[..., None] >= params.v_min_mps)
     mag = np.where(active, params.kappa_t_mps2 * np.exp(-d * (1.0 / params.r_rot_m)), 0.0)
-    side = np.where(dead, mag, 0.0).sum(axis=-1)[..., None] * _left_of(v)
+    if dead.any():
+        side = (mag * dead).sum(axis=-1)[..., None] * _left_of(v)
+    else:
+        side = 0.0
     if params.rotation == "printed":
         coef = np.where(dead, 0.0, mag / np.maximum(cn, 1e-12))
         return _cross(np.einsum("...m,...mi->...i", coef, away), v) + side
@@ -188,12 +201,17 @@ def cooperative(r_nb: Array, t_nb: Array, adjacency: Array) -> Array:
     ``adjacency``: ``(..., N, N)`` ``A_im ≥ 0`` (diagonal ignored); ``|N_i|`` counts the
     neighbours with ``A_im > 0``. Zero for a vehicle without neighbours.
     """
-    a = np.array(adjacency, dtype=float, copy=True)
-    n = a.shape[-1]
-    a[..., np.arange(n), np.arange(n)] = 0.0
-    deg = np.sum(a > 0, axis=-1)
+    a = adjacency * _off_diagonal(adjacency.shape[-1])
+    deg = (a > 0).sum(axis=-1)
     s = a @ (r_nb + t_nb)
     return s / np.maximum(deg, 1)[..., None]
+
+
+@lru_cache(maxsize=16)
+def _off_diagonal(n: int) -> Array:
+    m = 1.0 - np.eye(n)
+    m.flags.writeable = False
+    return m
 
 
 def wall_repulsion(p: Array, closest: Array, radius_m: Array, params: AvoidanceParams) -> Array:
@@ -204,8 +222,8 @@ def wall_repulsion(p: Array, closest: Array, radius_m: Array, params: AvoidanceP
     ratio is clipped to [0, 1] so a vehicle outside the tube gets at most ``κ_w``.
     """
     inward = closest - p
-    d_t = _norm(inward)
-    ratio = np.clip(d_t / np.maximum(radius_m, 1e-9), 0.0, 1.0)
+    d_t = np.sqrt(np.einsum("...i,...i->...", inward, inward))
+    ratio = np.minimum(d_t / radius_m, 1.0)
     mag = params.kappa_w_mps2 * ratio**params.eta_wall
     return (mag / np.maximum(d_t, 1e-12))[..., None] * inward
 
@@ -226,7 +244,8 @@ def local_minimum(r: Array, w: Array, v: Array, params: AvoidanceParams) -> tupl
     ``λ → 1`` when the repulsion points straight against the motion.
     """
     rw = r + w
-    lam = -np.sum(rw * v, axis=-1) / (_norm(rw) * _norm(v) + params.eps)
+    nn = np.sqrt(np.einsum("...i,...i->...", rw, rw) * np.einsum("...i,...i->...", v, v))
+    lam = -np.einsum("...i,...i->...", rw, v) / (nn + params.eps)
     return lam, lam > params.lambda_th
 
 
@@ -259,20 +278,16 @@ def field_weights(
     clipped to [0, 1]. Columns in :data:`FIELDS` order (R, T, W, G, C). See the module docstring
     for ``f_env`` and ``f_task``.
     """
-    base = np.asarray(params.alpha_base)
-    e = np.asarray(params.env_gain)
-    s = np.asarray(params.task_gain)
     d_obs = np.asarray(d_obs_m, dtype=float)
-    near_obs = np.exp(-np.maximum(d_obs, 0.0) / params.env_length_m)
-    near_wall = np.exp(-np.maximum(d_wall_m, 0.0) / params.env_length_m)
     prox = np.empty(d_obs.shape + (5,))
-    prox[..., 0] = prox[..., 1] = prox[..., 4] = near_obs
-    prox[..., 2] = near_wall
+    prox[..., 0] = np.exp(np.maximum(d_obs, 0.0) * (-1.0 / params.env_length_m))
+    prox[..., 1] = prox[..., 4] = prox[..., 0]
+    prox[..., 2] = np.exp(np.maximum(d_wall_m, 0.0) * (-1.0 / params.env_length_m))
     prox[..., 3] = 0.0
-    f_env = 1.0 + e * prox
-    tau = np.clip(np.asarray(progress, dtype=float), 0.0, 1.0)
-    f_task = np.maximum(1.0 + s * tau[..., None], 0.0)
-    return base * f_env * f_task
+    base, e, s = params._weight_arrays
+    tau = min(max(float(progress), 0.0), 1.0) if np.ndim(progress) == 0 else np.clip(
+        np.asarray(progress, dtype=float), 0.0, 1.0)[..., None]
+    return (base + base * e * prox) * np.maximum(1.0 + s * tau, 0.0)
 
 
 @dataclass(frozen=True)
@@ -347,7 +362,11 @@ def _field_from(
     t = np.where(trapped[..., None], params.mu_local * t, t)
     d_wall = radius_m - _norm(closest - p)
     alpha = field_weights(d_obs_m, d_wall, progress, params)
-    f = np.einsum("...x,x...i->...i", alpha, np.stack([r, t, w, g, c]))
+    f = alpha[..., 0, None] * r
+    f += alpha[..., 1, None] * t
+    f += alpha[..., 2, None] * w
+    f += alpha[..., 3, None] * g
+    f += alpha[..., 4, None] * c
     return AvoidanceField(r, t, w, g, c, lam, trapped, alpha, f)
 
 

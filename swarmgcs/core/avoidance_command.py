@@ -12,6 +12,7 @@ m/s, m/s². The tunnel geometry comes in as arrays (``C(t*)``, ``R(t*)``, the lo
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,10 +21,11 @@ from swarmgcs.core.avoidance import AvoidanceField, AvoidanceParams, _field_from
 from swarmgcs.core.blending import BlendingParams, avoidance_weight, blend, spatial_factor
 from swarmgcs.core.perception import (
     KIND_OBSTACLE,
+    KIND_VEHICLE,
     KIND_WALL,
     PerceptionParams,
     _perceive_from,
-    gather_targets,
+    _valid_mask,
 )
 
 Array = NDArray[np.float64]
@@ -42,6 +44,15 @@ def wall_points(p: Array, closest: Array, radius_m: Array) -> Array:
         out = np.where(on_axis[..., None], np.array([0.0, 1.0, 0.0]), out)
         d = np.where(on_axis, 1.0, d)
     return closest + out * (radius_m / d)[..., None]
+
+
+@lru_cache(maxsize=64)
+def _kinds(n: int, k: int) -> NDArray[np.int64]:
+    kinds = np.full(n + k + 1, KIND_OBSTACLE)
+    kinds[:n] = KIND_VEHICLE
+    kinds[-1] = KIND_WALL
+    kinds.flags.writeable = False
+    return kinds
 
 
 @dataclass(frozen=True)
@@ -96,11 +107,23 @@ def avoidance_command(
     obstacle (centre distance), not the nearest vehicle: the cross's own 6–8 m spacing would
     otherwise hold ``ρ_avoid`` near 0.3 all the way.
     """
-    wall = wall_points(p, closest, radius_m)
-    tgt_p, tgt_v, valid, kind = gather_targets(p, v, obstacle_centres, wall)
-    rel = tgt_p - p[..., None, :]
+    # Relative geometry to every target, built in place (the layout of gather_targets).
+    n = p.shape[-2]
+    k = obstacle_centres.shape[-2]
+    batch = p.shape[:-2]
+    from_axis = p - closest
+    d_tunnel = np.sqrt(np.einsum("...i,...i->...", from_axis, from_axis))
+    rel = np.empty(batch + (n, n + k + 1, 3))
+    rel[..., :n, :] = p[..., None, :, :] - p[..., :, None, :]
+    rel[..., n : n + k, :] = obstacle_centres[..., None, :, :] - p[..., :, None, :]
+    rel[..., -1, :] = wall_points(p, closest, radius_m) - p
+    dv = np.empty(rel.shape)
+    dv[..., :n, :] = v[..., None, :, :] - v[..., :, None, :]
+    dv[..., n:, :] = -v[..., :, None, :]
+    valid = np.broadcast_to(_valid_mask(n, n + k + 1), batch + (n, n + k + 1))
+    kind = _kinds(n, k)
     dist = np.sqrt(np.einsum("...i,...i->...", rel, rel))
-    perc = _perceive_from(rel, dist, v, tgt_v, valid, perception)
+    perc = _perceive_from(rel, dist, v, dv, valid, perception)
 
     obs_cols = kind == KIND_OBSTACLE
     d_obs_all = dist[..., obs_cols]
@@ -111,13 +134,12 @@ def avoidance_command(
         d_obs = np.full(dist.shape[:-1], np.inf)
         density = np.zeros(dist.shape[:-1])
 
-    mask = valid & (kind != KIND_WALL)
+    mask = valid & (kind != KIND_WALL)  # R and T: vehicles and obstacles
     fld = _field_from(
         -rel, dist, p, v, mask, closest, radius_m, look_point, r_nb, t_nb, adjacency, d_obs,
         progress, avoidance,
     )
     f_of = avoidance.k_of * perc.of + fld.f_avoid
-    d_tunnel = np.sqrt(np.einsum("...i,...i->...", p - closest, p - closest))
     gamma = spatial_factor(2.0 * np.asarray(radius_m), formation_diameter_m)
     rho_form, rho_avoid = avoidance_weight(
         d_obs, np.asarray(radius_m) - d_tunnel, blending, density=density, gamma_spatial=gamma

@@ -68,10 +68,10 @@ def avoidance_weight(
     """
     d_o = np.asarray(d_obs_m, dtype=float)
     d_w = np.asarray(d_wall_m, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        expo = np.where(d_o > 0, params.lambda_obs_m2 / (d_o * d_o), np.inf) + np.where(
-            d_w > 0, params.lambda_wall_m2 / (d_w * d_w), np.inf
-        )
+    # d ≤ 0 (contact) → a huge exponent → φ = 1; d = inf → 0.
+    d_o = np.maximum(d_o, 1e-9)
+    d_w = np.maximum(d_w, 1e-9)
+    expo = params.lambda_obs_m2 / (d_o * d_o) + params.lambda_wall_m2 / (d_w * d_w)
     phi = 1.0 - np.exp(-expo)
     phi = phi * (1.0 + params.c_density * np.minimum(np.asarray(density, dtype=float), 1.0))
     rho_avoid = np.clip(phi, params.rho_min, 1.0)

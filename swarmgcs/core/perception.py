@@ -101,15 +101,13 @@ def heading(v: Array, v_min_mps: float) -> tuple[Array, Array]:
     is below ``v_min_mps``.
     """
     speed = np.sqrt(np.einsum("...i,...i->...", v, v))
-    axis = v / np.maximum(speed, 1e-12)[..., None]
     slow = speed < v_min_mps
-    if np.any(slow):
-        axis = np.where(slow[..., None], np.array([1.0, 0.0, 0.0]), axis)
+    axis = v / np.where(slow, 1.0, speed)[..., None]
+    if slow.any():
+        axis[slow] = (1.0, 0.0, 0.0)
     yaw = np.arctan2(v[..., 1], v[..., 0])
-    hslow = np.hypot(v[..., 0], v[..., 1]) < v_min_mps
-    if np.any(hslow):
-        yaw = np.where(hslow, 0.0, yaw)
-    return axis, yaw
+    hslow = v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] < v_min_mps * v_min_mps
+    return axis, np.where(hslow, 0.0, yaw)
 
 
 def gather_targets(
@@ -136,9 +134,17 @@ def gather_targets(
     if wall_points is not None:
         tgt_p[..., -1, :] = wall_points
         kinds[-1] = KIND_WALL
-    valid = np.ones(batch + (n, m), dtype=bool)
-    valid[..., np.arange(n), np.arange(n)] = False
+    valid = np.broadcast_to(_valid_mask(n, m), batch + (n, m))
     return tgt_p, tgt_v, valid, kinds
+
+
+@lru_cache(maxsize=64)
+def _valid_mask(n: int, m: int) -> NDArray[np.bool_]:
+    """``(n, m)`` True except each vehicle's own entry (column ``i`` of row ``i``); read-only."""
+    valid = np.ones((n, m), dtype=bool)
+    valid[np.arange(n), np.arange(n)] = False
+    valid.flags.writeable = False
+    return valid
 
 
 @dataclass(frozen=True)
@@ -182,13 +188,13 @@ def perceive(
     """
     rel = tgt_p - p[..., None, :]
     dist = np.sqrt(np.einsum("...i,...i->...", rel, rel))
-    return _perceive_from(rel, dist, v, tgt_v, valid, params)
+    return _perceive_from(rel, dist, v, tgt_v - v[..., None, :], valid, params)
 
 
 def _perceive_from(
-    rel: Array, dist: Array, v: Array, tgt_v: Array, valid: Array, params: PerceptionParams
+    rel: Array, dist: Array, v: Array, dv: Array, valid: Array, params: PerceptionParams
 ) -> Perception:
-    """:func:`perceive` from precomputed ``rel = p_j − p_i`` and ``dist = ‖rel‖``."""
+    """:func:`perceive` from precomputed ``rel = p_j − p_i``, ``dist = ‖rel‖``, ``dv = v_j − v_i``."""
     inv_d = 1.0 / np.maximum(dist, 1e-9)
     axis, yaw = heading(v, params.v_heading_min_mps)
     cos_fov = np.cos(np.radians(params.fov_deg) / 2.0) - 1e-12
@@ -215,7 +221,6 @@ def _perceive_from(
     w = visible / (1.0 + (dist * (1.0 / params.w_ref_m)) ** 2)
     w *= 1.0 - params.gamma_occ * occluded
     gain = w * np.exp(-params.alpha_d_per_m * dist) * inv_d * inv_d
-    dv = tgt_v - v[..., None, :]
     flow = gain[..., None] * dv
     of = np.einsum("...m,...mi->...i", _beta(params)[sector] * gain, dv)
     return Perception(rel, dist, visible, sector, occluded, w, flow, of)
