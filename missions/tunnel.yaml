@@ -154,3 +154,38 @@ perception:
 
 autopilot:
   personality: px4            # Reason: PX4 is the more common SITL; `--personality` overrides.
+
+# Issue 3: perception extras, avoidance field (§2.4.2-2.4.4) and blending (§2.5.2-2.5.3).
+# The article gives none of these; each was chosen on training seeds 0-999 (docs/decisions.md,
+# "Perception and avoidance", with the Monte Carlo numbers). k_OF is gains.k_f (Table 1).
+avoidance:
+  enabled: true               # Reason: issue 3; false flies the bare control core (for comparison).
+  alpha_d_per_m: 0.35         # Source: §2.4.1, alpha_d
+  w_ref_m: 3.5                # Source: §2.4.1, "detection priority sphere of about 3.5 m":
+                              #   w_ij = 1/(1 + (d/3.5)^2), the "inverse quadratic" weight.
+  gamma_occ: 0.95             # Reason: cos 18 deg; a 1 m sphere at 3-6 m subtends 10-20 deg.
+  sector_weights: []          # Source: §2.4.1 profile (4,5: 0.18; 3,6: 0.15; 1,8: 0.12; 2,7: 0.135)
+  r_safe_m: 6.0               # Reason: repulsion starts 4.3 m before d_safe = 1.7 m; < 8 m spacing.
+  kappa_r_mps2: 20.0          # Reason: 0.51 kappa_r at d_safe saturates a_max = 10 m/s^2.
+  repulsion_form: linear      # Reason: the printed (1 - d/r_safe)^2; the APF form lost on training seeds.
+  rotation: tangential        # Reason: the printed cross product stalls behind a dead-ahead sphere.
+  kappa_t_mps2: 4.0           # Reason: a sideways push a fifth of the repulsion's peak.
+  r_rot_m: 3.0                # Reason: rotation acts within ~the 3 m blind zone of the obstacle.
+  kappa_w_mps2: 6.0           # Reason: at the wall, 60 % of a_max toward the centreline.
+  eta_wall: 4.0               # Reason: (d/R)^4 stays under 10 % of kappa_w inside 56 % of the radius.
+  kappa_g_mps2: 0.5           # Reason: a weak pull along the tunnel; tracking does the steering.
+  lookahead_m: 10.0           # Reason: ~7 s ahead at the 1.5 m/s cruise.
+  lookahead_lane: true        # Reason: aim at C(t*+ds) plus one's own offset, not at the centreline,
+                              #   which would pull followers out of their slots.
+  lambda_th: 0.8              # Reason: repulsion within ~37 deg of straight against the motion.
+  mu_local: 2.0               # Reason: doubling T is enough to leave a head-on balance.
+  alpha_base: [1.0, 1.0, 1.0, 1.0, 0.5]   # Reason: R, T, W, G at par; C halves stale neighbour fields.
+  env_gain: [0.3, 0.3, 0.3, 0.0, 0.3]     # Source: §2.5.3, +25-35 % near obstacles (and walls for W).
+  env_length_m: 5.0           # Source: §3.1.2 sigma, the article's scale for "near".
+  task_gain: [0.0, 0.0, 0.0, -1.0, 0.0]   # Reason: the look-ahead fades out toward the goal.
+  rho_min: 0.05               # Reason: keeps W and G alive in open tunnel; biases tracking < 0.1 m.
+  lambda_obs_m2: 3.0          # Reason: rho_avoid = 0.5 at 2.1 m from a centre; training seeds.
+  lambda_wall_m2: 4.0         # Reason: rho_avoid = 0.08 for a follower 7 m from the wall, 0.5 at 2.4 m.
+  c_density: 0.3              # Source: §2.5.3, +25-35 % avoidance weight in dense regions.
+  urgent_rho: 0.5             # Reason: send at once when avoidance dominates the command...
+  urgent_tolerance_mps2: 0.3  # Reason: ...and it moved by half the normal 0.6 m/s^2 tolerance.

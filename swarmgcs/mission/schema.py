@@ -201,6 +201,51 @@ class PerceptionConfig:
 
 
 @dataclass(frozen=True)
+class AvoidanceConfig:
+    """Perception extras, avoidance field and blending (§2.4.1–2.4.4, §2.5.2–2.5.3; issue 3).
+
+    The article gives none of these except where marked; missions/tunnel.yaml says why each
+    default was chosen (training seeds 0–999; docs/decisions.md, "Perception and avoidance").
+    ``k_OF`` is ``gains.k_f`` (Table 1's optical-flow gain).
+    """
+
+    enabled: bool = True
+    # §2.4.1 perception (shell, FOV and sector count are in ``perception``)
+    alpha_d_per_m: float = param(0.35, ge=0.0)  # §2.4.1 α_d
+    w_ref_m: float = param(3.5, gt=0.0)  # §2.4.1 "priority sphere ≈ 3.5 m"
+    gamma_occ: float = param(0.95, ge=0.0, le=1.0)
+    sector_weights: tuple[float, ...] = ()  # () = the §2.4.1 profile
+    # §2.4.2 emergency repulsion and rotational field
+    r_safe_m: float = param(6.0, gt=0.0)
+    kappa_r_mps2: float = param(20.0, ge=0.0)
+    repulsion_form: Literal["linear", "inverse"] = "linear"
+    rotation: Literal["tangential", "printed"] = "tangential"
+    kappa_t_mps2: float = param(4.0, ge=0.0)
+    r_rot_m: float = param(3.0, gt=0.0)
+    # §2.4.3 wall, look-ahead, local minimum
+    kappa_w_mps2: float = param(6.0, ge=0.0)
+    eta_wall: float = param(4.0, gt=0.0)
+    kappa_g_mps2: float = param(0.5, ge=0.0)
+    lookahead_m: float = param(10.0, ge=0.0)
+    lookahead_lane: bool = True
+    lambda_th: float = param(0.8, ge=-1.0, le=1.0)
+    mu_local: float = param(2.0, ge=1.0)
+    # §2.4.4 hybrid weights for (R, T, W, G, C)
+    alpha_base: tuple[float, float, float, float, float] = (1.0, 1.0, 1.0, 1.0, 0.5)
+    env_gain: tuple[float, float, float, float, float] = (0.3, 0.3, 0.3, 0.0, 0.3)
+    env_length_m: float = param(5.0, gt=0.0)
+    task_gain: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, -1.0, 0.0)
+    # §2.5.2 blending, §2.5.3 density rule
+    rho_min: float = param(0.05, ge=0.0, le=1.0)
+    lambda_obs_m2: float = param(3.0, ge=0.0)
+    lambda_wall_m2: float = param(4.0, ge=0.0)
+    c_density: float = param(0.3, ge=0.0)
+    # Transmission: send at once when avoidance dominates and the command moved this far.
+    urgent_rho: float = param(0.5, ge=0.0, le=1.0)
+    urgent_tolerance_mps2: float = param(0.3, ge=0.0)
+
+
+@dataclass(frozen=True)
 class AutopilotConfig:
     personality: Literal["px4", "ardupilot"] = "px4"
 
@@ -227,6 +272,7 @@ class Mission:
     transmission: TransmissionConfig = TransmissionConfig()
     communication: CommunicationConfig = CommunicationConfig()
     perception: PerceptionConfig = PerceptionConfig()
+    avoidance: AvoidanceConfig = AvoidanceConfig()
     autopilot: AutopilotConfig = AutopilotConfig()
 
     def __post_init__(self) -> None:

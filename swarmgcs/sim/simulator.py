@@ -32,6 +32,7 @@ from swarmgcs.core.formation import (
 from swarmgcs.core.transmission import transmission_init, transmission_step
 from swarmgcs.core.trigger import progress_factor
 from swarmgcs.mission.schema import Mission
+from swarmgcs.sim.avoidance_layer import AvoidanceLayer
 from swarmgcs.sim.metrics import flight_metrics
 from swarmgcs.sim.trajectory import Trajectory
 from swarmgcs.world.world import World
@@ -46,6 +47,7 @@ class SimResult:
     trajectory: Trajectory
     world: World
     formup_time_s: float | None
+    avoidance: AvoidanceLayer | None = None  #: issue 3: ρ_avoid history, near-miss map
 
 
 class FormationGeometry:
@@ -92,6 +94,7 @@ def simulate(
     li, fol = geo.leader, geo.followers
     max_ticks = int(np.ceil(m.control.time_limit_s / dt)) + 1
     tr = Trajectory(tuple(v_.id for v_ in m.vehicles), li, max_ticks)
+    avoid = AvoidanceLayer(m, world, max_ticks) if m.avoidance.enabled else None
 
     ctrl = controller_init((n,), params)
     tx = transmission_init((n,))
@@ -134,7 +137,10 @@ def simulate(
             d_obs = np.full(n, np.inf)
         xi = progress_factor(t, geo.t_total_s, m.trigger)
         ctrl, out = aetipc_step(ctrl, e, ev, v, d_obs, t, xi, params)
-        tx, sent = transmission_step(tx, out.command_mps2, out.fired, t, m.transmission)
+        command, urgent = out.command_mps2, None
+        if avoid is not None:  # §2.5.2: blend in avoidance after the composite law (issue 3)
+            command, urgent = avoid.step(p, v, command, closest, t / geo.t_total_s, float(sigma), tx.held_mps2)
+        tx, sent = transmission_step(tx, command, out.fired, t, m.transmission, urgent=urgent)
         tr.record(t, p, v, p_d, v_d, tx.held_mps2, out.threshold_m, out.fired, sent)
 
         # --- goal: leader within tolerance of P_e, followers of their slots, held -----------
@@ -169,5 +175,7 @@ def simulate(
     wall = time.perf_counter() - wall_start
     metrics = flight_metrics(tr, world, reached, mission_time, wall)
     metrics["formup_time_s"] = formup_time
+    if avoid is not None:
+        metrics.update(avoid.metrics(dt))
     metrics["wall_time_s"] = time.perf_counter() - wall_start
-    return SimResult(metrics, tr.view(), world, formup_time)
+    return SimResult(metrics, tr.view(), world, formup_time, avoid)
