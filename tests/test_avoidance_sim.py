@@ -50,3 +50,23 @@ def test_event_policy_with_avoidance_keeps_rate_and_accuracy(flights):
     # Holding avoidance commands between transmissions costs accuracy; measured 1.37x on seed 42.
     assert ev["formation_error_p50_m"] <= 1.5 * per["formation_error_p50_m"]
     assert ev["collisions"]["total"] == 0 and per["collisions"]["total"] == 0
+
+
+def test_close_pass_map_lands_where_the_vehicles_passed(flights, tmp_path, mission):
+    from swarmgcs.sim.avoidance_layer import NEAR_MISS_M, RISK_CELL_M, RISK_X_M, RISK_Y_M
+    from swarmgcs.sim.avoidance_plots import risk_grid, write_avoidance_plots, write_bench_plots
+
+    r = flights["event"]
+    m = r.metrics
+    grid, used = risk_grid([m, m], 0.02)
+    assert used == 2
+    np.testing.assert_allclose(grid.sum(), m["near_miss_time_s"])  # mean over the two copies
+    # Every counted cell holds a vehicle position within NEAR_MISS_M + 1.5 m of an obstacle centre.
+    tr = r.trajectory
+    d = r.world.obstacles.centre_distances(tr.p).min(axis=-1)
+    close = tr.p[d - 1.5 < NEAR_MISS_M]
+    cells = {(int((x - RISK_X_M[0]) // RISK_CELL_M), int((y - RISK_Y_M[0]) // RISK_CELL_M)) for x, y in close[:, :2]}
+    assert {(ix, iy) for ix, iy, _ in m["near_miss_cells"]} <= cells
+    assert write_avoidance_plots(r, mission, tmp_path) == ["avoidance_topdown.png"]
+    assert write_bench_plots([m, m], mission, tmp_path) == ["collision_risk.png", "formation_error_cdf.png"]
+    assert all((tmp_path / f).stat().st_size > 10_000 for f in ("avoidance_topdown.png", "collision_risk.png"))

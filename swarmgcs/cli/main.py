@@ -67,6 +67,9 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         (args.out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         result.trajectory.save(args.out)
         write_plots(result.trajectory, result.world, args.out)
+        from swarmgcs.sim.avoidance_plots import write_avoidance_plots  # issue 3
+
+        write_avoidance_plots(result, mission, args.out)
     if args.json:
         print(json.dumps(metrics))
     else:
@@ -121,6 +124,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             for r in runs:
                 fh.write(json.dumps(r) + "\n")
         (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        from swarmgcs.sim.avoidance_plots import write_bench_plots  # issue 3
+
+        write_bench_plots(runs, mission, args.out)
     if args.json:
         print(json.dumps(summary))
     else:

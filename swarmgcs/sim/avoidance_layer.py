@@ -29,9 +29,9 @@ Array = NDArray[np.float64]
 RISK_X_M = (0.0, 100.0)
 RISK_Y_M = (-24.0, 46.0)
 RISK_CELL_M = 2.0
-#: A vehicle-tick counts as a near miss when its obstacle clearance (surface to surface) is
-#: below this: half the 2 m gap the layout guarantees between obstacles.
-NEAR_MISS_M = 1.0
+#: A vehicle-tick counts as a close pass when its obstacle clearance (surface to surface) is
+#: below this: a centre distance under 3.5 m, about twice d_safe = 1.7 m.
+NEAR_MISS_M = 2.0
 
 
 def params_from_mission(m: Mission) -> tuple[PerceptionParams, AvoidanceParams, BlendingParams]:
