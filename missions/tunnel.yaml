@@ -184,7 +184,8 @@ avoidance:
   env_length_m: 5.0           # Source: §3.1.2 sigma, the article's scale for "near".
   task_gain: [0.0, 0.0, 0.0, -1.0, 0.0]   # Reason: the look-ahead fades out toward the goal.
   rho_min: 0.05               # Reason: keeps W and G alive in open tunnel; biases tracking < 0.1 m.
-  lambda_obs_m2: 3.0          # Reason: rho_avoid = 0.5 at 2.1 m from a centre; training seeds.
+  lambda_obs_m2: 4.5          # Reason: rho_avoid = 0.5 at 2.5 m from a centre, 0.79 at d_safe; chosen on
+                              #   training seeds 0-47 (largest worst-run clearance with p90 <= 1.25 m).
   lambda_wall_m2: 4.0         # Reason: rho_avoid = 0.08 for a follower 7 m from the wall, 0.5 at 2.4 m.
   c_density: 0.3              # Source: §2.5.3, +25-35 % avoidance weight in dense regions.
   urgent_rho: 0.5             # Reason: send at once when avoidance dominates the command...

@@ -29,7 +29,7 @@ def test_weight_formula_and_monotone_in_proximity():
     _, ra = avoidance_weight(d_o, d_w, B)
     phi = 1 - math.exp(-(B.lambda_obs_m2 / 16 + B.lambda_wall_m2 / 49))
     np.testing.assert_allclose(ra, [phi])
-    _, ra_d = avoidance_weight(np.array([20.0, 10, 5, 3, 1.7]), np.full(5, np.inf), B)
+    _, ra_d = avoidance_weight(np.array([8.0, 5, 3, 2, 1.7]), np.full(5, np.inf), B)
     assert np.all(np.diff(ra_d) > 0)
     _, ra_w = avoidance_weight(np.full(5, np.inf), np.array([12.0, 8, 4, 2, 1]), B)
     assert np.all(np.diff(ra_w) > 0)

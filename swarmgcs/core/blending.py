@@ -34,8 +34,9 @@ class BlendingParams:
     # ρ_min: a floor keeps the wall and look-ahead fields alive in open tunnel; 5 % of F_OF
     # (≤ 0.5 m/s² with the default fields) biases formation tracking by well under 0.1 m.
     rho_min: float = 0.05
-    # λ_obs: φ = 0.5 at d_obs = 4.3 m, 0.99 at d_safe = 1.7 m (centre distances).
-    lambda_obs_m2: float = 13.0
+    # λ_obs: φ = 0.5 at d_obs = 2.5 m, 0.79 at d_safe = 1.7 m (centre distances); chosen on
+    # training seeds (docs/decisions.md, "Perception and avoidance").
+    lambda_obs_m2: float = 4.5
     # λ_wall: φ(d_wall = 7 m, a follower 8 m off-centre in the 15 m neck) ≈ 0.08; 0.5 at 2.4 m.
     lambda_wall_m2: float = 4.0
     c_density: float = 0.3  # §2.5.3: +25–35 % avoidance weight in dense regions

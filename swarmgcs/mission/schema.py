@@ -237,7 +237,7 @@ class AvoidanceConfig:
     task_gain: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, -1.0, 0.0)
     # §2.5.2 blending, §2.5.3 density rule
     rho_min: float = param(0.05, ge=0.0, le=1.0)
-    lambda_obs_m2: float = param(3.0, ge=0.0)
+    lambda_obs_m2: float = param(4.5, ge=0.0)
     lambda_wall_m2: float = param(4.0, ge=0.0)
     c_density: float = param(0.3, ge=0.0)
     # Transmission: send at once when avoidance dominates and the command moved this far.

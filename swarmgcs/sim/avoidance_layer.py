@@ -65,6 +65,9 @@ class AvoidanceLayer:
         self.perception, self.avoidance, self.blending = params_from_mission(mission)
         self.cfg = mission.avoidance
         self.tunnel = world.tunnel
+        # Arc length against t, tabulated once: the look-ahead is two interpolations a tick.
+        self._t_tab = np.linspace(0.0, 1.0, 2001)
+        self._s_tab = np.asarray(world.tunnel.arc_length(self._t_tab), dtype=float)
         self.obstacles = np.ascontiguousarray(world.obstacles.centres_m, dtype=float)
         self.gap_m = float(world.obstacles.radii_m.max()) + world.uav_radius_m if len(world.obstacles) else 0.0
         self.range_m = mission.communication.range_m
@@ -93,8 +96,8 @@ class AvoidanceLayer:
         where avoidance dominates (``ρ_avoid ≥ urgent_rho``) and the command moved by more than
         ``urgent_tolerance_mps2`` from what the vehicle holds.
         """
-        tun = self.tunnel
-        look = tun.centreline(tun.param_at(tun.arc_length(closest.t) + self.avoidance.lookahead_m))
+        s_star = np.interp(closest.t, self._t_tab, self._s_tab)
+        look = self.tunnel.centreline(np.interp(s_star + self.avoidance.lookahead_m, self._s_tab, self._t_tab))
         if self.cfg.lookahead_lane:  # keep each vehicle's own offset from the centreline
             look = look + (p - closest.point)
         diff = p[:, None, :] - p[None, :, :]
