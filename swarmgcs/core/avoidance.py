@@ -222,7 +222,10 @@ def wall_repulsion(p: Array, closest: Array, radius_m: Array, params: AvoidanceP
     ratio is clipped to [0, 1] so a vehicle outside the tube gets at most ``κ_w``.
     """
     inward = closest - p
-    d_t = np.sqrt(np.einsum("...i,...i->...", inward, inward))
+    return _wall_from(inward, np.sqrt(np.einsum("...i,...i->...", inward, inward)), radius_m, params)
+
+
+def _wall_from(inward: Array, d_t: Array, radius_m: Array, params: AvoidanceParams) -> Array:
     ratio = np.minimum(d_t / radius_m, 1.0)
     mag = params.kappa_w_mps2 * ratio**params.eta_wall
     return (mag / np.maximum(d_t, 1e-12))[..., None] * inward
@@ -351,16 +354,20 @@ def _field_from(
     d_obs_m: Array,
     progress: Array | float,
     params: AvoidanceParams,
+    d_tunnel: Array | None = None,
 ) -> AvoidanceField:
-    """:func:`avoidance_field` from precomputed ``away = p_i − p_j`` and ``d = ‖away‖``."""
+    """:func:`avoidance_field` from precomputed ``away = p_i − p_j``, ``d = ‖away‖`` and
+    (optionally) ``d_tunnel = ‖p − C(t*)‖``."""
     r, close = _repulsion_from(away, d, mask, params)
     t = _rotational_from(away, d, v, close, params)
-    w = wall_repulsion(p, closest, radius_m, params)
+    if d_tunnel is None:
+        d_tunnel = _norm(closest - p)
+    w = _wall_from(closest - p, d_tunnel, radius_m, params)
     g = lookahead(p, look_point, params)
     c = cooperative(r_nb, t_nb, adjacency)
     lam, trapped = local_minimum(r, w, v, params)
     t = np.where(trapped[..., None], params.mu_local * t, t)
-    d_wall = radius_m - _norm(closest - p)
+    d_wall = radius_m - d_tunnel
     alpha = field_weights(d_obs_m, d_wall, progress, params)
     f = alpha[..., 0, None] * r
     f += alpha[..., 1, None] * t

@@ -116,7 +116,11 @@ def avoidance_command(
     rel = np.empty(batch + (n, n + k + 1, 3))
     rel[..., :n, :] = p[..., None, :, :] - p[..., :, None, :]
     rel[..., n : n + k, :] = obstacle_centres[..., None, :, :] - p[..., :, None, :]
-    rel[..., -1, :] = wall_points(p, closest, radius_m) - p
+    # Nearest wall point minus p: (p − C)·(R/d_tunnel − 1); +y on the centreline (wall_points).
+    if np.any(d_tunnel < 1e-9):
+        rel[..., -1, :] = wall_points(p, closest, radius_m) - p
+    else:
+        rel[..., -1, :] = from_axis * (radius_m / d_tunnel - 1.0)[..., None]
     dv = np.empty(rel.shape)
     dv[..., :n, :] = v[..., None, :, :] - v[..., :, None, :]
     dv[..., n:, :] = -v[..., :, None, :]
@@ -125,9 +129,8 @@ def avoidance_command(
     dist = np.sqrt(np.einsum("...i,...i->...", rel, rel))
     perc = _perceive_from(rel, dist, v, dv, valid, perception)
 
-    obs_cols = kind == KIND_OBSTACLE
-    d_obs_all = dist[..., obs_cols]
-    if d_obs_all.shape[-1]:
+    d_obs_all = dist[..., n : n + k]  # the obstacle columns (gather_targets layout)
+    if k:
         d_obs = d_obs_all.min(axis=-1)
         density = np.exp(d_obs_all * d_obs_all * (-0.5 / density_sigma_m**2)).sum(axis=-1)
     else:
@@ -137,7 +140,7 @@ def avoidance_command(
     mask = valid & (kind != KIND_WALL)  # R and T: vehicles and obstacles
     fld = _field_from(
         -rel, dist, p, v, mask, closest, radius_m, look_point, r_nb, t_nb, adjacency, d_obs,
-        progress, avoidance,
+        progress, avoidance, d_tunnel,
     )
     f_of = avoidance.k_of * perc.of + fld.f_avoid
     gamma = spatial_factor(2.0 * np.asarray(radius_m), formation_diameter_m)
