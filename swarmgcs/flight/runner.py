@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Generator, Iterable
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -27,6 +26,7 @@ from swarmgcs.core.aetipc import aetipc_step, controller_init
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 from swarmgcs.core.transmission import transmission_init, transmission_step
 from swarmgcs.flight.outcome import FlightError, Outcome
+from swarmgcs.flight.status import SwarmStatus, VehicleStatus
 from swarmgcs.mavlink.codec import mavlink
 from swarmgcs.mavlink.link import Request, VehicleLink
 from swarmgcs.mission.schema import Mission
@@ -46,31 +46,10 @@ _TAKEOFF_MARGIN_M = 1.0
 _PRE_OFFBOARD_STREAM_S = 1.0
 #: A vehicle whose telemetry has been stale this many times `telemetry_stale_s` is lost.
 _LOST_FACTOR = 2.0
+#: After the shutdown's LAND is acknowledged, wait this long for a heartbeat (1 Hz) to show it.
+_CONFIRM_S = 2.5
 #: Extra ticks of trajectory room beyond the mission time limit (staging, hold at the goal).
 _TRAJECTORY_MARGIN_S = 60.0
-
-
-@dataclass
-class VehicleSnapshot:
-    id: int
-    role: str
-    link_ok: bool
-    telemetry_age_s: float
-    mode: str
-    armed: bool
-    error_m: float | None
-    triggers: int
-    setpoints: int
-    flags: tuple[str, ...] = ()
-
-
-@dataclass
-class Snapshot:
-    phase: str
-    mission_time_s: float
-    leader_progress: float
-    vehicles: list[VehicleSnapshot] = field(default_factory=list)
-    message: str = ""
 
 
 class FlightRunner:
@@ -78,9 +57,12 @@ class FlightRunner:
 
     ``names``: each vehicle's MAVLink URL, used in every message. ``events(kind, t_s, **fields)``
     receives phase changes, triggers, transmissions and failsafes (for the JSON-lines log).
+    ``stall_budget_s``: mission seconds the caller's loop may stall without sending (at speedup
+    K a wall-clock stall costs K times as much mission time); the keep-alive leaves room for it.
     """
 
-    def __init__(self, mission: Mission, world: World, names: list[str], events: EventSink | None = None) -> None:
+    def __init__(self, mission: Mission, world: World, names: list[str], events: EventSink | None = None,
+                 stall_budget_s: float = 0.0) -> None:
         if len(names) != len(mission.vehicles):
             raise ValueError(f"{len(names)} links for {len(mission.vehicles)} vehicles")
         self.mission = mission
@@ -111,6 +93,9 @@ class FlightRunner:
         self.tick_misses = 0
         self.ticks = 0
         self._progress = 0.0
+        self._arm_commanded = False
+        self.stall_budget_s = stall_budget_s
+        self.tick_inputs_s: list[float] = []  #: receive times of the telemetry the last tick used
 
     # --- the I/O boundary -----------------------------------------------------------------
     def receive(self, index: int, data: bytes, now_s: float, datagram: bool = False) -> list[Any]:
@@ -216,11 +201,18 @@ class FlightRunner:
         self.setpoints_sent[i] += 1
         self.links[i].accel_setpoint(accel_m, self.now_s)
 
+    def _keepalive_s(self) -> float:
+        """The swarm's keep-alive: every strategy's, and short enough that a loop stall of
+        ``stall_budget_s`` still lands inside the setpoint timeout (never under 0.1 s)."""
+        timeout = self.mission.autopilot.setpoint_timeout_s
+        strategies = [s for s in self.strategies if s is not None]
+        keep = min(s.keepalive_s for s in strategies) if strategies else timeout / 2.5
+        return max(0.1, min(keep, timeout - self.stall_budget_s))
+
     def _keepalive(self) -> None:
         """Outside the control loop (before OFFBOARD, between phases) keep the held setpoint alive."""
         for i in np.flatnonzero(self._streaming):
-            s = self.strategies[i]
-            if s is not None and self.now_s - self._last_sent_s[i] >= s.keepalive_s - 1e-9:
+            if self.strategies[i] is not None and self.now_s - self._last_sent_s[i] >= self._keepalive_s() - 1e-9:
                 self._send_setpoint(int(i), self._held[i])
 
     # --- the mission --------------------------------------------------------------------------
@@ -236,6 +228,11 @@ class FlightRunner:
                                   ap.connect_timeout_s,
                                   ", ".join(self.names[i] for i, l in enumerate(self.links) if l.telemetry.heartbeat_s is None)),
                               Outcome.CONNECT_FAILED)
+        shared = [f"{self.names[i]} (systems {', '.join(map(str, sorted({l.target[0]} | l.foreign_systems)))})"
+                  for i, l in enumerate(self.links) if l.foreign_systems and l.target is not None]
+        if shared:
+            raise FlightError("several vehicles answer on one link, so commands could reach the wrong one: "
+                              + "; ".join(shared) + ". Give each vehicle its own port.")
         for i, link in enumerate(self.links):
             s = strategy_for(link.telemetry.autopilot or 0, ap, self.names[i])
             self.strategies[i] = s
@@ -308,6 +305,7 @@ class FlightRunner:
                     f"{self.names[i]} in {self._strategy(i).mode_name(l.telemetry.custom_mode)}"
                     for i, l in enumerate(self.links) if not self._strategy(i).in_mode(l.telemetry.custom_mode, "offboard")))
         elif step == "arm":
+            self._arm_commanded = True
             yield from self._await(self._command(i, self._strategy(i).arm()) for i in range(n))
             yield from self._wait(lambda: all(l.telemetry.armed for l in self.links), 5.0,
                                   lambda: "vehicles did not report armed: " + ", ".join(
@@ -358,18 +356,30 @@ class FlightRunner:
                 raise FlightError(f"{self.names[i]}: disarmed in flight" + (f" ({link.recent_text(self.now_s)})" if link.recent_text(self.now_s) else ""))
 
     def _ticks(self) -> Generator[float, None, None]:
-        """Yield once per control tick (mission rate) with the tick's time; counts deadline misses."""
+        """Yield once per control tick with its time (else −1 while waiting).
+
+        A tick runs as soon as every vehicle has sent fresh telemetry within half a period of
+        when it is due (so the freshest state is used at once: low telemetry-to-setpoint
+        latency), and at the latest half a period after it was due. A tick that runs a whole
+        period or more late is a deadline miss; the schedule then restarts from now.
+        """
         dt = self.mission.dt_s
         next_tick = self.now_s
+        seen = [l.telemetry.position_s or -math.inf for l in self.links]
         while True:
-            while self.now_s < next_tick:
+            while True:
+                fresh = all((l.telemetry.position_s or -math.inf) > s for l, s in zip(self.links, seen))
+                if self.now_s >= next_tick + 0.5 * dt or (fresh and self.now_s >= next_tick - 0.5 * dt):
+                    break
                 yield -1.0
             late = self.now_s - next_tick
-            if late > dt:  # a whole tick late: count it and resynchronise
-                self.tick_misses += int(late // dt)
+            if late >= dt:
+                self.tick_misses += 1
                 next_tick = self.now_s
+            seen = [l.telemetry.position_s or -math.inf for l in self.links]
             self.ticks += 1
-            yield next_tick
+            self.tick_inputs_s = seen
+            yield self.now_s
             next_tick += dt
 
     def _staging(self) -> Phase:
@@ -380,7 +390,7 @@ class FlightRunner:
         targets = np.array([v.staging_m for v in m.vehicles], dtype=float)
         ctrl = controller_init((n,), plan.params)
         tx = transmission_init((n,))
-        keep = min(self._strategy(i).keepalive_s for i in range(n))
+        keep = self._keepalive_s()
         start = self.now_s
         self._streaming[:] = False  # the control loop sends from here on
         for t in self._ticks():
@@ -411,7 +421,7 @@ class FlightRunner:
         state = swarm_init(n, plan)
         state = state._replace(transmission=state.transmission._replace(held_mps2=self._held.copy(),
                                                                          t_sent_s=self._last_sent_s.copy()))
-        keep = min(self._strategy(i).keepalive_s for i in range(n))
+        keep = self._keepalive_s()
         cap = int((m.control.time_limit_s + _TRAJECTORY_MARGIN_S) * m.control.rate_hz) + 2
         self.trajectory = tr = Trajectory(tuple(v.id for v in m.vehicles), plan.leader, cap)
         start = self.now_s
@@ -443,43 +453,63 @@ class FlightRunner:
             yield
 
     def _shutdown(self) -> Phase:
-        """Safe stop then land for every airborne vehicle, each command acknowledged or retried."""
+        """Safe stop then land for every airborne vehicle, each command acknowledged or retried;
+        a vehicle armed on the ground is disarmed."""
         self._set_phase("shutdown")
         n = len(self.links)
-        airborne = [i for i in range(n) if self.links[i].target is not None and self.strategies[i] is not None
-                    and self._airborne(i)]
-        # Keep the vehicles' setpoint stream alive at zero acceleration until the stop is acknowledged,
-        # so PX4 does not fall into its own loss-of-offboard failsafe first.
+        known = [i for i in range(n) if self.links[i].target is not None and self.strategies[i] is not None]
+        airborne = [i for i in known if self._airborne(i)]
+        # Armed on the ground, by telemetry or because we asked (the heartbeat lags up to 1 s).
+        grounded = [i for i in known if i not in airborne and (self.links[i].telemetry.armed or self._arm_commanded)]
+        # Keep the setpoint stream alive at zero acceleration until the stop is acknowledged, so
+        # PX4 does not fall into its own loss-of-offboard failsafe first.
         self._held[:] = 0.0
-        for i in airborne:
-            self._streaming[i] = True
+        self._streaming[:] = False
+        self._streaming[airborne] = True
         failures: list[str] = []
+        stages: list[dict[int, Request]] = [
+            {i: self._command(i, self._strategy(i).arm(False)) for i in grounded},
+        ]
+        while not all(r.done for r in stages[0].values()):
+            yield
         for mode_of in (lambda s: s.safe_stop, lambda s: "land"):
-            reqs = {i: self._command(i, self._strategy(i).set_mode(mode_of(self._strategy(i)))) for i in airborne}
-            while not all(r.done for r in reqs.values()):
+            stages.append({i: self._command(i, self._strategy(i).set_mode(mode_of(self._strategy(i)))) for i in airborne})
+            while not all(r.done for r in stages[-1].values()):
                 yield
-            for i, r in reqs.items():
+            self._streaming[:] = False
+        # Confirm by heartbeat (1 Hz) that the landing is under way, so the logs end on it.
+        landing = [i for i in airborne if stages[-1][i].state == "done"]
+        deadline = self.now_s + _CONFIRM_S
+        while self.now_s < deadline and not all(
+                self._strategy(i).in_mode(self.links[i].telemetry.custom_mode, "land") for i in landing):
+            yield
+        for stage in stages:
+            for i, r in stage.items():
                 if r.state == "failed":
                     failures.append(r.error or r.label)
                     self._event("shutdown_failed", vehicle=self.mission.vehicles[i].id, reason=r.error)
-            self._streaming[:] = False
-        self._event("shutdown_done", vehicles=[self.mission.vehicles[i].id for i in airborne], failures=failures)
+        self._event("shutdown_done", airborne=[self.mission.vehicles[i].id for i in airborne],
+                    disarmed=[self.mission.vehicles[i].id for i in grounded], failures=failures)
         if failures:
             raise FlightError("safe stop incomplete: " + "; ".join(failures), self.outcome or Outcome.FAILED)
 
     # --- status ------------------------------------------------------------------------------
-    def snapshot(self) -> Snapshot:
-        snap = Snapshot(self.phase, self.formation_time_s, self._progress, message=self.error or "")
+    def status(self) -> SwarmStatus:
+        """What the live view shows: phase, progress, each vehicle's link, mode and error."""
         limit = self.mission.autopilot.telemetry_stale_s
+        elapsed = max(self.now_s, 1e-9)
+        rows = []
         for i, (vc, link) in enumerate(zip(self.mission.vehicles, self.links)):
             s = self.strategies[i]
             t = link.telemetry
             age = link.telemetry_age_s(self.now_s)
-            flags = tuple(f for f, on in (("STALE", age > limit and t.position_s is not None),
-                                          ("NO-HEARTBEAT", link.heartbeat_age_s(self.now_s) > 3.0)) if on)
-            snap.vehicles.append(VehicleSnapshot(
-                vc.id, "leader" if i == self.mission.leader_index else "follower",
-                link.heartbeat_age_s(self.now_s) < 3.0, age, s.mode_name(t.custom_mode) if s else "?", t.armed,
+            hb_ok = link.heartbeat_age_s(self.now_s) < 3.0  # MAVSDK's connection timeout
+            flags = tuple(f for f, on in (("STALE", math.isfinite(age) and age > limit),
+                                          ("LOST", not hb_ok and t.heartbeat_s is not None)) if on)
+            rows.append(VehicleStatus(
+                vc.id, "leader" if i == self.mission.leader_index else "follower", hb_ok,
+                age if math.isfinite(age) else 0.0, s.mode_name(t.custom_mode) if s else "?", t.armed,
                 None if self._error_m is None else float(self._error_m[i]), int(self.triggers[i]),
-                int(self.setpoints_sent[i]), flags))
-        return snap
+                float(self.setpoints_sent[i]) / elapsed, flags))
+        return SwarmStatus(self.mission.name, self.phase, self.formation_time_s, min(max(self._progress, 0.0), 1.0),
+                           tuple(rows), self.error or "")

@@ -1,0 +1,368 @@
+"""``swarmgcs fly``: the asyncio ground station around the sans-IO flight runner (issue 5).
+
+This layer only moves bytes and runs timers: transports deliver bytes to the runner, a timer
+steps it at the mission rate and sends what it wants sent, every message goes to the tlog, and
+Ctrl+C / SIGTERM / a fatal error turn into the runner's safe shutdown before the process exits.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import gc
+import json
+import signal
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from swarmgcs.errors import UsageError
+from swarmgcs.flight.outcome import Outcome
+from swarmgcs.flight.runner import FlightRunner
+from swarmgcs.mission.schema import Mission
+from swarmgcs.world.world import World
+
+#: After an interrupt the shutdown gets this long (wall s) before the process gives up.
+_SHUTDOWN_WALL_S = 20.0
+#: Wall seconds the loop may stall (a loaded host, a collection) without a vehicle missing its
+#: setpoint timeout: 75 ms covers the longest stall measured on the shared 2-core box with five
+#: busy processes but one (67 ms). It only shortens the keep-alive at speedup > 4.
+_STALL_BUDGET_WALL_S = 0.075
+#: The live view redraws at about 4 Hz; snapshots more often would be wasted.
+_VIEW_PERIOD_S = 0.25
+
+
+@dataclass(frozen=True)
+class FlyOptions:
+    urls: tuple[str, ...] | None = None  #: one per vehicle, mission order; None: the mission's or the emulator
+    speedup: float = 1.0
+    personality: str | None = None  #: the emulated autopilot (default: the mission's)
+    seed: int | None = None
+    out: Path | None = None
+    quiet: bool = False
+    port_offset: int = 0  #: shifts the emulator's ports (tests run beside a real SITL)
+    mission_path: Path | None = None  #: the mission file: the emulator runs in its own process from it
+    emulator_args: tuple[str, ...] = ()  #: extra ``sitl-bridge`` arguments (tests shorten the EKF start)
+
+
+@dataclass
+class FlyResult:
+    outcome: Outcome
+    error: str | None
+    metrics: dict[str, Any] | None
+    folder: Path
+
+
+class MissionClock:
+    """Mission seconds: wall seconds since start × speedup.
+
+    With ``follow_vehicles`` (speedup > 1: only the lock-stepped emulator runs faster than real
+    time) the clock never runs more than ``LEAD_S`` ahead of the newest vehicle time seen in
+    telemetry: when a loaded host slows the emulator's simulated time, the ground station slows
+    with it instead of seeing every link go stale. If no vehicle's time has advanced for
+    ``FREE_AFTER_WALL_S`` of wall time, the clock runs free again, so a total loss of telemetry is
+    still detected. Real autopilots run in real time (speedup 1): there the clock is the wall clock.
+    """
+
+    LEAD_S = 0.1  # mission s; well under the 0.5 s staleness limit
+    #: Wall s. The emulator was seen frozen for up to 0.75 s on a shared 2-core box with five
+    #: busy processes; 2 s rides that out and still flags a dead swarm within 2.5 s.
+    FREE_AFTER_WALL_S = 2.0
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, speedup: float, follow_vehicles: bool | None = None) -> None:
+        self._loop = loop
+        self._t0 = loop.time()
+        self.speedup = speedup
+        self.follow = speedup > 1.0 if follow_vehicles is None else follow_vehicles
+        self._offsets: dict[int, float] = {}
+        self._newest: float | None = None
+        self._newest_wall = 0.0
+        self._last = 0.0
+
+    def _free_s(self) -> float:
+        return (self._loop.time() - self._t0) * self.speedup
+
+    def observe(self, vehicle: int, time_boot_s: float) -> None:
+        """A vehicle reported its own time (LOCAL_POSITION_NED.time_boot_ms)."""
+        if vehicle not in self._offsets:
+            self._offsets[vehicle] = self.now_s() - time_boot_s
+        t = time_boot_s + self._offsets[vehicle]
+        if self._newest is None or t > self._newest:
+            self._newest = t
+            self._newest_wall = self._loop.time()
+
+    def now_s(self) -> float:
+        free = self._free_s()
+        if not self.follow or self._newest is None or self._loop.time() - self._newest_wall > self.FREE_AFTER_WALL_S:
+            now = free
+        else:
+            now = min(free, self._newest + self.LEAD_S)
+        self._last = max(self._last, now)  # never backwards
+        return self._last
+
+    def wall_s(self, mission_s: float) -> float:
+        return mission_s / self.speedup
+
+
+def resolve_urls(mission: Mission, options: FlyOptions) -> tuple[str, ...] | None:
+    """URLs from the command line, else from the mission, else None (fly the emulator)."""
+    if options.urls:
+        if len(options.urls) != len(mission.vehicles):
+            raise UsageError(f"--connect: {len(options.urls)} URLs for {len(mission.vehicles)} vehicles "
+                             "(give one per vehicle, in mission order)")
+        return tuple(options.urls)
+    urls = [v.url for v in mission.vehicles]
+    if all(urls):
+        return tuple(u for u in urls if u)
+    if any(urls):
+        raise UsageError("vehicles[].url: give a URL for every vehicle or for none (none flies the emulator)")
+    return None
+
+
+class EmulatorProcess:
+    """The embedded emulator as a child process, on the real simulators' loopback ports.
+
+    A process of its own, as PX4 or ArduPilot SITL would be: the emulator's physics and the
+    ground station's control loop then run on separate cores and cannot starve each other.
+    """
+
+    def __init__(self, mission_path: Path, personality: str, speedup: float, seed: int | None,
+                 port_offset: int, extra: tuple[str, ...], log_path: Path) -> None:
+        import sys
+
+        self.args = [sys.executable, "-m", "sitl_bridge", "--mission", str(mission_path), "--personality", personality,
+                     "--speedup", repr(speedup), "--port-offset", str(port_offset), *extra]
+        if seed is not None:
+            self.args += ["--seed", str(seed)]
+        self.log_path = log_path
+        self.proc: asyncio.subprocess.Process | None = None
+
+    async def start(self) -> None:
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._log = open(self.log_path, "wb", buffering=0)
+        self.proc = await asyncio.create_subprocess_exec(*self.args, stdin=asyncio.subprocess.DEVNULL,
+                                                         stdout=self._log, stderr=self._log)
+
+    @property
+    def exited(self) -> int | None:
+        return None if self.proc is None else self.proc.returncode
+
+    async def stop(self) -> None:
+        if self.proc is not None and self.proc.returncode is None:
+            self.proc.terminate()
+            try:
+                await asyncio.wait_for(self.proc.wait(), 5.0)
+            except asyncio.TimeoutError:
+                self.proc.kill()
+                await self.proc.wait()
+        self._log.close()
+
+
+def emulator_urls(personality: str, count: int, port_offset: int) -> tuple[str, ...]:
+    """Where the ground station listens or connects for each emulated vehicle (as for real SITL)."""
+    from sitl_bridge.config import PortPlan
+
+    ports = PortPlan(offset=port_offset)
+    if personality == "px4":
+        return tuple(f"udpin:127.0.0.1:{ports.px4(i)[0][1]}" for i in range(count))
+    return tuple(f"tcp:127.0.0.1:{ports.ardupilot(i)[0]}" for i in range(count))
+
+
+def emulator_in_process(mission: Mission, world: World, personality: str, speedup: float, port_offset: int = 0):
+    """The emulator inside this process (API use without a mission file)."""
+    from sitl_bridge.bridge import Bridge
+    from sitl_bridge.config import BridgeConfig, DynamicsConfig, PortPlan
+
+    lim = mission.limits
+    cfg = BridgeConfig(
+        count=len(mission.vehicles), personality=personality,  # type: ignore[arg-type]
+        speedup=speedup, homes_m=tuple(v.home_m for v in mission.vehicles), origin=mission.origin.geo(),
+        world=world, dynamics=DynamicsConfig(v_max_mps=lim.v_max_mps, a_max_mps2=lim.a_max_mps2),
+        ports=PortPlan(offset=port_offset),
+    )
+    return Bridge(cfg)
+
+
+async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
+    """Fly ``mission`` over MAVLink; returns how it ended. Every exit path runs the runner's
+    safe shutdown first, so no vehicle is left airborne and uncommanded."""
+    from swarmgcs.runtime.liveview import LiveView
+    from swarmgcs.runtime.recorder import RunRecorder
+    from swarmgcs.runtime.transport import open_transport, parse_url
+
+    loop = asyncio.get_running_loop()
+    world = mission.build_world(options.seed)
+    urls = resolve_urls(mission, options)
+    for u in urls or ():
+        parse_url(u)  # a bad URL fails before anything starts
+    folder = options.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S-{mission.name}")
+    ids = [v.id for v in mission.vehicles]
+    recorder = RunRecorder(folder, ids)  # first: a bad folder fails before anything starts
+    bridge: Any = None
+    if urls is None:
+        personality = options.personality or mission.autopilot.personality
+        if options.mission_path is not None:
+            bridge = EmulatorProcess(options.mission_path, personality, options.speedup, options.seed,
+                                     options.port_offset, options.emulator_args, folder / "emulator.log")
+        else:
+            bridge = emulator_in_process(mission, world, personality, options.speedup, options.port_offset)
+        try:
+            await bridge.start()
+        except BaseException:
+            recorder.close()
+            raise
+        urls = emulator_urls(personality, len(mission.vehicles), options.port_offset)
+    clock = MissionClock(loop, options.speedup)
+    runner = FlightRunner(mission, world, list(urls), recorder.event, stall_budget_s=_STALL_BUDGET_WALL_S * options.speedup)
+    recorder.event("start", 0.0, urls=list(urls), speedup=options.speedup, emulator=bridge is not None,
+                   seed=mission.seed if options.seed is None else options.seed)
+    datagram = [parse_url(u).kind in ("udpin", "udpout") for u in urls]
+    transports: list[Any] = [None] * len(urls)
+
+    def flush() -> None:
+        now_unix = time.time()
+        for i, data in runner.take_outgoing():
+            tr = transports[i]
+            if tr is not None:
+                tr.send(data)
+            recorder.record_mavlink(ids[i], data, now_unix)
+
+    latencies_ms: list[float] = []
+    counters = {"ticks": 0, "sent": 0}
+    pending = {"scheduled": False}
+
+    stalls = {"last": None, "max_ms": 0.0, "over_50ms": 0}
+
+    def pump() -> None:
+        """Step the runner now and send what it wants sent; measure telemetry-to-setpoint latency."""
+        pending["scheduled"] = False
+        wall = loop.time()
+        if stalls["last"] is not None:
+            gap_ms = (wall - stalls["last"]) * 1e3
+            stalls["max_ms"] = max(stalls["max_ms"], gap_ms)
+            stalls["over_50ms"] += gap_ms > 50.0
+        stalls["last"] = wall
+        if runner.done:
+            return
+        try:
+            runner.step(clock.now_s())
+            flush()
+        except Exception as exc:  # a bug or an I/O failure here: still bring the swarm down
+            recorder.event("fatal", clock.now_s(), error=repr(exc))
+            runner.interrupt(Outcome.FAILED)
+        sent = int(runner.setpoints_sent.sum())
+        if runner.ticks != counters["ticks"] and sent != counters["sent"] and runner.tick_inputs_s:
+            newest = max(runner.tick_inputs_s)
+            latencies_ms.append((clock.now_s() - newest) / options.speedup * 1e3)
+        counters["ticks"], counters["sent"] = runner.ticks, sent
+
+    def on_bytes(i: int):
+        def handler(data: bytes) -> None:
+            msgs = runner.receive(i, data, clock.now_s(), datagram[i])
+            boot = runner.links[i].telemetry.time_boot_s
+            if boot is not None:
+                clock.observe(i, boot)
+            now_unix = time.time()
+            for msg in msgs:
+                recorder.record_mavlink(ids[i], bytes(msg.get_msgbuf()), now_unix)
+            if msgs and not pending["scheduled"]:  # fresh telemetry: step as soon as the burst is in
+                pending["scheduled"] = True
+                loop.call_soon(pump)
+        return handler
+
+    def on_signal(outcome: Outcome) -> None:
+        recorder.event("signal", clock.now_s(), outcome=outcome.name)
+        runner.interrupt(outcome)
+
+    installed = []
+    for sig, outcome in ((signal.SIGINT, Outcome.INTERRUPTED), (signal.SIGTERM, Outcome.TERMINATED)):
+        try:
+            loop.add_signal_handler(sig, on_signal, outcome)
+            installed.append(sig)
+        except (NotImplementedError, RuntimeError, ValueError):  # not the main thread: no signals
+            pass
+
+    view = LiveView(enabled=not options.quiet)
+    view.start()
+    # Everything built so far lives for the whole flight: keep it out of the collector's scans,
+    # so a full collection cannot stall the 50 Hz loop (measured: stalls up to 0.2 s at 25 vehicles).
+    gc.collect()
+    gc.freeze()
+    ending_since: float | None = None
+    period_s = clock.wall_s(mission.dt_s) / 2.0  # also step on a timer: retries, deadlines
+    try:
+        for i, url in enumerate(urls):
+            transports[i] = await open_transport(url, on_bytes(i))
+        next_view = 0.0
+        while not runner.done:
+            if isinstance(bridge, EmulatorProcess) and bridge.exited is not None and runner.outcome is None:
+                recorder.event("emulator_exited", clock.now_s(), returncode=bridge.exited)
+                runner.interrupt(Outcome.FAILED)
+            pump()
+            if runner.outcome is not None and ending_since is None:
+                ending_since = loop.time()
+            if ending_since is not None and loop.time() - ending_since > _SHUTDOWN_WALL_S:
+                recorder.event("shutdown_timeout", clock.now_s())
+                break
+            if loop.time() >= next_view:
+                view.update(runner.status())
+                next_view = loop.time() + _VIEW_PERIOD_S
+            await asyncio.sleep(period_s)
+    except BaseException as exc:  # cancelled, KeyboardInterrupt, a bug: the safe stop still runs
+        recorder.event("fatal", clock.now_s(), error=repr(exc))
+        runner.interrupt(Outcome.INTERRUPTED if isinstance(exc, (asyncio.CancelledError, KeyboardInterrupt))
+                         else Outcome.FAILED)
+        deadline = loop.time() + _SHUTDOWN_WALL_S
+        while not runner.done and loop.time() < deadline:
+            pump()
+            try:
+                await asyncio.sleep(period_s)
+            except asyncio.CancelledError:
+                continue
+        raise
+    finally:
+        view.stop()
+        for sig in installed:
+            loop.remove_signal_handler(sig)
+        for tr in transports:
+            if tr is not None:
+                await tr.close()
+        if bridge is not None:
+            await bridge.stop()
+        outcome = runner.outcome or Outcome.FAILED
+        recorder.event("end", clock.now_s(), outcome=outcome.name, error=runner.error)
+        recorder.close()
+
+    metrics = _report(runner, world, folder, loop.time() - clock._t0, latencies_ms)
+    if metrics is not None:
+        metrics["loop_stall_max_ms"] = stalls["max_ms"]
+        metrics["loop_stalls_over_50ms"] = stalls["over_50ms"]
+    return FlyResult(outcome, runner.error, metrics, folder)
+
+
+def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float,
+            latencies_ms: list[float]) -> dict[str, Any] | None:
+    """The sim contract's metrics computed from telemetry, with the trajectory and the plots."""
+    tr = runner.trajectory
+    if tr is None or tr.length < 2:
+        return None
+    from swarmgcs.sim.metrics import flight_metrics
+    from swarmgcs.sim.plots import write_plots
+
+    view = tr.view()
+    metrics = flight_metrics(view, world, runner.reached_goal, runner.formation_time_s + runner.mission.dt_s, wall_s)
+    metrics["control_ticks"] = runner.ticks
+    metrics["control_tick_misses"] = runner.tick_misses
+    if latencies_ms:
+        import numpy as np
+
+        p50, p99 = np.percentile(latencies_ms, [50, 99])
+        metrics["telemetry_to_setpoint_ms"] = {"p50": float(p50), "p99": float(p99), "count": len(latencies_ms)}
+    (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    view.save(folder)
+    write_plots(view, world, folder)
+    return metrics
+
+
+def run_fly(mission: Mission, options: FlyOptions) -> FlyResult:
+    return asyncio.run(fly(mission, options))
