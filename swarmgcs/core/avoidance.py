@@ -364,9 +364,13 @@ def _field_from(
         d_tunnel = _norm(closest - p)
     w = _wall_from(closest - p, d_tunnel, radius_m, params)
     g = lookahead(p, look_point, params)
-    c = cooperative(r_nb, t_nb, adjacency)
+    if r_nb.any() or t_nb.any():
+        c = cooperative(r_nb, t_nb, adjacency)
+    else:  # nobody broadcast a field: C = 0 (the common case away from obstacles)
+        c = np.zeros(r_nb.shape)
     lam, trapped = local_minimum(r, w, v, params)
-    t = np.where(trapped[..., None], params.mu_local * t, t)
+    if trapped.any():
+        t = np.where(trapped[..., None], params.mu_local * t, t)
     d_wall = radius_m - d_tunnel
     alpha = field_weights(d_obs_m, d_wall, progress, params)
     f = alpha[..., 0, None] * r

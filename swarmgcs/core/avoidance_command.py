@@ -124,7 +124,9 @@ def avoidance_command(
     dv = np.empty(rel.shape)
     dv[..., :n, :] = v[..., None, :, :] - v[..., :, None, :]
     dv[..., n:, :] = -v[..., :, None, :]
-    valid = np.broadcast_to(_valid_mask(n, n + k + 1), batch + (n, n + k + 1))
+    valid = _valid_mask(n, n + k + 1)
+    if batch:
+        valid = np.broadcast_to(valid, batch + valid.shape)
     kind = _kinds(n, k)
     dist = np.sqrt(np.einsum("...i,...i->...", rel, rel))
     perc = _perceive_from(rel, dist, v, dv, valid, perception)

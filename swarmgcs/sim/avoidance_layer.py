@@ -108,10 +108,10 @@ class AvoidanceLayer:
             self.avoidance, self.blending, self.density_sigma_m,
         )
         self.r_nb, self.t_nb = out.field.r, out.field.t  # broadcast for next tick's C
-        moved = out.u - held
-        urgent = (out.rho_avoid >= self.cfg.urgent_rho) & (
-            np.einsum("ni,ni->n", moved, moved) > self.cfg.urgent_tolerance_mps2**2
-        )
+        urgent = out.rho_avoid >= self.cfg.urgent_rho
+        if urgent.any():
+            moved = out.u - held
+            urgent &= np.einsum("ni,ni->n", moved, moved) > self.cfg.urgent_tolerance_mps2**2
         if self.length < self.rho.shape[0]:
             self.rho[self.length] = out.rho_avoid
             self.length += 1
