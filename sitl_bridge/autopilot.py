@@ -18,10 +18,22 @@ from swarmgcs.world.frames import GeoOrigin, NedFrame, mission_to_geodetic
 from . import telemetry
 from .config import BridgeConfig
 from .estimate import SwarmEstimate
-from .mav import mavlink, new_codec
+from .guidance import Vec
+from .mav import Message, mavlink, new_codec
 from .personalities.base import (
-    ACCEPTED, DENIED, FAILED, FORCE_MAGIC, HOLD, IDLE, LAND, TAKEOFF, TEMPORARILY_REJECTED,
-    UNSUPPORTED, Mode, Personality, Setpoint,
+    ACCEPTED,
+    DENIED,
+    FAILED,
+    FORCE_MAGIC,
+    HOLD,
+    IDLE,
+    LAND,
+    TAKEOFF,
+    TEMPORARILY_REJECTED,
+    UNSUPPORTED,
+    Mode,
+    Personality,
+    Setpoint,
 )
 from .signing import Signing
 from .vehicle import GRAVITY_MPS2, Fleet
@@ -32,6 +44,10 @@ Out = list[tuple[int, bytes]]
 #: How far above its ground a vehicle must be to count as airborne (m). Reason: anything
 #: smaller than a landing gear's compression is still "on the ground".
 AIRBORNE_ALT_M = 0.05
+#: Vertical speed at touchdown above which the vehicle crashes (m/s). Reason: landings are
+#: flown at 0.5–0.7 m/s (LAND_SPEED, MPC_LAND_SPEED); a multicopter's gear takes ~2 m/s; 3 m/s
+#: into the ground breaks props, as a real vehicle or a Gazebo/SIM model would flip.
+CRASH_IMPACT_MPS = 3.0
 
 
 @dataclass
@@ -55,20 +71,30 @@ class Counters:
     unhandled: int = 0
     internal_errors: int = 0
     packets: int = 0
+    chunks: int = 0  # datagrams / TCP reads handed to receive_bytes
 
 
 class Autopilot:
     """One vehicle's autopilot: state machine, MAVLink endpoints on ``n_links`` links."""
 
-    def __init__(self, cfg: BridgeConfig, index: int, fleet: Fleet, personality_cls: type[Personality],
-                 origin: GeoOrigin, n_links: int = 2, estimate: SwarmEstimate | None = None) -> None:
+    def __init__(
+        self,
+        cfg: BridgeConfig,
+        index: int,
+        fleet: Fleet,
+        personality_cls: type[Personality],
+        origin: GeoOrigin,
+        n_links: int = 2,
+        estimate: SwarmEstimate | None = None,
+    ) -> None:
         self.cfg = cfg
         self.index = index
         self.sysid = index + 1
         self.fleet = fleet
         self.origin = origin
-        self.home_m = tuple(float(c) for c in fleet.p[index])
-        self.ned_frame = NedFrame(self.home_m, origin.x_bearing_deg)  # type: ignore[arg-type]
+        h = fleet.p[index]
+        self.home_m: Vec = (float(h[0]), float(h[1]), float(h[2]))
+        self.ned_frame = NedFrame(self.home_m, origin.x_bearing_deg)
         lat, lon, alt = mission_to_geodetic(np.array(self.home_m), origin)
         self.home_geodetic = (float(lat), float(lon), float(alt))
         self.estimate = estimate or SwarmEstimate(fleet, fleet.p.copy(), origin)
@@ -83,8 +109,14 @@ class Autopilot:
             if name in self.params:
                 self.params[name] = float(value)
         t = cfg.timing
-        self.ekf_origin_delay_s = p.default_ekf_origin_delay_s if t.ekf_origin_delay_s is None else t.ekf_origin_delay_s
-        self.land_disarm_delay_s = p.default_land_disarm_delay_s if t.land_disarm_delay_s is None else t.land_disarm_delay_s
+        self.ekf_origin_delay_s = (
+            p.default_ekf_origin_delay_s if t.ekf_origin_delay_s is None else t.ekf_origin_delay_s
+        )
+        self.land_disarm_delay_s = (
+            p.default_land_disarm_delay_s
+            if t.land_disarm_delay_s is None
+            else t.land_disarm_delay_s
+        )
         wait = p.default_wait_for_client if t.wait_for_client is None else t.wait_for_client
         self.signing = Signing(self.links)
         # Flight state.
@@ -100,7 +132,7 @@ class Autopilot:
         self.powered = True
         self.mode: Mode = p.boot_mode()
         self.behaviour = IDLE
-        self.hold_m = self.home_m
+        self.hold_m: Vec = self.home_m
         self.rtl_start_alt_m = 0.0
         self.takeoff_alt_m = 0.0
         self.setpoint: Setpoint | None = None
@@ -212,12 +244,12 @@ class Autopilot:
         return math.atan2(right, GRAVITY_MPS2), -math.atan2(fwd, GRAVITY_MPS2)
 
     # ------------------------------------------------------------------ outputs
-    def emit(self, link: int, msg: M.MAVLink_message) -> None:
+    def emit(self, link: int, msg: Message) -> None:
         if not self.powered or not self.links[link].connected:
             return
         self._out.append((link, msg.pack(self.links[link].codec)))
 
-    def emit_all(self, msg: M.MAVLink_message) -> None:
+    def emit_all(self, msg: Message) -> None:
         for i in range(len(self.links)):
             self.emit(i, msg)
 
@@ -242,13 +274,9 @@ class Autopilot:
             self.hold_m = self.position_true if self.airborne or self.armed else self.hold_m
             if b == "rtl":
                 self.rtl_start_alt_m = self.alt_rel_m
-        self.behaviour = b if self.armed or b == IDLE else self.behaviour_when_disarmed(b)
+        self.behaviour = b
         if changed and text:
             self.statustext(f"Mode {mode.name}")
-
-    @staticmethod
-    def behaviour_when_disarmed(b: str) -> str:
-        return b
 
     def event(self, what: str) -> None:
         self.events.append((self.now_s, what))
@@ -262,7 +290,7 @@ class Autopilot:
             self.hold_m = self.position_true
         self.fleet.thrust[self.index] = True
         self.behaviour = self.mode.behaviour if self.behaviour == IDLE else self.behaviour
-        self.statustext("Armed", M.MAV_SEVERITY_INFO)
+        self.statustext(self.personality.armed_text, M.MAV_SEVERITY_INFO)
 
     def disarm(self, reason: str = "") -> None:
         if not self.armed:
@@ -271,10 +299,11 @@ class Autopilot:
         self.fleet.thrust[self.index] = False
         self.fleet.a_cmd[self.index] = 0.0
         self.failsafe = None
-        self.statustext("Disarmed" + (f": {reason}" if reason else ""), M.MAV_SEVERITY_INFO)
+        text = self.personality.disarmed_text
+        self.statustext(text + (f" ({reason})" if reason else ""), M.MAV_SEVERITY_INFO)
 
-    def crash(self, what: str) -> None:
-        """Collision: disarmed, falls; STATUSTEXT says what it hit."""
+    def crash(self, what: str, text: str | None = None) -> None:
+        """Collision (or failure): disarmed, falls; STATUSTEXT says what it hit."""
         if self.crashed:
             return
         self.crashed = True
@@ -282,15 +311,14 @@ class Autopilot:
         self.armed = False
         self.fleet.thrust[self.index] = False
         self.behaviour = IDLE
-        self.statustext(f"Crash: hit {what}, disarming", M.MAV_SEVERITY_EMERGENCY)
+        self.event("crash")
+        self.statustext(text or f"Crash: hit {what}, disarming", M.MAV_SEVERITY_EMERGENCY)
 
     def fail(self, kind: str) -> None:
         """Injected vehicle failure: ``motor`` (falls, keeps talking) or ``power`` (silent)."""
+        self.crash(f"{kind} failure", f"Failure injected: {kind}, disarming")
         if kind == "power":
-            self.crash("nothing (power failure)")
             self.powered = False
-        else:
-            self.crash("nothing (motor failure)")
 
     def client_connected(self, link: int, now_s: float) -> None:
         """Transport: a TCP client connected on ``link``; ArduPilot SITL boots on the first."""
@@ -318,8 +346,11 @@ class Autopilot:
             self.counters.internal_errors += 1
 
     def after_step(self, now_s: float, impact_mps: float) -> None:
-        """After the physics step: landing detection, auto-disarm."""
+        """After the physics step: hard-impact crash, landing detection, auto-disarm."""
         self.now_s = now_s
+        if impact_mps > CRASH_IMPACT_MPS and not self.crashed and self.powered:
+            self.crash(f"the ground at {impact_mps:.1f} m/s")
+            return
         if self.armed:
             self.armed_time_s += self.fleet.dyn.step_s
             if self.airborne:
@@ -328,7 +359,10 @@ class Autopilot:
             elif self.landed and self.took_off:
                 if self.touchdown_s is None:
                     self.touchdown_s = now_s
-                if self.behaviour in (LAND, "descend", "rtl") and now_s - self.touchdown_s >= self.land_disarm_delay_s - 1e-9:
+                if (
+                    self.behaviour in (LAND, "descend", "rtl")
+                    and now_s - self.touchdown_s >= self.land_disarm_delay_s - 1e-9
+                ):
                     self.disarm("landed")
                     self.behaviour = IDLE
             elif self.landed and not self.took_off:
@@ -379,6 +413,7 @@ class Autopilot:
         self.now_s = now_s
         if not self.powered or not self.booted:
             return []
+        self.counters.chunks += 1
         codec = self.links[link].codec
         try:
             before = (codec.signing.reject_count, codec.signing.badsig_count)
@@ -411,9 +446,13 @@ class Autopilot:
         codec.expected_length = 8
 
     # ------------------------------------------------------------------ helpers for handlers
-    def ack(self, link: int, msg: M.MAVLink_message, command: int, result: int) -> None:
-        self.emit(link, M.MAVLink_command_ack_message(
-            command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+    def ack(self, link: int, msg: Message, command: int, result: int) -> None:
+        self.emit(
+            link,
+            M.MAVLink_command_ack_message(
+                command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+            ),
+        )
 
     def request_arm(self, arm: bool, force: bool, now_s: float) -> tuple[int, str | None]:
         if arm:
@@ -436,5 +475,14 @@ class Autopilot:
         return ACCEPTED, None
 
 
-__all__ = ["Autopilot", "Counters", "ACCEPTED", "DENIED", "FAILED", "TEMPORARILY_REJECTED",
-           "UNSUPPORTED", "FORCE_MAGIC", "HOLD"]
+__all__ = [
+    "Autopilot",
+    "Counters",
+    "ACCEPTED",
+    "DENIED",
+    "FAILED",
+    "TEMPORARILY_REJECTED",
+    "UNSUPPORTED",
+    "FORCE_MAGIC",
+    "HOLD",
+]

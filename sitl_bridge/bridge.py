@@ -2,7 +2,8 @@
 
 Python API (issue 5 uses it inside ``swarmgcs fly``; tests use the sync form)::
 
-    cfg = BridgeConfig(count=5, personality="px4", speedup=10.0, homes_m=(...), origin=GeoOrigin(...))
+    cfg = BridgeConfig(count=5, personality="px4", speedup=10.0, homes_m=(...),
+                       origin=GeoOrigin(...))
     bridge = Bridge(cfg)
     await bridge.start()
     bridge.vehicles[i].position_m, .velocity_m, .armed, .mode_name, .landed, .crashed
@@ -15,12 +16,14 @@ Python API (issue 5 uses it inside ``swarmgcs fly``; tests use the sync form)::
 from __future__ import annotations
 
 import asyncio
+import sys
 import threading
 from typing import Any
 
 from .clock import LockstepClock
 from .config import BridgeConfig
 from .faults import FaultyPipe
+from .personalities import PERSONALITIES
 from .sim import SwarmSim
 from .transport import MAX_DATAGRAM_BYTES, TcpEndpoint, UdpEndpoint
 
@@ -47,8 +50,9 @@ class Bridge:
     def __init__(self, cfg: BridgeConfig) -> None:
         self.cfg = cfg
         self.sim = SwarmSim(cfg)
+        self._udp = PERSONALITIES[cfg.personality].transport == "udp"
         self.clock = LockstepClock(cfg.dynamics.step_s, cfg.speedup)
-        self.endpoints: dict[tuple[int, int], Any] = {}
+        self.endpoints: dict[tuple[int, int], UdpEndpoint | TcpEndpoint] = {}
         self._pipes: dict[tuple[int, int, int], FaultyPipe] = {}
         for i in range(cfg.count):
             for link in (0, 1):
@@ -58,6 +62,8 @@ class Bridge:
                         seed = cfg.faults.seed * 100003 + i * 4 + link * 2 + d
                         self._pipes[(i, link, d)] = FaultyPipe(fault, seed)
         self._task: asyncio.Task | None = None
+        #: Steps that raised (should stay 0; the stepping goes on regardless).
+        self.errors = 0
         self._running = False
         self._thread: threading.Thread | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -87,7 +93,7 @@ class Bridge:
     def urls(self) -> list[str]:
         """Client MAVLink URLs of the primary link of each vehicle (pymavlink style)."""
         p = self.cfg.ports
-        if self.cfg.personality == "px4":
+        if self._udp:
             return [f"udpin:127.0.0.1:{p.px4(i)[0][1]}" for i in range(self.cfg.count)]
         return [f"tcp:127.0.0.1:{p.ardupilot(i)[0]}" for i in range(self.cfg.count)]
 
@@ -100,7 +106,7 @@ class Bridge:
 
     def _deliver(self, index: int, link: int, data: bytes) -> None:
         out = self.sim.receive(index, data, link)
-        if self.cfg.personality == "px4":
+        if self._udp:
             self.sim.vehicles[index].drop_partial(link)
         self._send(out)
 
@@ -120,7 +126,7 @@ class Bridge:
                 continue
             pipe = self._pipes.get((index, link, DOWN))
             for dgram in _chunks(packets):
-                for passed in ([dgram] if pipe is None else pipe.push(dgram, now)):
+                for passed in [dgram] if pipe is None else pipe.push(dgram, now):
                     ep.send(passed)
 
     def _drain_delayed(self) -> None:
@@ -141,26 +147,38 @@ class Bridge:
         """Open every endpoint, then start stepping."""
         p = self.cfg.ports
         for i in range(self.cfg.count):
-            if self.cfg.personality == "px4":
+            if self._udp:
                 for link, (local, remote) in enumerate(p.px4(i)):
-                    ep = UdpEndpoint(i, link, local, remote, self._on_receive)
-                    await ep.open()
-                    self.endpoints[(i, link)] = ep
+                    udp = UdpEndpoint(i, link, local, remote, self._on_receive)
+                    await udp.open()
+                    self.endpoints[(i, link)] = udp
             else:
                 for link, port in enumerate(p.ardupilot(i)):
-                    ep = TcpEndpoint(i, link, port, self._on_receive, self._on_connect)
-                    await ep.open()
-                    self.endpoints[(i, link)] = ep
+                    tcp = TcpEndpoint(i, link, port, self._on_receive, self._on_connect)
+                    await tcp.open()
+                    self.endpoints[(i, link)] = tcp
         self._running = True
         self.clock.start()
         self._task = asyncio.create_task(self._run())
 
     async def _run(self) -> None:
         while self._running:
-            for _ in range(self.clock.steps_due()):
-                if self._pipes:
-                    self._drain_delayed()
-                self._send(self.sim.step())
+            due = self.clock.steps_due()
+            for n in range(due):
+                if n:
+                    # Catching up: let the loop read what arrived before the next step, so
+                    # input is stamped with the sim time it arrived in.
+                    await asyncio.sleep(0)
+                    if not self._running:
+                        return
+                try:
+                    if self._pipes:
+                        self._drain_delayed()
+                    self._send(self.sim.step())
+                except Exception as exc:  # noqa: BLE001 - one bad step must not stop the swarm
+                    self.errors += 1
+                    if self.errors <= 3:
+                        print(f"sitl-bridge: step failed: {exc!r}", file=sys.stderr, flush=True)
                 self.clock.advance()
             await asyncio.sleep(self.clock.wall_until_next_step())
 
@@ -179,7 +197,7 @@ class Bridge:
         self.endpoints.clear()
         await asyncio.sleep(0)
 
-    async def __aenter__(self) -> "Bridge":
+    async def __aenter__(self) -> Bridge:
         await self.start()
         return self
 
@@ -187,12 +205,16 @@ class Bridge:
         await self.stop()
 
     # -- sync form for tests ---------------------------------------------------------------
-    def __enter__(self) -> "Bridge":
+    def __enter__(self) -> Bridge:
         loop = asyncio.new_event_loop()
         self._loop = loop
         self._thread = threading.Thread(target=loop.run_forever, name="sitl-bridge", daemon=True)
         self._thread.start()
-        asyncio.run_coroutine_threadsafe(self.start(), loop).result(timeout=10)
+        try:
+            asyncio.run_coroutine_threadsafe(self.start(), loop).result(timeout=10)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -207,6 +229,8 @@ class Bridge:
     def call(self, fn: Any, *args: Any) -> Any:
         """Run ``fn(*args)`` on the bridge's loop thread (sync form) and return its result."""
         assert self._loop is not None
+
         async def _do() -> Any:
             return fn(*args)
+
         return asyncio.run_coroutine_threadsafe(_do(), self._loop).result(timeout=10)

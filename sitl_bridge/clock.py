@@ -9,6 +9,7 @@ bursting, so simulated time runs slower than K× wall; the wall time so lost is 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 
@@ -18,14 +19,25 @@ class LockstepClock:
 
     step_s: float
     speedup: float
-    #: Largest wall-time backlog worked off in a burst (reason: 50 ms keeps a 50 Hz stream's
-    #: spacing intact at K=1 while absorbing scheduler jitter on a shared 2-core host).
-    max_catchup_wall_s: float = 0.05
-    wall: "callable[[], float]" = field(default=time.monotonic)  # type: ignore[valid-type]
+    #: Largest wall-time backlog worked off in a burst. Reason: on a shared 2-core host with two
+    #: CPU-bound neighbours the bridge was descheduled for up to ~150 ms at a time (measured
+    #: with tools/bench_bridge.py); 200 ms absorbs that, while a burst still bunches at most
+    #: 10 samples of a 50 Hz stream. Longer stalls slow sim time instead (``slip_wall_s``).
+    max_catchup_wall_s: float = 0.2
+    #: ... and never more than this much sim time in one burst. Reason: a burst runs sim time
+    #: faster than wall time, so a client streaming setpoints at wall rate (MAVSDK 20 Hz, a GCS
+    #: keep-alive at 2.5 Hz) would look silent to the autopilot's loss timers, which count sim
+    #: time; 0.1 s stays below PX4's 0.5 s offboard proof-of-life and COM_OF_LOSS_T.
+    max_catchup_sim_s: float = 0.1
+    wall: Callable[[], float] = field(default=time.monotonic)
     steps: int = 0
     slip_wall_s: float = 0.0
     _anchor_wall_s: float | None = None
     _anchor_steps: int = 0
+
+    def _now_wall(self) -> float:
+        clock: Callable[[], float] = self.wall
+        return clock()
 
     @property
     def now_s(self) -> float:
@@ -33,7 +45,7 @@ class LockstepClock:
         return self.steps * self.step_s
 
     def start(self) -> None:
-        self._anchor_wall_s = self.wall()
+        self._anchor_wall_s = self._now_wall()
         self._anchor_steps = self.steps
 
     def _target_steps(self, wall_s: float) -> int:
@@ -45,9 +57,10 @@ class LockstepClock:
         """How many steps to run now (0 if ahead); re-anchors when too far behind."""
         if self._anchor_wall_s is None:
             self.start()
-        now = self.wall()
+        now = self._now_wall()
         due = self._target_steps(now) - self.steps
-        max_burst = max(1, int(self.max_catchup_wall_s * self.speedup / self.step_s))
+        burst_sim_s = min(self.max_catchup_wall_s * self.speedup, self.max_catchup_sim_s)
+        max_burst = max(1, int(burst_sim_s / self.step_s + 1e-9))
         if due > max_burst:
             # Host is late: run a bounded burst and let sim time fall behind wall time.
             self.slip_wall_s += (due - max_burst) * self.step_s / self.speedup
@@ -65,12 +78,14 @@ class LockstepClock:
         """Wall seconds until the next step is due (≥ 0)."""
         if self._anchor_wall_s is None:
             return 0.0
-        next_wall = self._anchor_wall_s + (self.steps + 1 - self._anchor_steps) * self.step_s / self.speedup
-        return max(0.0, next_wall - self.wall())
+        next_wall = (
+            self._anchor_wall_s + (self.steps + 1 - self._anchor_steps) * self.step_s / self.speedup
+        )
+        return max(0.0, next_wall - self._now_wall())
 
     @property
     def lag_s(self) -> float:
         """Simulated seconds the clock is behind ``speedup × wall`` right now (≥ 0)."""
         if self._anchor_wall_s is None:
             return 0.0
-        return max(0.0, (self._target_steps(self.wall()) - self.steps) * self.step_s)
+        return max(0.0, (self._target_steps(self._now_wall()) - self.steps) * self.step_s)

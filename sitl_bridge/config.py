@@ -85,6 +85,40 @@ class FaultConfig:
     failures: tuple[VehicleFailure, ...] = ()
     seed: int = 0
 
+    @classmethod
+    def from_mapping(cls, d: Any) -> FaultConfig:
+        """From plain data, e.g. a mission's future ``emulator:`` section::
+
+            {"seed": 3,
+             "links": [{"vehicle": 1, "link": 0, "direction": "up", "loss": 0.2,
+                        "latency_s": 0.05, "outages_s": [[10, 15]]}],
+             "failures": [{"vehicle": 2, "at_s": 30, "kind": "motor"}]}
+
+        Accepts mappings or objects with those attributes (a frozen schema dataclass).
+        """
+
+        def get(o: Any, key: str, default: Any = None) -> Any:
+            return o.get(key, default) if isinstance(o, dict) else getattr(o, key, default)
+
+        rules = tuple(
+            LinkFaultRule(
+                LinkFault(
+                    float(get(r, "loss", 0.0)),
+                    float(get(r, "latency_s", 0.0)),
+                    tuple((float(a), float(b)) for a, b in get(r, "outages_s", ()) or ()),
+                ),
+                get(r, "vehicle"),
+                get(r, "link"),
+                get(r, "direction", "both"),
+            )
+            for r in get(d, "links", ()) or ()
+        )
+        failures = tuple(
+            VehicleFailure(int(get(f, "vehicle")), float(get(f, "at_s")), get(f, "kind", "motor"))
+            for f in get(d, "failures", ()) or ()
+        )
+        return cls(rules, failures, int(get(d, "seed", 0) or 0))
+
     def link_fault(self, vehicle: int, link: int, direction: str) -> LinkFault:
         for rule in self.links:
             if rule.matches(vehicle, link, direction):
@@ -127,19 +161,31 @@ class PortPlan:
     def check(self, count: int, personality: str) -> None:
         """Raise ValueError if ``count`` vehicles' ports collide or leave 1..65535.
 
-        PX4's own scheme collides from instance 40 on (14540+40 = 14580, instance 0's source
-        port), exactly as PX4 SITL would; move ``px4_offboard_local`` to fly more.
+        PX4's own scheme breaks from instance 10 on: instance 10's offboard link would go to
+        14540+10 = 14550, the port every instance's GCS link sends to, so one client would
+        hear two vehicles on one port (PX4 SITL does exactly that). From instance 40 the
+        offboard destination also meets instance 0's source port (14580). Move
+        ``px4_gcs_remote`` (and for 40+ ``px4_offboard_local``) to run more PX4 vehicles.
         """
         if personality == "px4":
             local = [p for i in range(count) for p in (self.px4(i)[0][0], self.px4(i)[1][0])]
-            remote = {self.px4(i)[0][1] for i in range(count)} | {self.px4(0)[1][1]}
+            offboard_remote = [self.px4(i)[0][1] for i in range(count)]
+            gcs_remote = self.px4(0)[1][1]
+            if gcs_remote in offboard_remote:
+                clash = offboard_remote.index(gcs_remote)
+                raise ValueError(
+                    f"{count} px4 vehicles: instance {clash}'s offboard "
+                    f"link would share port {gcs_remote} with the GCS link, as PX4 SITL's port "
+                    "scheme does past 10 instances; set PortPlan.px4_gcs_remote elsewhere"
+                )
+            ports = local + offboard_remote + [gcs_remote]
         else:
-            local = [p for i in range(count) for p in self.ardupilot(i)]
-            remote = set()
-        ports = local + sorted(remote)
+            ports = [p for i in range(count) for p in self.ardupilot(i)]
         if len(set(ports)) != len(ports):
-            raise ValueError(f"{count} {personality} vehicles: ports collide with this PortPlan "
-                             "(PX4's scheme allows 40 instances; set px4_offboard_local elsewhere)")
+            raise ValueError(
+                f"{count} {personality} vehicles: ports collide with this PortPlan "
+                "(PX4's scheme allows 40 source ports; set px4_offboard_local elsewhere)"
+            )
         if min(ports) < 1 or max(ports) > 65535:
             raise ValueError(f"{count} vehicles: ports out of range with offset {self.offset}")
 

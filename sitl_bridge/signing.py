@@ -62,7 +62,7 @@ def _check_signature(codec: Any, msgbuf: bytearray, src_system: int, src_compone
 class Signing:
     """The vehicle's signing key, applied to every link's codec."""
 
-    def __init__(self, links: list["Link"]) -> None:
+    def __init__(self, links: list[Link]) -> None:
         self._links = links
         self.key: bytes | None = None
 
@@ -75,7 +75,7 @@ class Signing:
         key = bytes(key)[:32].ljust(32, b"\0")
         if key == bytes(32):
             self.key = None
-            for i, link in enumerate(self._links):
+            for link in self._links:
                 s = link.codec.signing
                 s.secret_key = None
                 s.sign_outgoing = False
@@ -91,10 +91,3 @@ class Signing:
             s.allow_unsigned_callback = _allow_unsigned
             s.stream_timestamps = {}
             link.codec.check_signature = types.MethodType(_check_signature, link.codec)
-
-    def advance_time(self, unix_s: float) -> None:
-        """Keep the signing clock at least at wall-clock time, as MAVLink 2 signing requires."""
-        ts = int((unix_s - 1420070400) * 1e5)
-        for link in self._links:
-            if link.codec.signing.timestamp < ts:
-                link.codec.signing.timestamp = ts

@@ -107,10 +107,16 @@ class Personality(ABC):
     default_land_disarm_delay_s: float
     default_wait_for_client: bool
     honours_request_data_stream: bool = False
+    #: How the simulator serves its links: ``"udp"`` (PX4 SITL's mavlink UDP instances, one
+    #: datagram = whole packets) or ``"tcp"`` (ArduPilot SITL's TCP serial ports, a byte stream).
+    transport: str = "udp"
+    #: STATUSTEXT on arming / disarming by command.
+    armed_text: str = "Armed"
+    disarmed_text: str = "Disarmed"
     #: Message ids this autopilot never sends (requests for them are denied).
     unsupported_messages: frozenset[int] = frozenset()
 
-    def __init__(self, ap: "Autopilot") -> None:
+    def __init__(self, ap: Autopilot) -> None:
         self.ap = ap
 
     # -- tables -----------------------------------------------------------------------------
@@ -151,6 +157,10 @@ class Personality(ABC):
     @abstractmethod
     def preflight_disarm_s(self) -> float:
         """Armed on the ground without taking off for this long disarms (0 = never)."""
+
+    def gcs_heartbeat_counts(self, msg: object) -> bool:
+        """Whether this HEARTBEAT keeps the GCS-loss failsafe from firing (default: any GCS)."""
+        return int(msg.type) == mavlink.MAV_TYPE_GCS  # type: ignore[attr-defined]
 
     def mode_from_custom(self, custom_mode: int) -> Mode | None:
         for m in self.modes:
@@ -204,9 +214,16 @@ class Personality(ABC):
         if b == HOLD:
             return to_point(p, v, ap.hold_m, lim)
         if b == TAKEOFF:
-            return to_point(p, v, (ap.hold_m[0], ap.hold_m[1], ap.home_m[2] + ap.takeoff_alt_m), self.takeoff_limits())
+            return to_point(
+                p,
+                v,
+                (ap.hold_m[0], ap.hold_m[1], ap.home_m[2] + ap.takeoff_alt_m),
+                self.takeoff_limits(),
+            )
         if b in (LAND, DESCEND):
-            return descend(p, v, (ap.hold_m[0], ap.hold_m[1]), self.land_speed_mps(ap.alt_rel_m), lim)
+            return descend(
+                p, v, (ap.hold_m[0], ap.hold_m[1]), self.land_speed_mps(ap.alt_rel_m), lim
+            )
         if b == BRAKE:
             return brake(v, self.brake_gain_per_s(), lim.a_xy_mps2)
         if b == RTL:

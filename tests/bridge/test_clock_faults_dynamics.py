@@ -41,15 +41,16 @@ def test_slow_host_slows_sim_time_instead_of_skipping_steps():
     c.start()
     ran = 0
     for _ in range(10):
-        wall.t += 0.2  # each loop iteration takes 200 ms of wall time
+        wall.t += 0.5  # each loop iteration takes 500 ms of wall time
         n = c.steps_due()
         for _ in range(n):
             c.advance()
             ran += 1
-    # Never more than the burst limit (50 ms = 5 steps) per iteration, every step run in order.
-    assert ran == c.steps == 10 * 5
-    assert c.now_s == pytest.approx(0.5)
-    assert c.slip_wall_s == pytest.approx(2.0 - 0.5, abs=1e-6)  # wall time lost for good
+    # Never more than the burst limit (min(200 ms wall, 0.1 s sim) = 10 steps) per iteration,
+    # every step run in order.
+    assert ran == c.steps == 10 * 10
+    assert c.now_s == pytest.approx(1.0)
+    assert c.slip_wall_s == pytest.approx(5.0 - 1.0, abs=1e-6)  # wall time lost for good
     assert c.lag_s == 0.0  # re-anchored: not "behind", just slower
 
 
@@ -113,7 +114,10 @@ def test_fleet_lag_tracks_command_with_tau():
 
 
 def test_fleet_falls_with_motors_off_and_wind_pulls():
-    f = Fleet(np.array([[0, 0, 20.0], [0, 5, 20.0]]), DynamicsConfig(wind_mps=(2.0, 0, 0), wind_drag_per_s=0.5))
+    f = Fleet(
+        np.array([[0, 0, 20.0], [0, 5, 20.0]]),
+        DynamicsConfig(wind_mps=(2.0, 0, 0), wind_drag_per_s=0.5),
+    )
     f.landed[:] = False
     f.ground_z[:] = 0.0  # homes given airborne here; the ground is at z = 0
     f.thrust[:] = [False, True]
@@ -131,3 +135,42 @@ def test_position_noise_is_seeded_and_reported_only():
     assert np.array_equal(s1, s2)
     assert s1.std(axis=0) == pytest.approx([0.5, 0.5, 0.5], rel=0.1)
     assert np.allclose(f1.p, 0.0)
+
+
+def test_port_plan_refuses_px4_schemes_that_share_a_port():
+    from sitl_bridge.config import BridgeConfig, PortPlan
+
+    BridgeConfig(count=10, personality="px4")  # instances 0..9: fine, as on PX4 SITL
+    with pytest.raises(ValueError, match="instance 10's offboard link would share port 14550"):
+        BridgeConfig(count=11, personality="px4")
+    BridgeConfig(count=39, personality="px4", ports=PortPlan(px4_gcs_remote=13550))
+    with pytest.raises(ValueError, match="collide"):
+        BridgeConfig(count=41, personality="px4", ports=PortPlan(px4_gcs_remote=13550))
+    BridgeConfig(count=100, personality="ardupilot")  # 5760 + 10 i: no collisions
+    with pytest.raises(ValueError):
+        PortPlan(host="0.0.0.0")
+
+
+def test_fault_config_from_plain_data_as_a_mission_section_would_give_it():
+    from sitl_bridge.config import FaultConfig
+
+    fc = FaultConfig.from_mapping(
+        {
+            "seed": 3,
+            "links": [
+                {
+                    "vehicle": 1,
+                    "link": 0,
+                    "direction": "up",
+                    "loss": 0.2,
+                    "latency_s": 0.05,
+                    "outages_s": [[10, 15]],
+                }
+            ],
+            "failures": [{"vehicle": 2, "at_s": 30, "kind": "power"}],
+        }
+    )
+    assert fc.seed == 3
+    assert fc.link_fault(1, 0, "up") == LinkFault(0.2, 0.05, ((10.0, 15.0),))
+    assert fc.link_fault(1, 0, "down").is_clean and fc.link_fault(2, 0, "up").is_clean
+    assert fc.failures[0].vehicle == 2 and fc.failures[0].kind == "power"

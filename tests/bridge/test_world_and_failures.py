@@ -22,8 +22,12 @@ TICK = 0.01
 
 
 def _fly_to(d: Driver, sysid: int, ned, seconds: float, stop=None) -> None:
-    sp = lambda: d.send(M.MAVLink_set_position_target_local_ned_message(  # noqa: E731
-        0, sysid, 1, 1, POS_ONLY, *ned, 0, 0, 0, 0, 0, 0, 0, 0), sysid)
+    sp = lambda: d.send(  # noqa: E731
+        M.MAVLink_set_position_target_local_ned_message(
+            0, sysid, 1, 1, POS_ONLY, *ned, 0, 0, 0, 0, 0, 0, 0, 0
+        ),
+        sysid,
+    )
     for _ in range(int(seconds / 0.5)):
         d.run(0.5, every=sp)
         if stop is not None and stop():
@@ -120,10 +124,47 @@ def test_injected_failure_at_given_time(kind):
     d.run(20.0 - d.sim.now_s - TICK)
     assert ap.armed
     d.run(2 * TICK)
-    assert not ap.armed and ap.crashed
+    assert not ap.armed and ap.crashed and ap.crash_reason == f"{kind} failure"
+    assert [t for t, what in ap.events if what == "crash"] == [pytest.approx(20.0, abs=TICK + 1e-9)]
     out = d.run(3.0)  # falls 5 m in ~1 s
     assert ap.landed and ap.position_m[2] == 0.0
     if kind == "power":
         assert out == [] and not ap.powered  # silent
     else:
         assert d.last("HEARTBEAT", out).system_status == M.MAV_STATE_EMERGENCY
+
+
+def test_hitting_the_ground_hard_crashes_but_landing_does_not():
+    d = Driver(px4_cfg())
+    ap = d.vehicle()
+    _takeoff_offboard(d, 1, 6.0)
+    d.run(
+        3.0,
+        every=lambda: d.send(
+            M.MAVLink_set_position_target_local_ned_message(
+                0, 1, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, 0, 0, 3.0, 0, 0
+            )
+        ),
+    )  # 3 m/s² down, no flare
+    assert ap.crashed and ap.crash_reason.startswith("the ground at")
+    d2 = Driver(px4_cfg())
+    _takeoff_offboard(d2, 1, 3.0)
+    d2.command(M.MAV_CMD_NAV_LAND)
+    d2.run(10.0)
+    assert d2.vehicle().landed and not d2.vehicle().crashed
+
+
+def test_mission_emulator_section_faults_follow_cli_faults():
+    import types
+
+    mission = load_mission(MISSION)
+    section = {"failures": [{"vehicle": 3, "at_s": 5.0}], "links": [{"vehicle": 1, "loss": 1.0}]}
+    with_section = types.SimpleNamespace(
+        **{f: getattr(mission, f) for f in ("vehicles", "limits", "origin", "autopilot")},
+        build_world=mission.build_world,
+        emulator=section,
+    )
+    base = replace(px4_cfg(), faults=FaultConfig(failures=(VehicleFailure(2, 1.0, "power"),)))
+    cfg = config_from_mission(with_section, base)
+    assert [f.vehicle for f in cfg.faults.failures] == [2, 3]
+    assert cfg.faults.link_fault(1, 0, "up").loss == 1.0
