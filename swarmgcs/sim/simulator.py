@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from swarmgcs.core.dynamics import point_mass_step
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 from swarmgcs.mission.schema import Mission
+from swarmgcs.sim.avoidance_layer import AvoidanceLayer
 from swarmgcs.sim.metrics import flight_metrics
 from swarmgcs.sim.trajectory import Trajectory
 from swarmgcs.world.world import World
@@ -33,6 +34,7 @@ class SimResult:
     trajectory: Trajectory
     world: World
     formup_time_s: float | None
+    avoidance: AvoidanceLayer | None = None  #: issue 3: ρ_avoid history, close-pass map
 
 
 def simulate(
@@ -56,11 +58,12 @@ def simulate(
     max_ticks = int(np.ceil(m.control.time_limit_s / m.dt_s)) + 1
     tr = Trajectory(tuple(v_.id for v_ in m.vehicles), plan.leader, max_ticks)
     state = swarm_init(len(p), plan)
+    avoid = AvoidanceLayer(m, world, max_ticks) if m.avoidance.enabled else None
     reached = False
     next_progress = 1.0
     for k in range(max_ticks):
         t = k * m.dt_s
-        state, tick = swarm_step(state, plan, p, v, t)
+        state, tick = swarm_step(state, plan, p, v, t, avoidance=avoid.step if avoid else None)
         tr.record(t, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent)
         if tick.reached:
             reached = True
@@ -73,5 +76,7 @@ def simulate(
     mission_time = tr.t[tr.length - 1] + m.dt_s if tr.length else 0.0
     metrics = flight_metrics(tr, world, reached, mission_time, 0.0)
     metrics["formup_time_s"] = state.formup_time_s
+    if avoid is not None:
+        metrics.update(avoid.metrics(m.dt_s))
     metrics["wall_time_s"] = time.perf_counter() - wall_start
-    return SimResult(metrics, tr.view(), world, state.formup_time_s)
+    return SimResult(metrics, tr.view(), world, state.formup_time_s, avoid)

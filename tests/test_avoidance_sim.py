@@ -1,0 +1,72 @@
+"""Avoidance in the simulator (issue 3): a whole mission with obstacles in the formation's path."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from swarmgcs.sim.simulator import simulate
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def flights(mission):
+    off = replace(mission, avoidance=replace(mission.avoidance, enabled=False))
+    return {
+        "event": simulate(mission, 42, "event"),
+        "periodic": simulate(mission, 42, "periodic"),
+        "off": simulate(off, 2, "event"),
+        "on": simulate(mission, 2, "event"),
+    }
+
+
+def test_without_avoidance_the_cross_hits_obstacles_and_with_it_does_not(flights):
+    # Seed 2 puts obstacles in the followers' lanes: the bare core flies into them.
+    assert flights["off"].metrics["collisions"]["obstacle"] > 0
+    on = flights["on"].metrics
+    assert on["collisions"]["total"] == 0
+    assert on["min_obstacle_clearance_m"] >= 0.2  # centre distance ≥ d_safe = 1.7 m
+    assert on["reached_goal"]
+
+
+def test_avoidance_weight_rises_only_near_obstacles(flights):
+    r = flights["event"]
+    tr, av = r.trajectory, r.avoidance
+    rho = av.rho[: tr.length]
+    d = r.world.obstacles.centre_distances(tr.p).min(axis=-1)
+    assert np.all((rho >= 0.05 - 1e-12) & (rho <= 1.0))
+    assert (d < 3.0).any() and rho[d < 3.0].min() > 0.25  # near an obstacle avoidance has a large share
+    assert np.median(rho[d > 12.0]) < 0.1  # far from all of them formation dominates
+    assert av.metrics(0.02)["near_miss_time_s"] >= 0.0
+
+
+def test_event_policy_with_avoidance_keeps_rate_and_accuracy(flights):
+    ev, per = flights["event"].metrics, flights["periodic"].metrics
+    assert ev["setpoint_rate_hz"] <= 10.0
+    assert ev["formation_error_p50_m"] <= 1.0 and ev["formation_error_p90_m"] <= 2.5
+    # Holding avoidance commands between transmissions costs accuracy; measured 1.35x on seed 42.
+    assert ev["formation_error_p50_m"] <= 1.5 * per["formation_error_p50_m"]
+    assert ev["collisions"]["total"] == 0 and per["collisions"]["total"] == 0
+
+
+def test_close_pass_map_lands_where_the_vehicles_passed(flights, tmp_path, mission):
+    from swarmgcs.sim.avoidance_layer import NEAR_MISS_M, RISK_CELL_M, RISK_X_M, RISK_Y_M
+    from swarmgcs.sim.avoidance_plots import risk_grid, write_avoidance_plots, write_bench_plots
+
+    r = flights["event"]
+    m = r.metrics
+    grid, used = risk_grid([m, m], 0.02)
+    assert used == 2
+    np.testing.assert_allclose(grid.sum(), m["near_miss_time_s"])  # mean over the two copies
+    # Every counted cell holds a vehicle position within NEAR_MISS_M + 1.5 m of an obstacle centre.
+    tr = r.trajectory
+    d = r.world.obstacles.centre_distances(tr.p).min(axis=-1)
+    close = tr.p[d - 1.5 < NEAR_MISS_M]
+    cells = {(int((x - RISK_X_M[0]) // RISK_CELL_M), int((y - RISK_Y_M[0]) // RISK_CELL_M)) for x, y in close[:, :2]}
+    assert {(ix, iy) for ix, iy, _ in m["near_miss_cells"]} <= cells
+    assert write_avoidance_plots(r, mission, tmp_path) == ["avoidance_topdown.png"]
+    assert write_bench_plots([m, m], mission, tmp_path) == ["collision_risk.png", "formation_error_cdf.png"]
+    assert all((tmp_path / f).stat().st_size > 10_000 for f in ("avoidance_topdown.png", "collision_risk.png"))
