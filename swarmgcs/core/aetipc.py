@@ -85,8 +85,15 @@ def aetipc_step(
     trig, fired, threshold = trigger_step(state.trigger, e_norm, t_s, xi, params.trigger)
     integral = integral_update(state.integral_ms, e, params.dt_s, params.gains.i_max_ms)
     integral_eff = integral * integral_decay(v, params.gains.c_v_s2pm2)[..., None]
-    u_nt = between_trigger_law(e, ev, integral_eff, np.asarray(f_optical), np.asarray(f_consensus), params.gains)
-    u_imp = impulse_law(e, e_norm, d_obs_m, params.impulse, params.a_max_mps2)
-    u_term = terminal_law(e, e_norm, ev, params.terminal)
+    # The composite law picks one law per vehicle; only the laws some vehicle needs are
+    # evaluated (the same result as evaluating all three: each is elementwise per vehicle).
+    terminal = e_norm < params.terminal.d_term_m
+    zeros = np.zeros_like(e)
+    u_imp = impulse_law(e, e_norm, d_obs_m, params.impulse, params.a_max_mps2) if fired.any() else zeros
+    u_term = terminal_law(e, e_norm, ev, params.terminal) if (terminal & ~fired).any() else zeros
+    if (~terminal & ~fired).any():
+        u_nt = between_trigger_law(e, ev, integral_eff, np.asarray(f_optical), np.asarray(f_consensus), params.gains)
+    else:
+        u_nt = zeros
     u = composite_law(fired, e_norm, u_imp, u_term, u_nt, params.terminal.d_term_m)
     return ControllerState(trig, integral), StepOutput(saturate(u, params.a_max_mps2), fired, threshold, e_norm)

@@ -75,7 +75,7 @@ def avoidance_weight(
     expo = params.lambda_obs_m2 / (d_o * d_o) + params.lambda_wall_m2 / (d_w * d_w)
     phi = 1.0 - np.exp(-expo)
     phi = phi * (1.0 + params.c_density * np.minimum(np.asarray(density, dtype=float), 1.0))
-    rho_avoid = np.clip(phi, params.rho_min, 1.0)
+    rho_avoid = np.minimum(np.maximum(phi, params.rho_min), 1.0)  # np.clip, without its overhead
     rho_form = (1.0 - rho_avoid) * np.asarray(gamma_spatial, dtype=float)
     return rho_form, 1.0 - rho_form
 

@@ -6,6 +6,7 @@ recovery near the goal and the leader slowdown. Arrays ``(..., N, 3)`` / ``(...,
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -62,11 +63,19 @@ class ReferencePath:
     def at(self, s_m: float) -> tuple[Array, Array]:
         """Point ``(3,)`` and unit tangent ``(3,)`` at arc length ``s_m`` (clamped to the path)."""
         s = min(max(float(s_m), 0.0), self.length_m)
-        k = int(np.searchsorted(self.s_m, s, side="right")) - 1
-        k = min(max(k, 0), len(self.s_m) - 2)
-        w = (s - self.s_m[k]) / (self.s_m[k + 1] - self.s_m[k])
+        k = bisect.bisect_right(self._s_list, s) - 1  # a scalar lookup: bisect beats searchsorted
+        k = min(max(k, 0), len(self._s_list) - 2)
+        w = (s - self._s_list[k]) / (self._s_list[k + 1] - self._s_list[k])
         point = self.points_m[k] * (1.0 - w) + self.points_m[k + 1] * w
         return point, self.tangents[k] * (1.0 - w) + self.tangents[k + 1] * w
+
+    @property
+    def _s_list(self) -> list[float]:
+        cached = self.__dict__.get("_s_cache")
+        if cached is None:
+            cached = self.s_m.tolist()
+            object.__setattr__(self, "_s_cache", cached)
+        return cached
 
 
 class ReferenceState(NamedTuple):
@@ -92,7 +101,7 @@ def leader_reference_step(
     # v²/(2a) + v·Δt/2 = remaining (the discrete stopping distance).
     half_step = 0.5 * accel_mps2 * dt_s
     target = min(target, float(np.sqrt(2.0 * accel_mps2 * remaining + half_step**2)) - half_step)
-    dv = np.clip(target - ref.speed_mps, -accel_mps2 * dt_s, accel_mps2 * dt_s)
+    dv = min(max(target - ref.speed_mps, -accel_mps2 * dt_s), accel_mps2 * dt_s)
     speed = max(ref.speed_mps + float(dv), 0.0)
     s = min(ref.s_m + speed * dt_s, length_m)
     if s >= length_m:  # arrived: finish braking within the ramp (a few mm/s left at most)
@@ -109,8 +118,12 @@ def rotate_z(vectors: Array, heading_rad: Array | float) -> Array:
     """``R_z(θ)·δ`` for vectors ``(..., N, 3)`` and headings ``(...)`` (§2.5.1, Eq. 76)."""
     c = np.cos(heading_rad)[..., None]
     s = np.sin(heading_rad)[..., None]
-    x, y, z = vectors[..., 0], vectors[..., 1], vectors[..., 2]
-    return np.stack([c * x - s * y, s * x + c * y, np.broadcast_to(z, (c * x).shape)], axis=-1)
+    x, y = vectors[..., 0], vectors[..., 1]
+    out = np.empty(np.broadcast_shapes(vectors.shape, c.shape + (1,)))
+    out[..., 0] = c * x - s * y
+    out[..., 1] = s * x + c * y
+    out[..., 2] = vectors[..., 2]
+    return out
 
 
 def elastic_factor(radius_at_leader_m: Array | float, leader_speed_mps: Array | float, cfg: FormationConfig, v_max_mps: float) -> Array:
@@ -143,7 +156,7 @@ def slot_offsets(slots: Array, spacing_m: float, heading_rad: Array | float, sig
 def recovery_weight(p: Array, p_goal: Array, recovery_distance_m: float) -> Array:
     """Recovery factor ``λ = clip(1 − ‖p_i − p_goal,i‖/d_recovery, 0, 1)`` (§3.1.4), ``(..., N)``."""
     d = np.sqrt(np.einsum("...i,...i->...", p - p_goal, p - p_goal))
-    return np.clip(1.0 - d / recovery_distance_m, 0.0, 1.0)
+    return np.minimum(np.maximum(1.0 - d / recovery_distance_m, 0.0), 1.0)
 
 
 def follower_offsets(
@@ -169,4 +182,4 @@ def follower_offsets(
 def leader_slowdown(follower_error_m: Array, cfg: FormationConfig) -> Array:
     """``η = clip(d_spacing·α_slow / max_{i≠l}‖e_i‖, η_min, 1)`` (§3.1.4); input ``(..., N−1)``."""
     worst = np.max(follower_error_m, axis=-1)
-    return np.clip(cfg.spacing_m * cfg.slowdown_alpha / np.maximum(worst, 1e-9), cfg.slowdown_min, 1.0)
+    return np.minimum(np.maximum(cfg.spacing_m * cfg.slowdown_alpha / np.maximum(worst, 1e-9), cfg.slowdown_min), 1.0)

@@ -30,7 +30,7 @@ def impulse_law(e: Array, e_norm: Array, d_obs_m: Array, cfg: ImpulseConfig, a_m
     lost sign: the impulse softens near obstacles). ``d_obs_m``: distance to the nearest
     obstacle surface, ``(..., N)`` (inf without obstacles).
     """
-    gamma = np.clip(cfg.c_e_per_m * e_norm, 0.5, 1.0)
+    gamma = np.minimum(np.maximum(cfg.c_e_per_m * e_norm, 0.5), 1.0)
     mu = 1.0 / (1.0 + cfg.c_o * np.exp(-np.maximum(d_obs_m, 0.0) / cfg.d_ref_m))
     direction = e / np.maximum(e_norm, _TINY)[..., None]
     return saturate((cfg.k_base * gamma * mu)[..., None] * direction, a_max_mps2)

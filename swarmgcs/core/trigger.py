@@ -67,7 +67,7 @@ def trigger_step(
     threshold in force at this step, then the threshold is updated for the next.
     """
     history = np.concatenate([state.history_m[..., 1:], err_m[..., None]], axis=-1)
-    trend = err_m - history.mean(axis=-1)
+    trend = err_m - history.sum(axis=-1) * (1.0 / cfg.window)
     delta_final = final_threshold(state.delta_m, np.asarray(xi, float), cfg)
     fired = (err_m > delta_final) & ((t_s - state.t_last_s) > cfg.cooldown_s)
     t_last = np.where(fired, t_s, state.t_last_s)

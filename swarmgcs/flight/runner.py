@@ -469,7 +469,8 @@ class FlightRunner:
             self._error_m = tick.error_m
             self._progress = float(state.reference.s_m / plan.path.length_m)
             if tr.length < tr.capacity:
-                tr.record(tm, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent)
+                tr.record(tm, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent,
+                          tick.closest.t)
             self.formation_time_s = tm
             if tick.reached:
                 self.reached_goal = True

@@ -65,8 +65,10 @@ def flight_metrics(
     else:
         obstacle_events, min_obst, d_obs_centre = 0, np.inf, np.full(p.shape[:2], np.inf)
 
-    # Walls: closest points for all ticks at once (T, N).
-    c = world.tunnel.closest(p)
+    # Walls: closest points for all ticks at once (T, N); from the recorded t* where there is one
+    # (one Newton step from it is exact), else by a full search.
+    known = np.isfinite(tr.t_star)
+    c = world.tunnel.closest(p, t_guess=np.where(known, tr.t_star, 0.5)) if known.all() else world.tunnel.closest(p)
     wall_contact = c.in_section & (c.d_wall <= r_uav)
     wall_events = _rising_edges(wall_contact)
     wall_gap = np.where(c.in_section, c.d_wall - r_uav, np.inf)

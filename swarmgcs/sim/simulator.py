@@ -64,7 +64,7 @@ def simulate(
     for k in range(max_ticks):
         t = k * m.dt_s
         state, tick = swarm_step(state, plan, p, v, t, avoidance=avoid.step if avoid else None)
-        tr.record(t, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent)
+        tr.record(t, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent, tick.closest.t)
         if tick.reached:
             reached = True
             break

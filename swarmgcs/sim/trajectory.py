@@ -16,7 +16,9 @@ class Trajectory:
     """Per-tick records of N vehicles, preallocated for ``capacity`` ticks; ``length`` are filled.
 
     Mission frame, SI units. ``p``/``v``/``p_d``/``v_d``/``held`` are ``(T, N, 3)``;
-    ``fired``/``sent`` ``(T, N)`` bool; ``threshold`` ``(T, N)`` m.
+    ``fired``/``sent`` ``(T, N)`` bool; ``threshold`` ``(T, N)`` m; ``t_star`` ``(T, N)`` each
+    position's closest-point parameter on the centreline (NaN where not recorded), so the metrics
+    need not search for it again.
     """
 
     ids: tuple[int, ...]
@@ -32,6 +34,7 @@ class Trajectory:
     threshold: Array = field(init=False)
     fired: NDArray[np.bool_] = field(init=False)
     sent: NDArray[np.bool_] = field(init=False)
+    t_star: Array = field(init=False)
 
     def __post_init__(self) -> None:
         n, c = len(self.ids), self.capacity
@@ -41,9 +44,11 @@ class Trajectory:
         self.threshold = np.zeros((c, n))
         self.fired = np.zeros((c, n), dtype=bool)
         self.sent = np.zeros((c, n), dtype=bool)
+        self.t_star = np.full((c, n), np.nan)
 
     def record(self, t: float, p: Array, v: Array, p_d: Array, v_d: Array, held: Array,
-               threshold: Array, fired: NDArray[np.bool_], sent: NDArray[np.bool_]) -> None:
+               threshold: Array, fired: NDArray[np.bool_], sent: NDArray[np.bool_],
+               t_star: Array | None = None) -> None:
         k = self.length
         self.t[k] = t
         self.p[k] = p
@@ -54,13 +59,15 @@ class Trajectory:
         self.threshold[k] = threshold
         self.fired[k] = fired
         self.sent[k] = sent
+        if t_star is not None:
+            self.t_star[k] = t_star
         self.length = k + 1
 
     def view(self) -> "Trajectory":
         """A trimmed copy holding only the filled ticks."""
         out = Trajectory(self.ids, self.leader_index, self.length)
         out.length = self.length
-        for name in ("t", "p", "v", "p_d", "v_d", "held", "threshold", "fired", "sent"):
+        for name in ("t", "p", "v", "p_d", "v_d", "held", "threshold", "fired", "sent", "t_star"):
             setattr(out, name, getattr(self, name)[: self.length].copy())
         return out
 

@@ -26,8 +26,9 @@ _COARSE_SAMPLES = 129
 #: Newton iterations after the coarse grid: quadratic convergence from < 0.4 m away gives
 #: sub-micrometre error after 4 (tested against a 10⁶-point brute force to 1 mm).
 _NEWTON_ITERATIONS = 4
-#: Newton iterations from a warm start (last tick's t*, < 0.01 apart at 50 Hz): 2 give < 1 µm.
-_NEWTON_ITERATIONS_WARM = 2
+#: Newton iterations from a warm start (last tick's t*; a tick moves a vehicle ≤ 0.24 m at
+#: 12 m/s): one gives < 1 µm (measured: 3e-7 m after a 0.2 m move, 1e-10 m after 3 cm).
+_NEWTON_ITERATIONS_WARM = 1
 #: Samples of the arc-length table; the parabola is smooth, so linear interpolation between
 #: 4001 samples is exact to well under a millimetre.
 _ARC_SAMPLES = 4001
