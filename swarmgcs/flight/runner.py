@@ -32,6 +32,7 @@ from swarmgcs.flight.status import SwarmStatus, VehicleStatus
 from swarmgcs.mavlink.codec import mavlink
 from swarmgcs.mavlink.link import Request, VehicleLink
 from swarmgcs.mission.schema import Mission
+from swarmgcs.sim.avoidance_layer import AvoidanceLayer
 from swarmgcs.sim.trajectory import Trajectory
 from swarmgcs.world.world import World
 
@@ -94,6 +95,7 @@ class FlightRunner:
         self._error_m: Array | None = None
         self._stale = np.zeros(len(names), dtype=bool)
         self.trajectory: Trajectory | None = None
+        self.avoidance: AvoidanceLayer | None = None
         self.reached_goal = False
         self.formation_time_s = 0.0
         self.tick_misses = 0
@@ -449,6 +451,7 @@ class FlightRunner:
         keep = self._keepalive_s()
         cap = int((m.control.time_limit_s + _TRAJECTORY_MARGIN_S) * m.control.rate_hz) + 2
         self.trajectory = tr = Trajectory(tuple(v.id for v in m.vehicles), plan.leader, cap)
+        self.avoidance = AvoidanceLayer(m, self.world, cap) if m.avoidance.enabled else None
         start = self.now_s
         for t in self._ticks():
             if t < 0:
@@ -460,7 +463,8 @@ class FlightRunner:
             if tm > m.control.time_limit_s:
                 raise FlightError(f"the goal was not reached within the mission time limit ({m.control.time_limit_s:g} s)")
             # The swarm step's transmission clock is mission time; keep-alive from the strategies.
-            state, tick = swarm_step(state, plan, p, v, t, keep)
+            state, tick = swarm_step(state, plan, p, v, t, keep,
+                                     self.avoidance.step if self.avoidance is not None else None)
             for i in np.flatnonzero(tick.sent):
                 self._send_setpoint(int(i), tick.held_mps2[i])
                 self._event("setpoint", vehicle=m.vehicles[i].id, accel_m=tick.held_mps2[i].round(4).tolist(),

@@ -27,8 +27,10 @@ def _modes(flight):
 
 
 @pytest.mark.parametrize("personality", ["px4", "ardupilot"])
-def test_full_mission_lands_every_vehicle(clear_mission, personality):
-    f = InMemoryFlight(clear_mission, personality=personality)
+def test_full_mission_through_the_obstacles_lands_every_vehicle(mission, personality):
+    """The article's tunnel with its 15 obstacles (seed 42), avoidance on: the emulator crashes a
+    vehicle that touches anything, so reaching the goal means none did."""
+    f = InMemoryFlight(mission, seed=42, personality=personality)
     f.run(400)
     r = f.runner
     assert r.done and r.outcome is Outcome.COMPLETED, r.error
@@ -46,11 +48,12 @@ def test_full_mission_lands_every_vehicle(clear_mission, personality):
     else:
         assert params[(1, "GUID_TIMEOUT")] == 1.0 and params[(1, "GUID_OPTIONS")] == 48
     # metrics from telemetry, the sim's definitions
+    assert not any(ap.crashed for ap in f.sim.vehicles)
     m = flight_metrics(r.trajectory, f.world, r.reached_goal, r.formation_time_s, 0.0)
-    assert m["collisions"]["total"] == 0
+    assert m["collisions"]["total"] == 0 and m["min_obstacle_clearance_m"] >= 0.2
     assert m["setpoint_rate_hz"] <= 10.0
-    sim = simulate(clear_mission).metrics
-    assert m["formation_error_p50_m"] <= 1.25 * sim["formation_error_p50_m"] + 0.05
+    sim = simulate(mission, 42).metrics
+    assert abs(m["formation_error_p50_m"] - sim["formation_error_p50_m"]) <= 0.25 * sim["formation_error_p50_m"]
 
 
 def test_silent_url_fails_with_one_line_naming_it(clear_mission):

@@ -30,7 +30,7 @@ ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 
 @pytest.fixture(scope="module")
 def clear_yaml(tmp_path_factory) -> Path:
-    """The tunnel mission without obstacles (until avoidance lands a formation flies into them)."""
+    """The tunnel mission without obstacles, for the tests about links and shutdown."""
     text = TUNNEL_YAML.read_text()
     start = text.index("  bands:")
     end = text.index("  radial_fraction_max")
@@ -59,9 +59,9 @@ def _tlog_messages(path: Path, types: list[str]) -> list:
     return out
 
 
-def test_fly_embedded_px4_reaches_the_goal_and_lands(clear_yaml, tmp_path):
+def test_fly_embedded_px4_through_the_obstacles_reaches_the_goal_and_lands(tmp_path):
     out = tmp_path / "run"
-    proc = _fly([str(clear_yaml), "--speedup", SPEEDUP, "--json", "--quiet", "--out", str(out),
+    proc = _fly([str(TUNNEL_YAML), "--seed", "42", "--speedup", SPEEDUP, "--json", "--quiet", "--out", str(out),
                  "--port-offset", str(_offset())])
     assert proc.returncode == 0, proc.stderr
     m = json.loads(proc.stdout)
@@ -69,8 +69,9 @@ def test_fly_embedded_px4_reaches_the_goal_and_lands(clear_yaml, tmp_path):
     assert m["setpoint_rate_hz"] <= 10.0
     from swarmgcs.mission import load_mission
 
-    sim = simulate(load_mission(clear_yaml)).metrics
-    assert m["formation_error_p50_m"] <= 1.25 * sim["formation_error_p50_m"] + 0.02
+    sim = simulate(load_mission(TUNNEL_YAML), 42).metrics
+    assert abs(m["formation_error_p50_m"] - sim["formation_error_p50_m"]) <= 0.25 * sim["formation_error_p50_m"]
+    assert m["min_obstacle_clearance_m"] >= 0.2
     # the run folder: one readable tlog per vehicle, events, metrics, plots
     for vid in range(1, 6):
         hb = _tlog_messages(out / f"vehicle{vid}.tlog", ["HEARTBEAT"])
