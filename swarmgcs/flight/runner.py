@@ -14,7 +14,6 @@ the sequence reads top to bottom yet needs no event loop and no clock of its own
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Callable, Generator, Iterable
 from typing import Any
 
@@ -23,7 +22,7 @@ from numpy.typing import NDArray
 
 from swarmgcs.autopilots import AutopilotStrategy, strategy_for
 from swarmgcs.autopilots.base import CommandSpec, UnsupportedAutopilot
-from swarmgcs.core.aetipc import aetipc_step, controller_init
+from swarmgcs.core.aetipc import AetipcParams, aetipc_step, controller_init
 from swarmgcs.core.dynamics import predict_held
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 from swarmgcs.core.transmission import transmission_init, transmission_step
@@ -53,10 +52,29 @@ _LOST_FACTOR = 2.0
 _CONFIRM_S = 2.5
 #: Telemetry older than this is not extrapolated further (it is stale, and flagged).
 _MAX_PREDICTION_S = 0.5
-#: Setpoints remembered per vehicle: a second of them even at 50 Hz periodic sending.
-_HISTORY = 64
+#: Setpoints remembered per vehicle: more than the 0.5 s prediction window at 50 Hz.
+_HISTORY = 32
+#: Seconds after touchdown a vehicle may take to disarm itself (PX4 COM_DISARM_LAND 2 s,
+#: ArduPilot's LAND disarm; 10 s is ample) before the ground station disarms it.
+_AUTO_DISARM_S = 10.0
+#: A vehicle this high (m above home) is still flying: disarmed there, it fell.
+_LANDED_ALT_M = 0.5
 #: Extra ticks of trajectory room beyond the mission time limit (staging, hold at the goal).
 _TRAJECTORY_MARGIN_S = 60.0
+
+
+def landing_points(mission: Mission, tunnel: Any) -> Array:
+    """Where each vehicle lands after the goal, ``(N, 3)`` mission frame: the staging pattern
+    carried from before the entrance to beyond the exit (as far past P_e on the exit's axis as
+    the staging is before P_s, turned with the tunnel), so no vehicle descends onto another or
+    into the tunnel floor."""
+    from swarmgcs.core.formation import rotate_z
+
+    staging = np.array([v.staging_m for v in mission.vehicles], dtype=float)
+    lead = staging[mission.leader_index]
+    back = float(np.linalg.norm(lead - tunnel.centreline(0.0)))
+    rel = rotate_z(staging - lead, tunnel.heading(1.0) - tunnel.heading(0.0))
+    return tunnel.centreline(1.0) + back * tunnel.tangent(1.0) + rel
 
 
 class FlightRunner:
@@ -103,9 +121,10 @@ class FlightRunner:
         self._progress = 0.0
         self._arm_commanded = False
         self.stall_budget_s = stall_budget_s
-        #: Recent setpoints per vehicle (send time, acceleration), for the state prediction.
-        self._sent_times: list[deque[float]] = [deque(maxlen=_HISTORY) for _ in names]
-        self._sent_accels: list[deque[Array]] = [deque(maxlen=_HISTORY) for _ in names]
+        #: The last setpoints per vehicle, oldest first (send time; −inf where none yet), for the
+        #: state prediction: arrays, so a tick reads them without building any.
+        self._sent_times = np.full((len(names), _HISTORY), -np.inf)
+        self._sent_accels = np.zeros((len(names), _HISTORY, 3))
         self.tick_inputs_s: list[float] = []  #: receive times of the telemetry the last tick used
 
     # --- the I/O boundary -----------------------------------------------------------------
@@ -209,8 +228,10 @@ class FlightRunner:
     def _send_setpoint(self, i: int, accel_m: Array) -> None:
         self._held[i] = accel_m
         self._last_sent_s[i] = self.now_s
-        self._sent_times[i].append(self.now_s)
-        self._sent_accels[i].append(np.array(accel_m, dtype=float))
+        self._sent_times[i, :-1] = self._sent_times[i, 1:]
+        self._sent_times[i, -1] = self.now_s
+        self._sent_accels[i, :-1] = self._sent_accels[i, 1:]
+        self._sent_accels[i, -1] = accel_m
         self.setpoints_sent[i] += 1
         self.links[i].accel_setpoint(accel_m, self.now_s)
 
@@ -291,12 +312,31 @@ class FlightRunner:
         yield from self._formation()
 
         self._set_phase("finish")
+        if ap.finish == "land":
+            # A cross stacks vehicles above one another, some inside the tunnel: landing where
+            # they are would put one on another or into the tunnel floor. Leave the tunnel first.
+            yield from self._fly_to(landing_points(m, self.world.tunnel), ap.takeoff_timeout_s, "the landing points")
         mode = "land" if ap.finish == "land" else "hold"
         yield from self._await(self._command(i, self._strategy(i).set_mode(mode)) for i in range(n))
         self._streaming[:] = False
         if mode == "land":
-            yield from self._wait(lambda: not any(self._airborne(i) for i in range(n)), ap.land_timeout_s,
-                                  lambda: "vehicles still airborne after the landing timeout")
+            def check() -> bool:
+                for i, link in enumerate(self.links):
+                    t = link.telemetry
+                    if not t.armed and (t.relative_alt_m or 0.0) > _LANDED_ALT_M:
+                        raise FlightError(f"{self.names[i]}: disarmed {t.relative_alt_m:.1f} m up while landing"
+                                          + (f" ({link.recent_text(self.now_s)})" if link.recent_text(self.now_s) else ""))
+                return not any(self._airborne(i) for i in range(n))
+
+            yield from self._wait(check, ap.land_timeout_s, lambda: "vehicles still airborne after the landing timeout")
+            # Both autopilots disarm by themselves a few seconds after touchdown; a vehicle that
+            # has not after _AUTO_DISARM_S is disarmed, so the mission never ends armed.
+            landed_at = self.now_s
+            yield from self._wait(lambda: not any(l.telemetry.armed for l in self.links) or
+                                  self.now_s - landed_at >= _AUTO_DISARM_S, math.inf, lambda: "")
+            still = [i for i in range(n) if self.links[i].telemetry.armed]
+            yield from self._await(self._command(i, self._strategy(i).arm(False)) for i in still)
+            self._event("landed", disarmed_by_us=[m.vehicles[i].id for i in still])
 
     def _launch_step(self, step: str) -> Phase:
         m = self.mission
@@ -353,12 +393,12 @@ class FlightRunner:
         for i, link in enumerate(self.links):
             p[i], v[i] = link.state_m()
             measured = link.telemetry.sample_time_s
-            if measured is not None and self._sent_times[i]:
+            if measured is not None and np.isfinite(self._sent_times[i, -1]):
                 # to when a setpoint sent now takes effect: half a round trip from now
                 uplink = (link.telemetry.rtt_s or 0.0) / 2.0
                 start = max(measured, self.now_s - _MAX_PREDICTION_S)
-                p[i], v[i] = predict_held(p[i], v[i], start, self.now_s + uplink, np.array(self._sent_times[i]),
-                                          np.array(self._sent_accels[i]), uplink, v_max)
+                p[i], v[i] = predict_held(p[i], v[i], start, self.now_s + uplink, self._sent_times[i],
+                                          self._sent_accels[i], uplink, v_max)
             stale = link.telemetry_age_s(self.now_s)
             if stale > limit and not self._stale[i]:
                 self._stale[i] = True
@@ -411,12 +451,17 @@ class FlightRunner:
 
     def _staging(self) -> Phase:
         """Fly from the take-off point to the staging positions with the same AETIPC law."""
+        targets = np.array([v.staging_m for v in self.mission.vehicles], dtype=float)
+        yield from self._fly_to(targets, self.mission.autopilot.takeoff_timeout_s, "the staging positions")
+
+    def _fly_to(self, targets: Array, timeout_s: float, what: str) -> Phase:
+        """Fly every vehicle to a fixed point ``targets`` (N, 3) with the AETIPC law, until each
+        is within 1 m and under 0.5 m/s of it."""
         m = self.mission
         n = len(self.links)
-        plan = SwarmPlan.build(m, self.world, np.array(m.leader_vehicle.staging_m))
-        targets = np.array([v.staging_m for v in m.vehicles], dtype=float)
-        ctrl = controller_init((n,), plan.params)
-        tx = transmission_init((n,))
+        params = AetipcParams.from_mission(m)
+        ctrl = controller_init((n,), params)
+        tx = transmission_init((n,))  # its first tick sends to every vehicle
         keep = self._keepalive_s()
         start = self.now_s
         self._streaming[:] = False  # the control loop sends from here on
@@ -429,10 +474,10 @@ class FlightRunner:
             e = targets - p
             if (np.linalg.norm(e, axis=1) < _STAGING_TOLERANCE_M).all() and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all():
                 return
-            if t - start > m.autopilot.takeoff_timeout_s:
-                raise FlightError("staging positions not reached in time")
+            if t - start > timeout_s:
+                raise FlightError(f"{what} not reached in {timeout_s:g} s")
             d_obs = np.full(n, np.inf)
-            ctrl, out = aetipc_step(ctrl, e, -v, v, d_obs, t - start, 0.0, plan.params)
+            ctrl, out = aetipc_step(ctrl, e, -v, v, d_obs, t - start, 0.0, params)
             tx, sent = transmission_step(tx, out.command_mps2, out.fired, t, m.transmission, keep)
             for i in np.flatnonzero(sent):
                 self._send_setpoint(int(i), tx.held_mps2[i])

@@ -36,11 +36,15 @@ def test_full_mission_through_the_obstacles_lands_every_vehicle(mission, persona
     assert r.done and r.outcome is Outcome.COMPLETED, r.error
     assert r.reached_goal
     assert f.phases() == ["connect", "preflight", "configure", "launch", "staging", "formation", "finish"]
-    # every vehicle went through the tunnel and is down, disarmed, near the goal
-    for ap, goal in zip(f.sim.vehicles, ("goal",) * 5):
-        assert ap.landed and not ap.armed
+    # every vehicle went through the tunnel, left it and landed, disarmed, at its landing point
+    from swarmgcs.flight.runner import landing_points
+
+    land = landing_points(mission, f.world.tunnel)
     p = np.array([ap.position_true for ap in f.sim.vehicles])
-    assert np.linalg.norm(p[2, :2] - [90.0, 0.0]) < 1.5  # the leader over P_e
+    for i, ap in enumerate(f.sim.vehicles):
+        assert ap.landed and not ap.armed
+        assert np.linalg.norm(p[i, :2] - land[i, :2]) < 1.5 and p[i, 2] == pytest.approx(0.0, abs=0.05)
+    assert "goal" in f.kinds() and "landed" in f.kinds()
     # the loss-of-setpoint behaviour was set and read back
     params = {(e["vehicle"], e["name"]): e["value"] for k, _, e in f.events if k == "param"}
     if personality == "px4":
