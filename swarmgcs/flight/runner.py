@@ -64,17 +64,26 @@ _TRAJECTORY_MARGIN_S = 60.0
 
 
 def landing_points(mission: Mission, tunnel: Any) -> Array:
-    """Where each vehicle lands after the goal, ``(N, 3)`` mission frame: the staging pattern
-    carried from before the entrance to beyond the exit (as far past P_e on the exit's axis as
-    the staging is before P_s, turned with the tunnel), so no vehicle descends onto another or
-    into the tunnel floor."""
+    """Where each vehicle lands after the goal, ``(N, 3)`` mission frame.
+
+    The homes' ground pattern (distinct points by construction: vehicles boot there), carried
+    from before the entrance to beyond the exit (as far past P_e on the exit's axis as the
+    leader's staging is before P_s, turned with the tunnel), each at its staging altitude: no
+    vehicle descends onto another or into the tunnel floor, and vehicles that fly above one
+    another keep their altitude apart until they are over distinct points.
+    """
     from swarmgcs.core.formation import rotate_z
 
+    homes = np.array([v.home_m for v in mission.vehicles], dtype=float)
     staging = np.array([v.staging_m for v in mission.vehicles], dtype=float)
-    lead = staging[mission.leader_index]
-    back = float(np.linalg.norm(lead - tunnel.centreline(0.0)))
-    rel = rotate_z(staging - lead, tunnel.heading(1.0) - tunnel.heading(0.0))
-    return tunnel.centreline(1.0) + back * tunnel.tangent(1.0) + rel
+    li = mission.leader_index
+    back = float(np.linalg.norm(staging[li] - tunnel.centreline(0.0)))
+    rel = homes - homes[li]
+    rel[:, 2] = 0.0
+    rel = rotate_z(rel, tunnel.heading(1.0) - tunnel.heading(0.0))
+    out = tunnel.centreline(1.0) + back * tunnel.tangent(1.0) + rel
+    out[:, 2] = staging[:, 2]
+    return out
 
 
 class FlightRunner:
