@@ -431,8 +431,9 @@ class FlightRunner:
             if not t.armed:
                 raise FlightError(f"{self.names[i]}: disarmed in flight" + (f" ({link.recent_text(self.now_s)})" if link.recent_text(self.now_s) else ""))
 
-    def _ticks(self) -> Generator[float, None, None]:
-        """Yield once per control tick with its time (else −1 while waiting).
+    def _control_ticks(self) -> Generator[tuple[float, Array, Array] | None, None, None]:
+        """Yield ``(t, p, v)`` once per control tick (``None`` while waiting): the tick's time and
+        every vehicle's state now, after the mode and staleness checks.
 
         A tick runs as soon as every vehicle has sent fresh telemetry within half a period of
         when it is due (so the freshest state is used at once: low telemetry-to-setpoint
@@ -447,7 +448,7 @@ class FlightRunner:
                 fresh = all((l.telemetry.position_s or -math.inf) > s for l, s in zip(self.links, seen))
                 if self.now_s >= next_tick + 0.5 * dt or (fresh and self.now_s >= next_tick - 0.5 * dt):
                     break
-                yield -1.0
+                yield None
             late = self.now_s - next_tick
             if late >= dt:
                 self.tick_misses += 1
@@ -455,7 +456,9 @@ class FlightRunner:
             seen = [l.telemetry.position_s or -math.inf for l in self.links]
             self.ticks += 1
             self.tick_inputs_s = seen
-            yield self.now_s
+            self._check_modes()
+            p, v = self._states()
+            yield self.now_s, p, v
             next_tick += dt
 
     def _staging(self) -> Phase:
@@ -474,12 +477,11 @@ class FlightRunner:
         keep = self._keepalive_s()
         start = self.now_s
         self._streaming[:] = False  # the control loop sends from here on
-        for t in self._ticks():
-            if t < 0:
+        for tick in self._control_ticks():
+            if tick is None:
                 yield
                 continue
-            self._check_modes()
-            p, v = self._states()
+            t, p, v = tick
             e = targets - p
             if (np.linalg.norm(e, axis=1) < _STAGING_TOLERANCE_M).all() and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all():
                 return
@@ -507,12 +509,11 @@ class FlightRunner:
         self.trajectory = tr = Trajectory(tuple(v.id for v in m.vehicles), plan.leader, cap)
         self.avoidance = AvoidanceLayer(m, self.world, cap) if m.avoidance.enabled else None
         start = self.now_s
-        for t in self._ticks():
-            if t < 0:
+        for now in self._control_ticks():
+            if now is None:
                 yield
                 continue
-            self._check_modes()
-            p, v = self._states()
+            t, p, v = now
             tm = t - start
             if tm > m.control.time_limit_s:
                 raise FlightError(f"the goal was not reached within the mission time limit ({m.control.time_limit_s:g} s)")
