@@ -3,7 +3,6 @@
 from dataclasses import replace
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
 
 from swarmgcs.core.aetipc import AetipcParams, aetipc_step, controller_init

@@ -1,6 +1,5 @@
 """Typed missions: the article's values load; every bad mission fails in one line, exit status 2."""
 
-import json
 import re
 import subprocess
 import sys

@@ -1,6 +1,5 @@
 """The ground station's sans-IO MAVLink link, driven by hand-built vehicle messages (no sockets)."""
 
-import math
 import struct
 
 import numpy as np
