@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from swarmgcs.errors import UsageError
+from swarmgcs.errors import SwarmgcsError, UsageError
 from swarmgcs.flight.outcome import Outcome
 from swarmgcs.flight.runner import FlightRunner
 from swarmgcs.mission.schema import Mission
@@ -190,7 +190,10 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     world = mission.build_world(options.seed)
     urls = resolve_urls(mission, options)
     for u in urls or ():
-        parse_url(u)  # a bad URL fails before anything starts
+        try:
+            parse_url(u)  # a bad URL fails before anything starts
+        except SwarmgcsError as exc:  # a usage error: exit status 2, like a bad mission
+            raise UsageError(str(exc)) from None
     folder = options.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S-{mission.name}")
     ids = [v.id for v in mission.vehicles]
     recorder = RunRecorder(folder, ids)  # first: a bad folder fails before anything starts

@@ -134,3 +134,13 @@ def test_ctrl_c_mid_flight_leaves_every_vehicle_stopped_then_landing(clear_yaml,
         assert (last >> 16) & 0xFF == 4 and (last >> 24) & 0xFF == 6, f"vehicle {vid} not in AUTO.LAND"
     kinds = [json.loads(line)["kind"] for line in events.read_text().splitlines()]
     assert "signal" in kinds and "shutdown_done" in kinds and kinds[-1] == "end"
+
+
+def test_a_bad_url_is_a_usage_error_before_anything_starts(tmp_path):
+    urls = ["udp:127.0.0.1:5"] + ["udpin:127.0.0.1:14540"] * 4
+    proc = _fly([str(TUNNEL_YAML), "--out", str(tmp_path / "run"), *[a for u in urls for a in ("--connect", u)]],
+                timeout_s=30)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "bad MAVLink URL 'udp:127.0.0.1:5'" in lines[0] and "udpin:" in lines[0]
+    assert not (tmp_path / "run").exists()  # nothing started, nothing recorded
