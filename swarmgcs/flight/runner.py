@@ -113,6 +113,7 @@ class FlightRunner:
         self._gen: Phase = self._main()
         self._in_shutdown = False
         self._interrupt: Outcome | None = None
+        self._interrupt_reason = ""
         # Setpoint streaming: what each vehicle holds and when it was last sent.
         self._streaming = np.zeros(len(names), dtype=bool)
         self._held = np.zeros((len(names), 3))
@@ -147,10 +148,13 @@ class FlightRunner:
             out.extend((i, data) for data in link.take_outgoing())
         return out
 
-    def interrupt(self, outcome: Outcome = Outcome.INTERRUPTED) -> None:
-        """Ctrl+C / SIGTERM: stop the mission at the next step and bring every vehicle down safely."""
+    def interrupt(self, outcome: Outcome = Outcome.INTERRUPTED, reason: str | None = None) -> None:
+        """Ctrl+C, SIGTERM or a failure outside the runner: stop the mission at the next step and
+        bring every vehicle down safely. ``reason`` is what the user is told."""
         if self._interrupt is None:
             self._interrupt = outcome
+            self._interrupt_reason = reason or {Outcome.INTERRUPTED: "interrupted (Ctrl+C)",
+                                                Outcome.TERMINATED: "terminated (SIGTERM)"}.get(outcome, "stopped")
 
     def step(self, now_s: float) -> None:
         """Advance the mission to ``now_s`` (mission seconds)."""
@@ -161,7 +165,8 @@ class FlightRunner:
             link.poll(now_s)
         if self._interrupt is not None and not self._in_shutdown:
             self._gen.close()
-            self._begin_shutdown(FlightError("interrupted: bringing every vehicle to a safe stop", self._interrupt))
+            self._begin_shutdown(FlightError(f"{self._interrupt_reason}: every vehicle brought to a safe stop",
+                                             self._interrupt))
         self._keepalive()
         try:
             next(self._gen)

@@ -248,7 +248,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             flush()
         except Exception as exc:  # a bug or an I/O failure here: still bring the swarm down
             recorder.event("fatal", clock.now_s(), error=repr(exc))
-            runner.interrupt(Outcome.FAILED)
+            runner.interrupt(Outcome.FAILED, f"internal error {exc!r}")
         sent = int(runner.setpoints_sent.sum())
         if runner.ticks != counters["ticks"] and sent != counters["sent"] and runner.tick_inputs_s:
             newest = max(runner.tick_inputs_s)
@@ -296,7 +296,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         while not runner.done:
             if isinstance(bridge, EmulatorProcess) and bridge.exited is not None and runner.outcome is None:
                 recorder.event("emulator_exited", clock.now_s(), returncode=bridge.exited)
-                runner.interrupt(Outcome.FAILED)
+                runner.interrupt(Outcome.FAILED, f"the emulator exited (status {bridge.exited}; see emulator.log)")
             pump()
             if runner.outcome is not None and ending_since is None:
                 ending_since = loop.time()
@@ -310,7 +310,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     except BaseException as exc:  # cancelled, KeyboardInterrupt, a bug: the safe stop still runs
         recorder.event("fatal", clock.now_s(), error=repr(exc))
         runner.interrupt(Outcome.INTERRUPTED if isinstance(exc, (asyncio.CancelledError, KeyboardInterrupt))
-                         else Outcome.FAILED)
+                         else Outcome.FAILED, f"stopped by {exc!r}")
         deadline = loop.time() + _SHUTDOWN_WALL_S
         while not runner.done and loop.time() < deadline:
             pump()
