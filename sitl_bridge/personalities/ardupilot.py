@@ -18,6 +18,7 @@ import math
 from ..guidance import KP_POS_PER_S, KV_VEL_PER_S, Limits, Vec, to_point, vec3
 from ..mav import mavlink
 from .base import (
+    FORCE_BIT, IGNORE_ACC, IGNORE_POS, IGNORE_VEL, IGNORE_YAW, IGNORE_YAW_RATE,
     ACCEPTED,
     BRAKE,
     DENIED,
@@ -67,12 +68,6 @@ BRAKE_GAIN_PER_S = 1.5
 #: Component magnitude ArduPilot rejects in a position target (> 1000 m or m/s or m/s²).
 MAX_COMPONENT = 1000.0
 
-_POS_BITS = 0b111
-_VEL_BITS = 0b111 << 3
-_ACC_BITS = 0b111 << 6
-_FORCE = 1 << 9
-_YAW_IGNORE = 1 << 10
-_YAW_RATE_IGNORE = 1 << 11
 
 _CAPS = (
     M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
@@ -243,11 +238,11 @@ class ArduPilotPersonality(Personality):
             return None
         mask = int(msg.type_mask)  # type: ignore[attr-defined]
         pos_ignore, vel_ignore, acc_ignore = (
-            bool(mask & _POS_BITS),
-            bool(mask & _VEL_BITS),
-            bool(mask & _ACC_BITS),
+            bool(mask & IGNORE_POS),
+            bool(mask & IGNORE_VEL),
+            bool(mask & IGNORE_ACC),
         )
-        if mask & _FORCE and not acc_ignore:
+        if mask & FORCE_BIT and not acc_ignore:
             self._stop()  # copter.mode_guided.init(true): hold where it is
             return None
         pos_n = vec3((msg.x, msg.y, msg.z))  # type: ignore[attr-defined]
@@ -300,8 +295,8 @@ class ArduPilotPersonality(Personality):
             self.vel_target = vel if vel is not None else (0.0, 0.0, 0.0)
             self.acc_target = acc if acc is not None else (0.0, 0.0, 0.0)
         self.submode = sub
-        yaw = None if mask & _YAW_IGNORE else float(msg.yaw)  # type: ignore[attr-defined]
-        yaw_rate = None if mask & _YAW_RATE_IGNORE else float(msg.yaw_rate)  # type: ignore[attr-defined]
+        yaw = None if mask & IGNORE_YAW else float(msg.yaw)  # type: ignore[attr-defined]
+        yaw_rate = None if mask & IGNORE_YAW_RATE else float(msg.yaw_rate)  # type: ignore[attr-defined]
         if yaw is not None and math.isfinite(yaw):
             ap.yaw_rad = yaw
         ap.yaw_rate_rps = yaw_rate if yaw_rate is not None and math.isfinite(yaw_rate) else 0.0

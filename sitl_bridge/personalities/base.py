@@ -30,6 +30,15 @@ FAILED = mavlink.MAV_RESULT_FAILED
 #: MAV_CMD_COMPONENT_ARM_DISARM param2 magic that forces arming/disarming (both autopilots).
 FORCE_MAGIC = 21196.0
 
+#: SET_POSITION_TARGET_LOCAL_NED type_mask bits (MAVLink common.xml POSITION_TARGET_TYPEMASK),
+#: shared by both personalities: each tells which groups its autopilot honours.
+IGNORE_POS = 0b111
+IGNORE_VEL = 0b111 << 3
+IGNORE_ACC = 0b111 << 6
+FORCE_BIT = 1 << 9
+IGNORE_YAW = 1 << 10
+IGNORE_YAW_RATE = 1 << 11
+
 # Behaviours: what the vehicle physically does, independent of the mode's name.
 IDLE = "idle"  # on the ground, or free (motors off)
 HOLD = "hold"  # hold a position

@@ -14,6 +14,7 @@ import math
 from ..guidance import Limits, Vec, vec3
 from ..mav import mavlink
 from .base import (
+    FORCE_BIT, IGNORE_ACC, IGNORE_POS, IGNORE_VEL, IGNORE_YAW, IGNORE_YAW_RATE,
     ACCEPTED,
     BRAKE,
     DENIED,
@@ -74,12 +75,6 @@ PROOF_OF_LIFE_S = 0.5
 #: Observed on PX4 1.16 SITL: resuming setpoints brings a failsafe back to OFFBOARD ~1 s later.
 OFFBOARD_RECOVER_S = 1.0
 
-_IGNORE_POS = 0b111
-_IGNORE_VEL = 0b111 << 3
-_IGNORE_ACC = 0b111 << 6
-_FORCE = 1 << 9
-_IGNORE_YAW = 1 << 10
-_IGNORE_YAW_RATE = 1 << 11
 
 # MAV_PROTOCOL_CAPABILITY bits PX4 1.16 reports.
 _CAPS = (
@@ -281,10 +276,10 @@ class PX4Personality(Personality):
         frame = int(msg.coordinate_frame)  # type: ignore[attr-defined]
         if frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED):
             return None
-        use_pos = (mask & _IGNORE_POS) != _IGNORE_POS
-        use_vel = (mask & _IGNORE_VEL) != _IGNORE_VEL
-        use_acc = (mask & _IGNORE_ACC) != _IGNORE_ACC
-        if mask & _FORCE and use_acc:
+        use_pos = (mask & IGNORE_POS) != IGNORE_POS
+        use_vel = (mask & IGNORE_VEL) != IGNORE_VEL
+        use_acc = (mask & IGNORE_ACC) != IGNORE_ACC
+        if mask & FORCE_BIT and use_acc:
             return None
         if not (use_pos or use_vel or use_acc):
             return None
@@ -312,8 +307,8 @@ class PX4Personality(Personality):
             vel = vec3(f.vector_to_mission(vel_n))
         if use_acc:
             acc = vec3(f.vector_to_mission(acc_n))
-        yaw = None if mask & _IGNORE_YAW else float(msg.yaw)  # type: ignore[attr-defined]
-        yaw_rate = None if mask & _IGNORE_YAW_RATE else float(msg.yaw_rate)  # type: ignore[attr-defined]
+        yaw = None if mask & IGNORE_YAW else float(msg.yaw)  # type: ignore[attr-defined]
+        yaw_rate = None if mask & IGNORE_YAW_RATE else float(msg.yaw_rate)  # type: ignore[attr-defined]
         sp = Setpoint(pos, vel, acc, yaw, yaw_rate, mask, frame, now_s)
         if now_s - ap.last_setpoint_s > PROOF_OF_LIFE_S:
             ap.setpoint_stream_start_s = now_s
