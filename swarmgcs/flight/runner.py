@@ -259,8 +259,12 @@ class FlightRunner:
 
     def _keepalive(self) -> None:
         """Outside the control loop (before OFFBOARD, between phases) keep the held setpoint alive."""
-        for i in np.flatnonzero(self._streaming):
-            if self.strategies[i] is not None and self.now_s - self._last_sent_s[i] >= self._keepalive_s() - 1e-9:
+        streaming = np.flatnonzero(self._streaming)
+        if not len(streaming):
+            return
+        keep = self._keepalive_s()  # once per step, not per vehicle: it runs on every pump
+        for i in streaming:
+            if self.strategies[i] is not None and self.now_s - self._last_sent_s[i] >= keep - 1e-9:
                 self._send_setpoint(int(i), self._held[i])
 
     # --- the mission --------------------------------------------------------------------------

@@ -80,7 +80,7 @@ class MissionClock:
         self._last = 0.0
 
     def _free_s(self) -> float:
-        return (self._loop.time() - self._t0) * self.speedup
+        return self.wall_elapsed_s() * self.speedup
 
     def observe(self, vehicle: int, time_boot_s: float) -> None:
         """A vehicle reported its own time (LOCAL_POSITION_NED.time_boot_ms)."""
@@ -102,6 +102,10 @@ class MissionClock:
 
     def wall_s(self, mission_s: float) -> float:
         return mission_s / self.speedup
+
+    def wall_elapsed_s(self) -> float:
+        """Wall seconds since the clock started."""
+        return self._loop.time() - self._t0
 
 
 def resolve_urls(mission: Mission, options: FlyOptions) -> tuple[str, ...] | None:
@@ -332,7 +336,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         recorder.event("end", clock.now_s(), outcome=outcome.name, error=runner.error)
         recorder.close()
 
-    metrics = _report(runner, world, folder, loop.time() - clock._t0, latencies_ms)
+    metrics = _report(runner, world, folder, clock.wall_elapsed_s(), latencies_ms)
     if metrics is not None:
         metrics["loop_stall_max_ms"] = stalls["max_ms"]
         metrics["loop_stalls_over_50ms"] = stalls["over_50ms"]
