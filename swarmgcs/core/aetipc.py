@@ -6,6 +6,8 @@ composes the trigger, the impulse, the anti-windup between-trigger law and the t
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from typing import NamedTuple
 
 import numpy as np
@@ -64,7 +66,7 @@ def aetipc_step(
     e: Array,
     ev: Array,
     v: Array,
-    d_obs_m: Array,
+    d_obs_m: Array | Callable[[], Array],
     t_s: float,
     xi: Array | float,
     params: AetipcParams,
@@ -74,7 +76,8 @@ def aetipc_step(
     """The composite AETIPC law for all vehicles at once (§2.3.9, Eq. 50).
 
     ``e = p^d − p`` and ``ev = v^d − v`` ``(..., N, 3)``; ``v`` the vehicles' velocities;
-    ``d_obs_m`` distance to the nearest obstacle surface ``(..., N)``; ``xi`` the progress
+    ``d_obs_m`` distance to the nearest obstacle surface ``(..., N)``, or a function that returns
+    it (only the impulse law needs it, so it is then computed only on ticks where a vehicle fires); ``xi`` the progress
     factor of §2.3.6 (``gains.damping: absolute`` replaces ``ev`` by ``−v``, the article's
     literal law); ``f_optical``/``f_consensus`` the §2.3.8 inputs (zero until perception and
     the bus supply them). Returns the new state and the saturated command.
@@ -88,8 +91,12 @@ def aetipc_step(
     # The composite law picks one law per vehicle; only the laws some vehicle needs are
     # evaluated (the same result as evaluating all three: each is elementwise per vehicle).
     terminal = e_norm < params.terminal.d_term_m
-    zeros = np.zeros_like(e)
-    u_imp = impulse_law(e, e_norm, d_obs_m, params.impulse, params.a_max_mps2) if fired.any() else zeros
+    zeros = np.zeros(e.shape)
+    if fired.any():
+        d_obs = d_obs_m() if callable(d_obs_m) else d_obs_m
+        u_imp = impulse_law(e, e_norm, d_obs, params.impulse, params.a_max_mps2)
+    else:
+        u_imp = zeros
     u_term = terminal_law(e, e_norm, ev, params.terminal) if (terminal & ~fired).any() else zeros
     if (~terminal & ~fired).any():
         u_nt = between_trigger_law(e, ev, integral_eff, np.asarray(f_optical), np.asarray(f_consensus), params.gains)

@@ -156,12 +156,13 @@ def _left_of(v: Array) -> Array:
 
 
 def _rotational_from(
-    away: Array, d: Array, v: Array, close: Array, params: AvoidanceParams
+    away: Array, d: Array, v: Array, close: Array, params: AvoidanceParams, speed2: Array | None = None
 ) -> Array:
     # Σ_j c_j·(a_j × v) = (Σ_j c_j·a_j) × v, and ‖a × v‖² = ‖a‖²‖v‖² − (a·v)²: no per-target cross.
     if not close.any():
         return np.zeros(v.shape)
-    speed2 = np.einsum("...i,...i->...", v, v)
+    if speed2 is None:
+        speed2 = np.einsum("...i,...i->...", v, v)
     speed = np.sqrt(speed2)
     av = np.einsum("...mi,...i->...m", away, v)
     dv = d * speed[..., None]
@@ -240,14 +241,18 @@ def lookahead(p: Array, look_point: Array, params: AvoidanceParams) -> Array:
     return params.kappa_g_mps2 * _unit(look_point - p)
 
 
-def local_minimum(r: Array, w: Array, v: Array, params: AvoidanceParams) -> tuple[Array, Array]:
+def local_minimum(
+    r: Array, w: Array, v: Array, params: AvoidanceParams, speed2: Array | None = None
+) -> tuple[Array, Array]:
     """Local-minimum indicator of §2.4.3: ``λ_i = −(R_i + W_i)·v_i/(‖R_i + W_i‖‖v_i‖ + ε)``.
 
-    ``r, w, v``: ``(..., N, 3)``. Returns ``(λ (..., N), trapped (..., N) bool = λ > λ_th)``:
+    ``r, w, v``: ``(..., N, 3)``; ``speed2``: ``‖v‖²`` if the caller has it. Returns ``(λ (..., N), trapped (..., N) bool = λ > λ_th)``:
     ``λ → 1`` when the repulsion points straight against the motion.
     """
     rw = r + w
-    nn = np.sqrt(np.einsum("...i,...i->...", rw, rw) * np.einsum("...i,...i->...", v, v))
+    if speed2 is None:
+        speed2 = np.einsum("...i,...i->...", v, v)
+    nn = np.sqrt(np.einsum("...i,...i->...", rw, rw) * speed2)
     lam = -np.einsum("...i,...i->...", rw, v) / (nn + params.eps)
     return lam, lam > params.lambda_th
 
@@ -288,8 +293,10 @@ def field_weights(
     prox[..., 2] = np.exp(np.maximum(d_wall_m, 0.0) * (-1.0 / params.env_length_m))
     prox[..., 3] = 0.0
     base, e, s = params._weight_arrays
-    tau = min(max(float(progress), 0.0), 1.0) if np.ndim(progress) == 0 else np.clip(
-        np.asarray(progress, dtype=float), 0.0, 1.0)[..., None]
+    if isinstance(progress, float) or np.ndim(progress) == 0:
+        tau = min(max(float(progress), 0.0), 1.0)
+    else:
+        tau = np.minimum(np.maximum(np.asarray(progress, dtype=float), 0.0), 1.0)[..., None]
     return (base + base * e * prox) * np.maximum(1.0 + s * tau, 0.0)
 
 
@@ -355,11 +362,12 @@ def _field_from(
     progress: Array | float,
     params: AvoidanceParams,
     d_tunnel: Array | None = None,
+    speed2: Array | None = None,
 ) -> AvoidanceField:
     """:func:`avoidance_field` from precomputed ``away = p_i − p_j``, ``d = ‖away‖`` and
-    (optionally) ``d_tunnel = ‖p − C(t*)‖``."""
+    (optionally) ``d_tunnel = ‖p − C(t*)‖`` and ``speed2 = ‖v‖²``."""
     r, close = _repulsion_from(away, d, mask, params)
-    t = _rotational_from(away, d, v, close, params)
+    t = _rotational_from(away, d, v, close, params, speed2)
     if d_tunnel is None:
         d_tunnel = _norm(closest - p)
     w = _wall_from(closest - p, d_tunnel, radius_m, params)
@@ -368,7 +376,7 @@ def _field_from(
         c = cooperative(r_nb, t_nb, adjacency)
     else:  # nobody broadcast a field: C = 0 (the common case away from obstacles)
         c = np.zeros(r_nb.shape)
-    lam, trapped = local_minimum(r, w, v, params)
+    lam, trapped = local_minimum(r, w, v, params, speed2)
     if trapped.any():
         t = np.where(trapped[..., None], params.mu_local * t, t)
     d_wall = radius_m - d_tunnel

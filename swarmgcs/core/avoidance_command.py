@@ -20,9 +20,6 @@ from numpy.typing import NDArray
 from swarmgcs.core.avoidance import AvoidanceField, AvoidanceParams, _field_from
 from swarmgcs.core.blending import BlendingParams, avoidance_weight, blend, spatial_factor
 from swarmgcs.core.perception import (
-    KIND_OBSTACLE,
-    KIND_VEHICLE,
-    KIND_WALL,
     PerceptionParams,
     _perceive_from,
     _valid_mask,
@@ -47,12 +44,13 @@ def wall_points(p: Array, closest: Array, radius_m: Array) -> Array:
 
 
 @lru_cache(maxsize=64)
-def _kinds(n: int, k: int) -> NDArray[np.int64]:
-    kinds = np.full(n + k + 1, KIND_OBSTACLE)
-    kinds[:n] = KIND_VEHICLE
-    kinds[-1] = KIND_WALL
-    kinds.flags.writeable = False
-    return kinds
+def _repel_mask(n: int, k: int) -> NDArray[np.bool_]:
+    """``(n, n + k + 1)``: the targets that repel (R, T): the other vehicles and the obstacles, not
+    a vehicle itself and not the wall (the last column); read-only."""
+    mask = _valid_mask(n, n + k + 1).copy()
+    mask[:, -1] = False
+    mask.flags.writeable = False
+    return mask
 
 
 @dataclass(frozen=True)
@@ -85,7 +83,7 @@ def avoidance_command(
     look_point: Array,
     r_nb: Array,
     t_nb: Array,
-    adjacency: Array,
+    adjacency: Array | float,
     progress: Array | float,
     formation_diameter_m: float,
     perception: PerceptionParams,
@@ -98,7 +96,8 @@ def avoidance_command(
     ``p, v, u_track``: ``(..., N, 3)`` (``u_track`` the composite tracking law without its optical
     term); ``obstacle_centres``: ``(K, 3)`` or ``(..., K, 3)``; ``closest``: ``C(t*)`` and
     ``look_point``: ``(..., N, 3)``; ``radius_m``: ``R(t*)`` ``(..., N)``; ``r_nb, t_nb``: the
-    fields each vehicle last broadcast, ``(..., N, 3)``; ``adjacency``: ``(..., N, N)``;
+    fields each vehicle last broadcast, ``(..., N, 3)``; ``adjacency``: ``(..., N, N)``, or a communication range in m (vehicles
+    within it hear each other, from the distances computed here anyway);
     ``progress``: ``t/T_total``; ``formation_diameter_m``: for the §2.5.3 narrow-section factor
     ``γ_spatial`` with ``D_tunnel = 2R(t*)``; ``density_sigma_m``: σ of the §3.1.2 density (5 m).
 
@@ -117,7 +116,7 @@ def avoidance_command(
     rel[..., :n, :] = p[..., None, :, :] - p[..., :, None, :]
     rel[..., n : n + k, :] = obstacle_centres[..., None, :, :] - p[..., :, None, :]
     # Nearest wall point minus p: (p − C)·(R/d_tunnel − 1); +y on the centreline (wall_points).
-    if np.any(d_tunnel < 1e-9):
+    if d_tunnel.min() < 1e-9:
         rel[..., -1, :] = wall_points(p, closest, radius_m) - p
     else:
         rel[..., -1, :] = from_axis * (radius_m / d_tunnel - 1.0)[..., None]
@@ -127,9 +126,9 @@ def avoidance_command(
     valid = _valid_mask(n, n + k + 1)
     if batch:
         valid = np.broadcast_to(valid, batch + valid.shape)
-    kind = _kinds(n, k)
     dist = np.sqrt(np.einsum("...i,...i->...", rel, rel))
-    perc = _perceive_from(rel, dist, v, dv, valid, perception)
+    speed2 = np.einsum("...i,...i->...", v, v)
+    perc = _perceive_from(rel, dist, v, dv, valid, perception, np.sqrt(speed2))
 
     d_obs_all = dist[..., n : n + k]  # the obstacle columns (gather_targets layout)
     if k:
@@ -139,10 +138,12 @@ def avoidance_command(
         d_obs = np.full(dist.shape[:-1], np.inf)
         density = np.zeros(dist.shape[:-1])
 
-    mask = valid & (kind != KIND_WALL)  # R and T: vehicles and obstacles
+    if not isinstance(adjacency, np.ndarray):  # a range: who hears whom, from the distances
+        adjacency = (dist[..., :n] <= adjacency).astype(float)
+    mask = _repel_mask(n, k)  # R and T: vehicles and obstacles
     fld = _field_from(
         -rel, dist, p, v, mask, closest, radius_m, look_point, r_nb, t_nb, adjacency, d_obs,
-        progress, avoidance, d_tunnel,
+        progress, avoidance, d_tunnel, speed2,
     )
     f_of = avoidance.k_of * perc.of + fld.f_avoid
     gamma = spatial_factor(2.0 * np.asarray(radius_m), formation_diameter_m)

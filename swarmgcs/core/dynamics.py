@@ -19,7 +19,9 @@ def saturate(u: Array, limit: float | Array) -> Array:
     ``u``: ``(..., 3)``; ``limit``: scalar or broadcastable to ``u[..., 0]``. Returns a new array.
     """
     norm = np.sqrt(np.einsum("...i,...i->...", u, u))
-    scale = np.minimum(1.0, np.asarray(limit) / np.maximum(norm, 1e-12))
+    if not isinstance(limit, float):
+        limit = np.asarray(limit)
+    scale = np.minimum(1.0, limit / np.maximum(norm, 1e-12))
     return u * scale[..., None]
 
 

@@ -7,6 +7,7 @@ recovery near the goal and the leader slowdown. Arrays ``(..., N, 3)`` / ``(...,
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -116,10 +117,15 @@ def heading_from_tangent(tangent: Array) -> Array:
 
 def rotate_z(vectors: Array, heading_rad: Array | float) -> Array:
     """``R_z(θ)·δ`` for vectors ``(..., N, 3)`` and headings ``(...)`` (§2.5.1, Eq. 76)."""
-    c = np.cos(heading_rad)[..., None]
-    s = np.sin(heading_rad)[..., None]
     x, y = vectors[..., 0], vectors[..., 1]
-    out = np.empty(np.broadcast_shapes(vectors.shape, c.shape + (1,)))
+    if np.ndim(heading_rad) == 0:  # one heading for every vector: scalar trigonometry
+        h = float(heading_rad)
+        c, s = math.cos(h), math.sin(h)
+        out = np.empty(vectors.shape)
+    else:
+        c = np.cos(heading_rad)[..., None]
+        s = np.sin(heading_rad)[..., None]
+        out = np.empty(np.broadcast_shapes(vectors.shape, c.shape + (1,)))
     out[..., 0] = c * x - s * y
     out[..., 1] = s * x + c * y
     out[..., 2] = vectors[..., 2]
@@ -155,7 +161,8 @@ def slot_offsets(slots: Array, spacing_m: float, heading_rad: Array | float, sig
 
 def recovery_weight(p: Array, p_goal: Array, recovery_distance_m: float) -> Array:
     """Recovery factor ``λ = clip(1 − ‖p_i − p_goal,i‖/d_recovery, 0, 1)`` (§3.1.4), ``(..., N)``."""
-    d = np.sqrt(np.einsum("...i,...i->...", p - p_goal, p - p_goal))
+    diff = p - p_goal
+    d = np.sqrt(np.einsum("...i,...i->...", diff, diff))
     return np.minimum(np.maximum(1.0 - d / recovery_distance_m, 0.0), 1.0)
 
 

@@ -25,7 +25,7 @@ Readings taken where the article is silent (``docs/decisions.md``, *Perception a
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -69,6 +69,11 @@ class PerceptionParams:
         if not 0.0 < self.fov_deg <= 360.0:
             raise ValueError("fov_deg must be in (0, 360]")
 
+    @cached_property
+    def cos_half_fov(self) -> float:
+        """``cos(FOV/2)``, less a hair so a target exactly on the edge counts as inside."""
+        return float(np.cos(np.radians(self.fov_deg) / 2.0) - 1e-12)
+
 
 def sector_weights(n_sectors: int) -> Array:
     """β_k of §2.4.1 for ``n_sectors`` heading-relative sectors, shape ``(n_s,)``.
@@ -93,14 +98,15 @@ def _beta(params: PerceptionParams) -> Array:
     return _beta_cached(params.n_sectors, params.sector_weights)
 
 
-def heading(v: Array, v_min_mps: float) -> tuple[Array, Array]:
+def heading(v: Array, v_min_mps: float, speed: Array | None = None) -> tuple[Array, Array]:
     """Field-of-view axis and sector yaw of each vehicle (§2.4.1 with the zero-velocity Choice).
 
     ``v``: ``(..., N, 3)`` m/s. Returns ``(axis (..., N, 3) unit, yaw (..., N) rad)``: ``axis`` is
     ``v̂`` or +x below ``v_min_mps``; ``yaw`` is ``atan2(v_y, v_x)`` or 0 when the horizontal speed
-    is below ``v_min_mps``.
+    is below ``v_min_mps``. ``speed``: ``‖v‖`` if the caller has it.
     """
-    speed = np.sqrt(np.einsum("...i,...i->...", v, v))
+    if speed is None:
+        speed = np.sqrt(np.einsum("...i,...i->...", v, v))
     slow = speed < v_min_mps
     axis = v / np.where(slow, 1.0, speed)[..., None]
     if slow.any():
@@ -155,7 +161,8 @@ class Perception:
     ``(..., N, M)`` bool: valid, inside the shell and the FOV; ``sector`` ``(..., N, M)`` int,
     0-based (the article's ``k − 1``); ``occluded`` ``(..., N, M)`` bool; ``weight``
     ``(..., N, M)``: ``w_ij`` after occlusion, 0 where not visible; ``flow`` ``(..., N, M, 3)``
-    (1/(m·s)): ``w_ij·(v_j − v_i)·D_ij/d²`` per target; ``of`` ``(..., N, 3)`` 1/(m·s): ``OF_i``.
+    (1/(m·s)): ``w_ij·(v_j − v_i)·D_ij/d²`` per target (a property, from ``gain`` and ``dv``);
+    ``of`` ``(..., N, 3)`` 1/(m·s): ``OF_i``.
     """
 
     rel: Array
@@ -164,8 +171,15 @@ class Perception:
     sector: Array
     occluded: Array
     weight: Array
-    flow: Array
+    gain: Array  #: ``(..., N, M)`` 1/m²: ``w_ij·D_ij/d²``
+    dv: Array  #: ``(..., N, M, 3)`` m/s: ``v_j − v_i``
     of: Array
+
+    @property
+    def flow(self) -> Array:
+        """Per-target flow ``w_ij·(v_j − v_i)·D_ij/d²``, ``(..., N, M, 3)`` (computed on demand: the
+        control loop needs only ``of``)."""
+        return self.gain[..., None] * self.dv
 
     def sector_flow(self, n_sectors: int) -> Array:
         """``OF_i^k`` of §2.4.1 per sector, ``(..., N, n_s, 3)`` (unweighted by β_k)."""
@@ -192,12 +206,14 @@ def perceive(
 
 
 def _perceive_from(
-    rel: Array, dist: Array, v: Array, dv: Array, valid: Array, params: PerceptionParams
+    rel: Array, dist: Array, v: Array, dv: Array, valid: Array, params: PerceptionParams,
+    speed: Array | None = None,
 ) -> Perception:
-    """:func:`perceive` from precomputed ``rel = p_j − p_i``, ``dist = ‖rel‖``, ``dv = v_j − v_i``."""
+    """:func:`perceive` from precomputed ``rel = p_j − p_i``, ``dist = ‖rel‖``, ``dv = v_j − v_i``
+    (and ``speed = ‖v‖``)."""
     inv_d = 1.0 / np.maximum(dist, 1e-9)
-    axis, yaw = heading(v, params.v_heading_min_mps)
-    cos_fov = np.cos(np.radians(params.fov_deg) / 2.0) - 1e-12
+    axis, yaw = heading(v, params.v_heading_min_mps, speed)
+    cos_fov = params.cos_half_fov
     cos_axis = np.einsum("...mi,...i->...m", rel, axis)
     visible = valid & (dist > params.r_blind_m) & (dist <= params.r_sense_m)
     visible &= cos_axis >= cos_fov * dist
@@ -221,9 +237,8 @@ def _perceive_from(
     w = visible / (1.0 + (dist * (1.0 / params.w_ref_m)) ** 2)
     w *= 1.0 - params.gamma_occ * occluded
     gain = w * np.exp(-params.alpha_d_per_m * dist) * inv_d * inv_d
-    flow = gain[..., None] * dv
     of = np.einsum("...m,...mi->...i", _beta(params)[sector] * gain, dv)
-    return Perception(rel, dist, visible, sector, occluded, w, flow, of)
+    return Perception(rel, dist, visible, sector, occluded, w, gain, dv, of)
 
 
 def optical_flow(

@@ -8,6 +8,7 @@ goes in and comes out, nothing is read from a clock.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -113,7 +114,7 @@ def swarm_step(
 
     closest = world.tunnel.closest(p, state.t_guess)
     p_l, v_l = p[li], v[li]
-    speed_l = float(np.sqrt(v_l @ v_l))
+    speed_l = math.sqrt(float(v_l @ v_l))
     heading = world.tunnel.heading(float(closest.t[li]))
     sigma = elastic_factor(closest.radius[li], speed_l, fc, lim.v_max_mps)
     offsets = follower_offsets(plan.slots, fc, heading, sigma, stretch_factor(speed_l, fc), p, plan.goal_m)
@@ -128,11 +129,13 @@ def swarm_step(
     e = p_d - p
     ev = v_d - v
     obstacles = world.obstacles
-    if len(obstacles):
+
+    def d_obs() -> Array:  # nearest obstacle surface; the impulse law asks for it when one fires
+        if not len(obstacles):
+            return np.full(len(p), np.inf)
         diff = p[:, None, :] - obstacles.centres_m
-        d_obs = (np.sqrt(np.einsum("nmi,nmi->nm", diff, diff)) - obstacles.radii_m).min(axis=1)
-    else:
-        d_obs = np.full(len(p), np.inf)
+        return (np.sqrt(np.einsum("nmi,nmi->nm", diff, diff)) - obstacles.radii_m).min(axis=1)
+
     xi = progress_factor(t_s, plan.t_total_s, m.trigger)
     ctrl, out = aetipc_step(state.controller, e, ev, v, d_obs, t_s, xi, plan.params)
     command, urgent = out.command_mps2, None

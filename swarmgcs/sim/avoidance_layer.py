@@ -65,9 +65,11 @@ class AvoidanceLayer:
         self.perception, self.avoidance, self.blending = params_from_mission(mission)
         self.cfg = mission.avoidance
         self.tunnel = world.tunnel
-        # Arc length against t, tabulated once: the look-ahead is two interpolations a tick.
+        # The look-ahead point's t against the vehicle's t* (lookahead_m further along the arc),
+        # tabulated once: one interpolation a tick.
         self._t_tab = np.linspace(0.0, 1.0, 2001)
-        self._s_tab = np.asarray(world.tunnel.arc_length(self._t_tab), dtype=float)
+        s_tab = np.asarray(world.tunnel.arc_length(self._t_tab), dtype=float)
+        self._t_look_tab = np.interp(s_tab + self.avoidance.lookahead_m, s_tab, self._t_tab)
         self.obstacles = np.ascontiguousarray(world.obstacles.centres_m, dtype=float)
         self.gap_m = float(world.obstacles.radii_m.max()) + world.uav_radius_m if len(world.obstacles) else 0.0
         self.range_m = mission.communication.range_m
@@ -96,15 +98,12 @@ class AvoidanceLayer:
         where avoidance dominates (``ρ_avoid ≥ urgent_rho``) and the command moved by more than
         ``urgent_tolerance_mps2`` from what the vehicle holds.
         """
-        s_star = np.interp(closest.t, self._t_tab, self._s_tab)
-        look = self.tunnel.centreline(np.interp(s_star + self.avoidance.lookahead_m, self._s_tab, self._t_tab))
+        look = self.tunnel.centreline(np.interp(closest.t, self._t_tab, self._t_look_tab))
         if self.cfg.lookahead_lane:  # keep each vehicle's own offset from the centreline
-            look = look + (p - closest.point)
-        diff = p[:, None, :] - p[None, :, :]
-        adjacency = (np.einsum("nmi,nmi->nm", diff, diff) <= self.range_m**2).astype(float)
+            look += p - closest.point
         out = avoidance_command(
             p, v, u_track, self.obstacles, closest.point, closest.radius, look, self.r_nb,
-            self.t_nb, adjacency, progress, 2.0 * self.spacing_m * sigma, self.perception,
+            self.t_nb, self.range_m, progress, 2.0 * self.spacing_m * sigma, self.perception,
             self.avoidance, self.blending, self.density_sigma_m,
         )
         self.r_nb, self.t_nb = out.field.r, out.field.t  # broadcast for next tick's C

@@ -158,12 +158,16 @@ class Tunnel:
             c1y = d[1] + h4 * (1.0 - 2.0 * t)
             f = rx * d[0] + ry * c1y + rz * d[2]
             fp = dd - d[1] ** 2 + c1y * c1y - 2.0 * h4 * ry
-            t = np.clip(t - f / fp, 0.0, 1.0)
+            t = np.minimum(np.maximum(t - f / fp, 0.0), 1.0)  # np.clip, without its overhead
         # C(t*) − p by components, then the point: cheaper than rebuilding vectors.
         bend = h4 * t * (1.0 - t)
         rx, ry, rz = rx0 + d[0] * t, ry0 + d[1] * t + bend, rz0 + d[2] * t
         d_tunnel = np.sqrt(rx * rx + ry * ry + rz * rz)
-        point = p + np.stack([rx, ry, rz], axis=-1)
+        point = np.empty(p.shape)  # np.stack, without its overhead
+        point[..., 0] = rx
+        point[..., 1] = ry
+        point[..., 2] = rz
+        point += p
         sin = np.sin(np.pi * t)
         radius = np.maximum(self.min_radius_m, self.base_radius_m * (1.0 - self.radius_variation * sin * sin))
         return Closest(t, point, d_tunnel, radius - d_tunnel, radius, (t > 0.0) & (t < 1.0))
