@@ -61,3 +61,36 @@ def test_urgent_sends(mission):
     st, sent = transmission_step(st, np.zeros((2, 3)), np.zeros(2, bool), 0.02, mission.transmission,
                                  urgent=np.array([True, False]))
     assert sent.tolist() == [True, False]
+
+
+def test_deficit_sends_a_persistent_small_offset_not_a_blip(mission):
+    """The held setpoint's cost ∫(command − held) dt: a small persistent offset below the command
+    tolerance goes out once it has cost the configured velocity; a one-tick blip does not."""
+    cfg = replace(mission.transmission, command_tolerance_mps2=0.6, deficit_tolerance_mps=0.045, keepalive_s=10.0)
+    st = transmission_init((2,))
+    st, _ = transmission_step(st, np.zeros((2, 3)), np.zeros(2, bool), 0.0, cfg)
+    sent_at = {0: [], 1: []}
+    for k in range(1, 11):
+        cmd = np.zeros((2, 3))
+        cmd[0, 0] = 0.5  # vehicle 0: a persistent 0.5 m/s² the vehicle does not hold
+        if k == 1:
+            cmd[1, 1] = 0.5  # vehicle 1: one tick of it, then back to what it holds
+        st, sent = transmission_step(st, cmd, np.zeros(2, bool), k * 0.02, cfg)
+        for i in (0, 1):
+            if sent[i]:
+                sent_at[i].append(k)
+    # 0.5 m/s² × 0.02 s = 0.01 m/s a tick: past 0.045 m/s at the fifth tick, then held, no resend
+    assert sent_at[0] == [5]
+    assert_allclose(st.held_mps2[0], [0.5, 0.0, 0.0])
+    assert_allclose(st.deficit_mps[0], 0.0)
+    assert sent_at[1] == []  # 0.01 m/s lost once: below the tolerance, nothing to send
+    assert_allclose(st.deficit_mps[1], [0.0, 0.01, 0.0], atol=1e-12)
+
+
+def test_deficit_off_by_default_keeps_the_old_rule(mission):
+    cfg = replace(mission.transmission, deficit_tolerance_mps=0.0, keepalive_s=10.0)
+    st = transmission_init((1,))
+    st, _ = transmission_step(st, np.zeros((1, 3)), np.zeros(1, bool), 0.0, cfg)
+    for k in range(1, 50):
+        st, sent = transmission_step(st, np.full((1, 3), 0.3), np.zeros(1, bool), k * 0.02, cfg)
+        assert not sent[0]  # ‖(0.3, 0.3, 0.3)‖ = 0.52 < 0.6: only the command tolerance applies

@@ -4,8 +4,9 @@ The vehicle holds the last acceleration setpoint it was sent (as PX4 offboard an
 GUIDED do). Each tick and per vehicle, the policy decides whether a new setpoint goes out:
 
 - ``event``: on an AETIPC trigger, when the command has moved more than a tolerance from what the
-  vehicle holds, when the caller marks it urgent, or when the autopilot's keep-alive deadline is
-  near;
+  vehicle holds, when the velocity the held setpoint has cost since it was sent (the running
+  integral of command − held) exceeds a tolerance, when the caller marks it urgent, or when the
+  autopilot's keep-alive deadline is near;
 - ``periodic``: every tick (the article's comparison).
 """
 
@@ -22,15 +23,19 @@ Array = NDArray[np.float64]
 
 
 class TransmissionState(NamedTuple):
-    """What each vehicle holds: ``held`` ``(..., N, 3)`` m/s², and when it was sent ``(..., N)`` s."""
+    """What each vehicle holds: ``held`` ``(..., N, 3)`` m/s², and when it was sent ``(..., N)`` s;
+    ``deficit`` ``(..., N, 3)`` m/s: ``Σ (command − held)·Δt`` since it was sent, the velocity the
+    vehicle has lost (or gained) by holding it; ``t_step_s``: the last tick's time."""
 
     held_mps2: Array
     t_sent_s: Array
+    deficit_mps: Array
+    t_step_s: float
 
 
 def transmission_init(shape: tuple[int, ...]) -> TransmissionState:
     """Nothing sent yet: the vehicle holds zero acceleration (hover), and the first tick sends."""
-    return TransmissionState(np.zeros(shape + (3,)), np.full(shape, -np.inf))
+    return TransmissionState(np.zeros(shape + (3,)), np.full(shape, -np.inf), np.zeros(shape + (3,)), -np.inf)
 
 
 def transmission_step(
@@ -46,15 +51,20 @@ def transmission_step(
 
     ``keepalive_s`` overrides the mission's (each autopilot strategy has its own deadline).
     """
+    diff = command_mps2 - state.held_mps2
+    dt = t_s - state.t_step_s if state.t_step_s > -np.inf else 0.0
+    deficit = state.deficit_mps + diff * dt
     if cfg.policy == "periodic":
         send = np.ones(fired.shape, dtype=bool)
     else:
         keep = cfg.keepalive_s if keepalive_s is None else keepalive_s
-        diff = command_mps2 - state.held_mps2
         drift = np.einsum("...i,...i->...", diff, diff) > cfg.command_tolerance_mps2**2
         stale = (t_s - state.t_sent_s) >= keep - 1e-9
         send = fired | drift | stale
+        if cfg.deficit_tolerance_mps > 0.0:
+            send |= np.einsum("...i,...i->...", deficit, deficit) > cfg.deficit_tolerance_mps**2
         if urgent is not None:
             send = send | urgent
     held = np.where(send[..., None], command_mps2, state.held_mps2)
-    return TransmissionState(held, np.where(send, t_s, state.t_sent_s)), send
+    deficit = np.where(send[..., None], 0.0, deficit)
+    return TransmissionState(held, np.where(send, t_s, state.t_sent_s), deficit, t_s), send

@@ -177,6 +177,9 @@ class ConsensusConfig:
 class TransmissionConfig:
     policy: Literal["event", "periodic"] = "event"
     command_tolerance_mps2: float = param(0.6, ge=0.0)
+    # Send when the velocity the held setpoint has cost since it was sent, ∫(command − held) dt,
+    # exceeds this (m/s); 0 turns the rule off.
+    deficit_tolerance_mps: float = param(0.0, ge=0.0)
     keepalive_s: float = param(0.4, gt=0.0)
 
 
