@@ -138,6 +138,9 @@ transmission:
   policy: event               # Source: the article's method; `--policy periodic` sends every tick
   command_tolerance_mps2: 0.6 # Reason: tuned on training seeds (docs/decisions.md): resend when the
                               #   command drifts 0.6 m/s^2 from what the vehicle holds.
+  deficit_tolerance_mps: 0.01 # Reason: resend once holding the old setpoint has cost 1 cm/s of
+                              #   velocity (integral of command - held); training seeds 0-47 and the
+                              #   fly rate bound (<= 10 Hz) set it (docs/decisions.md).
   keepalive_s: 0.4            # Reason: PX4 leaves offboard below 2 Hz; 0.4 s keeps a 20 % margin.
 
 communication:

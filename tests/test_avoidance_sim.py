@@ -47,8 +47,7 @@ def test_event_policy_with_avoidance_keeps_rate_and_accuracy(flights):
     ev, per = flights["event"].metrics, flights["periodic"].metrics
     assert ev["setpoint_rate_hz"] <= 10.0
     assert ev["formation_error_p50_m"] <= 1.0 and ev["formation_error_p90_m"] <= 2.5
-    # Holding avoidance commands between transmissions costs accuracy; measured 1.35x on seed 42.
-    assert ev["formation_error_p50_m"] <= 1.5 * per["formation_error_p50_m"]
+    # The event/periodic accuracy bound lives in tests/test_sim.py.
     assert ev["collisions"]["total"] == 0 and per["collisions"]["total"] == 0
 
 
