@@ -77,6 +77,7 @@ class SwarmState(NamedTuple):
     go: bool  #: form-up done, the traverse has begun
     formup_time_s: float | None
     goal_since_s: float | None
+    t0_s: float | None = None  #: time of the first step: the traverse's clock starts there
 
 
 class SwarmTick(NamedTuple):
@@ -136,11 +137,15 @@ def swarm_step(
         diff = p[:, None, :] - obstacles.centres_m
         return (np.sqrt(np.einsum("nmi,nmi->nm", diff, diff)) - obstacles.radii_m).min(axis=1)
 
-    xi = progress_factor(t_s, plan.t_total_s, m.trigger)
+    # Mission progress counts from the first step (the live ground station's clock has already
+    # run through take-off and staging when the formation phase begins).
+    t0 = t_s if state.t0_s is None else state.t0_s
+    elapsed = t_s - t0
+    xi = progress_factor(elapsed, plan.t_total_s, m.trigger)
     ctrl, out = aetipc_step(state.controller, e, ev, v, d_obs, t_s, xi, plan.params)
     command, urgent = out.command_mps2, None
     if avoidance is not None:  # §2.5.2: blend avoidance in after the composite law
-        command, urgent = avoidance(p, v, command, closest, t_s / plan.t_total_s, float(sigma),
+        command, urgent = avoidance(p, v, command, closest, elapsed / plan.t_total_s, float(sigma),
                                     state.transmission.held_mps2)
     tx, sent = transmission_step(state.transmission, command, out.fired, t_s, m.transmission, keepalive_s, urgent)
 
@@ -154,11 +159,11 @@ def swarm_step(
 
     # Form up, then traverse with the slowdown (§3.1.4).
     go, formup_time = state.go, state.formup_time_s
-    if not go and (bool((follower_err < fc.formup_tolerance_m).all()) or t_s >= fc.formup_timeout_s):
-        go, formup_time = True, t_s
+    if not go and (bool((follower_err < fc.formup_tolerance_m).all()) or elapsed >= fc.formup_timeout_s):
+        go, formup_time = True, elapsed
     eta = float(leader_slowdown(follower_err, fc)) if len(fol) else 1.0
     ref = leader_reference_step(ref, go, eta, m.leader.cruise_speed_mps, m.leader.accel_mps2, plan.path.length_m, dt)
 
-    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since)
+    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, t0)
     tick = SwarmTick(command, tx.held_mps2, sent, out.fired, out.threshold_m, out.error_m, p_d, v_d, closest, reached)
     return new_state, tick

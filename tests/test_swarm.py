@@ -1,0 +1,41 @@
+"""One swarm tick (core/swarm.py): what the simulator and the live ground station both call."""
+
+from dataclasses import replace
+
+import numpy as np
+
+from swarmgcs.core.dynamics import point_mass_step
+from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
+
+
+def _fly(mission, t0_s, ticks):
+    """``ticks`` steps of the bare core from the staging positions, the clock starting at ``t0_s``."""
+    m = replace(mission, avoidance=replace(mission.avoidance, enabled=False))
+    world = m.build_world(42)
+    p = np.array([v.staging_m for v in m.vehicles], dtype=float)
+    v = np.zeros_like(p)
+    plan = SwarmPlan.build(m, world, p[m.leader_index])
+    state = swarm_init(len(p), plan)
+    sent, go_at = [], None
+    for k in range(ticks):
+        state, tick = swarm_step(state, plan, p, v, t0_s + k * m.dt_s)
+        sent.append(tick.sent.copy())
+        if go_at is None and state.go:
+            go_at = k
+        p, v = point_mass_step(p, v, tick.held_mps2, m.dt_s, m.limits.v_max_mps, m.limits.a_max_mps2)
+    return np.array(sent), p, go_at, state
+
+
+def test_the_traverse_clock_starts_at_the_first_step(mission):
+    """The live ground station reaches the formation phase with its mission clock already past
+    take-off and staging (30-60 s): the progress factor, the form-up timeout and the avoidance
+    progress must count from the first step, as in the simulator, or form-up is skipped."""
+    ticks = int(mission.formation.formup_timeout_s / mission.dt_s) + 100
+    sent0, p0, go0, st0 = _fly(mission, 0.0, ticks)
+    sent1, p1, go1, st1 = _fly(mission, 1000.0, ticks)
+    assert go0 is not None and go0 > 10  # the cross formed up first, it did not go at once
+    assert go1 == go0
+    assert abs(st1.formup_time_s - st0.formup_time_s) < 1e-9  # reported from the first step
+    # The same flight: clock rounding may move a keep-alive by a tick, nothing more.
+    assert abs(sent1.sum() - sent0.sum()) <= 0.02 * sent0.sum()
+    np.testing.assert_allclose(p1, p0, rtol=0, atol=0.01)
