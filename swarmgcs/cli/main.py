@@ -21,6 +21,15 @@ def _seed_range(text: str) -> range:
     return range(a, b)
 
 
+def _zenoh_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT", default=None,
+                   help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable; replaces the "
+                        "mission's bus.listen_endpoints; wildcard addresses are refused)")
+    p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT", default=None,
+                   help="Zenoh peer or router to connect to, e.g. tcp/HOST:7447 (repeatable; replaces the "
+                        "mission's bus.connect_endpoints)")
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="swarmgcs", description="Fly a multicopter swarm through a tunnel (AETIPC).")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -45,6 +54,8 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--quiet", action="store_true", help="no live view")
     fly.add_argument("--json", action="store_true", help="print the metrics as one JSON object on stdout at the end")
     fly.add_argument("--port-offset", type=int, default=0, help="shift the embedded emulator's ports")
+    _zenoh_args(fly)
+    fly.add_argument("--no-bus", action="store_true", help="do not publish the swarm's state on Zenoh")
 
     bench = sub.add_parser("bench", help="Monte Carlo over a range of seeds")
     bench.add_argument("mission", type=Path)
@@ -165,7 +176,10 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     options = FlyOptions(urls=tuple(args.connect) if args.connect else None, speedup=args.speedup,
                          personality=args.personality, seed=args.seed, out=args.out, quiet=args.quiet or args.json,
-                         port_offset=args.port_offset, mission_path=args.mission)
+                         port_offset=args.port_offset, mission_path=args.mission,
+                         zenoh_listen=tuple(args.zenoh_listen) if args.zenoh_listen else None,
+                         zenoh_connect=tuple(args.zenoh_connect) if args.zenoh_connect else None,
+                         bus=not args.no_bus)
     result = run_fly(mission, options)
     if args.json and result.metrics is not None:
         print(json.dumps(result.metrics))

@@ -136,6 +136,9 @@ class FlightRunner:
         self._sent_times = np.full((len(names), _HISTORY), -np.inf)
         self._sent_accels = np.zeros((len(names), _HISTORY, 3))
         self.tick_inputs_s: list[float] = []  #: receive times of the telemetry the last tick used
+        #: Called with ``(t_s, p, v)`` on every control tick after the checks (the bus publishes
+        #: from it, issue 6); None: nothing.
+        self.tick_observer: Callable[[float, Array, Array], None] | None = None
 
     # --- the I/O boundary -----------------------------------------------------------------
     def receive(self, index: int, data: bytes, now_s: float, datagram: bool = False) -> list[Any]:
@@ -467,6 +470,8 @@ class FlightRunner:
             self.tick_inputs_s = seen
             self._check_modes()
             p, v = self._states()
+            if self.tick_observer is not None:
+                self.tick_observer(self.now_s, p, v)
             yield self.now_s, p, v
             next_tick += dt
 

@@ -43,6 +43,9 @@ class FlyOptions:
     port_offset: int = 0  #: shifts the emulator's ports (tests run beside a real SITL)
     mission_path: Path | None = None  #: the mission file: the emulator runs in its own process from it
     emulator_args: tuple[str, ...] = ()  #: extra ``sitl-bridge`` arguments (tests shorten the EKF start)
+    zenoh_listen: tuple[str, ...] | None = None  #: ``--zenoh-listen``: overrides the mission's bus section
+    zenoh_connect: tuple[str, ...] | None = None  #: ``--zenoh-connect``
+    bus: bool = True  #: publish every vehicle's state and the topology on Zenoh (issue 6)
 
 
 @dataclass
@@ -198,9 +201,15 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             parse_url(u)  # a bad URL fails before anything starts
         except SwarmgcsError as exc:  # a usage error: exit status 2, like a bad mission
             raise UsageError(str(exc)) from None
+    zcfg = zenoh_config_for(mission, options.zenoh_listen, options.zenoh_connect) if options.bus else None
     folder = options.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S-{mission.name}")
     ids = [v.id for v in mission.vehicles]
     recorder = RunRecorder(folder, ids)  # first: a bad folder fails before anything starts
+    try:
+        bus = open_state_publisher(mission, zcfg) if zcfg is not None else None
+    except BaseException:
+        recorder.close()
+        raise
     bridge: Any = None
     if urls is None:
         personality = options.personality or mission.autopilot.personality
@@ -212,6 +221,8 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         try:
             await bridge.start()
         except BaseException:
+            if bus is not None:
+                bus.close()
             recorder.close()
             raise
         urls = emulator_urls(personality, len(mission.vehicles), options.port_offset)
@@ -219,6 +230,10 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     runner = FlightRunner(mission, world, list(urls), recorder.event, stall_budget_s=_STALL_BUDGET_WALL_S * options.speedup)
     recorder.event("start", 0.0, urls=list(urls), speedup=options.speedup, emulator=bridge is not None,
                    seed=mission.seed if options.seed is None else options.seed)
+    if bus is not None:
+        recorder.event("bus", 0.0, swarm=mission.bus.swarm, listen=list(zcfg.listen_endpoints),
+                       connect=list(zcfg.connect_endpoints))
+        runner.tick_observer = bus.observer(runner)
     datagram = [parse_url(u).kind in ("udpin", "udpout") for u in urls]
     transports: list[Any] = [None] * len(urls)
 
@@ -332,6 +347,8 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
                 await tr.close()
         if bridge is not None:
             await bridge.stop()
+        if bus is not None:
+            bus.close()
         outcome = runner.outcome or Outcome.FAILED
         recorder.event("end", clock.now_s(), outcome=outcome.name, error=runner.error)
         recorder.close()
@@ -365,6 +382,51 @@ def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float,
     view.save(folder)
     write_plots(view, world, folder)
     return metrics
+
+
+def zenoh_config_for(mission: Mission, listen: tuple[str, ...] | None, connect: tuple[str, ...] | None):
+    """The mission's ``bus`` endpoints with ``--zenoh-listen``/``--zenoh-connect`` applied; a bad
+    endpoint is a usage error (exit 2) before anything starts."""
+    from swarmgcs.bus.zenoh_bus import ZenohConfig
+
+    try:
+        return ZenohConfig.from_config(mission.bus).with_overrides(listen=listen or None, connect=connect or None)
+    except SwarmgcsError as exc:
+        raise UsageError(str(exc)) from None
+
+
+class StatePublisher:
+    """The ground station's Zenoh session and its :class:`~swarmgcs.bus.publisher.SwarmPublisher`."""
+
+    def __init__(self, session: Any, publisher: Any) -> None:
+        self.session = session
+        self.publisher = publisher
+
+    def observer(self, runner: FlightRunner):
+        """The runner's ``tick_observer``: every vehicle's state each control tick (the avoidance
+        vectors R, T of the last tick once the formation phase runs)."""
+        leader = runner.mission.leader_index
+
+        def observe(t_s: float, p: Any, v: Any) -> None:
+            av = runner.avoidance
+            self.publisher.step(t_s, p, v, leader, None if av is None else av.r_nb, None if av is None else av.t_nb)
+        return observe
+
+    def close(self) -> None:
+        self.publisher.close()
+        self.session.close()
+
+
+def open_state_publisher(mission: Mission, cfg: Any) -> StatePublisher:
+    from swarmgcs.bus.publisher import SwarmPublisher
+    from swarmgcs.bus.zenoh_bus import open_session
+
+    session = open_session(cfg)
+    try:
+        return StatePublisher(session, SwarmPublisher.for_mission(session, mission))
+    except BaseException:
+        session.close()
+        raise
 
 
 def run_fly(mission: Mission, options: FlyOptions) -> FlyResult:
