@@ -336,7 +336,7 @@ class FlightRunner:
         if ap.finish == "land":
             # A cross stacks vehicles above one another, some inside the tunnel: landing where
             # they are would put one on another or into the tunnel floor. Leave the tunnel first.
-            yield from self._fly_to(landing_points(m, self.world.tunnel), ap.takeoff_timeout_s, "the landing points")
+            yield from self._fly_to(self._landing_targets(), ap.takeoff_timeout_s, "the landing points")
         mode = "land" if ap.finish == "land" else "hold"
         yield from self._await(self._command(i, self._strategy(i).set_mode(mode)) for i in range(n))
         self._streaming[:] = False
@@ -475,14 +475,19 @@ class FlightRunner:
             yield self.now_s, p, v
             next_tick += dt
 
+    def _landing_targets(self) -> Array:
+        """Where the vehicles this runner flies land (:func:`landing_points`); an agent flies one."""
+        return landing_points(self.mission, self.world.tunnel)
+
     def _staging(self) -> Phase:
         """Fly from the take-off point to the staging positions with the same AETIPC law."""
         targets = np.array([v.staging_m for v in self.mission.vehicles], dtype=float)
         yield from self._fly_to(targets, self.mission.autopilot.takeoff_timeout_s, "the staging positions")
 
-    def _fly_to(self, targets: Array, timeout_s: float, what: str) -> Phase:
+    def _fly_to(self, targets: Array, timeout_s: float, what: str,
+                until: Callable[[float, Array, Array], bool] | None = None) -> Phase:
         """Fly every vehicle to a fixed point ``targets`` (N, 3) with the AETIPC law, until each
-        is within 1 m and under 0.5 m/s of it."""
+        is within 1 m and under 0.5 m/s of it (or, given ``until``, until ``until(t, p, v)``)."""
         m = self.mission
         n = len(self.links)
         params = AetipcParams.from_mission(m)
@@ -497,7 +502,10 @@ class FlightRunner:
                 continue
             t, p, v = tick
             e = targets - p
-            if (np.linalg.norm(e, axis=1) < _STAGING_TOLERANCE_M).all() and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all():
+            if until is not None:
+                if until(t, p, v):
+                    return
+            elif (np.linalg.norm(e, axis=1) < _STAGING_TOLERANCE_M).all() and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all():
                 return
             if t - start > timeout_s:
                 raise FlightError(f"{what} not reached in {timeout_s:g} s")
