@@ -57,6 +57,22 @@ def _parser() -> argparse.ArgumentParser:
     _zenoh_args(fly)
     fly.add_argument("--no-bus", action="store_true", help="do not publish the swarm's state on Zenoh")
 
+    ag = sub.add_parser("agent", help="fly one vehicle of the mission alone (companion computer); "
+                                      "the others' states and the leader's come from the Zenoh bus")
+    ag.add_argument("mission", type=Path)
+    ag.add_argument("--id", type=int, required=True, dest="vehicle_id", help="this vehicle's id (vehicles[].id)")
+    ag.add_argument("--connect", metavar="URL", default=None,
+                    help="this vehicle's MAVLink URL (default: the mission's, else the emulator's port for it)")
+    ag.add_argument("--speedup", type=float, default=1.0, help="match the emulator's --speedup")
+    ag.add_argument("--personality", choices=["px4", "ardupilot"], default=None,
+                    help="the emulated autopilot whose ports to use when no URL is given")
+    ag.add_argument("--seed", type=int, default=None, help="obstacle seed (as the emulator's --seed)")
+    ag.add_argument("--out", type=Path, default=None, help="run folder (default: runs/<time>-<mission>-uav<id>)")
+    ag.add_argument("--quiet", action="store_true", help="no live view")
+    ag.add_argument("--json", action="store_true", help="print the metrics as one JSON object on stdout at the end")
+    ag.add_argument("--port-offset", type=int, default=0, help="the emulator's --port-offset")
+    _zenoh_args(ag)
+
     bench = sub.add_parser("bench", help="Monte Carlo over a range of seeds")
     bench.add_argument("mission", type=Path)
     bench.add_argument("--seeds", required=True, help="half-open range A:B")
@@ -194,6 +210,33 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     return result.outcome.value
 
 
+def _cmd_agent(args: argparse.Namespace) -> int:
+    from swarmgcs.mission import load_mission
+    from swarmgcs.runtime.agent import AgentOptions, run_agent
+
+    if args.speedup <= 0:
+        raise UsageError(f"--speedup: must be > 0, got {args.speedup}")
+    if args.seed is not None and args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    mission = load_mission(args.mission)
+    options = AgentOptions(args.vehicle_id, url=args.connect, speedup=args.speedup, personality=args.personality,
+                           seed=args.seed, out=args.out, quiet=args.quiet or args.json, port_offset=args.port_offset,
+                           zenoh_listen=tuple(args.zenoh_listen) if args.zenoh_listen else None,
+                           zenoh_connect=tuple(args.zenoh_connect) if args.zenoh_connect else None)
+    result = run_agent(mission, options)
+    if args.json and result.metrics is not None:
+        print(json.dumps(result.metrics))
+    if result.error:
+        print(f"swarmgcs: agent {args.vehicle_id}: {result.outcome.name.lower()}: {result.error}", file=sys.stderr)
+    elif not args.json:
+        m = result.metrics or {}
+        print(f"agent {args.vehicle_id} ({mission.name}): {result.outcome.name.lower()}"
+              + (f", own formation error p50 {m['own_formation_error_p50_m']:.3f} m"
+                 if m.get("own_formation_error_p50_m") is not None else "")
+              + f"; logs in {result.folder}/")
+    return result.outcome.value
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -203,6 +246,8 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_fly(args)
         if args.command == "bench":
             return _cmd_bench(args)
+        if args.command == "agent":
+            return _cmd_agent(args)
     except SwarmgcsError as exc:
         print(f"swarmgcs: {exc}", file=sys.stderr)
         return exc.exit_status

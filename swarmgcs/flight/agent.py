@@ -51,6 +51,11 @@ from swarmgcs.world.world import World
 GOAL_LINGER_S = 1.0
 #: A neighbour's sample is carried forward at most this long (the bus staleness limit is 0.5 s).
 _MAX_CARRY_S = 0.5
+#: A vehicle is lost (out of the election and of the formation) when nothing was heard from it
+#: for this long (mission s). Longer than the bus staleness limit (0.5 s), so one late burst on a
+#: loaded host does not flap the leadership; short enough that the election (next tick) and the
+#: new leader's first sample land within the issue's 1 s, with ~0.2 s for clock skew and delay.
+LOST_S = 0.7
 
 
 def one_vehicle_mission(mission: Mission, vehicle_id: int) -> Mission:
@@ -89,10 +94,10 @@ class AgentRunner(FlightRunner):
     def swarm_states(self, t_s: float, p_own: Array, v_own: Array) -> tuple[Array, Array, np.ndarray, Any]:
         """``(P, V, live, table)``: every vehicle's position and velocity (N, 3) now, this one
         from telemetry, the others from their latest bus sample carried forward by its age; a
-        vehicle not heard within the staleness limit is not ``live`` and stays where it was last
-        heard, at rest (avoidance keeps clear of it)."""
+        vehicle not heard for :data:`LOST_S` is not ``live`` and stays where it was last heard, at
+        rest (avoidance keeps clear of it)."""
         table = self.bus.neighbours(t_s)
-        live = table.valid.copy()
+        live = table.valid | (np.nan_to_num(table.age_s, nan=np.inf) < LOST_S)  # stale but not yet lost
         live[self.k] = True
         age = np.clip(np.nan_to_num(table.age_s, nan=0.0), 0.0, _MAX_CARRY_S)
         P = table.p_m + np.where(live[:, None], table.v_mps * age[:, None], 0.0)

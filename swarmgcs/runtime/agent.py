@@ -1,0 +1,243 @@
+"""``swarmgcs agent``: one vehicle's controller alone, as on a companion computer (issue 6 part 4).
+
+The asyncio layer around :class:`~swarmgcs.flight.agent.AgentRunner`: one MAVLink transport (its
+own vehicle), one Zenoh session (everyone else), a timer; Ctrl+C / SIGTERM / a fatal error turn
+into the runner's safe shutdown for its vehicle. It moves bytes and runs timers only, like
+:func:`swarmgcs.runtime.app.fly`, whose loop it follows (kept separate so the two can evolve
+without merge conflicts; to be folded together).
+
+The mission clock is the vehicle's own clock (LOCAL_POSITION_NED.time_boot_ms), carried forward
+at the speedup: every agent of a swarm flown by one emulator then shares it, which the bus needs
+(a sample's age is mission time now minus the sample's mission time).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import gc
+import json
+import signal
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarmgcs.errors import SwarmgcsError, UsageError
+from swarmgcs.flight.outcome import Outcome
+from swarmgcs.mission.schema import Mission
+from swarmgcs.runtime.app import (
+    _SHUTDOWN_WALL_S,
+    _STALL_BUDGET_WALL_S,
+    _VIEW_PERIOD_S,
+    FlyResult,
+    MissionClock,
+    emulator_urls,
+    zenoh_config_for,
+)
+
+#: Wall seconds to wait for the vehicle's clock before the mission starts anyway on this
+#: process's clock (a vehicle that streams no LOCAL_POSITION_NED before it is asked).
+_CLOCK_WAIT_WALL_S = 5.0
+
+
+@dataclass(frozen=True)
+class AgentOptions:
+    vehicle_id: int
+    url: str | None = None  #: this vehicle's MAVLink URL; None: the mission's, else the emulator's port
+    speedup: float = 1.0
+    personality: str | None = None  #: which emulator ports to use when no URL is given
+    seed: int | None = None
+    out: Path | None = None
+    quiet: bool = False
+    port_offset: int = 0
+    zenoh_listen: tuple[str, ...] | None = None
+    zenoh_connect: tuple[str, ...] | None = None
+
+
+class VehicleClock(MissionClock):
+    """Mission seconds on the vehicle's clock: at the first LOCAL_POSITION_NED the clock is set to
+    the vehicle's time_boot, then runs at wall × speedup (and, above speedup 1, never more than
+    ``LEAD_S`` ahead of the vehicle, as :class:`MissionClock`)."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, speedup: float) -> None:
+        super().__init__(loop, speedup)
+        self.aligned = False
+
+    def observe(self, vehicle: int, time_boot_s: float) -> None:
+        if not self.aligned:
+            self.aligned = True
+            self._t0 = self._loop.time() - time_boot_s / self.speedup
+            self._offsets[vehicle] = 0.0
+            self._last = min(self._last, time_boot_s)
+        super().observe(vehicle, time_boot_s)
+
+
+def agent_url(mission: Mission, options: AgentOptions, k: int) -> str:
+    if options.url:
+        return options.url
+    mine = mission.vehicles[k].url
+    if mine:
+        return mine
+    personality = options.personality or mission.autopilot.personality
+    return emulator_urls(personality, len(mission.vehicles), options.port_offset)[k]
+
+
+async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
+    """Fly vehicle ``options.vehicle_id`` of ``mission``; the others come from the bus."""
+    from swarmgcs.bus.zenoh_bus import ZenohBus, open_session
+    from swarmgcs.flight.agent import AgentRunner
+    from swarmgcs.runtime.liveview import LiveView
+    from swarmgcs.runtime.recorder import RunRecorder
+    from swarmgcs.runtime.transport import open_transport, parse_url
+
+    loop = asyncio.get_running_loop()
+    ids = [v.id for v in mission.vehicles]
+    vid = options.vehicle_id
+    if vid not in ids:
+        raise UsageError(f"--id: vehicle {vid} is not in the mission (ids {', '.join(map(str, ids))})")
+    k = ids.index(vid)
+    url = agent_url(mission, options, k)
+    try:
+        parse_url(url)
+    except SwarmgcsError as exc:
+        raise UsageError(str(exc)) from None
+    zcfg = zenoh_config_for(mission, options.zenoh_listen, options.zenoh_connect)
+    world = mission.build_world(options.seed)
+    folder = options.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S-{mission.name}-uav{vid}")
+    recorder = RunRecorder(folder, [vid])
+    try:
+        session = open_session(zcfg)
+    except BaseException:
+        recorder.close()
+        raise
+    clock = VehicleClock(loop, options.speedup)
+    bus = ZenohBus(session, mission.bus.swarm, vid, ids, clock.now_s, mission.bus.stale_s)
+    runner = AgentRunner(mission, world, url, vid, bus, recorder.event,
+                         stall_budget_s=_STALL_BUDGET_WALL_S * options.speedup)
+    recorder.event("start", 0.0, url=url, vehicle=vid, speedup=options.speedup, agent=True,
+                   seed=mission.seed if options.seed is None else options.seed)
+    recorder.event("bus", 0.0, swarm=mission.bus.swarm, listen=list(zcfg.listen_endpoints),
+                   connect=list(zcfg.connect_endpoints))
+    datagram = parse_url(url).kind in ("udpin", "udpout")
+    transport: Any = None
+    t_start = loop.time()
+
+    def flush() -> None:
+        now_unix = time.time()
+        for _, data in runner.take_outgoing():
+            if transport is not None:
+                transport.send(data)
+            recorder.record_mavlink(vid, data, now_unix)
+
+    pending = {"scheduled": False}
+
+    def pump() -> None:
+        pending["scheduled"] = False
+        if runner.done or (not clock.aligned and loop.time() - t_start < _CLOCK_WAIT_WALL_S):
+            return
+        try:
+            runner.step(clock.now_s())
+            flush()
+        except Exception as exc:  # a bug or an I/O failure: still bring the vehicle down
+            recorder.event("fatal", clock.now_s(), error=repr(exc))
+            runner.interrupt(Outcome.FAILED, f"internal error {exc!r}")
+
+    def on_bytes(data: bytes) -> None:
+        msgs = runner.receive(0, data, clock.now_s(), datagram)
+        boot = runner.links[0].telemetry.time_boot_s
+        if boot is not None:
+            clock.observe(0, boot)
+        now_unix = time.time()
+        for msg in msgs:
+            recorder.record_mavlink(vid, bytes(msg.get_msgbuf()), now_unix)
+        if msgs and not pending["scheduled"]:
+            pending["scheduled"] = True
+            loop.call_soon(pump)
+
+    def on_signal(outcome: Outcome) -> None:
+        recorder.event("signal", clock.now_s(), outcome=outcome.name)
+        runner.interrupt(outcome)
+
+    installed = []
+    for sig, outcome in ((signal.SIGINT, Outcome.INTERRUPTED), (signal.SIGTERM, Outcome.TERMINATED)):
+        try:
+            loop.add_signal_handler(sig, on_signal, outcome)
+            installed.append(sig)
+        except (NotImplementedError, RuntimeError, ValueError):
+            pass
+
+    view = LiveView(enabled=not options.quiet)
+    view.start()
+    gc.collect()
+    gc.freeze()
+    ending_since: float | None = None
+    period_s = clock.wall_s(mission.dt_s) / 2.0
+    try:
+        transport = await open_transport(url, on_bytes)
+        next_view = 0.0
+        while not runner.done:
+            pump()
+            if runner.outcome is not None and ending_since is None:
+                ending_since = loop.time()
+            if ending_since is not None and loop.time() - ending_since > _SHUTDOWN_WALL_S:
+                recorder.event("shutdown_timeout", clock.now_s())
+                break
+            if loop.time() >= next_view:
+                view.update(runner.status())
+                next_view = loop.time() + _VIEW_PERIOD_S
+            await asyncio.sleep(period_s)
+    except BaseException as exc:
+        recorder.event("fatal", clock.now_s(), error=repr(exc))
+        runner.interrupt(Outcome.INTERRUPTED if isinstance(exc, (asyncio.CancelledError, KeyboardInterrupt))
+                         else Outcome.FAILED, f"stopped by {exc!r}")
+        deadline = loop.time() + _SHUTDOWN_WALL_S
+        while not runner.done and loop.time() < deadline:
+            pump()
+            try:
+                await asyncio.sleep(period_s)
+            except asyncio.CancelledError:
+                continue
+        raise
+    finally:
+        view.stop()
+        for sig in installed:
+            loop.remove_signal_handler(sig)
+        if transport is not None:
+            await transport.close()
+        bus.close()
+        session.close()
+        outcome = runner.outcome or Outcome.FAILED
+        recorder.event("end", clock.now_s(), outcome=outcome.name, error=runner.error,
+                       elections=runner.elections, bus_drops=dataclasses.asdict(bus.drops))
+        recorder.close()
+    metrics = _report(runner, world, folder, clock.wall_elapsed_s())
+    return FlyResult(outcome, runner.error, metrics, folder)
+
+
+def _report(runner: Any, world: Any, folder: Path, wall_s: float) -> dict[str, Any] | None:
+    """The flight metrics of this agent's view of the swarm, with its own formation error."""
+    tr = runner.trajectory
+    if tr is None or tr.length < 2:
+        return None
+    from swarmgcs.flight.agent import own_formation_errors
+    from swarmgcs.sim.metrics import flight_metrics
+
+    view = tr.view()
+    metrics = flight_metrics(view, world, runner.reached_goal, runner.formation_time_s + runner.full.dt_s, wall_s)
+    own = own_formation_errors(view, runner.k, world)
+    metrics["vehicle_id"] = runner.vehicle_id
+    metrics["own_formation_error_p50_m"] = float(np.percentile(own, 50)) if own.size else None
+    metrics["own_formation_error_p90_m"] = float(np.percentile(own, 90)) if own.size else None
+    metrics["elections"] = [[t, v] for t, v in runner.elections]
+    metrics["control_ticks"] = runner.ticks
+    metrics["control_tick_misses"] = runner.tick_misses
+    (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    view.save(folder)
+    return metrics
+
+
+def run_agent(mission: Mission, options: AgentOptions) -> FlyResult:
+    return asyncio.run(agent(mission, options))
