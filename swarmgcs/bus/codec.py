@@ -35,6 +35,14 @@ Topology (kind 2), key ``swarmgcs/<swarm>/topology``, ``N`` vehicles, ``B = ceil
     30+2N  B    bits  adjacency a_ij, row-major, numpy.packbits order (MSB first)
     30+2N+B B   bits  relayed: a_ij was added to keep the graph connected (range alone splits it)
 
+Command (kind 3), 23 bytes, key ``swarmgcs/<swarm>/command`` (the monitor to the agents)::
+
+    8      4    u32   sequence number, +1 per command sent by this sender
+    12     8    f64   the sender's time, s (informational: a monitor has no vehicle clock)
+    20     1    u8    command: 1 = safe stop (every addressed agent runs its shutdown: the
+                      autopilot's stop, then land)
+    21     2    u16   target vehicle id, 0 = every vehicle
+
 Decoding raises :class:`DecodeError` with a ``reason`` the receiver counts by:
 ``malformed`` (length, magic, kind, flags, non-finite numbers), ``unknown_version``,
 ``foreign_swarm``.
@@ -57,10 +65,13 @@ MAGIC = b"SG"
 VERSION = 1
 KIND_STATE = 1
 KIND_TOPOLOGY = 2
+KIND_COMMAND = 3
+COMMAND_SAFE_STOP = 1
 
 _HEADER = struct.Struct("<2sBBI")
 _STATE = struct.Struct("<2sBBIHBId12f")
 _TOPO_FIXED = struct.Struct("<2sBBIIddH")
+_COMMAND = struct.Struct("<2sBBIIdBH")
 STATE_SIZE = _STATE.size  #: 71 bytes
 FLAG_LEADER = 0x01
 
@@ -251,3 +262,40 @@ def topology_key(swarm_name: str) -> str:
     """``swarmgcs/<swarm>/topology``."""
     check_swarm_name(swarm_name)
     return f"swarmgcs/{swarm_name}/topology"
+
+
+@dataclass(frozen=True)
+class Command:
+    """A command on ``swarmgcs/<swarm>/command``: ``command`` (:data:`COMMAND_SAFE_STOP`) for
+    vehicle ``target`` (0: every vehicle)."""
+
+    seq: int
+    t_s: float
+    command: int
+    target: int = 0
+
+    def addresses(self, vehicle_id: int) -> bool:
+        return self.target in (0, vehicle_id)
+
+
+def encode_command(swarm: int, c: Command) -> bytes:
+    """The 23-byte kind-3 message for ``c``."""
+    return _COMMAND.pack(MAGIC, VERSION, KIND_COMMAND, swarm, c.seq, c.t_s, c.command, c.target)
+
+
+def decode_command(data: bytes, swarm: int) -> Command:
+    """Parse a kind-3 message; raise :class:`DecodeError` for anything this swarm must drop
+    (an unknown command number is malformed: an agent never guesses what was meant)."""
+    _check_header(data, swarm, KIND_COMMAND)
+    if len(data) != _COMMAND.size:
+        raise DecodeError("malformed", f"a command is {_COMMAND.size} bytes, not {len(data)}")
+    _, _, _, _, seq, t_s, command, target = _COMMAND.unpack(data)
+    if command != COMMAND_SAFE_STOP or not math.isfinite(t_s):
+        raise DecodeError("malformed", f"unknown command {command}")
+    return Command(seq, t_s, command, target)
+
+
+def command_key(swarm_name: str) -> str:
+    """``swarmgcs/<swarm>/command``."""
+    check_swarm_name(swarm_name)
+    return f"swarmgcs/{swarm_name}/command"

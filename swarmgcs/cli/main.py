@@ -56,6 +56,9 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--port-offset", type=int, default=0, help="shift the embedded emulator's ports")
     _zenoh_args(fly)
     fly.add_argument("--no-bus", action="store_true", help="do not publish the swarm's state on Zenoh")
+    fly.add_argument("--monitor", action="store_true",
+                     help="supervise agents (swarmgcs agent) without controlling: show the swarm from the bus; "
+                          "Ctrl+C or SIGTERM commands every vehicle to the safe stop")
 
     ag = sub.add_parser("agent", help="fly one vehicle of the mission alone (companion computer); "
                                       "the others' states and the leader's come from the Zenoh bus")
@@ -190,6 +193,14 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     if args.seed is not None and args.seed < 0:
         raise UsageError(f"--seed: must be >= 0, got {args.seed}")
     mission = load_mission(args.mission)
+    if args.monitor:
+        from swarmgcs.runtime.monitor import MonitorOptions, run_monitor
+
+        if args.connect:
+            raise UsageError("--monitor: the agents hold the MAVLink links; give no --connect")
+        return run_monitor(mission, MonitorOptions(
+            tuple(args.zenoh_listen) if args.zenoh_listen else None,
+            tuple(args.zenoh_connect) if args.zenoh_connect else None, args.out, args.quiet))
     options = FlyOptions(urls=tuple(args.connect) if args.connect else None, speedup=args.speedup,
                          personality=args.personality, seed=args.seed, out=args.out, quiet=args.quiet or args.json,
                          port_offset=args.port_offset, mission_path=args.mission,

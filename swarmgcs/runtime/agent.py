@@ -121,6 +121,27 @@ async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
                    seed=mission.seed if options.seed is None else options.seed)
     recorder.event("bus", 0.0, swarm=mission.bus.swarm, listen=list(zcfg.listen_endpoints),
                    connect=list(zcfg.connect_endpoints))
+    from swarmgcs.bus.codec import DecodeError, command_key, decode_command, swarm_id
+
+    sid = swarm_id(mission.bus.swarm)
+
+    def on_command(data: bytes) -> None:  # in the event loop (handed over from Zenoh's thread)
+        try:
+            c = decode_command(data, sid)
+        except DecodeError as exc:
+            recorder.event("command_dropped", clock.now_s(), reason=exc.reason)
+            return
+        if c.addresses(vid):
+            recorder.event("command", clock.now_s(), command=c.command, seq=c.seq)
+            runner.interrupt(Outcome.TERMINATED, "safe stop commanded on the bus")
+
+    def on_command_sample(sample: Any) -> None:  # on a Zenoh thread: copy and hand over, nothing else
+        try:
+            loop.call_soon_threadsafe(on_command, sample.payload.to_bytes())
+        except RuntimeError:  # the loop has closed
+            pass
+
+    command_sub = session.declare_subscriber(command_key(mission.bus.swarm), on_command_sample)
     datagram = parse_url(url).kind in ("udpin", "udpout")
     transport: Any = None
     t_start = loop.time()
@@ -207,6 +228,7 @@ async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
             loop.remove_signal_handler(sig)
         if transport is not None:
             await transport.close()
+        command_sub.undeclare()
         bus.close()
         session.close()
         outcome = runner.outcome or Outcome.FAILED
