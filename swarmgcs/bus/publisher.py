@@ -14,9 +14,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from swarmgcs.bus.codec import (
+    _STATE,
+    FLAG_LEADER,
+    KIND_STATE,
+    MAGIC,
+    VERSION,
     TopologyMessage,
-    VehicleState,
-    encode_state,
     encode_topology,
     state_key,
     swarm_id,
@@ -62,14 +65,17 @@ class SwarmPublisher:
                 self.topology = new
                 self._topo.put(encode_topology(self.swarm, TopologyMessage(
                     new.seq, new.t_s, new.lambda2, self.ids, new.adjacency, new.relayed)))
-        zero = (0.0, 0.0, 0.0)
-        for k, vid in enumerate(self.ids):
-            s = VehicleState(vid, int(self._seq[k]), float(t_s), p[k], v[k],
-                             zero if r_mps2 is None else r_mps2[k], zero if t_mps2 is None else t_mps2[k],
-                             leader_index == k)  # type: ignore[arg-type]
-            self._pubs[k].put(encode_state(self.swarm, s))
-            self._seq[k] += 1
-        self.published += len(self.ids)
+        n = len(self.ids)
+        zero = np.zeros((n, 3))
+        rows = np.concatenate([p, v, zero if r_mps2 is None else np.asarray(r_mps2, float),
+                               zero if t_mps2 is None else np.asarray(t_mps2, float)], axis=1).tolist()
+        t = float(t_s)
+        seq = self._seq.tolist()
+        for k, vid in enumerate(self.ids):  # encode_state's layout, without building a VehicleState
+            self._pubs[k].put(_STATE.pack(MAGIC, VERSION, KIND_STATE, self.swarm, vid,
+                                          FLAG_LEADER if leader_index == k else 0, seq[k], t, *rows[k]))
+        self._seq += 1
+        self.published += n
 
     def close(self) -> None:
         for p in (*self._pubs, self._topo):

@@ -265,6 +265,8 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         try:
             runner.step(clock.now_s())
             flush()
+            if bus is not None:
+                bus.publish_pending()
         except Exception as exc:  # a bug or an I/O failure here: still bring the swarm down
             recorder.event("fatal", clock.now_s(), error=repr(exc))
             runner.interrupt(Outcome.FAILED, f"internal error {exc!r}")
@@ -401,16 +403,27 @@ class StatePublisher:
     def __init__(self, session: Any, publisher: Any) -> None:
         self.session = session
         self.publisher = publisher
+        self._pending: tuple[float, Any, Any] | None = None
 
     def observer(self, runner: FlightRunner):
         """The runner's ``tick_observer``: every vehicle's state each control tick (the avoidance
         vectors R, T of the last tick once the formation phase runs)."""
         leader = runner.mission.leader_index
 
-        def observe(t_s: float, p: Any, v: Any) -> None:
-            av = runner.avoidance
-            self.publisher.step(t_s, p, v, leader, None if av is None else av.r_nb, None if av is None else av.t_nb)
+        def observe(t_s: float, p: Any, v: Any) -> None:  # during the tick: only remember
+            self._pending = (t_s, p, v)
+        self._leader = leader
+        self._runner = runner
         return observe
+
+    def publish_pending(self) -> None:
+        """Publish the last tick's states, after its setpoints went out (adds no latency to them)."""
+        if self._pending is None:
+            return
+        t_s, p, v = self._pending
+        self._pending = None
+        av = self._runner.avoidance
+        self.publisher.step(t_s, p, v, self._leader, None if av is None else av.r_nb, None if av is None else av.t_nb)
 
     def close(self) -> None:
         self.publisher.close()

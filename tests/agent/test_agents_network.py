@@ -8,6 +8,7 @@ timeout on this box (see docs/decisions.md), at 2 they keep up with margin.
 
 from __future__ import annotations
 
+import json
 import os
 import random
 import signal
@@ -84,6 +85,11 @@ def test_five_agent_processes_fly_the_tunnel_to_the_goal(mission, world, tmp_pat
         assert rc == 0, f"agent {vid}: {err[-2000:]}"
         assert m["reached_goal"] and m["collisions"]["total"] == 0 and m["elections"] == []
         assert m["min_obstacle_clearance_m"] >= 0.2
+    for vid in IDS:  # the Zenoh config each agent used: loopback only
+        events = [json.loads(line) for line in (tmp_path / f"uav{vid}" / "events.jsonl").read_text().splitlines()]
+        bus = next(e for e in events if e["kind"] == "bus")
+        assert bus["listen"] == [f"tcp/127.0.0.1:{swarm.ports[vid]}"] and len(bus["connect"]) == 4
+        assert all(e.startswith("tcp/127.0.0.1:") for e in bus["connect"])
     sim = simulate(mission, 42).metrics["formation_error_p50_m"]
     p50 = float(np.percentile(_pooled_follower_errors(mission, world, tmp_path), 50))
     assert abs(p50 - sim) <= 0.25 * sim, (p50, sim)
