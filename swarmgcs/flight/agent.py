@@ -105,6 +105,12 @@ class AgentRunner(FlightRunner):
         P[self.k], V[self.k] = p_own[0], v_own[0]
         return P, V, live, table
 
+    def status(self) -> Any:
+        """The live view's status of this vehicle, its role from the election."""
+        st = super().status()
+        role = "leader" if self.leader_id == self.vehicle_id else "follower"
+        return dataclasses.replace(st, vehicles=tuple(dataclasses.replace(r, role=role) for r in st.vehicles))
+
     # --- phases -----------------------------------------------------------------------------
     def _landing_targets(self) -> Array:
         return landing_points(self.full, self.world.tunnel)[self.k : self.k + 1]

@@ -71,4 +71,6 @@ def test_the_leader_lost_mid_tunnel_a_new_leader_within_a_second_and_the_rest_re
         assert m["collisions"]["total"] == 0
     assert not any(ap.crashed for ap in f.sim.vehicles)
     assert f.sim.vehicles[2].mode_name == "AUTO.LOITER"  # the lost leader holds where it was
+    assert f.runners[0].status().vehicles[0].role == "leader"  # the live view shows the election
+    assert f.runners[1].status().vehicles[0].role == "follower"
     assert len({t for r in f.runners if r.vehicle_id != 3 for t, _ in r.elections}) <= 2  # same tick or next

@@ -12,19 +12,16 @@ import json
 import os
 import random
 import signal
-import threading
 import time
 
 import numpy as np
 import pytest
 
-from swarmgcs.bus.codec import decode_state, swarm_id
-from swarmgcs.bus.zenoh_bus import ZenohConfig, open_session
+from swarmgcs.runtime.local_swarm import BusListener, LocalSwarm, election_latency_s, pooled_follower_errors
 from swarmgcs.sim.simulator import simulate
 
-from ..bus.helpers import assert_loopback_only, free_port
+from ..bus.helpers import assert_loopback_only
 from ..conftest import TUNNEL_YAML
-from .procs import LocalSwarm
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 SPEEDUP = 2.0
@@ -33,46 +30,6 @@ IDS = [1, 2, 3, 4, 5]
 
 def _offset() -> int:
     return random.randrange(50, 90) * 100 + random.randrange(50, 99)
-
-
-def _pooled_follower_errors(mission, world, out) -> np.ndarray:
-    """Each follower's own formation error (its agent's own row: its telemetry, its target),
-    inside the tunnel, pooled as the single-process metrics pool them."""
-    errs = []
-    for k, v in enumerate(mission.vehicles):
-        if k == mission.leader_index:
-            continue
-        z = np.load(out / f"uav{v.id}" / "trajectory.npz")
-        p, pd = z["p"][:, k], z["p_d"][:, k]
-        c = world.tunnel.closest(p)
-        errs.append(np.linalg.norm(pd - p, axis=-1)[c.in_section & (c.d_wall > 0.0)])
-    return np.concatenate(errs)
-
-
-class Listener:
-    """An independent Zenoh session that decodes every state sample (the test's view of the bus)."""
-
-    def __init__(self, connect: list[str]) -> None:
-        cfg = ZenohConfig(listen_endpoints=(f"tcp/127.0.0.1:{free_port()}",), connect_endpoints=tuple(connect))
-        assert_loopback_only(cfg)
-        self.session = open_session(cfg)
-        self.lock = threading.Lock()
-        self.samples: list = []
-        self.sid = swarm_id("tunnel")
-        self.sub = self.session.declare_subscriber("swarmgcs/tunnel/uav/*/state", self._on)
-
-    def _on(self, sample) -> None:
-        s = decode_state(sample.payload.to_bytes(), self.sid)
-        with self.lock:
-            self.samples.append(s)
-
-    def snapshot(self) -> list:
-        with self.lock:
-            return list(self.samples)
-
-    def close(self) -> None:
-        self.sub.undeclare()
-        self.session.close()
 
 
 def test_five_agent_processes_fly_the_tunnel_to_the_goal(mission, world, tmp_path):
@@ -91,13 +48,14 @@ def test_five_agent_processes_fly_the_tunnel_to_the_goal(mission, world, tmp_pat
         assert bus["listen"] == [f"tcp/127.0.0.1:{swarm.ports[vid]}"] and len(bus["connect"]) == 4
         assert all(e.startswith("tcp/127.0.0.1:") for e in bus["connect"])
     sim = simulate(mission, 42).metrics["formation_error_p50_m"]
-    p50 = float(np.percentile(_pooled_follower_errors(mission, world, tmp_path), 50))
+    p50 = float(np.percentile(pooled_follower_errors(mission, world, tmp_path), 50))
     assert abs(p50 - sim) <= 0.25 * sim, (p50, sim)
 
 
 def test_killing_the_leader_agent_mid_tunnel_elects_a_new_leader_within_a_second(mission, world, tmp_path):
     swarm = LocalSwarm(TUNNEL_YAML, IDS, SPEEDUP, _offset(), tmp_path)
-    listener = Listener(swarm.endpoints())
+    listener = BusListener(swarm.endpoints())
+    assert_loopback_only(listener.config)
     try:
         deadline = time.monotonic() + 200
         while time.monotonic() < deadline:  # wait for the leader well inside the tunnel
@@ -108,18 +66,15 @@ def test_killing_the_leader_agent_mid_tunnel_elects_a_new_leader_within_a_second
         else:
             pytest.fail("the leader never got 35 % into the tunnel")
         os.kill(swarm.agents[3].pid, signal.SIGKILL)
-        killed = {vid: p for vid, p in swarm.agents.items() if vid != 3}
-        swarm.agents = killed
+        swarm.agents.pop(3).wait(10)
         res = swarm.wait(300)
         samples = listener.snapshot()
     finally:
         listener.close()
         swarm.close()
-    last_old = max(s.t_s for s in samples if s.vehicle_id == 3)
-    flagged = sorted((s.t_s, s.vehicle_id) for s in samples if s.leader and s.vehicle_id != 3)
-    assert flagged and flagged[0][1] == 1  # the lowest live id
-    assert flagged[0][0] - last_old < 1.0, (flagged[0][0], last_old)
-    assert {vid for _, vid in flagged} == {1}  # nobody else ever claimed the lead
+    new_id, latency_s = election_latency_s(samples, 3)
+    assert new_id == 1 and latency_s < 1.0, (new_id, latency_s)  # the lowest live id, within 1 s
+    assert {s.vehicle_id for s in samples if s.leader} == {1, 3}  # nobody else ever claimed the lead
     for vid, (rc, m, err) in res.items():
         assert rc == 0, f"agent {vid}: {err[-2000:]}"
         assert m["reached_goal"] and m["collisions"]["total"] == 0

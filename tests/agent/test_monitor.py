@@ -12,10 +12,10 @@ import time
 import pytest
 
 from swarmgcs.bus.codec import COMMAND_SAFE_STOP, Command, DecodeError, decode_command, encode_command, swarm_id
+from swarmgcs.runtime.local_swarm import ENV, LocalSwarm
 
 from ..bus.helpers import free_port
 from ..gcs.test_fly_network import _tlog_messages, clear_yaml  # noqa: F401  (a fixture)
-from .procs import ENV, LocalSwarm
 from .test_agents_network import IDS, _offset
 
 
