@@ -3,7 +3,8 @@
 Each agent has its own MAVLink link (the emulator's offboard port for its vehicle) and its own
 Zenoh session (peer, scouting off, listening on its own 127.0.0.1 port, connected to the others').
 Speedup 2: six processes share the 2-core box; at speedup 4 agents missed the 1 s setpoint
-timeout on this box (see docs/decisions.md), at 2 they keep up with margin.
+timeout on this box. The mission is the tunnel mission with a 2 s setpoint timeout
+(conftest.py says why; docs/decisions.md).
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ from swarmgcs.runtime.local_swarm import BusListener, LocalSwarm, election_laten
 from swarmgcs.sim.simulator import simulate
 
 from ..bus.helpers import assert_loopback_only
-from ..conftest import TUNNEL_YAML
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 SPEEDUP = 2.0
@@ -32,8 +32,8 @@ def _offset() -> int:
     return random.randrange(50, 90) * 100 + random.randrange(50, 99)
 
 
-def test_five_agent_processes_fly_the_tunnel_to_the_goal(mission, world, tmp_path):
-    swarm = LocalSwarm(TUNNEL_YAML, IDS, SPEEDUP, _offset(), tmp_path)
+def test_five_agent_processes_fly_the_tunnel_to_the_goal(mission, world, tunnel_yaml, tmp_path):
+    swarm = LocalSwarm(tunnel_yaml, IDS, SPEEDUP, _offset(), tmp_path)
     try:
         res = swarm.wait(400)
     finally:
@@ -52,8 +52,8 @@ def test_five_agent_processes_fly_the_tunnel_to_the_goal(mission, world, tmp_pat
     assert abs(p50 - sim) <= 0.25 * sim, (p50, sim)
 
 
-def test_killing_the_leader_agent_mid_tunnel_elects_a_new_leader_within_a_second(mission, world, tmp_path):
-    swarm = LocalSwarm(TUNNEL_YAML, IDS, SPEEDUP, _offset(), tmp_path)
+def test_killing_the_leader_agent_mid_tunnel_elects_a_new_leader_within_a_second(mission, world, tunnel_yaml, tmp_path):
+    swarm = LocalSwarm(tunnel_yaml, IDS, SPEEDUP, _offset(), tmp_path)
     listener = BusListener(swarm.endpoints())
     assert_loopback_only(listener.config)
     try:

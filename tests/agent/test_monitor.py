@@ -15,7 +15,7 @@ from swarmgcs.bus.codec import COMMAND_SAFE_STOP, Command, DecodeError, decode_c
 from swarmgcs.runtime.local_swarm import ENV, LocalSwarm
 
 from ..bus.helpers import free_port
-from ..gcs.test_fly_network import _tlog_messages, clear_yaml  # noqa: F401  (a fixture)
+from ..gcs.test_fly_network import _tlog_messages
 from .test_agents_network import IDS, _offset
 
 
@@ -39,11 +39,11 @@ def test_the_command_message_round_trips_and_anything_else_is_dropped():
 
 @pytest.mark.network
 @pytest.mark.slow
-def test_monitor_sees_every_agent_and_its_stop_lands_them(clear_yaml, tmp_path):  # noqa: F811
-    swarm = LocalSwarm(clear_yaml, IDS, 2.0, _offset(), tmp_path)
+def test_monitor_sees_every_agent_and_its_stop_lands_them(clear_tolerant_yaml, tmp_path):
+    swarm = LocalSwarm(clear_tolerant_yaml, IDS, 2.0, _offset(), tmp_path)
     mon_out = tmp_path / "monitor"
     mon = subprocess.Popen(
-        [sys.executable, "-m", "swarmgcs", "fly", str(clear_yaml), "--monitor", "--out", str(mon_out),
+        [sys.executable, "-m", "swarmgcs", "fly", str(clear_tolerant_yaml), "--monitor", "--out", str(mon_out),
          "--zenoh-listen", f"tcp/127.0.0.1:{free_port()}", *[a for e in swarm.endpoints() for a in ("--zenoh-connect", e)]],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
     try:

@@ -20,15 +20,22 @@ import pytest
 
 from swarmgcs.bus.zenoh_bus import ZenohConfig, open_session
 
+from ..agent.conftest import clear, tolerant
 from ..bus.helpers import assert_loopback_only, free_port
-from .test_fly_network import ENV, _offset, clear_yaml  # noqa: F401  (a fixture)
+from ..conftest import TUNNEL_YAML
+from .test_fly_network import ENV, _offset
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
 STATE = struct.Struct("<2sBBIHBIdffffffffffff")  # docs/bus.md, "Byte layout, version 1"
 
 
-def test_fly_publishes_every_vehicle_state_at_the_control_rate(clear_yaml, tmp_path):  # noqa: F811
+def test_fly_publishes_every_vehicle_state_at_the_control_rate(tmp_path):
+    # The clear tunnel with a 2 s setpoint timeout: in one full-suite run on the loaded shared box
+    # the ground station went 0.25 s of wall time (1 s of mission time at speedup 4) without
+    # sending and PX4's offboard-loss failsafe ended the flight (tests/agent/conftest.py).
+    clear_yaml = tmp_path / "clear.yaml"
+    clear_yaml.write_text(clear(tolerant(TUNNEL_YAML.read_text())))
     port_sub, port_gcs = free_port(), free_port()
     cfg = ZenohConfig(listen_endpoints=(f"tcp/127.0.0.1:{port_sub}",))
     assert_loopback_only(cfg)
