@@ -184,14 +184,18 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_fly(args: argparse.Namespace) -> int:
-    from swarmgcs.mission import load_mission
-    from swarmgcs.runtime.app import FlyOptions, run_fly
-
+def _check_speedup_and_seed(args: argparse.Namespace) -> None:
     if args.speedup <= 0:
         raise UsageError(f"--speedup: must be > 0, got {args.speedup}")
     if args.seed is not None and args.seed < 0:
         raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+
+
+def _cmd_fly(args: argparse.Namespace) -> int:
+    from swarmgcs.mission import load_mission
+    from swarmgcs.runtime.app import FlyOptions, run_fly
+
+    _check_speedup_and_seed(args)
     mission = load_mission(args.mission)
     if args.monitor:
         from swarmgcs.runtime.monitor import MonitorOptions, run_monitor
@@ -225,10 +229,7 @@ def _cmd_agent(args: argparse.Namespace) -> int:
     from swarmgcs.mission import load_mission
     from swarmgcs.runtime.agent import AgentOptions, run_agent
 
-    if args.speedup <= 0:
-        raise UsageError(f"--speedup: must be > 0, got {args.speedup}")
-    if args.seed is not None and args.seed < 0:
-        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    _check_speedup_and_seed(args)
     mission = load_mission(args.mission)
     options = AgentOptions(args.vehicle_id, url=args.connect, speedup=args.speedup, personality=args.personality,
                            seed=args.seed, out=args.out, quiet=args.quiet or args.json, port_offset=args.port_offset,

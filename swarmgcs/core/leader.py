@@ -34,7 +34,7 @@ def elect_leader(ids: Sequence[int], live: Sequence[bool] | NDArray[np.bool_], m
     vehicle is live. ``live[k]``: vehicle ``ids[k]`` was heard within the bus staleness limit
     (an agent counts itself live). Every agent holding the same ``live`` elects the same vehicle.
     """
-    alive = [int(i) for i, ok in zip(ids, live) if ok]
+    alive = [int(i) for i, ok in zip(ids, live, strict=True) if ok]
     if not alive:
         return None
     return mission_leader_id if mission_leader_id in alive else min(alive)
@@ -52,7 +52,7 @@ def slot_path(start_m: Array, slot: Array, plan: SwarmPlan, t_from: float) -> Re
     ts = np.linspace(t_join, 1.0, _SAMPLES)
     sigma = elastic_factor(tunnel.radius(ts), m.leader.cruise_speed_mps, m.formation, m.limits.v_max_mps)
     heading = np.array([tunnel.heading(float(t)) for t in ts])
-    off = np.stack([slot_offsets(slot[None, :], m.formation.spacing_m, h, s)[0] for h, s in zip(heading, sigma)])
+    off = np.stack([slot_offsets(slot[None, :], m.formation.spacing_m, h, s)[0] for h, s in zip(heading, sigma, strict=True)])
     curve = tunnel.centreline(ts) + off
     pts = np.concatenate([np.asarray(start_m, float)[None, :], curve])
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from swarmgcs.bus.endpoint import BusEndpoint
+from swarmgcs.bus.topology import TopologyManager
 from swarmgcs.core.leader import elect_leader, replan
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 from swarmgcs.flight.outcome import FlightError
@@ -83,6 +84,11 @@ class AgentRunner(FlightRunner):
         self.elections: list[tuple[float, int]] = []  #: (mission s, new leader id) on every change
         self.own_error_m: list[tuple[float, float]] = []  #: (mission s, this vehicle's formation error)
         self.tick_observer = self._publish
+        c = mission.communication
+        #: The leader's agent evaluates the communication topology (range, relays, λ₂) every
+        #: period from its bus view and publishes it, as the ground station does in ``fly``.
+        #: It gates nothing: between agents the radio is real.
+        self.topology = TopologyManager(c.range_m, c.topology_period_s, c.keep_connected)
 
     # --- the bus ----------------------------------------------------------------------------
     def _publish(self, t_s: float, p: Array, v: Array) -> None:
@@ -171,6 +177,11 @@ class AgentRunner(FlightRunner):
                 else:
                     self._event("replan", lost=[self.ids[i] for i in range(n) if not live[i]])
                 live_prev = live
+            if self.leader_id == self.vehicle_id:
+                new_topology = self.topology.update(t, P)
+                publish = getattr(self.bus, "publish_topology", None)
+                if new_topology is not None and publish is not None:
+                    publish(new_topology)
             state, tick = swarm_step(state, plan, P, V, t, keep,
                                      self.avoidance.step if self.avoidance is not None else None)
             if tick.sent[k]:

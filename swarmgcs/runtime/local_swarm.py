@@ -86,7 +86,7 @@ class BusListener:
     sample of swarm ``swarm`` it hears from ``connect``: a test's or a tool's view of the bus."""
 
     def __init__(self, connect: list[str], swarm: str = "tunnel") -> None:
-        from swarmgcs.bus.codec import state_key_all, swarm_id
+        from swarmgcs.bus.codec import state_key_all, swarm_id, topology_key
         from swarmgcs.bus.zenoh_bus import ZenohConfig, open_session
 
         self.config = ZenohConfig(listen_endpoints=(f"tcp/127.0.0.1:{free_port()}",), connect_endpoints=tuple(connect))
@@ -94,7 +94,19 @@ class BusListener:
         self._lock = threading.Lock()
         self._samples: list[Any] = []
         self._sid = swarm_id(swarm)
+        self.topologies: list[Any] = []  #: every topology message heard (decoded)
         self._sub = self.session.declare_subscriber(state_key_all(swarm), self._on)
+        self._topo_sub = self.session.declare_subscriber(topology_key(swarm), self._on_topology)
+
+    def _on_topology(self, sample: Any) -> None:
+        from swarmgcs.bus.codec import DecodeError, decode_topology
+
+        try:
+            m = decode_topology(sample.payload.to_bytes(), self._sid)
+        except DecodeError:
+            return
+        with self._lock:
+            self.topologies.append(m)
 
     def _on(self, sample: Any) -> None:  # Zenoh's thread: decode, append under the lock
         from swarmgcs.bus.codec import DecodeError, decode_state
@@ -112,6 +124,7 @@ class BusListener:
 
     def close(self) -> None:
         self._sub.undeclare()
+        self._topo_sub.undeclare()
         self.session.close()
 
 

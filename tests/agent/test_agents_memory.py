@@ -1,47 +1,17 @@
 """Five agents, one per vehicle, each with only its own link and the bus (in memory), against the
-emulator's sans-IO swarm: the distributed mode's logic, deterministic and without sockets."""
+emulator's sans-IO swarm: the distributed mode's logic, deterministic and without sockets (the
+full flight with five agent processes is tests/agent/test_agents_network.py)."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
-from swarmgcs.flight.agent import own_formation_errors
 from swarmgcs.flight.outcome import Outcome
-from swarmgcs.flight.runner import landing_points
 from swarmgcs.sim.metrics import flight_metrics
-from swarmgcs.sim.simulator import simulate
 
 from .harness import InMemoryAgents
 
 pytestmark = pytest.mark.slow
-
-
-def _follower_p50(f: InMemoryAgents, skip: tuple[int, ...] = ()) -> float:
-    li = f.mission.leader_index
-    errs = [own_formation_errors(r.trajectory, r.k, f.world) for r in f.runners if r.k != li and r.vehicle_id not in skip]
-    return float(np.percentile(np.concatenate(errs), 50))
-
-
-def test_five_agents_fly_the_tunnel_through_the_obstacles_like_the_ground_station(mission):
-    f = InMemoryAgents(mission, seed=42)
-    f.run(400)
-    land = landing_points(mission, f.world.tunnel)
-    for i, r in enumerate(f.runners):
-        assert r.done and r.outcome is Outcome.COMPLETED, (r.vehicle_id, r.error)
-        assert r.reached_goal and r.elections == []  # the mission's leader led throughout
-        ap = f.sim.vehicles[i]
-        assert ap.landed and not ap.armed and not ap.crashed
-        assert np.linalg.norm(ap.position_true[:2] - land[i, :2]) < 1.5
-        m = flight_metrics(r.trajectory, f.world, True, r.formation_time_s, 0.0)  # this agent's view
-        assert m["collisions"]["total"] == 0 and m["min_obstacle_clearance_m"] >= 0.2
-    phases = [e["phase"] for k, _, e in f.events[0] if k == "phase"]
-    assert phases == ["connect", "preflight", "configure", "launch", "staging", "staged", "formation", "finish"]
-    sim = simulate(mission, 42).metrics["formation_error_p50_m"]
-    assert abs(_follower_p50(f) - sim) <= 0.25 * sim
-    # the goal was decided by every agent from the bus within a tick or two of the others
-    goals = [next(t for k, t, _ in ev if k == "goal") for ev in f.events]
-    assert max(goals) - min(goals) <= 0.1
 
 
 def test_the_leader_lost_mid_tunnel_a_new_leader_within_a_second_and_the_rest_reach_the_goal(mission):

@@ -43,9 +43,7 @@ def test_replan_after_leader_loss_keeps_every_slot_and_starts_at_the_new_leader(
     tunnel = world.tunnel
     c = tunnel.centreline(0.4)
     heading = tunnel.heading(0.4)
-    from swarmgcs.core.formation import slot_offsets
-
-    from swarmgcs.core.formation import elastic_factor
+    from swarmgcs.core.formation import elastic_factor, slot_offsets
 
     sigma = float(elastic_factor(tunnel.radius(0.4), 1.5, mission.formation, mission.limits.v_max_mps))
     p = c + slot_offsets(plan.slots, mission.formation.spacing_m, heading, sigma)

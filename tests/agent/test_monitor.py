@@ -11,7 +11,14 @@ import time
 
 import pytest
 
-from swarmgcs.bus.codec import COMMAND_SAFE_STOP, Command, DecodeError, decode_command, encode_command, swarm_id
+from swarmgcs.bus.codec import (
+    COMMAND_SAFE_STOP,
+    Command,
+    DecodeError,
+    decode_command,
+    encode_command,
+    swarm_id,
+)
 from swarmgcs.runtime.local_swarm import ENV, LocalSwarm
 
 from ..bus.helpers import free_port

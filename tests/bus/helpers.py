@@ -3,24 +3,11 @@
 from __future__ import annotations
 
 import json
-import socket
 import time
 from collections.abc import Callable
 
 from swarmgcs.bus.zenoh_bus import ZenohConfig, build_zenoh_config, open_session
-
-# Ports other tools of this project (and PX4/ArduPilot SITL, Zenoh's default) use.
-_AVOID = [(14540, 14600), (5760, 6100), (18570, 18600), (7447, 7447)]
-
-
-def free_port() -> int:
-    """A free TCP port on 127.0.0.1 outside the ranges other tests and SITL use."""
-    while True:
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-            s.bind(("127.0.0.1", 0))
-            port = s.getsockname()[1]
-        if not any(lo <= port <= hi for lo, hi in _AVOID):
-            return port
+from swarmgcs.runtime.local_swarm import free_port
 
 
 def loopback_configs(n: int) -> list[ZenohConfig]:
