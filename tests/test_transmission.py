@@ -9,7 +9,8 @@ from swarmgcs.core.transmission import transmission_init, transmission_step
 
 
 def test_first_tick_sends_then_holds(mission):
-    cfg = mission.transmission  # tolerance 0.6 m/s², keep-alive 0.4 s
+    # tolerance 0.6 m/s², keep-alive 0.4 s; the deficit rule is tested on its own below
+    cfg = replace(mission.transmission, deficit_tolerance_mps=0.0)
     st = transmission_init((2,))
     cmd = np.array([[1.0, 0, 0], [0, 0, 0]])
     st, sent = transmission_step(st, cmd, np.zeros(2, bool), 0.0, cfg)
@@ -20,7 +21,7 @@ def test_first_tick_sends_then_holds(mission):
 
 
 def test_drift_and_trigger_send(mission):
-    cfg = mission.transmission
+    cfg = replace(mission.transmission, deficit_tolerance_mps=0.0)
     st = transmission_init((3,))
     st, _ = transmission_step(st, np.zeros((3, 3)), np.zeros(3, bool), 0.0, cfg)
     cmd = np.array([[0.61, 0, 0], [0.1, 0, 0], [0.1, 0, 0]])
