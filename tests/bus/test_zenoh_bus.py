@@ -69,7 +69,9 @@ def test_zenoh_and_in_memory_give_identical_tables_and_consensus(mesh):
     zb = [
         ZenohBus(mesh[k], "tunnel", vid, IDS, clock) for k, vid in enumerate(IDS)
     ]  # fresh receivers
-    time.sleep(0.2)
+    # Their subscriptions must reach the other sessions before the first sample is published:
+    # 0.2 s lost a sample under load (load average 5), so give the declarations a second.
+    time.sleep(1.0)
     ticks = 5
     for k in range(ticks):
         t = 1.0 + 0.02 * k
