@@ -128,6 +128,9 @@ class FlightRunner:
         self.formation_time_s = 0.0
         self.tick_misses = 0
         self.ticks = 0
+        #: Control periods that passed without a tick (a tick ran that many periods late).
+        self.ticks_skipped = 0
+        self._next_tick_s: float | None = None  #: when the next control tick is due (mission s)
         self._progress = 0.0
         self._arm_commanded = False
         self.stall_budget_s = stall_budget_s
@@ -447,28 +450,54 @@ class FlightRunner:
         A tick runs as soon as every vehicle has sent fresh telemetry within half a period of
         when it is due (so the freshest state is used at once: low telemetry-to-setpoint
         latency), and at the latest half a period after it was due. A tick that runs a whole
-        period or more late is a deadline miss; the schedule then restarts from now.
+        period or more late is a deadline miss; the periods it overran are skipped
+        (:attr:`ticks_skipped`), keeping the schedule's phase.
+
+        The schedule is kept across phases and locks onto the telemetry's phase: when
+        LOCAL_POSITION_NED streams at the control rate, each tick run on fresh telemetry moves
+        the schedule half-way to when that telemetry arrived (at most a quarter period a tick),
+        so the samples arrive mid-window and each tick runs the moment the last one is in.
+        Without the lock, a schedule that drifted (the vehicles' clock slips, a stall) would
+        leave telemetry arriving before the window opens, to wait up to half a period for it.
+        Only the telemetry's arrival (as read) moves the schedule, by at most a quarter period
+        a tick, never a late tick by itself, so a slow ground station still shows as misses.
         """
         dt = self.mission.dt_s
-        next_tick = self.now_s
+        lock = self._locks_to_telemetry()
+        if self._next_tick_s is None:
+            self._next_tick_s = self.now_s
+        elif self._next_tick_s < self.now_s - 0.5 * dt:  # a gap between two phases: not a miss
+            self._next_tick_s += dt * math.ceil((self.now_s - 0.5 * dt - self._next_tick_s) / dt)
         seen = [l.telemetry.position_s or -math.inf for l in self.links]
         while True:
             while True:
+                due = self._next_tick_s
                 fresh = all((l.telemetry.position_s or -math.inf) > s for l, s in zip(self.links, seen))
-                if self.now_s >= next_tick + 0.5 * dt or (fresh and self.now_s >= next_tick - 0.5 * dt):
+                if self.now_s >= due + 0.5 * dt or (fresh and self.now_s >= due - 0.5 * dt):
                     break
                 yield None
-            late = self.now_s - next_tick
+            late = self.now_s - due
+            seen = [l.telemetry.position_s or -math.inf for l in self.links]
             if late >= dt:
                 self.tick_misses += 1
-                next_tick = self.now_s
-            seen = [l.telemetry.position_s or -math.inf for l in self.links]
+                overran = math.floor(late / dt)
+                self.ticks_skipped += overran
+                due += overran * dt
+            elif fresh and lock:
+                due += min(max(0.5 * (max(seen) - due), -0.25 * dt), 0.25 * dt)
+            self._next_tick_s = due + dt
             self.ticks += 1
             self.tick_inputs_s = seen
             self._check_modes()
             p, v = self._states()
             yield self.now_s, p, v
-            next_tick += dt
+
+    def _locks_to_telemetry(self) -> bool:
+        """Whether every vehicle was asked for LOCAL_POSITION_NED at the control rate."""
+        rate = self.mission.control.rate_hz
+        rates = [hz for s in self.strategies if s is not None for msgid, hz in s.streams()
+                 if msgid == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED]
+        return bool(rates) and all(math.isclose(hz, rate, rel_tol=1e-9) for hz in rates)
 
     def _staging(self) -> Phase:
         """Fly from the take-off point to the staging positions with the same AETIPC law."""
