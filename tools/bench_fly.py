@@ -4,10 +4,13 @@
 Starts ``sitl-bridge`` with the mission's vehicles in a process of its own (as SITL would be),
 then ``swarmgcs fly`` against it with one ``--connect`` URL per vehicle, and reports what the
 ground station measured: control-tick deadline misses (a tick that ran a whole period or more
-late; target under 1 %) and telemetry-to-setpoint latency (the newest telemetry a tick used to
-the setpoints it sent; target p99 under 5 ms), plus the flight's own metrics.
+late; target under 1 %) and telemetry-to-setpoint latency (from when the ground station's loop
+read the newest telemetry sample a tick used, one no earlier tick had used, to when that tick's
+setpoints were handed to the transports; target p99 under 5 ms), the ticks that ran on their
+deadline on old telemetry (counted apart, with its age), the longest event-loop stall, and the
+load average before and after each run (the box is shared: quote medians with it).
 
-    python tools/bench_fly.py missions/grid25.yaml --personality px4
+    python tools/bench_fly.py missions/grid25.yaml --repeat 3
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -28,23 +32,12 @@ from swarmgcs.mission import load_mission  # noqa: E402
 from swarmgcs.runtime.app import emulator_urls  # noqa: E402
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("mission", type=Path, nargs="?", default=ROOT / "missions" / "grid25.yaml")
-    # ArduPilot by default: PX4's SITL port scheme sends instance 10's offboard link to 14550,
-    # the port every instance's GCS link uses, so more than 10 PX4 vehicles share a port.
-    ap.add_argument("--personality", choices=["px4", "ardupilot"], default="ardupilot")
-    ap.add_argument("--ekf-origin-delay-s", type=float, default=13.0,
-                    help="ArduPilot EKF start (13 s: SITL with saved state)")
-    ap.add_argument("--speedup", type=float, default=1.0)
-    ap.add_argument("--port-offset", type=int, default=4000)
-    ap.add_argument("--json", action="store_true")
-    args = ap.parse_args()
-    mission = load_mission(args.mission)
-    n = len(mission.vehicles)
+def fly_once(args: argparse.Namespace, n: int) -> dict:
+    """One benchmark flight: the emulator in its own process, then ``swarmgcs fly`` against it."""
     out = Path(tempfile.mkdtemp(prefix="bench_fly_"))
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     emu_log = open(out / "emulator.log", "wb")
+    load_before = os.getloadavg()
     emu = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "--mission", str(args.mission), "--personality",
                             args.personality, "--speedup", str(args.speedup), "--port-offset", str(args.port_offset),
                             "--ekf-origin-delay-s", str(args.ekf_origin_delay_s)],
@@ -61,31 +54,76 @@ def main() -> int:
         emu.terminate()
         emu.wait(10)
         emu_log.close()
+    load_after = os.getloadavg()
     if not proc.stdout.strip():
-        print(f"fly produced no metrics (exit {proc.returncode}): {proc.stderr.strip()}", file=sys.stderr)
-        return 1
+        return {"exit": proc.returncode, "error": f"fly produced no metrics: {proc.stderr.strip()}"}
     m = json.loads(proc.stdout)
     ticks, misses = m["control_ticks"], m["control_tick_misses"]
     lat = m.get("telemetry_to_setpoint_ms", {})
-    report = {
+    stale = m.get("stale_input_age_ms", {})
+    return {
         "vehicles": n, "personality": args.personality, "speedup": args.speedup, "exit": proc.returncode,
         "reached_goal": m["reached_goal"], "control_ticks": ticks, "control_tick_misses": misses,
-        "miss_rate": misses / max(ticks, 1), "latency_p50_ms": lat.get("p50"), "latency_p99_ms": lat.get("p99"),
-        "loop_stall_max_ms": m.get("loop_stall_max_ms"), "setpoint_rate_hz": m["setpoint_rate_hz"],
-        "formation_error_p50_m": m["formation_error_p50_m"], "wall_s": wall, "run_folder": str(out / "run"),
+        "miss_rate": misses / max(ticks, 1), "control_ticks_skipped": m.get("control_ticks_skipped"),
+        "latency_p50_ms": lat.get("p50"), "latency_p99_ms": lat.get("p99"), "latency_count": lat.get("count"),
+        "stale_input_ticks": stale.get("count", 0), "stale_input_age_p99_ms": stale.get("p99"),
+        "loop_stall_max_ms": m.get("loop_stall_max_ms"), "loop_stalls_over_50ms": m.get("loop_stalls_over_50ms"),
+        "setpoint_rate_hz": m["setpoint_rate_hz"], "formation_error_p50_m": m["formation_error_p50_m"],
+        "wall_s": wall, "load_before": load_before, "load_after": load_after, "run_folder": str(out / "run"),
         "error": proc.stderr.strip().splitlines()[-1] if proc.returncode else None,
     }
+
+
+def _line(r: dict) -> str:
+    if "control_ticks" not in r:
+        return f"exit {r['exit']}: {r['error']}"
+    nan = float("nan")
+    return (f"exit {r['exit']}, goal {'reached' if r['reached_goal'] else 'NOT reached'}; control ticks "
+            f"{r['control_ticks']}, deadline misses {r['control_tick_misses']} ({100 * r['miss_rate']:.2f} %, "
+            f"{r['control_ticks_skipped']} periods skipped); telemetry-to-setpoint p50 "
+            f"{r['latency_p50_ms'] or nan:.2f} ms, p99 {r['latency_p99_ms'] or nan:.2f} ms "
+            f"({r['latency_count']} ticks); {r['stale_input_ticks']} ticks on old telemetry "
+            f"(age p99 {r['stale_input_age_p99_ms'] or nan:.0f} ms); longest loop stall "
+            f"{r['loop_stall_max_ms']:.0f} ms, {r['loop_stalls_over_50ms']} over 50 ms; {r['wall_s']:.0f} s wall; "
+            f"load average {' '.join(f'{x:.2f}' for x in r['load_before'])} before, "
+            f"{' '.join(f'{x:.2f}' for x in r['load_after'])} after")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("mission", type=Path, nargs="?", default=ROOT / "missions" / "grid25.yaml")
+    # ArduPilot by default: PX4's SITL port scheme sends instance 10's offboard link to 14550,
+    # the port every instance's GCS link uses, so more than 10 PX4 vehicles share a port.
+    ap.add_argument("--personality", choices=["px4", "ardupilot"], default="ardupilot")
+    ap.add_argument("--ekf-origin-delay-s", type=float, default=13.0,
+                    help="ArduPilot EKF start (13 s: SITL with saved state)")
+    ap.add_argument("--speedup", type=float, default=1.0)
+    ap.add_argument("--port-offset", type=int, default=4000)
+    ap.add_argument("--repeat", type=int, default=1, help="flights in a row; the medians are reported")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    n = len(load_mission(args.mission).vehicles)
+    runs = []
+    for k in range(args.repeat):
+        r = fly_once(args, n)
+        runs.append(r)
+        if not args.json:
+            print(f"run {k + 1}/{args.repeat}: {_line(r)}", flush=True)
+    ok = [r for r in runs if "control_ticks" in r]
+    keys = ("miss_rate", "latency_p50_ms", "latency_p99_ms", "stale_input_age_p99_ms", "loop_stall_max_ms")
+    medians = {k: statistics.median(r[k] for r in ok if r[k] is not None) if any(r[k] is not None for r in ok)
+               else None for k in keys} if ok else {}
     if args.json:
-        print(json.dumps(report))
-    else:
-        print(f"{n} x {args.personality} at speedup {args.speedup:g}: exit {proc.returncode}, "
-              f"goal {'reached' if m['reached_goal'] else 'NOT reached'}; control ticks {ticks}, "
-              f"deadline misses {misses} ({100 * report['miss_rate']:.2f} %); telemetry-to-setpoint "
-              f"p50 {lat.get('p50', float('nan')):.2f} ms, p99 {lat.get('p99', float('nan')):.2f} ms; "
-              f"longest loop stall {report['loop_stall_max_ms']:.0f} ms; {wall:.0f} s wall")
-        if report["error"]:
-            print("  " + report["error"])
-    return 0 if proc.returncode == 0 else 1
+        print(json.dumps(runs[0] if args.repeat == 1 else {"runs": runs, "medians": medians}))
+    elif args.repeat > 1 and ok:
+        print(f"{n} x {args.personality} at speedup {args.speedup:g}, medians of {len(ok)} runs: deadline misses "
+              f"{100 * medians['miss_rate']:.2f} % (target < 1 %), telemetry-to-setpoint p50 "
+              f"{medians['latency_p50_ms']:.2f} ms, p99 {medians['latency_p99_ms']:.2f} ms (target < 5 ms), "
+              f"longest loop stall {medians['loop_stall_max_ms']:.0f} ms")
+    for r in runs:
+        if r.get("error"):
+            print("  " + r["error"], file=sys.stderr)
+    return 0 if all(r["exit"] == 0 for r in runs) else 1
 
 
 if __name__ == "__main__":

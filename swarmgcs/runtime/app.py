@@ -222,16 +222,29 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     datagram = [parse_url(u).kind in ("udpin", "udpout") for u in urls]
     transports: list[Any] = [None] * len(urls)
 
-    def flush() -> None:
-        now_unix = time.time()
-        for i, data in runner.take_outgoing():
+    def flush() -> float:
+        """Send what the runner wants sent, then log it; returns when (mission s) the last
+        message was handed to its transport (the tlog writes come after: they are not on the
+        telemetry-to-setpoint path)."""
+        out = runner.take_outgoing()
+        for i, data in out:
             tr = transports[i]
             if tr is not None:
                 tr.send(data)
+        sent_at = clock.now_s()
+        now_unix = time.time()
+        for i, data in out:
             recorder.record_mavlink(ids[i], data, now_unix)
+        return sent_at
 
+    # Telemetry-to-setpoint latency, per control tick that sent setpoints computed from telemetry
+    # no earlier tick had used: from when the loop read the newest sample the tick used (the
+    # bytes handed to the runner) to when its setpoints were handed to the transports. A tick
+    # that ran on its deadline with no new telemetry (the vehicles' stream was late) has no new
+    # sample to measure from: it is counted apart, with the age of its newest input.
     latencies_ms: list[float] = []
-    counters = {"ticks": 0, "sent": 0}
+    stale_input_ms: list[float] = []
+    counters = {"ticks": 0, "sent": 0, "newest": -float("inf")}
     pending = {"scheduled": False}
 
     stalls = {"last": None, "max_ms": 0.0, "over_50ms": 0}
@@ -247,16 +260,20 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         stalls["last"] = wall
         if runner.done:
             return
+        sent_at = None
         try:
             runner.step(clock.now_s())
-            flush()
+            sent_at = flush()
         except Exception as exc:  # a bug or an I/O failure here: still bring the swarm down
             recorder.event("fatal", clock.now_s(), error=repr(exc))
             runner.interrupt(Outcome.FAILED, f"internal error {exc!r}")
         sent = int(runner.setpoints_sent.sum())
-        if runner.ticks != counters["ticks"] and sent != counters["sent"] and runner.tick_inputs_s:
+        if runner.ticks != counters["ticks"] and runner.tick_inputs_s:
             newest = max(runner.tick_inputs_s)
-            latencies_ms.append((clock.now_s() - newest) / options.speedup * 1e3)
+            if sent != counters["sent"] and sent_at is not None:
+                age_ms = (sent_at - newest) / options.speedup * 1e3
+                (latencies_ms if newest > counters["newest"] else stale_input_ms).append(age_ms)
+            counters["newest"] = max(counters["newest"], newest)
         counters["ticks"], counters["sent"] = runner.ticks, sent
 
     def on_bytes(i: int):
@@ -336,7 +353,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         recorder.event("end", clock.now_s(), outcome=outcome.name, error=runner.error)
         recorder.close()
 
-    metrics = _report(runner, world, folder, clock.wall_elapsed_s(), latencies_ms)
+    metrics = _report(runner, world, folder, clock.wall_elapsed_s(), latencies_ms, stale_input_ms)
     if metrics is not None:
         metrics["loop_stall_max_ms"] = stalls["max_ms"]
         metrics["loop_stalls_over_50ms"] = stalls["over_50ms"]
@@ -344,7 +361,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
 
 
 def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float,
-            latencies_ms: list[float]) -> dict[str, Any] | None:
+            latencies_ms: list[float], stale_input_ms: list[float]) -> dict[str, Any] | None:
     """The sim contract's metrics computed from telemetry, with the trajectory and the plots."""
     tr = runner.trajectory
     if tr is None or tr.length < 2:
@@ -356,11 +373,13 @@ def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float,
     metrics = flight_metrics(view, world, runner.reached_goal, runner.formation_time_s + runner.mission.dt_s, wall_s)
     metrics["control_ticks"] = runner.ticks
     metrics["control_tick_misses"] = runner.tick_misses
-    if latencies_ms:
-        import numpy as np
+    metrics["control_ticks_skipped"] = runner.ticks_skipped
+    import numpy as np
 
-        p50, p99 = np.percentile(latencies_ms, [50, 99])
-        metrics["telemetry_to_setpoint_ms"] = {"p50": float(p50), "p99": float(p99), "count": len(latencies_ms)}
+    for key, values in (("telemetry_to_setpoint_ms", latencies_ms), ("stale_input_age_ms", stale_input_ms)):
+        if values:
+            p50, p99 = np.percentile(values, [50, 99])
+            metrics[key] = {"p50": float(p50), "p99": float(p99), "max": float(max(values)), "count": len(values)}
     (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     view.save(folder)
     write_plots(view, world, folder)
