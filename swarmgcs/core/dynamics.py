@@ -51,29 +51,43 @@ def lag_step(a_actual: Array, a_cmd: Array, dt_s: float, tau_s: float) -> Array:
 
 
 def predict_held(
-    p: Array, v: Array, t_from_s: float, t_to_s: float, cmd_times_s: Array, cmd_accels: Array, delay_s: float,
-    v_max_mps: float,
+    p: Array, v: Array, t_from_s: float | Array, t_to_s: float | Array, cmd_times_s: Array, cmd_accels: Array,
+    delay_s: float | Array, v_max_mps: float,
 ) -> tuple[Array, Array]:
-    """Carry one vehicle's state ``(3,)`` measured at ``t_from_s`` to ``t_to_s`` under the setpoints
-    it holds meanwhile (a Smith predictor; not in the article, whose simulation has no latency).
+    """Carry each vehicle's state measured at ``t_from_s`` to ``t_to_s`` under the setpoints it
+    holds meanwhile (a Smith predictor; not in the article, whose simulation has no latency).
 
-    ``cmd_times_s`` ``(K,)`` ascending send times and ``cmd_accels`` ``(K, 3)`` the setpoints; each
-    reaches the vehicle ``delay_s`` after it was sent and is held until the next one arrives.
-    Exact for the point mass of §2.1 while the speed limit is not reached (then it is applied at
-    each breakpoint).
+    ``p, v``: ``(N, 3)`` (or one vehicle's ``(3,)``); ``t_from_s``, ``t_to_s``, ``delay_s``:
+    scalars or ``(N,)``. ``cmd_times_s`` ``(N, K)`` (``(K,)``) ascending send times per vehicle,
+    ``-inf`` for slots not used yet, and ``cmd_accels`` ``(N, K, 3)`` (``(K, 3)``) the setpoints;
+    each reaches the vehicle ``delay_s`` after it was sent and is held until the next one
+    arrives. Exact for the point mass of §2.1 while the speed limit is not reached (then it is
+    applied at each breakpoint). Vectorised over the vehicles: one pass per setpoint that
+    arrives inside the window (usually one or two), not one call per vehicle.
     """
-    arrive = np.asarray(cmd_times_s, float) + delay_s
-    held_idx = int(np.searchsorted(arrive, t_from_s, side="right")) - 1
-    t = t_from_s
-    p = np.array(p, dtype=float)
-    v = np.array(v, dtype=float)
-    k = held_idx
-    while t < t_to_s - 1e-12:
-        a = cmd_accels[k] if k >= 0 else np.zeros(3)
-        t_next = min(t_to_s, arrive[k + 1]) if k + 1 < len(arrive) else t_to_s
-        tau = t_next - t
-        p = p + v * tau + 0.5 * a * tau * tau
-        v = saturate(v + a * tau, v_max_mps)
-        t = t_next
-        k += 1 if k + 1 < len(arrive) and t >= arrive[k + 1] - 1e-12 else 0
-    return p, v
+    single = np.ndim(p) == 1
+    p = np.array(p, dtype=float, ndmin=2)
+    v = np.array(v, dtype=float, ndmin=2)
+    n = p.shape[0]
+    times = np.asarray(cmd_times_s, float).reshape(n, -1)
+    accels = np.asarray(cmd_accels, float).reshape(n, -1, 3)
+    t_from = np.broadcast_to(np.asarray(t_from_s, float), (n,))
+    t_to = np.broadcast_to(np.asarray(t_to_s, float), (n,))
+    arrive = times + np.broadcast_to(np.asarray(delay_s, float), (n,))[:, None]
+    k_len = arrive.shape[1]
+    rows = np.arange(n)
+    k = np.count_nonzero(arrive <= t_from[:, None], axis=1) - 1  # the setpoint held at t_from
+    t = t_from.copy()
+    active = t < t_to - 1e-12
+    while active.any():
+        a = np.where((k >= 0)[:, None], accels[rows, np.maximum(k, 0)] if k_len else 0.0, 0.0)
+        has_next = k + 1 < k_len
+        next_arrive = arrive[rows, np.minimum(k + 1, k_len - 1)] if k_len else t_to
+        t_next = np.where(has_next, np.minimum(t_to, next_arrive), t_to)
+        tau = (t_next - t)[:, None]
+        p = np.where(active[:, None], p + v * tau + 0.5 * a * tau * tau, p)
+        v = np.where(active[:, None], saturate(v + a * tau, v_max_mps), v)
+        t = np.where(active, t_next, t)
+        k = k + (active & has_next & (t >= next_arrive - 1e-12))
+        active = t < t_to - 1e-12
+    return (p[0], v[0]) if single else (p, v)

@@ -411,15 +411,19 @@ class FlightRunner:
         v = np.empty((n, 3))
         limit = self.mission.autopilot.telemetry_stale_s
         v_max = self.mission.limits.v_max_mps
+        start = np.empty(n)
+        uplink = np.empty(n)
         for i, link in enumerate(self.links):
             p[i], v[i] = link.state_m()
             measured = link.telemetry.sample_time_s
-            if measured is not None and np.isfinite(self._sent_times[i, -1]):
-                # to when a setpoint sent now takes effect: half a round trip from now
-                uplink = (link.telemetry.rtt_s or 0.0) / 2.0
-                start = max(measured, self.now_s - _MAX_PREDICTION_S)
-                p[i], v[i] = predict_held(p[i], v[i], start, self.now_s + uplink, self._sent_times[i],
-                                          self._sent_accels[i], uplink, v_max)
+            # to when a setpoint sent now takes effect: half a round trip from now
+            uplink[i] = (link.telemetry.rtt_s or 0.0) / 2.0
+            start[i] = math.nan if measured is None else max(measured, self.now_s - _MAX_PREDICTION_S)
+        predict = ~np.isnan(start) & np.isfinite(self._sent_times[:, -1])
+        end = self.now_s + uplink
+        start[~predict] = end[~predict]  # nothing to carry forward: no sample time or no setpoint yet
+        p, v = predict_held(p, v, start, end, self._sent_times, self._sent_accels, uplink, v_max)
+        for i, link in enumerate(self.links):
             stale = link.telemetry_age_s(self.now_s)
             if stale > limit and not self._stale[i]:
                 self._stale[i] = True
