@@ -22,6 +22,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -30,6 +31,41 @@ sys.path.insert(0, str(ROOT))
 
 from swarmgcs.mission import load_mission  # noqa: E402
 from swarmgcs.runtime.app import emulator_urls  # noqa: E402
+
+
+class SleeperProbe:
+    """A thread that only sleeps 1 ms at a time, in this otherwise idle process: every wake-up
+    more than 20 ms late is a stall of the host itself (other processes, the hypervisor), which
+    no ground-station code can cause. The flight's own loop stalls are set beside these."""
+
+    def __init__(self) -> None:
+        self.stalls: list[tuple[float, float]] = []  # (UNIX start s, ms)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        last = time.time()
+        while not self._stop.is_set():
+            time.sleep(0.001)
+            now = time.time()
+            if now - last > 0.020:
+                self.stalls.append((last, (now - last) * 1e3))
+            last = now
+
+    def __enter__(self) -> "SleeperProbe":
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def _overlapping(ours: list, host: list, over_ms: float) -> tuple[int, int]:
+    """How many of ``ours`` stalls longer than ``over_ms`` overlap one of ``host``'s: (count, of)."""
+    long = [(t, ms) for t, ms in ours if ms > over_ms]
+    hit = sum(any(ht < t + ms / 1e3 and t < ht + hms / 1e3 for ht, hms in host) for t, ms in long)
+    return hit, len(long)
 
 
 def fly_once(args: argparse.Namespace, n: int) -> dict:
@@ -48,7 +84,8 @@ def fly_once(args: argparse.Namespace, n: int) -> dict:
         for url in emulator_urls(args.personality, n, args.port_offset):
             cmd += ["--connect", url]
         t0 = time.perf_counter()
-        proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        with SleeperProbe() as probe:
+            proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
         wall = time.perf_counter() - t0
     finally:
         emu.terminate()
@@ -61,6 +98,8 @@ def fly_once(args: argparse.Namespace, n: int) -> dict:
     ticks, misses = m["control_ticks"], m["control_tick_misses"]
     lat = m.get("telemetry_to_setpoint_ms", {})
     stale = m.get("stale_input_age_ms", {})
+    ours = m.get("loop_stalls_over_20ms", [])
+    shared, long = _overlapping(ours, probe.stalls, 50.0)
     return {
         "vehicles": n, "personality": args.personality, "speedup": args.speedup, "exit": proc.returncode,
         "reached_goal": m["reached_goal"], "control_ticks": ticks, "control_tick_misses": misses,
@@ -68,6 +107,9 @@ def fly_once(args: argparse.Namespace, n: int) -> dict:
         "latency_p50_ms": lat.get("p50"), "latency_p99_ms": lat.get("p99"), "latency_count": lat.get("count"),
         "stale_input_ticks": stale.get("count", 0), "stale_input_age_p99_ms": stale.get("p99"),
         "loop_stall_max_ms": m.get("loop_stall_max_ms"), "loop_stalls_over_50ms": m.get("loop_stalls_over_50ms"),
+        "loop_stalls_over_50ms_shared_with_host": shared,
+        "host_stalls_over_20ms": len(probe.stalls), "host_stalls_over_50ms": sum(ms > 50 for _, ms in probe.stalls),
+        "host_stall_max_ms": max((ms for _, ms in probe.stalls), default=0.0),
         "setpoint_rate_hz": m["setpoint_rate_hz"], "formation_error_p50_m": m["formation_error_p50_m"],
         "wall_s": wall, "load_before": load_before, "load_after": load_after, "run_folder": str(out / "run"),
         "error": proc.stderr.strip().splitlines()[-1] if proc.returncode else None,
@@ -84,7 +126,10 @@ def _line(r: dict) -> str:
             f"{r['latency_p50_ms'] or nan:.2f} ms, p99 {r['latency_p99_ms'] or nan:.2f} ms "
             f"({r['latency_count']} ticks); {r['stale_input_ticks']} ticks on old telemetry "
             f"(age p99 {r['stale_input_age_p99_ms'] or nan:.0f} ms); longest loop stall "
-            f"{r['loop_stall_max_ms']:.0f} ms, {r['loop_stalls_over_50ms']} over 50 ms; {r['wall_s']:.0f} s wall; "
+            f"{r['loop_stall_max_ms']:.0f} ms, {r['loop_stalls_over_50ms']} over 50 ms "
+            f"({r['loop_stalls_over_50ms_shared_with_host']} of them while an idle sleeper process stalled too; "
+            f"the sleeper: {r['host_stalls_over_50ms']} stalls over 50 ms, longest {r['host_stall_max_ms']:.0f} ms); "
+            f"{r['wall_s']:.0f} s wall; "
             f"load average {' '.join(f'{x:.2f}' for x in r['load_before'])} before, "
             f"{' '.join(f'{x:.2f}' for x in r['load_after'])} after")
 

@@ -247,7 +247,9 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     counters = {"ticks": 0, "sent": 0, "newest": -float("inf")}
     pending = {"scheduled": False}
 
-    stalls = {"last": None, "max_ms": 0.0, "over_50ms": 0}
+    #: Gaps between two steps (the loop steps at least every half period): a gap over 20 ms is
+    #: a stall, kept with its UNIX start time so a benchmark can set it beside the host's own.
+    stalls: dict[str, Any] = {"last": None, "max_ms": 0.0, "over_50ms": 0, "list": []}
 
     def pump() -> None:
         """Step the runner now and send what it wants sent; measure telemetry-to-setpoint latency."""
@@ -257,6 +259,8 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             gap_ms = (wall - stalls["last"]) * 1e3
             stalls["max_ms"] = max(stalls["max_ms"], gap_ms)
             stalls["over_50ms"] += gap_ms > 50.0
+            if gap_ms > 20.0 and len(stalls["list"]) < 100_000:
+                stalls["list"].append((round(time.time() - gap_ms / 1e3, 4), round(gap_ms, 1)))
         stalls["last"] = wall
         if runner.done:
             return
@@ -357,6 +361,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     if metrics is not None:
         metrics["loop_stall_max_ms"] = stalls["max_ms"]
         metrics["loop_stalls_over_50ms"] = stalls["over_50ms"]
+        metrics["loop_stalls_over_20ms"] = stalls["list"]  # [UNIX start s, ms], in order
     return FlyResult(outcome, runner.error, metrics, folder)
 
 
