@@ -99,7 +99,8 @@ def fly_once(args: argparse.Namespace, n: int) -> dict:
     lat = m.get("telemetry_to_setpoint_ms", {})
     stale = m.get("stale_input_age_ms", {})
     ours = m.get("loop_stalls_over_20ms", [])
-    shared, long = _overlapping(ours, probe.stalls, 50.0)
+    shared, _ = _overlapping(ours, probe.stalls, 50.0)
+    shared20, over20 = _overlapping(ours, probe.stalls, 20.0)
     return {
         "vehicles": n, "personality": args.personality, "speedup": args.speedup, "exit": proc.returncode,
         "reached_goal": m["reached_goal"], "control_ticks": ticks, "control_tick_misses": misses,
@@ -108,6 +109,7 @@ def fly_once(args: argparse.Namespace, n: int) -> dict:
         "stale_input_ticks": stale.get("count", 0), "stale_input_age_p99_ms": stale.get("p99"),
         "loop_stall_max_ms": m.get("loop_stall_max_ms"), "loop_stalls_over_50ms": m.get("loop_stalls_over_50ms"),
         "loop_stalls_over_50ms_shared_with_host": shared,
+        "loop_stalls_over_20ms": over20, "loop_stalls_over_20ms_own": over20 - shared20,
         "host_stalls_over_20ms": len(probe.stalls), "host_stalls_over_50ms": sum(ms > 50 for _, ms in probe.stalls),
         "host_stall_max_ms": max((ms for _, ms in probe.stalls), default=0.0),
         "setpoint_rate_hz": m["setpoint_rate_hz"], "formation_error_p50_m": m["formation_error_p50_m"],
@@ -128,7 +130,9 @@ def _line(r: dict) -> str:
             f"(age p99 {r['stale_input_age_p99_ms'] or nan:.0f} ms); longest loop stall "
             f"{r['loop_stall_max_ms']:.0f} ms, {r['loop_stalls_over_50ms']} over 50 ms "
             f"({r['loop_stalls_over_50ms_shared_with_host']} of them while an idle sleeper process stalled too; "
-            f"the sleeper: {r['host_stalls_over_50ms']} stalls over 50 ms, longest {r['host_stall_max_ms']:.0f} ms); "
+            f"the sleeper: {r['host_stalls_over_50ms']} stalls over 50 ms, longest {r['host_stall_max_ms']:.0f} ms; "
+            f"{r['loop_stalls_over_20ms_own']} of the loop's {r['loop_stalls_over_20ms']} stalls over 20 ms "
+            f"not shared with it); "
             f"{r['wall_s']:.0f} s wall; "
             f"load average {' '.join(f'{x:.2f}' for x in r['load_before'])} before, "
             f"{' '.join(f'{x:.2f}' for x in r['load_after'])} after")
@@ -155,7 +159,8 @@ def main() -> int:
         if not args.json:
             print(f"run {k + 1}/{args.repeat}: {_line(r)}", flush=True)
     ok = [r for r in runs if "control_ticks" in r]
-    keys = ("miss_rate", "latency_p50_ms", "latency_p99_ms", "stale_input_age_p99_ms", "loop_stall_max_ms")
+    keys = ("miss_rate", "latency_p50_ms", "latency_p99_ms", "stale_input_age_p99_ms", "loop_stall_max_ms",
+            "loop_stalls_over_20ms", "loop_stalls_over_20ms_own", "host_stalls_over_50ms")
     medians = {k: statistics.median(r[k] for r in ok if r[k] is not None) if any(r[k] is not None for r in ok)
                else None for k in keys} if ok else {}
     if args.json:
@@ -164,7 +169,9 @@ def main() -> int:
         print(f"{n} x {args.personality} at speedup {args.speedup:g}, medians of {len(ok)} runs: deadline misses "
               f"{100 * medians['miss_rate']:.2f} % (target < 1 %), telemetry-to-setpoint p50 "
               f"{medians['latency_p50_ms']:.2f} ms, p99 {medians['latency_p99_ms']:.2f} ms (target < 5 ms), "
-              f"longest loop stall {medians['loop_stall_max_ms']:.0f} ms")
+              f"longest loop stall {medians['loop_stall_max_ms']:.0f} ms; loop stalls over 20 ms "
+              f"{medians['loop_stalls_over_20ms']:g}, {medians['loop_stalls_over_20ms_own']:g} of them not shared with "
+              f"the idle sleeper, which stalled over 50 ms {medians['host_stalls_over_50ms']:g} times")
     for r in runs:
         if r.get("error"):
             print("  " + r["error"], file=sys.stderr)
