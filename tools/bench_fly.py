@@ -63,7 +63,7 @@ class SleeperProbe:
 
 def _overlapping(ours: list, host: list, over_ms: float) -> tuple[int, int]:
     """How many of ``ours`` stalls longer than ``over_ms`` overlap one of ``host``'s: (count, of)."""
-    long = [(t, ms) for t, ms in ours if ms > over_ms]
+    long = [(t, ms) for t, ms, *_ in ours if ms > over_ms]
     hit = sum(any(ht < t + ms / 1e3 and t < ht + hms / 1e3 for ht, hms in host) for t, ms in long)
     return hit, len(long)
 
@@ -110,6 +110,11 @@ def fly_once(args: argparse.Namespace, n: int) -> dict:
         "loop_stall_max_ms": m.get("loop_stall_max_ms"), "loop_stalls_over_50ms": m.get("loop_stalls_over_50ms"),
         "loop_stalls_over_50ms_shared_with_host": shared,
         "loop_stalls_over_20ms": over20, "loop_stalls_over_20ms_own": over20 - shared20,
+        # the loop's own CPU time during its stalls: a stall it spent computing is ours, one
+        # without CPU is time the host did not run the process
+        "loop_stall_ms_total": sum(ms for _, ms, *_ in ours),
+        "loop_stall_cpu_ms_total": sum(x[2] for x in ours if len(x) > 2),
+        "loop_stalls_busy_over_20ms": sum(1 for x in ours if len(x) > 2 and x[2] > 20.0),
         "host_stalls_over_20ms": len(probe.stalls), "host_stalls_over_50ms": sum(ms > 50 for _, ms in probe.stalls),
         "host_stall_max_ms": max((ms for _, ms in probe.stalls), default=0.0),
         "setpoint_rate_hz": m["setpoint_rate_hz"], "formation_error_p50_m": m["formation_error_p50_m"],
@@ -132,7 +137,9 @@ def _line(r: dict) -> str:
             f"({r['loop_stalls_over_50ms_shared_with_host']} of them while an idle sleeper process stalled too; "
             f"the sleeper: {r['host_stalls_over_50ms']} stalls over 50 ms, longest {r['host_stall_max_ms']:.0f} ms; "
             f"{r['loop_stalls_over_20ms_own']} of the loop's {r['loop_stalls_over_20ms']} stalls over 20 ms "
-            f"not shared with it); "
+            f"not shared with it; during its stalls the loop ran {r['loop_stall_cpu_ms_total']:.0f} ms of "
+            f"{r['loop_stall_ms_total']:.0f} ms, {r['loop_stalls_busy_over_20ms']} of them with over 20 ms of its own "
+            f"CPU); "
             f"{r['wall_s']:.0f} s wall; "
             f"load average {' '.join(f'{x:.2f}' for x in r['load_before'])} before, "
             f"{' '.join(f'{x:.2f}' for x in r['load_after'])} after")
@@ -160,7 +167,7 @@ def main() -> int:
             print(f"run {k + 1}/{args.repeat}: {_line(r)}", flush=True)
     ok = [r for r in runs if "control_ticks" in r]
     keys = ("miss_rate", "latency_p50_ms", "latency_p99_ms", "stale_input_age_p99_ms", "loop_stall_max_ms",
-            "loop_stalls_over_20ms", "loop_stalls_over_20ms_own", "host_stalls_over_50ms")
+            "loop_stalls_over_20ms", "loop_stalls_over_20ms_own", "host_stalls_over_50ms", "loop_stalls_busy_over_20ms")
     medians = {k: statistics.median(r[k] for r in ok if r[k] is not None) if any(r[k] is not None for r in ok)
                else None for k in keys} if ok else {}
     if args.json:
@@ -171,7 +178,8 @@ def main() -> int:
               f"{medians['latency_p50_ms']:.2f} ms, p99 {medians['latency_p99_ms']:.2f} ms (target < 5 ms), "
               f"longest loop stall {medians['loop_stall_max_ms']:.0f} ms; loop stalls over 20 ms "
               f"{medians['loop_stalls_over_20ms']:g}, {medians['loop_stalls_over_20ms_own']:g} of them not shared with "
-              f"the idle sleeper, which stalled over 50 ms {medians['host_stalls_over_50ms']:g} times")
+              f"the idle sleeper, which stalled over 50 ms {medians['host_stalls_over_50ms']:g} times; "
+              f"{medians['loop_stalls_busy_over_20ms']:g} stalls with over 20 ms of the loop's own CPU")
     for r in runs:
         if r.get("error"):
             print("  " + r["error"], file=sys.stderr)

@@ -248,20 +248,23 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     pending = {"scheduled": False}
 
     #: Gaps between two steps (the loop steps at least every half period): a gap over 20 ms is
-    #: a stall, kept with its UNIX start time so a benchmark can set it beside the host's own.
+    #: a stall, kept as (UNIX start s, ms, CPU ms this thread ran meanwhile), so a benchmark can
+    #: tell the loop's own work from time the host did not run it.
     stalls: dict[str, Any] = {"last": None, "max_ms": 0.0, "over_50ms": 0, "list": []}
 
     def pump() -> None:
         """Step the runner now and send what it wants sent; measure telemetry-to-setpoint latency."""
         pending["scheduled"] = False
         wall = loop.time()
+        cpu = time.thread_time()  # what this thread itself ran: a stall without it was the host's
         if stalls["last"] is not None:
             gap_ms = (wall - stalls["last"]) * 1e3
             stalls["max_ms"] = max(stalls["max_ms"], gap_ms)
             stalls["over_50ms"] += gap_ms > 50.0
             if gap_ms > 20.0 and len(stalls["list"]) < 100_000:
-                stalls["list"].append((round(time.time() - gap_ms / 1e3, 4), round(gap_ms, 1)))
-        stalls["last"] = wall
+                stalls["list"].append((round(time.time() - gap_ms / 1e3, 4), round(gap_ms, 1),
+                                       round((cpu - stalls["last_cpu"]) * 1e3, 1)))
+        stalls["last"], stalls["last_cpu"] = wall, cpu
         if runner.done:
             return
         sent_at = None
@@ -357,16 +360,14 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         recorder.event("end", clock.now_s(), outcome=outcome.name, error=runner.error)
         recorder.close()
 
-    metrics = _report(runner, world, folder, clock.wall_elapsed_s(), latencies_ms, stale_input_ms)
-    if metrics is not None:
-        metrics["loop_stall_max_ms"] = stalls["max_ms"]
-        metrics["loop_stalls_over_50ms"] = stalls["over_50ms"]
-        metrics["loop_stalls_over_20ms"] = stalls["list"]  # [UNIX start s, ms], in order
+    loop_stats = {"loop_stall_max_ms": stalls["max_ms"], "loop_stalls_over_50ms": stalls["over_50ms"],
+                  "loop_stalls_over_20ms": stalls["list"]}  # [UNIX start s, ms, CPU ms], in order
+    metrics = _report(runner, world, folder, clock.wall_elapsed_s(), latencies_ms, stale_input_ms, loop_stats)
     return FlyResult(outcome, runner.error, metrics, folder)
 
 
 def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float,
-            latencies_ms: list[float], stale_input_ms: list[float]) -> dict[str, Any] | None:
+            latencies_ms: list[float], stale_input_ms: list[float], loop_stats: dict[str, Any]) -> dict[str, Any] | None:
     """The sim contract's metrics computed from telemetry, with the trajectory and the plots."""
     tr = runner.trajectory
     if tr is None or tr.length < 2:
@@ -385,6 +386,7 @@ def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float,
         if values:
             p50, p99 = np.percentile(values, [50, 99])
             metrics[key] = {"p50": float(p50), "p99": float(p99), "max": float(max(values)), "count": len(values)}
+    metrics.update(loop_stats)
     (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     view.save(folder)
     write_plots(view, world, folder)
