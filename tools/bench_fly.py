@@ -34,12 +34,16 @@ from swarmgcs.runtime.app import emulator_urls  # noqa: E402
 
 
 class SleeperProbe:
-    """A thread that only sleeps 1 ms at a time, in this otherwise idle process: every wake-up
-    more than 20 ms late is a stall of the host itself (other processes, the hypervisor), which
-    no ground-station code can cause. The flight's own loop stalls are set beside these."""
+    """A thread in this otherwise idle process that sleeps 1 ms, then runs a fixed ~0.1 ms piece
+    of pure-Python work, over and over. A wake-up more than 20 ms late is a stall of the host
+    (other processes, the hypervisor); so is the fixed work taking over 20 ms (the vCPU was
+    paused while it ran: the guest then counts the pause as the thread's own CPU time, so the
+    flight's CPU figures during its stalls cannot tell the two apart). No ground-station code
+    runs here: the flight's own stalls are set beside these."""
 
     def __init__(self) -> None:
-        self.stalls: list[tuple[float, float]] = []  # (UNIX start s, ms)
+        self.stalls: list[tuple[float, float]] = []  # (UNIX start s, ms): late wake-ups
+        self.slow_work_ms: list[float] = []  # the fixed work, where it took over 20 ms
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
@@ -50,7 +54,13 @@ class SleeperProbe:
             now = time.time()
             if now - last > 0.020:
                 self.stalls.append((last, (now - last) * 1e3))
-            last = now
+            total = 0
+            for k in range(3000):  # ~0.1 ms
+                total += k
+            last = time.time()
+            if last - now > 0.020:
+                self.slow_work_ms.append((last - now) * 1e3)
+                self.stalls.append((now, (last - now) * 1e3))
 
     def __enter__(self) -> "SleeperProbe":
         self._thread.start()
@@ -117,6 +127,7 @@ def fly_once(args: argparse.Namespace, n: int) -> dict:
         "loop_stalls_busy_over_20ms": sum(1 for x in ours if len(x) > 2 and x[2] > 20.0),
         "host_stalls_over_20ms": len(probe.stalls), "host_stalls_over_50ms": sum(ms > 50 for _, ms in probe.stalls),
         "host_stall_max_ms": max((ms for _, ms in probe.stalls), default=0.0),
+        "host_fixed_work_over_20ms": len(probe.slow_work_ms), "host_fixed_work_max_ms": max(probe.slow_work_ms, default=0.0),
         "setpoint_rate_hz": m["setpoint_rate_hz"], "formation_error_p50_m": m["formation_error_p50_m"],
         "wall_s": wall, "load_before": load_before, "load_after": load_after, "run_folder": str(out / "run"),
         "error": proc.stderr.strip().splitlines()[-1] if proc.returncode else None,
@@ -135,11 +146,13 @@ def _line(r: dict) -> str:
             f"(age p99 {r['stale_input_age_p99_ms'] or nan:.0f} ms); longest loop stall "
             f"{r['loop_stall_max_ms']:.0f} ms, {r['loop_stalls_over_50ms']} over 50 ms "
             f"({r['loop_stalls_over_50ms_shared_with_host']} of them while an idle sleeper process stalled too; "
-            f"the sleeper: {r['host_stalls_over_50ms']} stalls over 50 ms, longest {r['host_stall_max_ms']:.0f} ms; "
+            f"the sleeper: {r['host_stalls_over_50ms']} stalls over 50 ms, longest {r['host_stall_max_ms']:.0f} ms, "
+            f"its fixed 0.1 ms work took over 20 ms {r['host_fixed_work_over_20ms']} times, at most "
+            f"{r['host_fixed_work_max_ms']:.0f} ms; "
             f"{r['loop_stalls_over_20ms_own']} of the loop's {r['loop_stalls_over_20ms']} stalls over 20 ms "
             f"not shared with it; during its stalls the loop ran {r['loop_stall_cpu_ms_total']:.0f} ms of "
-            f"{r['loop_stall_ms_total']:.0f} ms, {r['loop_stalls_busy_over_20ms']} of them with over 20 ms of its own "
-            f"CPU); "
+            f"{r['loop_stall_ms_total']:.0f} ms as the guest counts CPU, {r['loop_stalls_busy_over_20ms']} of them "
+            f"with over 20 ms); "
             f"{r['wall_s']:.0f} s wall; "
             f"load average {' '.join(f'{x:.2f}' for x in r['load_before'])} before, "
             f"{' '.join(f'{x:.2f}' for x in r['load_after'])} after")
@@ -179,7 +192,7 @@ def main() -> int:
               f"longest loop stall {medians['loop_stall_max_ms']:.0f} ms; loop stalls over 20 ms "
               f"{medians['loop_stalls_over_20ms']:g}, {medians['loop_stalls_over_20ms_own']:g} of them not shared with "
               f"the idle sleeper, which stalled over 50 ms {medians['host_stalls_over_50ms']:g} times; "
-              f"{medians['loop_stalls_busy_over_20ms']:g} stalls with over 20 ms of the loop's own CPU")
+              f"{medians['loop_stalls_busy_over_20ms']:g} stalls with over 20 ms of the loop's CPU as the guest counts it")
     for r in runs:
         if r.get("error"):
             print("  " + r["error"], file=sys.stderr)
