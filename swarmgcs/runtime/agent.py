@@ -17,7 +17,6 @@ import asyncio
 import dataclasses
 import gc
 import json
-import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,12 +28,13 @@ from swarmgcs.errors import SwarmgcsError, UsageError
 from swarmgcs.flight.outcome import Outcome
 from swarmgcs.mission.schema import Mission
 from swarmgcs.runtime.app import (
-    _SHUTDOWN_WALL_S,
     _STALL_BUDGET_WALL_S,
-    _VIEW_PERIOD_S,
     FlyResult,
     MissionClock,
+    drive,
     emulator_urls,
+    install_signals,
+    remove_signals,
     zenoh_config_for,
 )
 
@@ -178,54 +178,23 @@ async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
             pending["scheduled"] = True
             loop.call_soon(pump)
 
-    def on_signal(outcome: Outcome) -> None:
-        recorder.event("signal", clock.now_s(), outcome=outcome.name)
-        runner.interrupt(outcome)
-
-    installed = []
-    for sig, outcome in ((signal.SIGINT, Outcome.INTERRUPTED), (signal.SIGTERM, Outcome.TERMINATED)):
-        try:
-            loop.add_signal_handler(sig, on_signal, outcome)
-            installed.append(sig)
-        except (NotImplementedError, RuntimeError, ValueError):
-            pass
+    installed = install_signals(loop, runner, recorder, clock)
 
     view = LiveView(enabled=not options.quiet)
     view.start()
     gc.collect()
     gc.freeze()
-    ending_since: float | None = None
     period_s = clock.wall_s(mission.dt_s) / 2.0
-    try:
+
+    async def start() -> None:
+        nonlocal transport
         transport = await open_transport(url, on_bytes)
-        next_view = 0.0
-        while not runner.done:
-            pump()
-            if runner.outcome is not None and ending_since is None:
-                ending_since = loop.time()
-            if ending_since is not None and loop.time() - ending_since > _SHUTDOWN_WALL_S:
-                recorder.event("shutdown_timeout", clock.now_s())
-                break
-            if loop.time() >= next_view:
-                view.update(runner.status())
-                next_view = loop.time() + _VIEW_PERIOD_S
-            await asyncio.sleep(period_s)
-    except BaseException as exc:
-        recorder.event("fatal", clock.now_s(), error=repr(exc))
-        runner.interrupt(Outcome.INTERRUPTED if isinstance(exc, (asyncio.CancelledError, KeyboardInterrupt))
-                         else Outcome.FAILED, f"stopped by {exc!r}")
-        deadline = loop.time() + _SHUTDOWN_WALL_S
-        while not runner.done and loop.time() < deadline:
-            pump()
-            try:
-                await asyncio.sleep(period_s)
-            except asyncio.CancelledError:
-                continue
-        raise
+
+    try:
+        await drive(runner, pump, view, recorder, clock, period_s, start)
     finally:
         view.stop()
-        for sig in installed:
-            loop.remove_signal_handler(sig)
+        remove_signals(loop, installed)
         if transport is not None:
             await transport.close()
         command_sub.undeclare()

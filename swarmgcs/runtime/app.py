@@ -12,15 +12,20 @@ import gc
 import json
 import signal
 import time
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from swarmgcs.errors import SwarmgcsError, UsageError
 from swarmgcs.flight.outcome import Outcome
 from swarmgcs.flight.runner import FlightRunner
 from swarmgcs.mission.schema import Mission
 from swarmgcs.world.world import World
+
+if TYPE_CHECKING:  # imported where used: `swarmgcs sim` need not load the runtime
+    from swarmgcs.runtime.liveview import LiveView
+    from swarmgcs.runtime.recorder import RunRecorder
 
 #: After an interrupt the shutdown gets this long (wall s) before the process gives up.
 _SHUTDOWN_WALL_S = 20.0
@@ -30,6 +35,73 @@ _SHUTDOWN_WALL_S = 20.0
 _STALL_BUDGET_WALL_S = 0.075
 #: The live view redraws at about 4 Hz; snapshots more often would be wasted.
 _VIEW_PERIOD_S = 0.25
+
+
+def install_signals(loop: asyncio.AbstractEventLoop, runner: Any, recorder: RunRecorder,
+                    clock: Any) -> list[int]:
+    """Ctrl+C and SIGTERM interrupt the runner (which then runs its safe stop); returns the
+    signals installed, for :func:`remove_signals`. Outside the main thread none can be."""
+
+    def on_signal(outcome: Outcome) -> None:
+        recorder.event("signal", clock.now_s(), outcome=outcome.name)
+        runner.interrupt(outcome)
+
+    installed = []
+    for sig, outcome in ((signal.SIGINT, Outcome.INTERRUPTED), (signal.SIGTERM, Outcome.TERMINATED)):
+        try:
+            loop.add_signal_handler(sig, on_signal, outcome)
+            installed.append(sig)
+        except (NotImplementedError, RuntimeError, ValueError):  # not the main thread: no signals
+            pass
+    return installed
+
+
+def remove_signals(loop: asyncio.AbstractEventLoop, installed: list[int]) -> None:
+    for sig in installed:
+        loop.remove_signal_handler(sig)
+
+
+async def drive(runner: Any, pump: Callable[[], None], view: LiveView, recorder: RunRecorder, clock: Any,
+                period_s: float, start: Callable[[], Awaitable[None]] | None = None,
+                check: Callable[[], None] | None = None) -> None:
+    """Run a flight to its end (``fly`` and ``agent`` alike): ``start()`` (open the transports),
+    then step the runner at least every ``period_s`` (retries and deadlines run on this timer;
+    telemetry steps it too) and refresh the live view, calling ``check()`` first each time. Once
+    the runner has an outcome its shutdown gets ``_SHUTDOWN_WALL_S``. Whatever stops this
+    coroutine (cancellation, KeyboardInterrupt, a bug) interrupts the runner and keeps stepping
+    its safe stop as long before re-raising: the vehicles are commanded to a safe state on
+    every path."""
+    loop = asyncio.get_running_loop()
+    ending_since: float | None = None
+    try:
+        if start is not None:
+            await start()
+        next_view = 0.0
+        while not runner.done:
+            if check is not None:
+                check()
+            pump()
+            if runner.outcome is not None and ending_since is None:
+                ending_since = loop.time()
+            if ending_since is not None and loop.time() - ending_since > _SHUTDOWN_WALL_S:
+                recorder.event("shutdown_timeout", clock.now_s())
+                break
+            if loop.time() >= next_view:
+                view.update(runner.status())
+                next_view = loop.time() + _VIEW_PERIOD_S
+            await asyncio.sleep(period_s)
+    except BaseException as exc:  # cancelled, KeyboardInterrupt, a bug: the safe stop still runs
+        recorder.event("fatal", clock.now_s(), error=repr(exc))
+        runner.interrupt(Outcome.INTERRUPTED if isinstance(exc, (asyncio.CancelledError, KeyboardInterrupt))
+                         else Outcome.FAILED, f"stopped by {exc!r}")
+        deadline = loop.time() + _SHUTDOWN_WALL_S
+        while not runner.done and loop.time() < deadline:
+            pump()
+            try:
+                await asyncio.sleep(period_s)
+            except asyncio.CancelledError:
+                continue
+        raise
 
 
 @dataclass(frozen=True)
@@ -314,17 +386,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
                 loop.call_soon(pump)
         return handler
 
-    def on_signal(outcome: Outcome) -> None:
-        recorder.event("signal", clock.now_s(), outcome=outcome.name)
-        runner.interrupt(outcome)
-
-    installed = []
-    for sig, outcome in ((signal.SIGINT, Outcome.INTERRUPTED), (signal.SIGTERM, Outcome.TERMINATED)):
-        try:
-            loop.add_signal_handler(sig, on_signal, outcome)
-            installed.append(sig)
-        except (NotImplementedError, RuntimeError, ValueError):  # not the main thread: no signals
-            pass
+    installed = install_signals(loop, runner, recorder, clock)
 
     view = LiveView(enabled=not options.quiet)
     view.start()
@@ -332,42 +394,22 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     # so a full collection cannot stall the 50 Hz loop (measured: stalls up to 0.2 s at 25 vehicles).
     gc.collect()
     gc.freeze()
-    ending_since: float | None = None
     period_s = clock.wall_s(mission.dt_s) / 2.0  # also step on a timer: retries, deadlines
-    try:
+
+    async def start() -> None:
         for i, url in enumerate(urls):
             transports[i] = await open_transport(url, on_bytes(i))
-        next_view = 0.0
-        while not runner.done:
-            if isinstance(bridge, EmulatorProcess) and bridge.exited is not None and runner.outcome is None:
-                recorder.event("emulator_exited", clock.now_s(), returncode=bridge.exited)
-                runner.interrupt(Outcome.FAILED, f"the emulator exited (status {bridge.exited}; see emulator.log)")
-            pump()
-            if runner.outcome is not None and ending_since is None:
-                ending_since = loop.time()
-            if ending_since is not None and loop.time() - ending_since > _SHUTDOWN_WALL_S:
-                recorder.event("shutdown_timeout", clock.now_s())
-                break
-            if loop.time() >= next_view:
-                view.update(runner.status())
-                next_view = loop.time() + _VIEW_PERIOD_S
-            await asyncio.sleep(period_s)
-    except BaseException as exc:  # cancelled, KeyboardInterrupt, a bug: the safe stop still runs
-        recorder.event("fatal", clock.now_s(), error=repr(exc))
-        runner.interrupt(Outcome.INTERRUPTED if isinstance(exc, (asyncio.CancelledError, KeyboardInterrupt))
-                         else Outcome.FAILED, f"stopped by {exc!r}")
-        deadline = loop.time() + _SHUTDOWN_WALL_S
-        while not runner.done and loop.time() < deadline:
-            pump()
-            try:
-                await asyncio.sleep(period_s)
-            except asyncio.CancelledError:
-                continue
-        raise
+
+    def check() -> None:
+        if isinstance(bridge, EmulatorProcess) and bridge.exited is not None and runner.outcome is None:
+            recorder.event("emulator_exited", clock.now_s(), returncode=bridge.exited)
+            runner.interrupt(Outcome.FAILED, f"the emulator exited (status {bridge.exited}; see emulator.log)")
+
+    try:
+        await drive(runner, pump, view, recorder, clock, period_s, start, check)
     finally:
         view.stop()
-        for sig in installed:
-            loop.remove_signal_handler(sig)
+        remove_signals(loop, installed)
         for tr in transports:
             if tr is not None:
                 await tr.close()
