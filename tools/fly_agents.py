@@ -16,6 +16,7 @@ import argparse
 import json
 import os
 import random
+import shutil
 import signal
 import statistics
 import sys
@@ -62,7 +63,9 @@ def one_run(mission_path: Path, speedup: float, seed: int, kill_at: float | None
     finally:
         listener.close()
         swarm.close()
-    skip = (leader,) if kill_at is not None else ()
+    # A vehicle whose agent left no trajectory (it failed early) is reported, not pooled.
+    missing = tuple(v for v in ids if not (out / f"uav{v}" / "trajectory.npz").exists())
+    skip = ((leader,) if kill_at is not None else ()) + missing
     ok = {vid: (rc == 0 and m is not None and m["reached_goal"]) for vid, (rc, m, _e) in res.items()}
     out_run = {
         "all_reached_goal": all(ok.values()),
@@ -74,6 +77,7 @@ def one_run(mission_path: Path, speedup: float, seed: int, kill_at: float | None
         "load_avg_1min_before": load_before,
         "load_avg_1min_after": os.getloadavg()[0],
         "errors": {vid: e.strip().splitlines()[-1] for vid, (rc, _m, e) in res.items() if rc != 0 and e.strip()},
+        "no_trajectory": list(missing),
     }
     if kill_at is not None:
         el = election_latency_s(samples, leader)
@@ -96,6 +100,8 @@ def main() -> int:
     for i in range(args.runs):
         with tempfile.TemporaryDirectory(prefix="fly_agents_") as tmp:
             r = one_run(args.mission, args.speedup, args.seed, args.kill_leader_at, Path(tmp))
+            if not r["all_reached_goal"]:  # keep the logs of a failed run
+                r["kept_logs"] = shutil.copytree(tmp, tempfile.mkdtemp(prefix="fly_agents_failed_"), dirs_exist_ok=True)
         runs.append(r)
         if not args.json:
             print(f"run {i + 1}: goal {r['all_reached_goal']}, collisions {r['collisions']}, follower p50 "
@@ -103,7 +109,8 @@ def main() -> int:
                   + (f", new leader {r['new_leader']} after {r['election_latency_s']:.3f} s"
                      if args.kill_leader_at is not None and r.get('new_leader') else "")
                   + f", {r['wall_s']:.0f} s wall, load {r['load_avg_1min_before']:.1f}→{r['load_avg_1min_after']:.1f}"
-                  + (f", errors {r['errors']}" if r["errors"] else ""), flush=True)
+                  + (f", errors {r['errors']}" if r["errors"] else "")
+                  + (f", logs kept in {r['kept_logs']}" if r.get("kept_logs") else ""), flush=True)
     summary = {"speedup": args.speedup, "seed": args.seed, "runs": args.runs, "sim_follower_p50_m": sim,
                "median_follower_p50_m": statistics.median(r["follower_p50_m"] for r in runs),
                "runs_all_reached_goal": sum(r["all_reached_goal"] for r in runs),
