@@ -7,7 +7,6 @@ composes the trigger, the impulse, the anti-windup between-trigger law and the t
 from __future__ import annotations
 
 from collections.abc import Callable
-
 from typing import NamedTuple
 
 import numpy as np
@@ -77,9 +76,9 @@ def aetipc_step(
 
     ``e = p^d − p`` and ``ev = v^d − v`` ``(..., N, 3)``; ``v`` the vehicles' velocities;
     ``d_obs_m`` distance to the nearest obstacle surface ``(..., N)``, or a function that returns
-    it (only the impulse law needs it, so it is then computed only on ticks where a vehicle fires); ``xi`` the progress
-    factor of §2.3.6 (``gains.damping: absolute`` replaces ``ev`` by ``−v``, the article's
-    literal law); ``f_optical``/``f_consensus`` the §2.3.8 inputs (zero until perception and
+    it (only the impulse law needs it: it is then computed only on ticks where a vehicle fires);
+    ``xi`` the progress factor of §2.3.6 (``gains.damping: absolute`` replaces ``ev`` by ``−v``,
+    the article's literal law); ``f_optical``/``f_consensus`` the §2.3.8 inputs (zero until perception and
     the bus supply them). Returns the new state and the saturated command.
     """
     if params.gains.damping == "absolute":  # the article as printed: k_d·(−v), k_b·(−v)

@@ -96,8 +96,9 @@ def avoidance_command(
     ``p, v, u_track``: ``(..., N, 3)`` (``u_track`` the composite tracking law without its optical
     term); ``obstacle_centres``: ``(K, 3)`` or ``(..., K, 3)``; ``closest``: ``C(t*)`` and
     ``look_point``: ``(..., N, 3)``; ``radius_m``: ``R(t*)`` ``(..., N)``; ``r_nb, t_nb``: the
-    fields each vehicle last broadcast, ``(..., N, 3)``; ``adjacency``: ``(..., N, N)``, or a communication range in m (vehicles
-    within it hear each other, from the distances computed here anyway);
+    fields each vehicle last broadcast, ``(..., N, 3)``; ``adjacency``: ``(..., N, N)``, or a
+    communication range in m (vehicles within it hear each other; from the distances computed
+    here anyway);
     ``progress``: ``t/T_total``; ``formation_diameter_m``: for the §2.5.3 narrow-section factor
     ``γ_spatial`` with ``D_tunnel = 2R(t*)``; ``density_sigma_m``: σ of the §3.1.2 density (5 m).
 

@@ -75,7 +75,7 @@ class SwarmState(NamedTuple):
     t_guess: Array | None  #: last tick's closest-point parameters (warm start)
     offsets_prev: Array | None  #: last tick's slot offsets, for the target velocity
     go: bool  #: form-up done, the traverse has begun
-    formup_time_s: float | None
+    formup_time_s: float | None  #: when form-up ended, s from the first step
     goal_since_s: float | None
     t0_s: float | None = None  #: time of the first step: the traverse's clock starts there
 
