@@ -457,7 +457,10 @@ class _TcpClient(_Stream):
 
     @property
     def local_address(self) -> tuple[str, int] | None:
-        return self._sockname
+        # From the live connection: `connected` turns True in connection_made, before
+        # create_connection returns to _run (a test saw the gap under load).
+        t = self._current.transport if self._current else None
+        return t.get_extra_info("sockname")[:2] if t is not None else self._sockname
 
     async def _run(self) -> None:
         loop = asyncio.get_running_loop()
