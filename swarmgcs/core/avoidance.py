@@ -246,7 +246,8 @@ def local_minimum(
 ) -> tuple[Array, Array]:
     """Local-minimum indicator of §2.4.3: ``λ_i = −(R_i + W_i)·v_i/(‖R_i + W_i‖‖v_i‖ + ε)``.
 
-    ``r, w, v``: ``(..., N, 3)``; ``speed2``: ``‖v‖²`` if the caller has it. Returns ``(λ (..., N), trapped (..., N) bool = λ > λ_th)``:
+    ``r, w, v``: ``(..., N, 3)``; ``speed2``: ``‖v‖²`` if the caller has it. Returns
+    ``(λ (..., N), trapped (..., N) bool = λ > λ_th)``:
     ``λ → 1`` when the repulsion points straight against the motion.
     """
     rw = r + w
