@@ -51,20 +51,23 @@ def transmission_step(
 
     ``keepalive_s`` overrides the mission's (each autopilot strategy has its own deadline).
     """
-    diff = command_mps2 - state.held_mps2
-    dt = t_s - state.t_step_s if state.t_step_s > -np.inf else 0.0
-    deficit = state.deficit_mps + diff * dt
+    deficit = state.deficit_mps  # stays zero unless the deficit rule is in use
     if cfg.policy == "periodic":
         send = np.ones(fired.shape, dtype=bool)
     else:
         keep = cfg.keepalive_s if keepalive_s is None else keepalive_s
+        diff = command_mps2 - state.held_mps2
         drift = np.einsum("...i,...i->...", diff, diff) > cfg.command_tolerance_mps2**2
         stale = (t_s - state.t_sent_s) >= keep - 1e-9
         send = fired | drift | stale
-        if cfg.deficit_tolerance_mps > 0.0:
+        use_deficit = cfg.deficit_tolerance_mps > 0.0
+        if use_deficit:
+            dt = t_s - state.t_step_s if state.t_step_s > -np.inf else 0.0
+            deficit = deficit + diff * dt
             send |= np.einsum("...i,...i->...", deficit, deficit) > cfg.deficit_tolerance_mps**2
         if urgent is not None:
             send = send | urgent
+        if use_deficit:  # whatever sent, the vehicle now holds the command: nothing owed
+            deficit = np.where(send[..., None], 0.0, deficit)
     held = np.where(send[..., None], command_mps2, state.held_mps2)
-    deficit = np.where(send[..., None], 0.0, deficit)
     return TransmissionState(held, np.where(send, t_s, state.t_sent_s), deficit, t_s), send
