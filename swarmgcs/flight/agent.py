@@ -34,7 +34,6 @@ from swarmgcs.flight.outcome import FlightError
 from swarmgcs.flight.runner import (
     _STAGING_SPEED_MPS,
     _STAGING_TOLERANCE_M,
-    _TRAJECTORY_MARGIN_S,
     Array,
     EventSink,
     FlightRunner,
@@ -42,7 +41,6 @@ from swarmgcs.flight.runner import (
     landing_points,
 )
 from swarmgcs.mission.schema import Mission
-from swarmgcs.sim.avoidance_layer import AvoidanceLayer
 from swarmgcs.sim.trajectory import Trajectory
 from swarmgcs.world.world import World
 
@@ -149,9 +147,7 @@ class AgentRunner(FlightRunner):
         t_sent[k] = self._last_sent_s[0]
         state = state._replace(transmission=state.transmission._replace(held_mps2=held, t_sent_s=t_sent))
         keep = self._keepalive_s()
-        cap = int((m.control.time_limit_s + _TRAJECTORY_MARGIN_S) * m.control.rate_hz) + 2
-        self.trajectory = tr = Trajectory(self.ids, plan.leader, cap)
-        self.avoidance = AvoidanceLayer(m, self.world, cap) if m.avoidance.enabled else None
+        tr = self._begin_record(m, self.ids, plan.leader)
         start = self.now_s
         live_prev = np.ones(n, dtype=bool)
         reached_at: float | None = None

@@ -550,6 +550,13 @@ class FlightRunner:
             self._error_m = out.error_m
             yield
 
+    def _begin_record(self, m: Mission, ids: tuple[int, ...], leader: int) -> Trajectory:
+        """The formation phase's trajectory and avoidance layer, sized for the mission time limit."""
+        cap = int((m.control.time_limit_s + _TRAJECTORY_MARGIN_S) * m.control.rate_hz) + 2
+        self.trajectory = Trajectory(ids, leader, cap)
+        self.avoidance = AvoidanceLayer(m, self.world, cap) if m.avoidance.enabled else None
+        return self.trajectory
+
     def _formation(self) -> Phase:
         """Form up and traverse: the simulator's swarm step on telemetry (issue 5 §4)."""
         m = self.mission
@@ -560,9 +567,7 @@ class FlightRunner:
         state = state._replace(transmission=state.transmission._replace(held_mps2=self._held.copy(),
                                                                          t_sent_s=self._last_sent_s.copy()))
         keep = self._keepalive_s()
-        cap = int((m.control.time_limit_s + _TRAJECTORY_MARGIN_S) * m.control.rate_hz) + 2
-        self.trajectory = tr = Trajectory(tuple(v.id for v in m.vehicles), plan.leader, cap)
-        self.avoidance = AvoidanceLayer(m, self.world, cap) if m.avoidance.enabled else None
+        tr = self._begin_record(m, tuple(v.id for v in m.vehicles), plan.leader)
         start = self.now_s
         for now in self._control_ticks():
             if now is None:
