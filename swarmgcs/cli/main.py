@@ -203,14 +203,12 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         if args.connect:
             raise UsageError("--monitor: the agents hold the MAVLink links; give no --connect")
         return run_monitor(mission, MonitorOptions(
-            tuple(args.zenoh_listen) if args.zenoh_listen else None,
-            tuple(args.zenoh_connect) if args.zenoh_connect else None, args.out, args.quiet))
+            *_zenoh_endpoints(args), args.out, args.quiet))
+    listen, connect = _zenoh_endpoints(args)
     options = FlyOptions(urls=tuple(args.connect) if args.connect else None, speedup=args.speedup,
                          personality=args.personality, seed=args.seed, out=args.out, quiet=args.quiet or args.json,
                          port_offset=args.port_offset, mission_path=args.mission,
-                         zenoh_listen=tuple(args.zenoh_listen) if args.zenoh_listen else None,
-                         zenoh_connect=tuple(args.zenoh_connect) if args.zenoh_connect else None,
-                         bus=not args.no_bus)
+                         zenoh_listen=listen, zenoh_connect=connect, bus=not args.no_bus)
     result = run_fly(mission, options)
     if args.json and result.metrics is not None:
         print(json.dumps(result.metrics))
@@ -225,16 +223,22 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     return result.outcome.value
 
 
+def _zenoh_endpoints(args: argparse.Namespace) -> tuple[tuple[str, ...] | None, tuple[str, ...] | None]:
+    """``--zenoh-listen`` and ``--zenoh-connect`` as given (None: the mission's ``bus:`` section)."""
+    return (tuple(args.zenoh_listen) if args.zenoh_listen else None,
+            tuple(args.zenoh_connect) if args.zenoh_connect else None)
+
+
 def _cmd_agent(args: argparse.Namespace) -> int:
     from swarmgcs.mission import load_mission
     from swarmgcs.runtime.agent import AgentOptions, run_agent
 
     _check_speedup_and_seed(args)
     mission = load_mission(args.mission)
+    listen, connect = _zenoh_endpoints(args)
     options = AgentOptions(args.vehicle_id, url=args.connect, speedup=args.speedup, personality=args.personality,
                            seed=args.seed, out=args.out, quiet=args.quiet or args.json, port_offset=args.port_offset,
-                           zenoh_listen=tuple(args.zenoh_listen) if args.zenoh_listen else None,
-                           zenoh_connect=tuple(args.zenoh_connect) if args.zenoh_connect else None)
+                           zenoh_listen=listen, zenoh_connect=connect)
     result = run_agent(mission, options)
     if args.json and result.metrics is not None:
         print(json.dumps(result.metrics))
