@@ -59,14 +59,13 @@ def test_reaches_the_goal_from_staging(runs, mission):
 
 
 def test_event_policy_saves_setpoints_at_a_small_cost_in_accuracy(runs):
-    """The default mission (avoidance on): at most 10 setpoints a second per vehicle (periodic
-    sends 50). Holding fast-changing avoidance commands costs accuracy: seed 42 measured 1.126x
-    periodic's p50 at 7.8 Hz (issue 2 asks 1.1x; docs/decisions.md, "Transmission with
-    avoidance", has the rate/accuracy frontier); this bounds it so it cannot silently regress."""
+    """The default mission (avoidance on), issue 2's criterion: at most 10 setpoints a second per
+    vehicle (periodic sends 50) with the follower p50 within 10 % of periodic's. Seed 42 measured
+    1.073x at 7.6 Hz with the command lead (docs/decisions.md, "Command lead")."""
     ev, per = runs["event"].metrics, runs["periodic"].metrics
     assert per["setpoint_rate_hz"] == pytest.approx(50.0)
     assert ev["setpoint_rate_hz"] <= 10.0
-    assert ev["formation_error_p50_m"] <= 1.15 * per["formation_error_p50_m"]
+    assert ev["formation_error_p50_m"] <= 1.1 * per["formation_error_p50_m"]
 
 
 def test_event_policy_costs_nothing_on_the_bare_core(mission):

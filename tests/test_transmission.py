@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.testing import assert_allclose
 
-from swarmgcs.core.transmission import transmission_init, transmission_step
+from swarmgcs.core.transmission import lead_command, transmission_init, transmission_step
 
 
 def test_first_tick_sends_then_holds(mission):
@@ -95,3 +95,46 @@ def test_deficit_off_by_default_keeps_the_old_rule(mission):
     for k in range(1, 50):
         st, sent = transmission_step(st, np.full((1, 3), 0.3), np.zeros(1, bool), k * 0.02, cfg)
         assert not sent[0]  # ‖(0.3, 0.3, 0.3)‖ = 0.52 < 0.6: only the command tolerance applies
+
+
+def test_lead_extrapolates_the_trend_and_skips_impulses():
+    """The value sent leads the command along its trend: a ramp of 1 m/s² per second sent with
+    a 0.1 s lead is 0.1 m/s² ahead; an impulse goes out as it is and leaves the trend alone, so
+    the tick after it extrapolates from the last continuous command, not from the impulse."""
+    st = transmission_init((2,))
+    no = np.zeros(2, bool)
+    st, val = lead_command(st, np.zeros((2, 3)), no, 0.0, 0.1, 10.0)
+    assert_allclose(val, 0.0)  # no trend yet: sent as it is
+    ramp = np.array([[0.02, 0.0, 0.0], [0.0, 0.0, 0.02]])  # 1 m/s² per second for 0.02 s
+    st, val = lead_command(st, ramp, no, 0.02, 0.1, 10.0)
+    assert_allclose(val, ramp + [[0.1, 0, 0], [0, 0, 0.1]])
+    impulse = np.array([[5.0, 0.0, 0.0], [0.0, 0.0, 0.04]])
+    st, val = lead_command(st, impulse, np.array([True, False]), 0.04, 0.1, 10.0)
+    assert_allclose(val[0], [5.0, 0.0, 0.0])  # the impulse as the law gave it
+    assert_allclose(val[1], [0.0, 0.0, 0.14])  # the other vehicle's ramp goes on
+    st, val = lead_command(st, np.array([[0.06, 0.0, 0.0], [0.0, 0.0, 0.06]]), no, 0.06, 0.1, 10.0)
+    # vehicle 0's trend spans the impulse: (0.06 − 0.02)/(0.06 − 0.02) = 1 m/s² per second
+    assert_allclose(val, [[0.16, 0, 0], [0, 0, 0.16]], atol=1e-12)
+
+
+def test_lead_saturates_at_a_max():
+    st = transmission_init((1,))
+    st, _ = lead_command(st, np.zeros((1, 3)), np.zeros(1, bool), 0.0, 0.1, 10.0)
+    st, val = lead_command(st, np.array([[9.0, 0.0, 0.0]]), np.zeros(1, bool), 0.02, 0.1, 10.0)
+    assert_allclose(val, [[10.0, 0.0, 0.0]])  # 9 + 0.1·450 = 54 m/s², cut to a_max
+
+
+def test_lead_narrows_the_event_policy_gap(mission):
+    """The reason for the lead, measured on training seed 42 (the issue's seed): with it the event
+    policy's follower error comes closer to the periodic policy's (1.13× → 1.07×) at about the
+    same setpoint rate."""
+    from swarmgcs.sim.simulator import simulate
+
+    ratio, rate = {}, {}
+    for lead in (0.0, 0.08):
+        m = replace(mission, transmission=replace(mission.transmission, lead_s=lead))
+        ev, per = simulate(m, 42, "event").metrics, simulate(m, 42, "periodic").metrics
+        ratio[lead] = ev["formation_error_p50_m"] / per["formation_error_p50_m"]
+        rate[lead] = ev["setpoint_rate_hz"]
+    assert ratio[0.08] < ratio[0.0] - 0.04
+    assert rate[0.08] < rate[0.0] * 1.1

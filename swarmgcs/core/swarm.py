@@ -28,7 +28,7 @@ from swarmgcs.core.formation import (
     slot_offsets,
     stretch_factor,
 )
-from swarmgcs.core.transmission import TransmissionState, transmission_init, transmission_step
+from swarmgcs.core.transmission import TransmissionState, lead_command, transmission_init, transmission_step
 from swarmgcs.core.trigger import progress_factor
 from swarmgcs.mission.schema import Mission
 from swarmgcs.world.tunnel import Closest
@@ -81,7 +81,7 @@ class SwarmState(NamedTuple):
 
 
 class SwarmTick(NamedTuple):
-    command_mps2: Array  #: (N, 3) what the control core asks for this tick
+    command_mps2: Array  #: (N, 3) what the control core asks for this tick (led, when sent with a lead)
     held_mps2: Array  #: (N, 3) what each vehicle holds after this tick's transmissions
     sent: NDArray[np.bool_]  #: (N,) a setpoint goes out to this vehicle now
     fired: NDArray[np.bool_]  #: (N,) AETIPC trigger
@@ -147,7 +147,10 @@ def swarm_step(
     if avoidance is not None:  # §2.5.2: blend avoidance in after the composite law
         command, urgent = avoidance(p, v, command, closest, elapsed / plan.t_total_s, float(sigma),
                                     state.transmission.held_mps2)
-    tx, sent = transmission_step(state.transmission, command, out.fired, t_s, m.transmission, keepalive_s, urgent)
+    tx = state.transmission
+    if m.transmission.lead_s > 0.0:  # what is sent leads the command by about half a hold
+        tx, command = lead_command(tx, command, out.fired, t_s, m.transmission.lead_s, lim.a_max_mps2)
+    tx, sent = transmission_step(tx, command, out.fired, t_s, m.transmission, keepalive_s, urgent)
 
     # Goal: the leader within tolerance of P_e and every follower of its slot, held.
     follower_err = out.error_m[fol]

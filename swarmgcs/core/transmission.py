@@ -8,6 +8,10 @@ GUIDED do). Each tick and per vehicle, the policy decides whether a new setpoint
   integral of command − held) exceeds a tolerance, when the caller marks it urgent, or when the
   autopilot's keep-alive deadline is near;
 - ``periodic``: every tick (the article's comparison).
+
+Whatever the policy, the value sent can lead the command (:func:`lead_command`): the vehicle
+holds a setpoint until the next one arrives, so the value that serves it best is where the
+command is heading, not where it was when it left.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from swarmgcs.core.dynamics import saturate
 from swarmgcs.mission.schema import TransmissionConfig
 
 Array = NDArray[np.float64]
@@ -25,17 +30,54 @@ Array = NDArray[np.float64]
 class TransmissionState(NamedTuple):
     """What each vehicle holds: ``held`` ``(..., N, 3)`` m/s², and when it was sent ``(..., N)`` s;
     ``deficit`` ``(..., N, 3)`` m/s: ``Σ (command − held)·Δt`` since it was sent, the velocity the
-    vehicle has lost (or gained) by holding it; ``t_step_s``: the last tick's time."""
+    vehicle has lost (or gained) by holding it; ``t_step_s``: the last tick's time; ``trend_mps2``
+    ``(..., N, 3)`` and ``trend_t_s`` ``(..., N)``: the last continuous (non-impulse) command and
+    its time, from which :func:`lead_command` takes the command's trend."""
 
     held_mps2: Array
     t_sent_s: Array
     deficit_mps: Array
     t_step_s: float
+    trend_mps2: Array | None = None
+    trend_t_s: Array | None = None
 
 
 def transmission_init(shape: tuple[int, ...]) -> TransmissionState:
     """Nothing sent yet: the vehicle holds zero acceleration (hover), and the first tick sends."""
     return TransmissionState(np.zeros(shape + (3,)), np.full(shape, -np.inf), np.zeros(shape + (3,)), -np.inf)
+
+
+def lead_command(
+    state: TransmissionState, command_mps2: Array, fired: NDArray[np.bool_], t_s: float, lead_s: float,
+    a_max_mps2: float,
+) -> tuple[TransmissionState, Array]:
+    """The value to send: the command ``lead_s`` ahead along its trend (a departure, see below).
+
+    ``u + lead_s·(u − u_last)/(t − t_last)``, saturated at ``a_max``, where ``u_last`` is the
+    vehicle's last continuous command: an impulse (§2.3.7, ``fired``) is sent as it is and
+    leaves the trend alone, so neither it nor the return from it is extrapolated. The first
+    tick has no trend and sends the command as it is. Returns ``(state with the new trend,
+    value (..., N, 3))``.
+
+    Not in the article. A vehicle holds its setpoint until the next arrives (issue 2 §5), which
+    delays the command by half the hold on average; extrapolating the command by about that
+    much puts the held value at the middle of the hold. Both policies use it, so ``--policy
+    periodic`` stays the like-for-like comparison (docs/decisions.md, "Command lead").
+    """
+    if state.trend_mps2 is None:
+        value = command_mps2
+    else:
+        dt = t_s - state.trend_t_s
+        rate = (command_mps2 - state.trend_mps2) / np.where(dt > 0.0, dt, np.inf)[..., None]
+        value = command_mps2 + lead_s * rate
+        value[fired] = command_mps2[fired]
+        value = saturate(value, a_max_mps2)
+    if fired.any() and state.trend_mps2 is not None:
+        trend = np.where(fired[..., None], state.trend_mps2, command_mps2)
+        trend_t = np.where(fired, state.trend_t_s, t_s)
+    else:
+        trend, trend_t = command_mps2, np.full(fired.shape, t_s)
+    return state._replace(trend_mps2=trend, trend_t_s=trend_t), value
 
 
 def transmission_step(
@@ -70,4 +112,5 @@ def transmission_step(
         if use_deficit:  # whatever sent, the vehicle now holds the command: nothing owed
             deficit = np.where(send[..., None], 0.0, deficit)
     held = np.where(send[..., None], command_mps2, state.held_mps2)
-    return TransmissionState(held, np.where(send, t_s, state.t_sent_s), deficit, t_s), send
+    return TransmissionState(held, np.where(send, t_s, state.t_sent_s), deficit, t_s, state.trend_mps2,
+                             state.trend_t_s), send

@@ -180,6 +180,8 @@ class TransmissionConfig:
     # Send when the velocity the held setpoint has cost since it was sent, ∫(command − held) dt,
     # exceeds this (m/s); 0 turns the rule off.
     deficit_tolerance_mps: float = param(0.0, ge=0.0)
+    # Send the command extrapolated this far ahead along its trend (s); 0 sends it as it is.
+    lead_s: float = param(0.0, ge=0.0, le=1.0)
     keepalive_s: float = param(0.4, gt=0.0)
 
 
