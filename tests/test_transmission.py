@@ -103,38 +103,53 @@ def test_lead_extrapolates_the_trend_and_skips_impulses():
     the tick after it extrapolates from the last continuous command, not from the impulse."""
     st = transmission_init((2,))
     no = np.zeros(2, bool)
-    st, val = lead_command(st, np.zeros((2, 3)), no, 0.0, 0.1, 10.0)
+    st, val = lead_command(st, np.zeros((2, 3)), no, 0.0, 0.1, 0.0, 10.0)
     assert_allclose(val, 0.0)  # no trend yet: sent as it is
     ramp = np.array([[0.02, 0.0, 0.0], [0.0, 0.0, 0.02]])  # 1 m/s² per second for 0.02 s
-    st, val = lead_command(st, ramp, no, 0.02, 0.1, 10.0)
+    st, val = lead_command(st, ramp, no, 0.02, 0.1, 0.0, 10.0)
     assert_allclose(val, ramp + [[0.1, 0, 0], [0, 0, 0.1]])
     impulse = np.array([[5.0, 0.0, 0.0], [0.0, 0.0, 0.04]])
-    st, val = lead_command(st, impulse, np.array([True, False]), 0.04, 0.1, 10.0)
+    st, val = lead_command(st, impulse, np.array([True, False]), 0.04, 0.1, 0.0, 10.0)
     assert_allclose(val[0], [5.0, 0.0, 0.0])  # the impulse as the law gave it
     assert_allclose(val[1], [0.0, 0.0, 0.14])  # the other vehicle's ramp goes on
-    st, val = lead_command(st, np.array([[0.06, 0.0, 0.0], [0.0, 0.0, 0.06]]), no, 0.06, 0.1, 10.0)
+    st, val = lead_command(st, np.array([[0.06, 0.0, 0.0], [0.0, 0.0, 0.06]]), no, 0.06, 0.1, 0.0, 10.0)
     # vehicle 0's trend spans the impulse: (0.06 − 0.02)/(0.06 − 0.02) = 1 m/s² per second
     assert_allclose(val, [[0.16, 0, 0], [0, 0, 0.16]], atol=1e-12)
 
 
+def test_lead_trend_is_low_passed():
+    """With a filter time constant the trend follows a step in the command's rate gradually:
+    a ramp that starts at once is extrapolated by dt/(T + dt) of its rate on the first tick."""
+    st = transmission_init((1,))
+    no = np.zeros(1, bool)
+    st, _ = lead_command(st, np.zeros((1, 3)), no, 0.0, 0.1, 0.06, 10.0)
+    st, val = lead_command(st, np.array([[0.02, 0.0, 0.0]]), no, 0.02, 0.1, 0.06, 10.0)
+    assert_allclose(val, [[0.02 + 0.1 * 0.25, 0, 0]])  # rate 1 m/s³ seen as 0.02/(0.06 + 0.02) of it
+    for k in range(2, 40):
+        st, val = lead_command(st, np.array([[0.02 * k, 0.0, 0.0]]), no, 0.02 * k, 0.1, 0.06, 10.0)
+    assert_allclose(val[0, 0], 0.02 * 39 + 0.1, rtol=1e-4)  # settled on the ramp's rate
+
+
 def test_lead_saturates_at_a_max():
     st = transmission_init((1,))
-    st, _ = lead_command(st, np.zeros((1, 3)), np.zeros(1, bool), 0.0, 0.1, 10.0)
-    st, val = lead_command(st, np.array([[9.0, 0.0, 0.0]]), np.zeros(1, bool), 0.02, 0.1, 10.0)
+    st, _ = lead_command(st, np.zeros((1, 3)), np.zeros(1, bool), 0.0, 0.1, 0.0, 10.0)
+    st, val = lead_command(st, np.array([[9.0, 0.0, 0.0]]), np.zeros(1, bool), 0.02, 0.1, 0.0, 10.0)
     assert_allclose(val, [[10.0, 0.0, 0.0]])  # 9 + 0.1·450 = 54 m/s², cut to a_max
 
 
 def test_lead_narrows_the_event_policy_gap(mission):
     """The reason for the lead, measured on training seed 42 (the issue's seed): with it the event
-    policy's follower error comes closer to the periodic policy's (1.13× → 1.07×) at about the
+    policy's follower error comes closer to the periodic policy's (1.13× → 1.08×) at about the
     same setpoint rate."""
     from swarmgcs.sim.simulator import simulate
 
     ratio, rate = {}, {}
-    for lead in (0.0, 0.08):
+    for lead in (0.0, mission.transmission.lead_s):
         m = replace(mission, transmission=replace(mission.transmission, lead_s=lead))
         ev, per = simulate(m, 42, "event").metrics, simulate(m, 42, "periodic").metrics
         ratio[lead] = ev["formation_error_p50_m"] / per["formation_error_p50_m"]
         rate[lead] = ev["setpoint_rate_hz"]
-    assert ratio[0.08] < ratio[0.0] - 0.04
-    assert rate[0.08] < rate[0.0] * 1.1
+    lead = mission.transmission.lead_s
+    assert lead > 0.0
+    assert ratio[lead] < ratio[0.0] - 0.04
+    assert rate[lead] < rate[0.0] * 1.1

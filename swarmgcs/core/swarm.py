@@ -149,7 +149,8 @@ def swarm_step(
                                     state.transmission.held_mps2)
     tx = state.transmission
     if m.transmission.lead_s > 0.0:  # what is sent leads the command by about half a hold
-        tx, command = lead_command(tx, command, out.fired, t_s, m.transmission.lead_s, lim.a_max_mps2)
+        tx, command = lead_command(tx, command, out.fired, t_s, m.transmission.lead_s,
+                                   m.transmission.lead_filter_s, lim.a_max_mps2)
     tx, sent = transmission_step(tx, command, out.fired, t_s, m.transmission, keepalive_s, urgent)
 
     # Goal: the leader within tolerance of P_e and every follower of its slot, held.

@@ -32,7 +32,7 @@ class TransmissionState(NamedTuple):
     ``deficit`` ``(..., N, 3)`` m/s: ``Σ (command − held)·Δt`` since it was sent, the velocity the
     vehicle has lost (or gained) by holding it; ``t_step_s``: the last tick's time; ``trend_mps2``
     ``(..., N, 3)`` and ``trend_t_s`` ``(..., N)``: the last continuous (non-impulse) command and
-    its time, from which :func:`lead_command` takes the command's trend."""
+    its time, and ``trend_rate_mps3`` its filtered rate of change (see :func:`lead_command`)."""
 
     held_mps2: Array
     t_sent_s: Array
@@ -40,6 +40,7 @@ class TransmissionState(NamedTuple):
     t_step_s: float
     trend_mps2: Array | None = None
     trend_t_s: Array | None = None
+    trend_rate_mps3: Array | None = None
 
 
 def transmission_init(shape: tuple[int, ...]) -> TransmissionState:
@@ -49,35 +50,40 @@ def transmission_init(shape: tuple[int, ...]) -> TransmissionState:
 
 def lead_command(
     state: TransmissionState, command_mps2: Array, fired: NDArray[np.bool_], t_s: float, lead_s: float,
-    a_max_mps2: float,
+    filter_s: float, a_max_mps2: float,
 ) -> tuple[TransmissionState, Array]:
     """The value to send: the command ``lead_s`` ahead along its trend (a departure, see below).
 
-    ``u + lead_s·(u − u_last)/(t − t_last)``, saturated at ``a_max``, where ``u_last`` is the
-    vehicle's last continuous command: an impulse (§2.3.7, ``fired``) is sent as it is and
-    leaves the trend alone, so neither it nor the return from it is extrapolated. The first
-    tick has no trend and sends the command as it is. Returns ``(state with the new trend,
-    value (..., N, 3))``.
+    ``u + lead_s·r``, saturated at ``a_max``, where ``r`` is the command's rate of change
+    ``(u − u_last)/(t − t_last)`` through a first-order low-pass of time constant ``filter_s``
+    and ``u_last`` the vehicle's last continuous command: an impulse (§2.3.7, ``fired``) is sent
+    as it is and leaves the trend alone, so neither it nor the return from it is extrapolated.
+    The first tick has no trend and sends the command as it is. Returns ``(state with the new
+    trend, value (..., N, 3))``.
 
     Not in the article. A vehicle holds its setpoint until the next arrives (issue 2 §5), which
     delays the command by half the hold on average; extrapolating the command by about that
-    much puts the held value at the middle of the hold. Both policies use it, so ``--policy
-    periodic`` stays the like-for-like comparison (docs/decisions.md, "Command lead").
+    much puts the held value nearer the middle of the hold. Both policies use it, so ``--policy
+    periodic`` stays the like-for-like comparison. The low-pass keeps telemetry jitter in live
+    flight from being extrapolated (docs/decisions.md, "Command lead").
     """
     if state.trend_mps2 is None:
-        value = command_mps2
+        value, rate = command_mps2, np.zeros(command_mps2.shape)
     else:
-        dt = t_s - state.trend_t_s
-        rate = (command_mps2 - state.trend_mps2) / np.where(dt > 0.0, dt, np.inf)[..., None]
+        dt = (t_s - state.trend_t_s)[..., None]
+        dt = np.maximum(dt, 0.0)  # a repeated tick time changes nothing
+        raw = (command_mps2 - state.trend_mps2) / np.where(dt > 0.0, dt, np.inf)
+        rate = state.trend_rate_mps3 + dt / np.maximum(filter_s + dt, 1e-12) * (raw - state.trend_rate_mps3)
         value = command_mps2 + lead_s * rate
         value[fired] = command_mps2[fired]
         value = saturate(value, a_max_mps2)
     if fired.any() and state.trend_mps2 is not None:
-        trend = np.where(fired[..., None], state.trend_mps2, command_mps2)
-        trend_t = np.where(fired, state.trend_t_s, t_s)
+        keep = fired[..., None]
+        trend, trend_t = np.where(keep, state.trend_mps2, command_mps2), np.where(fired, state.trend_t_s, t_s)
+        rate = np.where(keep, state.trend_rate_mps3, rate)
     else:
         trend, trend_t = command_mps2, np.full(fired.shape, t_s)
-    return state._replace(trend_mps2=trend, trend_t_s=trend_t), value
+    return state._replace(trend_mps2=trend, trend_t_s=trend_t, trend_rate_mps3=rate), value
 
 
 def transmission_step(
@@ -113,4 +119,4 @@ def transmission_step(
             deficit = np.where(send[..., None], 0.0, deficit)
     held = np.where(send[..., None], command_mps2, state.held_mps2)
     return TransmissionState(held, np.where(send, t_s, state.t_sent_s), deficit, t_s, state.trend_mps2,
-                             state.trend_t_s), send
+                             state.trend_t_s, state.trend_rate_mps3), send

@@ -182,6 +182,8 @@ class TransmissionConfig:
     deficit_tolerance_mps: float = param(0.0, ge=0.0)
     # Send the command extrapolated this far ahead along its trend (s); 0 sends it as it is.
     lead_s: float = param(0.0, ge=0.0, le=1.0)
+    # Time constant of the low-pass on the command's trend that lead_s extrapolates (s).
+    lead_filter_s: float = param(0.0, ge=0.0, le=1.0)
     keepalive_s: float = param(0.4, gt=0.0)
 
 
