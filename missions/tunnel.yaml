@@ -178,6 +178,9 @@ perception:
   r_blind_m: 3.0              # Source: Table 1
   fov_deg: 270.0              # Source: Table 1
   sectors: 8                  # Source: Table 1
+  rate_hz: 25.0               # Reason: unstated; a depth/stereo camera streams 15-30 frames/s and 25
+                              #   is every second 50 Hz tick; the field is held between frames, which
+                              #   halves the avoidance cost (docs/decisions.md, "Perception frames").
 
 autopilot:
   personality: px4            # Reason: PX4 is the more common SITL; `--personality` overrides.

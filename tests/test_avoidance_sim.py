@@ -69,3 +69,34 @@ def test_close_pass_map_lands_where_the_vehicles_passed(flights, tmp_path, missi
     assert write_avoidance_plots(r, mission, tmp_path) == ["avoidance_topdown.png"]
     assert write_bench_plots([m, m], mission, tmp_path) == ["collision_risk.png", "formation_error_cdf.png"]
     assert all((tmp_path / f).stat().st_size > 10_000 for f in ("avoidance_topdown.png", "collision_risk.png"))
+
+
+def test_perception_frames_are_held_between_ticks(mission, monkeypatch):
+    """At perception.rate_hz 25 (control 50 Hz) the layer perceives on every second tick; between
+    frames the fresh tracking command is blended with the last frame's F_OF and weights."""
+    import swarmgcs.sim.avoidance_layer as layer_mod
+    from swarmgcs.core.blending import blend
+
+    assert mission.perception.rate_hz == 25.0 and mission.perception_frame_ticks == 2
+    world = mission.build_world(42)
+    layer = layer_mod.AvoidanceLayer(mission, world, 10)
+    calls = []
+    real = layer_mod.avoidance_command
+    monkeypatch.setattr(layer_mod, "avoidance_command", lambda *a, **k: calls.append(1) or real(*a, **k))
+    p = world.obstacles.centres_m[:5] + [[0.0, 2.5, 0.0]]  # beside five obstacles: avoidance has a say
+    v = np.tile([1.0, 0.0, 0.0], (5, 1))
+    closest = world.tunnel.closest(p)
+    held = np.zeros((5, 3))
+    outs = []
+    for k in range(4):
+        u_track = np.full((5, 3), 0.1 * k)
+        outs.append(layer.step(p, v, u_track, closest, 0.3, 1.0, held)[0])
+        if k % 2 == 0:
+            frame = layer._frame
+            assert frame is not None and np.allclose(outs[-1], frame.u)
+        else:  # not perceived again: the last frame's field with this tick's tracking command
+            np.testing.assert_allclose(
+                outs[-1], blend(u_track, frame.f_of, frame.rho_form, frame.rho_avoid, mission.limits.a_max_mps2))
+    assert len(calls) == 2
+    assert not np.allclose(outs[0], outs[1])  # the tracking command still moves every tick
+    assert layer.length == 4  # ρ_avoid recorded on every tick

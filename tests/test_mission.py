@@ -69,6 +69,7 @@ CASES = [
     ("leader_id: 3 ", "leader_id: 9 ", "formation.leader_id", "9 is not a vehicle id", None),
     ("{id: 2,", "{id: 1,", "vehicles", "ids must be unique", "vehicles:"),
     ("radius_variation: 0.3", "radius_variation: 1.5", "tunnel.radius_variation", "must be < 1.0, got 1.5", "radius_variation:"),
+    ("rate_hz: 25.0", "rate_hz: 30.0", "perception.rate_hz", "must divide control.rate_hz", None),
 ]
 
 

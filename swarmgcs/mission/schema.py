@@ -223,6 +223,8 @@ class PerceptionConfig:
     r_blind_m: float = param(3.0, ge=0.0)  # Table 1
     fov_deg: float = param(270.0, gt=0.0, le=360.0)  # Table 1
     sectors: int = param(8, ge=1)  # Table 1
+    # Frames a second; the avoidance field is refreshed per frame and held between (issue 3).
+    rate_hz: float = param(50.0, gt=0.0, le=1000.0)
 
     def __post_init__(self) -> None:
         if self.r_blind_m >= self.r_sense_m:
@@ -360,6 +362,15 @@ class Mission:
             raise ValueError(f"formation.leader_id: {self.formation.leader_id} is not a vehicle id")
         if any(abs(c) > 0 for c in self.leader_vehicle.slot):
             raise ValueError("vehicles: the leader's slot must be [0, 0, 0]")
+        ticks = self.control.rate_hz / self.perception.rate_hz
+        if ticks < 1.0 - 1e-9 or abs(ticks - round(ticks)) > 1e-6:
+            raise ValueError(f"perception.rate_hz: {self.perception.rate_hz:g} must divide control.rate_hz "
+                             f"({self.control.rate_hz:g}) into a whole number of control ticks per frame")
+
+    @property
+    def perception_frame_ticks(self) -> int:
+        """Control ticks per perception frame (the avoidance field is held between frames)."""
+        return int(round(self.control.rate_hz / self.perception.rate_hz))
 
     @property
     def leader_index(self) -> int:

@@ -3,8 +3,13 @@
 :func:`swarmgcs.core.avoidance_command.avoidance_command` is pure; a run also needs what each
 vehicle last broadcast (its ``R`` and ``T`` for the cooperative term, §2.4.2), the tunnel
 geometry as arrays (look-ahead point, §2.4.3), who can hear whom (communication range, Table 1),
-and a record of where the avoidance weight rose (for the plots). This class holds that and is
-the simulator's single call site; the live runtime can use it the same way.
+the last perception frame, and a record of where the avoidance weight rose (for the plots). This
+class holds that and is the simulator's single call site; the live runtime uses it the same way.
+
+Perception runs at its own frame rate (``perception.rate_hz``, a whole fraction of the control
+rate): on a frame tick the layer perceives and builds ``F_OF`` and the weights; between frames
+it blends each tick's fresh tracking command with the last frame's ``F_OF`` and weights, as a
+vehicle whose camera delivers fewer frames than its controller ticks would.
 """
 
 from __future__ import annotations
@@ -15,8 +20,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmgcs.core.avoidance import AvoidanceParams
-from swarmgcs.core.avoidance_command import avoidance_command
-from swarmgcs.core.blending import BlendingParams
+from swarmgcs.core.avoidance_command import AvoidanceCommand, avoidance_command
+from swarmgcs.core.blending import BlendingParams, blend
 from swarmgcs.core.perception import PerceptionParams
 from swarmgcs.mission.schema import Mission
 from swarmgcs.world.tunnel import Closest
@@ -85,6 +90,10 @@ class AvoidanceLayer:
         ny = int(round((RISK_Y_M[1] - RISK_Y_M[0]) / RISK_CELL_M))
         self.near_miss = np.zeros((nx, ny), dtype=np.int64)
         self.trapped_ticks = 0
+        #: Control ticks per perception frame, the ticks to the next frame, the last frame's output.
+        self.frame_ticks = mission.perception_frame_ticks
+        self._to_frame = 0
+        self._frame: AvoidanceCommand | None = None
 
     def step(
         self, p: Array, v: Array, u_track: Array, closest: Closest, progress: float, sigma: float,
@@ -98,6 +107,12 @@ class AvoidanceLayer:
         where avoidance dominates (``ρ_avoid ≥ urgent_rho``) and the command moved by more than
         ``urgent_tolerance_mps2`` from what the vehicle holds.
         """
+        if self._to_frame > 0 and self._frame is not None:  # between frames: the last frame's field
+            self._to_frame -= 1
+            frame = self._frame
+            u = blend(u_track, frame.f_of, frame.rho_form, frame.rho_avoid, self.blending.a_max_mps2)
+            return u, self._urgent(u, frame.rho_avoid, held)
+        self._to_frame = self.frame_ticks - 1
         look = self.tunnel.centreline(np.interp(closest.t, self._t_tab, self._t_look_tab))
         if self.cfg.lookahead_lane:  # keep each vehicle's own offset from the centreline
             look += p - closest.point
@@ -106,22 +121,30 @@ class AvoidanceLayer:
             self.t_nb, self.range_m, progress, 2.0 * self.spacing_m * sigma, self.perception,
             self.avoidance, self.blending, self.density_sigma_m,
         )
-        self.r_nb, self.t_nb = out.field.r, out.field.t  # broadcast for next tick's C
-        urgent = out.rho_avoid >= self.cfg.urgent_rho
-        if urgent.any():
-            moved = out.u - held
-            urgent &= np.einsum("ni,ni->n", moved, moved) > self.cfg.urgent_tolerance_mps2**2
-        if self.length < self.rho.shape[0]:
-            self.rho[self.length] = out.rho_avoid
-            self.length += 1
+        self.r_nb, self.t_nb = out.field.r, out.field.t  # broadcast for the next frame's C
+        self._frame = out
+        # The near-miss map and the local-minimum time count control ticks: a frame stands for
+        # the frame_ticks ticks it is held.
         near = out.d_obs_m - self.gap_m < NEAR_MISS_M
         if near.any():
             ix = ((p[near, 0] - RISK_X_M[0]) / RISK_CELL_M).astype(int)
             iy = ((p[near, 1] - RISK_Y_M[0]) / RISK_CELL_M).astype(int)
             ok = (ix >= 0) & (ix < self.near_miss.shape[0]) & (iy >= 0) & (iy < self.near_miss.shape[1])
-            np.add.at(self.near_miss, (ix[ok], iy[ok]), 1)
-        self.trapped_ticks += int(out.field.trapped.sum())
-        return out.u, urgent
+            np.add.at(self.near_miss, (ix[ok], iy[ok]), self.frame_ticks)
+        self.trapped_ticks += int(out.field.trapped.sum()) * self.frame_ticks
+        return out.u, self._urgent(out.u, out.rho_avoid, held)
+
+    def _urgent(self, u: Array, rho_avoid: Array, held: Array) -> NDArray[np.bool_]:
+        """Vehicles to send to at once: avoidance dominates and the command moved (see :meth:`step`);
+        also records this tick's ρ_avoid."""
+        if self.length < self.rho.shape[0]:
+            self.rho[self.length] = rho_avoid
+            self.length += 1
+        urgent = rho_avoid >= self.cfg.urgent_rho
+        if urgent.any():
+            moved = u - held
+            urgent &= np.einsum("ni,ni->n", moved, moved) > self.cfg.urgent_tolerance_mps2**2
+        return urgent
 
     def metrics(self, dt_s: float) -> dict[str, Any]:
         """Figures for the run's metrics: mean/p90 of ρ_avoid, local-minimum time, near misses.
