@@ -70,14 +70,16 @@ def lead_command(
     if state.trend_mps2 is None:
         value, rate = command_mps2, np.zeros(command_mps2.shape)
     else:
+        # The filtered derivative r' = (u' − u − dt·r)/(T + dt): a first-order low-pass of the
+        # rate; with T > 0 it stays finite even for a repeated tick time (a step gives Δu/T).
         dt = (t_s - state.trend_t_s)[..., None]
-        dt = np.maximum(dt, 0.0)  # a repeated tick time changes nothing
-        raw = (command_mps2 - state.trend_mps2) / np.where(dt > 0.0, dt, np.inf)
-        rate = state.trend_rate_mps3 + dt / np.maximum(filter_s + dt, 1e-12) * (raw - state.trend_rate_mps3)
-        value = command_mps2 + lead_s * rate
-        value[fired] = command_mps2[fired]
-        value = saturate(value, a_max_mps2)
-    if fired.any() and state.trend_mps2 is not None:
+        rate = state.trend_rate_mps3 + (command_mps2 - state.trend_mps2 - dt * state.trend_rate_mps3) / np.maximum(
+            filter_s + dt, 1e-9)
+        value = saturate(command_mps2 + lead_s * rate, a_max_mps2)
+    any_fired = bool(fired.any())
+    if any_fired:
+        value = np.where(fired[..., None], command_mps2, value)
+    if any_fired and state.trend_mps2 is not None:
         keep = fired[..., None]
         trend, trend_t = np.where(keep, state.trend_mps2, command_mps2), np.where(fired, state.trend_t_s, t_s)
         rate = np.where(keep, state.trend_rate_mps3, rate)
