@@ -90,15 +90,16 @@ def aetipc_step(
     # The composite law picks one law per vehicle; only the laws some vehicle needs are
     # evaluated (the same result as evaluating all three: each is elementwise per vehicle).
     terminal = e_norm < params.terminal.d_term_m
+    not_fired = ~fired
     zeros = np.zeros(e.shape)
     if fired.any():
         d_obs = d_obs_m() if callable(d_obs_m) else d_obs_m
         u_imp = impulse_law(e, e_norm, d_obs, params.impulse, params.a_max_mps2)
     else:
         u_imp = zeros
-    u_term = terminal_law(e, e_norm, ev, params.terminal) if (terminal & ~fired).any() else zeros
-    if (~terminal & ~fired).any():
-        u_nt = between_trigger_law(e, ev, integral_eff, np.asarray(f_optical), np.asarray(f_consensus), params.gains)
+    u_term = terminal_law(e, e_norm, ev, params.terminal) if (terminal & not_fired).any() else zeros
+    if (not_fired & ~terminal).any():
+        u_nt = between_trigger_law(e, ev, integral_eff, f_optical, f_consensus, params.gains)
     else:
         u_nt = zeros
     u = composite_law(fired, e_norm, u_imp, u_term, u_nt, params.terminal.d_term_m)

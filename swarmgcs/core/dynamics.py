@@ -18,10 +18,15 @@ def saturate(u: Array, limit: float | Array) -> Array:
 
     ``u``: ``(..., 3)``; ``limit``: scalar or broadcastable to ``u[..., 0]``. Returns a new array.
     """
-    norm = np.sqrt(np.einsum("...i,...i->...", u, u))
-    if not isinstance(limit, float):
+    sq = np.einsum("...i,...i->...", u, u)
+    if isinstance(limit, float):
+        # Nothing to scale (the common case): ‖u‖² ≤ fl(limit²) gives ‖u‖ ≤ limit, so every scale
+        # below would be exactly 1; skip the arithmetic (u·1 is u to the bit).
+        if sq.size and sq.max() <= limit * limit:
+            return u.copy()
+    else:
         limit = np.asarray(limit)
-    scale = np.minimum(1.0, limit / np.maximum(norm, 1e-12))
+    scale = np.minimum(1.0, limit / np.maximum(np.sqrt(sq), 1e-12))
     return u * scale[..., None]
 
 

@@ -118,7 +118,7 @@ def heading_from_tangent(tangent: Array) -> Array:
 def rotate_z(vectors: Array, heading_rad: Array | float) -> Array:
     """``R_z(θ)·δ`` for vectors ``(..., N, 3)`` and headings ``(...)`` (§2.5.1, Eq. 76)."""
     x, y = vectors[..., 0], vectors[..., 1]
-    if np.ndim(heading_rad) == 0:  # one heading for every vector: scalar trigonometry
+    if isinstance(heading_rad, float) or np.ndim(heading_rad) == 0:  # one heading: scalar trigonometry
         h = float(heading_rad)
         c, s = math.cos(h), math.sin(h)
         out = np.empty(vectors.shape)
@@ -175,15 +175,21 @@ def follower_offsets(
     ``dynamic`` is the elastic, stretched slot of §2.5.1; ``standard`` the plain slot. Both are
     rotated by the leader heading; the rotation is linear, so it is applied once to the blend.
     """
-    sigma = np.asarray(sigma, float)[..., None, None]
-    stretch = np.asarray(stretch, float)[..., None]
+    # One σ, μ and θ for the swarm (floats, np.float64 included) stay scalars; batched ones get
+    # an axis to broadcast over the vehicles.
+    if not isinstance(sigma, float):
+        sigma = np.asarray(sigma, float)[..., None]
+    if not isinstance(stretch, float):
+        stretch = np.asarray(stretch, float)[..., None]
+    if not isinstance(heading_rad, float):
+        heading_rad = np.asarray(heading_rad, float)
     base = slots * cfg.spacing_m
-    lam = recovery_weight(p, p_goal, cfg.recovery_distance_m)[..., None]
-    scale = (1.0 - lam) * sigma + lam  # (..., N, 1): elastic factor blended toward 1
-    blended = base * scale
+    lam = recovery_weight(p, p_goal, cfg.recovery_distance_m)  # (..., N)
+    dynamic = (1.0 - lam) * sigma  # the elastic share of the blend
+    blended = base * (dynamic + lam)[..., None]  # elastic factor blended toward 1
     # The stretch acts on the forward part of the dynamic slot only (§3.1.4).
-    blended[..., 0] = base[..., 0] * ((1.0 - lam[..., 0]) * sigma[..., 0] * stretch + lam[..., 0])
-    return rotate_z(blended, np.asarray(heading_rad, float))
+    blended[..., 0] = base[..., 0] * (dynamic * stretch + lam)
+    return rotate_z(blended, heading_rad)
 
 
 def leader_slowdown(follower_error_m: Array, cfg: FormationConfig) -> Array:

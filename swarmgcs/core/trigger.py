@@ -68,7 +68,8 @@ def trigger_step(
     """
     history = np.concatenate([state.history_m[..., 1:], err_m[..., None]], axis=-1)
     trend = err_m - history.sum(axis=-1) * (1.0 / cfg.window)
-    delta_final = final_threshold(state.delta_m, np.asarray(xi, float), cfg)
+    xi = float(xi) if isinstance(xi, float) else np.asarray(xi, float)  # np.float64 too: scalar arithmetic
+    delta_final = final_threshold(state.delta_m, xi, cfg)
     fired = (err_m > delta_final) & ((t_s - state.t_last_s) > cfg.cooldown_s)
     t_last = np.where(fired, t_s, state.t_last_s)
     delta = threshold_update(state.delta_m, err_m, trend, cfg)

@@ -60,8 +60,19 @@ class Tunnel:
     _arc: Array = field(init=False, repr=False, compare=False)
     _coarse_t: Array = field(init=False, repr=False, compare=False)
     _coarse_c: Array = field(init=False, repr=False, compare=False)
+    #: ``P_s``, ``P_e − P_s`` as arrays and ``P_e − P_s`` as floats, built once (every query uses them).
+    _p0: Array = field(init=False, repr=False, compare=False)
+    _d: Array = field(init=False, repr=False, compare=False)
+    _d_floats: tuple[float, float, float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        p0 = np.asarray(self.start_m, dtype=float)
+        p0.flags.writeable = False
+        d = np.asarray(self.end_m, dtype=float) - p0
+        d.flags.writeable = False
+        object.__setattr__(self, "_p0", p0)
+        object.__setattr__(self, "_d", d)
+        object.__setattr__(self, "_d_floats", tuple(float(e) - float(s) for s, e in zip(self.start_m, self.end_m)))
         ts = np.linspace(0.0, 1.0, _ARC_SAMPLES)
         pts = self.centreline(ts)
         seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
@@ -71,18 +82,6 @@ class Tunnel:
         object.__setattr__(self, "_coarse_c", self.centreline(coarse))
 
     # --- centreline and its derivatives -------------------------------------------------------
-    @property
-    def _p0(self) -> Array:
-        return np.asarray(self.start_m, dtype=float)
-
-    @property
-    def _d(self) -> Array:
-        return np.asarray(self.end_m, dtype=float) - self._p0
-
-    @property
-    def _d_floats(self) -> tuple[float, float, float]:
-        return tuple(float(e) - float(s) for s, e in zip(self.start_m, self.end_m))  # type: ignore[return-value]
-
     def centreline(self, t: ArrayLike) -> Array:
         """``C(t)`` (§2.2.1), ``(..., 3)`` m for ``t`` of shape ``(...)``."""
         t = np.asarray(t, dtype=float)
