@@ -80,8 +80,9 @@ class AvoidanceParams:
 
     @cached_property
     def _weight_arrays(self) -> tuple[Array, Array, Array]:
-        return (np.asarray(self.alpha_base, dtype=float), np.asarray(self.env_gain, dtype=float),
-                np.asarray(self.task_gain, dtype=float))
+        """``α^base``, ``α^base·e`` and ``s`` as arrays (built once)."""
+        base = np.asarray(self.alpha_base, dtype=float)
+        return base, base * np.asarray(self.env_gain, dtype=float), np.asarray(self.task_gain, dtype=float)
 
     def __post_init__(self) -> None:
         if self.rotation not in ("tangential", "printed"):
@@ -93,7 +94,7 @@ class AvoidanceParams:
 
 
 def _norm(x: Array) -> Array:
-    return np.sqrt(np.sum(x * x, axis=-1))
+    return np.sqrt((x * x).sum(axis=-1))
 
 
 def _unit(x: Array) -> Array:
@@ -156,14 +157,14 @@ def _left_of(v: Array) -> Array:
 
 
 def _rotational_from(
-    away: Array, d: Array, v: Array, close: Array, params: AvoidanceParams, speed2: Array | None = None
+    away: Array, d: Array, v: Array, close: Array, params: AvoidanceParams, speed2: Array | None = None,
+    speed: Array | None = None,
 ) -> Array:
     # Σ_j c_j·(a_j × v) = (Σ_j c_j·a_j) × v, and ‖a × v‖² = ‖a‖²‖v‖² − (a·v)²: no per-target cross.
     if not close.any():
         return np.zeros(v.shape)
-    if speed2 is None:
-        speed2 = np.einsum("...i,...i->...", v, v)
-    speed = np.sqrt(speed2)
+    if speed is None:
+        speed = np.sqrt(np.einsum("...i,...i->...", v, v) if speed2 is None else speed2)
     av = np.einsum("...mi,...i->...m", away, v)
     dv = d * speed[..., None]
     cn = np.sqrt(np.maximum(dv * dv - av * av, 0.0))
@@ -293,12 +294,12 @@ def field_weights(
     prox[..., 1] = prox[..., 4] = prox[..., 0]
     prox[..., 2] = np.exp(np.maximum(d_wall_m, 0.0) * (-1.0 / params.env_length_m))
     prox[..., 3] = 0.0
-    base, e, s = params._weight_arrays
+    base, base_e, s = params._weight_arrays
     if isinstance(progress, float) or np.ndim(progress) == 0:
         tau = min(max(float(progress), 0.0), 1.0)
     else:
         tau = np.minimum(np.maximum(np.asarray(progress, dtype=float), 0.0), 1.0)[..., None]
-    return (base + base * e * prox) * np.maximum(1.0 + s * tau, 0.0)
+    return (base + base_e * prox) * np.maximum(1.0 + s * tau, 0.0)
 
 
 @dataclass(frozen=True)
@@ -364,11 +365,14 @@ def _field_from(
     params: AvoidanceParams,
     d_tunnel: Array | None = None,
     speed2: Array | None = None,
+    speed: Array | None = None,
+    d_wall: Array | None = None,
 ) -> AvoidanceField:
     """:func:`avoidance_field` from precomputed ``away = p_i − p_j``, ``d = ‖away‖`` and
-    (optionally) ``d_tunnel = ‖p − C(t*)‖`` and ``speed2 = ‖v‖²``."""
+    (optionally) ``d_tunnel = ‖p − C(t*)‖``, ``speed2 = ‖v‖²``, ``speed = ‖v‖`` and
+    ``d_wall = R(t*) − d_tunnel``."""
     r, close = _repulsion_from(away, d, mask, params)
-    t = _rotational_from(away, d, v, close, params, speed2)
+    t = _rotational_from(away, d, v, close, params, speed2, speed)
     if d_tunnel is None:
         d_tunnel = _norm(closest - p)
     w = _wall_from(closest - p, d_tunnel, radius_m, params)
@@ -380,7 +384,8 @@ def _field_from(
     lam, trapped = local_minimum(r, w, v, params, speed2)
     if trapped.any():
         t = np.where(trapped[..., None], params.mu_local * t, t)
-    d_wall = radius_m - d_tunnel
+    if d_wall is None:
+        d_wall = radius_m - d_tunnel
     alpha = field_weights(d_obs_m, d_wall, progress, params)
     f = alpha[..., 0, None] * r
     f += alpha[..., 1, None] * t

@@ -129,7 +129,8 @@ def avoidance_command(
         valid = np.broadcast_to(valid, batch + valid.shape)
     dist = np.sqrt(np.einsum("...i,...i->...", rel, rel))
     speed2 = np.einsum("...i,...i->...", v, v)
-    perc = _perceive_from(rel, dist, v, dv, valid, perception, np.sqrt(speed2))
+    speed = np.sqrt(speed2)
+    perc = _perceive_from(rel, dist, v, dv, valid, perception, speed)
 
     d_obs_all = dist[..., n : n + k]  # the obstacle columns (gather_targets layout)
     if k:
@@ -142,14 +143,14 @@ def avoidance_command(
     if not isinstance(adjacency, np.ndarray):  # a range: who hears whom, from the distances
         adjacency = (dist[..., :n] <= adjacency).astype(float)
     mask = _repel_mask(n, k)  # R and T: vehicles and obstacles
+    radius_m = np.asarray(radius_m)
+    d_wall = radius_m - d_tunnel
     fld = _field_from(
         -rel, dist, p, v, mask, closest, radius_m, look_point, r_nb, t_nb, adjacency, d_obs,
-        progress, avoidance, d_tunnel, speed2,
+        progress, avoidance, d_tunnel, speed2, speed, d_wall,
     )
     f_of = avoidance.k_of * perc.of + fld.f_avoid
-    gamma = spatial_factor(2.0 * np.asarray(radius_m), formation_diameter_m)
-    rho_form, rho_avoid = avoidance_weight(
-        d_obs, np.asarray(radius_m) - d_tunnel, blending, density=density, gamma_spatial=gamma
-    )
+    gamma = spatial_factor(2.0 * radius_m, formation_diameter_m)
+    rho_form, rho_avoid = avoidance_weight(d_obs, d_wall, blending, density=density, gamma_spatial=gamma)
     u = blend(u_track, f_of, rho_form, rho_avoid, blending.a_max_mps2)
     return AvoidanceCommand(u, rho_form, rho_avoid, f_of, perc.of, fld, d_obs, density)

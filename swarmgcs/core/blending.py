@@ -67,16 +67,14 @@ def avoidance_weight(
     (``inf`` for none; ``≤ 0`` means contact and gives ``ρ_avoid = 1``). ``density``: §3.1.2
     ``ρ(x)``; ``gamma_spatial``: :func:`spatial_factor` (1 leaves the weights alone).
     """
-    d_o = np.asarray(d_obs_m, dtype=float)
-    d_w = np.asarray(d_wall_m, dtype=float)
-    # d ≤ 0 (contact) → a huge exponent → φ = 1; d = inf → 0.
-    d_o = np.maximum(d_o, 1e-9)
-    d_w = np.maximum(d_w, 1e-9)
+    # d ≤ 0 (contact) → a huge exponent → φ = 1; d = inf → 0. (np.maximum makes float arrays.)
+    d_o = np.maximum(d_obs_m, 1e-9)
+    d_w = np.maximum(d_wall_m, 1e-9)
     expo = params.lambda_obs_m2 / (d_o * d_o) + params.lambda_wall_m2 / (d_w * d_w)
     phi = 1.0 - np.exp(-expo)
-    phi = phi * (1.0 + params.c_density * np.minimum(np.asarray(density, dtype=float), 1.0))
+    phi = phi * (1.0 + params.c_density * np.minimum(density, 1.0))
     rho_avoid = np.minimum(np.maximum(phi, params.rho_min), 1.0)  # np.clip, without its overhead
-    rho_form = (1.0 - rho_avoid) * np.asarray(gamma_spatial, dtype=float)
+    rho_form = (1.0 - rho_avoid) * gamma_spatial
     return rho_form, 1.0 - rho_form
 
 

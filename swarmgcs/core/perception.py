@@ -108,11 +108,14 @@ def heading(v: Array, v_min_mps: float, speed: Array | None = None) -> tuple[Arr
     if speed is None:
         speed = np.sqrt(np.einsum("...i,...i->...", v, v))
     slow = speed < v_min_mps
-    axis = v / np.where(slow, 1.0, speed)[..., None]
     if slow.any():
+        axis = v / np.where(slow, 1.0, speed)[..., None]
         axis[slow] = (1.0, 0.0, 0.0)
-    yaw = np.arctan2(v[..., 1], v[..., 0])
-    hslow = v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] < v_min_mps * v_min_mps
+    else:
+        axis = v / speed[..., None]
+    vx, vy = v[..., 0], v[..., 1]
+    yaw = np.arctan2(vy, vx)
+    hslow = vx * vx + vy * vy < v_min_mps * v_min_mps
     return axis, np.where(hslow, 0.0, yaw)
 
 
