@@ -92,13 +92,14 @@ def aetipc_step(
     terminal = e_norm < params.terminal.d_term_m
     not_fired = ~fired
     zeros = np.zeros(e.shape)
-    if fired.any():
+    if np.count_nonzero(fired):  # count_nonzero: a cheaper any() on (N,) masks
         d_obs = d_obs_m() if callable(d_obs_m) else d_obs_m
         u_imp = impulse_law(e, e_norm, d_obs, params.impulse, params.a_max_mps2)
     else:
         u_imp = zeros
-    u_term = terminal_law(e, e_norm, ev, params.terminal) if (terminal & not_fired).any() else zeros
-    if (not_fired & ~terminal).any():
+    need_term = np.count_nonzero(terminal & not_fired)
+    u_term = terminal_law(e, e_norm, ev, params.terminal) if need_term else zeros
+    if np.count_nonzero(not_fired & ~terminal):
         u_nt = between_trigger_law(e, ev, integral_eff, f_optical, f_consensus, params.gains)
     else:
         u_nt = zeros

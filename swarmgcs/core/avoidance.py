@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -112,7 +113,8 @@ def _repulsion_from(
     away: Array, d: Array, mask: Array, params: AvoidanceParams
 ) -> tuple[Array, Array]:
     close = mask & (d < params.r_safe_m)
-    if not close.any():  # the common case away from obstacles: skip the arithmetic
+    # the common case away from obstacles: skip the arithmetic (count_nonzero: a cheaper any())
+    if not np.count_nonzero(close):
         return np.zeros(away.shape[:-2] + (3,)), close
     if params.repulsion_form == "linear":
         g = 1.0 - d * (1.0 / params.r_safe_m)
@@ -161,7 +163,7 @@ def _rotational_from(
     speed: Array | None = None,
 ) -> Array:
     # Σ_j c_j·(a_j × v) = (Σ_j c_j·a_j) × v, and ‖a × v‖² = ‖a‖²‖v‖² − (a·v)²: no per-target cross.
-    if not close.any():
+    if not np.count_nonzero(close):
         return np.zeros(v.shape)
     if speed is None:
         speed = np.sqrt(np.einsum("...i,...i->...", v, v) if speed2 is None else speed2)
@@ -171,7 +173,7 @@ def _rotational_from(
     dead = cn < params.dead_ahead_sin * dv
     active = close & (speed[..., None] >= params.v_min_mps)
     mag = np.where(active, params.kappa_t_mps2 * np.exp(-d * (1.0 / params.r_rot_m)), 0.0)
-    if dead.any():
+    if np.count_nonzero(dead):
         side = (mag * dead).sum(axis=-1)[..., None] * _left_of(v)
     else:
         side = 0.0
@@ -302,8 +304,7 @@ def field_weights(
     return (base + base_e * prox) * np.maximum(1.0 + s * tau, 0.0)
 
 
-@dataclass(frozen=True)
-class AvoidanceField:
+class AvoidanceField(NamedTuple):
     """The §2.4.2–2.4.4 fields of every vehicle, each ``(..., N, 3)`` m/s² (``lam``, ``trapped``:
     ``(..., N)``; ``alpha``: ``(..., N, 5)``). ``t`` is after the local-minimum enhancement;
     ``f_avoid = α_r R + α_t T + α_w W + α_g G + α_c C``."""
@@ -377,12 +378,12 @@ def _field_from(
         d_tunnel = _norm(closest - p)
     w = _wall_from(closest - p, d_tunnel, radius_m, params)
     g = lookahead(p, look_point, params)
-    if r_nb.any() or t_nb.any():
+    if np.count_nonzero(r_nb) or np.count_nonzero(t_nb):
         c = cooperative(r_nb, t_nb, adjacency)
     else:  # nobody broadcast a field: C = 0 (the common case away from obstacles)
         c = np.zeros(r_nb.shape)
     lam, trapped = local_minimum(r, w, v, params, speed2)
-    if trapped.any():
+    if np.count_nonzero(trapped):
         t = np.where(trapped[..., None], params.mu_local * t, t)
     if d_wall is None:
         d_wall = radius_m - d_tunnel

@@ -11,8 +11,8 @@ m/s, m/s². The tunnel geometry comes in as arrays (``C(t*)``, ``R(t*)``, the lo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,8 +53,7 @@ def _repel_mask(n: int, k: int) -> NDArray[np.bool_]:
     return mask
 
 
-@dataclass(frozen=True)
-class AvoidanceCommand:
+class AvoidanceCommand(NamedTuple):
     """Result of :func:`avoidance_command`.
 
     ``u`` ``(..., N, 3)`` m/s²: the command to send, ``sat(ρ_form·u_track + ρ_avoid·F_OF, a_max)``;

@@ -21,8 +21,8 @@ def saturate(u: Array, limit: float | Array) -> Array:
     sq = np.einsum("...i,...i->...", u, u)
     if isinstance(limit, float):
         # Nothing to scale (the common case): ‖u‖² ≤ fl(limit²) gives ‖u‖ ≤ limit, so every scale
-        # below would be exactly 1; skip the arithmetic (u·1 is u to the bit).
-        if sq.size and sq.max() <= limit * limit:
+        # below would be exactly 1; skip the arithmetic (u·1 is u to the bit). NaN: the long way.
+        if limit >= 1e-12 and np.count_nonzero(sq <= limit * limit) == sq.size:
             return u.copy()
     else:
         limit = np.asarray(limit)

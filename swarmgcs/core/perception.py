@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -108,7 +109,7 @@ def heading(v: Array, v_min_mps: float, speed: Array | None = None) -> tuple[Arr
     if speed is None:
         speed = np.sqrt(np.einsum("...i,...i->...", v, v))
     slow = speed < v_min_mps
-    if slow.any():
+    if np.count_nonzero(slow):  # a cheaper any() on small masks
         axis = v / np.where(slow, 1.0, speed)[..., None]
         axis[slow] = (1.0, 0.0, 0.0)
     else:
@@ -156,8 +157,7 @@ def _valid_mask(n: int, m: int) -> NDArray[np.bool_]:
     return valid
 
 
-@dataclass(frozen=True)
-class Perception:
+class Perception(NamedTuple):
     """What :func:`perceive` sees; every array keeps the leading ``(..., N)`` axes.
 
     ``rel`` ``(..., N, M, 3)`` m: ``p_j − p_i``; ``dist`` ``(..., N, M)`` m; ``visible``

@@ -108,14 +108,14 @@ class AvoidanceLayer:
         )
         self.r_nb, self.t_nb = out.field.r, out.field.t  # broadcast for next tick's C
         urgent = out.rho_avoid >= self.cfg.urgent_rho
-        if urgent.any():
+        if np.count_nonzero(urgent):  # count_nonzero: a cheaper any() on (N,) masks
             moved = out.u - held
             urgent &= np.einsum("ni,ni->n", moved, moved) > self.cfg.urgent_tolerance_mps2**2
         if self.length < self.rho.shape[0]:
             self.rho[self.length] = out.rho_avoid
             self.length += 1
         near = out.d_obs_m - self.gap_m < NEAR_MISS_M
-        if near.any():
+        if np.count_nonzero(near):
             ix = ((p[near, 0] - RISK_X_M[0]) / RISK_CELL_M).astype(int)
             iy = ((p[near, 1] - RISK_Y_M[0]) / RISK_CELL_M).astype(int)
             ok = (ix >= 0) & (ix < self.near_miss.shape[0]) & (iy >= 0) & (iy < self.near_miss.shape[1])
