@@ -173,15 +173,17 @@ def _rotational_from(
     dead = cn < params.dead_ahead_sin * dv
     active = close & (speed[..., None] >= params.v_min_mps)
     mag = np.where(active, params.kappa_t_mps2 * np.exp(-d * (1.0 / params.r_rot_m)), 0.0)
-    if np.count_nonzero(dead):
-        side = (mag * dead).sum(axis=-1)[..., None] * _left_of(v)
-    else:
-        side = 0.0
+    any_dead = np.count_nonzero(dead)
+    side = (mag * dead).sum(axis=-1)[..., None] * _left_of(v) if any_dead else 0.0
     if params.rotation == "printed":
-        coef = np.where(dead, 0.0, mag / np.maximum(cn, 1e-12))
+        coef = mag / np.maximum(cn, 1e-12)
+        if any_dead:
+            coef = np.where(dead, 0.0, coef)
         return _cross(np.einsum("...m,...mi->...i", coef, away), v) + side
     # Tangential: ((a × v) × a) = v‖a‖² − a(a·v), of norm ‖a × v‖·‖a‖.
-    coef = np.where(dead, 0.0, mag / np.maximum(cn * d, 1e-12))
+    coef = mag / np.maximum(cn * d, 1e-12)
+    if any_dead:
+        coef = np.where(dead, 0.0, coef)
     along = np.einsum("...m,...m->...", coef, d * d)[..., None] * v
     return along - np.einsum("...m,...mi->...i", coef * av, away) + side
 

@@ -116,7 +116,7 @@ def avoidance_command(
     rel[..., :n, :] = p[..., None, :, :] - p[..., :, None, :]
     rel[..., n : n + k, :] = obstacle_centres[..., None, :, :] - p[..., :, None, :]
     # Nearest wall point minus p: (p − C)·(R/d_tunnel − 1); +y on the centreline (wall_points).
-    if d_tunnel.min() < 1e-9:
+    if np.count_nonzero(d_tunnel < 1e-9):
         rel[..., -1, :] = wall_points(p, closest, radius_m) - p
     else:
         rel[..., -1, :] = from_axis * (radius_m / d_tunnel - 1.0)[..., None]

@@ -67,8 +67,12 @@ class ReferencePath:
         k = bisect.bisect_right(self._s_list, s) - 1  # a scalar lookup: bisect beats searchsorted
         k = min(max(k, 0), len(self._s_list) - 2)
         w = (s - self._s_list[k]) / (self._s_list[k + 1] - self._s_list[k])
-        point = self.points_m[k] * (1.0 - w) + self.points_m[k + 1] * w
-        return point, self.tangents[k] * (1.0 - w) + self.tangents[k + 1] * w
+        u = 1.0 - w
+        # Two 3-vectors: float arithmetic (the same IEEE operations as the array form).
+        (pa, pb), (ta, tb) = self._rows[0][k : k + 2], self._rows[1][k : k + 2]
+        point = [pa[0] * u + pb[0] * w, pa[1] * u + pb[1] * w, pa[2] * u + pb[2] * w]
+        tangent = [ta[0] * u + tb[0] * w, ta[1] * u + tb[1] * w, ta[2] * u + tb[2] * w]
+        return np.array(point), np.array(tangent)
 
     @property
     def _s_list(self) -> list[float]:
@@ -76,6 +80,15 @@ class ReferencePath:
         if cached is None:
             cached = self.s_m.tolist()
             object.__setattr__(self, "_s_cache", cached)
+        return cached
+
+    @property
+    def _rows(self) -> tuple[list[list[float]], list[list[float]]]:
+        """``points_m`` and ``tangents`` as lists of rows, for :meth:`at`'s scalar lookup."""
+        cached = self.__dict__.get("_rows_cache")
+        if cached is None:
+            cached = (self.points_m.tolist(), self.tangents.tolist())
+            object.__setattr__(self, "_rows_cache", cached)
         return cached
 
 
@@ -101,7 +114,7 @@ def leader_reference_step(
     # Largest speed that still stops by the end when it falls by a·Δt per step:
     # v²/(2a) + v·Δt/2 = remaining (the discrete stopping distance).
     half_step = 0.5 * accel_mps2 * dt_s
-    target = min(target, float(np.sqrt(2.0 * accel_mps2 * remaining + half_step**2)) - half_step)
+    target = min(target, math.sqrt(2.0 * accel_mps2 * remaining + half_step**2) - half_step)
     dv = min(max(target - ref.speed_mps, -accel_mps2 * dt_s), accel_mps2 * dt_s)
     speed = max(ref.speed_mps + float(dv), 0.0)
     s = min(ref.s_m + speed * dt_s, length_m)
@@ -134,12 +147,18 @@ def rotate_z(vectors: Array, heading_rad: Array | float) -> Array:
 
 def elastic_factor(radius_at_leader_m: Array | float, leader_speed_mps: Array | float, cfg: FormationConfig, v_max_mps: float) -> Array:
     """``σ = σ_base·min(1, R(t_l*)/r_ref)·γ_v``, ``γ_v = 1 + β_v(‖v_l‖/v_max − 0.5)`` (§2.5.1, Eqs. 77–78)."""
+    if isinstance(radius_at_leader_m, float) and isinstance(leader_speed_mps, float):  # scalars
+        gamma_v = 1.0 + cfg.beta_v * (leader_speed_mps / v_max_mps - 0.5)
+        return cfg.sigma_base * min(radius_at_leader_m / cfg.ref_radius_m, 1.0) * gamma_v
     gamma_v = 1.0 + cfg.beta_v * (np.asarray(leader_speed_mps, float) / v_max_mps - 0.5)
     return cfg.sigma_base * np.minimum(1.0, np.asarray(radius_at_leader_m, float) / cfg.ref_radius_m) * gamma_v
 
 
 def stretch_factor(leader_speed_mps: Array | float, cfg: FormationConfig) -> Array:
     """Speed stretch ``μ(v_l)`` (§3.1.4): 1 below ``v_thresh``, else ``1 + κ(‖v_l‖ − v_thresh)``, ≤ 1 + max."""
+    if isinstance(leader_speed_mps, float):  # one swarm: float arithmetic
+        over_mps = max(leader_speed_mps - cfg.stretch_speed_mps, 0.0)
+        return 1.0 + min(cfg.stretch_spm * over_mps, cfg.stretch_max)
     over = np.maximum(np.asarray(leader_speed_mps, float) - cfg.stretch_speed_mps, 0.0)
     return 1.0 + np.minimum(cfg.stretch_spm * over, cfg.stretch_max)
 
@@ -194,5 +213,8 @@ def follower_offsets(
 
 def leader_slowdown(follower_error_m: Array, cfg: FormationConfig) -> Array:
     """``η = clip(d_spacing·α_slow / max_{i≠l}‖e_i‖, η_min, 1)`` (§3.1.4); input ``(..., N−1)``."""
-    worst = np.max(follower_error_m, axis=-1)
+    worst = np.asarray(follower_error_m).max(axis=-1)
+    if isinstance(worst, float):  # one swarm (np.float64 is a float): float arithmetic
+        eta = cfg.spacing_m * cfg.slowdown_alpha / max(worst, 1e-9)
+        return min(max(eta, cfg.slowdown_min), 1.0)
     return np.minimum(np.maximum(cfg.spacing_m * cfg.slowdown_alpha / np.maximum(worst, 1e-9), cfg.slowdown_min), 1.0)

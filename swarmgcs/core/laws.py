@@ -79,6 +79,5 @@ def composite_law(
     fired: NDArray[np.bool_], e_norm: Array, u_impulse: Array, u_terminal: Array, u_between: Array, d_term_m: float
 ) -> Array:
     """Composite law (§2.3.9, Eq. 50): impulse if triggered, else terminal if ``‖e‖ < d_term``, else between-trigger."""
-    return np.where(
-        fired[..., None], u_impulse, np.where((e_norm < d_term_m)[..., None], u_terminal, u_between)
-    )
+    u = np.where((e_norm < d_term_m)[..., None], u_terminal, u_between)
+    return np.where(fired[..., None], u_impulse, u) if np.count_nonzero(fired) else u

@@ -117,7 +117,9 @@ def heading(v: Array, v_min_mps: float, speed: Array | None = None) -> tuple[Arr
     vx, vy = v[..., 0], v[..., 1]
     yaw = np.arctan2(vy, vx)
     hslow = vx * vx + vy * vy < v_min_mps * v_min_mps
-    return axis, np.where(hslow, 0.0, yaw)
+    if np.count_nonzero(hslow):
+        yaw = np.where(hslow, 0.0, yaw)
+    return axis, yaw
 
 
 def gather_targets(

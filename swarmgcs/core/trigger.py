@@ -71,6 +71,6 @@ def trigger_step(
     xi = float(xi) if isinstance(xi, float) else np.asarray(xi, float)  # np.float64 too: scalar arithmetic
     delta_final = final_threshold(state.delta_m, xi, cfg)
     fired = (err_m > delta_final) & ((t_s - state.t_last_s) > cfg.cooldown_s)
-    t_last = np.where(fired, t_s, state.t_last_s)
+    t_last = np.where(fired, t_s, state.t_last_s) if np.count_nonzero(fired) else state.t_last_s
     delta = threshold_update(state.delta_m, err_m, trend, cfg)
     return TriggerState(delta, history, t_last), fired, delta_final
