@@ -390,12 +390,13 @@ def _field_from(
     if d_wall is None:
         d_wall = radius_m - d_tunnel
     alpha = field_weights(d_obs_m, d_wall, progress, params)
-    f = alpha[..., 0, None] * r
-    f += alpha[..., 1, None] * t
-    f += alpha[..., 2, None] * w
-    f += alpha[..., 3, None] * g
-    f += alpha[..., 4, None] * c
-    return AvoidanceField(r, t, w, g, c, lam, trapped, alpha, f)
+    # f = α_r R + α_t T + α_w W + α_g G + α_c C: one product, then a sum over the FIELDS axis
+    # (numpy adds the five slices in order, as the written-out sum would).
+    terms = np.empty(alpha.shape + (3,))
+    for x, field in enumerate((r, t, w, g, c)):
+        terms[..., x, :] = field
+    terms *= alpha[..., None]
+    return AvoidanceField(r, t, w, g, c, lam, trapped, alpha, terms.sum(axis=-2))
 
 
 def optical_flow_force(of: Array, f_avoid: Array, params: AvoidanceParams) -> Array:

@@ -237,7 +237,7 @@ def _perceive_from(
     hides = (unit @ np.swapaxes(unit, -1, -2)) > params.gamma_occ
     hides &= sector[..., :, None] == sector[..., None, :]
     hides &= dist[..., None, :] < dist[..., :, None]
-    occluded = hides.any(axis=-1)
+    occluded = np.logical_or.reduce(hides, axis=-1)  # hides.any(-1) without its Python wrapper
 
     w = visible / (1.0 + (dist * (1.0 / params.w_ref_m)) ** 2)
     w *= 1.0 - params.gamma_occ * occluded

@@ -36,6 +36,8 @@ def trigger_init(shape: tuple[int, ...], cfg: TriggerConfig, first_error_m: Arra
 
 def progress_factor(t_s: float | Array, t_total_s: float, cfg: TriggerConfig) -> Array:
     """Mission-progress factor ``ξ(t) = min(1, c_g·t/T_total)`` (§2.3.6)."""
+    if isinstance(t_s, float):  # one clock: float arithmetic (NaN propagates as in numpy)
+        return min(cfg.c_g * t_s / t_total_s, 1.0)
     return np.minimum(1.0, cfg.c_g * np.asarray(t_s, float) / t_total_s)
 
 
