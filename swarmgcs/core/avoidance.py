@@ -294,8 +294,8 @@ def field_weights(
     """
     d_obs = np.asarray(d_obs_m, dtype=float)
     prox = np.empty(d_obs.shape + (5,))
-    prox[..., 0] = np.exp(np.maximum(d_obs, 0.0) * (-1.0 / params.env_length_m))
-    prox[..., 1] = prox[..., 4] = prox[..., 0]
+    near_obstacle = np.exp(np.maximum(d_obs, 0.0) * (-1.0 / params.env_length_m))
+    prox[..., 0] = prox[..., 1] = prox[..., 4] = near_obstacle
     prox[..., 2] = np.exp(np.maximum(d_wall_m, 0.0) * (-1.0 / params.env_length_m))
     prox[..., 3] = 0.0
     base, base_e, s = params._weight_arrays

@@ -63,13 +63,15 @@ class ReferencePath:
 
     def at(self, s_m: float) -> tuple[Array, Array]:
         """Point ``(3,)`` and unit tangent ``(3,)`` at arc length ``s_m`` (clamped to the path)."""
-        s = min(max(float(s_m), 0.0), self.length_m)
-        k = bisect.bisect_right(self._s_list, s) - 1  # a scalar lookup: bisect beats searchsorted
-        k = min(max(k, 0), len(self._s_list) - 2)
-        w = (s - self._s_list[k]) / (self._s_list[k + 1] - self._s_list[k])
+        s_list = self._s_list
+        s = min(max(float(s_m), 0.0), s_list[-1])
+        k = bisect.bisect_right(s_list, s) - 1  # a scalar lookup: bisect beats searchsorted
+        k = min(max(k, 0), len(s_list) - 2)
+        w = (s - s_list[k]) / (s_list[k + 1] - s_list[k])
         u = 1.0 - w
         # Two 3-vectors: float arithmetic (the same IEEE operations as the array form).
-        (pa, pb), (ta, tb) = self._rows[0][k : k + 2], self._rows[1][k : k + 2]
+        points, tangents = self._rows
+        (pa, pb), (ta, tb) = points[k : k + 2], tangents[k : k + 2]
         point = [pa[0] * u + pb[0] * w, pa[1] * u + pb[1] * w, pa[2] * u + pb[2] * w]
         tangent = [ta[0] * u + tb[0] * w, ta[1] * u + tb[1] * w, ta[2] * u + tb[2] * w]
         return np.array(point), np.array(tangent)
