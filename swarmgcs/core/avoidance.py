@@ -83,7 +83,8 @@ class AvoidanceParams:
     def _weight_arrays(self) -> tuple[Array, Array, Array]:
         """``α^base``, ``α^base·e`` and ``s`` as arrays (built once)."""
         base = np.asarray(self.alpha_base, dtype=float)
-        return base, base * np.asarray(self.env_gain, dtype=float), np.asarray(self.task_gain, dtype=float)
+        env = np.asarray(self.env_gain, dtype=float)
+        return base, base * env, np.asarray(self.task_gain, dtype=float)
 
     def __post_init__(self) -> None:
         if self.rotation not in ("tangential", "printed"):
@@ -159,8 +160,8 @@ def _left_of(v: Array) -> Array:
 
 
 def _rotational_from(
-    away: Array, d: Array, v: Array, close: Array, params: AvoidanceParams, speed2: Array | None = None,
-    speed: Array | None = None,
+    away: Array, d: Array, v: Array, close: Array, params: AvoidanceParams,
+    speed2: Array | None = None, speed: Array | None = None,
 ) -> Array:
     # Σ_j c_j·(a_j × v) = (Σ_j c_j·a_j) × v, and ‖a × v‖² = ‖a‖²‖v‖² − (a·v)²: no per-target cross.
     if not np.count_nonzero(close):

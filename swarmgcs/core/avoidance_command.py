@@ -150,6 +150,7 @@ def avoidance_command(
     )
     f_of = avoidance.k_of * perc.of + fld.f_avoid
     gamma = spatial_factor(2.0 * radius_m, formation_diameter_m)
-    rho_form, rho_avoid = avoidance_weight(d_obs, d_wall, blending, density=density, gamma_spatial=gamma)
+    rho_form, rho_avoid = avoidance_weight(d_obs, d_wall, blending, density=density,
+                                           gamma_spatial=gamma)
     u = blend(u_track, f_of, rho_form, rho_avoid, blending.a_max_mps2)
     return AvoidanceCommand(u, rho_form, rho_avoid, f_of, perc.of, fld, d_obs, density)

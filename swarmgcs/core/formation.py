@@ -9,7 +9,7 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -133,7 +133,7 @@ def heading_from_tangent(tangent: Array) -> Array:
 def rotate_z(vectors: Array, heading_rad: Array | float) -> Array:
     """``R_z(θ)·δ`` for vectors ``(..., N, 3)`` and headings ``(...)`` (§2.5.1, Eq. 76)."""
     x, y = vectors[..., 0], vectors[..., 1]
-    if isinstance(heading_rad, float) or np.ndim(heading_rad) == 0:  # one heading: scalar trigonometry
+    if isinstance(heading_rad, float) or np.ndim(heading_rad) == 0:  # one heading: scalar trig
         h = float(heading_rad)
         c, s = math.cos(h), math.sin(h)
         out = np.empty(vectors.shape)
@@ -147,16 +147,28 @@ def rotate_z(vectors: Array, heading_rad: Array | float) -> Array:
     return out
 
 
-def elastic_factor(radius_at_leader_m: Array | float, leader_speed_mps: Array | float, cfg: FormationConfig, v_max_mps: float) -> Array:
+@overload
+def elastic_factor(
+    radius_at_leader_m: float, leader_speed_mps: float, cfg: FormationConfig, v_max_mps: float
+) -> float: ...
+@overload
+def elastic_factor(
+    radius_at_leader_m: Array, leader_speed_mps: Array | float, cfg: FormationConfig,
+    v_max_mps: float,
+) -> Array: ...
+def elastic_factor(
+    radius_at_leader_m: Array | float, leader_speed_mps: Array | float, cfg: FormationConfig,
+    v_max_mps: float,
+) -> Array | float:
     """``σ = σ_base·min(1, R(t_l*)/r_ref)·γ_v``, ``γ_v = 1 + β_v(‖v_l‖/v_max − 0.5)`` (§2.5.1, Eqs. 77–78)."""
     if isinstance(radius_at_leader_m, float) and isinstance(leader_speed_mps, float):  # scalars
-        gamma_v = 1.0 + cfg.beta_v * (leader_speed_mps / v_max_mps - 0.5)
-        return cfg.sigma_base * min(radius_at_leader_m / cfg.ref_radius_m, 1.0) * gamma_v
+        gamma = 1.0 + cfg.beta_v * (leader_speed_mps / v_max_mps - 0.5)
+        return cfg.sigma_base * min(radius_at_leader_m / cfg.ref_radius_m, 1.0) * gamma
     gamma_v = 1.0 + cfg.beta_v * (np.asarray(leader_speed_mps, float) / v_max_mps - 0.5)
     return cfg.sigma_base * np.minimum(1.0, np.asarray(radius_at_leader_m, float) / cfg.ref_radius_m) * gamma_v
 
 
-def stretch_factor(leader_speed_mps: Array | float, cfg: FormationConfig) -> Array:
+def stretch_factor(leader_speed_mps: Array | float, cfg: FormationConfig) -> Array | float:
     """Speed stretch ``μ(v_l)`` (§3.1.4): 1 below ``v_thresh``, else ``1 + κ(‖v_l‖ − v_thresh)``, ≤ 1 + max."""
     if isinstance(leader_speed_mps, float):  # one swarm: float arithmetic
         over_mps = max(leader_speed_mps - cfg.stretch_speed_mps, 0.0)
@@ -213,10 +225,10 @@ def follower_offsets(
     return rotate_z(blended, heading_rad)
 
 
-def leader_slowdown(follower_error_m: Array, cfg: FormationConfig) -> Array:
+def leader_slowdown(follower_error_m: Array, cfg: FormationConfig) -> Array | float:
     """``η = clip(d_spacing·α_slow / max_{i≠l}‖e_i‖, η_min, 1)`` (§3.1.4); input ``(..., N−1)``."""
     worst = np.asarray(follower_error_m).max(axis=-1)
     if isinstance(worst, float):  # one swarm (np.float64 is a float): float arithmetic
-        eta = cfg.spacing_m * cfg.slowdown_alpha / max(worst, 1e-9)
+        eta = cfg.spacing_m * cfg.slowdown_alpha / max(float(worst), 1e-9)
         return min(max(eta, cfg.slowdown_min), 1.0)
     return np.minimum(np.maximum(cfg.spacing_m * cfg.slowdown_alpha / np.maximum(worst, 1e-9), cfg.slowdown_min), 1.0)

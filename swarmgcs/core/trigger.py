@@ -34,7 +34,7 @@ def trigger_init(shape: tuple[int, ...], cfg: TriggerConfig, first_error_m: Arra
     )
 
 
-def progress_factor(t_s: float | Array, t_total_s: float, cfg: TriggerConfig) -> Array:
+def progress_factor(t_s: float | Array, t_total_s: float, cfg: TriggerConfig) -> Array | float:
     """Mission-progress factor ``ξ(t) = min(1, c_g·t/T_total)`` (§2.3.6)."""
     if isinstance(t_s, float):  # one clock: float arithmetic (NaN propagates as in numpy)
         return min(cfg.c_g * t_s / t_total_s, 1.0)
@@ -52,7 +52,7 @@ def threshold_update(delta_m: Array, err_m: Array, trend_m: Array, cfg: TriggerC
     return np.where(trend_m > 0.0, grow, shrink)
 
 
-def final_threshold(delta_m: Array, xi: Array, cfg: TriggerConfig) -> Array:
+def final_threshold(delta_m: Array, xi: Array | float, cfg: TriggerConfig) -> Array:
     """Progress blend ``δ^final = (1 − ξ)·δ + ξ·δ_base·(1 − c_t·ξ)`` (§2.3.6, Eq. 34)."""
     return (1.0 - xi) * delta_m + xi * cfg.delta_base_m * (1.0 - cfg.c_t * xi)
 
@@ -70,7 +70,7 @@ def trigger_step(
     """
     history = np.concatenate([state.history_m[..., 1:], err_m[..., None]], axis=-1)
     trend = err_m - history.sum(axis=-1) * (1.0 / cfg.window)
-    xi = float(xi) if isinstance(xi, float) else np.asarray(xi, float)  # np.float64 too: scalar arithmetic
+    xi = float(xi) if isinstance(xi, float) else np.asarray(xi, float)  # np.float64 too: scalars
     delta_final = final_threshold(state.delta_m, xi, cfg)
     fired = (err_m > delta_final) & ((t_s - state.t_last_s) > cfg.cooldown_s)
     t_last = np.where(fired, t_s, state.t_last_s) if np.count_nonzero(fired) else state.t_last_s

@@ -120,7 +120,7 @@ class AvoidanceLayer:
             iy = ((p[near, 1] - RISK_Y_M[0]) / RISK_CELL_M).astype(int)
             ok = (ix >= 0) & (ix < self.near_miss.shape[0]) & (iy >= 0) & (iy < self.near_miss.shape[1])
             np.add.at(self.near_miss, (ix[ok], iy[ok]), 1)
-        self.trapped_ticks += np.count_nonzero(out.field.trapped)
+        self.trapped_ticks += int(np.count_nonzero(out.field.trapped))
         return out.u, urgent
 
     def metrics(self, dt_s: float) -> dict[str, Any]:

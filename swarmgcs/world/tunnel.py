@@ -60,7 +60,7 @@ class Tunnel:
     _arc: Array = field(init=False, repr=False, compare=False)
     _coarse_t: Array = field(init=False, repr=False, compare=False)
     _coarse_c: Array = field(init=False, repr=False, compare=False)
-    #: ``P_s``, ``P_e − P_s`` as arrays and ``P_e − P_s`` as floats, built once (every query uses them).
+    #: ``P_s``, ``P_e − P_s`` as arrays and ``P_e − P_s`` as floats, built once (queries use them).
     _p0: Array = field(init=False, repr=False, compare=False)
     _d: Array = field(init=False, repr=False, compare=False)
     _d_floats: tuple[float, float, float] = field(init=False, repr=False, compare=False)
@@ -72,7 +72,8 @@ class Tunnel:
         d.flags.writeable = False
         object.__setattr__(self, "_p0", p0)
         object.__setattr__(self, "_d", d)
-        object.__setattr__(self, "_d_floats", tuple(float(e) - float(s) for s, e in zip(self.start_m, self.end_m)))
+        d_floats = tuple(float(e) - float(s) for s, e in zip(self.start_m, self.end_m, strict=True))
+        object.__setattr__(self, "_d_floats", d_floats)
         ts = np.linspace(0.0, 1.0, _ARC_SAMPLES)
         pts = self.centreline(ts)
         seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
