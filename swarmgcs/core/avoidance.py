@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -80,8 +81,10 @@ class AvoidanceParams:
 
     @cached_property
     def _weight_arrays(self) -> tuple[Array, Array, Array]:
-        return (np.asarray(self.alpha_base, dtype=float), np.asarray(self.env_gain, dtype=float),
-                np.asarray(self.task_gain, dtype=float))
+        """``α^base``, ``α^base·e`` and ``s`` as arrays (built once)."""
+        base = np.asarray(self.alpha_base, dtype=float)
+        env = np.asarray(self.env_gain, dtype=float)
+        return base, base * env, np.asarray(self.task_gain, dtype=float)
 
     def __post_init__(self) -> None:
         if self.rotation not in ("tangential", "printed"):
@@ -93,7 +96,7 @@ class AvoidanceParams:
 
 
 def _norm(x: Array) -> Array:
-    return np.sqrt(np.sum(x * x, axis=-1))
+    return np.sqrt((x * x).sum(axis=-1))
 
 
 def _unit(x: Array) -> Array:
@@ -111,7 +114,8 @@ def _repulsion_from(
     away: Array, d: Array, mask: Array, params: AvoidanceParams
 ) -> tuple[Array, Array]:
     close = mask & (d < params.r_safe_m)
-    if not close.any():  # the common case away from obstacles: skip the arithmetic
+    # the common case away from obstacles: skip the arithmetic (count_nonzero: a cheaper any())
+    if not np.count_nonzero(close):
         return np.zeros(away.shape[:-2] + (3,)), close
     if params.repulsion_form == "linear":
         g = 1.0 - d * (1.0 / params.r_safe_m)
@@ -156,29 +160,31 @@ def _left_of(v: Array) -> Array:
 
 
 def _rotational_from(
-    away: Array, d: Array, v: Array, close: Array, params: AvoidanceParams, speed2: Array | None = None
+    away: Array, d: Array, v: Array, close: Array, params: AvoidanceParams,
+    speed2: Array | None = None, speed: Array | None = None,
 ) -> Array:
     # Σ_j c_j·(a_j × v) = (Σ_j c_j·a_j) × v, and ‖a × v‖² = ‖a‖²‖v‖² − (a·v)²: no per-target cross.
-    if not close.any():
+    if not np.count_nonzero(close):
         return np.zeros(v.shape)
-    if speed2 is None:
-        speed2 = np.einsum("...i,...i->...", v, v)
-    speed = np.sqrt(speed2)
+    if speed is None:
+        speed = np.sqrt(np.einsum("...i,...i->...", v, v) if speed2 is None else speed2)
     av = np.einsum("...mi,...i->...m", away, v)
     dv = d * speed[..., None]
     cn = np.sqrt(np.maximum(dv * dv - av * av, 0.0))
     dead = cn < params.dead_ahead_sin * dv
     active = close & (speed[..., None] >= params.v_min_mps)
     mag = np.where(active, params.kappa_t_mps2 * np.exp(-d * (1.0 / params.r_rot_m)), 0.0)
-    if dead.any():
-        side = (mag * dead).sum(axis=-1)[..., None] * _left_of(v)
-    else:
-        side = 0.0
+    any_dead = np.count_nonzero(dead)
+    side = (mag * dead).sum(axis=-1)[..., None] * _left_of(v) if any_dead else 0.0
     if params.rotation == "printed":
-        coef = np.where(dead, 0.0, mag / np.maximum(cn, 1e-12))
+        coef = mag / np.maximum(cn, 1e-12)
+        if any_dead:
+            coef = np.where(dead, 0.0, coef)
         return _cross(np.einsum("...m,...mi->...i", coef, away), v) + side
     # Tangential: ((a × v) × a) = v‖a‖² − a(a·v), of norm ‖a × v‖·‖a‖.
-    coef = np.where(dead, 0.0, mag / np.maximum(cn * d, 1e-12))
+    coef = mag / np.maximum(cn * d, 1e-12)
+    if any_dead:
+        coef = np.where(dead, 0.0, coef)
     along = np.einsum("...m,...m->...", coef, d * d)[..., None] * v
     return along - np.einsum("...m,...mi->...i", coef * av, away) + side
 
@@ -289,20 +295,19 @@ def field_weights(
     """
     d_obs = np.asarray(d_obs_m, dtype=float)
     prox = np.empty(d_obs.shape + (5,))
-    prox[..., 0] = np.exp(np.maximum(d_obs, 0.0) * (-1.0 / params.env_length_m))
-    prox[..., 1] = prox[..., 4] = prox[..., 0]
+    near_obstacle = np.exp(np.maximum(d_obs, 0.0) * (-1.0 / params.env_length_m))
+    prox[..., 0] = prox[..., 1] = prox[..., 4] = near_obstacle
     prox[..., 2] = np.exp(np.maximum(d_wall_m, 0.0) * (-1.0 / params.env_length_m))
     prox[..., 3] = 0.0
-    base, e, s = params._weight_arrays
+    base, base_e, s = params._weight_arrays
     if isinstance(progress, float) or np.ndim(progress) == 0:
         tau = min(max(float(progress), 0.0), 1.0)
     else:
         tau = np.minimum(np.maximum(np.asarray(progress, dtype=float), 0.0), 1.0)[..., None]
-    return (base + base * e * prox) * np.maximum(1.0 + s * tau, 0.0)
+    return (base + base_e * prox) * np.maximum(1.0 + s * tau, 0.0)
 
 
-@dataclass(frozen=True)
-class AvoidanceField:
+class AvoidanceField(NamedTuple):
     """The §2.4.2–2.4.4 fields of every vehicle, each ``(..., N, 3)`` m/s² (``lam``, ``trapped``:
     ``(..., N)``; ``alpha``: ``(..., N, 5)``). ``t`` is after the local-minimum enhancement;
     ``f_avoid = α_r R + α_t T + α_w W + α_g G + α_c C``."""
@@ -364,30 +369,35 @@ def _field_from(
     params: AvoidanceParams,
     d_tunnel: Array | None = None,
     speed2: Array | None = None,
+    speed: Array | None = None,
+    d_wall: Array | None = None,
 ) -> AvoidanceField:
     """:func:`avoidance_field` from precomputed ``away = p_i − p_j``, ``d = ‖away‖`` and
-    (optionally) ``d_tunnel = ‖p − C(t*)‖`` and ``speed2 = ‖v‖²``."""
+    (optionally) ``d_tunnel = ‖p − C(t*)‖``, ``speed2 = ‖v‖²``, ``speed = ‖v‖`` and
+    ``d_wall = R(t*) − d_tunnel``."""
     r, close = _repulsion_from(away, d, mask, params)
-    t = _rotational_from(away, d, v, close, params, speed2)
+    t = _rotational_from(away, d, v, close, params, speed2, speed)
     if d_tunnel is None:
         d_tunnel = _norm(closest - p)
     w = _wall_from(closest - p, d_tunnel, radius_m, params)
     g = lookahead(p, look_point, params)
-    if r_nb.any() or t_nb.any():
+    if np.count_nonzero(r_nb) or np.count_nonzero(t_nb):
         c = cooperative(r_nb, t_nb, adjacency)
     else:  # nobody broadcast a field: C = 0 (the common case away from obstacles)
         c = np.zeros(r_nb.shape)
     lam, trapped = local_minimum(r, w, v, params, speed2)
-    if trapped.any():
+    if np.count_nonzero(trapped):
         t = np.where(trapped[..., None], params.mu_local * t, t)
-    d_wall = radius_m - d_tunnel
+    if d_wall is None:
+        d_wall = radius_m - d_tunnel
     alpha = field_weights(d_obs_m, d_wall, progress, params)
-    f = alpha[..., 0, None] * r
-    f += alpha[..., 1, None] * t
-    f += alpha[..., 2, None] * w
-    f += alpha[..., 3, None] * g
-    f += alpha[..., 4, None] * c
-    return AvoidanceField(r, t, w, g, c, lam, trapped, alpha, f)
+    # f = α_r R + α_t T + α_w W + α_g G + α_c C: one product, then a sum over the FIELDS axis
+    # (numpy adds the five slices in order, as the written-out sum would).
+    terms = np.empty(alpha.shape + (3,))
+    for x, field in enumerate((r, t, w, g, c)):
+        terms[..., x, :] = field
+    terms *= alpha[..., None]
+    return AvoidanceField(r, t, w, g, c, lam, trapped, alpha, terms.sum(axis=-2))
 
 
 def optical_flow_force(of: Array, f_avoid: Array, params: AvoidanceParams) -> Array:

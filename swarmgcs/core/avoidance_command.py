@@ -11,8 +11,8 @@ m/s, m/s². The tunnel geometry comes in as arrays (``C(t*)``, ``R(t*)``, the lo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,8 +53,7 @@ def _repel_mask(n: int, k: int) -> NDArray[np.bool_]:
     return mask
 
 
-@dataclass(frozen=True)
-class AvoidanceCommand:
+class AvoidanceCommand(NamedTuple):
     """Result of :func:`avoidance_command`.
 
     ``u`` ``(..., N, 3)`` m/s²: the command to send, ``sat(ρ_form·u_track + ρ_avoid·F_OF, a_max)``;
@@ -117,7 +116,7 @@ def avoidance_command(
     rel[..., :n, :] = p[..., None, :, :] - p[..., :, None, :]
     rel[..., n : n + k, :] = obstacle_centres[..., None, :, :] - p[..., :, None, :]
     # Nearest wall point minus p: (p − C)·(R/d_tunnel − 1); +y on the centreline (wall_points).
-    if d_tunnel.min() < 1e-9:
+    if np.count_nonzero(d_tunnel < 1e-9):
         rel[..., -1, :] = wall_points(p, closest, radius_m) - p
     else:
         rel[..., -1, :] = from_axis * (radius_m / d_tunnel - 1.0)[..., None]
@@ -129,7 +128,8 @@ def avoidance_command(
         valid = np.broadcast_to(valid, batch + valid.shape)
     dist = np.sqrt(np.einsum("...i,...i->...", rel, rel))
     speed2 = np.einsum("...i,...i->...", v, v)
-    perc = _perceive_from(rel, dist, v, dv, valid, perception, np.sqrt(speed2))
+    speed = np.sqrt(speed2)
+    perc = _perceive_from(rel, dist, v, dv, valid, perception, speed)
 
     d_obs_all = dist[..., n : n + k]  # the obstacle columns (gather_targets layout)
     if k:
@@ -142,14 +142,15 @@ def avoidance_command(
     if not isinstance(adjacency, np.ndarray):  # a range: who hears whom, from the distances
         adjacency = (dist[..., :n] <= adjacency).astype(float)
     mask = _repel_mask(n, k)  # R and T: vehicles and obstacles
+    radius_m = np.asarray(radius_m)
+    d_wall = radius_m - d_tunnel
     fld = _field_from(
         -rel, dist, p, v, mask, closest, radius_m, look_point, r_nb, t_nb, adjacency, d_obs,
-        progress, avoidance, d_tunnel, speed2,
+        progress, avoidance, d_tunnel, speed2, speed, d_wall,
     )
     f_of = avoidance.k_of * perc.of + fld.f_avoid
-    gamma = spatial_factor(2.0 * np.asarray(radius_m), formation_diameter_m)
-    rho_form, rho_avoid = avoidance_weight(
-        d_obs, np.asarray(radius_m) - d_tunnel, blending, density=density, gamma_spatial=gamma
-    )
+    gamma = spatial_factor(2.0 * radius_m, formation_diameter_m)
+    rho_form, rho_avoid = avoidance_weight(d_obs, d_wall, blending, density=density,
+                                           gamma_spatial=gamma)
     u = blend(u_track, f_of, rho_form, rho_avoid, blending.a_max_mps2)
     return AvoidanceCommand(u, rho_form, rho_avoid, f_of, perc.of, fld, d_obs, density)

@@ -47,7 +47,8 @@ def integral_decay(v: Array, c_v: float) -> Array:
 
 
 def between_trigger_law(
-    e: Array, ev: Array, integral_eff: Array, f_optical: Array, f_consensus: Array, g: GainsConfig
+    e: Array, ev: Array, integral_eff: Array, f_optical: Array | float, f_consensus: Array | float,
+    g: GainsConfig,
 ) -> Array:
     """``u_nt = k_p·e + k_i·λI + k_d·(v^d − v) + k_f·F_optical + k_c·F_consensus`` (§2.3.8, Eq. 40).
 
@@ -79,6 +80,5 @@ def composite_law(
     fired: NDArray[np.bool_], e_norm: Array, u_impulse: Array, u_terminal: Array, u_between: Array, d_term_m: float
 ) -> Array:
     """Composite law (§2.3.9, Eq. 50): impulse if triggered, else terminal if ``‖e‖ < d_term``, else between-trigger."""
-    return np.where(
-        fired[..., None], u_impulse, np.where((e_norm < d_term_m)[..., None], u_terminal, u_between)
-    )
+    u = np.where((e_norm < d_term_m)[..., None], u_terminal, u_between)
+    return np.where(fired[..., None], u_impulse, u) if np.count_nonzero(fired) else u

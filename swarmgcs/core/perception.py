@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -108,12 +109,17 @@ def heading(v: Array, v_min_mps: float, speed: Array | None = None) -> tuple[Arr
     if speed is None:
         speed = np.sqrt(np.einsum("...i,...i->...", v, v))
     slow = speed < v_min_mps
-    axis = v / np.where(slow, 1.0, speed)[..., None]
-    if slow.any():
+    if np.count_nonzero(slow):  # a cheaper any() on small masks
+        axis = v / np.where(slow, 1.0, speed)[..., None]
         axis[slow] = (1.0, 0.0, 0.0)
-    yaw = np.arctan2(v[..., 1], v[..., 0])
-    hslow = v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] < v_min_mps * v_min_mps
-    return axis, np.where(hslow, 0.0, yaw)
+    else:
+        axis = v / speed[..., None]
+    vx, vy = v[..., 0], v[..., 1]
+    yaw = np.arctan2(vy, vx)
+    hslow = vx * vx + vy * vy < v_min_mps * v_min_mps
+    if np.count_nonzero(hslow):
+        yaw = np.where(hslow, 0.0, yaw)
+    return axis, yaw
 
 
 def gather_targets(
@@ -153,8 +159,7 @@ def _valid_mask(n: int, m: int) -> NDArray[np.bool_]:
     return valid
 
 
-@dataclass(frozen=True)
-class Perception:
+class Perception(NamedTuple):
     """What :func:`perceive` sees; every array keeps the leading ``(..., N)`` axes.
 
     ``rel`` ``(..., N, M, 3)`` m: ``p_j − p_i``; ``dist`` ``(..., N, M)`` m; ``visible``
@@ -232,7 +237,7 @@ def _perceive_from(
     hides = (unit @ np.swapaxes(unit, -1, -2)) > params.gamma_occ
     hides &= sector[..., :, None] == sector[..., None, :]
     hides &= dist[..., None, :] < dist[..., :, None]
-    occluded = hides.any(axis=-1)
+    occluded = np.logical_or.reduce(hides, axis=-1)  # hides.any(-1) without its Python wrapper
 
     w = visible / (1.0 + (dist * (1.0 / params.w_ref_m)) ** 2)
     w *= 1.0 - params.gamma_occ * occluded

@@ -126,12 +126,12 @@ class AvoidanceLayer:
         # The near-miss map and the local-minimum time count control ticks: a frame stands for
         # the frame_ticks ticks it is held.
         near = out.d_obs_m - self.gap_m < NEAR_MISS_M
-        if near.any():
+        if np.count_nonzero(near):
             ix = ((p[near, 0] - RISK_X_M[0]) / RISK_CELL_M).astype(int)
             iy = ((p[near, 1] - RISK_Y_M[0]) / RISK_CELL_M).astype(int)
             ok = (ix >= 0) & (ix < self.near_miss.shape[0]) & (iy >= 0) & (iy < self.near_miss.shape[1])
             np.add.at(self.near_miss, (ix[ok], iy[ok]), self.frame_ticks)
-        self.trapped_ticks += int(out.field.trapped.sum()) * self.frame_ticks
+        self.trapped_ticks += int(np.count_nonzero(out.field.trapped)) * self.frame_ticks
         return out.u, self._urgent(out.u, out.rho_avoid, held)
 
     def _urgent(self, u: Array, rho_avoid: Array, held: Array) -> NDArray[np.bool_]:
@@ -141,7 +141,7 @@ class AvoidanceLayer:
             self.rho[self.length] = rho_avoid
             self.length += 1
         urgent = rho_avoid >= self.cfg.urgent_rho
-        if urgent.any():
+        if np.count_nonzero(urgent):  # count_nonzero: a cheaper any() on (N,) masks
             moved = u - held
             urgent &= np.einsum("ni,ni->n", moved, moved) > self.cfg.urgent_tolerance_mps2**2
         return urgent
