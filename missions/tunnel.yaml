@@ -141,11 +141,13 @@ transmission:
   deficit_tolerance_mps: 0.01 # Reason: resend once holding the old setpoint has cost 1 cm/s of
                               #   velocity (integral of command - held); training seeds 0-47 and the
                               #   fly rate bound (<= 10 Hz) set it (docs/decisions.md).
-  lead_s: 0.12                # Reason: send the command 120 ms ahead along its trend (about half
-                              #   the mean hold at 5 Hz); training seeds 0-47 chose it over 0.03-0.1;
-                              #   both policies use it (docs/decisions.md, "Command lead").
-  lead_filter_s: 0.1          # Reason: smooth that trend over 0.1 s: unsmoothed, live telemetry's
-                              #   timing jitter raised PX4's fly rate 7.8 -> 9.0 Hz (7.5 with it).
+  lead_s: 0.12                # Reason: send the command 120 ms ahead along its trend (the order of
+                              #   half a hold: 0.09 s at the 5.4 Hz median rate); training seeds 0-47
+                              #   chose it over 0.03-0.1; both policies use it (docs/decisions.md,
+                              #   "Command lead").
+  lead_filter_s: 0.1          # Reason: smooth that trend over 0.1 s: unsmoothed (lead 0.08 s), live
+                              #   telemetry's timing jitter raised PX4's fly rate 7.8 -> 9.0 Hz; 7.5
+                              #   smoothed.
   keepalive_s: 0.4            # Reason: PX4 leaves offboard below 2 Hz; 0.4 s keeps a 20 % margin.
 
 communication:

@@ -70,8 +70,8 @@ def lead_command(
     if state.trend_mps2 is None:
         value, rate = command_mps2, np.zeros(command_mps2.shape)
     else:
-        # The filtered derivative r' = (u' − u − dt·r)/(T + dt): a first-order low-pass of the
-        # rate; with T > 0 it stays finite even for a repeated tick time (a step gives Δu/T).
+        # A first-order low-pass of the rate, r ← r + (Δu − dt·r)/(T + dt) (the backward-Euler
+        # "dirty derivative"); with T > 0 it stays finite even for a repeated tick time.
         dt = (t_s - state.trend_t_s)[..., None]
         rate = state.trend_rate_mps3 + (command_mps2 - state.trend_mps2 - dt * state.trend_rate_mps3) / np.maximum(
             filter_s + dt, 1e-9)
