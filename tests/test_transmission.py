@@ -117,6 +117,22 @@ def test_lead_extrapolates_the_trend_and_skips_impulses():
     assert_allclose(val, [[0.16, 0, 0], [0, 0, 0.16]], atol=1e-12)
 
 
+def test_an_impulse_on_the_first_tick_does_not_seed_the_trend():
+    """Form-up starts with impulses (the followers are far from their slots): the tick after one
+    sends the continuous command as it is, not extrapolated from the impulse back down."""
+    st = transmission_init((2,))
+    impulse = np.array([[6.5, 0.0, 0.0], [6.5, 0.0, 0.0]])
+    st, val = lead_command(st, impulse, np.array([True, False]), 0.0, 0.1, 0.0, 10.0)
+    assert_allclose(val, impulse)
+    u = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    st, val = lead_command(st, u, np.zeros(2, bool), 0.02, 0.1, 0.0, 10.0)
+    assert_allclose(val[0], [1.0, 0.0, 0.0])  # no trend yet: as it is, no counter-pulse
+    assert_allclose(val[1], [-10.0, 0.0, 0.0])  # a continuous 6.5 → 1 drop, led (1 − 27.5), saturated
+    st, val = lead_command(st, u + [[0.02, 0, 0], [0.02, 0, 0]], np.zeros(2, bool), 0.04, 0.1, 0.0, 10.0)
+    assert_allclose(val[0], [1.02 + 0.1, 0.0, 0.0])  # seeded at the last tick: led from now on
+    assert st.trend_ok is None
+
+
 def test_lead_trend_is_low_passed():
     """With a filter time constant the trend follows a step in the command's rate gradually:
     a ramp that starts at once is extrapolated by dt/(T + dt) of its rate on the first tick."""

@@ -32,7 +32,8 @@ class TransmissionState(NamedTuple):
     ``deficit`` ``(..., N, 3)`` m/s: ``Σ (command − held)·Δt`` since it was sent, the velocity the
     vehicle has lost (or gained) by holding it; ``t_step_s``: the last tick's time; ``trend_mps2``
     ``(..., N, 3)`` and ``trend_t_s`` ``(..., N)``: the last continuous (non-impulse) command and
-    its time, and ``trend_rate_mps3`` its filtered rate of change (see :func:`lead_command`)."""
+    its time, ``trend_rate_mps3`` its filtered rate of change, and ``trend_ok`` ``(..., N)`` which
+    vehicles have had a continuous command yet (``None``: all of them; see :func:`lead_command`)."""
 
     held_mps2: Array
     t_sent_s: Array
@@ -41,6 +42,7 @@ class TransmissionState(NamedTuple):
     trend_mps2: Array | None = None
     trend_t_s: Array | None = None
     trend_rate_mps3: Array | None = None
+    trend_ok: NDArray[np.bool_] | None = None
 
 
 def transmission_init(shape: tuple[int, ...]) -> TransmissionState:
@@ -58,8 +60,8 @@ def lead_command(
     ``(u − u_last)/(t − t_last)`` through a first-order low-pass of time constant ``filter_s``
     and ``u_last`` the vehicle's last continuous command: an impulse (§2.3.7, ``fired``) is sent
     as it is and leaves the trend alone, so neither it nor the return from it is extrapolated.
-    The first tick has no trend and sends the command as it is. Returns ``(state with the new
-    trend, value (..., N, 3))``.
+    A vehicle's first continuous command has no trend and is sent as it is (an impulse on the
+    first tick does not seed one). Returns ``(state with the new trend, value (..., N, 3))``.
 
     Not in the article. A vehicle holds its setpoint until the next arrives (issue 2 §5), which
     delays the command by half the hold on average; extrapolating the command by about that
@@ -67,8 +69,11 @@ def lead_command(
     periodic`` stays the like-for-like comparison. The low-pass keeps telemetry jitter in live
     flight from being extrapolated (docs/decisions.md, "Command lead").
     """
-    if state.trend_mps2 is None:
+    any_fired = bool(np.count_nonzero(fired))
+    ok = state.trend_ok
+    if state.trend_mps2 is None:  # the first tick: no trend yet; an impulse does not seed one
         value, rate = command_mps2, np.zeros(command_mps2.shape)
+        ok = ~fired if any_fired else None
     else:
         # A first-order low-pass of the rate, r ← r + (Δu − dt·r)/(T + dt) (the backward-Euler
         # "dirty derivative"); with T > 0 it stays finite even for a repeated tick time.
@@ -76,7 +81,12 @@ def lead_command(
         rate = state.trend_rate_mps3 + (command_mps2 - state.trend_mps2 - dt * state.trend_rate_mps3) / np.maximum(
             filter_s + dt, 1e-9)
         value = saturate(command_mps2 + lead_s * rate, a_max_mps2)
-    any_fired = bool(fired.any())
+        if ok is not None:  # vehicles with no continuous command yet: sent as is, seeded now
+            seeded = ok[..., None]
+            value = np.where(seeded, value, command_mps2)
+            rate = np.where(seeded, rate, 0.0)
+            ok = ok | ~fired
+            ok = None if bool(ok.all()) else ok
     if any_fired:
         value = np.where(fired[..., None], command_mps2, value)
     if any_fired and state.trend_mps2 is not None:
@@ -85,7 +95,7 @@ def lead_command(
         rate = np.where(keep, state.trend_rate_mps3, rate)
     else:
         trend, trend_t = command_mps2, np.full(fired.shape, t_s)
-    return state._replace(trend_mps2=trend, trend_t_s=trend_t, trend_rate_mps3=rate), value
+    return state._replace(trend_mps2=trend, trend_t_s=trend_t, trend_rate_mps3=rate, trend_ok=ok), value
 
 
 def transmission_step(
@@ -120,5 +130,5 @@ def transmission_step(
         if use_deficit:  # whatever sent, the vehicle now holds the command: nothing owed
             deficit = np.where(send[..., None], 0.0, deficit)
     held = np.where(send[..., None], command_mps2, state.held_mps2)
-    return TransmissionState(held, np.where(send, t_s, state.t_sent_s), deficit, t_s, state.trend_mps2,
-                             state.trend_t_s, state.trend_rate_mps3), send
+    return state._replace(held_mps2=held, t_sent_s=np.where(send, t_s, state.t_sent_s), deficit_mps=deficit,
+                          t_step_s=t_s), send
