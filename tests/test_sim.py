@@ -61,7 +61,7 @@ def test_reaches_the_goal_from_staging(runs, mission):
 def test_event_policy_saves_setpoints_at_a_small_cost_in_accuracy(runs):
     """The default mission (avoidance on), issue 2's criterion: at most 10 setpoints a second per
     vehicle (periodic sends 50) with the follower p50 within 10 % of periodic's. Seed 42 measured
-    1.078x at 7.25 Hz with the command lead and 25 Hz perception (docs/decisions.md, "Command lead")."""
+    1.081x at 7.26 Hz with the command lead and 25 Hz perception (docs/decisions.md, "Command lead")."""
     ev, per = runs["event"].metrics, runs["periodic"].metrics
     assert per["setpoint_rate_hz"] == pytest.approx(50.0)
     assert ev["setpoint_rate_hz"] <= 10.0

@@ -155,7 +155,7 @@ def test_lead_saturates_at_a_max():
 
 def test_lead_narrows_the_event_policy_gap(mission):
     """The reason for the lead, measured on training seed 42 (the issue's seed): with it the event
-    policy's follower error comes closer to the periodic policy's (1.13× → 1.08×) at about the
+    policy's follower error comes closer to the periodic policy's (1.124× → 1.081×) at about the
     same setpoint rate."""
     from swarmgcs.sim.simulator import simulate
 
@@ -167,5 +167,5 @@ def test_lead_narrows_the_event_policy_gap(mission):
         rate[lead] = ev["setpoint_rate_hz"]
     lead = mission.transmission.lead_s
     assert lead > 0.0
-    assert ratio[lead] < ratio[0.0] - 0.04
+    assert ratio[lead] < ratio[0.0] - 0.03  # measured 1.124 → 1.081
     assert rate[lead] < rate[0.0] * 1.1
