@@ -210,16 +210,22 @@ def _cmd_fly(args: argparse.Namespace) -> int:
                          port_offset=args.port_offset, mission_path=args.mission,
                          zenoh_listen=listen, zenoh_connect=connect, bus=not args.no_bus)
     result = run_fly(mission, options)
+    m = result.metrics or {}
+    summary = (f", formation error p50 {m['formation_error_p50_m']:.3f} m, {m['setpoint_rate_hz']:.2f} setpoints/s per vehicle"
+               if m.get("formation_error_p50_m") is not None else "")
+    return _report(args, result, "", f"mission {mission.name}", summary)
+
+
+def _report(args: argparse.Namespace, result: Any, who: str, title: str, summary: str) -> int:
+    """A flight's end on the terminal (``fly``, ``agent``): the metrics as JSON with ``--json``,
+    the error on stderr, else one line ``TITLE: outcome SUMMARY; logs in FOLDER/``; returns the
+    exit status."""
     if args.json and result.metrics is not None:
         print(json.dumps(result.metrics))
     if result.error:
-        print(f"swarmgcs: {result.outcome.name.lower()}: {result.error}", file=sys.stderr)
+        print(f"swarmgcs: {who}{result.outcome.name.lower()}: {result.error}", file=sys.stderr)
     elif not args.json:
-        m = result.metrics or {}
-        print(f"mission {mission.name}: {result.outcome.name.lower()}"
-              + (f", formation error p50 {m['formation_error_p50_m']:.3f} m, {m['setpoint_rate_hz']:.2f} setpoints/s per vehicle"
-                 if m.get("formation_error_p50_m") is not None else "")
-              + f"; logs in {result.folder}/")
+        print(f"{title}: {result.outcome.name.lower()}{summary}; logs in {result.folder}/")
     return result.outcome.value
 
 
@@ -240,17 +246,10 @@ def _cmd_agent(args: argparse.Namespace) -> int:
                            seed=args.seed, out=args.out, quiet=args.quiet or args.json, port_offset=args.port_offset,
                            zenoh_listen=listen, zenoh_connect=connect)
     result = run_agent(mission, options)
-    if args.json and result.metrics is not None:
-        print(json.dumps(result.metrics))
-    if result.error:
-        print(f"swarmgcs: agent {args.vehicle_id}: {result.outcome.name.lower()}: {result.error}", file=sys.stderr)
-    elif not args.json:
-        m = result.metrics or {}
-        print(f"agent {args.vehicle_id} ({mission.name}): {result.outcome.name.lower()}"
-              + (f", own formation error p50 {m['own_formation_error_p50_m']:.3f} m"
-                 if m.get("own_formation_error_p50_m") is not None else "")
-              + f"; logs in {result.folder}/")
-    return result.outcome.value
+    m = result.metrics or {}
+    summary = (f", own formation error p50 {m['own_formation_error_p50_m']:.3f} m"
+               if m.get("own_formation_error_p50_m") is not None else "")
+    return _report(args, result, f"agent {args.vehicle_id}: ", f"agent {args.vehicle_id} ({mission.name})", summary)
 
 
 def main(argv: list[str] | None = None) -> int:
