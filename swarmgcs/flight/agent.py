@@ -30,7 +30,6 @@ from swarmgcs.bus.endpoint import BusEndpoint
 from swarmgcs.bus.topology import TopologyManager
 from swarmgcs.core.leader import elect_leader, replan
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
-from swarmgcs.flight.outcome import FlightError
 from swarmgcs.flight.runner import (
     _STAGING_SPEED_MPS,
     _STAGING_TOLERANCE_M,
@@ -148,17 +147,13 @@ class AgentRunner(FlightRunner):
         state = state._replace(transmission=state.transmission._replace(held_mps2=held, t_sent_s=t_sent))
         keep = self._keepalive_s()
         tr = self._begin_record(m, self.ids, plan.leader)
-        start = self.now_s
         live_prev = np.ones(n, dtype=bool)
         reached_at: float | None = None
-        for now in self._control_ticks():
+        for now in self._formation_ticks(self.now_s):
             if now is None:
                 yield
                 continue
-            t, p_own, v_own = now
-            tm = t - start
-            if tm > m.control.time_limit_s:
-                raise FlightError(f"the goal was not reached within the mission time limit ({m.control.time_limit_s:g} s)")
+            t, tm, p_own, v_own = now
             P, V, live, _ = self.swarm_states(t, p_own, v_own)
             leader = elect_leader(self.ids, live, m.formation.leader_id)
             assert leader is not None  # this vehicle is live

@@ -550,6 +550,19 @@ class FlightRunner:
             self._error_m = out.error_m
             yield
 
+    def _formation_ticks(self, start_s: float) -> Generator[tuple[float, float, Array, Array] | None, None, None]:
+        """:meth:`_control_ticks` for a formation phase begun at ``start_s``: ``(t, t − start, p,
+        v)`` (``None`` while waiting); past the mission time limit the flight fails."""
+        limit_s = self.mission.control.time_limit_s
+        for now in self._control_ticks():
+            if now is None:
+                yield None
+                continue
+            t, p, v = now
+            if t - start_s > limit_s:
+                raise FlightError(f"the goal was not reached within the mission time limit ({limit_s:g} s)")
+            yield t, t - start_s, p, v
+
     def _begin_record(self, m: Mission, ids: tuple[int, ...], leader: int) -> Trajectory:
         """The formation phase's trajectory and avoidance layer, sized for the mission time limit."""
         cap = int((m.control.time_limit_s + _TRAJECTORY_MARGIN_S) * m.control.rate_hz) + 2
@@ -568,15 +581,11 @@ class FlightRunner:
                                                                          t_sent_s=self._last_sent_s.copy()))
         keep = self._keepalive_s()
         tr = self._begin_record(m, tuple(v.id for v in m.vehicles), plan.leader)
-        start = self.now_s
-        for now in self._control_ticks():
+        for now in self._formation_ticks(self.now_s):
             if now is None:
                 yield
                 continue
-            t, p, v = now
-            tm = t - start
-            if tm > m.control.time_limit_s:
-                raise FlightError(f"the goal was not reached within the mission time limit ({m.control.time_limit_s:g} s)")
+            t, tm, p, v = now
             # The swarm step's transmission clock is mission time; keep-alive from the strategies.
             state, tick = swarm_step(state, plan, p, v, t, keep,
                                      self.avoidance.step if self.avoidance is not None else None)
