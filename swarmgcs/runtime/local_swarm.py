@@ -99,24 +99,26 @@ class BusListener:
         self._topo_sub = self.session.declare_subscriber(topology_key(swarm), self._on_topology)
 
     def _on_topology(self, sample: Any) -> None:
-        from swarmgcs.bus.codec import DecodeError, decode_topology
+        from swarmgcs.bus.codec import decode_topology
+
+        self._keep(sample, decode_topology, self.topologies)
+
+    def _on(self, sample: Any) -> None:
+        from swarmgcs.bus.codec import decode_state
+
+        self._keep(sample, decode_state, self._samples)
+
+    def _keep(self, sample: Any, decode: Any, into: list[Any]) -> None:
+        """Zenoh's thread: decode ``sample`` and append it to ``into`` under the lock; a sample
+        that does not decode (another swarm, a foreign payload) is dropped."""
+        from swarmgcs.bus.codec import DecodeError
 
         try:
-            m = decode_topology(sample.payload.to_bytes(), self._sid)
+            msg = decode(sample.payload.to_bytes(), self._sid)
         except DecodeError:
             return
         with self._lock:
-            self.topologies.append(m)
-
-    def _on(self, sample: Any) -> None:  # Zenoh's thread: decode, append under the lock
-        from swarmgcs.bus.codec import DecodeError, decode_state
-
-        try:
-            s = decode_state(sample.payload.to_bytes(), self._sid)
-        except DecodeError:
-            return
-        with self._lock:
-            self._samples.append(s)
+            into.append(msg)
 
     def snapshot(self) -> list[Any]:
         with self._lock:
