@@ -1,11 +1,23 @@
-"""Point-mass vehicle dynamics (article §2.1), shared by the simulator and the emulator.
+"""Vehicle dynamics shared by the simulator, the bench and the emulator.
 
 All arrays are ``(..., N, 3)`` in the mission frame; positions in m, velocities in m/s,
 accelerations in m/s². The acceleration is the net (kinematic) acceleration: the autopilot
 compensates gravity, as PX4 and ArduPilot do for an acceleration setpoint.
+
+Two plants: the article's discrete point mass (§2.1, :func:`point_mass_step`) and the
+identified plant of an autopilot answering acceleration setpoints (:class:`PlantModel`,
+:func:`plant_step`): pure delay, rate (jerk) limit, first-order lag, gain, bias, tilt limit and
+drag, the model ``sysid.py`` fits to real SITL (``../shared/reference/real-sitl/``). The fitted
+models are in :mod:`swarmgcs.core.plant_models`; the point mass is the model with every
+embellishment off (:data:`IDEAL`).
 """
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -98,3 +110,168 @@ def predict_held(
         k = k + (active & has_next & (t >= next_arrive - 1e-12))
         active = t < t_to - 1e-12
     return (p[0], v[0]) if single else (p, v)
+
+
+# -- the identified plant ------------------------------------------------------------------
+
+Vec3 = tuple[float, float, float]
+
+#: Standard gravity (m/s²): the tilt limit is a horizontal acceleration of g·tan(tilt).
+GRAVITY_MPS2 = 9.80665
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """How an autopilot's vehicle answers an acceleration setpoint, per mission axis (x, y, z up).
+
+    ``u`` (the setpoint held) → delayed by ``delay_s`` → rate-limited to ``jerk_mps3`` (inf:
+    none) → first-order lag ``tau_s`` → ``gain·(·) + bias_mps2`` is the thrust-side acceleration,
+    its horizontal part limited to ``g·tan(tilt_max_deg)`` and its vertical part to
+    ``[−a_down_max, a_up_max]``; the vehicle then accelerates by that minus the drag on its
+    air-relative velocity ``w = v − wind``: ``drag_per_s·w + drag_quad_per_m·w·|w|`` per axis.
+    ``v_max_mps`` caps the speed (the article's §2.1 projection; inf for a real autopilot, whose
+    acceleration feed-forward has no speed limit). Horizontal axes must be equal (the mission
+    frame's x can point anywhere). Arrays are built once per model (:attr:`arrays`).
+    """
+
+    name: str
+    delay_s: Vec3 = (0.0, 0.0, 0.0)
+    jerk_mps3: Vec3 = (math.inf, math.inf, math.inf)
+    tau_s: Vec3 = (0.0, 0.0, 0.0)
+    gain: Vec3 = (1.0, 1.0, 1.0)
+    drag_per_s: Vec3 = (0.0, 0.0, 0.0)
+    drag_quad_per_m: Vec3 = (0.0, 0.0, 0.0)
+    bias_mps2: Vec3 = (0.0, 0.0, 0.0)
+    tilt_max_deg: float = 90.0  #: 90: no tilt limit
+    a_up_max_mps2: float = math.inf
+    a_down_max_mps2: float = math.inf
+    v_max_mps: float = math.inf
+    a_max_mps2: float = math.inf  #: §2.1's sat(a, a_max) on the command (the ideal plant only)
+
+    def __post_init__(self) -> None:
+        for name in ("delay_s", "jerk_mps3", "tau_s", "gain", "drag_per_s", "drag_quad_per_m"):
+            x = getattr(self, name)
+            if len(x) != 3 or x[0] != x[1]:
+                raise ValueError(f"{name}: give 3 values with x = y (horizontal is isotropic), got {x}")
+            if name != "gain" and min(x) < 0.0:
+                raise ValueError(f"{name}: must be >= 0, got {x}")
+
+    @cached_property
+    def arrays(self) -> PlantArrays:
+        tilt = math.radians(min(self.tilt_max_deg, 90.0))
+        a_xy = math.inf if tilt >= math.pi / 2 - 1e-9 else GRAVITY_MPS2 * math.tan(tilt)
+        return PlantArrays(
+            np.array(self.delay_s, float), np.array(self.jerk_mps3, float), np.array(self.tau_s, float),
+            np.array(self.gain, float), np.array(self.drag_per_s, float), np.array(self.drag_quad_per_m, float),
+            np.array(self.bias_mps2, float), a_xy,
+            any(j < math.inf for j in self.jerk_mps3), any(d > 0.0 for d in self.drag_quad_per_m),
+        )
+
+    def delay_steps(self, dt_s: float) -> NDArray[np.int64]:
+        """The delay of each axis in whole plant steps (the plant's resolution)."""
+        return np.round(np.asarray(self.delay_s) / dt_s).astype(np.int64)
+
+    @property
+    def is_ideal(self) -> bool:
+        """No delay, lag, rate limit, drag or bias: the article's point mass."""
+        a = self.arrays
+        return (not a.delay.any() and not a.tau.any() and not a.has_jerk and bool((a.gain == 1.0).all())
+                and not a.drag.any() and not a.has_quad and not a.bias.any())
+
+
+class PlantArrays(NamedTuple):
+    delay: Array
+    jerk: Array
+    tau: Array
+    gain: Array
+    drag: Array
+    drag_quad: Array
+    bias: Array
+    a_xy_max: float
+    has_jerk: bool
+    has_quad: bool
+
+
+class PlantState(NamedTuple):
+    """One plant's memory, ``(..., N, ·)``: the vehicles' state and the command pipeline."""
+
+    p: Array  #: positions (m)
+    v: Array  #: velocities (m/s)
+    queue: Array  #: ``(..., N, K, 3)`` the last K commands, newest first (the delay line)
+    rate: Array  #: the delayed command after the rate limit (m/s²)
+    lagged: Array  #: after the first-order lag (m/s²)
+
+
+def plant_init(p: Array, v: Array, model: PlantModel, dt_s: float, u0: Array | None = None) -> PlantState:
+    """A plant at ``p, v`` that has held ``u0`` (default 0) for ever."""
+    p = np.array(p, dtype=float)
+    v = np.array(v, dtype=float)
+    k = int(model.delay_steps(dt_s).max()) + 1
+    u = np.zeros_like(p) if u0 is None else np.broadcast_to(np.asarray(u0, float), p.shape).copy()
+    queue = np.repeat(u[..., None, :], k, axis=-2)
+    return PlantState(p, v, queue, u.copy(), u.copy())
+
+
+def plant_thrust(state: PlantState, model: PlantModel, u: Array, dt_s: float) -> tuple[PlantState, Array]:
+    """Advance the command pipeline by one step under setpoint ``u``; returns the new state
+    (``p, v`` unchanged) and the thrust-side acceleration (gain, bias and limits applied)."""
+    a = model.arrays
+    q = state.queue
+    if q.shape[-2] > 1:
+        q = np.concatenate((np.asarray(u, float)[..., None, :], q[..., :-1, :]), axis=-2)
+        nd = model.delay_steps(dt_s)
+        ud = np.stack([q[..., nd[i], i] for i in range(3)], axis=-1)
+    else:
+        q = np.asarray(u, float)[..., None, :].copy()
+        ud = q[..., 0, :]
+    if a.has_jerk:
+        step = a.jerk * dt_s
+        rate = state.rate + np.clip(ud - state.rate, -step, step)
+    else:
+        rate = ud
+    if a.tau.any():
+        alpha = 1.0 - np.exp(-dt_s / np.maximum(a.tau, 1e-12))
+        lagged = state.lagged + (rate - state.lagged) * np.where(a.tau > 0.0, alpha, 1.0)
+    else:
+        lagged = rate
+    thrust = a.gain * lagged + a.bias
+    if a.a_xy_max < math.inf:
+        h = np.hypot(thrust[..., 0], thrust[..., 1])
+        scale = np.minimum(1.0, a.a_xy_max / np.maximum(h, 1e-12))
+        thrust = np.concatenate((thrust[..., :2] * scale[..., None], thrust[..., 2:]), axis=-1)
+    if model.a_up_max_mps2 < math.inf or model.a_down_max_mps2 < math.inf:
+        z = np.clip(thrust[..., 2], -model.a_down_max_mps2, model.a_up_max_mps2)
+        thrust = np.concatenate((thrust[..., :2], z[..., None]), axis=-1)
+    if model.a_max_mps2 < math.inf:
+        thrust = saturate(thrust, model.a_max_mps2)
+    return PlantState(state.p, state.v, q, rate, lagged), thrust
+
+
+def plant_drag(model: PlantModel, v: Array, wind_mps: Array | float = 0.0) -> Array:
+    """The drag deceleration (m/s², along the air-relative velocity) of the model at ``v``."""
+    a = model.arrays
+    w = v - wind_mps
+    drag = a.drag * w
+    if a.has_quad:
+        drag = drag + a.drag_quad * w * np.abs(w)
+    return drag
+
+
+def plant_step(
+    state: PlantState, model: PlantModel, u: Array, dt_s: float, wind_mps: Array | float = 0.0,
+    extra_mps2: Array | float = 0.0,
+) -> tuple[PlantState, Array]:
+    """One step of the identified plant under setpoint ``u`` ``(..., N, 3)``; returns the new
+    state and the acceleration the vehicles had over the step.
+
+    ``wind_mps`` (broadcastable to ``v``) moves the air the drag acts against; ``extra_mps2``
+    adds any other acceleration (gravity with the motors off, a disturbance). Integration is
+    the article's (§2.1): ``p += v·Δt``, then ``v += a·Δt``, speed-limited to ``v_max_mps``.
+    """
+    state, thrust = plant_thrust(state, model, u, dt_s)
+    acc = thrust - plant_drag(model, state.v, wind_mps) + extra_mps2
+    p = state.p + state.v * dt_s
+    v = state.v + acc * dt_s
+    if model.v_max_mps < math.inf:
+        v = saturate(v, model.v_max_mps)
+    return state._replace(p=p, v=v), acc

@@ -326,6 +326,18 @@ class EmulatorConfig:
 
 
 @dataclass(frozen=True)
+class PlantConfig:
+    """The plant ``sim``, ``bench`` and the emulator fly (issue 11; swarmgcs.core.plant_models)."""
+
+    # auto: the fit of the autopilot flown (autopilot.personality; for ArduPilot the GUID_OPTIONS
+    # swarmgcs sets); ideal: the article's point mass (§2.1) with the mission's limits.
+    model: Literal["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"] = "auto"
+    wind_mps: Vec3 = (0.0, 0.0, 0.0)  # steady wind (mission frame); the plant's drag feels it
+    # Physics step: the emulator's 100 Hz, so the delays resolve to 10 ms (the fits' grid).
+    step_s: float = param(0.01, gt=0.0, le=0.1)
+
+
+@dataclass(frozen=True)
 class Mission:
     """A whole mission file. Build the world with :meth:`build_world`."""
 
@@ -351,6 +363,7 @@ class Mission:
     avoidance: AvoidanceConfig = AvoidanceConfig()
     autopilot: AutopilotConfig = AutopilotConfig()
     emulator: EmulatorConfig = EmulatorConfig()
+    plant: PlantConfig = PlantConfig()
 
     def __post_init__(self) -> None:
         ids = [v.id for v in self.vehicles]
@@ -366,6 +379,25 @@ class Mission:
         if ticks < 1.0 - 1e-9 or abs(ticks - round(ticks)) > 1e-6:
             raise ValueError(f"perception.rate_hz: {self.perception.rate_hz:g} must divide control.rate_hz "
                              f"({self.control.rate_hz:g}) into a whole number of control ticks per frame")
+
+        steps = self.dt_s / self.plant.step_s
+        if abs(steps - round(steps)) > 1e-6:
+            raise ValueError(f"plant.step_s: {self.plant.step_s:g} must divide the control period "
+                             f"({self.dt_s:g} s) into whole physics steps")
+
+    def plant_name(self, personality: str | None = None) -> str:
+        """The plant's name: ``plant.model``, or for ``auto`` the fit of ``personality``
+        (default ``autopilot.personality``)."""
+        if self.plant.model != "auto":
+            return self.plant.model
+        if (personality or self.autopilot.personality) == "px4":
+            return "px4_sih"
+        return "ardupilot" if self.autopilot.ardupilot_raw_accel else "ardupilot_guided"
+
+    @property
+    def physics_steps(self) -> int:
+        """Plant steps per control tick."""
+        return int(round(self.dt_s / self.plant.step_s))
 
     @property
     def perception_frame_ticks(self) -> int:

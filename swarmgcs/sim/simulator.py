@@ -16,7 +16,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmgcs.core.dynamics import point_mass_step
+from swarmgcs.core.dynamics import PlantModel, plant_init, plant_step
+from swarmgcs.core.plant_models import by_name
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 from swarmgcs.mission.schema import Mission
 from swarmgcs.sim.avoidance_layer import AvoidanceLayer
@@ -42,18 +43,23 @@ def simulate(
     seed: int | None = None,
     policy: Policy | None = None,
     progress: Callable[[float, float], None] | None = None,
+    plant: str | None = None,
 ) -> SimResult:
     """Fly ``mission`` with obstacles placed by ``seed``; returns metrics and the trajectory.
 
-    ``policy`` overrides the mission's transmission policy. ``progress(t_s, time_limit_s)`` is
-    called about once per simulated second.
+    ``policy`` overrides the mission's transmission policy; ``plant`` the mission's plant
+    (``ideal``, ``px4_sih``, ``ardupilot``, ``ardupilot_guided``). ``progress(t_s,
+    time_limit_s)`` is called about once per simulated second.
     """
     wall_start = time.perf_counter()
     m = mission if policy is None else replace(mission, transmission=replace(mission.transmission, policy=policy))
     world = m.build_world(seed)
-    lim = m.limits
     p = np.array([v.staging_m for v in m.vehicles], dtype=float)
     v = np.zeros_like(p)
+    model = mission_plant(m, plant)
+    step_s = m.dt_s / m.physics_steps
+    wind = np.asarray(m.plant.wind_mps, dtype=float)
+    body = plant_init(p, v, model, step_s)
     plan = SwarmPlan.build(m, world, p[m.leader_index])
     max_ticks = int(np.ceil(m.control.time_limit_s / m.dt_s)) + 1
     tr = Trajectory(tuple(v_.id for v_ in m.vehicles), plan.leader, max_ticks)
@@ -68,8 +74,10 @@ def simulate(
         if tick.reached:
             reached = True
             break
-        # The vehicles fly what they hold (§2.1).
-        p, v = point_mass_step(p, v, tick.held_mps2, m.dt_s, lim.v_max_mps, lim.a_max_mps2)
+        # The vehicles fly what they hold, through the plant (§2.1 for the ideal one).
+        for _ in range(m.physics_steps):
+            body, _acc = plant_step(body, model, tick.held_mps2, step_s, wind)
+        p, v = body.p, body.v
         if progress is not None and t >= next_progress:
             progress(t, m.control.time_limit_s)
             next_progress += 1.0
@@ -80,3 +88,9 @@ def simulate(
         metrics.update(avoid.metrics(m.dt_s))
     metrics["wall_time_s"] = time.perf_counter() - wall_start
     return SimResult(metrics, tr.view(), world, state.formup_time_s, avoid)
+
+
+def mission_plant(m: Mission, name: str | None = None) -> PlantModel:
+    """The plant a mission flies: ``name``, else the mission's (``plant.model``, ``auto`` by the
+    autopilot); the ideal one takes the mission's limits."""
+    return by_name(name or m.plant_name(), m.limits.v_max_mps, m.limits.a_max_mps2)
