@@ -108,14 +108,21 @@ impulse:
   d_ref_m: 3.0                # Reason: the 3 m perception blind zone: obstacles closer than that soften it.
 
 gains:
-  k_p: 2.0                    # Source: Table 1
-  k_d: 1.5                    # Source: Table 1 (k_v)
+  k_p: 3.0                    # Reason: issue 11; Table 1 gives 2.0. With the identified plants'
+                              #   0.1-0.2 s of delay and lag, Table 1's k_p = 2, k_d = 1.5 (zeta 0.53)
+                              #   rings: training seeds 0-11 follower p90 median 0.81 -> 0.60 m on
+                              #   PX4 SIH, 0.75 -> 0.57 m on ArduPilot (docs/decisions.md).
+  k_d: 3.0                    # Reason: as k_p (Table 1's k_v is 1.5): zeta = k_d / (2 sqrt(k_p)) 0.87.
   k_i: 0.15                   # Source: Table 1
   k_f: 0.6                    # Source: Table 1
   k_c: 0.0                    # Reason: consensus is off until the bus issue supplies neighbour
                               #   states; the leader-follower law already closes the formation.
   i_max_ms: 2.0               # Reason: k_i I_max = 0.3 m/s^2, a bias trim that cannot saturate.
   c_v_s2pm2: 0.5              # Reason: lambda = 1/(1 + 0.5 v^2) halves the integral at 1.4 m/s.
+  e_max_m: 1.5                # Reason: issue 11; a far target (form-up, fly-to) is approached at
+                              #   k_p e_max / k_d = 1.5 m/s, not with a command that grows with the
+                              #   distance: on the ArduPilot plant (5 m/s^3 jerk limit, 30 deg tilt) the
+                              #   unclipped law rang into a +-12 m limit cycle at form-up (seed 42).
   damping: velocity_error     # Reason: the spec's Choice, k_d (v_d - v); `absolute` is the article's
                               #   printed k_d (-v), which lags a moving leader (docs/decisions.md).
 
@@ -124,7 +131,7 @@ terminal:
                               #   the trigger has nothing left to do.
   k_t0: 2.0                   # Reason: = k_p, so the law is continuous with the between-trigger one.
   k_t1: 0.1                   # Reason: +2 1/s^2 stiffness at the target (k_t1/epsilon), bounded.
-  k_b0: 1.5                   # Reason: = k_d, continuity with the between-trigger law.
+  k_b0: 1.5                   # Reason: Table 1's k_d; terminal control acts within 0.3 m only.
   k_b1: 0.5                   # Reason: extra damping near the target against overshoot.
   sigma_m: 0.3                # Reason: the damping boost acts within ~d_term.
   c_d_per_s: 2.0              # Reason: relative speed capped at 2 |e| m/s: arrives in ~0.5 s, no overshoot.
@@ -229,3 +236,26 @@ avoidance:
   c_density: 0.3              # Source: §2.5.3, +25-35 % avoidance weight in dense regions.
   urgent_rho: 0.5             # Reason: send at once when avoidance dominates the command...
   urgent_tolerance_mps2: 0.3  # Reason: ...and it moved by half the normal 0.6 m/s^2 tolerance.
+
+# Issue 11: the plant sim, bench and the emulator fly, and the disturbance observer that lets
+# the same controller hold its slot on any of them (docs/decisions.md, "Plant identified from
+# real SITL").
+plant:
+  model: auto                 # Reason: the fit of the autopilot flown (autopilot.personality):
+                              #   px4 -> px4_sih, ardupilot -> ardupilot (GUID_OPTIONS 48, which the
+                              #   ground station sets); `ideal` is the article's point mass (§2.1).
+  wind_mps: [0.0, 0.0, 0.0]   # Reason: calm; the issue's crosswind check sets [0, 3, 0].
+  step_s: 0.01                # Reason: the emulator's 100 Hz physics, the fits' 10 ms delay grid.
+
+observer:
+  enabled: true               # Reason: issue 11; drag, thrust bias and wind are estimated from the
+                              #   velocity telemetry and the held setpoints, and compensated.
+  bandwidth_rad_s: 2.0        # Reason: settles a constant disturbance in ~2.5 s (zeta 1) and filters
+                              #   PX4's 0.1-0.26 m/s^2 hover noise above 2 rad/s; 4 rad/s raised the
+                              #   seed-42 p90 1.39 -> 1.66 m on PX4 SIH.
+  damping: 1.0                # Reason: critically damped, no overshoot of the estimate.
+  model_delay_s: 0.1          # Reason: between the fitted delays (PX4 0.13 s, ArduPilot 0.03-0.08 s):
+                              #   the nominal response need not be the autopilot's, the observer takes
+                              #   up the rest; PX4's exact 0.13/0.06 s gave the same seed-42 p50.
+  model_tau_s: 0.08           # Reason: likewise between the fitted lags (0.04-0.12 s horizontal).
+  max_mps2: 5.0               # Reason: the estimate never asks for more than half of a_max.

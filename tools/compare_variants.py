@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -38,8 +39,15 @@ def apply(mission: Mission, overrides: list[str]) -> Mission:
         sub = getattr(mission, section)
         if isinstance(getattr(sub, key), float):
             value = float(value)
+        elif isinstance(getattr(sub, key), tuple) and isinstance(value, list):
+            value = tuple(float(x) for x in value)
         mission = dataclasses.replace(mission, **{section: dataclasses.replace(sub, **{key: value})})
     return mission
+
+
+def split_variant(variant: str) -> list[str]:
+    """``a.b=1,c.d=[0, 3, 0]`` → its overrides (commas inside brackets stay)."""
+    return [s for s in re.split(r",(?![^\[]*\])", variant) if s]
 
 
 def main() -> int:
@@ -55,7 +63,7 @@ def main() -> int:
     base = load_mission(args.mission)
     rows = []
     for variant in args.variant or ["base"]:
-        overrides = [] if variant == "base" else variant.split(",")
+        overrides = [] if variant == "base" else split_variant(variant)
         t0 = time.perf_counter()
         summary, _ = run_bench(apply(base, overrides), range(a, b), args.policy, args.jobs)
         row = {"variant": variant, "runs": summary["runs"], "reached": summary["runs_reached_goal"],

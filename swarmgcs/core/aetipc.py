@@ -100,7 +100,13 @@ def aetipc_step(
     need_term = np.count_nonzero(terminal & not_fired)
     u_term = terminal_law(e, e_norm, ev, params.terminal) if need_term else zeros
     if np.count_nonzero(not_fired & ~terminal):
-        u_nt = between_trigger_law(e, ev, integral_eff, f_optical, f_consensus, params.gains)
+        e_law = e
+        e_max = params.gains.e_max_m
+        if e_max > 0.0 and np.count_nonzero(e_norm > e_max):
+            # issue 11: a far target is approached at a bounded speed (k_p·e_max/k_d), not
+            # with a command that grows with the distance and saturates a lagging plant
+            e_law = e * np.minimum(1.0, e_max / np.maximum(e_norm, 1e-12))[..., None]
+        u_nt = between_trigger_law(e_law, ev, integral_eff, f_optical, f_consensus, params.gains)
     else:
         u_nt = zeros
     u = composite_law(fired, e_norm, u_imp, u_term, u_nt, params.terminal.d_term_m)

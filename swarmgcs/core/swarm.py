@@ -28,6 +28,13 @@ from swarmgcs.core.formation import (
     slot_offsets,
     stretch_factor,
 )
+from swarmgcs.core.observer import (
+    ObserverParams,
+    ObserverState,
+    compensate,
+    observer_init,
+    observer_step,
+)
 from swarmgcs.core.transmission import TransmissionState, lead_command, transmission_init, transmission_step
 from swarmgcs.core.trigger import progress_factor
 from swarmgcs.mission.schema import Mission
@@ -54,6 +61,7 @@ class SwarmPlan:
     goal_m: Array  #: (N, 3) every vehicle's standard slot at the goal (§3.1.4 recovery target)
     end_m: Array  #: P_e, where the leader's path ends
     t_total_s: float  #: T_total of §2.3.6: the nominal traverse time at cruise speed
+    observer: ObserverParams | None = None  #: the disturbance observer (issue 11), None: off
 
     @classmethod
     def build(cls, mission: Mission, world: World, leader_start_m: Array) -> "SwarmPlan":
@@ -65,7 +73,15 @@ class SwarmPlan:
         goal = end_point + slot_offsets(slots, m.formation.spacing_m, heading_from_tangent(end_tangent))
         followers = np.array([i for i in range(len(m.vehicles)) if i != leader], dtype=np.int64)
         return cls(m, world, AetipcParams.from_mission(m), slots, leader, followers, path, goal, end_point,
-                   path.length_m / m.leader.cruise_speed_mps)
+                   path.length_m / m.leader.cruise_speed_mps, observer_params(m))
+
+
+def observer_params(m: Mission) -> ObserverParams | None:
+    """The mission's disturbance observer at its control rate (None when disabled)."""
+    o = m.observer
+    if not o.enabled:
+        return None
+    return ObserverParams(o.bandwidth_rad_s, o.damping, o.model_delay_s, o.model_tau_s, o.max_mps2, m.dt_s)
 
 
 class SwarmState(NamedTuple):
@@ -78,6 +94,7 @@ class SwarmState(NamedTuple):
     formup_time_s: float | None  #: when form-up ended, s from the first step
     goal_since_s: float | None
     t0_s: float | None = None  #: time of the first step: the traverse's clock starts there
+    observer: ObserverState | None = None  #: the disturbance observer's memory (issue 11)
 
 
 class SwarmTick(NamedTuple):
@@ -94,8 +111,9 @@ class SwarmTick(NamedTuple):
 
 
 def swarm_init(n: int, plan: SwarmPlan) -> SwarmState:
+    obs = observer_init((n,), plan.observer) if plan.observer is not None else None
     return SwarmState(controller_init((n,), plan.params), transmission_init((n,)), ReferenceState(0.0, 0.0),
-                      None, None, False, None, None)
+                      None, None, False, None, None, None, obs)
 
 
 def swarm_step(
@@ -148,6 +166,10 @@ def swarm_step(
         command, urgent = avoidance(p, v, command, closest, elapsed / plan.t_total_s, float(sigma),
                                     state.transmission.held_mps2)
     tx = state.transmission
+    obs = state.observer
+    if obs is not None and plan.observer is not None:  # issue 11: fly what the law asked for
+        obs = observer_step(obs, v, tx.held_mps2, plan.observer)
+        command = compensate(command, obs.d_hat, lim.a_max_mps2)
     if m.transmission.lead_s > 0.0:  # what is sent leads the command by about half a hold
         tx, command = lead_command(tx, command, out.fired, t_s, m.transmission.lead_s,
                                    m.transmission.lead_filter_s, lim.a_max_mps2)
@@ -168,6 +190,6 @@ def swarm_step(
     eta = float(leader_slowdown(follower_err, fc)) if len(fol) else 1.0
     ref = leader_reference_step(ref, go, eta, m.leader.cruise_speed_mps, m.leader.accel_mps2, plan.path.length_m, dt)
 
-    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, t0)
+    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, t0, obs)
     tick = SwarmTick(command, tx.held_mps2, sent, out.fired, out.threshold_m, out.error_m, p_d, v_d, closest, reached)
     return new_state, tick

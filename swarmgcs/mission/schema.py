@@ -151,6 +151,9 @@ class GainsConfig:
     k_c: float = param(0.0, ge=0.0)  # §2.3.8 consensus gain
     i_max_ms: float = param(2.0, gt=0.0)  # §2.3.8 I_max (m·s)
     c_v_s2pm2: float = param(0.5, ge=0.0)  # §2.3.8 c_v (s²/m²)
+    # issue 11: the position error the between-trigger law acts on is clipped to this norm (m);
+    # 0 keeps the article's linear law
+    e_max_m: float = param(0.0, ge=0.0)
     # §2.3.8/§2.3.9 print k_d·(−v); the spec's Choice damps the velocity error (docs/decisions.md)
     damping: Literal["velocity_error", "absolute"] = "velocity_error"
 
@@ -326,6 +329,19 @@ class EmulatorConfig:
 
 
 @dataclass(frozen=True)
+class ObserverConfig:
+    """The disturbance observer (issue 11; swarmgcs.core.observer): drag, bias and wind
+    estimated from telemetry and the held setpoints, and compensated in every setpoint."""
+
+    enabled: bool = True
+    bandwidth_rad_s: float = param(2.0, gt=0.0)
+    damping: float = param(1.0, gt=0.0)
+    model_delay_s: float = param(0.1, ge=0.0, le=1.0)
+    model_tau_s: float = param(0.08, ge=0.0, le=1.0)
+    max_mps2: float = param(5.0, gt=0.0)
+
+
+@dataclass(frozen=True)
 class PlantConfig:
     """The plant ``sim``, ``bench`` and the emulator fly (issue 11; swarmgcs.core.plant_models)."""
 
@@ -364,6 +380,7 @@ class Mission:
     autopilot: AutopilotConfig = AutopilotConfig()
     emulator: EmulatorConfig = EmulatorConfig()
     plant: PlantConfig = PlantConfig()
+    observer: ObserverConfig = ObserverConfig()
 
     def __post_init__(self) -> None:
         ids = [v.id for v in self.vehicles]
