@@ -50,7 +50,7 @@ def test_anti_windup_integral_is_bounded_and_decays_with_speed():
 
 
 def test_between_trigger_law_sums_its_terms(mission):
-    g = replace(mission.gains, k_c=0.3)  # k_p 2, k_i .15, k_d 1.5, k_f .6
+    g = replace(mission.gains, k_p=2.0, k_d=1.5, k_c=0.3)  # Table 1's k_p, k_d; k_i .15, k_f .6
     e, ev, i = np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]), np.array([[0, 0, 2.0]])
     f_of, f_c = np.array([[1.0, 1.0, 0]]), np.array([[0, 0, 1.0]])
     u = between_trigger_law(e, ev, i, f_of, f_c, g)

@@ -20,7 +20,9 @@ def test_tunnel_mission_has_the_articles_values(mission):
     t = mission.trigger
     assert (t.delta_base_m, t.delta_max_m, t.delta_min_m, t.alpha_inc, t.alpha_dec, t.cooldown_s, t.window) == (
         0.5, 3.0, 0.15, 0.04, 0.25, 0.6, 10)
-    assert (mission.gains.k_p, mission.gains.k_d, mission.gains.k_i, mission.gains.k_f) == (2.0, 1.5, 0.15, 0.6)
+    assert (mission.gains.k_i, mission.gains.k_f) == (0.15, 0.6)
+    # issue 11: k_p, k_d depart from Table 1's 2.0, 1.5 for the identified plants (docs/decisions.md)
+    assert (mission.gains.k_p, mission.gains.k_d) == (3.0, 3.0)
     assert mission.impulse.k_base == 6.5
     assert mission.formation.leader_id == 3 and mission.formation.spacing_m == 8.0
     assert sum(b.count for b in mission.obstacles.bands) == 15
@@ -60,7 +62,7 @@ def _line_of(path: Path, needle: str) -> int:
 
 CASES = [
     # (old, new, key path, message fragment, needle for the line)
-    ("  k_p: 2.0 ", "  k_pp: 2.0 ", "gains.k_pp", "unknown key (did you mean 'k_p'?)", "k_pp:"),
+    ("  k_p: 3.0 ", "  k_pp: 3.0 ", "gains.k_pp", "unknown key (did you mean 'k_p'?)", "k_pp:"),
     ("rate_hz: 50.0", "rate_hz: fast", "control.rate_hz", "must be a number, got the string 'fast'", "rate_hz:"),
     ("delta_min_m: 0.15", "delta_min_m: -0.1", "trigger.delta_min_m", "must be > 0.0, got -0.1", "delta_min_m:"),
     ("window: 10 ", "window: 2.5 ", "trigger.window", "must be an integer", "window:"),
@@ -108,7 +110,7 @@ def test_unplaceable_obstacles_fail_at_load(tmp_path):
         load_mission(path)
 
 
-@pytest.mark.parametrize("old,new", [("  k_p: 2.0 ", "  k_pp: 2.0 "), ("  bend_m: 20.0", "  bend_m: [20.0")])
+@pytest.mark.parametrize("old,new", [("  k_p: 3.0 ", "  k_pp: 3.0 "), ("  bend_m: 20.0", "  bend_m: [20.0")])
 def test_cli_exits_2_with_one_line_and_no_traceback(tmp_path, old, new):
     path = _mutated(tmp_path, old, new)
     proc = subprocess.run([sys.executable, "-m", "swarmgcs", "sim", str(path), "--json"],

@@ -34,8 +34,10 @@ def test_the_traverse_clock_starts_at_the_first_step(mission):
     sent0, p0, go0, st0 = _fly(mission, 0.0, ticks)
     sent1, p1, go1, st1 = _fly(mission, 1000.0, ticks)
     assert go0 is not None and go0 > 10  # the cross formed up first, it did not go at once
-    assert go1 == go0
-    assert abs(st1.formup_time_s - st0.formup_time_s) < 1e-9  # reported from the first step
+    # Clock rounding (1000 + k·dt) can move a trigger's cooldown end, so form-up by a tick.
+    assert abs(go1 - go0) <= 1
+    assert abs(st1.formup_time_s - st0.formup_time_s) <= mission.dt_s + 1e-9  # from the first step
     # The same flight: clock rounding may move a keep-alive by a tick, nothing more.
     assert abs(sent1.sum() - sent0.sum()) <= 0.02 * sent0.sum()
-    np.testing.assert_allclose(p1, p0, rtol=0, atol=0.01)
+    # a form-up one tick apart shifts the cruise by one tick: 1.5 m/s · 20 ms = 3 cm
+    np.testing.assert_allclose(p1, p0, rtol=0, atol=0.01 + mission.leader.cruise_speed_mps * mission.dt_s)

@@ -153,19 +153,19 @@ def test_lead_saturates_at_a_max():
     assert_allclose(val, [[10.0, 0.0, 0.0]])  # 9 + 0.1·450 = 54 m/s², cut to a_max
 
 
-def test_lead_narrows_the_event_policy_gap(mission):
-    """The reason for the lead, measured on training seed 42 (the issue's seed): with it the event
-    policy's follower error comes closer to the periodic policy's (1.124× → 1.081×) at about the
-    same setpoint rate."""
+def test_lead_improves_the_event_policys_tracking(mission):
+    """The reason for the lead, measured on seed 42 (the issue's seed). On the ideal plant it
+    narrowed the event policy's gap to periodic (1.124× → 1.081×, session 3); on the PX4 SIH plant
+    with the observer (issue 11) the gap is ~3 % either way, and the lead lowers the event
+    policy's p50 (0.287 → 0.263 m) for +9 % setpoints (7.62 → 8.32 Hz)."""
     from swarmgcs.sim.simulator import simulate
 
-    ratio, rate = {}, {}
+    p50, rate = {}, {}
     for lead in (0.0, mission.transmission.lead_s):
         m = replace(mission, transmission=replace(mission.transmission, lead_s=lead))
-        ev, per = simulate(m, 42, "event").metrics, simulate(m, 42, "periodic").metrics
-        ratio[lead] = ev["formation_error_p50_m"] / per["formation_error_p50_m"]
-        rate[lead] = ev["setpoint_rate_hz"]
+        ev = simulate(m, 42, "event", plant="px4_sih").metrics
+        p50[lead], rate[lead] = ev["formation_error_p50_m"], ev["setpoint_rate_hz"]
     lead = mission.transmission.lead_s
     assert lead > 0.0
-    assert ratio[lead] < ratio[0.0] - 0.03  # measured 1.124 → 1.081
-    assert rate[lead] < rate[0.0] * 1.1
+    assert p50[lead] < p50[0.0] - 0.015
+    assert rate[lead] < rate[0.0] * 1.12
