@@ -36,6 +36,8 @@ def _parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser("sim", help="fly a mission in the fast deterministic simulator")
     sim.add_argument("mission", type=Path)
+    sim.add_argument("--plant", choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"], default=None,
+                     help="the plant flown (default: the mission's plant.model)")
     sim.add_argument("--seed", type=int, default=None, help="obstacle seed (default: the mission's)")
     sim.add_argument("--policy", choices=["event", "periodic"], default=None,
                      help="setpoint transmission policy (default: the mission's)")
@@ -44,6 +46,8 @@ def _parser() -> argparse.ArgumentParser:
 
     fly = sub.add_parser("fly", help="fly the mission over MAVLink (the built-in emulator when no URL is given)")
     fly.add_argument("mission", type=Path)
+    fly.add_argument("--plant", choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"], default=None,
+                     help="the plant flown (default: the mission's plant.model)")
     fly.add_argument("--connect", action="append", metavar="URL", default=None,
                      help="MAVLink URL of a vehicle, once per vehicle in mission order "
                           "(udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyX:BAUD)")
@@ -63,6 +67,8 @@ def _parser() -> argparse.ArgumentParser:
     ag = sub.add_parser("agent", help="fly one vehicle of the mission alone (companion computer); "
                                       "the others' states and the leader's come from the Zenoh bus")
     ag.add_argument("mission", type=Path)
+    ag.add_argument("--plant", choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"], default=None,
+                     help="the plant flown (default: the mission's plant.model)")
     ag.add_argument("--id", type=int, required=True, dest="vehicle_id", help="this vehicle's id (vehicles[].id)")
     ag.add_argument("--connect", metavar="URL", default=None,
                     help="this vehicle's MAVLink URL (default: the mission's, else the emulator's port for it)")
@@ -78,12 +84,23 @@ def _parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="Monte Carlo over a range of seeds")
     bench.add_argument("mission", type=Path)
+    bench.add_argument("--plant", choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"], default=None,
+                     help="the plant flown (default: the mission's plant.model)")
     bench.add_argument("--seeds", required=True, help="half-open range A:B")
     bench.add_argument("--policy", choices=["event", "periodic"], default=None)
     bench.add_argument("--jobs", type=int, default=None, help="parallel processes (default: all cores)")
     bench.add_argument("--out", type=Path, default=None, help="folder for per-run metrics and the summary")
     bench.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     return ap
+
+
+def _with_plant(mission: Any, plant: str | None) -> Any:
+    """The mission with ``--plant`` applied (issue 11): sim, bench and the emulator fly it."""
+    if plant is None:
+        return mission
+    from dataclasses import replace
+
+    return replace(mission, plant=replace(mission.plant, model=plant))
 
 
 def _progress_sim(t_s: float, limit_s: float) -> None:
@@ -94,7 +111,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     from swarmgcs.mission import load_mission
     from swarmgcs.sim.simulator import simulate
 
-    mission = load_mission(args.mission)
+    mission = _with_plant(load_mission(args.mission), args.plant)
     seed = mission.seed if args.seed is None else args.seed
     if seed < 0:
         raise UsageError(f"--seed: must be >= 0, got {seed}")
@@ -150,7 +167,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     seeds = _seed_range(args.seeds)
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs: must be >= 1, got {args.jobs}")
-    mission = load_mission(args.mission)
+    mission = _with_plant(load_mission(args.mission), args.plant)
     tty = sys.stderr.isatty()
     step = max(1, len(seeds) // 10)
 
@@ -196,7 +213,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     from swarmgcs.runtime.app import FlyOptions, run_fly
 
     _check_speedup_and_seed(args)
-    mission = load_mission(args.mission)
+    mission = _with_plant(load_mission(args.mission), args.plant)
     if args.monitor:
         from swarmgcs.runtime.monitor import MonitorOptions, run_monitor
 
@@ -240,7 +257,7 @@ def _cmd_agent(args: argparse.Namespace) -> int:
     from swarmgcs.runtime.agent import AgentOptions, run_agent
 
     _check_speedup_and_seed(args)
-    mission = load_mission(args.mission)
+    mission = _with_plant(load_mission(args.mission), args.plant)
     listen, connect = _zenoh_endpoints(args)
     options = AgentOptions(args.vehicle_id, url=args.connect, speedup=args.speedup, personality=args.personality,
                            seed=args.seed, out=args.out, quiet=args.quiet or args.json, port_offset=args.port_offset,
