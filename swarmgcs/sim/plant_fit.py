@@ -197,6 +197,26 @@ class Window:
     a: Array  #: (T, 3) measured acceleration
     fit_from: int  #: first row used in the sums (after burn-in)
     fit_to: int  #: one past the last row used
+    ts: Array | None = None  #: the telemetry's sample times in the window (vehicle time)
+
+
+def measured_like(X: Array, t: Array, ts: Array | None, dt: float = DT_S) -> Array:
+    """What the measurement pipeline makes of accelerations ``X`` ``(T, …)`` on grid ``t``:
+    integrated to a velocity (held over each grid step), sampled at the telemetry times ``ts``,
+    interpolated back onto the grid, differentiated and smoothed, as the measured acceleration
+    is. Without ``ts`` only the smoothing. The model is compared through it, so the telemetry's
+    sampling (50 Hz: a 20 ms blur) does not read as extra lag."""
+    if ts is None or len(ts) < 3:
+        return gsmooth(X, dt)
+    V = np.concatenate((np.zeros_like(X[:1]), np.cumsum(X[:-1], 0) * dt))
+    s = np.clip((ts - t[0]) / dt, 0.0, len(t) - 1.0)
+    j0 = np.minimum(np.floor(s).astype(int), len(t) - 2)
+    f = (s - j0).reshape(-1, *([1] * (X.ndim - 1)))
+    Vs = V[j0] * (1 - f) + V[j0 + 1] * f
+    k = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 2)
+    g = np.clip((t - ts[k]) / np.maximum(ts[k + 1] - ts[k], 1e-9), 0.0, 1.0).reshape(-1, *([1] * (X.ndim - 1)))
+    Vg = Vs[k] * (1 - g) + Vs[k + 1] * g
+    return gsmooth(np.gradient(Vg, dt, axis=0), dt)
 
 
 def _intervals(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
@@ -269,7 +289,8 @@ def windows_of(s: Series, dt: float = DT_S, max_gap_s: float = 0.5, lp_gap_s: fl
         vv = np.stack([np.interp(tt, tvs, v_s[:, i]) for i in range(3)], 1)
         aa = gsmooth(np.gradient(vv, dt, axis=0), dt)
         sl = slice(a - pa, b - pa)
-        out.append(Window(s.name, tt[sl], u_all[a:b], vv[sl], aa[sl], burn, (b - a) - tail))
+        ts = tvs[(tvs >= grid[a]) & (tvs <= grid[b - 1])]
+        out.append(Window(s.name, tt[sl], u_all[a:b], vv[sl], aa[sl], burn, (b - a) - tail, ts))
     return out
 
 
@@ -327,7 +348,7 @@ def _axis_sums(w: Window, i: int, vertical: bool, delays: Array, taus: Array, je
     u = w.u[:, i]
     R = rate_limit(u, dt, jerks)  # (T, J)
     X = np.concatenate([lag(R, dt, tau) for tau in taus], axis=1)  # (T, J·Tau), tau-major
-    X = gsmooth(X, dt)
+    X = measured_like(X, w.t, w.ts, dt)
     v = gsmooth(w.v[:, i], dt)
     vq = gsmooth(w.v[:, i] * np.abs(w.v[:, i]), dt)
     a0, a1 = w.fit_from, w.fit_to

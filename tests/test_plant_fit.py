@@ -1,0 +1,178 @@
+"""The plant fit (issue 11): it recovers a known plant from synthetic data and from an emulator
+flight's tlogs."""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarmgcs.core.dynamics import PlantModel, plant_drag, plant_init, plant_step, plant_thrust
+from swarmgcs.core.plant_models import ARDUPILOT, PX4_SIH
+from swarmgcs.sim.plant_fit import Series, fit_plant, load_tlog
+
+EPOCH_S = 1.8e9  #: UNIX time the in-memory flights' tlogs start at
+
+
+def _close(got: float, want: float, rel: float = 0.10, abs_: float = 0.0) -> bool:
+    if math.isinf(want):
+        return math.isinf(got)
+    return abs(got - want) <= rel * abs(want) + abs_
+
+
+def _assert_recovers(model: PlantModel, fitted: PlantModel, jerk: bool, what: str) -> None:
+    for field in ("delay_s", "tau_s", "gain", "drag_per_s") + (("jerk_mps3",) if jerk else ()):
+        for ax in (0, 2):
+            want, got = getattr(model, field)[ax], getattr(fitted, field)[ax]
+            assert _close(got, want), f"{what}: {field}[{'xz'[ax // 2]}] fitted {got}, plant {want}"
+
+
+# -- (a) synthetic: plant_step under a sysid-like excitation -------------------------------------
+
+def _sysid_flight(model: PlantModel, amps=(0.5, 1.0, 2.0), dt_s: float = 0.01, seed: int = 1) -> Series:
+    """sysid's step runs through ``plant_step`` at the emulator's 100 Hz (the fit's grid: its lag
+    is discretised as ``plant_step``'s and sysid's, which at a finer plant step reads ~half a grid
+    step, 5 ms, more delay): per axis N, E, D and amplitude A, +A 2 s, −A 2 s, 0 4 s (D flown up
+    first), streamed at 50 Hz; LOCAL_POSITION_NED sampled at 50 Hz with a
+    millisecond time_boot_ms, received 2–7 ms later on a host clock 1000 s ahead. Between two
+    stretches a second of velocity setpoints (type_mask 0x0FC7, not acceleration: the fit must
+    skip them) while the plant gets zeros. Samples come shuffled, some twice."""
+    rng = np.random.default_rng(seed)
+    plan: list[tuple[float, np.ndarray, bool]] = [(2.0, np.zeros(3), True)]
+    for ax in range(3):
+        for a in amps:
+            sign = -1.0 if ax == 2 else 1.0  # NED: up first
+            for dur, s in ((2.0, 1.0), (2.0, -1.0), (4.0, 0.0)):
+                u = np.zeros(3)
+                u[ax] = sign * s * a
+                plan.append((dur, u, True))
+        plan.append((1.0, np.zeros(3), False))
+    n_steps = int(round(sum(p[0] for p in plan) / dt_s))
+    state = plant_init(np.zeros((1, 3)), np.zeros((1, 3)), model, dt_s)
+    edges = np.cumsum([0.0] + [p[0] for p in plan])
+    sp_t, sp_a, sp_ok, lp_t, lp_b, lp_p, lp_v = [], [], [], [], [], [], []
+    sp_every, lp_every = int(round(0.02 / dt_s)), int(round(0.02 / dt_s))
+    u_held = np.zeros(3)
+    for k in range(n_steps):
+        t = k * dt_s
+        seg = min(int(np.searchsorted(edges, t + 1e-9, side="right")) - 1, len(plan) - 1)
+        if k % sp_every == 0:
+            _, u, ok = plan[seg]
+            sp_t.append(1000.0 + t + rng.uniform(0.0, 0.001))
+            sp_a.append(u)
+            sp_ok.append(ok)
+            u_held = u if ok else np.zeros(3)
+        if k % lp_every == 0:
+            ned = lambda x: np.array([x[0, 0], x[0, 1], -x[0, 2]])  # noqa: E731 - mission (z up) -> NED
+            lp_t.append(1000.0 + t + rng.uniform(0.002, 0.007))
+            lp_b.append(math.floor(t * 1000.0) / 1000.0)
+            lp_p.append(ned(state.p))
+            lp_v.append(ned(state.v) + rng.normal(0.0, 0.002, 3))
+        u_mission = np.array([[u_held[0], u_held[1], -u_held[2]]])
+        state, _ = plant_step(state, model, u_mission, dt_s)
+    order = rng.permutation(len(lp_t))
+    order = np.concatenate([order, order[:50]])  # unsorted, duplicated
+    arr = lambda x: np.asarray(x, float)  # noqa: E731
+    return Series(arr(sp_t), arr(sp_a), arr(lp_t)[order], arr(lp_p)[order], arr(lp_v)[order],
+                  arr(lp_b)[order], np.asarray(sp_ok), None, "synthetic")
+
+
+@pytest.mark.parametrize("model, jerk", [(PX4_SIH, False), (ARDUPILOT, True)], ids=["px4_sih", "ardupilot"])
+def test_fit_recovers_plant_step_parameters_from_sysid_steps(model, jerk):
+    # no tilt limit: sysid's small steps stay far below it, and the fit has no limit to find
+    model = replace(model, tilt_max_deg=90.0, a_up_max_mps2=math.inf)
+    fit = fit_plant(_sysid_flight(model), name="refit")
+    m = fit.model
+    _assert_recovers(model, m, jerk, model.name)
+    if not jerk:
+        assert math.isinf(m.jerk_mps3[0]) and math.isinf(m.jerk_mps3[2])
+    assert m.bias_mps2[2] == pytest.approx(model.bias_mps2[2], abs=0.005)
+    if model.drag_quad_per_m[0] > 0:
+        assert _close(m.drag_quad_per_m[0], model.drag_quad_per_m[0], rel=0.15)
+    assert min(fit.horizontal.r2.values()) > 0.99 and fit.vertical.r2["D"] > 0.99
+
+
+# -- (b) the Done-when: the emulator's own plant from an emulator flight's tlog --------------------
+
+def _emulator_plant(flight, i: int) -> PlantModel:
+    """The plant the emulator flies for vehicle ``i``: ``Fleet.plant_model(i)`` (the emulator
+    flying :func:`plant_step`, issue 11's emulator half)."""
+    return flight.sim.fleet.plant_model(i)
+
+
+def _stand_in_plant(monkeypatch, model: PlantModel) -> None:
+    """Until ``Fleet`` flies :func:`plant_step` itself (``Fleet.plant_model`` missing): make its
+    point mass fly ``model`` by feeding it the plant's thrust minus drag as the command (same
+    delay line, rate limit, lag, gain, bias and drag; the point mass adds its a_max/v_max)."""
+    from sitl_bridge.vehicle import Fleet
+
+    original = Fleet.step
+
+    def step(self, dt_s):
+        st = getattr(self, "_plant_state", None)
+        if st is None:
+            st = plant_init(self.p, self.v, model, dt_s)
+        st, thrust = plant_thrust(st._replace(p=self.p, v=self.v), model, self.a_cmd, dt_s)
+        self._plant_state = st
+        cmd, self.a_cmd = self.a_cmd, thrust - plant_drag(model, self.v)
+        try:
+            return original(self, dt_s)
+        finally:
+            self.a_cmd = cmd
+
+    monkeypatch.setattr(Fleet, "step", step)
+    monkeypatch.setattr(Fleet, "plant_model", lambda self, i: model, raising=False)
+
+
+def _recorded_flight(mission, personality: str, folder: Path):
+    """``InMemoryFlight`` whose every frame sent or received goes into ``vehicleN.tlog`` through
+    :class:`RunRecorder`, as the live runtime writes them (``runtime/app.py``)."""
+    from swarmgcs.runtime.recorder import RunRecorder
+    from tests.gcs.harness import InMemoryFlight
+
+    class RecordedFlight(InMemoryFlight):
+        def __init__(self) -> None:
+            super().__init__(mission, seed=42, personality=personality)
+            self.rec = RunRecorder(folder, [i + 1 for i in range(len(mission.vehicles))])
+
+        def _down(self, out) -> None:
+            for i, link, data in out:
+                if link == 0:
+                    for msg in self.runner.receive(i, data, self.sim.now_s, datagram=True):
+                        self.rec.record_mavlink(i + 1, bytes(msg.get_msgbuf()), EPOCH_S + self.sim.now_s)
+
+        def step(self) -> None:
+            self._down(self.sim.step())
+            self.runner.step(self.sim.now_s)
+            for i, data in self.runner.take_outgoing():
+                self.rec.record_mavlink(i + 1, data, EPOCH_S + self.sim.now_s)
+                self._down(self.sim.receive(i, data, 0))
+
+    return RecordedFlight()
+
+
+@pytest.mark.slow
+def test_fit_recovers_the_emulators_plant_from_its_flights_tlogs(mission, monkeypatch):
+    """The tunnel mission (no obstacles) flown by the ground station against the emulator
+    (PX4 personality) for 45 s: take-off, staging and the start of the formation; two vehicles'
+    tlogs fitted jointly. The formation's own setpoints are the excitation (closed loop, but
+    the emulator has no estimator noise to bias it)."""
+    from sitl_bridge.vehicle import Fleet
+
+    if not hasattr(Fleet, "plant_model"):
+        _stand_in_plant(monkeypatch, PX4_SIH)
+    clear = replace(mission, obstacles=replace(mission.obstacles, bands=()))
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        f = _recorded_flight(clear, "px4", folder)
+        f.run(45.0)
+        f.rec.close()
+        assert "formation" in f.phases()
+        fit = fit_plant([load_tlog(str(folder / f"vehicle{i}.tlog")) for i in (1, 2)], name="emulator")
+    want = _emulator_plant(f, 0)
+    _assert_recovers(want, fit.model, jerk=False, what="emulator flight")
+    assert fit.model.bias_mps2[2] == pytest.approx(want.bias_mps2[2], abs=0.01)
