@@ -4,6 +4,7 @@ flight's tlogs."""
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 from dataclasses import replace
 from pathlib import Path
@@ -130,7 +131,13 @@ def _stand_in_plant(monkeypatch, model: PlantModel) -> None:
 
 def _recorded_flight(mission, personality: str, folder: Path):
     """``InMemoryFlight`` whose every frame sent or received goes into ``vehicleN.tlog`` through
-    :class:`RunRecorder`, as the live runtime writes them (``runtime/app.py``)."""
+    :class:`RunRecorder`, as the live runtime writes them (``runtime/app.py``). With
+    ``script`` set (a function of mission time → NED acceleration or None), the runner's own
+    setpoints are dropped and the script's are sent instead, at 50 Hz, type_mask 0x0C3F, to every
+    vehicle (the runner keeps its heartbeats and everything else)."""
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink.dialects.v20 import common as mavlink2
+
     from swarmgcs.runtime.recorder import RunRecorder
     from tests.gcs.harness import InMemoryFlight
 
@@ -138,41 +145,76 @@ def _recorded_flight(mission, personality: str, folder: Path):
         def __init__(self) -> None:
             super().__init__(mission, seed=42, personality=personality)
             self.rec = RunRecorder(folder, [i + 1 for i in range(len(mission.vehicles))])
+            self.script = None
+            self._next_sp = 0.0
+            self._gcs = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
 
-        def _down(self, out) -> None:
+        def _recv_down(self, out) -> None:
             for i, link, data in out:
                 if link == 0:
                     for msg in self.runner.receive(i, data, self.sim.now_s, datagram=True):
                         self.rec.record_mavlink(i + 1, bytes(msg.get_msgbuf()), EPOCH_S + self.sim.now_s)
 
+        def _send(self, i: int, data: bytes) -> None:
+            self.rec.record_mavlink(i + 1, data, EPOCH_S + self.sim.now_s)
+            self._recv_down(self.sim.receive(i, data, 0))
+
         def step(self) -> None:
-            self._down(self.sim.step())
+            self._recv_down(self.sim.step())
             self.runner.step(self.sim.now_s)
             for i, data in self.runner.take_outgoing():
-                self.rec.record_mavlink(i + 1, data, EPOCH_S + self.sim.now_s)
-                self._down(self.sim.receive(i, data, 0))
+                if self.script is not None and data[7:10] == bytes((84, 0, 0)):
+                    continue  # the runner's SET_POSITION_TARGET_LOCAL_NED (MAVLink 2 id 84)
+                self._send(i, data)
+            if self.script is not None and self.sim.now_s >= self._next_sp - 1e-9:
+                self._next_sp = self.sim.now_s + 0.02
+                a = self.script(self.sim.now_s)
+                for i in range(len(mission.vehicles)):
+                    msg = mavlink2.MAVLink_set_position_target_local_ned_message(
+                        0, i + 1, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, a[0], a[1], a[2], 0, 0)
+                    self._send(i, bytes(msg.pack(self._gcs)))
 
     return RecordedFlight()
 
 
+def _steps_script(t0: float, amp: float = 1.0):
+    """sysid's step profile on N, E, then D (up first): +A 2 s, −A 2 s, 0 4 s each, from ``t0``."""
+    def script(t: float):
+        k, r = divmod(t - t0, 8.0)
+        a = [0.0, 0.0, 0.0]
+        if 0 <= k < 3:
+            s = 1.0 if r < 2.0 else -1.0 if r < 4.0 else 0.0
+            a[int(k)] = -s * amp if k == 2 else s * amp
+        return a
+    return script
+
+
 @pytest.mark.slow
 def test_fit_recovers_the_emulators_plant_from_its_flights_tlogs(mission, monkeypatch):
-    """The tunnel mission (no obstacles) flown by the ground station against the emulator
-    (PX4 personality) for 45 s: take-off, staging and the start of the formation; two vehicles'
-    tlogs fitted jointly. The formation's own setpoints are the excitation (closed loop, but
-    the emulator has no estimator noise to bias it)."""
+    """The tunnel mission (no obstacles) flown by the ground station against the emulator (PX4
+    personality) until the formation phase; then 24 s of sysid's steps (±1 m/s² on N, E, D)
+    sent through the emulator's MAVLink interface in place of the runner's setpoints; two
+    vehicles' tlogs fitted jointly, the whole flight (formation and steps).
+
+    Why a scripted excitation: the formation's own setpoints alone are smooth (no steps), so
+    delay and lag trade against each other and the fit lands one 10 ms grid step off in delay
+    (0.12 / 0.03 s for 0.13 / 0.04 s), which is more than 10 % of the vertical 0.04 s."""
     from sitl_bridge.vehicle import Fleet
 
-    if not hasattr(Fleet, "plant_model"):
+    if not hasattr(Fleet, "plant_model"):  # before the emulator flies plant_step: a stand-in
         _stand_in_plant(monkeypatch, PX4_SIH)
     clear = replace(mission, obstacles=replace(mission.obstacles, bands=()))
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         f = _recorded_flight(clear, "px4", folder)
-        f.run(45.0)
-        f.rec.close()
+        f.run(60.0, until=lambda fl: "formation" in fl.phases())
         assert "formation" in f.phases()
+        f.run(2.0)
+        f.script = _steps_script(f.now_s + 1.0)
+        f.run(26.0)
+        f.rec.close()
         fit = fit_plant([load_tlog(str(folder / f"vehicle{i}.tlog")) for i in (1, 2)], name="emulator")
     want = _emulator_plant(f, 0)
     _assert_recovers(want, fit.model, jerk=False, what="emulator flight")
+    assert math.isinf(fit.model.jerk_mps3[0]) == math.isinf(want.jerk_mps3[0])
     assert fit.model.bias_mps2[2] == pytest.approx(want.bias_mps2[2], abs=0.01)

@@ -224,6 +224,15 @@ def _intervals(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
 
 
+def _held_at_midpoints(sp_t: Array, sp_a: Array, grid: Array, dt: float) -> Array:
+    """The setpoint held (zero-order, from its send time on) at the middle of each grid step
+    ``[t, t + dt)``: a setpoint sent within ±dt/2 of a grid time counts from that step, so whole
+    millisecond vehicle times (a grid 1 ms early) or a few ms of link latency do not move it a
+    whole step."""
+    k = np.searchsorted(sp_t, grid + dt / 2, side="right") - 1
+    return np.where(k[:, None] >= 0, sp_a[np.maximum(k, 0)], 0.0) if len(sp_t) else np.zeros((len(grid), 3))
+
+
 def windows_of(s: Series, dt: float = DT_S, max_gap_s: float = 0.5, lp_gap_s: float = 0.3,
                burn_in_s: float = 0.5, min_fit_s: float = 1.0) -> list[Window]:
     """The fitting windows of one boot series (see the module doc)."""
@@ -275,8 +284,7 @@ def windows_of(s: Series, dt: float = DT_S, max_gap_s: float = 0.5, lp_gap_s: fl
             v0, v1 = h2v(np.array([a0, a1], float))
             act |= (grid >= v0) & (grid < v1)
         usable &= act
-    idx = np.searchsorted(sp_t, grid, side="right") - 1
-    u_all = np.where(idx[:, None] >= 0, sp_a[np.maximum(idx, 0)], 0.0)
+    u_all = _held_at_midpoints(sp_t, sp_a, grid, dt)
     out = []
     burn = int(round(burn_in_s / dt))
     tail = int(math.ceil(3 * SMOOTH_S / dt))
