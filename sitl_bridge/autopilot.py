@@ -337,9 +337,16 @@ class Autopilot:
         if not self.booted or self.crashed or not self.powered:
             return
         try:
-            self.personality.tick(now_s)
+            pers = self.personality
+            pers.tick(now_s)
+            self.fleet.use_plant(self.index, pers.plant_name())
             if self.armed:
-                a = self.personality.acceleration(now_s)
+                a = pers.acceleration(now_s)
+                if not pers.open_loop():
+                    # The autopilot's own position/velocity loop: its integrators cancel the
+                    # drag and bias (real PX4 / ArduPilot); the emulator feeds them forward.
+                    d = self.fleet.feed_forward(self.index)
+                    a = (a[0] + d[0], a[1] + d[1], a[2] + d[2])
                 self.fleet.a_cmd[self.index] = a
                 self.yaw_rad += self.yaw_rate_rps * self.fleet.dyn.step_s
         except Exception:  # noqa: BLE001 - the vehicle must keep flying (design rule 7)

@@ -66,7 +66,7 @@ def parse_failure(text: str) -> VehicleFailure:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="sitl-bridge",
-        description="MAVLink point-mass vehicle emulator "
+        description="MAVLink vehicle emulator (identified PX4 / ArduPilot plants) "
         "that clients take for PX4 or ArduPilot SITL (loopback only).",
     )
     ap.add_argument(
@@ -90,9 +90,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--port-offset", type=int, default=0, help="shift every port (avoid a real SITL)"
     )
     ap.add_argument("--telemetry-rate-hz", type=float, default=50.0)
-    ap.add_argument("--tau-s", type=float, default=0.0, help="acceleration lag time constant")
-    ap.add_argument("--wind", type=_vec, default=(0.0, 0.0, 0.0), metavar="X,Y,Z", help="wind, m/s")
-    ap.add_argument("--wind-drag-per-s", type=float, default=0.0)
+    ap.add_argument(
+        "--plant",
+        choices=("ideal", "px4_sih", "ardupilot", "ardupilot_guided"),
+        default=None,
+        help="vehicle plant (default: the mission's, else each autopilot's identified fit; "
+        "ideal = the point mass)",
+    )
+    ap.add_argument(
+        "--wind", type=_vec, default=None, metavar="X,Y,Z",
+        help="steady wind, m/s, mission frame (default: the mission's, else none)",
+    )
     ap.add_argument("--noise-m", type=float, default=0.0, help="position-estimate noise σ, m")
     ap.add_argument("--ekf-origin-delay-s", type=float, default=None)
     ap.add_argument("--land-disarm-delay-s", type=float, default=None)
@@ -126,9 +134,8 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
         homes_m=tuple(args.spawn) if args.spawn else None,
         telemetry_rate_hz=args.telemetry_rate_hz,
         dynamics=DynamicsConfig(
-            tau_s=args.tau_s,
-            wind_mps=args.wind,
-            wind_drag_per_s=args.wind_drag_per_s,
+            plant=args.plant,
+            wind_mps=args.wind or (0.0, 0.0, 0.0),
             position_noise_m=args.noise_m,
             seed=seed,
         ),
@@ -153,6 +160,12 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
             seed=args.seed,
             personality=args.personality,
         )
+        # The command line's plant and wind win over the mission's.
+        cfg = replace(cfg, dynamics=replace(
+            cfg.dynamics,
+            plant=args.plant or cfg.dynamics.plant,
+            wind_mps=args.wind if args.wind is not None else cfg.dynamics.wind_mps,
+        ))
         if args.count is not None and args.count != cfg.count:
             raise SystemExit(
                 f"sitl-bridge: --count {args.count} but the mission has {cfg.count} vehicles"

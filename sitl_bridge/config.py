@@ -197,25 +197,33 @@ class PortPlan:
 
 @dataclass(frozen=True)
 class DynamicsConfig:
-    """The point mass (article §2.1) and its optional embellishments.
+    """The vehicles' plant (issue 11: :mod:`swarmgcs.core.plant_models`) and what surrounds it.
 
-    ``physics_rate_hz``: fixed physics step. 100 Hz: twice the fastest telemetry stream (50 Hz),
-    10 ms resolution for failsafe timers (the ±1 tick of the tests), and cheap enough for 100+
-    vehicles per core; the point mass has no stiff dynamics that would need PX4's 250 Hz or
-    ArduPilot's 400 Hz loop. ``tau_s``: first-order lag of the realised acceleration (0 = none,
-    the article's point mass). ``wind_mps`` with ``wind_drag_per_s``: a linear-drag pull toward
-    the wind velocity, m/s² = drag·(wind − v). ``position_noise_m``: σ of white noise on the
-    reported (not true) position. ``seed`` seeds noise.
+    ``plant``: ``None`` flies each personality's identified fit (PX4 → ``px4_sih``; ArduPilot →
+    ``ardupilot`` when GUID_OPTIONS has bit 4 or 5 set, else ``ardupilot_guided``, following the
+    parameter at run time); a name (``ideal``, ``px4_sih``, ``ardupilot``, ``ardupilot_guided``)
+    flies that model on every vehicle; ``ideal`` is the article's point mass (§2.1) with
+    ``v_max_mps`` / ``a_max_mps2``. ``physics_rate_hz``: fixed physics step. 100 Hz: twice the
+    fastest telemetry stream (50 Hz), 10 ms resolution for failsafe timers (the ±1 tick of the
+    tests) and for the fitted delays (the fits' 10 ms grid). ``wind_mps``: steady wind (mission
+    frame) the plant's drag acts against (no effect on the drag-free ``ideal``).
+    ``position_noise_m``: σ of white noise on the reported (not true) position. ``seed`` seeds
+    noise.
     """
 
     physics_rate_hz: float = 100.0
     v_max_mps: float = 12.0  # PX4 MPC_XY_VEL_MAX default 12 m/s
     a_max_mps2: float = 5.0  # PX4 MPC_ACC_HOR_MAX default 5 m/s²
-    tau_s: float = 0.0
+    plant: str | None = None
     wind_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    wind_drag_per_s: float = 0.0
     position_noise_m: float = 0.0
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.plant is not None:
+            from swarmgcs.core.plant_models import by_name
+
+            by_name(self.plant)  # ValueError naming the known plants
 
     @property
     def step_s(self) -> float:

@@ -2,7 +2,8 @@
 
 Each vehicle's home is its mission ``home_m`` (its own LOCAL_NED origin, as a real vehicle
 boots where it stands); the mission's geodetic origin anchors them; ``limits`` bound the point
-mass; the world (tunnel + obstacles placed by ``seed``) crashes vehicles that touch it.
+mass (plant ``ideal``); ``plant`` picks the vehicles' plant and the wind; the world (tunnel +
+obstacles placed by ``seed``) crashes vehicles that touch it.
 """
 
 from __future__ import annotations
@@ -36,13 +37,25 @@ def config_from_mission(
             base.faults.failures + extra.failures,
             base.faults.seed or extra.seed,
         )
+    pers = personality or mission.autopilot.personality
+    # plant.model "auto" flies each autopilot's fit as its parameters stand (plant None): for
+    # ArduPilot that is mission.plant_name(pers) once swarmgcs has set GUID_OPTIONS, and the
+    # GUID_OPTIONS-0 fit before (take-off), as the real autopilot is; a named model is forced.
     dyn: DynamicsConfig = replace(
         base.dynamics, v_max_mps=mission.limits.v_max_mps, a_max_mps2=mission.limits.a_max_mps2
     )
+    section = getattr(mission, "plant", None)
+    if section is not None:
+        dyn = replace(
+            dyn,
+            plant=mission.plant_name(pers) if section.model != "auto" else dyn.plant,
+            wind_mps=vec3(section.wind_mps),
+            physics_rate_hz=1.0 / section.step_s,
+        )
     return replace(
         base,
         count=len(vehicles),
-        personality=cast(Personality, personality or mission.autopilot.personality),
+        personality=cast(Personality, pers),
         homes_m=tuple(vec3(v.home_m) for v in vehicles),
         origin=mission.origin.geo(),
         world=mission.build_world(seed),

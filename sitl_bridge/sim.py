@@ -39,7 +39,7 @@ class SwarmSim:
     def __init__(self, cfg: BridgeConfig, n_links: int = 2) -> None:
         self.cfg = cfg
         homes = np.array([cfg.home_of(i) for i in range(cfg.count)], dtype=float)
-        self.fleet = Fleet(homes, cfg.dynamics)
+        self.fleet = Fleet(homes, cfg.dynamics, cfg.personality)
         cls = PERSONALITIES[cfg.personality]
         self.estimate = SwarmEstimate(self.fleet, homes, cfg.origin)
         self.vehicles = [

@@ -362,6 +362,18 @@ class ArduPilotPersonality(Personality):
                 ap.failsafe = None
 
     # -- guidance -----------------------------------------------------------------------------
+    def plant_name(self) -> str:
+        from ..vehicle import personality_plant
+
+        return personality_plant(self.name, int(self.ap.params["GUID_OPTIONS"]))
+
+    def open_loop(self) -> bool:
+        """GUIDED's accel submode: the fitted plant is the response to exactly this (open loop
+        with GUID_OPTIONS 48; with GUID_OPTIONS 0 the fit ``ardupilot_guided`` already holds the
+        PIDs tracking the jerk-limited kinematic target, hence its zero horizontal drag)."""
+        ap = self.ap
+        return ap.behaviour == TRACK and ap.mode == GUIDED and self.submode == "accel"
+
     def limits(self) -> Limits:
         p = self.ap.params
         dyn = self.ap.fleet.dyn
@@ -397,7 +409,7 @@ class ArduPilotPersonality(Personality):
     def _guided(self, ap) -> Vec:  # noqa: ANN001
         """GUIDED sub-modes: targets integrated forward and stabilised around (ModeGuided)."""
         dt = ap.fleet.dyn.step_s
-        p, v = ap.position_true, ap.velocity
+        p, v = ap.fleet.lead_state(ap.index)
         if self.submode == "hold":
             return to_point(p, v, ap.hold_m, self.limits())
         a, vt, pt = self.acc_target, self.vel_target, ap.hold_m
@@ -414,7 +426,12 @@ class ArduPilotPersonality(Personality):
             a = vec3([ai + (nv - t) / dt for ai, nv, t in zip(a, new_vt, vt, strict=True)])
             vt = new_vt
         elif self.submode == "accel":
-            vt = (vt[0] + a[0] * dt, vt[1] + a[1] * dt, vt[2] + a[2] * dt)
+            # The acceleration goes to the plant as it is: the fitted plant of each GUID_OPTIONS
+            # is the measured response to an acceleration target (see open_loop). The targets
+            # follow the vehicle (as stop_vel_NE_stabilisation() resets them to the estimate),
+            # so a later velocity/position target starts from where the vehicle is.
+            self.vel_target, ap.hold_m = v, p
+            return a
         pt = (pt[0] + vt[0] * dt, pt[1] + vt[1] * dt, pt[2] + vt[2] * dt)
         self.vel_target, ap.hold_m = vt, pt
         opts = int(ap.params["GUID_OPTIONS"])

@@ -197,6 +197,20 @@ class Personality(ABC):
         """Per physics step: failsafes and automatic mode transitions."""
 
     # -- shared behaviour -------------------------------------------------------------------
+    def plant_name(self) -> str:
+        """The identified plant of this autopilot as configured now (issue 11)."""
+        from ..vehicle import personality_plant
+
+        return personality_plant(self.name)
+
+    def open_loop(self) -> bool:
+        """Whether the acceleration asked now goes straight to the plant (an acceleration-only
+        setpoint: drag shows, as recorded on real SITL) rather than through the autopilot's
+        own position/velocity loops, whose integrators cancel the drag (fed forward)."""
+        ap = self.ap
+        sp = ap.setpoint
+        return ap.behaviour == TRACK and sp is not None and sp.pos is None and sp.vel is None
+
     @abstractmethod
     def limits(self) -> Limits: ...
 
@@ -212,7 +226,7 @@ class Personality(ABC):
     def acceleration(self, now_s: float) -> Vec:
         """The acceleration (mission frame, m/s²) the current behaviour asks for."""
         ap = self.ap
-        p, v = ap.position_true, ap.velocity
+        p, v = ap.fleet.lead_state(ap.index)
         b = ap.behaviour
         lim = self.limits()
         if b == TRACK and ap.setpoint is not None:

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
-from sitl_bridge.config import BridgeConfig, TimingConfig
+from sitl_bridge.config import DynamicsConfig, BridgeConfig, TimingConfig
 from sitl_bridge.mav import mavlink as M
 from sitl_bridge.mav import new_codec
 
@@ -95,7 +96,9 @@ def test_takeoff_refusals_and_ten_metres_in_about_seven_seconds():
 
 
 def test_guided_accel_is_a_point_mass_and_zero_keeps_velocity():
-    d = Driver(ap_cfg())
+    # GUIDED's accel semantics on the ideal point mass (exact figures); the fitted plants'
+    # response to the same setpoints is checked against real SITL in test_replay_real_sitl.
+    d = Driver(ap_cfg(dynamics=DynamicsConfig(plant="ideal")))
     guided_airborne(d)
     ap = d.vehicle()
     p0 = ap.position_m
@@ -107,7 +110,8 @@ def test_guided_accel_is_a_point_mass_and_zero_keeps_velocity():
 
 
 def test_guid_timeout_last_accel_acts_then_brakes_and_stays_guided():
-    d = Driver(ap_cfg())
+    # On the ideal point mass: "kept acting" is then exact (v + a·t).
+    d = Driver(ap_cfg(dynamics=DynamicsConfig(plant="ideal")))
     guided_airborne(d)
     ap = d.vehicle()
     d.run(1.0, every=lambda: d.accel((1.0, 0.0, 0.0)))
@@ -227,10 +231,29 @@ def test_gcs_failsafe_rtl_after_fs_gcs_timeout():
 
 
 def test_guided_options_bits_disable_xy_stabilisation():
-    d = Driver(ap_cfg(params=(("GUID_OPTIONS", 48),)))
+    """GUID_OPTIONS 48 flies the open-loop fit (drag shows), 0 the closed-loop one (hidden);
+    the plant follows the parameter when it changes in flight."""
+    from swarmgcs.core.dynamics import plant_init, plant_step
+
+    def north_speed(model, seconds):  # the model alone, from rest, 1 m/s² north
+        s = plant_init(np.zeros((1, 3)), np.zeros((1, 3)), model, 0.01)
+        for _ in range(int(round(seconds / 0.01))):
+            s, _ = plant_step(s, model, np.array([[1.0, 0.0, 0.0]]), 0.01)
+        return float(s.v[0, 0])
+
+    d = Driver(ap_cfg())
     guided_airborne(d)
-    d.run(1.0, every=lambda: d.accel((1.0, 0, 0)))
-    assert d.vehicle().velocity_m[0] == pytest.approx(1.0, abs=0.05)
+    ap = d.vehicle()
+    assert d.sim.fleet.plant_model(0).name == "ardupilot_guided"
+    d.send(M.MAVLink_param_set_message(1, 1, b"GUID_OPTIONS", 48, M.MAV_PARAM_TYPE_INT32))
+    d.run(3.0)  # hold until at rest
+    d.run(TICK)
+    model = d.sim.fleet.plant_model(0)
+    assert model.name == "ardupilot"
+    v0 = ap.velocity_m[0]
+    d.run(4.0, every=lambda: d.accel((1.0, 0, 0)))
+    assert ap.velocity_m[0] - v0 == pytest.approx(north_speed(model, 4.0), abs=0.05)
+    assert ap.velocity_m[0] < 3.2  # drag: 0.237·v + 0.033·v² = 1 m/s² near 3 m/s
 
 
 def test_land_from_ten_metres_disarms_about_27_s_later_with_default_timing():

@@ -1,4 +1,4 @@
-"""Lock-step clock, byte-channel faults and the point-mass physics."""
+"""Lock-step clock, byte-channel faults and the fleet's physics (point mass and fitted plants)."""
 
 from __future__ import annotations
 
@@ -77,7 +77,8 @@ def test_faulty_pipe_latency_keeps_order_and_outage_drops():
 
 
 def test_fleet_stays_on_ground_until_upward_command():
-    f = Fleet(np.zeros((1, 3)), DynamicsConfig())
+    # The ideal point mass, so the climb is the analytic ½·a·t² = 1 m (ground contact is the test).
+    f = Fleet(np.zeros((1, 3)), DynamicsConfig(plant="ideal"))
     f.thrust[:] = True
     f.a_cmd[:] = (3.0, 0.0, 0.0)  # horizontal only: no lift-off, no sliding
     for _ in range(100):
@@ -90,7 +91,7 @@ def test_fleet_stays_on_ground_until_upward_command():
 
 
 def test_fleet_saturates_acceleration_and_speed():
-    f = Fleet(np.array([[0, 0, 10.0]]), DynamicsConfig(v_max_mps=3.0, a_max_mps2=2.0))
+    f = Fleet(np.array([[0, 0, 10.0]]), DynamicsConfig(plant="ideal", v_max_mps=3.0, a_max_mps2=2.0))
     f.landed[:] = False
     f.ground_z[:] = 0.0  # homes given airborne here; the ground is at z = 0
     f.thrust[:] = True
@@ -102,29 +103,51 @@ def test_fleet_saturates_acceleration_and_speed():
     assert np.linalg.norm(f.v[0]) == pytest.approx(3.0)
 
 
-def test_fleet_lag_tracks_command_with_tau():
-    f = Fleet(np.array([[0, 0, 10.0]]), DynamicsConfig(tau_s=0.2))
+def test_fleet_flies_the_px4_fit_delay_then_lag_with_drag():
+    f = Fleet(np.array([[0, 0, 10.0]]), DynamicsConfig())  # default: PX4's fit
+    assert f.plant_model(0).name == "px4_sih"
     f.landed[:] = False
     f.ground_z[:] = 0.0  # homes given airborne here; the ground is at z = 0
     f.thrust[:] = True
     f.a_cmd[:] = (1.0, 0.0, 0.0)
-    for _ in range(20):  # 0.2 s = one time constant
+    for _ in range(13):  # the 0.13 s horizontal delay: nothing yet
         f.step(0.01)
-    assert f.a[0, 0] == pytest.approx(1 - np.exp(-1), abs=0.01)
+    assert f.a[0, 0] == pytest.approx(0.0, abs=1e-9)
+    for _ in range(6):  # then one τ = 0.06 s of lag; gain 1.03
+        f.step(0.01)
+    assert f.a[0, 0] + 1.0 * f.v[0, 0] == pytest.approx(1.03 * (1 - np.exp(-1)), abs=0.05)
+    for _ in range(500):  # 5 s later: drag 1 /s holds it at ~gain·u / drag
+        f.step(0.01)
+    assert f.v[0, 0] == pytest.approx(1.03, abs=0.02)
 
 
 def test_fleet_falls_with_motors_off_and_wind_pulls():
-    f = Fleet(
-        np.array([[0, 0, 20.0], [0, 5, 20.0]]),
-        DynamicsConfig(wind_mps=(2.0, 0, 0), wind_drag_per_s=0.5),
-    )
+    f = Fleet(np.array([[0, 0, 20.0], [0, 5, 20.0]]), DynamicsConfig(wind_mps=(2.0, 0, 0)))
     f.landed[:] = False
     f.ground_z[:] = 0.0  # homes given airborne here; the ground is at z = 0
     f.thrust[:] = [False, True]
     for _ in range(100):
         f.step(0.01)
     assert f.p[0, 2] == pytest.approx(20.0 - 0.5 * GRAVITY_MPS2, abs=0.1)
-    assert f.v[1, 0] > 0.5 and f.p[1, 2] == pytest.approx(20.0)  # drifts downwind, holds height
+    # PX4's drag (1 /s) pulls it toward the wind: 2·(1 − e⁻¹) after 1 s; its fitted vertical bias
+    # (0.019 m/s² down with zero setpoint) sinks it by 1 cm meanwhile.
+    assert f.v[1, 0] == pytest.approx(2.0 * (1 - np.exp(-1)), abs=0.05)
+    assert f.p[1, 2] == pytest.approx(20.0, abs=0.02)
+
+
+def test_fleet_steps_vehicles_on_different_plants():
+    f = Fleet(np.array([[0, 0, 10.0], [0, 5, 10.0], [0, 9, 10.0]]), DynamicsConfig(), "ardupilot")
+    assert [f.plant_model(i).name for i in range(3)] == ["ardupilot_guided"] * 3
+    f.use_plant(1, "ardupilot")
+    f.landed[:] = False
+    f.ground_z[:] = 0.0
+    f.thrust[:] = True
+    f.a_cmd[:] = (2.0, 0.0, 0.0)
+    for _ in range(300):
+        f.step(0.01)
+    # GUID_OPTIONS 0's fit hides the drag; GUID_OPTIONS 48's shows it; 0 and 2 fly the same.
+    assert f.v[0, 0] > 5.0 and f.v[1, 0] < 4.5 and f.v[2, 0] == f.v[0, 0]
+    assert [f.plant_model(i).name for i in range(3)] == ["ardupilot_guided", "ardupilot", "ardupilot_guided"]
 
 
 def test_position_noise_is_seeded_and_reported_only():

@@ -25,6 +25,18 @@ pytestmark = pytest.mark.network
 SPEEDUP = 4.0
 
 
+
+def _plant_speed(model, seconds: float) -> float:
+    """North speed a plant reaches from rest under 1 m/s² north for ``seconds``."""
+    import numpy as np
+
+    from swarmgcs.core.dynamics import plant_init, plant_step
+
+    s = plant_init(np.zeros((1, 3)), np.zeros((1, 3)), model, 0.01)
+    for _ in range(int(round(seconds / 0.01))):
+        s, _ = plant_step(s, model, np.array([[1.0, 0.0, 0.0]]), 0.01)
+    return float(s.v[0, 0])
+
 async def _wait_for(pred, timeout_wall_s: float, period_s: float = 0.05) -> bool:
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout_wall_s:
@@ -100,8 +112,11 @@ async def _fly(personality: Personality) -> None:
             dt = bridge.now_s - t0
             await offboard.set_acceleration_ned(AccelerationNed(0.0, 0.0, 0.0))
             dv = ap.velocity_m[0] - v0
-            assert 0.7 * dt <= dv <= 1.05 * dt  # accelerated at ~1 m/s² (setpoint latency aside)
-            assert ap.position_m[0] - x0 > 0.3 * dt * dt
+            # Accelerated as the vehicle's plant does under 1 m/s² for dt (setpoint latency
+            # aside): ~dt on ArduPilot's drag-free GUIDED fit, ~1 m/s on PX4 SIH's (drag 1 /s).
+            want = _plant_speed(bridge.sim.fleet.plant_model(0), dt)
+            assert 0.7 * want <= dv <= 1.05 * want
+            assert ap.position_m[0] - x0 > 0.3 * want * dt  # and moved north meanwhile
 
             pv = await tel.position_velocity_ned()  # moving: MAVSDK's sample lags a little
             assert pv.velocity.north_m_s == pytest.approx(ap.velocity_m[0], abs=0.5)

@@ -168,12 +168,16 @@ def test_px4_auto_disarms_if_armed_and_never_takes_off():
     assert not d.vehicle().armed
 
 
-def test_acceleration_lag_tau_shapes_the_response():
-    d = Driver(replace(px4_cfg(), dynamics=DynamicsConfig(tau_s=0.3)))
+def test_px4_plant_delay_and_lag_shape_the_response():
+    """The default plant is PX4 SIH's fit: 0.13 s delay, then a 0.06 s lag (gain 1.03)."""
+    d = Driver(px4_cfg())
     _px4_offboard(d)
     d.run(2.0, every=lambda: d.accel((0, 0, -1.0)))  # climbing: now airborne
+    d.run(1.0, every=lambda: d.accel((0, 0, 0.0)), every_s=0.01)
+    f = d.sim.fleet
     t0 = d.sim.now_s
-    d.run(0.3, every=lambda: d.accel((2.0, 0, -1.0)), every_s=0.01)
-    a_north = d.sim.fleet.a[0, 0]
-    assert d.sim.now_s - t0 == pytest.approx(0.3)
-    assert a_north == pytest.approx(2.0 * (1 - math.exp(-1.0)), abs=0.05)
+    d.run(0.12, every=lambda: d.accel((2.0, 0, 0.0)), every_s=0.01)
+    assert abs(f.a[0, 0] + f.v[0, 0]) < 0.05  # not arrived yet (drag 1 /s on the residual v)
+    d.run(0.07, every=lambda: d.accel((2.0, 0, 0.0)), every_s=0.01)
+    assert d.sim.now_s - t0 == pytest.approx(0.19)
+    assert f.a[0, 0] + f.v[0, 0] == pytest.approx(2.0 * 1.03 * (1 - math.exp(-1.0)), abs=0.1)

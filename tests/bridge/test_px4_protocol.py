@@ -7,6 +7,8 @@ import struct
 
 import pytest
 
+from sitl_bridge.config import DynamicsConfig
+
 from sitl_bridge.mav import mavlink as M
 
 from .helpers import ACCEL_ONLY, Driver, px4_cfg, px4_cm
@@ -59,7 +61,9 @@ def test_offboard_while_disarmed_accepted_but_arming_needs_stream():
 
 
 def test_zero_acceleration_hovers_negative_z_climbs():
-    d = Driver(px4_cfg())
+    # The semantics on the ideal point mass (½·a·t² exactly); PX4 SIH's delay and drag are
+    # checked against the real recording in test_replay_real_sitl.
+    d = Driver(px4_cfg(dynamics=DynamicsConfig(plant="ideal")))
     offboard_armed(d)
     d.run(1.0, every=lambda: d.accel((0, 0, 0)))
     assert d.vehicle().landed and d.vehicle().position_m[2] == 0.0  # zero accel: no lift-off
@@ -139,7 +143,9 @@ def test_offboard_loss_default_reports_posctl_descends_and_lands():
     d = Driver(px4_cfg())
     offboard_armed(d, climb_to_m=3.0)
     d.accel((0, 0, 0))
-    msgs = d.run(2.0)
+    # 1 s to the failsafe, then the descent's speed loop (1/3 s time constant) behind the
+    # plant's 0.08 s vertical delay + lag: settled within 5 % 1.5 s after the failsafe.
+    msgs = d.run(2.5)
     ap = d.vehicle()
     assert ap.mode_name == "POSCTL"
     assert d.last("HEARTBEAT", msgs).system_status == M.MAV_STATE_CRITICAL

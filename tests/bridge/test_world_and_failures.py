@@ -142,10 +142,10 @@ def test_hitting_the_ground_hard_crashes_but_landing_does_not():
         3.0,
         every=lambda: d.send(
             M.MAVLink_set_position_target_local_ned_message(
-                0, 1, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, 0, 0, 3.0, 0, 0
+                0, 1, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, 0, 0, 8.0, 0, 0
             )
         ),
-    )  # 3 m/s² down, no flare
+    )  # 8 m/s² down, no flare (PX4 SIH drag 1 /s caps the sink at a/drag: 3 m/s² stops at 3 m/s)
     assert ap.crashed and ap.crash_reason.startswith("the ground at")
     d2 = Driver(px4_cfg())
     _takeoff_offboard(d2, 1, 3.0)
