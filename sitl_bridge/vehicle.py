@@ -123,6 +123,13 @@ class Fleet:
         vl = v + acc * lead
         return (float(pl[0]), float(pl[1]), float(pl[2])), (float(vl[0]), float(vl[1]), float(vl[2]))
 
+    def hold_pipeline(self, i: int, u: Array) -> None:
+        """Vehicle i's plant as if it had held setpoint ``u`` for ever (a replay's start)."""
+        u = np.asarray(u, float)
+        self._queue[i] = u
+        self._rate[i] = u
+        self._lagged[i] = u
+
     # ------------------------------------------------------------------ step
     def step(self, dt_s: float) -> Array:
         """Advance one step with ``self.a_cmd`` / ``self.thrust``; returns touchdown speeds
@@ -130,14 +137,21 @@ class Fleet:
         thrust = self.thrust
         lifting = thrust & (self.a_cmd[:, 2] > 1e-9)
         stay = self.landed & ~lifting
-        p_next = np.empty_like(self.p)
-        v_next = np.empty_like(self.v)
-        acc = np.empty_like(self.a)
-        for model, ix in self._groups:
-            state = PlantState(self.p[ix], self.v[ix], self._queue[ix], self._rate[ix], self._lagged[ix])
-            state, a = plant_step(state, model, self.a_cmd[ix], dt_s, self._wind)
-            p_next[ix], v_next[ix], acc[ix] = state.p, state.v, a
-            self._queue[ix], self._rate[ix], self._lagged[ix] = state.queue, state.rate, state.lagged
+        if len(self._groups) == 1:  # the common case: one model, the whole fleet in one call
+            model = self._groups[0][0]
+            state = PlantState(self.p, self.v, self._queue, self._rate, self._lagged)
+            state, acc = plant_step(state, model, self.a_cmd, dt_s, self._wind)
+            p_next, v_next = state.p, state.v
+            self._queue, self._rate, self._lagged = state.queue, state.rate, state.lagged
+        else:
+            p_next = np.empty_like(self.p)
+            v_next = np.empty_like(self.v)
+            acc = np.empty_like(self.a)
+            for model, ix in self._groups:
+                state = PlantState(self.p[ix], self.v[ix], self._queue[ix], self._rate[ix], self._lagged[ix])
+                state, a = plant_step(state, model, self.a_cmd[ix], dt_s, self._wind)
+                p_next[ix], v_next[ix], acc[ix] = state.p, state.v, a
+                self._queue[ix], self._rate[ix], self._lagged[ix] = state.queue, state.rate, state.lagged
         falling = ~thrust
         if falling.any():
             # Motors off: free fall, not limited by any autopilot; the pipeline forgets.
@@ -148,17 +162,21 @@ class Fleet:
             self._queue[falling] = 0.0
             self._rate[falling] = 0.0
             self._lagged[falling] = 0.0
-        p_next[stay] = self.p[stay]
-        v_next[stay] = 0.0
-        acc[stay] = 0.0
+        if stay.any():
+            p_next[stay] = self.p[stay]
+            v_next[stay] = 0.0
+            acc[stay] = 0.0
         below = (p_next[:, 2] < self.ground_z) | (
             (p_next[:, 2] <= self.ground_z) & (v_next[:, 2] <= 0.0)
         )
-        touch = below & ~stay
-        impact = np.where(touch, np.maximum(0.0, -v_next[:, 2]), 0.0)
-        p_next[below, 2] = self.ground_z[below]
-        v_next[below] = 0.0
-        acc[below] = 0.0
+        if below.any():
+            touch = below & ~stay
+            impact = np.where(touch, np.maximum(0.0, -v_next[:, 2]), 0.0)
+            p_next[below, 2] = self.ground_z[below]
+            v_next[below] = 0.0
+            acc[below] = 0.0
+        else:
+            impact = np.zeros(self.n)
         self.p, self.v, self.a = p_next, v_next, acc
         self.landed = stay | below
         self.steps += 1

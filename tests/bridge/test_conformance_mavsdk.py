@@ -120,7 +120,7 @@ async def _fly(personality: Personality) -> None:
 
             pv = await tel.position_velocity_ned()  # moving: MAVSDK's sample lags a little
             assert pv.velocity.north_m_s == pytest.approx(ap.velocity_m[0], abs=0.5)
-            assert pv.velocity.north_m_s > 2.0
+            assert pv.velocity.north_m_s > 0.5 * want  # moving north in the telemetry too
 
             await offboard.set_acceleration_ned(AccelerationNed(-1.0, 0.0, 0.0))
             assert await _wait_for(lambda: ap.velocity_m[0] < 0.1, 10.0, 0.005)
