@@ -56,8 +56,9 @@ def test_full_mission_through_the_obstacles_lands_every_vehicle(mission, persona
     m = flight_metrics(r.trajectory, f.world, r.reached_goal, r.formation_time_s, 0.0)
     assert m["collisions"]["total"] == 0 and m["min_obstacle_clearance_m"] >= 0.2
     assert m["setpoint_rate_hz"] <= 10.0
-    sim = simulate(mission, 42).metrics
-    assert abs(m["formation_error_p50_m"] - sim["formation_error_p50_m"]) <= 0.25 * sim["formation_error_p50_m"]
+    # the simulator on the same plant (issue 11: within 15 %)
+    sim = simulate(mission, 42, plant=mission.plant_name(personality)).metrics
+    assert abs(m["formation_error_p50_m"] - sim["formation_error_p50_m"]) <= 0.15 * sim["formation_error_p50_m"]
 
 
 def test_silent_url_fails_with_one_line_naming_it(clear_mission):
