@@ -57,6 +57,9 @@ TAU_GRID_S = np.array([0.005, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.08, 0.
 JERK_GRID_MPS3 = np.array([np.inf, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0,
                            25.0, 30.0, 40.0])
 
+#: the axes (NED indices) of each fit group: N and E jointly, or one axis alone
+GROUP_AXES = {"horizontal": (0, 1), "vertical": (2,), "N": (0,), "E": (1,), "D": (2,)}
+
 #: SET_POSITION_TARGET_LOCAL_NED type_mask bits
 _ACCEL_BITS = 0x1C0
 _FORCE_BIT = 0x200
@@ -94,6 +97,10 @@ class Series:
     sp_ok: NDArray[np.bool_] | None = None
     active: list[tuple[float, float]] | None = None
     name: str = ""
+    selection: str = ""  #: what the loader selected, in words
+    #: per ``active`` interval, the axes (NED indices) its windows are fitted on (``None``: all);
+    #: a recording's step run excites one axis, and the others only add noise
+    active_axes: list[tuple[int, ...]] | None = None
 
 
 def clock_map(t_recv: Array, t_vehicle: Array):
@@ -139,7 +146,8 @@ def split_boots(s: Series, reset_s: float = 1.0) -> list[Series]:
         t_hi = tr[b] if b < len(o) else np.inf
         ks = (s.sp_t >= t_lo) & (s.sp_t < t_hi)
         out.append(Series(s.sp_t[ks], s.sp_a[ks], s.lp_t[idx], s.lp_p[idx], s.lp_v[idx], s.lp_boot[idx],
-                          None if s.sp_ok is None else s.sp_ok[ks], s.active, f"{s.name}#{len(out)}"))
+                          None if s.sp_ok is None else s.sp_ok[ks], s.active, f"{s.name}#{len(out)}",
+                          s.selection, s.active_axes))
     return out
 
 
@@ -198,6 +206,7 @@ class Window:
     fit_from: int  #: first row used in the sums (after burn-in)
     fit_to: int  #: one past the last row used
     ts: Array | None = None  #: the telemetry's sample times in the window (vehicle time)
+    axes: tuple[int, ...] = (0, 1, 2)  #: the axes (NED indices) this window is fitted on
 
 
 def measured_like(X: Array, t: Array, ts: Array | None, dt: float = DT_S) -> Array:
@@ -278,17 +287,23 @@ def windows_of(s: Series, dt: float = DT_S, max_gap_s: float = 0.5, lp_gap_s: fl
         np.add.at(diff, hi, -1)
         streamed = np.cumsum(diff[:-1]) > 0
     usable = streamed & cover
-    if s.active is not None:
-        act = np.zeros(len(grid), bool)
-        for a0, a1 in s.active:
-            v0, v1 = h2v(np.array([a0, a1], float))
-            act |= (grid >= v0) & (grid < v1)
-        usable &= act
     u_all = _held_at_midpoints(sp_t, sp_a, grid, dt)
     out = []
     burn = int(round(burn_in_s / dt))
     tail = int(math.ceil(3 * SMOOTH_S / dt))
-    for a, b in _intervals(usable):
+    # each active interval on its own (its axes): the fit covers the interval, the burn-in comes
+    # from just before it and the smoothing's reach from just after, where setpoints were streamed
+    if s.active is None:
+        parts = [(usable, (0, 1, 2))]
+    else:
+        axes_of = s.active_axes or [(0, 1, 2)] * len(s.active)
+        masks: dict[tuple[int, ...], NDArray[np.bool_]] = {}
+        for (a0, a1), axes in zip(s.active, axes_of):
+            v0, v1 = h2v(np.array([a0, a1], float))
+            m = masks.setdefault(tuple(axes), np.zeros(len(grid), bool))
+            m |= (grid >= v0 - burn * dt - 1e-9) & (grid < v1 + tail * dt)
+        parts = [(usable & m, axes) for axes, m in masks.items()]  # touching intervals merge
+    for a, b, axes in [(a, b, ax) for m, ax in parts for a, b in _intervals(m)]:
         if (b - a) - burn - tail < int(round(min_fit_s / dt)):
             continue
         # a little telemetry either side for the derivative and the smoothing
@@ -298,7 +313,7 @@ def windows_of(s: Series, dt: float = DT_S, max_gap_s: float = 0.5, lp_gap_s: fl
         aa = gsmooth(np.gradient(vv, dt, axis=0), dt)
         sl = slice(a - pa, b - pa)
         ts = tvs[(tvs >= grid[a]) & (tvs <= grid[b - 1])]
-        out.append(Window(s.name, tt[sl], u_all[a:b], vv[sl], aa[sl], burn, (b - a) - tail, ts))
+        out.append(Window(s.name, tt[sl], u_all[a:b], vv[sl], aa[sl], burn, (b - a) - tail, ts, axes))
     return out
 
 
@@ -320,12 +335,15 @@ class AxisFit:
     rmse_mps2: dict[str, float]
     n_samples: int
     alternatives: dict[str, dict[str, float]] = field(default_factory=dict)
+    per_axis: dict[str, AxisFit] = field(default_factory=dict)  #: a joint fit: each axis alone
+    weights: dict[str, float] = field(default_factory=dict)  #: a joint fit: each axis's weight
 
     def as_dict(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in ("group", "delay_s", "tau_s", "gain", "drag_per_s",
                                             "drag_quad_per_m", "intercept_mps2", "r2", "rmse_mps2",
-                                            "n_samples", "alternatives")}
+                                            "n_samples", "alternatives", "weights")}
         d["jerk_mps3"] = None if math.isinf(self.jerk_mps3) else self.jerk_mps3
+        d["per_axis"] = {k: f.as_dict() for k, f in self.per_axis.items()}
         return d
 
 
@@ -340,16 +358,28 @@ class _Sums:
         self.zy = np.zeros(nz)
         self.yy = 0.0
         self.n = 0
+        self.x1 = np.zeros((nd, nc))  # Σx, Σz, Σy (uncentred): the mean intercept afterwards
+        self.z1 = np.zeros(nz)
+        self.y1 = 0.0
 
     def __iadd__(self, o: _Sums) -> _Sums:
-        for k in ("xx", "xz", "xy", "zz", "zy"):
+        for k in ("xx", "xz", "xy", "zz", "zy", "x1", "z1"):
             setattr(self, k, getattr(self, k) + getattr(o, k))
         self.yy += o.yy
+        self.y1 += o.y1
         self.n += o.n
         return self
 
+    def scaled(self, w: float) -> _Sums:
+        """These statistics weighted by ``w`` (``n`` too: the mean intercept is weighted)."""
+        out = _Sums(*self.xz.shape)
+        for k in ("xx", "xz", "xy", "zz", "zy", "x1", "z1", "yy", "y1"):
+            setattr(out, k, getattr(self, k) * w)
+        out.n = self.n * w
+        return out
 
-def _axis_sums(w: Window, i: int, vertical: bool, delays: Array, taus: Array, jerks: Array,
+
+def _axis_sums(w: Window, i: int, centre: bool, delays: Array, taus: Array, jerks: Array,
                dt: float) -> _Sums:
     """Statistics of axis ``i`` of window ``w``. Regressors z: −v, −v|v| (smoothed like the data),
     then a constant; horizontal windows are centred instead (one intercept per window)."""
@@ -365,7 +395,8 @@ def _axis_sums(w: Window, i: int, vertical: bool, delays: Array, taus: Array, je
     nds = np.round(delays / dt).astype(int)
     S = _Sums(len(nds), X.shape[1], 3)
     n = a1 - a0
-    if not vertical:  # centre: one intercept per window (absorbs wind and drift)
+    S.y1, S.z1 = float(y.sum()), Z.sum(0)
+    if centre:  # one intercept per window (absorbs wind, drift, a bias that wanders)
         y = y - y.mean()
         Z = Z - Z.mean(0)
         Z[:, 2] = 0.0
@@ -382,7 +413,8 @@ def _axis_sums(w: Window, i: int, vertical: bool, delays: Array, taus: Array, je
     for k, nd in enumerate(nds):
         lo, hi = a0 - nd, a1 - nd
         S.xx[k] = c2[hi] - c2[lo]
-        if not vertical:  # centred x: Σx² − n·mean²; y and z are centred, so x·y, x·z need no more
+        S.x1[k] = c1[hi] - c1[lo]
+        if centre:  # centred x: Σx² − n·mean²; y and z are centred, so x·y, x·z need no more
             S.xx[k] -= (c1[hi] - c1[lo]) ** 2 / n
         S.xy[k] = P[:, k, 0]
         S.xz[k] = P[:, k, 1:]
@@ -426,12 +458,19 @@ def _sse_at(S: _Sums, k: int, c: int, coef: Array, zsel: list[int]) -> float:
 def fit_group(windows: Sequence[Window], group: str, dt: float = DT_S,
               delays: Array = DELAY_GRID_S, taus: Array = TAU_GRID_S, jerks: Array = JERK_GRID_MPS3,
               allow_quad: bool | None = None, jerk_gain: float = 0.01, quad_gain: float = 0.05,
-              max_accel_mps2: float = math.inf) -> AxisFit:
-    """Fit one axis group over ``windows``: ``"horizontal"`` (N, E jointly) or ``"vertical"`` (D).
-    Windows commanding more than ``max_accel_mps2`` on the group's axes are left out (large
-    steps bring in limits the model does not have: sysid fitted amplitudes ≤ 2 m/s²)."""
-    vertical = group == "vertical"
-    axes = (2,) if vertical else (0, 1)
+              max_accel_mps2: float = math.inf, centre: bool = True, weighted: bool = True) -> AxisFit:
+    """Fit one axis group over ``windows``: ``"horizontal"`` (N, E jointly), ``"vertical"`` (D),
+    or one axis alone (``"N"``, ``"E"``, ``"D"``). A window counts for the axes in its ``axes``.
+    Windows commanding more than ``max_accel_mps2`` on an axis they are fitted on are left out
+    there (large steps bring in limits the model does not have: sysid fitted amplitudes ≤ 2).
+
+    ``centre``: one intercept per window and axis (wind, estimator drift, PX4's hover-thrust
+    estimate moving between runs), else one constant; ``intercept_mps2`` is the mean intercept
+    either way (vertical: the bias). ``weighted``: a joint fit weights each axis by the inverse
+    of its residual variance when fitted alone (PX4's E estimate is 3× noisier than N: unweighted
+    it pulls the joint fit); the fits of each axis alone are in ``per_axis``."""
+    vertical = group in ("vertical", "D")
+    axes = GROUP_AXES[group]
     if allow_quad is None:
         allow_quad = not vertical
     delays = np.asarray(delays, float)
@@ -439,18 +478,38 @@ def fit_group(windows: Sequence[Window], group: str, dt: float = DT_S,
     taus = np.asarray(taus, float)
     delays = delays[np.round(delays / dt).astype(int) * dt <= 0.5 + 1e-9]
     per_axis = {i: _Sums(len(delays), len(jerks) * len(taus), 3) for i in axes}
-    windows = [w for w in windows if np.abs(w.u[:, list(axes)]).max(initial=0.0) <= max_accel_mps2]
     for w in windows:
         if w.fit_from < int(round(delays.max() / dt)):
             raise ValueError("burn-in shorter than the longest delay of the grid")
         for i in axes:
-            per_axis[i] += _axis_sums(w, i, vertical, delays, taus, jerks, dt)
-    S = _Sums(len(delays), len(jerks) * len(taus), 3)
-    for i in axes:
-        S += per_axis[i]
-    if S.n == 0:
+            if i in w.axes and np.abs(w.u[w.fit_from:w.fit_to, i]).max(initial=0.0) <= max_accel_mps2:
+                per_axis[i] += _axis_sums(w, i, centre, delays, taus, jerks, dt)
+    per_axis = {i: S for i, S in per_axis.items() if S.n > 0}
+    if not per_axis:
         raise ValueError(f"no {group} data to fit: no window of streamed acceleration setpoints")
-    base = [2] if vertical else []
+    kw: dict[str, Any] = dict(delays=delays, taus=taus, jerks=jerks, allow_quad=allow_quad,
+                              jerk_gain=jerk_gain, quad_gain=quad_gain, centre=centre)
+    if len(per_axis) == 1:
+        return _fit_sums(next(iter(per_axis.values())), per_axis, group, **kw)
+    alone = {i: _fit_sums(S, {i: S}, _LABELS[i], **kw) for i, S in per_axis.items()}
+    wts = {i: 1.0 / max(alone[i].rmse_mps2[_LABELS[i]] ** 2, 1e-12) if weighted else 1.0 for i in per_axis}
+    S = _Sums(len(delays), len(jerks) * len(taus), 3)
+    for i, Si in per_axis.items():
+        S += Si.scaled(wts[i])
+    fit = _fit_sums(S, per_axis, group, **kw)
+    fit.per_axis = {_LABELS[i]: f for i, f in alone.items()}
+    fit.weights = {_LABELS[i]: round(wts[i] / max(wts.values()), 4) for i in per_axis}
+    return fit
+
+
+_LABELS = {0: "N", 1: "E", 2: "D"}
+
+
+def _fit_sums(S: _Sums, per_axis: dict[int, _Sums], group: str, delays: Array, taus: Array, jerks: Array,
+              allow_quad: bool, jerk_gain: float, quad_gain: float, centre: bool) -> AxisFit:
+    """The grid search and model choice on summed statistics ``S``; R² and RMSE per axis from
+    ``per_axis`` (unweighted)."""
+    base = [] if centre else [2]
     lin, quad = [0, *base], [0, 1, *base]
     col_jerk = np.tile(jerks, len(taus))
     col_tau = np.repeat(taus, len(jerks))
@@ -485,15 +544,17 @@ def fit_group(windows: Sequence[Window], group: str, dt: float = DT_S,
     names = {0: "drag", 1: "quad", 2: "bias"}
     vals = {names[z]: float(coef[j + 1]) for j, z in enumerate(zsel)}
     r2, rmse = {}, {}
-    labels = {0: "N", 1: "E", 2: "D"}
-    for i in axes:
-        Si = per_axis[i]
+    for i, Si in per_axis.items():
         sse_i = _sse_at(Si, k, c, coef, zsel)
-        r2[labels[i]] = round(1.0 - sse_i / Si.yy, 4) if Si.yy > 0 else float("nan")
-        rmse[labels[i]] = round(math.sqrt(max(sse_i, 0.0) / Si.n), 4)
+        r2[_LABELS[i]] = round(1.0 - sse_i / Si.yy, 4) if Si.yy > 0 else float("nan")
+        rmse[_LABELS[i]] = round(math.sqrt(max(sse_i, 0.0) / Si.n), 4)
+    if "bias" in vals:
+        icpt = vals["bias"]
+    else:  # the mean of the per-window intercepts: mean(y − gain·x − Σ coef·z)
+        icpt = (S.y1 - coef[0] * S.x1[k, c] - sum(coef[j + 1] * S.z1[z] for j, z in enumerate(zsel))) / S.n
     return AxisFit(group, float(delays[k]), float(col_jerk[c]), float(col_tau[c]), float(coef[0]),
-                   vals.get("drag", 0.0), vals.get("quad", 0.0), vals.get("bias", 0.0), r2, rmse, int(S.n),
-                   alts)
+                   vals.get("drag", 0.0), vals.get("quad", 0.0), float(icpt), r2, rmse,
+                   int(sum(Si.n for Si in per_axis.values())), alts)
 
 
 @dataclass
@@ -580,28 +641,60 @@ def _read_csv(path: str) -> dict[str, Array]:
     return out
 
 
-def load_recording(folder: str, run_names: Sequence[str] | None = None) -> Series:
+#: runs of a recording folder that excite the plant open loop (scripted setpoints, no feedback)
+EXCITATION_RUNS = ("step", "saturation")
+
+
+def load_recording(folder: str, run_names: Sequence[str] | None = None,
+                   max_amplitude: float | None = 2.0, pad_s: float = 0.5) -> Series:
     """A recording folder in the shared layout (``raw/setpoints.csv[.gz]``,
     ``raw/local_position_ned.csv[.gz]``, ``runs.json``). Setpoints there are all type_mask
-    0x0C3F. The fit uses the runs named in ``run_names`` (default: every run but take-off and
-    landing)."""
+    0x0C3F.
+
+    The fit uses the runs named in ``run_names``; by default the open-loop excitation runs
+    (:data:`EXCITATION_RUNS`) if there are any, else every run but take-off and landing
+    (``["all"]`` asks for that too). Runs with an ``amplitude`` above ``max_amplitude`` are left
+    out (``None``: none; the default 2 m/s² is sysid's ``amp_le_2``: larger steps reach limits
+    the model does not have). A run with an ``axis`` is fitted on that axis only, from
+    ``pad_s`` before its first setpoint to ``pad_s`` after its last segment (sysid's windows);
+    the model is primed on the setpoints before that. Without runs.json: the whole flight."""
     import json
     import os
 
     sp = _read_csv(os.path.join(folder, "raw", "setpoints.csv"))
     lp = _read_csv(os.path.join(folder, "raw", "local_position_ned.csv"))
-    active = None
+    active = axes = None
+    selection = "the whole recording (no runs.json)"
     runs_path = os.path.join(folder, "runs.json")
     if os.path.exists(runs_path):
         with open(runs_path) as f:
-            runs = json.load(f)
-        active = [(r["t_start"], r["t_end"]) for r in runs if "t_end" in r
-                  and (r["name"] in run_names if run_names else r["name"] not in GROUND_RUNS)]
+            runs = [r for r in json.load(f) if "t_end" in r]
+        names = {r["name"] for r in runs}
+        if run_names and list(run_names) != ["all"]:
+            want = set(run_names)
+        elif not run_names and names & set(EXCITATION_RUNS):
+            want = names & set(EXCITATION_RUNS)
+        else:
+            want = names - set(GROUND_RUNS)
+        picked = [r for r in runs if r["name"] in want]
+        chosen = [r for r in picked if max_amplitude is None or r.get("amplitude", 0.0) <= max_amplitude + 1e-9]
+        active, axes = [], []
+        for r in chosen:
+            if "t_cmd0" in r and r.get("segments"):
+                active.append((r["t_cmd0"] - pad_s, r["t_cmd0"] + r["segments"][-1][1] + pad_s))
+            else:
+                active.append((r["t_start"], r["t_end"]))
+            axes.append(("NED".index(r["axis"]),) if r.get("axis") in ("N", "E", "D") else (0, 1, 2))
+        n_open = sum(r["name"] in EXCITATION_RUNS for r in chosen)
+        selection = (f"{len(chosen)} of {len(runs)} runs ({', '.join(sorted({r['name'] for r in chosen}))}"
+                     + (f"; amplitude ≤ {max_amplitude:g} m/s², {len(picked) - len(chosen)} larger left out"
+                        if len(picked) > len(chosen) else "")
+                     + f"), {n_open} of them open-loop excitation")
     mask = sp.get("type_mask")
     return Series(sp["t_s"], np.stack([sp["afx"], sp["afy"], sp["afz"]], 1), lp["t_s"],
                   np.stack([lp[c] for c in "xyz"], 1), np.stack([lp["v" + c] for c in "xyz"], 1),
                   lp.get("t_vehicle_s"), None if mask is None else accel_used(mask), active,
-                  os.path.basename(os.path.normpath(folder)))
+                  os.path.basename(os.path.normpath(folder)), selection, axes)
 
 
 def load_tlog(path: str, sysid: int | None = None) -> Series:
