@@ -218,3 +218,75 @@ def test_fit_recovers_the_emulators_plant_from_its_flights_tlogs(mission, monkey
     _assert_recovers(want, fit.model, jerk=False, what="emulator flight")
     assert math.isinf(fit.model.jerk_mps3[0]) == math.isinf(want.jerk_mps3[0])
     assert fit.model.bias_mps2[2] == pytest.approx(want.bias_mps2[2], abs=0.01)
+
+
+# -- (c) the real-SITL recordings: sysid's own fit, reproduced -------------------------------------
+
+REAL_SITL = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "real-sitl"
+#: ArduPilot's velocity loop cancels the drag (sysid: 0.035–0.046 /s): 5 % of that is 0.002 /s,
+#: below what the steps determine (0.008 /s is 0.03 m/s² at the steps' 4 m/s, under half the
+#: 0.07 m/s² RMSE; sysid's own windows with setpoints held from grid-step midpoints already move
+#: it 7 %). Drag agrees within 5 % or this, whichever is larger.
+DRAG_ABS_PER_S = 0.01
+
+
+def _check_against_sysid(folder_name: str) -> None:
+    """The folder's default selection (open-loop steps ≤ 2 m/s², each on its own axis: sysid's
+    ``amp_le_2`` runs), fitted with sysid's model (linear drag), agrees with ``summary.json``'s
+    ``axis_fit.<axis>.amp_le_2`` per axis: delay within 0.01 s, τ within 0.02 s, gain and drag
+    within 5 % (drag: or 0.01 /s, see :data:`DRAG_ABS_PER_S`), rate limit within 25 %."""
+    import json
+
+    from swarmgcs.sim.plant_fit import load_recording
+
+    folder = REAL_SITL / folder_name
+    if not (folder / "summary.json").exists() or not (folder / "raw").is_dir():
+        pytest.fail(f"real-SITL recording missing: {folder} (summary.json and raw/ are needed; the shared "
+                    "reference data lives beside the worktree in shared/reference/real-sitl)")
+    want = json.loads((folder / "summary.json").read_text())["axis_fit"]
+    series = load_recording(str(folder))
+    fit = fit_plant(series, allow_quad=False)
+    got = {"N": fit.horizontal.per_axis["N"], "E": fit.horizontal.per_axis["E"], "D": fit.vertical}
+    bad = []
+    for ax, f in got.items():
+        w = want[ax]["amp_le_2"]
+        jw = math.inf if w["jerk_mps3"] is None else w["jerk_mps3"]
+        checks = [("delay_s", f.delay_s, w["delay_s"], abs(f.delay_s - w["delay_s"]) <= 0.01 + 1e-9),
+                  ("tau_s", f.tau_s, w["tau_s"], abs(f.tau_s - w["tau_s"]) <= 0.02 + 1e-9),
+                  ("gain", f.gain, w["gain"], _close(f.gain, w["gain"], rel=0.05)),
+                  ("drag_per_s", f.drag_per_s, w["drag_per_s"],
+                   _close(f.drag_per_s, w["drag_per_s"], rel=0.05, abs_=DRAG_ABS_PER_S)),
+                  ("jerk_mps3", f.jerk_mps3, jw, _close(f.jerk_mps3, jw, rel=0.25))]
+        bad += [f"{ax} {name}: fitted {g:.4g}, sysid {s:.4g}" for name, g, s, ok in checks if not ok]
+    assert not bad, f"{folder_name} ({series.selection}): " + "; ".join(bad)
+    # the joint horizontal fit leans on the quieter axis and stays within the two axes' values
+    h = fit.horizontal
+    for name in ("gain", "drag_per_s"):
+        lo, hi = sorted((getattr(got["N"], name), getattr(got["E"], name)))
+        assert lo - 1e-9 <= getattr(h, name) <= hi + 1e-9, f"joint {name} {getattr(h, name)} outside N/E [{lo}, {hi}]"
+
+
+def test_fit_of_px4_sih_steps_agrees_with_sysid():
+    """PX4 SIH ran at 0.976× the wall clock (0.85× in places): vehicle time, the clock map and
+    the step windows must all line up for the fit to agree."""
+    _check_against_sysid("px4-sih-1.16")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("folder", ["arducopter-4.7-dev", "arducopter-4.7-dev-guid-options-48"])
+def test_fit_of_ardupilot_steps_agrees_with_sysid(folder):
+    _check_against_sysid(folder)
+
+
+def test_open_loop_share_tells_steps_from_a_closed_loop():
+    from swarmgcs.sim.plant_fit import Window, open_loop_s
+
+    t = np.arange(0.0, 10.0, 0.01)
+    step = np.zeros((len(t), 3))
+    step[(t >= 1.0) & (t < 3.0), 0] = 1.0
+    step[(t >= 3.0) & (t < 5.0), 0] = -1.0  # then zeros: the step's return counts too
+    loop = np.stack([0.3 * np.sin(2 * t), np.zeros_like(t), np.zeros_like(t)], 1)
+    w = lambda u: Window("x", t, u, np.zeros_like(u), np.zeros_like(u), 0, len(t))  # noqa: E731
+    assert open_loop_s(w(step)) == pytest.approx(9.0, abs=0.02)
+    assert open_loop_s(w(loop)) == 0.0
+    assert open_loop_s(w(np.zeros((len(t), 3)))) == 0.0

@@ -16,13 +16,19 @@ any flight:
   setpoint counts if its type_mask uses the acceleration (bits 6–8 clear, force bit 9 clear) in a
   NED-aligned local frame (``MAV_FRAME_LOCAL_NED``/``LOCAL_OFFSET_NED``); a window ends at a gap
   longer than ``max_gap_s``, at any other setpoint, at a telemetry gap, or outside the caller's
-  ``active`` intervals (e.g. armed and in the air). The first ``burn_in_s`` of each window only
-  primes the model (its state before the window is unknown).
+  ``active`` intervals (e.g. armed and in the air; a recording's runs, each with the axes it
+  excites). The ``burn_in_s`` before each interval (if streamed) only primes the model.
 * **Model** per axis: ``a = gain·lag_τ(rate_J(delay_d(u))) − drag·v − quad·v|v| + c`` — a grid
   over delay (0–0.30 s, the grid step), rate (jerk) limit (none or 1.5–40 m/s³) and τ, least
   squares for gain, drag (and the quadratic drag, horizontal) and the intercept at every grid
-  point. Horizontal N and E share one fit (the plant is isotropic) with one intercept per window
-  and axis (wind, estimator drift); the vertical intercept is one constant, the bias.
+  point, with one intercept per window and axis (wind, estimator drift, PX4's hover-thrust
+  estimate moving between runs; the vertical bias is their mean). Horizontal N and E share one
+  fit (the plant is isotropic), each axis weighted by the inverse of its residual variance when
+  fitted alone (PX4's E estimate is 3× noisier than N's); the fits alone are kept too.
+* **Excitation.** A window is fitted only on the axes it excites where that is known: a
+  recording's step run on its own axis. The other axes there carry a zero command, so they fit
+  only drag to estimator noise: on px4-sih-1.16 they pulled the joint fit to gain 0.96, drag
+  0.93, where sysid's N fit is 1.03, 1.08.
 * **Model choice.** The rate limit is kept only if it lowers the residual by more than
   ``jerk_gain`` (1 %), the quadratic drag only if it lowers it by more than ``quad_gain`` (5 %) with
   both drag terms ≥ 0; a negative linear drag is refitted as none.
@@ -567,6 +573,8 @@ class PlantFit:
     n_windows: int
     fitted_s: float
     series: list[str]
+    open_loop_s: float = 0.0  #: of ``fitted_s``: under piecewise-constant (scripted) setpoints
+    selection: list[str] = field(default_factory=list)  #: what each loader selected
 
     def as_dict(self) -> dict[str, Any]:
         m = self.model
@@ -575,7 +583,8 @@ class PlantFit:
                            "bias_mps2")}
         model["jerk_mps3"] = [None if math.isinf(x) else x for x in m.jerk_mps3]
         return {"model": model, "fit": {"horizontal": self.horizontal.as_dict(), "vertical": self.vertical.as_dict()},
-                "windows": self.n_windows, "fitted_s": round(self.fitted_s, 2), "series": self.series}
+                "windows": self.n_windows, "fitted_s": round(self.fitted_s, 2), "series": self.series,
+                "open_loop_s": round(self.open_loop_s, 2), "selection": self.selection}
 
 
 def _r(x: float, n: int = 4) -> float:
@@ -611,7 +620,27 @@ def fit_plant(series: Series | Sequence[Series], name: str = "fitted", max_gap_s
         raise ValueError("no window of streamed acceleration setpoints with telemetry to fit")
     h = fit_group(wins, "horizontal", **kw)
     z = fit_group(wins, "vertical", **kw)
-    return PlantFit(h, z, to_model(h, z, name), len(wins), sum((w.fit_to - w.fit_from) * DT_S for w in wins), names)
+    return PlantFit(h, z, to_model(h, z, name), len(wins), sum((w.fit_to - w.fit_from) * DT_S for w in wins), names,
+                    sum(open_loop_s(w) for w in wins), [s.selection for s in series if s.selection])
+
+
+def open_loop_s(w: Window, hold_s: float = 0.5, level: float = 0.05) -> float:
+    """Seconds of ``w``'s fitted stretch under scripted, open-loop excitation: the setpoint held
+    unchanged for at least ``hold_s`` and either non-zero (beyond ``level``) or right after such
+    a stretch (a step's return to zero). A closed loop (position hold, formation) moves its
+    setpoint at every update and counts nowhere; hovering on zeros does not excite."""
+    u = w.u[w.fit_from:w.fit_to]
+    if len(u) < 2:
+        return 0.0
+    change = np.concatenate(([True], np.any(np.abs(np.diff(u, axis=0)) > 1e-9, axis=1)))
+    starts = np.flatnonzero(change).tolist() + [len(u)]
+    total, prev_hot = 0, False
+    for a, b in zip(starts[:-1], starts[1:]):
+        hot = bool(np.abs(u[a]).max() > level)
+        if (b - a) * DT_S >= hold_s - 1e-9 and (hot or prev_hot):
+            total += b - a
+        prev_hot = hot and (b - a) * DT_S >= hold_s - 1e-9
+    return total * DT_S
 
 
 # -- loaders -------------------------------------------------------------------------------------
