@@ -28,6 +28,10 @@ tunnel:
 obstacles:
   bands: []                   # Reason: timing benchmark, no obstacles
 
+fly_to:                       # staging and the finish follow a speed-limited reference (issue 11)
+  speed_mps: 1.5              # Reason: as missions/tunnel.yaml (the leader's cruise speed)
+  accel_mps2: 0.5             # Reason: as missions/tunnel.yaml (the leader's ramp)
+
 formation:
   leader_id: 13               # Reason: the grid's centre
   spacing_m: 4.0              # Reason: issue 5 asks for a 5 x 5 grid at 4 m

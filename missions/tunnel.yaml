@@ -86,6 +86,12 @@ leader:
   cruise_speed_mps: 1.5       # Reason: the article's time axes span ~100 s for ~92 m of tunnel.
   accel_mps2: 0.5             # Reason: the reference ramps to cruise in 3 s, far inside a_max.
 
+# Staging and the finish track a reference that moves on the straight leg to the target with a
+# trapezoidal speed profile (issue 11, item 5), not a step of the target; all arrive together.
+fly_to:
+  speed_mps: 1.5              # Reason: leader.cruise_speed_mps: no faster than through the tunnel.
+  accel_mps2: 0.5             # Reason: leader.accel_mps2: 3 s to cruise, far inside a_max and jerk.
+
 trigger:
   delta_base_m: 0.5           # Source: Table 1
   delta_max_m: 3.0            # Source: Table 1

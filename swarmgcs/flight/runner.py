@@ -22,10 +22,11 @@ from numpy.typing import NDArray
 
 from swarmgcs.autopilots import AutopilotStrategy, strategy_for
 from swarmgcs.autopilots.base import CommandSpec, UnsupportedAutopilot
-from swarmgcs.core.aetipc import AetipcParams, aetipc_step, controller_init
+from swarmgcs.core.aetipc import AetipcParams
+from swarmgcs.core.fly_to import FlyToState, fly_to_init, fly_to_step
+from swarmgcs.core.reference import segment_duration_s
 from swarmgcs.core.dynamics import predict_held
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
-from swarmgcs.core.transmission import transmission_init, transmission_step
 from swarmgcs.flight.outcome import FlightError, Outcome
 from swarmgcs.flight.status import SwarmStatus, VehicleStatus
 from swarmgcs.mavlink.codec import mavlink
@@ -519,35 +520,39 @@ class FlightRunner:
 
     def _fly_to(self, targets: Array, timeout_s: float, what: str,
                 until: Callable[[float, Array, Array], bool] | None = None) -> Phase:
-        """Fly every vehicle to a fixed point ``targets`` (N, 3) with the AETIPC law, until each
-        is within 1 m and under 0.5 m/s of it (or, given ``until``, until ``until(t, p, v)``)."""
+        """Fly every vehicle to a fixed point ``targets`` (N, 3): the AETIPC law tracks a reference
+        that moves from where each vehicle is to its target at a limited speed, all arriving
+        together (:mod:`swarmgcs.core.fly_to`, ``fly_to:`` in the mission; issue 11, item 5), until
+        the reference is there and each vehicle within 1 m and under 0.5 m/s of it (or, given
+        ``until``, until ``until(t, p, v)``). The budget is the reference's own duration plus
+        ``timeout_s`` (the whole budget of the step this replaced, so never less)."""
         m = self.mission
-        n = len(self.links)
         params = AetipcParams.from_mission(m)
-        ctrl = controller_init((n,), params)
-        tx = transmission_init((n,))  # its first tick sends to every vehicle
         keep = self._keepalive_s()
         start = self.now_s
+        state: FlyToState | None = None
+        limit_s = timeout_s
         self._streaming[:] = False  # the control loop sends from here on
         for tick in self._control_ticks():
             if tick is None:
                 yield
                 continue
             t, p, v = tick
-            e = targets - p
+            if state is None:  # the references start where the vehicles are (its first tick sends to all)
+                state = fly_to_init(p, targets, m.fly_to, params)
+                limit_s = timeout_s + segment_duration_s(state.plan, m.dt_s)
             if until is not None:
                 if until(t, p, v):
                     return
-            elif (np.linalg.norm(e, axis=1) < _STAGING_TOLERANCE_M).all() and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all():
+            elif (state.reference_arrived and (np.linalg.norm(targets - p, axis=1) < _STAGING_TOLERANCE_M).all()
+                  and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all()):
                 return
-            if t - start > timeout_s:
-                raise FlightError(f"{what} not reached in {timeout_s:g} s")
-            d_obs = np.full(n, np.inf)
-            ctrl, out = aetipc_step(ctrl, e, -v, v, d_obs, t - start, 0.0, params)
-            tx, sent = transmission_step(tx, out.command_mps2, out.fired, t, m.transmission, keep)
-            for i in np.flatnonzero(sent):
-                self._send_setpoint(int(i), tx.held_mps2[i])
-            self._error_m = out.error_m
+            if t - start > limit_s:
+                raise FlightError(f"{what} not reached in {limit_s:g} s")
+            state, out = fly_to_step(state, p, v, t, t - start, params, m.transmission, keep)
+            for i in np.flatnonzero(out.sent):
+                self._send_setpoint(int(i), out.held_mps2[i])
+            self._error_m = out.out.error_m
             yield
 
     def _formation_ticks(self, start_s: float) -> Generator[tuple[float, float, Array, Array] | None, None, None]:

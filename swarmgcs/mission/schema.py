@@ -117,6 +117,20 @@ class LeaderConfig:
 
 
 @dataclass(frozen=True)
+class FlyToConfig:
+    """Point-to-point flight (staging, the finish): the reference's limits (issue 11, item 5;
+    swarmgcs.core.reference). Not in the article, whose swarm starts in formation."""
+
+    # Reason: the leader's cruise speed (leader.cruise_speed_mps): the vehicles fly no faster
+    # from point to point than through the tunnel, speeds at which the tracking law and the
+    # plants are known to settle (ArduPilot's fit: drag 0.43 m/s² there, far inside its tilt).
+    speed_mps: float = param(1.5, gt=0.0)
+    # Reason: the leader's ramp (leader.accel_mps2): 3 s to cruise, far inside a_max and the
+    # 5 m/s³ jerk limit of ArduPilot's open-loop acceleration (0.1 s to reach 0.5 m/s²).
+    accel_mps2: float = param(0.5, gt=0.0)
+
+
+@dataclass(frozen=True)
 class TriggerConfig:
     delta_base_m: float = param(0.5, gt=0.0)  # Table 1 δ_base
     delta_max_m: float = param(3.0, gt=0.0)  # Table 1 δ_max
@@ -351,6 +365,7 @@ class Mission:
     limits: LimitsConfig = LimitsConfig()
     formation: FormationConfig = FormationConfig()
     leader: LeaderConfig = LeaderConfig()
+    fly_to: FlyToConfig = FlyToConfig()
     trigger: TriggerConfig = TriggerConfig()
     impulse: ImpulseConfig = ImpulseConfig()
     gains: GainsConfig = GainsConfig()
