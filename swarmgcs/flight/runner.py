@@ -661,7 +661,9 @@ class FlightRunner:
         for i, (vc, link) in enumerate(zip(self.mission.vehicles, self.links)):
             s = self.strategies[i]
             t = link.telemetry
-            age = link.telemetry_age_s(self.now_s)
+            # A finished runner's clock stops while its link still takes telemetry: a sample newer
+            # than the clock is fresh (age 0), not of negative age.
+            age = max(link.telemetry_age_s(self.now_s), 0.0)
             hb_ok = link.heartbeat_age_s(self.now_s) < 3.0  # MAVSDK's connection timeout
             flags = tuple(f for f, on in (("STALE", math.isfinite(age) and age > limit),
                                           ("LOST", not hb_ok and t.heartbeat_s is not None)) if on)
