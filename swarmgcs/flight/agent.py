@@ -119,9 +119,18 @@ class AgentRunner(FlightRunner):
         return landing_points(self.full, self.world.tunnel)[self.k : self.k + 1]
 
     def _staging(self) -> Phase:
-        yield from super()._staging()
-        self._set_phase("staged")  # hold here until the bus shows every vehicle at its staging point
         staging = np.array([v.staging_m for v in self.full.vehicles], dtype=float)
+        own = staging[self.k : self.k + 1]
+
+        # The others judge this vehicle staged from the bus by position and speed alone; it must
+        # judge itself by the same rule (not also by its fly-to reference's arrival, as the
+        # runner does), or they may see it staged, start the formation and leave it waiting.
+        def staged(t: float, p: Array, v: Array) -> bool:
+            return bool((np.linalg.norm(p - own, axis=1) < _STAGING_TOLERANCE_M).all()
+                        and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all())
+
+        yield from self._fly_to(own, self.mission.autopilot.takeoff_timeout_s, "the staging position", until=staged)
+        self._set_phase("staged")  # hold here until the bus shows every vehicle at its staging point
 
         def everyone_staged(t: float, p: Array, v: Array) -> bool:
             P, V, live, _ = self.swarm_states(t, p, v)
