@@ -88,7 +88,11 @@ def test_the_finish_on_the_ardupilot_plant_arrives_without_overshoot(mission):
 
 
 def test_the_old_step_law_on_the_same_plant_swings_about_the_target(mission):
-    old = _fly(mission, ARDUPILOT, P0, TARGET, 60.0, new=False)
+    # the step law as it flew the real finish: Table 1's gains, no clipped error (issue 11)
+    from dataclasses import replace
+
+    as_flown = replace(mission, gains=replace(mission.gains, k_p=2.0, k_d=1.5, e_max_m=0.0))
+    old = _fly(as_flown, ARDUPILOT, P0, TARGET, 60.0, new=False)
     new = _fly(mission, ARDUPILOT, P0, TARGET, 60.0)
     # Measured (the step law): 13.6 m past the target, never arrives in 60 s, still swinging
     # ±12.6 m at up to 8 m/s over the last 30 s, commands saturated at a_max 10 m/s².

@@ -71,7 +71,7 @@ def lag_step(a_actual: Array, a_cmd: Array, dt_s: float, tau_s: float) -> Array:
 
 def predict_held(
     p: Array, v: Array, t_from_s: float | Array, t_to_s: float | Array, cmd_times_s: Array, cmd_accels: Array,
-    delay_s: float | Array, v_max_mps: float,
+    delay_s: float | Array, v_max_mps: float, extra_mps2: Array | float = 0.0,
 ) -> tuple[Array, Array]:
     """Carry each vehicle's state measured at ``t_from_s`` to ``t_to_s`` under the setpoints it
     holds meanwhile (a Smith predictor; not in the article, whose simulation has no latency).
@@ -82,7 +82,9 @@ def predict_held(
     each reaches the vehicle ``delay_s`` after it was sent and is held until the next one
     arrives. Exact for the point mass of §2.1 while the speed limit is not reached (then it is
     applied at each breakpoint). Vectorised over the vehicles: one pass per setpoint that
-    arrives inside the window (usually one or two), not one call per vehicle.
+    arrives inside the window (usually one or two), not one call per vehicle. ``extra_mps2``
+    (``(N, 3)`` or scalar) is added to what each vehicle holds: the disturbance observer's
+    estimate of what the plant adds of its own (drag, bias, wind; issue 11).
     """
     single = np.ndim(p) == 1
     p = np.array(p, dtype=float, ndmin=2)
@@ -96,10 +98,11 @@ def predict_held(
     k_len = arrive.shape[1]
     rows = np.arange(n)
     k = np.count_nonzero(arrive <= t_from[:, None], axis=1) - 1  # the setpoint held at t_from
+    extra = np.broadcast_to(np.asarray(extra_mps2, float), (n, 3)) if np.ndim(extra_mps2) else float(extra_mps2)
     t = t_from.copy()
     active = t < t_to - 1e-12
     while active.any():
-        a = np.where((k >= 0)[:, None], accels[rows, np.maximum(k, 0)] if k_len else 0.0, 0.0)
+        a = np.where((k >= 0)[:, None], accels[rows, np.maximum(k, 0)] if k_len else 0.0, 0.0) + extra
         has_next = k + 1 < k_len
         next_arrive = arrive[rows, np.minimum(k + 1, k_len - 1)] if k_len else t_to
         t_next = np.where(has_next, np.minimum(t_to, next_arrive), t_to)

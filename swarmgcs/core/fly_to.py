@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarmgcs.core.aetipc import AetipcParams, ControllerState, StepOutput, aetipc_step, controller_init
+from swarmgcs.core.observer import ObserverParams, ObserverState, compensate, observer_init, observer_step
 from swarmgcs.core.reference import SegmentPlan, SegmentState, segment_arrived, segment_init, segment_plan, segment_step
 from swarmgcs.core.transmission import TransmissionState, transmission_init, transmission_step
 from swarmgcs.mission.schema import FlyToConfig, TransmissionConfig
@@ -27,6 +28,7 @@ class FlyToState(NamedTuple):
     reference: SegmentState
     controller: ControllerState
     transmission: TransmissionState
+    observer: ObserverState | None = None  #: the disturbance observer (issue 11), None: off
 
     @property
     def reference_arrived(self) -> bool:
@@ -44,24 +46,40 @@ class FlyToTick(NamedTuple):
 
 
 def fly_to_init(p: Array, targets: ArrayLike, cfg: FlyToConfig, params: AetipcParams,
-                transmission: TransmissionState | None = None) -> FlyToState:
+                transmission: TransmissionState | None = None, observer: ObserverParams | None = None,
+                observer_state: ObserverState | None = None) -> FlyToState:
     """Start a fly-to from the vehicles' positions ``p`` to ``targets`` ``(N, 3)``: the references
     at rest where the vehicles are, all arriving together; fresh controller memory;
-    ``transmission`` what the vehicles hold (default: nothing sent yet, the first tick sends)."""
+    ``transmission`` what the vehicles hold (default: nothing sent yet, the first tick sends);
+    ``observer`` the disturbance observer's parameters (None: off), ``observer_state`` what it
+    has learnt so far (default: nothing)."""
     n = np.shape(p)[0]
     plan = segment_plan(p, targets, cfg.speed_mps, cfg.accel_mps2, together=True)
+    obs = None
+    if observer is not None:
+        obs = observer_state if observer_state is not None else observer_init((n,), observer)
     return FlyToState(plan, segment_init(plan), controller_init((n,), params),
-                      transmission_init((n,)) if transmission is None else transmission)
+                      transmission_init((n,)) if transmission is None else transmission, obs)
 
 
 def fly_to_step(state: FlyToState, p: Array, v: Array, t_s: float, t_rel_s: float, params: AetipcParams,
-                tx_cfg: TransmissionConfig, keepalive_s: float | None = None) -> tuple[FlyToState, FlyToTick]:
+                tx_cfg: TransmissionConfig, keepalive_s: float | None = None,
+                observer: ObserverParams | None = None,
+                observed: tuple[Array, Array] | None = None) -> tuple[FlyToState, FlyToTick]:
     """One tick at mission time ``t_s`` (``t_rel_s`` since the fly-to began, the trigger's clock):
     advance the references by one control period, fly the AETIPC law at them and decide the
-    transmissions. No obstacles (``d_obs`` infinite, as before), no progress factor."""
+    transmissions. No obstacles (``d_obs`` infinite, as before), no progress factor. With
+    ``observer`` (and an observer state) the command is compensated for the estimated
+    disturbance, as in the formation phase (``observed`` as in
+    :func:`~swarmgcs.core.swarm.swarm_step`)."""
     ref, p_ref, v_ref = segment_step(state.reference, state.plan, params.dt_s)
     n = p.shape[0]
     ctrl, out = aetipc_step(state.controller, p_ref - p, v_ref - v, v, np.full(n, np.inf), t_rel_s, 0.0, params)
-    tx, sent = transmission_step(state.transmission, out.command_mps2, out.fired, t_s, tx_cfg, keepalive_s)
-    new = FlyToState(state.plan, ref, ctrl, tx)
+    command, obs = out.command_mps2, state.observer
+    if obs is not None and observer is not None:
+        v_seen, held_seen = (v, state.transmission.held_mps2) if observed is None else observed
+        obs = observer_step(obs, v_seen, held_seen, observer)
+        command = compensate(command, obs.d_hat, params.a_max_mps2)
+    tx, sent = transmission_step(state.transmission, command, out.fired, t_s, tx_cfg, keepalive_s)
+    new = FlyToState(state.plan, ref, ctrl, tx, obs)
     return new, FlyToTick(p_ref, v_ref, out, sent, tx.held_mps2, new.reference_arrived)

@@ -119,11 +119,14 @@ def swarm_init(n: int, plan: SwarmPlan) -> SwarmState:
 def swarm_step(
     state: SwarmState, plan: SwarmPlan, p: Array, v: Array, t_s: float,
     keepalive_s: float | None = None, avoidance: Avoidance | None = None,
+    observed: tuple[Array, Array] | None = None,
 ) -> tuple[SwarmState, SwarmTick]:
     """One tick for every vehicle: the leader's reference and the followers' slots (§2.5,
     §3.1.4), the composite AETIPC law (§2.3.9), optional avoidance blending (§2.5.2), the
     transmission decision, then the goal test, the form-up test and the leader's reference
-    advance (with the slowdown of §3.1.4) for the next tick.
+    advance (with the slowdown of §3.1.4) for the next tick. ``observed`` is the disturbance
+    observer's input when it is not ``(v, held)``: the velocity as measured and what each vehicle
+    held then (the live ground station predicts ``p, v`` past the telemetry's age).
     """
     m = plan.mission
     fc, lim = m.formation, m.limits
@@ -168,7 +171,8 @@ def swarm_step(
     tx = state.transmission
     obs = state.observer
     if obs is not None and plan.observer is not None:  # issue 11: fly what the law asked for
-        obs = observer_step(obs, v, tx.held_mps2, plan.observer)
+        v_seen, held_seen = (v, tx.held_mps2) if observed is None else observed
+        obs = observer_step(obs, v_seen, held_seen, plan.observer)
         command = compensate(command, obs.d_hat, lim.a_max_mps2)
     if m.transmission.lead_s > 0.0:  # what is sent leads the command by about half a hold
         tx, command = lead_command(tx, command, out.fired, t_s, m.transmission.lead_s,

@@ -26,7 +26,8 @@ from swarmgcs.core.aetipc import AetipcParams
 from swarmgcs.core.fly_to import FlyToState, fly_to_init, fly_to_step
 from swarmgcs.core.reference import segment_duration_s
 from swarmgcs.core.dynamics import predict_held
-from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
+from swarmgcs.core.observer import ObserverState
+from swarmgcs.core.swarm import SwarmPlan, observer_params, swarm_init, swarm_step
 from swarmgcs.flight.outcome import FlightError, Outcome
 from swarmgcs.flight.status import SwarmStatus, VehicleStatus
 from swarmgcs.mavlink.codec import mavlink
@@ -118,6 +119,10 @@ class FlightRunner:
         # Setpoint streaming: what each vehicle holds and when it was last sent.
         self._streaming = np.zeros(len(names), dtype=bool)
         self._held = np.zeros((len(names), 3))
+        #: The disturbance observer's memory, carried from one phase to the next (issue 11).
+        self._observer: ObserverState | None = None
+        #: Each tick's velocity as measured and what each vehicle held then (the observer's input).
+        self._observed: tuple[Array, Array] | None = None
         self._last_sent_s = np.full(len(names), -math.inf)
         self.setpoints_sent = np.zeros(len(names), dtype=np.int64)
         self.triggers = np.zeros(len(names), dtype=np.int64)
@@ -426,7 +431,13 @@ class FlightRunner:
         predict = ~np.isnan(start) & np.isfinite(self._sent_times[:, -1])
         end = self.now_s + uplink
         start[~predict] = end[~predict]  # nothing to carry forward: no sample time or no setpoint yet
-        p, v = predict_held(p, v, start, end, self._sent_times, self._sent_accels, uplink, v_max)
+        # The disturbance observer (issue 11) learns from the measurement as measured, with what
+        # each vehicle held then; fed the prediction, its own estimate would feed back through it.
+        measured_at = np.where(np.isnan(start), self.now_s, start)
+        self._observed = (v.copy(), self._held_at(measured_at - uplink))
+        # what the plant adds of its own meanwhile (drag, bias, wind), as the observer estimates it
+        extra = self._observer.d_hat if self._observer is not None and len(self._observer.d_hat) == n else 0.0
+        p, v = predict_held(p, v, start, end, self._sent_times, self._sent_accels, uplink, v_max, extra)
         for i, link in enumerate(self.links):
             stale = link.telemetry_age_s(self.now_s)
             if stale > limit and not self._stale[i]:
@@ -438,6 +449,13 @@ class FlightRunner:
             if stale > _LOST_FACTOR * limit:
                 raise FlightError(f"{self.names[i]}: telemetry lost ({stale:.2f} s without LOCAL_POSITION_NED)")
         return p, v
+
+    def _held_at(self, t_s: Array) -> Array:
+        """What each vehicle had been sent last before ``t_s`` (N,), from the setpoint memory."""
+        n = len(t_s)
+        k = np.count_nonzero(self._sent_times <= t_s[:, None], axis=1) - 1
+        held = self._sent_accels[np.arange(n), np.maximum(k, 0)]
+        return np.where((k >= 0)[:, None], held, 0.0)
 
     def _check_modes(self) -> None:
         for i, link in enumerate(self.links):
@@ -531,6 +549,7 @@ class FlightRunner:
         keep = self._keepalive_s()
         start = self.now_s
         state: FlyToState | None = None
+        obs_params = observer_params(m)
         limit_s = timeout_s
         self._streaming[:] = False  # the control loop sends from here on
         for tick in self._control_ticks():
@@ -539,7 +558,8 @@ class FlightRunner:
                 continue
             t, p, v = tick
             if state is None:  # the references start where the vehicles are (its first tick sends to all)
-                state = fly_to_init(p, targets, m.fly_to, params)
+                state = fly_to_init(p, targets, m.fly_to, params, observer=obs_params,
+                                    observer_state=self._observer)
                 limit_s = timeout_s + segment_duration_s(state.plan, m.dt_s)
             if until is not None:
                 if until(t, p, v):
@@ -549,7 +569,9 @@ class FlightRunner:
                 return
             if t - start > limit_s:
                 raise FlightError(f"{what} not reached in {limit_s:g} s")
-            state, out = fly_to_step(state, p, v, t, t - start, params, m.transmission, keep)
+            state, out = fly_to_step(state, p, v, t, t - start, params, m.transmission, keep, obs_params,
+                                     self._observed)
+            self._observer = state.observer
             for i in np.flatnonzero(out.sent):
                 self._send_setpoint(int(i), out.held_mps2[i])
             self._error_m = out.out.error_m
@@ -584,6 +606,8 @@ class FlightRunner:
         state = swarm_init(n, plan)
         state = state._replace(transmission=state.transmission._replace(held_mps2=self._held.copy(),
                                                                          t_sent_s=self._last_sent_s.copy()))
+        if self._observer is not None and state.observer is not None and len(self._observer.d_hat) == n:
+            state = state._replace(observer=self._observer)  # what staging has learnt of each vehicle
         keep = self._keepalive_s()
         tr = self._begin_record(m, tuple(v.id for v in m.vehicles), plan.leader)
         for now in self._formation_ticks(self.now_s):
@@ -593,7 +617,8 @@ class FlightRunner:
             t, tm, p, v = now
             # The swarm step's transmission clock is mission time; keep-alive from the strategies.
             state, tick = swarm_step(state, plan, p, v, t, keep,
-                                     self.avoidance.step if self.avoidance is not None else None)
+                                     self.avoidance.step if self.avoidance is not None else None, self._observed)
+            self._observer = state.observer
             for i in np.flatnonzero(tick.sent):
                 self._send_setpoint(int(i), tick.held_mps2[i])
                 self._event("setpoint", vehicle=m.vehicles[i].id, accel_m=tick.held_mps2[i].round(4).tolist(),
