@@ -70,6 +70,7 @@ class Fleet:
         self._queue = np.zeros((self.n, k, 3))
         self._rate = np.zeros_like(self.p)
         self._lagged = np.zeros_like(self.p)
+        self._lagged_rate = np.zeros_like(self.p)  # second-order axes' d/dt of the lagged command
         self._names = [first.name] * self.n
         self._groups: list[tuple[PlantModel, slice | NDArray[np.int64]]] = [(first, slice(None))]
 
@@ -129,6 +130,7 @@ class Fleet:
         self._queue[i] = u
         self._rate[i] = u
         self._lagged[i] = u
+        self._lagged_rate[i] = 0.0
 
     # ------------------------------------------------------------------ step
     def step(self, dt_s: float) -> Array:
@@ -139,19 +141,22 @@ class Fleet:
         stay = self.landed & ~lifting
         if len(self._groups) == 1:  # the common case: one model, the whole fleet in one call
             model = self._groups[0][0]
-            state = PlantState(self.p, self.v, self._queue, self._rate, self._lagged)
+            state = PlantState(self.p, self.v, self._queue, self._rate, self._lagged, self._lagged_rate)
             state, acc = plant_step(state, model, self.a_cmd, dt_s, self._wind)
             p_next, v_next = state.p, state.v
             self._queue, self._rate, self._lagged = state.queue, state.rate, state.lagged
+            self._lagged_rate = state.lagged_rate
         else:
             p_next = np.empty_like(self.p)
             v_next = np.empty_like(self.v)
             acc = np.empty_like(self.a)
             for model, ix in self._groups:
-                state = PlantState(self.p[ix], self.v[ix], self._queue[ix], self._rate[ix], self._lagged[ix])
+                state = PlantState(self.p[ix], self.v[ix], self._queue[ix], self._rate[ix], self._lagged[ix],
+                                   self._lagged_rate[ix])
                 state, a = plant_step(state, model, self.a_cmd[ix], dt_s, self._wind)
                 p_next[ix], v_next[ix], acc[ix] = state.p, state.v, a
                 self._queue[ix], self._rate[ix], self._lagged[ix] = state.queue, state.rate, state.lagged
+                self._lagged_rate[ix] = state.lagged_rate
         falling = ~thrust
         if falling.any():
             # Motors off: free fall, not limited by any autopilot; the pipeline forgets.
@@ -162,6 +167,7 @@ class Fleet:
             self._queue[falling] = 0.0
             self._rate[falling] = 0.0
             self._lagged[falling] = 0.0
+            self._lagged_rate[falling] = 0.0
         if stay.any():
             p_next[stay] = self.p[stay]
             v_next[stay] = 0.0

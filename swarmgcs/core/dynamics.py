@@ -6,8 +6,10 @@ compensates gravity, as PX4 and ArduPilot do for an acceleration setpoint.
 
 Two plants: the article's discrete point mass (§2.1, :func:`point_mass_step`) and the
 identified plant of an autopilot answering acceleration setpoints (:class:`PlantModel`,
-:func:`plant_step`): pure delay, rate (jerk) limit, first-order lag, gain, bias, tilt limit and
-drag, the model ``sysid.py`` fits to real SITL (``../shared/reference/real-sitl/``). The fitted
+:func:`plant_step`): pure delay, rate (jerk) limit, first-order lag (or, per axis, a second-order
+response), gain, bias, tilt limit and drag (visible, or hidden by the autopilot's loops but
+still spent inside its tilt limit), the model ``sysid.py`` fits to real SITL
+(``../shared/reference/real-sitl/``), extended where the recordings need it. The fitted
 models are in :mod:`swarmgcs.core.plant_models`; the point mass is the model with every
 embellishment off (:data:`IDEAL`).
 """
@@ -16,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -132,6 +134,21 @@ class PlantModel:
     ``v_max_mps`` caps the speed (the article's §2.1 projection; inf for a real autopilot, whose
     acceleration feed-forward has no speed limit). Horizontal axes must be equal (the mission
     frame's x can point anywhere). Arrays are built once per model (:attr:`arrays`).
+
+    Two optional extensions (both off by default, so older models are unchanged):
+
+    * ``wn_rad_s`` > 0 on an axis replaces that axis's first-order lag by the second-order
+      response ``ÿ + 2ζωₙẏ + ωₙ²y = ωₙ²r`` (natural frequency ``wn_rad_s``, damping ``zeta``;
+      unit DC gain, overshoot ``exp(−ζπ/√(1−ζ²))`` for ζ < 1), discretised exactly for a held
+      input. ``tau_s`` then keeps its meaning for the users of a first-order latency (the
+      emulator's lead, the observer's nominal model): the best first-order fit of that axis.
+    * ``jerk_overspeed_up_mps`` / ``jerk_overspeed_down_mps``: above these climb / sink speeds
+      the vertical jerk limit is raised by ``2·|v_z|/limit`` (ArduPilot's position controller
+      does so with its target speed; the plant uses the vehicle's velocity).
+    * ``hidden_drag_per_s`` / ``hidden_drag_quad_per_m``: drag the autopilot's own loops cancel
+      (GUIDED with GUID_OPTIONS 0 tracks a kinematic target): the vehicle does not show it, but
+      the thrust that fights it counts against the tilt limit, so at speed less of the
+      command is left before the limit bites.
     """
 
     name: str
@@ -147,14 +164,25 @@ class PlantModel:
     a_down_max_mps2: float = math.inf
     v_max_mps: float = math.inf
     a_max_mps2: float = math.inf  #: §2.1's sat(a, a_max) on the command (the ideal plant only)
+    wn_rad_s: Vec3 = (0.0, 0.0, 0.0)  #: second-order natural frequency per axis (0: first-order lag)
+    zeta: Vec3 = (1.0, 1.0, 1.0)  #: second-order damping ratio per axis (where ``wn_rad_s`` > 0)
+    hidden_drag_per_s: Vec3 = (0.0, 0.0, 0.0)  #: drag cancelled by the autopilot, inside the tilt limit
+    hidden_drag_quad_per_m: Vec3 = (0.0, 0.0, 0.0)
+    #: Vertical climb / sink speeds (m/s) above which the vertical jerk limit grows with the
+    #: speed, ×2·|v_z|/limit (ArduPilot's ``calculate_overspeed_gain``; inf: never)
+    jerk_overspeed_up_mps: float = math.inf
+    jerk_overspeed_down_mps: float = math.inf
 
     def __post_init__(self) -> None:
-        for name in ("delay_s", "jerk_mps3", "tau_s", "gain", "drag_per_s", "drag_quad_per_m"):
+        for name in ("delay_s", "jerk_mps3", "tau_s", "gain", "drag_per_s", "drag_quad_per_m",
+                     "wn_rad_s", "zeta", "hidden_drag_per_s", "hidden_drag_quad_per_m"):
             x = getattr(self, name)
             if len(x) != 3 or x[0] != x[1]:
                 raise ValueError(f"{name}: give 3 values with x = y (horizontal is isotropic), got {x}")
             if name != "gain" and min(x) < 0.0:
                 raise ValueError(f"{name}: must be >= 0, got {x}")
+        if any(w > 0.0 and z <= 0.0 for w, z in zip(self.wn_rad_s, self.zeta)):
+            raise ValueError(f"zeta: must be > 0 where wn_rad_s > 0, got {self.zeta}")
 
     @cached_property
     def arrays(self) -> PlantArrays:
@@ -165,7 +193,19 @@ class PlantModel:
             np.array(self.gain, float), np.array(self.drag_per_s, float), np.array(self.drag_quad_per_m, float),
             np.array(self.bias_mps2, float), a_xy,
             any(j < math.inf for j in self.jerk_mps3), any(d > 0.0 for d in self.drag_quad_per_m),
+            np.array(self.wn_rad_s, float), np.array(self.zeta, float),
+            np.array(self.hidden_drag_per_s, float), np.array(self.hidden_drag_quad_per_m, float),
+            any(w > 0.0 for w in self.wn_rad_s),
+            any(d > 0.0 for d in self.hidden_drag_per_s + self.hidden_drag_quad_per_m),
         )
+
+    def response_coefficients(self, dt_s: float) -> tuple[Array, Array, Array, Array, Array, Array]:
+        """The per-axis update of the lag stage over one step of ``dt_s`` with the input held:
+        ``y' = f11·y + f12·ẏ + g1·r``, ``ẏ' = f21·y + f22·ẏ + g2·r``; returns
+        ``(f11, f12, f21, f22, g1, g2)``, each ``(3,)``. Exact (the matrix exponential of
+        ``[[0, 1], [−ωₙ², −2ζωₙ]]``) on second-order axes; the first-order lag (``ẏ`` ≡ 0) on
+        the others. Cached per step length."""
+        return _response_coefficients(self, float(dt_s))
 
     def delay_steps(self, dt_s: float) -> NDArray[np.int64]:
         """The delay of each axis in whole plant steps (the plant's resolution)."""
@@ -176,7 +216,8 @@ class PlantModel:
         """No delay, lag, rate limit, drag or bias: the article's point mass."""
         a = self.arrays
         return (not a.delay.any() and not a.tau.any() and not a.has_jerk and bool((a.gain == 1.0).all())
-                and not a.drag.any() and not a.has_quad and not a.bias.any())
+                and not a.drag.any() and not a.has_quad and not a.bias.any() and not a.has_second
+                and not a.has_hidden)
 
 
 class PlantArrays(NamedTuple):
@@ -190,6 +231,39 @@ class PlantArrays(NamedTuple):
     a_xy_max: float
     has_jerk: bool
     has_quad: bool
+    wn: Array
+    zeta: Array
+    hidden_drag: Array
+    hidden_drag_quad: Array
+    has_second: bool
+    has_hidden: bool
+
+
+@lru_cache(maxsize=64)
+def _response_coefficients(model: PlantModel, dt_s: float) -> tuple[Array, Array, Array, Array, Array, Array]:
+    f11, f12, f21, f22, g1, g2 = (np.zeros(3) for _ in range(6))
+    for i in range(3):
+        wn, z, tau = model.wn_rad_s[i], model.zeta[i], model.tau_s[i]
+        if wn > 0.0:
+            # e^{At} = e^{st}[c·I + S·(A − sI)], s = −ζωₙ, q² = ωₙ²(ζ² − 1) (Cayley–Hamilton, 2×2).
+            s, q2 = -z * wn, wn * wn * (z * z - 1.0)
+            if q2 > 1e-12:
+                q = math.sqrt(q2)
+                c, sn = math.cosh(q * dt_s), math.sinh(q * dt_s) / q
+            elif q2 < -1e-12:
+                q = math.sqrt(-q2)
+                c, sn = math.cos(q * dt_s), math.sin(q * dt_s) / q
+            else:
+                c, sn = 1.0, dt_s
+            e = math.exp(s * dt_s)
+            f11[i], f12[i] = e * (c + sn * z * wn), e * sn
+            f21[i], f22[i] = -e * sn * wn * wn, e * (c - sn * z * wn)
+            # A held input r is a fixed point at y = r, ẏ = 0: g = (I − Φ)·(1, 0).
+            g1[i], g2[i] = 1.0 - f11[i], -f21[i]
+        else:
+            alpha = 1.0 - math.exp(-dt_s / tau) if tau > 0.0 else 1.0
+            f11[i], g1[i] = 1.0 - alpha, alpha
+    return f11, f12, f21, f22, g1, g2
 
 
 class PlantState(NamedTuple):
@@ -199,7 +273,9 @@ class PlantState(NamedTuple):
     v: Array  #: velocities (m/s)
     queue: Array  #: ``(..., N, K, 3)`` the last K commands, newest first (the delay line)
     rate: Array  #: the delayed command after the rate limit (m/s²)
-    lagged: Array  #: after the first-order lag (m/s²)
+    lagged: Array  #: after the first-order lag (or the second-order response) (m/s²)
+    #: d/dt of ``lagged`` on second-order axes (m/s³); None = 0 (a plant without one, or at rest)
+    lagged_rate: Array | None = None
 
 
 def plant_init(p: Array, v: Array, model: PlantModel, dt_s: float, u0: Array | None = None) -> PlantState:
@@ -209,12 +285,16 @@ def plant_init(p: Array, v: Array, model: PlantModel, dt_s: float, u0: Array | N
     k = int(model.delay_steps(dt_s).max()) + 1
     u = np.zeros_like(p) if u0 is None else np.broadcast_to(np.asarray(u0, float), p.shape).copy()
     queue = np.repeat(u[..., None, :], k, axis=-2)
-    return PlantState(p, v, queue, u.copy(), u.copy())
+    return PlantState(p, v, queue, u.copy(), u.copy(), np.zeros_like(u))
 
 
-def plant_thrust(state: PlantState, model: PlantModel, u: Array, dt_s: float) -> tuple[PlantState, Array]:
+def plant_thrust(
+    state: PlantState, model: PlantModel, u: Array, dt_s: float, wind_mps: Array | float = 0.0,
+) -> tuple[PlantState, Array]:
     """Advance the command pipeline by one step under setpoint ``u``; returns the new state
-    (``p, v`` unchanged) and the thrust-side acceleration (gain, bias and limits applied)."""
+    (``p, v`` unchanged) and the thrust-side acceleration (gain, bias and limits applied) the
+    ground station sees: with a hidden drag, what is left of the limited thrust once that drag
+    (at ``state.v`` in the air moving at ``wind_mps``) is fought."""
     a = model.arrays
     q = state.queue
     if q.shape[-2] > 1:
@@ -226,15 +306,32 @@ def plant_thrust(state: PlantState, model: PlantModel, u: Array, dt_s: float) ->
         ud = q[..., 0, :]
     if a.has_jerk:
         step = a.jerk * dt_s
+        if model.jerk_overspeed_up_mps < math.inf or model.jerk_overspeed_down_mps < math.inf:
+            vz = state.v[..., 2]
+            over = np.maximum(2.0 * vz / model.jerk_overspeed_up_mps, -2.0 * vz / model.jerk_overspeed_down_mps)
+            gain_z = np.where(over > 2.0, over, 1.0)  # ×1 up to the limit, then 2·|v|/limit (≥ 2)
+            step = np.concatenate((np.broadcast_to(step[:2], vz.shape + (2,)), (step[2] * gain_z)[..., None]), axis=-1)
         rate = state.rate + np.clip(ud - state.rate, -step, step)
     else:
         rate = ud
-    if a.tau.any():
+    lagged_rate = state.lagged_rate
+    if a.has_second:
+        f11, f12, f21, f22, g1, g2 = model.response_coefficients(dt_s)
+        y = state.lagged
+        yd = np.zeros_like(y) if lagged_rate is None else lagged_rate
+        lagged = f11 * y + f12 * yd + g1 * rate
+        lagged_rate = f21 * y + f22 * yd + g2 * rate
+    elif a.tau.any():
         alpha = 1.0 - np.exp(-dt_s / np.maximum(a.tau, 1e-12))
         lagged = state.lagged + (rate - state.lagged) * np.where(a.tau > 0.0, alpha, 1.0)
     else:
         lagged = rate
     thrust = a.gain * lagged + a.bias
+    hidden = None
+    if a.has_hidden:
+        w = state.v - wind_mps
+        hidden = a.hidden_drag * w + a.hidden_drag_quad * w * np.abs(w)
+        thrust = thrust + hidden
     if a.a_xy_max < math.inf:
         h = np.hypot(thrust[..., 0], thrust[..., 1])
         scale = np.minimum(1.0, a.a_xy_max / np.maximum(h, 1e-12))
@@ -244,7 +341,9 @@ def plant_thrust(state: PlantState, model: PlantModel, u: Array, dt_s: float) ->
         thrust = np.concatenate((thrust[..., :2], z[..., None]), axis=-1)
     if model.a_max_mps2 < math.inf:
         thrust = saturate(thrust, model.a_max_mps2)
-    return PlantState(state.p, state.v, q, rate, lagged), thrust
+    if hidden is not None:
+        thrust = thrust - hidden
+    return PlantState(state.p, state.v, q, rate, lagged, lagged_rate), thrust
 
 
 def plant_drag(model: PlantModel, v: Array, wind_mps: Array | float = 0.0) -> Array:
@@ -268,7 +367,7 @@ def plant_step(
     adds any other acceleration (gravity with the motors off, a disturbance). Integration is
     the article's (§2.1): ``p += v·Δt``, then ``v += a·Δt``, speed-limited to ``v_max_mps``.
     """
-    state, thrust = plant_thrust(state, model, u, dt_s)
+    state, thrust = plant_thrust(state, model, u, dt_s, wind_mps)
     acc = thrust - plant_drag(model, state.v, wind_mps) + extra_mps2
     p = state.p + state.v * dt_s
     v = state.v + acc * dt_s

@@ -32,22 +32,41 @@ PX4_SIH = PlantModel(
     a_up_max_mps2=10.0,
 )
 
+#: ArduCopter's vertical axis, GUID_OPTIONS 0 and 48 alike (always the position controller
+#: tracking the integrated, jerk-limited target). Source: both ArduPilot folders' D steps (all
+#: amplitudes and repeats, 12 runs), fitted on the replay's velocity error by
+#: tests/bridge/fit_replay.py vertical: the jerk limit is PSC_JERK_Z 5 m/s³ (meta.json), raised
+#: ×2|v|/limit above WPNAV_SPEED_UP 2.5 / WPNAV_SPEED_DN 1.5 m/s (defaults; AC_PosControl's
+#: overspeed gain): that is what leaves −A²/J after +A/−A at 0.5–1 m/s² and +0.2 / +1.7 m/s
+#: (sinking) after 2 / 4 m/s², which sysid's jerk 25 m/s³ + τ 0.22 s + drag 0.18 /s stand-in
+#: swung the wrong way. After the limit: delay 0.02 s, a second-order response ωₙ 20 rad/s,
+#: ζ 0.5 (16 % overshoot of the acceleration), gain 1.03, no drag. ζ from the acceleration fit
+#: (R² 0.981 vs 0.972 first-order), inside the velocity fit's flat valley: worst replay ratio
+#: 0.44 (velocity optimum ζ 0.135, ratio 0.38, rings 65 %; sysid's model 2.25). τ = 2ζ/ωₙ, the
+#: equivalent first-order lag, for the users of a latency.
+_AP_VERTICAL = {
+    "delay_s": 0.02, "jerk_mps3": 5.0, "wn_rad_s": 20.0, "zeta": 0.5, "tau_s": 0.05, "gain": 1.03,
+    "jerk_overspeed_up_mps": 2.5, "jerk_overspeed_down_mps": 1.5,
+}
+
 #: ArduCopter 4.7.0-dev SITL "+" in GUIDED with GUID_OPTIONS 48 (what swarmgcs sets: bits 4, 5,
 #: no horizontal position/velocity stabilisation, so the acceleration is flown open loop).
 ARDUPILOT = PlantModel(
     name="ardupilot",
     # Source: arducopter-4.7-dev-guid-options-48/summary.json axis_fit N amp_le_2: delay 0.03 s,
-    # jerk 5 m/s³ (= PSC_JERK_XY), τ 0.12 s, gain 0.988, R² 0.999. D (always closed loop):
-    # delay 0.08 s, jerk 25 m/s³, τ 0.22 s, gain 1.087, drag 0.18 /s (the fit's stand-in for the
-    # 10 % overshoot of the vertical loop).
-    delay_s=(0.03, 0.03, 0.08),
-    jerk_mps3=(5.0, 5.0, 25.0),
-    tau_s=(0.12, 0.12, 0.22),
-    gain=(0.99, 0.99, 1.09),
+    # jerk 5 m/s³ (= PSC_JERK_XY), τ 0.12 s, gain 0.988, R² 0.999. D: see _AP_VERTICAL.
+    delay_s=(0.03, 0.03, _AP_VERTICAL["delay_s"]),
+    jerk_mps3=(5.0, 5.0, _AP_VERTICAL["jerk_mps3"]),
+    tau_s=(0.12, 0.12, _AP_VERTICAL["tau_s"]),
+    gain=(0.99, 0.99, _AP_VERTICAL["gain"]),
     # Source: the same folder's cruise fit, a = 0.237·v + 0.0333·v|v| (1.5–6 m/s), the SITL
-    # frame's drag seen through the open loop; vertical from the D step fit above.
-    drag_per_s=(0.237, 0.237, 0.18),
+    # frame's drag seen through the open loop. Vertical: none (the loop is closed, _AP_VERTICAL).
+    drag_per_s=(0.237, 0.237, 0.0),
     drag_quad_per_m=(0.0333, 0.0333, 0.0),
+    wn_rad_s=(0.0, 0.0, _AP_VERTICAL["wn_rad_s"]),
+    zeta=(1.0, 1.0, _AP_VERTICAL["zeta"]),
+    jerk_overspeed_up_mps=_AP_VERTICAL["jerk_overspeed_up_mps"],
+    jerk_overspeed_down_mps=_AP_VERTICAL["jerk_overspeed_down_mps"],
     # Source: ANGLE_MAX 3000 (30°) in meta.json; the 4 m/s² steps at ~6 m/s hit it.
     tilt_max_deg=30.0,
 )
@@ -58,13 +77,23 @@ ARDUPILOT_GUIDED = PlantModel(
     name="ardupilot_guided",
     # Source: arducopter-4.7-dev/summary.json axis_fit N amp_le_2: delay 0.08 s, jerk 5 m/s³,
     # τ 0.04 s, gain 1.014, drag 0.046 /s (cruise: 0.002 /s, so 0: the velocity loop cancels it).
-    # D as with GUID_OPTIONS 48 (delay 0.08 s, jerk 25, τ 0.22 s, gain 1.10, drag 0.19 /s).
-    delay_s=(0.08, 0.08, 0.08),
-    jerk_mps3=(5.0, 5.0, 25.0),
-    tau_s=(0.04, 0.04, 0.22),
-    gain=(1.01, 1.01, 1.10),
-    drag_per_s=(0.0, 0.0, 0.19),
-    # Source: ANGLE_MAX 30°, which here includes the hidden drag compensation.
+    # D: the same loop as with GUID_OPTIONS 48 (_AP_VERTICAL).
+    delay_s=(0.08, 0.08, _AP_VERTICAL["delay_s"]),
+    jerk_mps3=(5.0, 5.0, _AP_VERTICAL["jerk_mps3"]),
+    tau_s=(0.04, 0.04, _AP_VERTICAL["tau_s"]),
+    gain=(1.01, 1.01, _AP_VERTICAL["gain"]),
+    wn_rad_s=(0.0, 0.0, _AP_VERTICAL["wn_rad_s"]),
+    zeta=(1.0, 1.0, _AP_VERTICAL["zeta"]),
+    jerk_overspeed_up_mps=_AP_VERTICAL["jerk_overspeed_up_mps"],
+    jerk_overspeed_down_mps=_AP_VERTICAL["jerk_overspeed_down_mps"],
+    # Source: arducopter-4.7-dev-guid-options-48 cruise fit a = 0.237·v + 0.0333·v|v| (the same
+    # airframe, its drag seen open loop), hidden here: the PIDs cancel it (pitch 2.5° / 6° / 15° at
+    # 1.5 / 3 / 6 m/s in arducopter-4.7-dev's README) but spend tilt on it. Replay of
+    # arducopter-4.7-dev cruise 6 (tests/bridge/fit_replay.py hidden): RMS 0.70 → 0.17 m/s with it
+    # (× 0.8: 0.32, × 1.2: 0.16 but step N 4 0.28 → 0.54), so the measured value as it is.
+    hidden_drag_per_s=(0.237, 0.237, 0.0),
+    hidden_drag_quad_per_m=(0.0333, 0.0333, 0.0),
+    # Source: ANGLE_MAX 30°, which includes that drag compensation.
     tilt_max_deg=30.0,
 )
 
