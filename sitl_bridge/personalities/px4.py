@@ -4,7 +4,8 @@ Reproduces what a ground station sees from PX4: custom_mode = main << 16 | sub <
 (``px4_custom_mode.h``), base_mode 29 at boot (AUTO.LOITER), 1 disarmed in OFFBOARD, 145 armed
 in OFFBOARD; parameters encoded bytewise; STATUSTEXT only on links that have seen a GCS
 heartbeat; OFFBOARD accepted while disarmed without setpoints but arming refused until they
-stream; offboard loss after COM_OF_LOSS_T handled per COM_OBL_RC_ACT; GCS loss per NAV_DLL_ACT.
+stream; offboard loss after COM_OF_LOSS_T handled per COM_OBL_RC_ACT, and OFFBOARD again as soon as
+setpoints resume; GCS loss per NAV_DLL_ACT.
 """
 
 from __future__ import annotations
@@ -72,8 +73,12 @@ _MANUAL_MODES = (MANUAL, ALTCTL, POSCTL, ACRO, STABILIZED)
 #: PX4 needs setpoints "at more than 2 Hz" for OFFBOARD (PX4 docs, Offboard mode): a gap over
 #: 0.5 s means no stream for arming / entering OFFBOARD.
 PROOF_OF_LIFE_S = 0.5
-#: Observed on PX4 1.16 SITL: resuming setpoints brings a failsafe back to OFFBOARD ~1 s later.
-OFFBOARD_RECOVER_S = 1.0
+#: Resuming setpoints ends the offboard-loss failsafe at once: PX4's failsafe framework treats
+#: offboard loss as a mode fallback cleared when its condition clears (``Failsafe::
+#: checkModeFallback``), so the user's OFFBOARD comes back, whatever COM_OBL_RC_ACT chose.
+#: Recorded on PX4 1.16 SIH (real-sitl/px4-sih-1.16, hold 1.2 s single / streamed, COM_OBL_RC_ACT 0):
+#: POSITION_TARGET_LOCAL_NED echoed our setpoints again 22–53 ms after the first new one, in both.
+OFFBOARD_RESUME_S = 0.04
 
 
 # MAV_PROTOCOL_CAPABILITY bits PX4 1.16 reports.
@@ -118,6 +123,8 @@ class PX4Personality(Personality):
         super().__init__(ap)
         self.offboard_intended = False
         self.gcs_failsafe = False
+        #: when the first setpoint after an offboard-loss failsafe arrived (None: not yet)
+        self._resume_from_s: float | None = None
 
     def default_params(self) -> dict[str, Param]:
         return {
@@ -313,6 +320,8 @@ class PX4Personality(Personality):
         if now_s - ap.last_setpoint_s > PROOF_OF_LIFE_S:
             ap.setpoint_stream_start_s = now_s
         ap.last_setpoint_s = now_s
+        if ap.failsafe == "offboard" and self._resume_from_s is None:
+            self._resume_from_s = now_s
         ap.setpoint = sp
         if yaw is not None and math.isfinite(yaw):
             ap.yaw_rad = yaw
@@ -336,8 +345,9 @@ class PX4Personality(Personality):
             self._offboard_lost()
         elif (
             ap.failsafe == "offboard"
-            and self._stream_alive(now_s)
-            and (now_s - ap.setpoint_stream_start_s >= OFFBOARD_RECOVER_S - 1e-9)
+            and self.offboard_intended
+            and self._resume_from_s is not None
+            and now_s - self._resume_from_s >= OFFBOARD_RESUME_S - 1e-9
         ):
             ap.failsafe = None
             ap.event("offboard_resumed")
@@ -350,8 +360,11 @@ class PX4Personality(Personality):
         ap.event("offboard_loss")
         ap.statustext("Failsafe activated", M.MAV_SEVERITY_CRITICAL)
         ap.failsafe = "offboard"
+        self._resume_from_s = None
         # COM_OBL_RC_ACT: 0 position, 1 altitude, 2 manual, 3 return, 4 land, 5 hold. With no
-        # RC the manual ones report their mode but descend (observed on 1.16 SITL).
+        # RC the manual ones report their mode but descend (observed on 1.16 SITL): recorded
+        # (px4-sih-1.16, act 0) as a velocity setpoint, type_mask 31: vz 0.7 m/s down
+        # (MPC_LAND_SPEED), horizontal acceleration 0 (see acceleration()).
         if act == 3:
             ap.set_mode(AUTO_RTL, RTL, text=False)
         elif act == 4:
@@ -416,10 +429,22 @@ class PX4Personality(Personality):
     def rtl_alt_m(self) -> float:
         return float(self.ap.params["RTL_RETURN_ALT"])
 
+    def open_loop(self) -> bool:
+        # The no-RC descend levels the vehicle horizontally (acceleration 0, drag slows it), so
+        # nothing is fed forward there; its vertical feed-forward is added in acceleration().
+        return self.ap.behaviour == DESCEND or super().open_loop()
+
     def acceleration(self, now_s: float) -> Vec:
         ap = self.ap
         if ap.behaviour == TRACK and ap.mode != OFFBOARD:
             ap.behaviour = HOLD
+        if ap.behaviour == DESCEND:
+            # PX4's failsafe descend (recorded: POSITION_TARGET_LOCAL_NED type_mask 31, afx = afy
+            # = 0, vz = MPC_LAND_SPEED): a vertical velocity loop only; horizontally the vehicle
+            # coasts and its drag slows it, as SIH's did.
+            a = super().acceleration(now_s)
+            ff = ap.fleet.feed_forward(ap.index)
+            return (0.0, 0.0, a[2] + ff[2])
         return super().acceleration(now_s)
 
 

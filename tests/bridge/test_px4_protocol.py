@@ -168,20 +168,44 @@ def test_offboard_loss_action_per_com_obl_rc_act(act, mode):
         assert ap.velocity_m[2] < -0.5
 
 
-def test_setpoints_resuming_return_to_offboard_after_about_1s():
-    d = Driver(px4_cfg(params=(("COM_OBL_RC_ACT", 5),)))
+@pytest.mark.parametrize("act", [0, 5])
+def test_setpoints_resuming_return_to_offboard_at_once(act):
+    # px4-sih-1.16 hold 1.2 s (COM_OBL_RC_ACT 0): "Failsafe activated", then OFFBOARD echoed again
+    # 22–53 ms after the first new setpoint; PX4's failsafe framework clears every offboard-loss
+    # action (a mode fallback) the same way.
+    d = Driver(px4_cfg(params=(("COM_OBL_RC_ACT", act),)))
     offboard_armed(d, climb_to_m=3.0)
     d.accel((0, 0, 0))
     d.run(2.0)
-    assert d.vehicle().mode_name == "AUTO.LOITER"
+    assert d.vehicle().mode_name == ("AUTO.LOITER" if act == 5 else "POSCTL")
+    assert d.vehicle().failsafe == "offboard"
     start = d.sim.now_s
     back = None
-    for _ in range(300):
-        d.run(0.05, every=lambda: d.accel((0, 0, 0)))
+    for _ in range(100):
+        d.run(0.02, every=lambda: d.accel((0, 0, 0)))
         if d.vehicle().mode_name == "OFFBOARD":
             back = d.sim.now_s - start
             break
-    assert back is not None and 0.9 <= back <= 1.15
+    assert back is not None and back <= 0.08
+    assert d.vehicle().failsafe is None
+
+
+def test_offboard_loss_descend_levels_the_vehicle_horizontally():
+    # Recorded (px4-sih-1.16 hold 1.2 s): the failsafe's setpoint is type_mask 31, afx = afy = 0,
+    # vz 0.7 m/s down: the vehicle coasts horizontally, slowed by SIH's drag only.
+    d = Driver(px4_cfg())
+    offboard_armed(d, climb_to_m=10.0)
+    for _ in range(50):
+        d.run(0.02, every=lambda: d.accel((2.0, 0, 0)))
+    ap = d.vehicle()
+    speed = lambda: math.hypot(ap.velocity_m[0], ap.velocity_m[1])  # noqa: E731
+    d.run(1.0 + 2 * TICK)  # silence: COM_OF_LOSS_T, then the failsafe
+    assert ap.failsafe == "offboard" and ap.mode_name == "POSCTL"
+    d.run(0.3)  # the last acceleration leaves the plant's 0.13 s delay + 0.06 s lag
+    v1 = speed()
+    d.run(0.5)
+    # drag 1 /s: e^-0.5 of the speed left, no braking toward a held point
+    assert v1 > 1.0 and speed() == pytest.approx(v1 * math.exp(-0.5), rel=0.05)
 
 
 def test_type_mask_acceptance():
