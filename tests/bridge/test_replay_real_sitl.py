@@ -13,9 +13,10 @@ compared with the recorded one on the emulator's 100 Hz steps over the manoeuvre
 
 Metric: RMS over the manoeuvre of the velocity error on the commanded axis (the step's axis;
 N for the saturation probe, cruise and hold runs; the 3-D error for hover, where nothing is
-commanded), ≤ 10 % of the manoeuvre's recorded peak speed on that axis, or ≤ an absolute floor when that is larger (``FLOOR_MPS``): the floor covers what the
-model class does not hold (PX4's EKF wander of up to 0.24 m/s at hover, README "Disturbance";
-ArduPilot's vertical 2nd-order overshoot). Exceptions are listed in ``KNOWN`` with the reason.
+commanded), ≤ 10 % of the manoeuvre's recorded peak speed on that axis, or ≤ an absolute floor
+when that is larger (``FLOOR_MPS``): the floor covers what the model class does not hold (PX4's
+EKF wander of up to 0.24 m/s at hover, README "Disturbance"; ArduPilot's hover drift with
+GUID_OPTIONS 48). Exceptions are listed in ``KNOWN`` with the measured RMS and the reason.
 """
 
 from __future__ import annotations
@@ -52,29 +53,17 @@ REL_TOL = 0.10
 #: commanded, measures 0.24 m/s RMS, so 0.30 m/s. ArduPilot: nearly noise-free (σ 0.003 m/s²),
 #: but with GUID_OPTIONS 48 the hover drifts 0.5 m in 10 s (replay 0.07 m/s RMS), so 0.08 m/s.
 FLOOR_MPS = {"px4": 0.30, "ardupilot": 0.08}
-_AP_VERTICAL = (
-    "ArduPilot's vertical loop is 2nd-order (10 % overshoot) and keeps a residual velocity after "
-    "+A/−A like the horizontal A²/J; the fitted first-order model with its 0.18 /s drag stand-in "
-    "swings back the other way instead (e.g. D 1: −0.2 m/s recorded vs +0.4 m/s at the end)"
-)
-#: Manoeuvres the model class cannot match within tolerance, with the measured reason; they
-#: are still replayed and held to the looser RMS bound given here (m/s).
+#: Manoeuvres the model class cannot match within tolerance, with the measured RMS and reason;
+#: they are still replayed and held to the looser RMS bound given here (m/s). Everything else
+#: (82 of 84) is within the common tolerance, ArduPilot's vertical steps, GUIDED's 6 m/s cruise
+#: and PX4's 1.2 s offboard-loss failsafe included (docs/decisions.md, issue 11).
 KNOWN: dict[tuple[str, str], tuple[float, str]] = {
-    **{(f, f"step D {a} #{r}"): (0.55, _AP_VERTICAL)
-       for f in ("arducopter-4.7-dev", "arducopter-4.7-dev-guid-options-48")
-       for a in ("0.5", "1", "2") for r in (0, 1)},
-    ("arducopter-4.7-dev", "cruise 6"): (0.75, "the 30° tilt limit includes the drag the PIDs hide "
-                                         "(15° of pitch at 6 m/s); ardupilot_guided has no drag, so "
-                                         "its limit never bites"),
-    ("px4-sih-1.16", "step E 0.5 #1"): (0.40, "0.5 m/s² on E is barely above SIH's E-axis wander "
-                                        "(R² 0.14–0.39 in the fit); the commanded part matches"),
-    ("px4-sih-1.16", "step D 4 #0"): (0.60, "SIH ran at 0.85× the wall clock in this run; the "
-                                      "1 s-bin clock map leaves timing errors at 4 m/s²"),
-    ("px4-sih-1.16", "hold single 1.2"): (0.70, "PX4's offboard-loss failsafe: recorded a ~0.12 s "
-                                          "velocity hold then OFFBOARD at once; the personality "
-                                          "(COM_OBL_RC_ACT 0) brakes, descends and resumes after "
-                                          "OFFBOARD_RECOVER_S = 1 s"),
-    ("px4-sih-1.16", "hold streamed 1.2"): (0.50, "as hold single 1.2"),
+    ("px4-sih-1.16", "step E 0.5 #1"): (0.40, "RMS 0.355 m/s: 0.5 m/s² on E is barely above SIH's "
+                                        "E-axis wander (R² 0.14–0.39 in the fit); the commanded "
+                                        "part matches"),
+    ("px4-sih-1.16", "step D 4 #0"): (0.60, "RMS 0.557 m/s: SIH ran at 0.85× the wall clock in "
+                                      "this run; the 1 s-bin clock map leaves timing errors at "
+                                      "4 m/s² (repeat #1 of the same step is within tolerance)"),
 }
 
 STEP_S = 0.01
