@@ -48,6 +48,12 @@ limits:
   a_max_mps2: 10.0            # Source: Table 1
   uav_radius_m: 0.5           # Source: §3.1.2, r_uav
   safety_margin_m: 0.2        # Source: §3.1.2, delta (d_safe = 1 + 0.5 + 0.2 = 1.7 m)
+  tilt_max_deg: 0.0           # Reason: issue 11; 0 = the autopilot's default maximum tilt (PX4
+                              #   MPC_TILTMAX_AIR 45 deg, ArduPilot ANGLE_MAX 30 deg).
+  tilt_fraction: 0.9          # Reason: commands are capped at 0.9 g tan(tilt) (8.8 m/s^2 PX4, 5.1 m/s^2
+                              #   ArduPilot): at 5.66 m/s^2 ArduPilot's 5 m/s^3 jerk limit still rang
+                              #   into a limit cycle (training seed 83 never reached the goal); at 10
+                              #   seeds 14, 83, 94 timed out and 85 touched the wall (docs/decisions.md).
 
 # Source: §3.1.4, cross of five: UAV 3 leads in the centre, 1 up, 4 down, 2 right, 5 left.
 # slot = standard offset from the leader in spacings (forward, left, up), rotated by the

@@ -302,6 +302,8 @@ class FlightRunner:
             self.strategies[i] = s
             link.param_encoding = s.param_encoding
             self._event("autopilot", vehicle=m.vehicles[i].id, autopilot=s.name, sysid=link.target[0] if link.target else None)
+        # the command limit of the vehicles flown (issue 11); a mixed swarm is refused at launch
+        self.mission = self.mission.for_autopilot(self._strategy(0).name)
 
         self._set_phase("preflight")
         reqs = [self.links[i].set_message_interval(msgid, hz, self.now_s)

@@ -82,6 +82,11 @@ class LimitsConfig:
     a_max_mps2: float = param(10.0, gt=0.0)  # Table 1
     uav_radius_m: float = param(0.5, gt=0.0)  # §3.1.2 r_uav
     safety_margin_m: float = param(0.2, ge=0.0)  # §3.1.2 δ (d_safe = r_o + r_uav + δ)
+    # issue 11: the vehicles' maximum tilt (PX4 MPC_TILTMAX_AIR, ArduPilot ANGLE_MAX); commands
+    # are capped at tilt_fraction·g·tan(tilt) (the ideal plant: a_max only). 0: the autopilot's
+    # default (PX4 45°, ArduPilot 30°).
+    tilt_max_deg: float = param(0.0, ge=0.0, lt=90.0)
+    tilt_fraction: float = param(0.9, gt=0.0, le=1.0)
 
 
 @dataclass(frozen=True)
@@ -367,6 +372,11 @@ class PlantConfig:
     step_s: float = param(0.01, gt=0.0, le=0.1)
 
 
+#: The autopilots' default maximum tilt (deg): PX4 MPC_TILTMAX_AIR 45 (px4-sih-1.16/meta.json),
+#: ArduPilot ANGLE_MAX 3000 cdeg (arducopter-4.7-dev/meta.json).
+_DEFAULT_TILT_DEG = {"px4": 45.0, "ardupilot": 30.0}
+
+
 @dataclass(frozen=True)
 class Mission:
     """A whole mission file. Build the world with :meth:`build_world`."""
@@ -425,6 +435,22 @@ class Mission:
         if (personality or self.autopilot.personality) == "px4":
             return "px4_sih"
         return "ardupilot" if self.autopilot.ardupilot_raw_accel else "ardupilot_guided"
+
+    def for_autopilot(self, autopilot: str | None) -> "Mission":
+        """This mission with its command limit for vehicles of ``autopilot`` (``px4``,
+        ``ardupilot``; None: the ideal plant): ``a_max`` capped at ``tilt_fraction·g·tan(tilt)``,
+        what the vehicle can turn into horizontal acceleration (issue 11)."""
+        if autopilot is None:
+            return self
+        import dataclasses
+        import math
+
+        lim = self.limits
+        tilt = lim.tilt_max_deg or _DEFAULT_TILT_DEG[autopilot]
+        cap = lim.tilt_fraction * 9.80665 * math.tan(math.radians(tilt))
+        if cap >= lim.a_max_mps2:
+            return self
+        return dataclasses.replace(self, limits=dataclasses.replace(lim, a_max_mps2=cap))
 
     @property
     def physics_steps(self) -> int:

@@ -57,6 +57,7 @@ def simulate(
     p = np.array([v.staging_m for v in m.vehicles], dtype=float)
     v = np.zeros_like(p)
     model = mission_plant(m, plant)
+    m = m.for_autopilot(plant_autopilot(model.name))  # the vehicles' own command limit (issue 11)
     step_s = m.dt_s / m.physics_steps
     wind = np.asarray(m.plant.wind_mps, dtype=float)
     body = plant_init(p, v, model, step_s)
@@ -88,6 +89,11 @@ def simulate(
         metrics.update(avoid.metrics(m.dt_s))
     metrics["wall_time_s"] = time.perf_counter() - wall_start
     return SimResult(metrics, tr.view(), world, state.formup_time_s, avoid)
+
+
+def plant_autopilot(plant: str) -> str | None:
+    """The autopilot a fitted plant is of (None for the ideal point mass)."""
+    return None if plant == "ideal" else ("px4" if plant.startswith("px4") else "ardupilot")
 
 
 def mission_plant(m: Mission, name: str | None = None) -> PlantModel:
