@@ -262,9 +262,10 @@ plant:
 observer:
   enabled: true               # Reason: issue 11; drag, thrust bias and wind are estimated from the
                               #   velocity telemetry and the held setpoints, and compensated.
-  bandwidth_rad_s: 2.0        # Reason: settles a constant disturbance in ~2.5 s (zeta 1) and filters
-                              #   PX4's 0.1-0.26 m/s^2 hover noise above 2 rad/s; 4 rad/s raised the
-                              #   seed-42 p90 1.39 -> 1.66 m on PX4 SIH.
+  bandwidth_rad_s: 1.0        # Reason: settles a constant disturbance in ~5 s (zeta 1) and filters
+                              #   telemetry noise above 1 rad/s; on training seeds 0-11 it tracked as
+                              #   well as 2 rad/s at a lower rate (PX4 p90 0.60 vs 0.64 m, 5.95 vs
+                              #   6.10 Hz), and fly at 2 rad/s sent 9.98 Hz (PX4, speedup 1).
   damping: 1.0                # Reason: critically damped, no overshoot of the estimate.
   model_delay_s: 0.1          # Reason: between the fitted delays (PX4 0.13 s, ArduPilot 0.03-0.08 s):
                               #   the nominal response need not be the autopilot's, the observer takes
