@@ -18,13 +18,18 @@ import math
 from ..guidance import KP_POS_PER_S, KV_VEL_PER_S, Limits, Vec, to_point, vec3
 from ..mav import mavlink
 from .base import (
-    FORCE_BIT, IGNORE_ACC, IGNORE_POS, IGNORE_VEL, IGNORE_YAW, IGNORE_YAW_RATE,
     ACCEPTED,
     BRAKE,
     DENIED,
     FAILED,
+    FORCE_BIT,
     HOLD,
     IDLE,
+    IGNORE_ACC,
+    IGNORE_POS,
+    IGNORE_VEL,
+    IGNORE_YAW,
+    IGNORE_YAW_RATE,
     INT8,
     INT16,
     INT32,

@@ -15,13 +15,18 @@ import math
 from ..guidance import Limits, Vec, vec3
 from ..mav import mavlink
 from .base import (
-    FORCE_BIT, IGNORE_ACC, IGNORE_POS, IGNORE_VEL, IGNORE_YAW, IGNORE_YAW_RATE,
     ACCEPTED,
     BRAKE,
     DENIED,
     DESCEND,
+    FORCE_BIT,
     HOLD,
     IDLE,
+    IGNORE_ACC,
+    IGNORE_POS,
+    IGNORE_VEL,
+    IGNORE_YAW,
+    IGNORE_YAW_RATE,
     INT32,
     LAND,
     REAL32,

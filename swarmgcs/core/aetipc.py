@@ -23,7 +23,13 @@ from swarmgcs.core.laws import (
     terminal_law,
 )
 from swarmgcs.core.trigger import TriggerState, trigger_init, trigger_step
-from swarmgcs.mission.schema import GainsConfig, ImpulseConfig, Mission, TerminalConfig, TriggerConfig
+from swarmgcs.mission.schema import (
+    GainsConfig,
+    ImpulseConfig,
+    Mission,
+    TerminalConfig,
+    TriggerConfig,
+)
 
 Array = NDArray[np.float64]
 
@@ -39,7 +45,7 @@ class AetipcParams(NamedTuple):
     dt_s: float
 
     @classmethod
-    def from_mission(cls, m: Mission) -> "AetipcParams":
+    def from_mission(cls, m: Mission) -> AetipcParams:
         return cls(m.trigger, m.impulse, m.gains, m.terminal, m.limits.a_max_mps2, m.dt_s)
 
 

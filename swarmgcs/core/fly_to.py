@@ -14,9 +14,28 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmgcs.core.aetipc import AetipcParams, ControllerState, StepOutput, aetipc_step, controller_init
-from swarmgcs.core.observer import ObserverParams, ObserverState, compensate, observer_init, observer_step
-from swarmgcs.core.reference import SegmentPlan, SegmentState, segment_arrived, segment_init, segment_plan, segment_step
+from swarmgcs.core.aetipc import (
+    AetipcParams,
+    ControllerState,
+    StepOutput,
+    aetipc_step,
+    controller_init,
+)
+from swarmgcs.core.observer import (
+    ObserverParams,
+    ObserverState,
+    compensate,
+    observer_init,
+    observer_step,
+)
+from swarmgcs.core.reference import (
+    SegmentPlan,
+    SegmentState,
+    segment_arrived,
+    segment_init,
+    segment_plan,
+    segment_step,
+)
 from swarmgcs.core.transmission import TransmissionState, transmission_init, transmission_step
 from swarmgcs.mission.schema import FlyToConfig, TransmissionConfig
 

@@ -35,7 +35,12 @@ from swarmgcs.core.observer import (
     observer_init,
     observer_step,
 )
-from swarmgcs.core.transmission import TransmissionState, lead_command, transmission_init, transmission_step
+from swarmgcs.core.transmission import (
+    TransmissionState,
+    lead_command,
+    transmission_init,
+    transmission_step,
+)
 from swarmgcs.core.trigger import progress_factor
 from swarmgcs.mission.schema import Mission
 from swarmgcs.world.tunnel import Closest
@@ -64,7 +69,7 @@ class SwarmPlan:
     observer: ObserverParams | None = None  #: the disturbance observer (issue 11), None: off
 
     @classmethod
-    def build(cls, mission: Mission, world: World, leader_start_m: Array) -> "SwarmPlan":
+    def build(cls, mission: Mission, world: World, leader_start_m: Array) -> SwarmPlan:
         m = mission
         slots = np.array([v.slot for v in m.vehicles], dtype=float)
         leader = m.leader_index

@@ -23,10 +23,10 @@ from numpy.typing import NDArray
 from swarmgcs.autopilots import AutopilotStrategy, strategy_for
 from swarmgcs.autopilots.base import CommandSpec, UnsupportedAutopilot
 from swarmgcs.core.aetipc import AetipcParams
-from swarmgcs.core.fly_to import FlyToState, fly_to_init, fly_to_step
-from swarmgcs.core.reference import segment_duration_s
 from swarmgcs.core.dynamics import predict_held
+from swarmgcs.core.fly_to import FlyToState, fly_to_init, fly_to_step
 from swarmgcs.core.observer import ObserverState
+from swarmgcs.core.reference import segment_duration_s
 from swarmgcs.core.swarm import SwarmPlan, observer_params, swarm_init, swarm_step
 from swarmgcs.flight.outcome import FlightError, Outcome
 from swarmgcs.flight.status import SwarmStatus, VehicleStatus

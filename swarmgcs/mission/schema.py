@@ -436,7 +436,7 @@ class Mission:
             return "px4_sih"
         return "ardupilot" if self.autopilot.ardupilot_raw_accel else "ardupilot_guided"
 
-    def for_autopilot(self, autopilot: str | None) -> "Mission":
+    def for_autopilot(self, autopilot: str | None) -> Mission:
         """This mission with its command limit for vehicles of ``autopilot`` (``px4``,
         ``ardupilot``; None: the ideal plant): ``a_max`` capped at ``tilt_fraction·g·tan(tilt)``,
         what the vehicle can turn into horizontal acceleration (issue 11)."""
@@ -474,7 +474,7 @@ class Mission:
     def dt_s(self) -> float:
         return 1.0 / self.control.rate_hz
 
-    def build_world(self, seed: int | None = None) -> "World":
+    def build_world(self, seed: int | None = None) -> World:
         """The tunnel and the obstacles placed by ``seed`` (default: the mission's)."""
         from swarmgcs.world.obstacles import ObstacleBand, generate_obstacles
         from swarmgcs.world.tunnel import Tunnel

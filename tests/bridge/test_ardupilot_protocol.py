@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sitl_bridge.config import DynamicsConfig, BridgeConfig, TimingConfig
+from sitl_bridge.config import BridgeConfig, DynamicsConfig, TimingConfig
 from sitl_bridge.mav import mavlink as M
 from sitl_bridge.mav import new_codec
 

@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from sitl_bridge.config import DynamicsConfig
 from sitl_bridge.mav import mavlink as M
 from swarmgcs.world.frames import GeoOrigin, geodetic_to_mission
 

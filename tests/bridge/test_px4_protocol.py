@@ -8,7 +8,6 @@ import struct
 import pytest
 
 from sitl_bridge.config import DynamicsConfig
-
 from sitl_bridge.mav import mavlink as M
 
 from .helpers import ACCEL_ONLY, Driver, px4_cfg, px4_cm

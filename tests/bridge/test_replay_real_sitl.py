@@ -24,8 +24,7 @@ from __future__ import annotations
 import csv
 import gzip
 import json
-import math
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -78,7 +77,7 @@ def _read(path: Path) -> dict[str, np.ndarray]:
     return {h: body[:, k] for k, h in enumerate(head)}
 
 
-@lru_cache(maxsize=None)
+@cache
 def recording(folder: str):
     root = DATA / folder
     if not root.is_dir():
