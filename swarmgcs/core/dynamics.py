@@ -138,7 +138,7 @@ class PlantModel:
     acceleration feed-forward has no speed limit). Horizontal axes must be equal (the mission
     frame's x can point anywhere). Arrays are built once per model (:attr:`arrays`).
 
-    Two optional extensions (both off by default, so older models are unchanged):
+    Optional extensions (all off by default, so older models are unchanged):
 
     * ``wn_rad_s`` > 0 on an axis replaces that axis's first-order lag by the second-order
       response ``ÿ + 2ζωₙẏ + ωₙ²y = ωₙ²r`` (natural frequency ``wn_rad_s``, damping ``zeta``;
