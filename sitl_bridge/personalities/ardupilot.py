@@ -122,6 +122,7 @@ class ArduPilotPersonality(Personality):
             self.mygcs_param: Param(255, INT16),
             "GUID_TIMEOUT": Param(3.0, REAL32),  # Copter default 3 s
             "GUID_OPTIONS": Param(0, INT32),
+            "ANGLE_MAX": Param(3000, INT16),  # cdeg; copter.parm default (real-sitl meta.json)
             "FS_GCS_ENABLE": Param(0, INT8),  # Copter default 0 (disabled)
             "FS_GCS_TIMEOUT": Param(5.0, REAL32),  # Copter default 5 s
             "FS_OPTIONS": Param(0, INT32),

@@ -151,6 +151,7 @@ class PX4Personality(Personality):
             "MPC_Z_VEL_MAX_DN": Param(1.5, REAL32),
             "MPC_ACC_HOR": Param(3.0, REAL32),
             "MPC_ACC_UP_MAX": Param(4.0, REAL32),
+            "MPC_TILTMAX_AIR": Param(45.0, REAL32),  # deg; PX4 default (real-sitl meta.json)
             "RTL_RETURN_ALT": Param(60.0, REAL32),
         }
 

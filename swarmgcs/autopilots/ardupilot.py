@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from swarmgcs.autopilots.base import AutopilotStrategy, CommandSpec, Mode, ParamSpec
+from swarmgcs.autopilots.base import AutopilotStrategy, CommandSpec, Mode, ParamSpec, TiltParam
 from swarmgcs.mavlink.codec import mavlink
 
 #: Copter flight mode numbers (ArduCopter mode.h).
@@ -20,6 +20,8 @@ class ArduPilotStrategy(AutopilotStrategy):
     launch = ("offboard", "arm", "takeoff")
     stream_before_offboard = False
     safe_stop = "brake"
+
+    tilt_param = TiltParam("ANGLE_MAX", 0.01)  # centidegrees
 
     def loss_params(self) -> tuple[ParamSpec, ...]:
         # ArduPilot keeps flying the last acceleration for the whole GUID_TIMEOUT (3 s default),

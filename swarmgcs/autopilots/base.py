@@ -43,6 +43,14 @@ class ParamSpec:
     param_type: int
 
 
+@dataclass(frozen=True)
+class TiltParam:
+    """The parameter holding an autopilot's maximum tilt, and its scale to degrees."""
+
+    name: str
+    deg_per_unit: float
+
+
 class AutopilotStrategy(ABC):
     """What differs between autopilots: modes, arming, take-off, setpoint keep-alive, failsafes."""
 
@@ -65,6 +73,9 @@ class AutopilotStrategy(ABC):
         """Longest gap between setpoints: 2.5 sends per loss timeout, so one lost datagram never
         trips it; for PX4 also under 0.5 s (offboard needs more than 2 Hz)."""
         return self.cfg.setpoint_timeout_s / 2.5
+
+    #: Where the vehicle keeps its maximum tilt (the command cap, issue 11); None: not read.
+    tilt_param: ClassVar[TiltParam | None] = None
 
     @abstractmethod
     def loss_params(self) -> tuple[ParamSpec, ...]:

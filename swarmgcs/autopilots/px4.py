@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from swarmgcs.autopilots.base import AutopilotStrategy, CommandSpec, Mode, ParamSpec
+from swarmgcs.autopilots.base import AutopilotStrategy, CommandSpec, Mode, ParamSpec, TiltParam
 from swarmgcs.mavlink.codec import mavlink
 
 #: px4_custom_mode.h: custom_mode = main_mode << 16 | sub_mode << 24.
@@ -27,6 +27,8 @@ class PX4Strategy(AutopilotStrategy):
     def keepalive_s(self) -> float:
         # Offboard needs a stream of more than 2 Hz: 0.4 s keeps a 20 % margin under 0.5 s.
         return min(0.4, super().keepalive_s)
+
+    tilt_param = TiltParam("MPC_TILTMAX_AIR", 1.0)  # degrees
 
     def loss_params(self) -> tuple[ParamSpec, ...]:
         return (

@@ -142,7 +142,7 @@ class AgentRunner(FlightRunner):
 
     def _formation(self) -> Phase:
         """The swarm step over all N vehicles, from telemetry (this one) and the bus (the others)."""
-        self.full = self.full.for_autopilot(self._strategy(0).name)  # its command limit (issue 11)
+        self.full = self.full.for_autopilot(self._strategy(0).name, self.tilt_deg)  # its command limit
         m = self.full
         n = len(self.ids)
         k = self.k

@@ -123,6 +123,8 @@ class FlightRunner:
         self._observer: ObserverState | None = None
         #: Each tick's velocity as measured and what each vehicle held then (the observer's input).
         self._observed: tuple[Array, Array] | None = None
+        #: The least maximum tilt the vehicles reported (deg), None until read (or unread).
+        self.tilt_deg: float | None = None
         self._last_sent_s = np.full(len(names), -math.inf)
         self.setpoints_sent = np.zeros(len(names), dtype=np.int64)
         self.triggers = np.zeros(len(names), dtype=np.int64)
@@ -302,8 +304,6 @@ class FlightRunner:
             self.strategies[i] = s
             link.param_encoding = s.param_encoding
             self._event("autopilot", vehicle=m.vehicles[i].id, autopilot=s.name, sysid=link.target[0] if link.target else None)
-        # the command limit of the vehicles flown (issue 11); a mixed swarm is refused at launch
-        self.mission = self.mission.for_autopilot(self._strategy(0).name)
 
         self._set_phase("preflight")
         reqs = [self.links[i].set_message_interval(msgid, hz, self.now_s)
@@ -329,6 +329,7 @@ class FlightRunner:
             if not math.isclose(r.result, p.value, rel_tol=1e-6, abs_tol=1e-6):
                 raise FlightError(f"{self.names[i]}: {p.name} reads back {r.result:g}, not {p.value:g}")
             self._event("param", vehicle=m.vehicles[i].id, name=p.name, value=r.result)
+        yield from self._read_tilt()
 
         self._set_phase("launch")
         orders = {self._strategy(i).launch for i in range(n)}
@@ -451,6 +452,27 @@ class FlightRunner:
             if stale > _LOST_FACTOR * limit:
                 raise FlightError(f"{self.names[i]}: telemetry lost ({stale:.2f} s without LOCAL_POSITION_NED)")
         return p, v
+
+    def _read_tilt(self) -> Phase:
+        """Read each vehicle's maximum tilt and cap the commands at what the least of them can
+        fly (issue 11; :meth:`Mission.for_autopilot`). A vehicle that does not answer keeps the
+        mission's (or the autopilot's default) value, with a warning: it is not worth a flight."""
+        n = len(self.links)
+        reads = [(i, tp, self.links[i].param_read(tp.name, self.now_s))
+                 for i in range(n) if (tp := self._strategy(i).tilt_param) is not None]
+        while not all(r.done for _, _, r in reads):
+            yield
+        tilts = []
+        for i, tp, r in reads:
+            if r.state == "failed" or r.result is None or not 0.0 < r.result * tp.deg_per_unit < 90.0:
+                self._event("warning", message=f"{self.names[i]}: {tp.name} not read ({r.error}); "
+                                               "the mission's tilt limit is used")
+                continue
+            tilts.append(r.result * tp.deg_per_unit)
+            self._event("param", vehicle=self.mission.vehicles[i].id, name=tp.name, value=r.result)
+        self.tilt_deg = min(tilts) if tilts else None
+        self.mission = self.mission.for_autopilot(self._strategy(0).name, self.tilt_deg)
+        self._event("command_limit", a_max_mps2=round(self.mission.limits.a_max_mps2, 3))
 
     def _held_at(self, t_s: Array) -> Array:
         """What each vehicle had been sent last before ``t_s`` (N,), from the setpoint memory."""

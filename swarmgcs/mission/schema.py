@@ -436,17 +436,19 @@ class Mission:
             return "px4_sih"
         return "ardupilot" if self.autopilot.ardupilot_raw_accel else "ardupilot_guided"
 
-    def for_autopilot(self, autopilot: str | None) -> Mission:
+    def for_autopilot(self, autopilot: str | None, tilt_deg: float | None = None) -> Mission:
         """This mission with its command limit for vehicles of ``autopilot`` (``px4``,
         ``ardupilot``; None: the ideal plant): ``a_max`` capped at ``tilt_fraction·g·tan(tilt)``,
-        what the vehicle can turn into horizontal acceleration (issue 11)."""
+        what the vehicle can turn into horizontal acceleration (issue 11). ``tilt_deg``: the
+        vehicles' own maximum tilt as read from them; else ``limits.tilt_max_deg``, else the
+        autopilot's default."""
         if autopilot is None:
             return self
         import dataclasses
         import math
 
         lim = self.limits
-        tilt = lim.tilt_max_deg or _DEFAULT_TILT_DEG[autopilot]
+        tilt = tilt_deg or lim.tilt_max_deg or _DEFAULT_TILT_DEG[autopilot]
         cap = lim.tilt_fraction * 9.80665 * math.tan(math.radians(tilt))
         if cap >= lim.a_max_mps2:
             return self

@@ -187,3 +187,22 @@ def test_a_vehicle_failure_from_the_missions_emulator_section_brings_the_swarm_d
     assert abort == pytest.approx(45.0, abs=1.1)  # the disarm shows in the next 1 Hz heartbeat
     assert f.sim.vehicles[4].crashed
     assert [ap.mode_name for i, ap in enumerate(f.sim.vehicles) if i != 4] == ["AUTO.LAND"] * 4
+
+
+@pytest.mark.parametrize("personality,param,value,tilt_deg",
+                         [("ardupilot", "ANGLE_MAX", 2000.0, 20.0), ("px4", "MPC_TILTMAX_AIR", 35.0, 35.0)])
+def test_commands_are_capped_at_the_tilt_each_vehicle_reports(clear_mission, personality, param, value, tilt_deg):
+    """Issue 11: the ground station reads each vehicle's maximum tilt before flight and caps its
+    commands at 0.9·g·tan(tilt) (ArduPilot's jerk-limited plant rang into limit cycles on 10 m/s²
+    commands); the emulator's vehicles report what the mission's bridge parameters set."""
+    import math
+
+    f = InMemoryFlight(clear_mission, personality=personality, bridge_params=((param, value),))
+    f.run(120.0, until=lambda fl: "staging" in fl.phases())
+    assert "staging" in f.phases(), f.runner.error
+    assert f.runner.tilt_deg == pytest.approx(tilt_deg)
+    cap = 0.9 * 9.80665 * math.tan(math.radians(tilt_deg))
+    assert f.runner.mission.limits.a_max_mps2 == pytest.approx(cap)
+    f.run(20.0)
+    sent = [e["accel_m"] for k, _, e in f.events if k == "setpoint"]
+    assert sent and all(math.hypot(*a) <= cap + 1e-3 for a in sent)  # the events round to 0.1 mm/s²
