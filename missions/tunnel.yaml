@@ -122,8 +122,9 @@ impulse:
 gains:
   k_p: 3.0                    # Reason: issue 11; Table 1 gives 2.0. With the identified plants'
                               #   0.1-0.2 s of delay and lag, Table 1's k_p = 2, k_d = 1.5 (zeta 0.53)
-                              #   rings: training seeds 0-11 follower p90 median 0.81 -> 0.60 m on
-                              #   PX4 SIH, 0.75 -> 0.57 m on ArduPilot (docs/decisions.md).
+                              #   rings: seed 42 on PX4 SIH p50 0.49 m (0.26 m with 3, 3); training
+                              #   seeds 0-11, (2, 2.5) -> (3, 3): p90 median 0.81 -> 0.60 m on PX4 SIH,
+                              #   0.75 -> 0.57 m on ArduPilot (docs/decisions.md).
   k_d: 3.0                    # Reason: as k_p (Table 1's k_v is 1.5): zeta = k_d / (2 sqrt(k_p)) 0.87.
   k_i: 0.15                   # Source: Table 1
   k_f: 0.6                    # Source: Table 1
