@@ -176,5 +176,5 @@ def test_ardupilot_vertical_keeps_what_the_recording_showed():
     from swarmgcs.core.plant_models import ARDUPILOT_GUIDED
 
     for a, want in ((1.0, 0.21), (2.0, -0.22), (4.0, -1.65)):
-        _, v, _ = fly(ARDUPILOT_GUIDED, lambda t: (0.0, 0.0, a if t < 2 else -a if t < 4 else 0.0), 8.0)
+        _, v, _ = fly(ARDUPILOT_GUIDED, lambda t, a=a: (0.0, 0.0, a if t < 2 else -a if t < 4 else 0.0), 8.0)
         assert abs(v[-1, 2] - want) < 0.1 + 0.05 * a, (a, v[-1, 2])

@@ -120,7 +120,7 @@ def test_together_all_arrive_on_the_same_tick_on_one_fraction_of_the_way():
     plan = segment_plan(start, target, 1.5, 0.5, together=True)
     st = segment_init(plan)
     arrivals = []
-    for k in range(2000):
+    for _ in range(2000):
         st, p, _ = segment_step(st, plan, DT)
         frac = st.s_m / plan.length_m
         assert_allclose(frac, frac[0], rtol=1e-9, atol=1e-12)  # the same λ(t) for all
@@ -152,9 +152,9 @@ def test_vectorised_equals_a_per_vehicle_loop(together):
         for i, s in enumerate(singles):
             sts[i], pi, vi = segment_step(sts[i], s, DT)
             rows.append((pi[0], vi[0], sts[i].s_m[0], sts[i].speed_mps[0]))
-        loop.append(tuple(np.array(c) for c in zip(*rows)))
-    for a, b in zip(vec, loop):
-        for x, y in zip(a, b):
+        loop.append(tuple(np.array(c) for c in zip(*rows, strict=True)))
+    for a, b in zip(vec, loop, strict=True):
+        for x, y in zip(a, b, strict=True):
             assert_array_equal(x, y)
 
 

@@ -56,7 +56,7 @@ def table(fit: PlantFit) -> str:
             ("R²", *[r2(f) for _, f in cols]),
             ("RMSE m/s²", *[rmse(f) for _, f in cols])]
     widths = [max(len(r[k]) for r in rows) for k in range(len(rows[0]))]
-    lines = ["  ".join(f"{c:<{w}}" for c, w in zip(r, widths)).rstrip() for r in rows]
+    lines = ["  ".join(f"{c:<{w}}" for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
     if h.weights:
         lines.append("joint N+E weights (1 / residual variance alone): "
                      + ", ".join(f"{k} {v:.2f}" for k, v in h.weights.items()))

@@ -146,7 +146,7 @@ def split_boots(s: Series, reset_s: float = 1.0) -> list[Series]:
     out = []
     bounds = [0, *cut.tolist(), len(o)]
     tr = s.lp_t[o]
-    for a, b in zip(bounds[:-1], bounds[1:]):
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
         idx = o[a:b]
         t_lo = tr[a] if a > 0 else -np.inf
         t_hi = tr[b] if b < len(o) else np.inf
@@ -236,7 +236,7 @@ def measured_like(X: Array, t: Array, ts: Array | None, dt: float = DT_S) -> Arr
 
 def _intervals(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
 
 
 def _held_at_midpoints(sp_t: Array, sp_a: Array, grid: Array, dt: float) -> Array:
@@ -304,7 +304,7 @@ def windows_of(s: Series, dt: float = DT_S, max_gap_s: float = 0.5, lp_gap_s: fl
     else:
         axes_of = s.active_axes or [(0, 1, 2)] * len(s.active)
         masks: dict[tuple[int, ...], NDArray[np.bool_]] = {}
-        for (a0, a1), axes in zip(s.active, axes_of):
+        for (a0, a1), axes in zip(s.active, axes_of, strict=True):
             v0, v1 = h2v(np.array([a0, a1], float))
             m = masks.setdefault(tuple(axes), np.zeros(len(grid), bool))
             m |= (grid >= v0 - burn * dt - 1e-9) & (grid < v1 + tail * dt)
@@ -635,7 +635,7 @@ def open_loop_s(w: Window, hold_s: float = 0.5, level: float = 0.05) -> float:
     change = np.concatenate(([True], np.any(np.abs(np.diff(u, axis=0)) > 1e-9, axis=1)))
     starts = np.flatnonzero(change).tolist() + [len(u)]
     total, prev_hot = 0, False
-    for a, b in zip(starts[:-1], starts[1:]):
+    for a, b in zip(starts[:-1], starts[1:], strict=True):
         hot = bool(np.abs(u[a]).max() > level)
         if (b - a) * DT_S >= hold_s - 1e-9 and (hot or prev_hot):
             total += b - a

@@ -69,7 +69,7 @@ def fly(model: PlantModel, runs) -> list[np.ndarray]:
 
 
 def rms(model, runs, axis) -> np.ndarray:
-    return np.array([np.sqrt(np.mean((ve[:, axis] - r[3][:, axis]) ** 2)) for ve, r in zip(fly(model, runs), runs)])
+    return np.array([np.sqrt(np.mean((ve[:, axis] - r[3][:, axis]) ** 2)) for ve, r in zip(fly(model, runs), runs, strict=True)])
 
 
 def limit(v: np.ndarray, axis: int) -> float:
@@ -105,7 +105,7 @@ def vertical() -> None:
     wn, z = m.wn_rad_s[2], m.zeta[2]
     print(f"best: delay {m.delay_s[2]} wn {wn:.2f} zeta {z:.3f} gain {m.gain[2]:.3f}; overshoot "
           f"{np.exp(-z * np.pi / np.sqrt(1 - z * z)) if z < 1 else 0.0:.3f}, equivalent lag 2ζ/ωn {2 * z / wn:.3f} s")
-    for (tag, _, _, v), e, lim in zip(runs, rms(m, runs, 2), lims):
+    for (tag, _, _, _), e, lim in zip(runs, rms(m, runs, 2), lims, strict=True):
         print(f"  {tag:58s} rms {e:.3f}  limit {lim:.3f}  ratio {e / lim:.2f}")
 
 
