@@ -211,8 +211,9 @@ class PlantModel:
         return _response_coefficients(self, float(dt_s))
 
     def delay_steps(self, dt_s: float) -> NDArray[np.int64]:
-        """The delay of each axis in whole plant steps (the plant's resolution)."""
-        return np.round(np.asarray(self.delay_s) / dt_s).astype(np.int64)
+        """The delay of each axis in whole plant steps (the plant's resolution). Cached per step
+        length: the emulator's physics step and the simulator's substeps ask every step."""
+        return _delay_steps(self, float(dt_s))
 
     @property
     def is_ideal(self) -> bool:
@@ -240,6 +241,11 @@ class PlantArrays(NamedTuple):
     hidden_drag_quad: Array
     has_second: bool
     has_hidden: bool
+
+
+@lru_cache(maxsize=64)
+def _delay_steps(model: PlantModel, dt_s: float) -> NDArray[np.int64]:
+    return np.round(np.asarray(model.delay_s) / dt_s).astype(np.int64)
 
 
 @lru_cache(maxsize=64)
@@ -325,8 +331,8 @@ def plant_thrust(
         lagged = f11 * y + f12 * yd + g1 * rate
         lagged_rate = f21 * y + f22 * yd + g2 * rate
     elif a.tau.any():
-        alpha = 1.0 - np.exp(-dt_s / np.maximum(a.tau, 1e-12))
-        lagged = state.lagged + (rate - state.lagged) * np.where(a.tau > 0.0, alpha, 1.0)
+        alpha = model.response_coefficients(dt_s)[4]  # 1 − e^{−Δt/τ} per axis, 1 without a lag
+        lagged = state.lagged + (rate - state.lagged) * alpha
     else:
         lagged = rate
     thrust = a.gain * lagged + a.bias
