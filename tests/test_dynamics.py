@@ -3,7 +3,7 @@
 import numpy as np
 from numpy.testing import assert_allclose
 
-from swarmgcs.core.dynamics import lag_step, point_mass_step, saturate
+from swarmgcs.core.dynamics import PlantModel, plant_init, plant_thrust, point_mass_step, saturate
 
 
 def test_step_integrates_position_with_old_velocity_then_velocity():
@@ -36,9 +36,13 @@ def test_saturate_leaves_short_vectors_and_handles_zero_and_batches():
 
 
 def test_lag_is_exact_first_order_and_zero_tau_passes_through():
-    a = lag_step(np.zeros(3), np.ones(3), dt_s=0.1, tau_s=0.1)
-    assert_allclose(a, np.full(3, 1 - np.exp(-1)))
-    assert_allclose(lag_step(np.zeros(3), np.ones(3), 0.1, 0.0), np.ones(3))
+    # the plant's first-order lag (lag_step's successor, issue 11): exact over a held step
+    def thrust(tau_s):
+        model = PlantModel("lag", tau_s=(tau_s, tau_s, tau_s))
+        return plant_thrust(plant_init(np.zeros((1, 3)), np.zeros((1, 3)), model, 0.1), model, np.ones((1, 3)), 0.1)[1]
+
+    assert_allclose(thrust(0.1), np.full((1, 3), 1 - np.exp(-1)))
+    assert_allclose(thrust(0.0), np.ones((1, 3)))
 
 
 def _brute(p, v, t0, t1, times, accels, delay, dt=1e-4):

@@ -58,18 +58,6 @@ def point_mass_step(
     return p_next, v_next
 
 
-def lag_step(a_actual: Array, a_cmd: Array, dt_s: float, tau_s: float) -> Array:
-    """First-order lag of the realised acceleration toward the command (not in the article).
-
-    Models an autopilot's attitude loop for the emulator: ``ȧ = (a_cmd − a)/τ``, discretised
-    exactly (``a += (a_cmd − a)·(1 − e^{−Δt/τ})``). ``tau_s <= 0`` means no lag.
-    """
-    if tau_s <= 0.0:
-        return np.array(a_cmd, dtype=float, copy=True)
-    alpha = 1.0 - np.exp(-dt_s / tau_s)
-    return a_actual + (a_cmd - a_actual) * alpha
-
-
 
 def predict_held(
     p: Array, v: Array, t_from_s: float | Array, t_to_s: float | Array, cmd_times_s: Array, cmd_accels: Array,
