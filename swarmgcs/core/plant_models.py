@@ -11,6 +11,7 @@ these from a recording folder or a ``.tlog``.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from swarmgcs.core.dynamics import PlantModel
 
@@ -49,52 +50,55 @@ _AP_VERTICAL = {
     "jerk_overspeed_up_mps": 2.5, "jerk_overspeed_down_mps": 1.5,
 }
 
+def _ardupilot(name: str, delay_xy_s: float, tau_xy_s: float, gain_xy: float, **horizontal: Any) -> PlantModel:
+    """An ArduCopter plant: the horizontal fit given (delay, lag, gain, and ``horizontal``'s drag
+    fields), the horizontal jerk limit PSC_JERK_XY 5 m/s³ (both folders' fits), the vertical
+    loop of :data:`_AP_VERTICAL`, and the tilt limit ANGLE_MAX 3000 (30°, meta.json)."""
+    v = _AP_VERTICAL
+    return PlantModel(
+        name=name,
+        delay_s=(delay_xy_s, delay_xy_s, v["delay_s"]),
+        jerk_mps3=(5.0, 5.0, v["jerk_mps3"]),
+        tau_s=(tau_xy_s, tau_xy_s, v["tau_s"]),
+        gain=(gain_xy, gain_xy, v["gain"]),
+        wn_rad_s=(0.0, 0.0, v["wn_rad_s"]),
+        zeta=(1.0, 1.0, v["zeta"]),
+        jerk_overspeed_up_mps=v["jerk_overspeed_up_mps"],
+        jerk_overspeed_down_mps=v["jerk_overspeed_down_mps"],
+        tilt_max_deg=30.0,
+        **horizontal,
+    )
+
+
 #: ArduCopter 4.7.0-dev SITL "+" in GUIDED with GUID_OPTIONS 48 (what swarmgcs sets: bits 4, 5,
 #: no horizontal position/velocity stabilisation, so the acceleration is flown open loop).
-ARDUPILOT = PlantModel(
-    name="ardupilot",
+ARDUPILOT = _ardupilot(
+    "ardupilot",
     # Source: arducopter-4.7-dev-guid-options-48/summary.json axis_fit N amp_le_2: delay 0.03 s,
     # jerk 5 m/s³ (= PSC_JERK_XY), τ 0.12 s, gain 0.988, R² 0.999. D: see _AP_VERTICAL.
-    delay_s=(0.03, 0.03, _AP_VERTICAL["delay_s"]),
-    jerk_mps3=(5.0, 5.0, _AP_VERTICAL["jerk_mps3"]),
-    tau_s=(0.12, 0.12, _AP_VERTICAL["tau_s"]),
-    gain=(0.99, 0.99, _AP_VERTICAL["gain"]),
+    delay_xy_s=0.03, tau_xy_s=0.12, gain_xy=0.99,
     # Source: the same folder's cruise fit, a = 0.237·v + 0.0333·v|v| (1.5–6 m/s), the SITL
     # frame's drag seen through the open loop. Vertical: none (the loop is closed, _AP_VERTICAL).
+    # The 4 m/s² steps at ~6 m/s hit the 30° tilt limit.
     drag_per_s=(0.237, 0.237, 0.0),
     drag_quad_per_m=(0.0333, 0.0333, 0.0),
-    wn_rad_s=(0.0, 0.0, _AP_VERTICAL["wn_rad_s"]),
-    zeta=(1.0, 1.0, _AP_VERTICAL["zeta"]),
-    jerk_overspeed_up_mps=_AP_VERTICAL["jerk_overspeed_up_mps"],
-    jerk_overspeed_down_mps=_AP_VERTICAL["jerk_overspeed_down_mps"],
-    # Source: ANGLE_MAX 3000 (30°) in meta.json; the 4 m/s² steps at ~6 m/s hit it.
-    tilt_max_deg=30.0,
 )
 
 #: ArduCopter 4.7.0-dev with the default GUID_OPTIONS 0: GUIDED integrates the acceleration into
 #: a kinematic target and its PIDs track it, so drag is hidden (a jerk-limited point mass).
-ARDUPILOT_GUIDED = PlantModel(
-    name="ardupilot_guided",
+ARDUPILOT_GUIDED = _ardupilot(
+    "ardupilot_guided",
     # Source: arducopter-4.7-dev/summary.json axis_fit N amp_le_2: delay 0.08 s, jerk 5 m/s³,
     # τ 0.04 s, gain 1.014, drag 0.046 /s (cruise: 0.002 /s, so 0: the velocity loop cancels it).
     # D: the same loop as with GUID_OPTIONS 48 (_AP_VERTICAL).
-    delay_s=(0.08, 0.08, _AP_VERTICAL["delay_s"]),
-    jerk_mps3=(5.0, 5.0, _AP_VERTICAL["jerk_mps3"]),
-    tau_s=(0.04, 0.04, _AP_VERTICAL["tau_s"]),
-    gain=(1.01, 1.01, _AP_VERTICAL["gain"]),
-    wn_rad_s=(0.0, 0.0, _AP_VERTICAL["wn_rad_s"]),
-    zeta=(1.0, 1.0, _AP_VERTICAL["zeta"]),
-    jerk_overspeed_up_mps=_AP_VERTICAL["jerk_overspeed_up_mps"],
-    jerk_overspeed_down_mps=_AP_VERTICAL["jerk_overspeed_down_mps"],
+    delay_xy_s=0.08, tau_xy_s=0.04, gain_xy=1.01,
     # Source: arducopter-4.7-dev-guid-options-48 cruise fit a = 0.237·v + 0.0333·v|v| (the same
     # airframe, its drag seen open loop), hidden here: the PIDs cancel it (pitch 2.5° / 6° / 15° at
-    # 1.5 / 3 / 6 m/s in arducopter-4.7-dev's README) but spend tilt on it. Replay of
-    # arducopter-4.7-dev cruise 6 (tests/bridge/fit_replay.py hidden): RMS 0.70 → 0.17 m/s with it
-    # (× 0.8: 0.32, × 1.2: 0.16 but step N 4 0.28 → 0.54), so the measured value as it is.
+    # 1.5 / 3 / 6 m/s in arducopter-4.7-dev's README) but spend tilt on it, within the 30° limit.
+    # Replay of arducopter-4.7-dev cruise 6 (tests/bridge/fit_replay.py hidden): RMS 0.70 → 0.17
+    # m/s with it (× 0.8: 0.32, × 1.2: 0.16 but step N 4 0.28 → 0.54), so the measured value as it is.
     hidden_drag_per_s=(0.237, 0.237, 0.0),
     hidden_drag_quad_per_m=(0.0333, 0.0333, 0.0),
-    # Source: ANGLE_MAX 30°, which includes that drag compensation.
-    tilt_max_deg=30.0,
 )
 
 #: The fitted plants by name (``plant.model`` in a mission; ``ideal`` is built from the limits).
