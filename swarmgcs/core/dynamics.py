@@ -172,7 +172,7 @@ class PlantModel:
                 raise ValueError(f"{name}: give 3 values with x = y (horizontal is isotropic), got {x}")
             if name != "gain" and min(x) < 0.0:
                 raise ValueError(f"{name}: must be >= 0, got {x}")
-        if any(w > 0.0 and z <= 0.0 for w, z in zip(self.wn_rad_s, self.zeta)):
+        if any(w > 0.0 and z <= 0.0 for w, z in zip(self.wn_rad_s, self.zeta, strict=True)):
             raise ValueError(f"zeta: must be > 0 where wn_rad_s > 0, got {self.zeta}")
 
     @cached_property
