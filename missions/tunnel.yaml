@@ -158,9 +158,11 @@ transmission:
   policy: event               # Source: the article's method; `--policy periodic` sends every tick
   command_tolerance_mps2: 0.6 # Reason: tuned on training seeds (docs/decisions.md): resend when the
                               #   command drifts 0.6 m/s^2 from what the vehicle holds.
-  deficit_tolerance_mps: 0.01 # Reason: resend once holding the old setpoint has cost 1 cm/s of
-                              #   velocity (integral of command - held); training seeds 0-47 and the
-                              #   fly rate bound (<= 10 Hz) set it (docs/decisions.md).
+  deficit_tolerance_mps: 0.015 # Reason: resend once holding the old setpoint has cost 1.5 cm/s of
+                              #   velocity (integral of command - held); 0.01 before issue 11. With the
+                              #   identified plants and the observer, fly at speedup 4 sent up to
+                              #   10.06 Hz (PX4) at 0.01; 0.015 gives 7.4-8.0 Hz, seed-42 sim p50 the
+                              #   same (0.236 m) at 8.00 -> 7.12 Hz (docs/decisions.md).
   lead_s: 0.12                # Reason: send the command 120 ms ahead along its trend (the order of
                               #   half a hold: 0.09 s at the 5.4 Hz median rate); training seeds 0-47
                               #   chose it over 0.03-0.1; both policies use it (docs/decisions.md,
