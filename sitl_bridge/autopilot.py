@@ -109,13 +109,9 @@ class Autopilot:
             if name in self.params:
                 self.params[name] = float(value)
         t = cfg.timing
-        self.ekf_origin_delay_s = (
-            p.default_ekf_origin_delay_s if t.ekf_origin_delay_s is None else t.ekf_origin_delay_s
-        )
+        self.ekf_origin_delay_s = p.default_ekf_origin_delay_s if t.ekf_origin_delay_s is None else t.ekf_origin_delay_s
         self.land_disarm_delay_s = (
-            p.default_land_disarm_delay_s
-            if t.land_disarm_delay_s is None
-            else t.land_disarm_delay_s
+            p.default_land_disarm_delay_s if t.land_disarm_delay_s is None else t.land_disarm_delay_s
         )
         wait = p.default_wait_for_client if t.wait_for_client is None else t.wait_for_client
         self.signing = Signing(self.links)
@@ -456,9 +452,7 @@ class Autopilot:
     def ack(self, link: int, msg: Message, command: int, result: int) -> None:
         self.emit(
             link,
-            M.MAVLink_command_ack_message(
-                command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
-            ),
+            M.MAVLink_command_ack_message(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()),
         )
 
     def request_arm(self, arm: bool, force: bool, now_s: float) -> tuple[int, str | None]:

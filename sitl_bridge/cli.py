@@ -69,14 +69,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="MAVLink vehicle emulator (identified PX4 / ArduPilot plants) "
         "that clients take for PX4 or ArduPilot SITL (loopback only).",
     )
-    ap.add_argument(
-        "--count", type=int, default=None, help="number of vehicles (default 1, or the mission's)"
-    )
+    ap.add_argument("--count", type=int, default=None, help="number of vehicles (default 1, or the mission's)")
     ap.add_argument("--personality", choices=("px4", "ardupilot"), default=None)
     ap.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
-    ap.add_argument(
-        "--mission", help="swarmgcs mission YAML: homes, origin, limits, tunnel and obstacles"
-    )
+    ap.add_argument("--mission", help="swarmgcs mission YAML: homes, origin, limits, tunnel and obstacles")
     ap.add_argument("--seed", type=int, default=None, help="obstacle seed (mission) and noise seed")
     ap.add_argument(
         "--spawn",
@@ -86,27 +82,25 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="X,Y,Z",
         help="mission-frame home of the next vehicle (repeat once per vehicle)",
     )
-    ap.add_argument(
-        "--port-offset", type=int, default=0, help="shift every port (avoid a real SITL)"
-    )
+    ap.add_argument("--port-offset", type=int, default=0, help="shift every port (avoid a real SITL)")
     ap.add_argument("--telemetry-rate-hz", type=float, default=50.0)
     ap.add_argument(
         "--plant",
         choices=("ideal", "px4_sih", "ardupilot", "ardupilot_guided"),
         default=None,
-        help="vehicle plant (default: the mission's, else each autopilot's identified fit; "
-        "ideal = the point mass)",
+        help="vehicle plant (default: the mission's, else each autopilot's identified fit; ideal = the point mass)",
     )
     ap.add_argument(
-        "--wind", type=_vec, default=None, metavar="X,Y,Z",
+        "--wind",
+        type=_vec,
+        default=None,
+        metavar="X,Y,Z",
         help="steady wind, m/s, mission frame (default: the mission's, else none)",
     )
     ap.add_argument("--noise-m", type=float, default=0.0, help="position-estimate noise σ, m")
     ap.add_argument("--ekf-origin-delay-s", type=float, default=None)
     ap.add_argument("--land-disarm-delay-s", type=float, default=None)
-    ap.add_argument(
-        "--no-wait-for-client", action="store_true", help="ArduPilot: start without a client"
-    )
+    ap.add_argument("--no-wait-for-client", action="store_true", help="ArduPilot: start without a client")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument(
         "--link-fault",
@@ -115,9 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="loss=P,latency_s=S,outage=A-B,vehicle=N,link=0|1,dir=up|down|both",
     )
-    ap.add_argument(
-        "--fail", type=parse_failure, action="append", default=[], metavar="VEHICLE@AT_S[:KIND]"
-    )
+    ap.add_argument("--fail", type=parse_failure, action="append", default=[], metavar="VEHICLE@AT_S[:KIND]")
     return ap
 
 
@@ -161,15 +153,16 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
             personality=args.personality,
         )
         # The command line's plant and wind win over the mission's.
-        cfg = replace(cfg, dynamics=replace(
-            cfg.dynamics,
-            plant=args.plant or cfg.dynamics.plant,
-            wind_mps=args.wind if args.wind is not None else cfg.dynamics.wind_mps,
-        ))
+        cfg = replace(
+            cfg,
+            dynamics=replace(
+                cfg.dynamics,
+                plant=args.plant or cfg.dynamics.plant,
+                wind_mps=args.wind if args.wind is not None else cfg.dynamics.wind_mps,
+            ),
+        )
         if args.count is not None and args.count != cfg.count:
-            raise SystemExit(
-                f"sitl-bridge: --count {args.count} but the mission has {cfg.count} vehicles"
-            )
+            raise SystemExit(f"sitl-bridge: --count {args.count} but the mission has {cfg.count} vehicles")
     return cfg
 
 

@@ -78,9 +78,7 @@ class LockstepClock:
         """Wall seconds until the next step is due (≥ 0)."""
         if self._anchor_wall_s is None:
             return 0.0
-        next_wall = (
-            self._anchor_wall_s + (self.steps + 1 - self._anchor_steps) * self.step_s / self.speedup
-        )
+        next_wall = self._anchor_wall_s + (self.steps + 1 - self._anchor_steps) * self.step_s / self.speedup
         return max(0.0, next_wall - self._now_wall())
 
     @property

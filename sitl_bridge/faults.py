@@ -30,9 +30,7 @@ class FaultyPipe:
 
     def push(self, data: bytes, now_s: float) -> list[bytes]:
         """Offer ``data`` at sim time ``now_s``; returns what passes immediately (no latency)."""
-        if self.in_outage(now_s) or (
-            self.fault.loss > 0.0 and self._rng.random() < self.fault.loss
-        ):
+        if self.in_outage(now_s) or (self.fault.loss > 0.0 and self._rng.random() < self.fault.loss):
             self.dropped += 1
             return []
         if self.fault.latency_s <= 0.0:

@@ -61,9 +61,7 @@ def sqrt_speed(err_m: float, a_mps2: float, v_max_mps: float) -> float:
     ``sqrt_controller`` shape, linear near zero), capped at ``v_max``."""
     e = abs(err_m)
     a_mps2 = a_mps2 * SHAPING_DECEL_FRACTION
-    v = min(
-        v_max_mps, math.sqrt(2.0 * a_mps2 * e) if e > 0.05 else a_mps2 * e / math.sqrt(0.1 * a_mps2)
-    )
+    v = min(v_max_mps, math.sqrt(2.0 * a_mps2 * e) if e > 0.05 else a_mps2 * e / math.sqrt(0.1 * a_mps2))
     return math.copysign(v, err_m)
 
 

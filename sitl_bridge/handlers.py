@@ -92,9 +92,7 @@ def command(
             result, text = ap.personality.request_mode(mode, now)
     elif cmd == CMD_REQUEST_MESSAGE:
         mid = int(p[0])
-        builder = (
-            telemetry.BUILDERS.get(mid) if mid not in ap.personality.unsupported_messages else None
-        )
+        builder = telemetry.BUILDERS.get(mid) if mid not in ap.personality.unsupported_messages else None
         built = builder(ap) if builder is not None else None
         if built is None:
             result = DENIED
@@ -144,11 +142,7 @@ def on_set_position_target_local_ned(ap: Autopilot, msg: Message, link: int) -> 
 def on_request_data_stream(ap: Autopilot, msg: Message, link: int) -> None:
     if not ap.personality.honours_request_data_stream:
         return
-    groups = (
-        list(telemetry.DATA_STREAMS)
-        if msg.req_stream_id == M.MAV_DATA_STREAM_ALL
-        else [msg.req_stream_id]
-    )
+    groups = list(telemetry.DATA_STREAMS) if msg.req_stream_id == M.MAV_DATA_STREAM_ALL else [msg.req_stream_id]
     rate = float(msg.req_message_rate) if msg.start_stop else 0.0
     for g in groups:
         for mid in telemetry.DATA_STREAMS.get(g, ()):
@@ -163,9 +157,7 @@ def on_setup_signing(ap: Autopilot, msg: Message, link: int) -> None:
 def _param_value(ap: Autopilot, name: str) -> Message:
     ptype = ap.param_types[name]
     raw = ap.personality.encode_param(ap.params[name], ptype)
-    return M.MAVLink_param_value_message(
-        name.encode(), raw, ptype, len(ap.param_names), ap.param_names.index(name)
-    )
+    return M.MAVLink_param_value_message(name.encode(), raw, ptype, len(ap.param_names), ap.param_names.index(name))
 
 
 def _param_name(raw: bytes | str) -> str:

@@ -43,8 +43,7 @@ class SwarmSim:
         cls = PERSONALITIES[cfg.personality]
         self.estimate = SwarmEstimate(self.fleet, homes, cfg.origin)
         self.vehicles = [
-            Autopilot(cfg, i, self.fleet, cls, cfg.origin, n_links, self.estimate)
-            for i in range(cfg.count)
+            Autopilot(cfg, i, self.fleet, cls, cfg.origin, n_links, self.estimate) for i in range(cfg.count)
         ]
         self.step_s = cfg.dynamics.step_s
         self.steps = 0

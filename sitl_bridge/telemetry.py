@@ -99,9 +99,7 @@ def battery_status(ap: Autopilot) -> Message:
 
 def attitude(ap: Autopilot) -> Message:
     roll, pitch = ap.tilt_rad()
-    return M.MAVLink_attitude_message(
-        ap.time_boot_ms, roll, pitch, _wrap(ap.yaw_rad), 0.0, 0.0, ap.yaw_rate_rps
-    )
+    return M.MAVLink_attitude_message(ap.time_boot_ms, roll, pitch, _wrap(ap.yaw_rad), 0.0, 0.0, ap.yaw_rate_rps)
 
 
 def _wrap(a: float) -> float:
@@ -112,9 +110,7 @@ def local_position_ned(ap: Autopilot) -> Message | None:
     if not ap.has_position:
         return None
     n, vn = ap.ned()
-    return M.MAVLink_local_position_ned_message(
-        ap.time_boot_ms, n[0], n[1], n[2], vn[0], vn[1], vn[2]
-    )
+    return M.MAVLink_local_position_ned_message(ap.time_boot_ms, n[0], n[1], n[2], vn[0], vn[1], vn[2])
 
 
 def global_position_int(ap: Autopilot) -> Message | None:
@@ -179,9 +175,7 @@ def gps_global_origin(ap: Autopilot) -> Message | None:
     if not ap.has_position:
         return None
     lat, lon, alt = ap.home_geodetic
-    return M.MAVLink_gps_global_origin_message(
-        _deg_e7(lat), _deg_e7(lon), int(alt * 1000), ap.time_usec
-    )
+    return M.MAVLink_gps_global_origin_message(_deg_e7(lat), _deg_e7(lon), int(alt * 1000), ap.time_usec)
 
 
 def extended_sys_state(ap: Autopilot) -> Message:

@@ -73,9 +73,7 @@ class UdpEndpoint:
 class TcpEndpoint:
     """One ArduPilot serial port as a TCP server on ``127.0.0.1:port``."""
 
-    def __init__(
-        self, index: int, link: int, port: int, on_receive: Receive, on_connect: Connected
-    ) -> None:
+    def __init__(self, index: int, link: int, port: int, on_receive: Receive, on_connect: Connected) -> None:
         self.index, self.link, self.port = index, link, port
         self.on_receive, self.on_connect = on_receive, on_connect
         self.server: asyncio.base_events.Server | None = None

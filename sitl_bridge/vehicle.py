@@ -151,8 +151,9 @@ class Fleet:
             v_next = np.empty_like(self.v)
             acc = np.empty_like(self.a)
             for model, ix in self._groups:
-                state = PlantState(self.p[ix], self.v[ix], self._queue[ix], self._rate[ix], self._lagged[ix],
-                                   self._lagged_rate[ix])
+                state = PlantState(
+                    self.p[ix], self.v[ix], self._queue[ix], self._rate[ix], self._lagged[ix], self._lagged_rate[ix]
+                )
                 state, a = plant_step(state, model, self.a_cmd[ix], dt_s, self._wind)
                 p_next[ix], v_next[ix], acc[ix] = state.p, state.v, a
                 self._queue[ix], self._rate[ix], self._lagged[ix] = state.queue, state.rate, state.lagged
@@ -172,9 +173,7 @@ class Fleet:
             p_next[stay] = self.p[stay]
             v_next[stay] = 0.0
             acc[stay] = 0.0
-        below = (p_next[:, 2] < self.ground_z) | (
-            (p_next[:, 2] <= self.ground_z) & (v_next[:, 2] <= 0.0)
-        )
+        below = (p_next[:, 2] < self.ground_z) | ((p_next[:, 2] <= self.ground_z) & (v_next[:, 2] <= 0.0))
         if below.any():
             touch = below & ~stay
             impact = np.where(touch, np.maximum(0.0, -v_next[:, 2]), 0.0)

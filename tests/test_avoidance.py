@@ -41,6 +41,7 @@ def t_one(p, v, q, params=A):
 
 # ---------------------------------------------------------------- emergency repulsion R
 
+
 def test_repulsion_obstacle_ahead_pushes_back_with_printed_magnitude():
     r, close = r_one([0, 0, 0], [[3, 0, 0]])
     expected = A.kappa_r_mps2 * (1 - 3 / A.r_safe_m) ** 2
@@ -82,6 +83,7 @@ def test_repulsion_mask_excludes_targets():
 
 # ---------------------------------------------------------------- rotational field T
 
+
 def test_printed_rotational_is_perpendicular_to_motion_and_offset():
     p, v, q = [0, 0, 0], [2, 0, 0], [[3, 1, 0]]
     t = t_one(p, v, q, AvoidanceParams(rotation="printed"))
@@ -114,13 +116,10 @@ def test_rotational_dead_ahead_picks_left_of_heading(rotation):
     mag = A.kappa_t_mps2 * math.exp(-3 / A.r_rot_m)
     np.testing.assert_allclose(t, [0, mag, 0], rtol=1e-12)
     # Heading +y: left is −x. Vertical flight: +y.
-    np.testing.assert_allclose(t_one([0, 0, 0], [0, 2, 0], [[0, 3, 0]], prm), [-mag, 0, 0],
-                               rtol=1e-12)
-    np.testing.assert_allclose(t_one([0, 0, 0], [0, 0, 2], [[0, 0, 3]], prm), [0, mag, 0],
-                               rtol=1e-12)
+    np.testing.assert_allclose(t_one([0, 0, 0], [0, 2, 0], [[0, 3, 0]], prm), [-mag, 0, 0], rtol=1e-12)
+    np.testing.assert_allclose(t_one([0, 0, 0], [0, 0, 2], [[0, 0, 3]], prm), [0, mag, 0], rtol=1e-12)
     # Dead behind too.
-    np.testing.assert_allclose(t_one([0, 0, 0], [2, 0, 0], [[-3, 0, 0]], prm), [0, mag, 0],
-                               rtol=1e-12)
+    np.testing.assert_allclose(t_one([0, 0, 0], [2, 0, 0], [[-3, 0, 0]], prm), [0, mag, 0], rtol=1e-12)
 
 
 def test_rotational_zero_at_hover_and_outside_r_safe():
@@ -129,6 +128,7 @@ def test_rotational_zero_at_hover_and_outside_r_safe():
 
 
 # ---------------------------------------------------------------- cooperative C
+
 
 def test_cooperative_averages_neighbours_fields():
     r = np.array([[1.0, 0, 0], [0, 2, 0], [0, 0, 4]])
@@ -141,6 +141,7 @@ def test_cooperative_averages_neighbours_fields():
 
 
 # ---------------------------------------------------------------- wall W and look-ahead G
+
 
 @pytest.mark.parametrize("side", [+1.0, -1.0])
 def test_wall_pushes_toward_centreline_on_either_side(side):
@@ -166,6 +167,7 @@ def test_lookahead_unit_direction_times_gain():
 
 # ---------------------------------------------------------------- local minimum
 
+
 def test_local_minimum_detects_head_on_and_enhances_rotation():
     r = np.array([[-5.0, 0, 0], [0, -5, 0]])
     w = np.zeros((2, 3))
@@ -177,9 +179,16 @@ def test_local_minimum_detects_head_on_and_enhances_rotation():
     p = np.zeros((1, 3))
     q = np.array([[[3.0, 0.05, 0]]])
     kw = dict(
-        tgt_p=q, mask=np.ones((1, 1), bool), closest=p.copy(), radius_m=np.array([15.0]),
-        look_point=np.array([[10.0, 0, 0]]), r_nb=np.zeros((1, 3)), t_nb=np.zeros((1, 3)),
-        adjacency=np.zeros((1, 1)), d_obs_m=np.array([3.0]), progress=0.2,
+        tgt_p=q,
+        mask=np.ones((1, 1), bool),
+        closest=p.copy(),
+        radius_m=np.array([15.0]),
+        look_point=np.array([[10.0, 0, 0]]),
+        r_nb=np.zeros((1, 3)),
+        t_nb=np.zeros((1, 3)),
+        adjacency=np.zeros((1, 1)),
+        d_obs_m=np.array([3.0]),
+        progress=0.2,
     )
     fld = avoidance_field(p, np.array([[2.0, 0, 0]]), params=A, **kw)
     assert fld.trapped[0]
@@ -188,6 +197,7 @@ def test_local_minimum_detects_head_on_and_enhances_rotation():
 
 
 # ---------------------------------------------------------------- weights and sum
+
 
 def test_field_weights_env_and_task_dependence():
     a = field_weights(np.array([0.0, np.inf]), np.array([np.inf, 0.0]), 0.0, A)
@@ -228,8 +238,7 @@ def reference_field(p, v, tgt_p, mask, closest, radius, look, r_nb, t_nb, adj, d
                     direction = cr_dir / np.linalg.norm(cr_dir)
                 else:
                     left = np.array([-v[i, 1], v[i, 0], 0.0])
-                    direction = left / np.linalg.norm(left) if np.linalg.norm(left) > 1e-9 \
-                        else np.array([0.0, 1, 0])
+                    direction = left / np.linalg.norm(left) if np.linalg.norm(left) > 1e-9 else np.array([0.0, 1, 0])
                 t += prm.kappa_t_mps2 * math.exp(-d / prm.r_rot_m) * direction
         inward = closest[i] - p[i]
         dt = float(np.linalg.norm(inward))
@@ -249,8 +258,7 @@ def reference_field(p, v, tgt_p, mask, closest, radius, look, r_nb, t_nb, adj, d
         fields = [r, t, w, gg, c]
         prox = [fo, fo, fw, 0.0, fo]
         for x in range(5):
-            alpha = prm.alpha_base[x] * (1 + prm.env_gain[x] * prox[x]) * max(
-                1 + prm.task_gain[x] * tau, 0.0)
+            alpha = prm.alpha_base[x] * (1 + prm.env_gain[x] * prox[x]) * max(1 + prm.task_gain[x] * tau, 0.0)
             out[i] += alpha * fields[x]
     return out
 
@@ -284,12 +292,18 @@ def test_avoidance_field_batch_axis():
     rng = np.random.default_rng(4)
     b, n, m = 2, 3, 6
     args = dict(
-        p=rng.uniform(0, 10, (b, n, 3)), v=rng.normal(0, 2, (b, n, 3)),
-        tgt_p=rng.uniform(0, 10, (b, n, m, 3)), mask=np.ones((b, n, m), bool),
-        closest=rng.uniform(0, 10, (b, n, 3)), radius_m=np.full((b, n), 15.0),
-        look_point=rng.uniform(0, 10, (b, n, 3)), r_nb=rng.normal(0, 1, (b, n, 3)),
-        t_nb=rng.normal(0, 1, (b, n, 3)), adjacency=np.ones((b, n, n)),
-        d_obs_m=rng.uniform(1, 5, (b, n)), progress=0.5,
+        p=rng.uniform(0, 10, (b, n, 3)),
+        v=rng.normal(0, 2, (b, n, 3)),
+        tgt_p=rng.uniform(0, 10, (b, n, m, 3)),
+        mask=np.ones((b, n, m), bool),
+        closest=rng.uniform(0, 10, (b, n, 3)),
+        radius_m=np.full((b, n), 15.0),
+        look_point=rng.uniform(0, 10, (b, n, 3)),
+        r_nb=rng.normal(0, 1, (b, n, 3)),
+        t_nb=rng.normal(0, 1, (b, n, 3)),
+        adjacency=np.ones((b, n, n)),
+        d_obs_m=rng.uniform(1, 5, (b, n)),
+        progress=0.5,
     )
     full = avoidance_field(params=A, **args).f_avoid
     for s in range(b):

@@ -32,18 +32,17 @@ def _scene(rng, batch=()):
 
 def test_composition_equals_public_functions():
     p, v, u_track, obs, closest, radius, look, r_nb, t_nb, adj = _scene(np.random.default_rng(5))
-    out = avoidance_command(p, v, u_track, obs, closest, radius, look, r_nb, t_nb, adj, 0.3,
-                            16.0, P, A, B)
+    out = avoidance_command(p, v, u_track, obs, closest, radius, look, r_nb, t_nb, adj, 0.3, 16.0, P, A, B)
     wall = wall_points(p, closest, radius)
     tp, tv, valid, kind = gather_targets(p, v, obs, wall)
     of = perceive(p, v, tp, tv, valid, P).of
     d_obs = nearest_distance(p, obs)
-    fld = avoidance_field(p, v, tp, valid & (kind != KIND_WALL), closest, radius, look, r_nb, t_nb,
-                          adj, d_obs, 0.3, A)
+    fld = avoidance_field(p, v, tp, valid & (kind != KIND_WALL), closest, radius, look, r_nb, t_nb, adj, d_obs, 0.3, A)
     f_of = A.k_of * of + fld.f_avoid
     d_wall = radius - np.linalg.norm(p - closest, axis=-1)
-    rf, ra = avoidance_weight(d_obs, d_wall, B, density=obstacle_density(p, obs, 5.0),
-                              gamma_spatial=spatial_factor(2 * radius, 16.0))
+    rf, ra = avoidance_weight(
+        d_obs, d_wall, B, density=obstacle_density(p, obs, 5.0), gamma_spatial=spatial_factor(2 * radius, 16.0)
+    )
     np.testing.assert_allclose(out.of, of, rtol=1e-12)
     np.testing.assert_allclose(out.f_of, f_of, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(out.rho_avoid, ra, rtol=1e-12)
@@ -62,8 +61,7 @@ def test_batch_axis_matches_per_scenario():
 def test_wall_points_on_either_side():
     p = np.array([[0.0, 5, 20], [0, -5, 20], [0, 0, 20]])
     c = np.array([[0.0, 0, 20]] * 3)
-    np.testing.assert_allclose(wall_points(p, c, np.full(3, 15.0)),
-                               [[0, 15, 20], [0, -15, 20], [0, 15, 20]])
+    np.testing.assert_allclose(wall_points(p, c, np.full(3, 15.0)), [[0, 15, 20], [0, -15, 20], [0, 15, 20]])
 
 
 def _fly_at_obstacle(avoid):
@@ -79,9 +77,23 @@ def _fly_at_obstacle(avoid):
         e = goal - p
         u_track = np.clip(2.0 * e, -3, 3) + 1.5 * (np.array([[1.5, 0, 0]]) - v)
         closest = np.array([[p[0, 0], 0.0, 20.0]])
-        out = avoidance_command(p, v, u_track, obs, closest, np.array([16.0]),
-                                closest + [10, 0, 0], r_nb, t_nb, np.zeros((1, 1)), 0.2, 16.0,
-                                P, avoid, B)
+        out = avoidance_command(
+            p,
+            v,
+            u_track,
+            obs,
+            closest,
+            np.array([16.0]),
+            closest + [10, 0, 0],
+            r_nb,
+            t_nb,
+            np.zeros((1, 1)),
+            0.2,
+            16.0,
+            P,
+            avoid,
+            B,
+        )
         p, v = point_mass_step(p, v, out.u, dt, 12.0, 10.0)
         d_min = min(d_min, float(np.linalg.norm(p - obs)))
     return d_min, p[0]

@@ -96,7 +96,8 @@ def test_perception_frames_are_held_between_ticks(mission, monkeypatch):
             assert frame is not None and np.allclose(outs[-1], frame.u)
         else:  # not perceived again: the last frame's field with this tick's tracking command
             np.testing.assert_allclose(
-                outs[-1], blend(u_track, frame.f_of, frame.rho_form, frame.rho_avoid, mission.limits.a_max_mps2))
+                outs[-1], blend(u_track, frame.f_of, frame.rho_form, frame.rho_avoid, mission.limits.a_max_mps2)
+            )
     assert len(calls) == 2
     assert not np.allclose(outs[0], outs[1])  # the tracking command still moves every tick
     assert layer.length == 4  # ρ_avoid recorded on every tick

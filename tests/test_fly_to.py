@@ -59,11 +59,18 @@ def _fly(mission, model, p0, targets, seconds, new=True, lag_ticks=0):
         held_norm.append(np.linalg.norm(held, axis=1))
         for _ in range(PHYSICS_STEPS):
             plant, _ = plant_step(plant, model, held, h)
-        seen = seen[-lag_ticks - 1:] + [(plant.p.copy(), plant.v.copy())]
+        seen = seen[-lag_ticks - 1 :] + [(plant.p.copy(), plant.v.copy())]
     t = np.arange(len(err)) * dt
-    return dict(t=t, past=np.array(past), err=np.array(err), speed=np.array(speed), held=np.array(held_norm),
-                arrived_s=arrived_s, rate_hz=sent / n / seconds,
-                duration_s=segment_duration_s(st.plan, dt) if new else None)
+    return dict(
+        t=t,
+        past=np.array(past),
+        err=np.array(err),
+        speed=np.array(speed),
+        held=np.array(held_norm),
+        arrived_s=arrived_s,
+        rate_hz=sent / n / seconds,
+        duration_s=segment_duration_s(st.plan, dt) if new else None,
+    )
 
 
 P0 = np.array([[0.0, 0.0, 20.0]])

@@ -29,7 +29,7 @@ def test_rotate_z_quarter_turn():
 def test_cross_slots_rotate_with_the_leader_heading(mission):
     slots = np.array([v.slot for v in mission.vehicles])
     off = slot_offsets(slots, 8.0, np.pi / 4)
-    by_id = dict(zip([v.id for v in mission.vehicles], off))
+    by_id = dict(zip([v.id for v in mission.vehicles], off, strict=True))
     assert_allclose(by_id[1], [0, 0, 8])  # up stays up
     assert_allclose(by_id[4], [0, 0, -8])
     assert_allclose(by_id[5], [-8 / np.sqrt(2), 8 / np.sqrt(2), 0])  # left of a 45° heading

@@ -1,5 +1,6 @@
 """Typed missions: the article's values load; every bad mission fails in one line, exit status 2."""
 
+import dataclasses
 import re
 import subprocess
 import sys
@@ -19,7 +20,14 @@ def test_tunnel_mission_has_the_articles_values(mission):
     assert (mission.limits.v_max_mps, mission.limits.a_max_mps2) == (12.0, 10.0)
     t = mission.trigger
     assert (t.delta_base_m, t.delta_max_m, t.delta_min_m, t.alpha_inc, t.alpha_dec, t.cooldown_s, t.window) == (
-        0.5, 3.0, 0.15, 0.04, 0.25, 0.6, 10)
+        0.5,
+        3.0,
+        0.15,
+        0.04,
+        0.25,
+        0.6,
+        10,
+    )
     assert (mission.gains.k_i, mission.gains.k_f) == (0.15, 0.6)
     # issue 11: k_p, k_d depart from Table 1's 2.0, 1.5 for the identified plants (docs/decisions.md)
     assert (mission.gains.k_p, mission.gains.k_d) == (3.0, 3.0)
@@ -31,7 +39,7 @@ def test_tunnel_mission_has_the_articles_values(mission):
 
 
 def test_mission_is_immutable(mission):
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         mission.trigger.delta_base_m = 1.0  # type: ignore[misc]
 
 
@@ -57,7 +65,7 @@ def _mutated(tmp_path: Path, old: str, new: str) -> Path:
 
 
 def _line_of(path: Path, needle: str) -> int:
-    return next(i for i, l in enumerate(path.read_text().splitlines(), 1) if needle in l)
+    return next(i for i, ln in enumerate(path.read_text().splitlines(), 1) if needle in ln)
 
 
 CASES = [
@@ -70,7 +78,13 @@ CASES = [
     ("policy: event", "policy: sometimes", "transmission.policy", "must be one of 'event', 'periodic'", "policy:"),
     ("leader_id: 3 ", "leader_id: 9 ", "formation.leader_id", "9 is not a vehicle id", None),
     ("{id: 2,", "{id: 1,", "vehicles", "ids must be unique", "vehicles:"),
-    ("radius_variation: 0.3", "radius_variation: 1.5", "tunnel.radius_variation", "must be < 1.0, got 1.5", "radius_variation:"),
+    (
+        "radius_variation: 0.3",
+        "radius_variation: 1.5",
+        "tunnel.radius_variation",
+        "must be < 1.0, got 1.5",
+        "radius_variation:",
+    ),
     ("rate_hz: 25.0", "rate_hz: 30.0", "perception.rate_hz", "must divide control.rate_hz", None),
 ]
 
@@ -113,8 +127,9 @@ def test_unplaceable_obstacles_fail_at_load(tmp_path):
 @pytest.mark.parametrize("old,new", [("  k_p: 3.0 ", "  k_pp: 3.0 "), ("  bend_m: 20.0", "  bend_m: [20.0")])
 def test_cli_exits_2_with_one_line_and_no_traceback(tmp_path, old, new):
     path = _mutated(tmp_path, old, new)
-    proc = subprocess.run([sys.executable, "-m", "swarmgcs", "sim", str(path), "--json"],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "swarmgcs", "sim", str(path), "--json"], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 2
     assert proc.stdout == ""
     lines = proc.stderr.strip().splitlines()
@@ -136,7 +151,9 @@ def test_cli_bad_seed_range(capsys):
 def test_emulator_faults_section_loads_typed_and_checked(tmp_path):
     base = TUNNEL_YAML.read_text()
     good = tmp_path / "faults.yaml"
-    good.write_text(base + """
+    good.write_text(
+        base
+        + """
 emulator:
   faults:
     seed: 3
@@ -144,7 +161,8 @@ emulator:
       - {vehicle: 2, link: 0, direction: up, loss: 0.2, latency_s: 0.05, outages_s: [[10.0, 15.0]]}
     failures:
       - {vehicle: 4, at_s: 30.0, kind: power}
-""")
+"""
+    )
     m = load_mission(good)
     assert m.emulator.faults.links[0].outages_s == ((10.0, 15.0),)
     assert m.emulator.faults.failures[0].kind == "power"

@@ -45,8 +45,7 @@ def test_constant_disturbance_is_found_without_steady_error():
 
 def test_exact_nominal_model_and_no_disturbance_leave_the_estimate_at_zero():
     model = PlantModel("nominal", delay_s=(0.1, 0.1, 0.1), tau_s=(0.0, 0.0, 0.0))
-    out = run(model, params(0.1, 0.0), 4.0,
-              lambda t, p, v: np.array([[np.sin(3 * t), 2.0 * np.cos(t), -1.0]]), False)
+    out = run(model, params(0.1, 0.0), 4.0, lambda t, p, v: np.array([[np.sin(3 * t), 2.0 * np.cos(t), -1.0]]), False)
     assert max(np.abs(o[3]).max() for o in out) < 1e-9
 
 
@@ -76,5 +75,5 @@ def test_vectorised_over_vehicles_equals_one_at_a_time():
     for k in range(40):
         batch = observer_step(batch, v[k], held[k], obs)
         for j in range(4):
-            singles[j] = observer_step(singles[j], v[k, j:j + 1], held[k, j:j + 1], obs)
+            singles[j] = observer_step(singles[j], v[k, j : j + 1], held[k, j : j + 1], obs)
     assert_allclose(batch.d_hat, np.concatenate([s.d_hat for s in singles]), rtol=0, atol=1e-12)

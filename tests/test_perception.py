@@ -31,6 +31,7 @@ def one(p_i, v_i, q, vq=None, params=P):
 
 # ---------------------------------------------------------------- plain-loop reference
 
+
 def reference_perceive(p, v, tgt_p, tgt_v, valid, prm: PerceptionParams):
     """Per vehicle, per target, straight from §2.4.1 (and the module's stated Choices)."""
     n, m = valid.shape
@@ -120,10 +121,9 @@ def _unit(x):
 
 # ---------------------------------------------------------------- hand-built geometries
 
+
 def test_sector_weights_article_profile():
-    np.testing.assert_allclose(
-        sector_weights(8), [0.12, 0.135, 0.15, 0.18, 0.18, 0.15, 0.135, 0.12]
-    )
+    np.testing.assert_allclose(sector_weights(8), [0.12, 0.135, 0.15, 0.18, 0.18, 0.15, 0.135, 0.12])
     for n_s in (4, 12, 16):
         w = sector_weights(n_s)
         np.testing.assert_allclose(w, w[::-1])  # left-right symmetric
@@ -160,14 +160,16 @@ def test_obstacle_behind_is_outside_the_270_degree_fov():
     np.testing.assert_allclose(res.of[0], 0.0)
     # 130° off the heading is inside the 270° FOV (limit 135°), 140° is not.
     a_in, a_out = math.radians(130), math.radians(140)
-    res = one([0, 0, 0], [2, 0, 0], [[6 * math.cos(a_in), 6 * math.sin(a_in), 0],
-                                      [6 * math.cos(a_out), 6 * math.sin(a_out), 0]])
+    res = one(
+        [0, 0, 0],
+        [2, 0, 0],
+        [[6 * math.cos(a_in), 6 * math.sin(a_in), 0], [6 * math.cos(a_out), 6 * math.sin(a_out), 0]],
+    )
     assert list(res.visible[0]) == [True, False]
 
 
 def test_blind_zone_and_range_limits():
-    res = one([0, 0, 0], [2, 0, 0], [[2.9, 0, 0], [3.0, 0, 0], [3.1, 0, 0], [25.0, 0, 0],
-                                      [25.1, 0, 0]])
+    res = one([0, 0, 0], [2, 0, 0], [[2.9, 0, 0], [3.0, 0, 0], [3.1, 0, 0], [25.0, 0, 0], [25.1, 0, 0]])
     assert list(res.visible[0]) == [False, False, True, True, False]
 
 

@@ -138,14 +138,15 @@ def test_second_order_batch_and_pipeline_state():
     for k in range(40):
         batch, _ = plant_step(batch, model, u[k], DT)
         for j in range(4):
-            singles[j], _ = plant_step(singles[j], model, u[k, j:j + 1], DT)
+            singles[j], _ = plant_step(singles[j], model, u[k, j : j + 1], DT)
     assert_allclose(batch.v, np.concatenate([s.v for s in singles]), rtol=0, atol=1e-12)
 
 
 def test_hidden_drag_is_not_seen_but_uses_up_the_tilt_limit():
     limit = 9.80665 * math.tan(math.radians(30.0))
-    hidden = PlantModel("h", hidden_drag_per_s=(0.237, 0.237, 0.0), hidden_drag_quad_per_m=(0.0333, 0.0333, 0.0),
-                        tilt_max_deg=30.0)
+    hidden = PlantModel(
+        "h", hidden_drag_per_s=(0.237, 0.237, 0.0), hidden_drag_quad_per_m=(0.0333, 0.0333, 0.0), tilt_max_deg=30.0
+    )
     # Below the limit it is invisible: the command is the acceleration, at any speed.
     _, _, acc = fly(hidden, lambda t: (2.0, 0.0, 0.0), 0.5, v0=(6.0, 0.0, 0.0))
     assert_allclose(acc[:, 0], 2.0, atol=1e-12)

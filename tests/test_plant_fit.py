@@ -34,6 +34,7 @@ def _assert_recovers(model: PlantModel, fitted: PlantModel, jerk: bool, what: st
 
 # -- (a) synthetic: plant_step under a sysid-like excitation -------------------------------------
 
+
 def _sysid_flight(model: PlantModel, amps=(0.5, 1.0, 2.0), dt_s: float = 0.01, seed: int = 1) -> Series:
     """sysid's step runs through ``plant_step`` at the emulator's 100 Hz (the fit's grid: its lag
     is discretised as ``plant_step``'s and sysid's, which at a finer plant step reads ~half a grid
@@ -78,8 +79,17 @@ def _sysid_flight(model: PlantModel, amps=(0.5, 1.0, 2.0), dt_s: float = 0.01, s
     order = rng.permutation(len(lp_t))
     order = np.concatenate([order, order[:50]])  # unsorted, duplicated
     arr = lambda x: np.asarray(x, float)  # noqa: E731
-    return Series(arr(sp_t), arr(sp_a), arr(lp_t)[order], arr(lp_p)[order], arr(lp_v)[order],
-                  arr(lp_b)[order], np.asarray(sp_ok), None, "synthetic")
+    return Series(
+        arr(sp_t),
+        arr(sp_a),
+        arr(lp_t)[order],
+        arr(lp_p)[order],
+        arr(lp_v)[order],
+        arr(lp_b)[order],
+        np.asarray(sp_ok),
+        None,
+        "synthetic",
+    )
 
 
 @pytest.mark.parametrize("model, jerk", [(PX4_SIH, False), (ARDUPILOT, True)], ids=["px4_sih", "ardupilot"])
@@ -90,9 +100,15 @@ def test_fit_recovers_plant_step_parameters_from_sysid_steps(model, jerk):
         # the fit's model class is sysid's (first-order lag, a fixed rate limit): ArduPilot's
         # vertical loop (second order, overspeed jerk gain; plant_models._AP_VERTICAL) is checked
         # against the recordings by the replay tests, so here its axis is put in that class
-        model = replace(model, wn_rad_s=(0.0, 0.0, 0.0), zeta=(1.0, 1.0, 1.0),
-                        jerk_overspeed_up_mps=math.inf, jerk_overspeed_down_mps=math.inf,
-                        delay_s=(model.delay_s[0], model.delay_s[1], 0.08), tau_s=(model.tau_s[0], model.tau_s[1], 0.22))
+        model = replace(
+            model,
+            wn_rad_s=(0.0, 0.0, 0.0),
+            zeta=(1.0, 1.0, 1.0),
+            jerk_overspeed_up_mps=math.inf,
+            jerk_overspeed_down_mps=math.inf,
+            delay_s=(model.delay_s[0], model.delay_s[1], 0.08),
+            tau_s=(model.tau_s[0], model.tau_s[1], 0.22),
+        )
     fit = fit_plant(_sysid_flight(model), name="refit")
     m = fit.model
     _assert_recovers(model, m, jerk, model.name)
@@ -105,6 +121,7 @@ def test_fit_recovers_plant_step_parameters_from_sysid_steps(model, jerk):
 
 
 # -- (b) the Done-when: the emulator's own plant from an emulator flight's tlog --------------------
+
 
 def _emulator_plant(flight, i: int) -> PlantModel:
     """The plant the emulator flies for vehicle ``i``: ``Fleet.plant_model(i)`` (the emulator
@@ -178,7 +195,8 @@ def _recorded_flight(mission, personality: str, folder: Path):
                 a = self.script(self.sim.now_s)
                 for i in range(len(mission.vehicles)):
                     msg = mavlink2.MAVLink_set_position_target_local_ned_message(
-                        0, i + 1, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, a[0], a[1], a[2], 0, 0)
+                        0, i + 1, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, a[0], a[1], a[2], 0, 0
+                    )
                     self._send(i, bytes(msg.pack(self._gcs)))
 
     return RecordedFlight()
@@ -186,6 +204,7 @@ def _recorded_flight(mission, personality: str, folder: Path):
 
 def _steps_script(t0: float, amp: float = 1.0):
     """sysid's step profile on N, E, then D (up first): +A 2 s, −A 2 s, 0 4 s each, from ``t0``."""
+
     def script(t: float):
         k, r = divmod(t - t0, 8.0)
         a = [0.0, 0.0, 0.0]
@@ -193,6 +212,7 @@ def _steps_script(t0: float, amp: float = 1.0):
             s = 1.0 if r < 2.0 else -1.0 if r < 4.0 else 0.0
             a[int(k)] = -s * amp if k == 2 else s * amp
         return a
+
     return script
 
 
@@ -251,8 +271,10 @@ def _check_against_sysid(folder_name: str) -> None:
 
     folder = REAL_SITL / folder_name
     if not (folder / "summary.json").exists() or not (folder / "raw").is_dir():
-        pytest.fail(f"real-SITL recording missing: {folder} (summary.json and raw/ are needed; the shared "
-                    "reference data lives beside the worktree in shared/reference/real-sitl)")
+        pytest.fail(
+            f"real-SITL recording missing: {folder} (summary.json and raw/ are needed; the shared "
+            "reference data lives beside the worktree in shared/reference/real-sitl)"
+        )
     want = json.loads((folder / "summary.json").read_text())["axis_fit"]
     series = load_recording(str(folder))
     fit = fit_plant(series, allow_quad=False)
@@ -261,12 +283,18 @@ def _check_against_sysid(folder_name: str) -> None:
     for ax, f in got.items():
         w = want[ax]["amp_le_2"]
         jw = math.inf if w["jerk_mps3"] is None else w["jerk_mps3"]
-        checks = [("delay_s", f.delay_s, w["delay_s"], abs(f.delay_s - w["delay_s"]) <= 0.01 + 1e-9),
-                  ("tau_s", f.tau_s, w["tau_s"], abs(f.tau_s - w["tau_s"]) <= 0.02 + 1e-9),
-                  ("gain", f.gain, w["gain"], _close(f.gain, w["gain"], rel=0.05)),
-                  ("drag_per_s", f.drag_per_s, w["drag_per_s"],
-                   _close(f.drag_per_s, w["drag_per_s"], rel=0.05, abs_=DRAG_ABS_PER_S)),
-                  ("jerk_mps3", f.jerk_mps3, jw, _close(f.jerk_mps3, jw, rel=0.25))]
+        checks = [
+            ("delay_s", f.delay_s, w["delay_s"], abs(f.delay_s - w["delay_s"]) <= 0.01 + 1e-9),
+            ("tau_s", f.tau_s, w["tau_s"], abs(f.tau_s - w["tau_s"]) <= 0.02 + 1e-9),
+            ("gain", f.gain, w["gain"], _close(f.gain, w["gain"], rel=0.05)),
+            (
+                "drag_per_s",
+                f.drag_per_s,
+                w["drag_per_s"],
+                _close(f.drag_per_s, w["drag_per_s"], rel=0.05, abs_=DRAG_ABS_PER_S),
+            ),
+            ("jerk_mps3", f.jerk_mps3, jw, _close(f.jerk_mps3, jw, rel=0.25)),
+        ]
         bad += [f"{ax} {name}: fitted {g:.4g}, sysid {s:.4g}" for name, g, s, ok in checks if not ok]
     assert not bad, f"{folder_name} ({series.selection}): " + "; ".join(bad)
     # the joint horizontal fit leans on the quieter axis and stays within the two axes' values

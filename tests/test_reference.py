@@ -141,8 +141,10 @@ def test_vectorised_equals_a_per_vehicle_loop(together):
     start, target = _random_legs(rng, 9)
     plan = segment_plan(start, target, 1.5, 0.5, together=together)
     st = segment_init(plan)
-    singles = [segment_plan(start[i : i + 1], target[i : i + 1], plan.speed_mps[i], plan.accel_mps2[i], together=False)
-               for i in range(9)]
+    singles = [
+        segment_plan(start[i : i + 1], target[i : i + 1], plan.speed_mps[i], plan.accel_mps2[i], together=False)
+        for i in range(9)
+    ]
     sts = [segment_init(s) for s in singles]
     vec, loop = [], []
     while not segment_arrived(st, plan).all():

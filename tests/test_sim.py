@@ -145,22 +145,56 @@ def test_wall_and_uav_collisions_counted(world):
 
 
 SIM_KEYS = {
-    "reached_goal", "mission_time_s", "collisions", "min_obstacle_clearance_m", "min_wall_clearance_m",
-    "min_uav_separation_m", "formation_error_mean_m", "formation_error_p50_m", "formation_error_p90_m",
-    "lyapunov_exponent", "convergence_time_s", "triggers", "setpoints_sent", "setpoint_rate_hz", "wall_time_s",
+    "reached_goal",
+    "mission_time_s",
+    "collisions",
+    "min_obstacle_clearance_m",
+    "min_wall_clearance_m",
+    "min_uav_separation_m",
+    "formation_error_mean_m",
+    "formation_error_p50_m",
+    "formation_error_p90_m",
+    "lyapunov_exponent",
+    "convergence_time_s",
+    "triggers",
+    "setpoints_sent",
+    "setpoint_rate_hz",
+    "wall_time_s",
 }
 
 
 def test_cli_sim_json_is_exactly_one_object(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "swarmgcs", "sim", str(TUNNEL_YAML), "--seed", "42", "--json",
-                           "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "swarmgcs",
+            "sim",
+            str(TUNNEL_YAML),
+            "--seed",
+            "42",
+            "--json",
+            "--out",
+            str(tmp_path / "run"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     obj = json.loads(proc.stdout)  # the whole of stdout is one JSON document
     assert SIM_KEYS <= obj.keys()
     assert set(obj["collisions"]) == {"obstacle", "wall", "uav", "total"}
     assert obj["reached_goal"] is True
     out = tmp_path / "run"
-    for name in ("metrics.json", "trajectory.npz", "trajectory.csv", "flight_3d.png", "formation_error.png", "lyapunov.png"):
+    for name in (
+        "metrics.json",
+        "trajectory.npz",
+        "trajectory.csv",
+        "flight_3d.png",
+        "formation_error.png",
+        "lyapunov.png",
+    ):
         assert (out / name).stat().st_size > 0
     npz = np.load(out / "trajectory.npz")
     assert npz["p"].shape[1:] == (5, 3)

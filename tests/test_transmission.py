@@ -59,8 +59,9 @@ def test_periodic_sends_every_tick(mission):
 def test_urgent_sends(mission):
     st = transmission_init((2,))
     st, _ = transmission_step(st, np.zeros((2, 3)), np.zeros(2, bool), 0.0, mission.transmission)
-    st, sent = transmission_step(st, np.zeros((2, 3)), np.zeros(2, bool), 0.02, mission.transmission,
-                                 urgent=np.array([True, False]))
+    st, sent = transmission_step(
+        st, np.zeros((2, 3)), np.zeros(2, bool), 0.02, mission.transmission, urgent=np.array([True, False])
+    )
     assert sent.tolist() == [True, False]
 
 

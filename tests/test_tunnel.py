@@ -60,10 +60,12 @@ def _brute_force(tunnel, p, samples=400001):
 
 def test_closest_point_exact_to_1cm_against_brute_force(tunnel):
     rng = np.random.default_rng(1)
-    pts = np.concatenate([
-        rng.uniform([-20, -40, -20], [120, 60, 60], (150, 3)),  # anywhere, also outside
-        tunnel.surface(rng.uniform(0, 1, 100), rng.uniform(0, 2 * np.pi, 100)) * 0.999,
-    ])
+    pts = np.concatenate(
+        [
+            rng.uniform([-20, -40, -20], [120, 60, 60], (150, 3)),  # anywhere, also outside
+            tunnel.surface(rng.uniform(0, 1, 100), rng.uniform(0, 2 * np.pi, 100)) * 0.999,
+        ]
+    )
     got = tunnel.closest(pts)
     t_ref, d_ref = _brute_force(tunnel, pts)
     assert_allclose(got.d_tunnel, d_ref, atol=0.01)

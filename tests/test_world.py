@@ -16,7 +16,7 @@ def test_layout_has_the_four_groups_by_arc_length(mission, world):
     bands = mission.obstacles.bands
     counts = [b.count for b in bands]
     start = 0
-    for band, count in zip(bands, counts):
+    for band, count in zip(bands, counts, strict=True):
         for c in obs.centres_m[start : start + count]:
             # the drawn arc length s has C(t(s)) in the plane ⊥ T through c
             ts = np.linspace(0, 1, 20001)
@@ -50,12 +50,14 @@ def _one_obstacle_world(world, centre):
 
 def test_contacts_obstacle_wall_and_uav(world):
     w = _one_obstacle_world(world, [50.0, 20.0, 20.0])
-    p = np.array([
-        [51.4, 20.0, 20.0],  # 1.4 m from the centre < r_o + r_uav = 1.5: touching
-        [51.6, 20.0, 30.0],  # clear of the obstacle
-        [50.0, 20.0, 34.6],  # d_wall = 15 − 14.6 = 0.4 ≤ 0.5: wall
-        [51.6, 20.0, 30.8],  # 0.8 m from vehicle 1: vehicles touch (< 1.0)
-    ])
+    p = np.array(
+        [
+            [51.4, 20.0, 20.0],  # 1.4 m from the centre < r_o + r_uav = 1.5: touching
+            [51.6, 20.0, 30.0],  # clear of the obstacle
+            [50.0, 20.0, 34.6],  # d_wall = 15 − 14.6 = 0.4 ≤ 0.5: wall
+            [51.6, 20.0, 30.8],  # 0.8 m from vehicle 1: vehicles touch (< 1.0)
+        ]
+    )
     c = w.contacts(p)
     assert c.obstacle.tolist() == [0, -1, -1, -1]
     assert c.wall.tolist() == [False, False, True, False]
@@ -72,7 +74,10 @@ def test_contacts_match_a_plain_loop(world):
     c = world.contacts(p)
     r = world.uav_radius_m
     for i in range(12):
-        gaps = [np.linalg.norm(p[i] - cj) - rj - r for cj, rj in zip(world.obstacles.centres_m, world.obstacles.radii_m)]
+        gaps = [
+            np.linalg.norm(p[i] - cj) - rj - r
+            for cj, rj in zip(world.obstacles.centres_m, world.obstacles.radii_m, strict=True)
+        ]
         j = int(np.argmin(gaps))
         assert c.obstacle[i] == (j if gaps[j] < 0 else -1)
         others = [np.linalg.norm(p[i] - p[k]) if k != i else np.inf for k in range(12)]

@@ -117,9 +117,7 @@ async def run_once(count: int, seconds: float, offset: int) -> dict:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--counts", type=int, nargs="*", default=None)
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--repeat", type=int, default=1)
@@ -160,8 +158,7 @@ def main() -> int:
                 "runs": results,
                 "one_core_capacity_by_cpu": statistics.median(capacities) if capacities else None,
                 "capacity_runs": capacities,
-                "machine": f"{platform.machine()} {os.cpu_count()} cpus, "
-                f"Python {platform.python_version()}",
+                "machine": f"{platform.machine()} {os.cpu_count()} cpus, Python {platform.python_version()}",
                 "pinned_to_one_core": hasattr(os, "sched_setaffinity"),
             }
         )

@@ -73,9 +73,7 @@ def agent(
     from swarmgcs.bus.zenoh_bus import ZenohBus, ZenohConfig, open_session
 
     ids = tuple(range(1, len(ports) + 1))
-    cfg = ZenohConfig(
-        "peer", (f"tcp/127.0.0.1:{ports[k]}",), tuple(f"tcp/127.0.0.1:{ports[j]}" for j in range(k))
-    )
+    cfg = ZenohConfig("peer", (f"tcp/127.0.0.1:{ports[k]}",), tuple(f"tcp/127.0.0.1:{ports[j]}" for j in range(k)))
     session = open_session(cfg)
     bus = ZenohBus(session, SWARM, ids[k], ids, time.monotonic, stale_s=10.0, record_arrivals=True)
     period = 1.0 / rate_hz
@@ -121,18 +119,14 @@ def agent(
     got = sum(1 for _, t, _ in bus.inbox.arrivals if burst_start <= t < burst_start + burst_s)
     bus.close()
     session.close()
-    out.put(
-        {"k": k, "latency_s": lat, "sent": sent, "burst_sent": burst_sent, "burst_received": got}
-    )
+    out.put({"k": k, "latency_s": lat, "sent": sent, "burst_sent": burst_sent, "burst_received": got})
 
 
 class _Start:
     value = 0.0
 
 
-def one_run(
-    n: int, rate_hz: float, duration_s: float, burst_s: float, warmup_s: float, mode: str
-) -> dict:
+def one_run(n: int, rate_hz: float, duration_s: float, burst_s: float, warmup_s: float, mode: str) -> dict:
     ports = free_ports(n)
     procs: list[Any]
     if mode == "process":  # one process per agent, as in distributed mode
@@ -141,17 +135,12 @@ def one_run(
         ready: Any = ctx.Queue()
         start: Any = ctx.Value("d", 0.0)
         procs = [
-            ctx.Process(
-                target=agent, args=(k, ports, rate_hz, start, duration_s, burst_s, ready, q)
-            )
-            for k in range(n)
+            ctx.Process(target=agent, args=(k, ports, rate_hz, start, duration_s, burst_s, ready, q)) for k in range(n)
         ]
     else:  # every agent's session in this one process (all vehicles in one ground station)
         q, ready, start = queue.Queue(), queue.Queue(), _Start()
         procs = [
-            threading.Thread(
-                target=agent, args=(k, ports, rate_hz, start, duration_s, burst_s, ready, q)
-            )
+            threading.Thread(target=agent, args=(k, ports, rate_hz, start, duration_s, burst_s, ready, q))
             for k in range(n)
         ]
     for pr in procs:
@@ -211,13 +200,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agents", type=int, default=5)
     ap.add_argument("--rate-hz", type=float, default=50.0)
-    ap.add_argument(
-        "--duration-s", type=float, default=5.0, help="measured part of each run at the rate"
-    )
+    ap.add_argument("--duration-s", type=float, default=5.0, help="measured part of each run at the rate")
     ap.add_argument("--burst-s", type=float, default=1.0, help="throughput burst per run")
-    ap.add_argument(
-        "--warmup-s", type=float, default=1.0, help="at the rate, after all agents hear all"
-    )
+    ap.add_argument("--warmup-s", type=float, default=1.0, help="at the rate, after all agents hear all")
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument(
         "--mode",
@@ -230,9 +215,7 @@ def main() -> int:
     floor_before = wake_up_floor_ms()
     runs = []
     for i in range(args.runs):
-        r = one_run(
-            args.agents, args.rate_hz, args.duration_s, args.burst_s, args.warmup_s, args.mode
-        )
+        r = one_run(args.agents, args.rate_hz, args.duration_s, args.burst_s, args.warmup_s, args.mode)
         runs.append(r)
         if not args.json:
             print(
@@ -261,7 +244,8 @@ def main() -> int:
         print(json.dumps(summary, indent=2))
     else:
         print(
-            f"median of {args.runs} runs, {args.agents} agents ({args.mode}) at {args.rate_hz:g} Hz on {summary['machine']}:"
+            f"median of {args.runs} runs, {args.agents} agents ({args.mode})"
+            f" at {args.rate_hz:g} Hz on {summary['machine']}:"
         )
         print(
             f"  latency p50 {med['latency_p50_ms']:.3f} ms, p99 {med['latency_p99_ms']:.3f} ms "
@@ -280,8 +264,10 @@ def main() -> int:
         print(f"  receive cost (decode + bookkeeping): {summary['receive_cost_us']:.1f} µs/sample")
         for when in ("before", "after"):
             w = summary[f"wake_up_late_ms_{when}"]
-            print(f"  machine floor {when}: a 2 ms sleep wakes late by p50 {w['p50']:.3f} ms, "
-                  f"p99 {w['p99']:.2f} ms, max {w['max']:.1f} ms; load {os.getloadavg()[0]:.1f}")
+            print(
+                f"  machine floor {when}: a 2 ms sleep wakes late by p50 {w['p50']:.3f} ms, "
+                f"p99 {w['p99']:.2f} ms, max {w['max']:.1f} ms; load {os.getloadavg()[0]:.1f}"
+            )
     return 0
 
 

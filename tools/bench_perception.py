@@ -64,8 +64,7 @@ def sweep(n_s: int, ticks: int, obs: np.ndarray, what: str) -> float:
             tp, tv, valid, _ = gather_targets(p, v, obs, wall_points(p, closest, radius))
             perceive(p, v, tp, tv, valid, prm)
         else:
-            avoidance_command(p, v, z, obs, closest, radius, look, z, z, adj, k / ticks, 16.0,
-                              prm, avoid, blend)
+            avoidance_command(p, v, z, obs, closest, radius, look, z, z, adj, k / ticks, 16.0, prm, avoid, blend)
         elapsed += time.perf_counter() - t0
     return elapsed / ticks * 1e6
 
@@ -87,8 +86,9 @@ def batched(batch: int, ticks: int) -> float:
         closest = p.copy()
         closest[..., 1:] = [0.0, 20.0]
         t0 = time.perf_counter()
-        avoidance_command(p, v, z, obs, closest, radius, closest + [10.0, 0.0, 0.0], z, z, adj,
-                          k / ticks, 16.0, prm, avoid, blend)
+        avoidance_command(
+            p, v, z, obs, closest, radius, closest + [10.0, 0.0, 0.0], z, z, adj, k / ticks, 16.0, prm, avoid, blend
+        )
         elapsed += time.perf_counter() - t0
     return elapsed / ticks / batch * 1e6
 
@@ -111,23 +111,34 @@ def main() -> None:
     batch_rows = []
     for b in (1, 8, 32):
         best = min(batched(b, max(args.ticks // 4, 50)) for _ in range(args.repeat))
-        batch_rows.append({"batch": b, "step_us_per_run_tick": round(best, 1),
-                           "step_us_per_vehicle": round(best / 5, 1)})
-    meta = {"vehicles": 5, "obstacles": len(obs), "ticks": args.ticks, "repeat": args.repeat,
-            "python": platform.python_version(), "numpy": np.__version__,
-            "machine": platform.processor() or platform.machine()}
+        batch_rows.append(
+            {"batch": b, "step_us_per_run_tick": round(best, 1), "step_us_per_vehicle": round(best / 5, 1)}
+        )
+    meta = {
+        "vehicles": 5,
+        "obstacles": len(obs),
+        "ticks": args.ticks,
+        "repeat": args.repeat,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "machine": platform.processor() or platform.machine(),
+    }
     if args.json:
         print(json.dumps({"meta": meta, "rows": rows, "batched_step": batch_rows}, indent=2))
         return
     print(f"{meta}")
     print(f"{'n_s':>4} {'perceive µs/tick':>17} {'µs/vehicle':>11} {'step µs/tick':>13} {'µs/vehicle':>11}")
     for r in rows:
-        print(f"{r['n_sectors']:>4} {r['perceive_us_per_tick']:>17} {r['perceive_us_per_vehicle']:>11}"
-              f" {r['step_us_per_tick']:>13} {r['step_us_per_vehicle']:>11}")
+        print(
+            f"{r['n_sectors']:>4} {r['perceive_us_per_tick']:>17} {r['perceive_us_per_vehicle']:>11}"
+            f" {r['step_us_per_tick']:>13} {r['step_us_per_vehicle']:>11}"
+        )
     print("whole step with a batch axis of B runs (n_s = 8):")
     for r in batch_rows:
-        print(f"  B = {r['batch']:>2}: {r['step_us_per_run_tick']:>7} µs per run-tick, "
-              f"{r['step_us_per_vehicle']:>6} µs per vehicle-tick")
+        print(
+            f"  B = {r['batch']:>2}: {r['step_us_per_run_tick']:>7} µs per run-tick, "
+            f"{r['step_us_per_vehicle']:>6} µs per vehicle-tick"
+        )
 
 
 if __name__ == "__main__":

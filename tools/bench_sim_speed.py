@@ -3,8 +3,8 @@
 
 Runs the mission ``--repeat`` times in this one process (one core) and reports the median of
 simulated seconds per second, by the wall clock and by this process's CPU time (the honest
-one-core figure on a shared box, where the wall clock also counts time spent descheduled). Speed targets are measured here,
-never by timed assertions in tests.
+one-core figure on a shared box, where the wall clock also counts time spent descheduled).
+Speed targets are measured here, never by timed assertions in tests.
 
     python tools/bench_sim_speed.py missions/tunnel.yaml --repeat 5
 """
@@ -56,10 +56,12 @@ def main() -> int:
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"{out['vehicles']} vehicles, {out['mission_time_s']:.1f} s mission, {out['ticks']} ticks: "
-              f"{out['realtime_factor_cpu_median']:.0f}x real time by CPU time, "
-              f"{out['realtime_factor_median']:.0f}x by the wall clock (median of {args.repeat}: "
-              f"{out['realtime_factor_all']}), {out['tick_cpu_us_median']:.0f} us CPU per tick")
+        print(
+            f"{out['vehicles']} vehicles, {out['mission_time_s']:.1f} s mission, {out['ticks']} ticks: "
+            f"{out['realtime_factor_cpu_median']:.0f}x real time by CPU time, "
+            f"{out['realtime_factor_median']:.0f}x by the wall clock (median of {args.repeat}: "
+            f"{out['realtime_factor_all']}), {out['tick_cpu_us_median']:.0f} us CPU per tick"
+        )
     return 0
 
 

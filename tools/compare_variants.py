@@ -27,8 +27,14 @@ from swarmgcs.mission import load_mission  # noqa: E402
 from swarmgcs.mission.schema import Mission  # noqa: E402
 from swarmgcs.sim.bench import run_bench  # noqa: E402
 
-KEYS = ["formation_error_p50_m", "formation_error_p90_m", "setpoint_rate_hz", "min_obstacle_clearance_m",
-        "mission_time_s", "triggers"]
+KEYS = [
+    "formation_error_p50_m",
+    "formation_error_p90_m",
+    "setpoint_rate_hz",
+    "min_obstacle_clearance_m",
+    "mission_time_s",
+    "triggers",
+]
 
 
 def apply(mission: Mission, overrides: list[str]) -> Mission:
@@ -66,18 +72,26 @@ def main() -> int:
         overrides = [] if variant == "base" else split_variant(variant)
         t0 = time.perf_counter()
         summary, _ = run_bench(apply(base, overrides), range(a, b), args.policy, args.jobs)
-        row = {"variant": variant, "runs": summary["runs"], "reached": summary["runs_reached_goal"],
-               "with_collision": summary["runs_with_collision"],
-               "collisions_median": summary["collisions"]["total"]["median"], "wall_s": time.perf_counter() - t0}
+        row = {
+            "variant": variant,
+            "runs": summary["runs"],
+            "reached": summary["runs_reached_goal"],
+            "with_collision": summary["runs_with_collision"],
+            "collisions_median": summary["collisions"]["total"]["median"],
+            "wall_s": time.perf_counter() - t0,
+        }
         for k in KEYS:
             row[k] = summary[k]["median"]
         row["formation_error_p90_m_p90"] = summary["formation_error_p90_m"]["p90"]
         rows.append(row)
         if not args.json:
-            print(f"{variant:50s} reached {row['reached']}/{row['runs']}  coll-runs {row['with_collision']:3d}  "
-                  f"p50 {row['formation_error_p50_m']:.4f}  p90 {row['formation_error_p90_m']:.4f}  "
-                  f"rate {row['setpoint_rate_hz']:.2f} Hz  trig {row['triggers']:.0f}  "
-                  f"time {row['mission_time_s']:.1f} s  ({row['wall_s']:.0f} s wall)", flush=True)
+            print(
+                f"{variant:50s} reached {row['reached']}/{row['runs']}  coll-runs {row['with_collision']:3d}  "
+                f"p50 {row['formation_error_p50_m']:.4f}  p90 {row['formation_error_p90_m']:.4f}  "
+                f"rate {row['setpoint_rate_hz']:.2f} Hz  trig {row['triggers']:.0f}  "
+                f"time {row['mission_time_s']:.1f} s  ({row['wall_s']:.0f} s wall)",
+                flush=True,
+            )
     if args.json:
         print(json.dumps(rows))
     return 0

@@ -91,8 +91,13 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=42)
     ap.add_argument("--speedup", type=float, default=2.0)
     ap.add_argument("--runs", type=int, default=3)
-    ap.add_argument("--kill-leader-at", type=float, default=None, metavar="F",
-                    help="SIGKILL the leader's agent once it is past this fraction of the centreline")
+    ap.add_argument(
+        "--kill-leader-at",
+        type=float,
+        default=None,
+        metavar="F",
+        help="SIGKILL the leader's agent once it is past this fraction of the centreline",
+    )
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     sim = simulate(load_mission(args.mission), args.seed).metrics["formation_error_p50_m"]
@@ -104,28 +109,45 @@ def main() -> int:
                 r["kept_logs"] = shutil.copytree(tmp, tempfile.mkdtemp(prefix="fly_agents_failed_"), dirs_exist_ok=True)
         runs.append(r)
         if not args.json:
-            print(f"run {i + 1}: goal {r['all_reached_goal']}, collisions {r['collisions']}, follower p50 "
-                  f"{r['follower_p50_m']:.3f} m (sim {sim:.3f}), tick misses {r['tick_misses']}"
-                  + (f", new leader {r['new_leader']} after {r['election_latency_s']:.3f} s"
-                     if args.kill_leader_at is not None and r.get('new_leader') else "")
-                  + f", {r['wall_s']:.0f} s wall, load {r['load_avg_1min_before']:.1f}→{r['load_avg_1min_after']:.1f}"
-                  + (f", errors {r['errors']}" if r["errors"] else "")
-                  + (f", logs kept in {r['kept_logs']}" if r.get("kept_logs") else ""), flush=True)
-    summary = {"speedup": args.speedup, "seed": args.seed, "runs": args.runs, "sim_follower_p50_m": sim,
-               "median_follower_p50_m": statistics.median(r["follower_p50_m"] for r in runs),
-               "runs_all_reached_goal": sum(r["all_reached_goal"] for r in runs),
-               "runs_with_collision": sum(r["collisions"] > 0 for r in runs), "all_runs": runs}
+            print(
+                f"run {i + 1}: goal {r['all_reached_goal']}, collisions {r['collisions']}, follower p50 "
+                f"{r['follower_p50_m']:.3f} m (sim {sim:.3f}), tick misses {r['tick_misses']}"
+                + (
+                    f", new leader {r['new_leader']} after {r['election_latency_s']:.3f} s"
+                    if args.kill_leader_at is not None and r.get("new_leader")
+                    else ""
+                )
+                + f", {r['wall_s']:.0f} s wall, load {r['load_avg_1min_before']:.1f}→{r['load_avg_1min_after']:.1f}"
+                + (f", errors {r['errors']}" if r["errors"] else "")
+                + (f", logs kept in {r['kept_logs']}" if r.get("kept_logs") else ""),
+                flush=True,
+            )
+    summary = {
+        "speedup": args.speedup,
+        "seed": args.seed,
+        "runs": args.runs,
+        "sim_follower_p50_m": sim,
+        "median_follower_p50_m": statistics.median(r["follower_p50_m"] for r in runs),
+        "runs_all_reached_goal": sum(r["all_reached_goal"] for r in runs),
+        "runs_with_collision": sum(r["collisions"] > 0 for r in runs),
+        "all_runs": runs,
+    }
     if args.kill_leader_at is not None:
         lat = [r["election_latency_s"] for r in runs if r.get("election_latency_s") is not None]
         summary["median_election_latency_s"] = statistics.median(lat) if lat else None
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"median follower p50 {summary['median_follower_p50_m']:.3f} m vs sim {sim:.3f} m; "
-              f"{summary['runs_all_reached_goal']}/{args.runs} runs reached the goal, "
-              f"{summary['runs_with_collision']} with a collision"
-              + (f"; median election latency {summary['median_election_latency_s']:.3f} s"
-                 if summary.get("median_election_latency_s") is not None else ""))
+        print(
+            f"median follower p50 {summary['median_follower_p50_m']:.3f} m vs sim {sim:.3f} m; "
+            f"{summary['runs_all_reached_goal']}/{args.runs} runs reached the goal, "
+            f"{summary['runs_with_collision']} with a collision"
+            + (
+                f"; median election latency {summary['median_election_latency_s']:.3f} s"
+                if summary.get("median_election_latency_s") is not None
+                else ""
+            )
+        )
     return 0
 
 

@@ -54,8 +54,10 @@ def main() -> int:
         "event_rate_hz_median": statistics.median(rate),
         "event_rate_hz_max": max(rate),
         "reached_goal": {"event": sum(e["reached_goal"] for e in ev), "periodic": sum(p["reached_goal"] for p in per)},
-        "collisions": {"event": sum(e["collisions"]["total"] for e in ev),
-                       "periodic": sum(p["collisions"]["total"] for p in per)},
+        "collisions": {
+            "event": sum(e["collisions"]["total"] for e in ev),
+            "periodic": sum(p["collisions"]["total"] for p in per),
+        },
         "event_min_obstacle_clearance_m": min(e["min_obstacle_clearance_m"] for e in ev),
         "event_p50_m_median": statistics.median(e["formation_error_p50_m"] for e in ev),
         "event_p90_m_median": statistics.median(e["formation_error_p90_m"] for e in ev),
@@ -65,12 +67,14 @@ def main() -> int:
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"seeds {a}:{b} {' '.join(args.overrides)}: ratio median {out['ratio_median']:.3f}, p90 "
-              f"{out['ratio_p90']:.3f}, max {out['ratio_max']:.3f}, {out['seeds_within_1_1']}/{len(ratio)} within "
-              f"1.1x; event rate median {out['event_rate_hz_median']:.2f} Hz (max {out['event_rate_hz_max']:.2f}); "
-              f"goal {out['reached_goal']}, collisions {out['collisions']}, clearance min "
-              f"{out['event_min_obstacle_clearance_m']:.3f} m; p50 median event {out['event_p50_m_median']:.3f} m, "
-              f"periodic {out['periodic_p50_m_median']:.3f} m")
+        print(
+            f"seeds {a}:{b} {' '.join(args.overrides)}: ratio median {out['ratio_median']:.3f}, p90 "
+            f"{out['ratio_p90']:.3f}, max {out['ratio_max']:.3f}, {out['seeds_within_1_1']}/{len(ratio)} within "
+            f"1.1x; event rate median {out['event_rate_hz_median']:.2f} Hz (max {out['event_rate_hz_max']:.2f}); "
+            f"goal {out['reached_goal']}, collisions {out['collisions']}, clearance min "
+            f"{out['event_min_obstacle_clearance_m']:.3f} m; p50 median event {out['event_p50_m_median']:.3f} m, "
+            f"periodic {out['periodic_p50_m_median']:.3f} m"
+        )
     return 0
 
 

@@ -244,9 +244,7 @@ class Personality(ABC):
                 self.takeoff_limits(),
             )
         if b in (LAND, DESCEND):
-            return descend(
-                p, v, (ap.hold_m[0], ap.hold_m[1]), self.land_speed_mps(ap.alt_rel_m), lim
-            )
+            return descend(p, v, (ap.hold_m[0], ap.hold_m[1]), self.land_speed_mps(ap.alt_rel_m), lim)
         if b == BRAKE:
             return brake(v, self.brake_gain_per_s(), lim.a_xy_mps2)
         if b == RTL:

@@ -207,11 +207,7 @@ class PX4Personality(Personality):
     def base_mode(self, mode: Mode, armed: bool) -> int:
         f = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if mode.custom_mode >> 16 & 0xFF == 4:
-            f |= (
-                M.MAV_MODE_FLAG_AUTO_ENABLED
-                | M.MAV_MODE_FLAG_GUIDED_ENABLED
-                | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-            )
+            f |= M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
         elif mode in _MANUAL_MODES:
             f |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
         if armed:
@@ -299,9 +295,7 @@ class PX4Personality(Personality):
         pos_n = vec3((msg.x, msg.y, msg.z))  # type: ignore[attr-defined]
         vel_n = vec3((msg.vx, msg.vy, msg.vz))  # type: ignore[attr-defined]
         acc_n = vec3((msg.afx, msg.afy, msg.afz))  # type: ignore[attr-defined]
-        if not all(
-            math.isfinite(c) for c in pos_n + vel_n + acc_n if use_pos or use_vel or use_acc
-        ):
+        if not all(math.isfinite(c) for c in pos_n + vel_n + acc_n if use_pos or use_vel or use_acc):
             # PX4 treats NaN as "axis not controlled"; the emulator holds that axis at zero.
             pos_n = vec3([c if math.isfinite(c) else 0.0 for c in pos_n])
             vel_n = vec3([c if math.isfinite(c) else 0.0 for c in vel_n])
@@ -343,11 +337,7 @@ class PX4Personality(Personality):
         if not ap.armed:
             return
         loss_t = float(ap.params["COM_OF_LOSS_T"])
-        if (
-            self.offboard_intended
-            and ap.failsafe is None
-            and now_s - ap.last_setpoint_s > loss_t + 1e-9
-        ):
+        if self.offboard_intended and ap.failsafe is None and now_s - ap.last_setpoint_s > loss_t + 1e-9:
             self._offboard_lost()
         elif (
             ap.failsafe == "offboard"
@@ -389,9 +379,7 @@ class PX4Personality(Personality):
         if lost and not self.gcs_failsafe:
             self.gcs_failsafe = True
             ap.event("gcs_failsafe")
-            ap.statustext(
-                "Failsafe activated: no connection to ground station", M.MAV_SEVERITY_CRITICAL
-            )
+            ap.statustext("Failsafe activated: no connection to ground station", M.MAV_SEVERITY_CRITICAL)
             self.offboard_intended = False
             ap.failsafe = "gcs"
             # NAV_DLL_ACT: 1 hold, 2 return, 3 land, 5 terminate, 6 disarm.

@@ -6,8 +6,18 @@ from swarmgcs.autopilots.base import AutopilotStrategy, CommandSpec, Mode, Param
 from swarmgcs.mavlink.codec import mavlink
 
 #: Copter flight mode numbers (ArduCopter mode.h).
-_NAMES = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND",
-          16: "POSHOLD", 17: "BRAKE", 20: "GUIDED_NOGPS"}
+_NAMES = {
+    0: "STABILIZE",
+    2: "ALT_HOLD",
+    3: "AUTO",
+    4: "GUIDED",
+    5: "LOITER",
+    6: "RTL",
+    9: "LAND",
+    16: "POSHOLD",
+    17: "BRAKE",
+    20: "GUIDED_NOGPS",
+}
 _MODES: dict[str, int] = {"offboard": 4, "hold": 5, "brake": 17, "land": 9}
 #: GUID_OPTIONS bits 4 and 5 (16 | 32): do not stabilise position / velocity XY, so an
 #: acceleration target is flown as given instead of being integrated and held.
@@ -38,11 +48,14 @@ class ArduPilotStrategy(AutopilotStrategy):
         return custom_mode == _MODES[mode]
 
     def set_mode(self, mode: Mode) -> CommandSpec:
-        return CommandSpec(mavlink.MAV_CMD_DO_SET_MODE,
-                           (float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(_MODES[mode])),
-                           f"DO_SET_MODE {self.mode_name(_MODES[mode])}")
+        return CommandSpec(
+            mavlink.MAV_CMD_DO_SET_MODE,
+            (float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(_MODES[mode])),
+            f"DO_SET_MODE {self.mode_name(_MODES[mode])}",
+        )
 
     def takeoff(self, rel_alt_m: float, home_amsl_m: float) -> CommandSpec:
         # ArduPilot NAV_TAKEOFF over COMMAND_LONG: param7 is metres above home.
-        return CommandSpec(mavlink.MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, rel_alt_m),
-                           f"NAV_TAKEOFF to {rel_alt_m:.1f} m")
+        return CommandSpec(
+            mavlink.MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, rel_alt_m), f"NAV_TAKEOFF to {rel_alt_m:.1f} m"
+        )

@@ -17,8 +17,12 @@ LaunchStep = Literal["arm", "takeoff", "offboard"]
 #: The "magic" param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces arming/disarming (both autopilots).
 FORCE_MAGIC = 21196.0
 #: SYS_STATUS bits MAVSDK's health check wants: gyro, accel, mag, GPS.
-_HEALTH_BITS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_GPS)
+_HEALTH_BITS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+)
 
 
 class UnsupportedAutopilot(SwarmgcsError):
@@ -95,8 +99,11 @@ class AutopilotStrategy(ABC):
         """NAV_TAKEOFF to ``rel_alt_m`` above home (each autopilot's altitude semantics)."""
 
     def arm(self, arm: bool = True, force: bool = False) -> CommandSpec:
-        return CommandSpec(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0 if arm else 0.0, FORCE_MAGIC if force else 0.0),
-                           "ARM" if arm else "DISARM")
+        return CommandSpec(
+            mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+            (1.0 if arm else 0.0, FORCE_MAGIC if force else 0.0),
+            "ARM" if arm else "DISARM",
+        )
 
     def preflight_problem(self, t: Telemetry, has_origin: bool) -> str | None:
         """Why the vehicle is not ready to arm yet, or None."""

@@ -9,7 +9,16 @@ from swarmgcs.mavlink.codec import mavlink
 
 #: px4_custom_mode.h: custom_mode = main_mode << 16 | sub_mode << 24.
 _MAIN = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED", 8: "RATTITUDE"}
-_AUTO_SUB = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND", 8: "FOLLOW_TARGET", 9: "PRECLAND"}
+_AUTO_SUB = {
+    1: "READY",
+    2: "TAKEOFF",
+    3: "LOITER",
+    4: "MISSION",
+    5: "RTL",
+    6: "LAND",
+    8: "FOLLOW_TARGET",
+    9: "PRECLAND",
+}
 _MODES: dict[str, tuple[int, int]] = {"offboard": (6, 0), "hold": (4, 3), "land": (4, 6), "brake": (4, 3)}
 #: COM_OBL_RC_ACT values (PX4 parameter reference): 4 Land, 5 Hold. The default 0 (Position)
 #: with no RC reports POSCTL yet sinks at ~0.7 m/s and lands: never leave it at that.
@@ -47,12 +56,17 @@ class PX4Strategy(AutopilotStrategy):
 
     def set_mode(self, mode: Mode) -> CommandSpec:
         main, sub = _MODES[mode]
-        return CommandSpec(mavlink.MAV_CMD_DO_SET_MODE,
-                           (float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)),
-                           f"DO_SET_MODE {mode.upper()}")
+        return CommandSpec(
+            mavlink.MAV_CMD_DO_SET_MODE,
+            (float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)),
+            f"DO_SET_MODE {mode.upper()}",
+        )
 
     def takeoff(self, rel_alt_m: float, home_amsl_m: float) -> CommandSpec:
         # PX4 NAV_TAKEOFF param7 is AMSL (NaN would mean MIS_TAKEOFF_ALT); lat/lon/yaw NaN = here.
         nan = math.nan
-        return CommandSpec(mavlink.MAV_CMD_NAV_TAKEOFF, (nan, 0.0, 0.0, nan, nan, nan, home_amsl_m + rel_alt_m),
-                           f"NAV_TAKEOFF to {rel_alt_m:.1f} m")
+        return CommandSpec(
+            mavlink.MAV_CMD_NAV_TAKEOFF,
+            (nan, 0.0, 0.0, nan, nan, nan, home_amsl_m + rel_alt_m),
+            f"NAV_TAKEOFF to {rel_alt_m:.1f} m",
+        )

@@ -71,17 +71,13 @@ class DelayModel:
             comm.osc_per_m,
         )
 
-    def delay_one_s(
-        self, d_ij_m: float, xi: float, d_wall_m: float = math.inf, relayed: bool = False
-    ) -> float:
+    def delay_one_s(self, d_ij_m: float, xi: float, d_wall_m: float = math.inf, relayed: bool = False) -> float:
         """:meth:`delay_s` for one link, in plain floats (the per-sample path)."""
         tau = self.base_s + self.distance_s * d_ij_m / self.range_m + self.jitter_s * xi
         if self.enhanced:
             dw = max(d_wall_m, 0.0)
             tau += (
-                self.wall_s
-                * math.exp(-self.wall_decay_per_m * dw)
-                * math.sin(2.0 * math.pi * self.osc_per_m * d_ij_m)
+                self.wall_s * math.exp(-self.wall_decay_per_m * dw) * math.sin(2.0 * math.pi * self.osc_per_m * d_ij_m)
             )
         if relayed:
             tau += self.base_s
@@ -96,14 +92,10 @@ class DelayModel:
     ) -> Array:
         """τ for link lengths ``d_ij_m``, jitter draws ``xi`` in [0, 1), wall distances (vectorised)."""
         d = np.asarray(d_ij_m, float)
-        tau = (
-            self.base_s + self.distance_s * d / self.range_m + self.jitter_s * np.asarray(xi, float)
-        )
+        tau = self.base_s + self.distance_s * d / self.range_m + self.jitter_s * np.asarray(xi, float)
         if self.enhanced:
             dw = np.maximum(np.asarray(d_wall_m, float), 0.0)
-            tau = tau + self.wall_s * np.exp(-self.wall_decay_per_m * dw) * np.sin(
-                2.0 * np.pi * self.osc_per_m * d
-            )
+            tau = tau + self.wall_s * np.exp(-self.wall_decay_per_m * dw) * np.sin(2.0 * np.pi * self.osc_per_m * d)
         tau = tau + self.base_s * np.asarray(relayed, bool)
         return np.maximum(tau, 0.0)
 
@@ -206,15 +198,8 @@ class Inbox:
         """
         own = self.receiver.own_id
         s = peek_state(data, self.receiver.swarm) if state is None else state
-        if (
-            s is None
-            or s.vehicle_id == own
-            or s.vehicle_id not in self.index
-            or own not in self.index
-        ):
-            self._push(
-                arrival_s, data
-            )  # the receiver counts it (malformed, own, …) or keeps it (observer)
+        if s is None or s.vehicle_id == own or s.vehicle_id not in self.index or own not in self.index:
+            self._push(arrival_s, data)  # the receiver counts it (malformed, own, …) or keeps it (observer)
             return
         self._offered += 1
         if self.arrivals is not None:
@@ -233,11 +218,7 @@ class Inbox:
         p_i = p_j if self.own_p_m is None else self.own_p_m
         d_ij = math.dist(p_i, p_j)
         d_wall = np.inf
-        if (
-            self.wall_distance is not None
-            and self.channel.delay is not None
-            and self.channel.delay.enhanced
-        ):
+        if self.wall_distance is not None and self.channel.delay is not None and self.channel.delay.enhanced:
             d_wall = float(np.min(self.wall_distance(np.stack([p_i, p_j]))))
         tau = self.channel.transmit(s.vehicle_id, own, d_ij, d_wall, relayed)
         if tau is None:

@@ -208,12 +208,7 @@ def encode_topology(swarm: int, m: TopologyMessage) -> bytes:
         raise BusError("topology: ids must be 1..65535 and at most 65535 of them")
     head = _TOPO_FIXED.pack(MAGIC, VERSION, KIND_TOPOLOGY, swarm, m.seq, m.t_s, m.lambda2, n)
     ids = struct.pack(f"<{n}H", *m.ids)
-    return (
-        head
-        + ids
-        + np.packbits(m.adjacency.ravel()).tobytes()
-        + np.packbits(m.relayed.ravel()).tobytes()
-    )
+    return head + ids + np.packbits(m.adjacency.ravel()).tobytes() + np.packbits(m.relayed.ravel()).tobytes()
 
 
 def decode_topology(data: bytes, swarm: int) -> TopologyMessage:

@@ -24,9 +24,7 @@ from swarmgcs.errors import BusError
 class BusEndpoint:
     """Base of both implementations. ``vehicle_id`` None: an observer that publishes nothing."""
 
-    def __init__(
-        self, swarm: int, vehicle_id: int | None, ids: tuple[int, ...], inbox: Inbox
-    ) -> None:
+    def __init__(self, swarm: int, vehicle_id: int | None, ids: tuple[int, ...], inbox: Inbox) -> None:
         self.swarm = swarm
         self.vehicle_id = vehicle_id
         self.ids = ids
@@ -37,9 +35,7 @@ class BusEndpoint:
     def publish(self, state: VehicleState) -> None:
         """Send ``state`` (its ``vehicle_id`` must be this endpoint's) to the others."""
         if state.vehicle_id != self.vehicle_id:
-            raise BusError(
-                f"endpoint of vehicle {self.vehicle_id} cannot publish for {state.vehicle_id}"
-            )
+            raise BusError(f"endpoint of vehicle {self.vehicle_id} cannot publish for {state.vehicle_id}")
         self.inbox.own_p_m = np.asarray(state.p_m)
         self._seq = max(self._seq, state.seq + 1)
         self._send(encode_state(self.swarm, state))

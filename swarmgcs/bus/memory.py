@@ -55,9 +55,7 @@ class InMemoryNetwork:
         self.ids = tuple(int(i) for i in np.asarray(ids).ravel())
         self.stale_s = stale_s
         if (loss > 0 or delay is not None) and rng is None:
-            raise BusError(
-                "an in-memory network with loss or delay needs an explicit numpy Generator"
-            )
+            raise BusError("an in-memory network with loss or delay needs an explicit numpy Generator")
         self.channel = Channel(self.ids, loss, delay, rng) if rng is not None else None
         self.wall_distance = wall_distance
         self.record_delays = record_delays

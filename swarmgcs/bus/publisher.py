@@ -33,8 +33,9 @@ class SwarmPublisher:
     (``swarmgcs/<swarm>/topology``) on ``session``; the :class:`TopologyManager` applies the
     mission's ``communication`` section (range, period, connectivity)."""
 
-    def __init__(self, session: Any, swarm_name: str, ids: tuple[int, ...] | list[int],
-                 manager: TopologyManager | None) -> None:
+    def __init__(
+        self, session: Any, swarm_name: str, ids: tuple[int, ...] | list[int], manager: TopologyManager | None
+    ) -> None:
         self.swarm_name = swarm_name
         self.swarm = swarm_id(swarm_name)
         self.ids = tuple(int(i) for i in ids)
@@ -48,13 +49,24 @@ class SwarmPublisher:
         self._topo = session.declare_publisher(topology_key(swarm_name), express=False)
 
     @classmethod
-    def for_mission(cls, session: Any, mission: Any) -> "SwarmPublisher":
+    def for_mission(cls, session: Any, mission: Any) -> SwarmPublisher:
         c = mission.communication
-        return cls(session, mission.bus.swarm, [v.id for v in mission.vehicles],
-                   TopologyManager(c.range_m, c.topology_period_s, c.keep_connected))
+        return cls(
+            session,
+            mission.bus.swarm,
+            [v.id for v in mission.vehicles],
+            TopologyManager(c.range_m, c.topology_period_s, c.keep_connected),
+        )
 
-    def step(self, t_s: float, p_m: ArrayLike, v_mps: ArrayLike, leader_index: int | None = None,
-             r_mps2: ArrayLike | None = None, t_mps2: ArrayLike | None = None) -> None:
+    def step(
+        self,
+        t_s: float,
+        p_m: ArrayLike,
+        v_mps: ArrayLike,
+        leader_index: int | None = None,
+        r_mps2: ArrayLike | None = None,
+        t_mps2: ArrayLike | None = None,
+    ) -> None:
         """Publish row k of ``p_m``/``v_mps`` (N, 3) as vehicle k's state at mission time ``t_s``,
         and the topology when the manager re-evaluates it."""
         p = np.asarray(p_m, float)
@@ -63,17 +75,38 @@ class SwarmPublisher:
             new = self.manager.update(t_s, p)
             if new is not None:
                 self.topology = new
-                self._topo.put(encode_topology(self.swarm, TopologyMessage(
-                    new.seq, new.t_s, new.lambda2, self.ids, new.adjacency, new.relayed)))
+                self._topo.put(
+                    encode_topology(
+                        self.swarm, TopologyMessage(new.seq, new.t_s, new.lambda2, self.ids, new.adjacency, new.relayed)
+                    )
+                )
         n = len(self.ids)
         zero = np.zeros((n, 3))
-        rows = np.concatenate([p, v, zero if r_mps2 is None else np.asarray(r_mps2, float),
-                               zero if t_mps2 is None else np.asarray(t_mps2, float)], axis=1).tolist()
+        rows = np.concatenate(
+            [
+                p,
+                v,
+                zero if r_mps2 is None else np.asarray(r_mps2, float),
+                zero if t_mps2 is None else np.asarray(t_mps2, float),
+            ],
+            axis=1,
+        ).tolist()
         t = float(t_s)
         seq = self._seq.tolist()
         for k, vid in enumerate(self.ids):  # encode_state's layout, without building a VehicleState
-            self._pubs[k].put(_STATE.pack(MAGIC, VERSION, KIND_STATE, self.swarm, vid,
-                                          FLAG_LEADER if leader_index == k else 0, seq[k], t, *rows[k]))
+            self._pubs[k].put(
+                _STATE.pack(
+                    MAGIC,
+                    VERSION,
+                    KIND_STATE,
+                    self.swarm,
+                    vid,
+                    FLAG_LEADER if leader_index == k else 0,
+                    seq[k],
+                    t,
+                    *rows[k],
+                )
+            )
         self._seq += 1
         self.published += n
 

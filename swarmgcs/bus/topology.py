@@ -110,9 +110,7 @@ class Topology:
     lambda2_range: float = 0.0  #: λ₂ of the range graph alone (0 when range splits the swarm)
 
 
-def evaluate_topology(
-    p_m: ArrayLike, range_m: float, keep_connected: bool, seq: int = 0, t_s: float = 0.0
-) -> Topology:
+def evaluate_topology(p_m: ArrayLike, range_m: float, keep_connected: bool, seq: int = 0, t_s: float = 0.0) -> Topology:
     """The range graph of ``p_m`` ``(N, 3)``, made connected by relays if ``keep_connected``."""
     a = range_adjacency(p_m, range_m)
     lam_range = algebraic_connectivity(a)
@@ -126,9 +124,7 @@ def evaluate_topology(
 def full_topology(n: int) -> Topology:
     """Everyone hears everyone (λ₂ = N): the bus without a range model."""
     a = ~np.eye(n, dtype=bool)
-    return Topology(
-        0, 0.0, a, np.zeros((n, n), bool), float(n) if n > 1 else 0.0, float(n) if n > 1 else 0.0
-    )
+    return Topology(0, 0.0, a, np.zeros((n, n), bool), float(n) if n > 1 else 0.0, float(n) if n > 1 else 0.0)
 
 
 class TopologyManager:

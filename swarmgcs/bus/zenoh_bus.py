@@ -54,9 +54,7 @@ _WILDCARDS = {"0.0.0.0", "[::]", "[0:0:0:0:0:0:0:0]"}
 def _check_endpoint(e: str, what: str) -> str:
     m = _ENDPOINT.match(e)
     if m is None or int(m.group(3)) > 65535:
-        raise BusError(
-            f"zenoh {what} endpoint {e!r}: expected PROTO/HOST:PORT, e.g. tcp/127.0.0.1:7447"
-        )
+        raise BusError(f"zenoh {what} endpoint {e!r}: expected PROTO/HOST:PORT, e.g. tcp/127.0.0.1:7447")
     if m.group(2) in _WILDCARDS:
         raise BusError(
             f"zenoh {what} endpoint {e!r}: wildcard addresses are refused; name the interface "
@@ -80,9 +78,7 @@ class ZenohConfig:
 
     def __post_init__(self) -> None:
         if self.mode != "peer":
-            raise BusError(
-                f"zenoh mode {self.mode!r}: only 'peer' is supported (a router is reached by connect)"
-            )
+            raise BusError(f"zenoh mode {self.mode!r}: only 'peer' is supported (a router is reached by connect)")
         for e in self.listen_endpoints:
             _check_endpoint(e, "listen")
         for e in self.connect_endpoints:
@@ -224,19 +220,13 @@ class ZenohBus(BusEndpoint):
                 except DecodeError:
                     self.topology_drops += 1
                     continue
-                if (
-                    self._topology is None
-                    or m.seq > self._topology.seq
-                    or m.t_s > self._topology.t_s
-                ):
+                if self._topology is None or m.seq > self._topology.seq or m.t_s > self._topology.t_s:
                     self._topology = m
 
     def publish_topology(self, topology: Topology) -> None:
         """Put the adjacency in use on ``swarmgcs/<swarm>/topology`` (the ground station or the leader)."""
         if self._topo_pub is None:
-            self._topo_pub = self._session.declare_publisher(
-                topology_key(self.swarm_name), express=False
-            )
+            self._topo_pub = self._session.declare_publisher(topology_key(self.swarm_name), express=False)
         m = TopologyMessage(
             topology.seq,
             topology.t_s,

@@ -22,12 +22,22 @@ def _seed_range(text: str) -> range:
 
 
 def _zenoh_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT", default=None,
-                   help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable; replaces the "
-                        "mission's bus.listen_endpoints; wildcard addresses are refused)")
-    p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT", default=None,
-                   help="Zenoh peer or router to connect to, e.g. tcp/HOST:7447 (repeatable; replaces the "
-                        "mission's bus.connect_endpoints)")
+    p.add_argument(
+        "--zenoh-listen",
+        action="append",
+        metavar="ENDPOINT",
+        default=None,
+        help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable; replaces the "
+        "mission's bus.listen_endpoints; wildcard addresses are refused)",
+    )
+    p.add_argument(
+        "--zenoh-connect",
+        action="append",
+        metavar="ENDPOINT",
+        default=None,
+        help="Zenoh peer or router to connect to, e.g. tcp/HOST:7447 (repeatable; replaces the "
+        "mission's bus.connect_endpoints)",
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -36,22 +46,41 @@ def _parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser("sim", help="fly a mission in the fast deterministic simulator")
     sim.add_argument("mission", type=Path)
-    sim.add_argument("--plant", choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"], default=None,
-                     help="the plant flown (default: the mission's plant.model)")
+    sim.add_argument(
+        "--plant",
+        choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"],
+        default=None,
+        help="the plant flown (default: the mission's plant.model)",
+    )
     sim.add_argument("--seed", type=int, default=None, help="obstacle seed (default: the mission's)")
-    sim.add_argument("--policy", choices=["event", "periodic"], default=None,
-                     help="setpoint transmission policy (default: the mission's)")
+    sim.add_argument(
+        "--policy",
+        choices=["event", "periodic"],
+        default=None,
+        help="setpoint transmission policy (default: the mission's)",
+    )
     sim.add_argument("--out", type=Path, default=None, help="folder for metrics, trajectories and plots")
     sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object on stdout")
 
     fly = sub.add_parser("fly", help="fly the mission over MAVLink (the built-in emulator when no URL is given)")
     fly.add_argument("mission", type=Path)
-    fly.add_argument("--plant", choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"], default=None,
-                     help="the plant flown (default: the mission's plant.model)")
-    fly.add_argument("--connect", action="append", metavar="URL", default=None,
-                     help="MAVLink URL of a vehicle, once per vehicle in mission order "
-                          "(udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyX:BAUD)")
-    fly.add_argument("--speedup", type=float, default=1.0, help="run the emulator and the ground station K times faster")
+    fly.add_argument(
+        "--plant",
+        choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"],
+        default=None,
+        help="the plant flown (default: the mission's plant.model)",
+    )
+    fly.add_argument(
+        "--connect",
+        action="append",
+        metavar="URL",
+        default=None,
+        help="MAVLink URL of a vehicle, once per vehicle in mission order "
+        "(udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyX:BAUD)",
+    )
+    fly.add_argument(
+        "--speedup", type=float, default=1.0, help="run the emulator and the ground station K times faster"
+    )
     fly.add_argument("--personality", choices=["px4", "ardupilot"], default=None, help="the emulated autopilot")
     fly.add_argument("--seed", type=int, default=None, help="obstacle seed (as swarmgcs sim --seed)")
     fly.add_argument("--out", type=Path, default=None, help="run folder (default: runs/<time>-<mission>)")
@@ -60,21 +89,39 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--port-offset", type=int, default=0, help="shift the embedded emulator's ports")
     _zenoh_args(fly)
     fly.add_argument("--no-bus", action="store_true", help="do not publish the swarm's state on Zenoh")
-    fly.add_argument("--monitor", action="store_true",
-                     help="supervise agents (swarmgcs agent) without controlling: show the swarm from the bus; "
-                          "Ctrl+C or SIGTERM commands every vehicle to the safe stop")
+    fly.add_argument(
+        "--monitor",
+        action="store_true",
+        help="supervise agents (swarmgcs agent) without controlling: show the swarm from the bus; "
+        "Ctrl+C or SIGTERM commands every vehicle to the safe stop",
+    )
 
-    ag = sub.add_parser("agent", help="fly one vehicle of the mission alone (companion computer); "
-                                      "the others' states and the leader's come from the Zenoh bus")
+    ag = sub.add_parser(
+        "agent",
+        help="fly one vehicle of the mission alone (companion computer); "
+        "the others' states and the leader's come from the Zenoh bus",
+    )
     ag.add_argument("mission", type=Path)
-    ag.add_argument("--plant", choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"], default=None,
-                     help="the plant flown (default: the mission's plant.model)")
+    ag.add_argument(
+        "--plant",
+        choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"],
+        default=None,
+        help="the plant flown (default: the mission's plant.model)",
+    )
     ag.add_argument("--id", type=int, required=True, dest="vehicle_id", help="this vehicle's id (vehicles[].id)")
-    ag.add_argument("--connect", metavar="URL", default=None,
-                    help="this vehicle's MAVLink URL (default: the mission's, else the emulator's port for it)")
+    ag.add_argument(
+        "--connect",
+        metavar="URL",
+        default=None,
+        help="this vehicle's MAVLink URL (default: the mission's, else the emulator's port for it)",
+    )
     ag.add_argument("--speedup", type=float, default=1.0, help="match the emulator's --speedup")
-    ag.add_argument("--personality", choices=["px4", "ardupilot"], default=None,
-                    help="the emulated autopilot whose ports to use when no URL is given")
+    ag.add_argument(
+        "--personality",
+        choices=["px4", "ardupilot"],
+        default=None,
+        help="the emulated autopilot whose ports to use when no URL is given",
+    )
     ag.add_argument("--seed", type=int, default=None, help="obstacle seed (as the emulator's --seed)")
     ag.add_argument("--out", type=Path, default=None, help="run folder (default: runs/<time>-<mission>-uav<id>)")
     ag.add_argument("--quiet", action="store_true", help="no live view")
@@ -84,8 +131,12 @@ def _parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="Monte Carlo over a range of seeds")
     bench.add_argument("mission", type=Path)
-    bench.add_argument("--plant", choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"], default=None,
-                     help="the plant flown (default: the mission's plant.model)")
+    bench.add_argument(
+        "--plant",
+        choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"],
+        default=None,
+        help="the plant flown (default: the mission's plant.model)",
+    )
     bench.add_argument("--seeds", required=True, help="half-open range A:B")
     bench.add_argument("--policy", choices=["event", "periodic"], default=None)
     bench.add_argument("--jobs", type=int, default=None, help="parallel processes (default: all cores)")
@@ -149,14 +200,18 @@ def _print_summary(name: str, seed: int, m: dict[str, Any], out: Path | None) ->
         f"  collisions: {c['total']} (obstacle {c['obstacle']}, wall {c['wall']}, uav {c['uav']})",
         f"  clearance: obstacle {f(m['min_obstacle_clearance_m'], ' m')}, wall {f(m['min_wall_clearance_m'], ' m')},"
         f" vehicles {f(m['min_uav_separation_m'], ' m')} apart at least",
-        f"  formation error: E_form {f(m['formation_error_mean_m'], ' m')}, followers p50 {f(m['formation_error_p50_m'], ' m')},"
+        f"  formation error: E_form {f(m['formation_error_mean_m'], ' m')},"
+        f" followers p50 {f(m['formation_error_p50_m'], ' m')},"
         f" p90 {f(m['formation_error_p90_m'], ' m')}",
         f"  stability: Lyapunov exponent {f(m['lyapunov_exponent'], ' 1/s')}, tau_c {f(m['convergence_time_s'], ' s')}",
-        f"  control: {m['triggers']} triggers, {m['setpoints_sent']} setpoints, {m['setpoint_rate_hz']:.2f} Hz per vehicle",
+        f"  control: {m['triggers']} triggers, {m['setpoints_sent']} setpoints,"
+        f" {m['setpoint_rate_hz']:.2f} Hz per vehicle",
         f"  simulated in {m['wall_time_s']:.2f} s ({m['mission_time_s'] / max(m['wall_time_s'], 1e-9):.0f}x real time)",
     ]
     if out is not None:
-        lines.append(f"  wrote {out}/ (metrics.json, trajectory.npz/.csv, flight_3d.png, formation_error.png, lyapunov.png)")
+        lines.append(
+            f"  wrote {out}/ (metrics.json, trajectory.npz/.csv, flight_3d.png, formation_error.png, lyapunov.png)"
+        )
     print("\n".join(lines))
 
 
@@ -191,13 +246,24 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
     else:
         s = summary
-        print(f"{s['runs']} runs (seeds {seeds.start}:{seeds.stop}, policy {s['policy']}): "
-              f"{s['runs_reached_goal']} reached the goal, {s['runs_with_collision']} with a collision")
-        for key in ("formation_error_p50_m", "formation_error_p90_m", "min_obstacle_clearance_m",
-                    "setpoint_rate_hz", "mission_time_s", "wall_time_s"):
+        print(
+            f"{s['runs']} runs (seeds {seeds.start}:{seeds.stop}, policy {s['policy']}): "
+            f"{s['runs_reached_goal']} reached the goal, {s['runs_with_collision']} with a collision"
+        )
+        for key in (
+            "formation_error_p50_m",
+            "formation_error_p90_m",
+            "min_obstacle_clearance_m",
+            "setpoint_rate_hz",
+            "mission_time_s",
+            "wall_time_s",
+        ):
             st = s.get(key, {})
             if st.get("median") is not None:
-                print(f"  {key:28s} median {st['median']:.3f}  p90 {st['p90']:.3f}  min {st['min']:.3f}  max {st['max']:.3f}")
+                print(
+                    f"  {key:28s} median {st['median']:.3f}  p90 {st['p90']:.3f}"
+                    f"  min {st['min']:.3f}  max {st['max']:.3f}"
+                )
     return 0
 
 
@@ -219,17 +285,28 @@ def _cmd_fly(args: argparse.Namespace) -> int:
 
         if args.connect:
             raise UsageError("--monitor: the agents hold the MAVLink links; give no --connect")
-        return run_monitor(mission, MonitorOptions(
-            *_zenoh_endpoints(args), args.out, args.quiet))
+        return run_monitor(mission, MonitorOptions(*_zenoh_endpoints(args), args.out, args.quiet))
     listen, connect = _zenoh_endpoints(args)
-    options = FlyOptions(urls=tuple(args.connect) if args.connect else None, speedup=args.speedup,
-                         personality=args.personality, seed=args.seed, out=args.out, quiet=args.quiet or args.json,
-                         port_offset=args.port_offset, mission_path=args.mission,
-                         zenoh_listen=listen, zenoh_connect=connect, bus=not args.no_bus)
+    options = FlyOptions(
+        urls=tuple(args.connect) if args.connect else None,
+        speedup=args.speedup,
+        personality=args.personality,
+        seed=args.seed,
+        out=args.out,
+        quiet=args.quiet or args.json,
+        port_offset=args.port_offset,
+        mission_path=args.mission,
+        zenoh_listen=listen,
+        zenoh_connect=connect,
+        bus=not args.no_bus,
+    )
     result = run_fly(mission, options)
     m = result.metrics or {}
-    summary = (f", formation error p50 {m['formation_error_p50_m']:.3f} m, {m['setpoint_rate_hz']:.2f} setpoints/s per vehicle"
-               if m.get("formation_error_p50_m") is not None else "")
+    summary = (
+        f", formation error p50 {m['formation_error_p50_m']:.3f} m, {m['setpoint_rate_hz']:.2f} setpoints/s per vehicle"
+        if m.get("formation_error_p50_m") is not None
+        else ""
+    )
     return _report(args, result, "", f"mission {mission.name}", summary)
 
 
@@ -248,8 +325,10 @@ def _report(args: argparse.Namespace, result: Any, who: str, title: str, summary
 
 def _zenoh_endpoints(args: argparse.Namespace) -> tuple[tuple[str, ...] | None, tuple[str, ...] | None]:
     """``--zenoh-listen`` and ``--zenoh-connect`` as given (None: the mission's ``bus:`` section)."""
-    return (tuple(args.zenoh_listen) if args.zenoh_listen else None,
-            tuple(args.zenoh_connect) if args.zenoh_connect else None)
+    return (
+        tuple(args.zenoh_listen) if args.zenoh_listen else None,
+        tuple(args.zenoh_connect) if args.zenoh_connect else None,
+    )
 
 
 def _cmd_agent(args: argparse.Namespace) -> int:
@@ -259,13 +338,25 @@ def _cmd_agent(args: argparse.Namespace) -> int:
     _check_speedup_and_seed(args)
     mission = _with_plant(load_mission(args.mission), args.plant)
     listen, connect = _zenoh_endpoints(args)
-    options = AgentOptions(args.vehicle_id, url=args.connect, speedup=args.speedup, personality=args.personality,
-                           seed=args.seed, out=args.out, quiet=args.quiet or args.json, port_offset=args.port_offset,
-                           zenoh_listen=listen, zenoh_connect=connect)
+    options = AgentOptions(
+        args.vehicle_id,
+        url=args.connect,
+        speedup=args.speedup,
+        personality=args.personality,
+        seed=args.seed,
+        out=args.out,
+        quiet=args.quiet or args.json,
+        port_offset=args.port_offset,
+        zenoh_listen=listen,
+        zenoh_connect=connect,
+    )
     result = run_agent(mission, options)
     m = result.metrics or {}
-    summary = (f", own formation error p50 {m['own_formation_error_p50_m']:.3f} m"
-               if m.get("own_formation_error_p50_m") is not None else "")
+    summary = (
+        f", own formation error p50 {m['own_formation_error_p50_m']:.3f} m"
+        if m.get("own_formation_error_p50_m") is not None
+        else ""
+    )
     return _report(args, result, f"agent {args.vehicle_id}: ", f"agent {args.vehicle_id} ({mission.name})", summary)
 
 

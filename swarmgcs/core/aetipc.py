@@ -61,7 +61,9 @@ class StepOutput(NamedTuple):
     error_m: Array  #: ‖e_i‖, ``(..., N)``
 
 
-def controller_init(shape: tuple[int, ...], params: AetipcParams, first_error_m: Array | None = None) -> ControllerState:
+def controller_init(
+    shape: tuple[int, ...], params: AetipcParams, first_error_m: Array | None = None
+) -> ControllerState:
     """Fresh controller memory for vehicles of shape ``shape`` (e.g. ``(N,)`` or ``(B, N)``)."""
     return ControllerState(trigger_init(shape, params.trigger, first_error_m), np.zeros(shape + (3,)))
 

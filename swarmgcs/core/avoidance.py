@@ -110,9 +110,7 @@ def _geometry(p: Array, tgt_p: Array) -> tuple[Array, Array]:
     return away, np.sqrt(np.einsum("...i,...i->...", away, away))
 
 
-def _repulsion_from(
-    away: Array, d: Array, mask: Array, params: AvoidanceParams
-) -> tuple[Array, Array]:
+def _repulsion_from(away: Array, d: Array, mask: Array, params: AvoidanceParams) -> tuple[Array, Array]:
     close = mask & (d < params.r_safe_m)
     # the common case away from obstacles: skip the arithmetic (count_nonzero: a cheaper any())
     if not np.count_nonzero(close):
@@ -160,8 +158,13 @@ def _left_of(v: Array) -> Array:
 
 
 def _rotational_from(
-    away: Array, d: Array, v: Array, close: Array, params: AvoidanceParams,
-    speed2: Array | None = None, speed: Array | None = None,
+    away: Array,
+    d: Array,
+    v: Array,
+    close: Array,
+    params: AvoidanceParams,
+    speed2: Array | None = None,
+    speed: Array | None = None,
 ) -> Array:
     # Σ_j c_j·(a_j × v) = (Σ_j c_j·a_j) × v, and ‖a × v‖² = ‖a‖²‖v‖² − (a·v)²: no per-target cross.
     if not np.count_nonzero(close):
@@ -284,9 +287,7 @@ def obstacle_density(p: Array, centres: Array, sigma_m: float = 5.0) -> Array:
     return np.sum(np.exp(-np.sum(diff * diff, axis=-1) / (2.0 * sigma_m**2)), axis=-1)
 
 
-def field_weights(
-    d_obs_m: Array, d_wall_m: Array, progress: Array | float, params: AvoidanceParams
-) -> Array:
+def field_weights(d_obs_m: Array, d_wall_m: Array, progress: Array | float, params: AvoidanceParams) -> Array:
     """``α_x = α_x^base·f_env(d_obs, d_wall)·f_task(t/T_total)`` of §2.4.4, ``(..., N, 5)``.
 
     ``d_obs_m, d_wall_m``: ``(..., N)`` m; ``progress``: ``t/T_total``, scalar or ``(..., N)``,
@@ -347,8 +348,20 @@ def avoidance_field(
     """
     away, d = _geometry(p, tgt_p)
     return _field_from(
-        away, d, p, v, mask, closest, radius_m, look_point, r_nb, t_nb, adjacency, d_obs_m,
-        progress, params,
+        away,
+        d,
+        p,
+        v,
+        mask,
+        closest,
+        radius_m,
+        look_point,
+        r_nb,
+        t_nb,
+        adjacency,
+        d_obs_m,
+        progress,
+        params,
     )
 
 

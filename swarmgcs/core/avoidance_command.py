@@ -145,12 +145,27 @@ def avoidance_command(
     radius_m = np.asarray(radius_m)
     d_wall = radius_m - d_tunnel
     fld = _field_from(
-        -rel, dist, p, v, mask, closest, radius_m, look_point, r_nb, t_nb, adjacency, d_obs,
-        progress, avoidance, d_tunnel, speed2, speed, d_wall,
+        -rel,
+        dist,
+        p,
+        v,
+        mask,
+        closest,
+        radius_m,
+        look_point,
+        r_nb,
+        t_nb,
+        adjacency,
+        d_obs,
+        progress,
+        avoidance,
+        d_tunnel,
+        speed2,
+        speed,
+        d_wall,
     )
     f_of = avoidance.k_of * perc.of + fld.f_avoid
     gamma = spatial_factor(2.0 * radius_m, formation_diameter_m)
-    rho_form, rho_avoid = avoidance_weight(d_obs, d_wall, blending, density=density,
-                                           gamma_spatial=gamma)
+    rho_form, rho_avoid = avoidance_weight(d_obs, d_wall, blending, density=density, gamma_spatial=gamma)
     u = blend(u_track, f_of, rho_form, rho_avoid, blending.a_max_mps2)
     return AvoidanceCommand(u, rho_form, rho_avoid, f_of, perc.of, fld, d_obs, density)

@@ -39,9 +39,7 @@ def formation_consensus(
     a = np.asarray(adjacency, float).copy()
     n = p.shape[-2]
     a[..., np.arange(n), np.arange(n)] = 0.0
-    q = p - np.asarray(
-        offsets_m, float
-    )  # formation-corrected positions: q_j − q_i = (p_j − p_i) − δ_ij
+    q = p - np.asarray(offsets_m, float)  # formation-corrected positions: q_j − q_i = (p_j − p_i) − δ_ij
     deg = a.sum(axis=-1)[..., None]
     return w1 * (a @ q - deg * q) + w2 * (a @ v - deg * v)
 

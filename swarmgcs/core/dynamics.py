@@ -58,10 +58,16 @@ def point_mass_step(
     return p_next, v_next
 
 
-
 def predict_held(
-    p: Array, v: Array, t_from_s: float | Array, t_to_s: float | Array, cmd_times_s: Array, cmd_accels: Array,
-    delay_s: float | Array, v_max_mps: float, extra_mps2: Array | float = 0.0,
+    p: Array,
+    v: Array,
+    t_from_s: float | Array,
+    t_to_s: float | Array,
+    cmd_times_s: Array,
+    cmd_accels: Array,
+    delay_s: float | Array,
+    v_max_mps: float,
+    extra_mps2: Array | float = 0.0,
 ) -> tuple[Array, Array]:
     """Carry each vehicle's state measured at ``t_from_s`` to ``t_to_s`` under the setpoints it
     holds meanwhile (a Smith predictor; not in the article, whose simulation has no latency).
@@ -165,8 +171,18 @@ class PlantModel:
     jerk_overspeed_down_mps: float = math.inf
 
     def __post_init__(self) -> None:
-        for name in ("delay_s", "jerk_mps3", "tau_s", "gain", "drag_per_s", "drag_quad_per_m",
-                     "wn_rad_s", "zeta", "hidden_drag_per_s", "hidden_drag_quad_per_m"):
+        for name in (
+            "delay_s",
+            "jerk_mps3",
+            "tau_s",
+            "gain",
+            "drag_per_s",
+            "drag_quad_per_m",
+            "wn_rad_s",
+            "zeta",
+            "hidden_drag_per_s",
+            "hidden_drag_quad_per_m",
+        ):
             x = getattr(self, name)
             if len(x) != 3 or x[0] != x[1]:
                 raise ValueError(f"{name}: give 3 values with x = y (horizontal is isotropic), got {x}")
@@ -180,12 +196,20 @@ class PlantModel:
         tilt = math.radians(min(self.tilt_max_deg, 90.0))
         a_xy = math.inf if tilt >= math.pi / 2 - 1e-9 else GRAVITY_MPS2 * math.tan(tilt)
         return PlantArrays(
-            np.array(self.delay_s, float), np.array(self.jerk_mps3, float), np.array(self.tau_s, float),
-            np.array(self.gain, float), np.array(self.drag_per_s, float), np.array(self.drag_quad_per_m, float),
-            np.array(self.bias_mps2, float), a_xy,
-            any(j < math.inf for j in self.jerk_mps3), any(d > 0.0 for d in self.drag_quad_per_m),
-            np.array(self.wn_rad_s, float), np.array(self.zeta, float),
-            np.array(self.hidden_drag_per_s, float), np.array(self.hidden_drag_quad_per_m, float),
+            np.array(self.delay_s, float),
+            np.array(self.jerk_mps3, float),
+            np.array(self.tau_s, float),
+            np.array(self.gain, float),
+            np.array(self.drag_per_s, float),
+            np.array(self.drag_quad_per_m, float),
+            np.array(self.bias_mps2, float),
+            a_xy,
+            any(j < math.inf for j in self.jerk_mps3),
+            any(d > 0.0 for d in self.drag_quad_per_m),
+            np.array(self.wn_rad_s, float),
+            np.array(self.zeta, float),
+            np.array(self.hidden_drag_per_s, float),
+            np.array(self.hidden_drag_quad_per_m, float),
             any(w > 0.0 for w in self.wn_rad_s),
             any(d > 0.0 for d in self.hidden_drag_per_s + self.hidden_drag_quad_per_m),
         )
@@ -207,9 +231,17 @@ class PlantModel:
     def is_ideal(self) -> bool:
         """No delay, lag, rate limit, drag or bias: the article's point mass."""
         a = self.arrays
-        return (not a.delay.any() and not a.tau.any() and not a.has_jerk and bool((a.gain == 1.0).all())
-                and not a.drag.any() and not a.has_quad and not a.bias.any() and not a.has_second
-                and not a.has_hidden)
+        return (
+            not a.delay.any()
+            and not a.tau.any()
+            and not a.has_jerk
+            and bool((a.gain == 1.0).all())
+            and not a.drag.any()
+            and not a.has_quad
+            and not a.bias.any()
+            and not a.has_second
+            and not a.has_hidden
+        )
 
 
 class PlantArrays(NamedTuple):
@@ -286,7 +318,11 @@ def plant_init(p: Array, v: Array, model: PlantModel, dt_s: float, u0: Array | N
 
 
 def plant_thrust(
-    state: PlantState, model: PlantModel, u: Array, dt_s: float, wind_mps: Array | float = 0.0,
+    state: PlantState,
+    model: PlantModel,
+    u: Array,
+    dt_s: float,
+    wind_mps: Array | float = 0.0,
 ) -> tuple[PlantState, Array]:
     """Advance the command pipeline by one step under setpoint ``u``; returns the new state
     (``p, v`` unchanged) and the thrust-side acceleration (gain, bias and limits applied) the
@@ -354,7 +390,11 @@ def plant_drag(model: PlantModel, v: Array, wind_mps: Array | float = 0.0) -> Ar
 
 
 def plant_step(
-    state: PlantState, model: PlantModel, u: Array, dt_s: float, wind_mps: Array | float = 0.0,
+    state: PlantState,
+    model: PlantModel,
+    u: Array,
+    dt_s: float,
+    wind_mps: Array | float = 0.0,
     extra_mps2: Array | float = 0.0,
 ) -> tuple[PlantState, Array]:
     """One step of the identified plant under setpoint ``u`` ``(..., N, 3)``; returns the new

@@ -64,9 +64,15 @@ class FlyToTick(NamedTuple):
     reference_arrived: bool  #: every reference is on its target
 
 
-def fly_to_init(p: Array, targets: ArrayLike, cfg: FlyToConfig, params: AetipcParams,
-                transmission: TransmissionState | None = None, observer: ObserverParams | None = None,
-                observer_state: ObserverState | None = None) -> FlyToState:
+def fly_to_init(
+    p: Array,
+    targets: ArrayLike,
+    cfg: FlyToConfig,
+    params: AetipcParams,
+    transmission: TransmissionState | None = None,
+    observer: ObserverParams | None = None,
+    observer_state: ObserverState | None = None,
+) -> FlyToState:
     """Start a fly-to from the vehicles' positions ``p`` to ``targets`` ``(N, 3)``: the references
     at rest where the vehicles are, all arriving together; fresh controller memory;
     ``transmission`` what the vehicles hold (default: nothing sent yet, the first tick sends);
@@ -77,14 +83,27 @@ def fly_to_init(p: Array, targets: ArrayLike, cfg: FlyToConfig, params: AetipcPa
     obs = None
     if observer is not None:
         obs = observer_state if observer_state is not None else observer_init((n,), observer)
-    return FlyToState(plan, segment_init(plan), controller_init((n,), params),
-                      transmission_init((n,)) if transmission is None else transmission, obs)
+    return FlyToState(
+        plan,
+        segment_init(plan),
+        controller_init((n,), params),
+        transmission_init((n,)) if transmission is None else transmission,
+        obs,
+    )
 
 
-def fly_to_step(state: FlyToState, p: Array, v: Array, t_s: float, t_rel_s: float, params: AetipcParams,
-                tx_cfg: TransmissionConfig, keepalive_s: float | None = None,
-                observer: ObserverParams | None = None,
-                observed: tuple[Array, Array] | None = None) -> tuple[FlyToState, FlyToTick]:
+def fly_to_step(
+    state: FlyToState,
+    p: Array,
+    v: Array,
+    t_s: float,
+    t_rel_s: float,
+    params: AetipcParams,
+    tx_cfg: TransmissionConfig,
+    keepalive_s: float | None = None,
+    observer: ObserverParams | None = None,
+    observed: tuple[Array, Array] | None = None,
+) -> tuple[FlyToState, FlyToTick]:
     """One tick at mission time ``t_s`` (``t_rel_s`` since the fly-to began, the trigger's clock):
     advance the references by one control period, fly the AETIPC law at them and decide the
     transmissions. No obstacles (``d_obs`` infinite, as before), no progress factor. With

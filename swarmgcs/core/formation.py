@@ -38,7 +38,7 @@ class ReferencePath:
     tangents: Array
 
     @classmethod
-    def through_tunnel(cls, start_m: ArrayLike, tunnel: Tunnel) -> "ReferencePath":
+    def through_tunnel(cls, start_m: ArrayLike, tunnel: Tunnel) -> ReferencePath:
         """Straight from ``start_m`` to the entrance ``C(0)``, then along the centreline to ``C(1)``.
 
         The spec leaves the leader's reference undefined (§2.5); this is its Choice: the centreline.
@@ -153,11 +153,15 @@ def elastic_factor(
 ) -> float: ...
 @overload
 def elastic_factor(
-    radius_at_leader_m: Array, leader_speed_mps: Array | float, cfg: FormationConfig,
+    radius_at_leader_m: Array,
+    leader_speed_mps: Array | float,
+    cfg: FormationConfig,
     v_max_mps: float,
 ) -> Array: ...
 def elastic_factor(
-    radius_at_leader_m: Array | float, leader_speed_mps: Array | float, cfg: FormationConfig,
+    radius_at_leader_m: Array | float,
+    leader_speed_mps: Array | float,
+    cfg: FormationConfig,
     v_max_mps: float,
 ) -> Array | float:
     """``σ = σ_base·min(1, R(t_l*)/r_ref)·γ_v``, ``γ_v = 1 + β_v(‖v_l‖/v_max − 0.5)`` (§2.5.1, Eqs. 77–78)."""
@@ -177,7 +181,9 @@ def stretch_factor(leader_speed_mps: Array | float, cfg: FormationConfig) -> Arr
     return 1.0 + np.minimum(cfg.stretch_spm * over, cfg.stretch_max)
 
 
-def slot_offsets(slots: Array, spacing_m: float, heading_rad: Array | float, sigma: Array | float = 1.0, stretch: Array | float = 1.0) -> Array:
+def slot_offsets(
+    slots: Array, spacing_m: float, heading_rad: Array | float, sigma: Array | float = 1.0, stretch: Array | float = 1.0
+) -> Array:
     """Offsets from the leader ``R_z(θ_l)·σ·δ^0`` (§2.5.1), with the stretch on the forward part (§3.1.4).
 
     ``slots``: ``(N, 3)`` standard offsets in spacings (forward, left, up) in the leader's
@@ -200,8 +206,13 @@ def recovery_weight(p: Array, p_goal: Array, recovery_distance_m: float) -> Arra
 
 
 def follower_offsets(
-    slots: Array, cfg: FormationConfig, heading_rad: Array | float, sigma: Array | float, stretch: Array | float,
-    p: Array, p_goal: Array,
+    slots: Array,
+    cfg: FormationConfig,
+    heading_rad: Array | float,
+    sigma: Array | float,
+    stretch: Array | float,
+    p: Array,
+    p_goal: Array,
 ) -> Array:
     """Offsets of every vehicle from the leader with recovery: ``(1 − λ)·dynamic + λ·standard`` (§3.1.4).
 

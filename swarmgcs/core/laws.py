@@ -47,7 +47,11 @@ def integral_decay(v: Array, c_v: float) -> Array:
 
 
 def between_trigger_law(
-    e: Array, ev: Array, integral_eff: Array, f_optical: Array | float, f_consensus: Array | float,
+    e: Array,
+    ev: Array,
+    integral_eff: Array,
+    f_optical: Array | float,
+    f_consensus: Array | float,
     g: GainsConfig,
 ) -> Array:
     """``u_nt = k_p·e + k_i·λI + k_d·(v^d − v) + k_f·F_optical + k_c·F_consensus`` (§2.3.8, Eq. 40).

@@ -52,7 +52,9 @@ def slot_path(start_m: Array, slot: Array, plan: SwarmPlan, t_from: float) -> Re
     ts = np.linspace(t_join, 1.0, _SAMPLES)
     sigma = elastic_factor(tunnel.radius(ts), m.leader.cruise_speed_mps, m.formation, m.limits.v_max_mps)
     heading = np.array([tunnel.heading(float(t)) for t in ts])
-    off = np.stack([slot_offsets(slot[None, :], m.formation.spacing_m, h, s)[0] for h, s in zip(heading, sigma, strict=True)])
+    off = np.stack(
+        [slot_offsets(slot[None, :], m.formation.spacing_m, h, s)[0] for h, s in zip(heading, sigma, strict=True)]
+    )
     curve = tunnel.centreline(ts) + off
     pts = np.concatenate([np.asarray(start_m, float)[None, :], curve])
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
@@ -63,8 +65,15 @@ def slot_path(start_m: Array, slot: Array, plan: SwarmPlan, t_from: float) -> Re
     return ReferencePath(s, pts, tan)
 
 
-def replan(base: SwarmPlan, current: SwarmPlan, leader: int, live: NDArray[np.bool_], p: Array, v: Array,
-           reference: ReferenceState) -> tuple[SwarmPlan, ReferenceState]:
+def replan(
+    base: SwarmPlan,
+    current: SwarmPlan,
+    leader: int,
+    live: NDArray[np.bool_],
+    p: Array,
+    v: Array,
+    reference: ReferenceState,
+) -> tuple[SwarmPlan, ReferenceState]:
     """The plan after a leader or follower loss (``base``: the mission's own plan, ``current``
     the one in use, ``reference`` its leader's reference state).
 
@@ -88,6 +97,7 @@ def replan(base: SwarmPlan, current: SwarmPlan, leader: int, live: NDArray[np.bo
     goal = end_point + slot_offsets(slots, m.formation.spacing_m, heading_from_tangent(end_tangent))
     _, tangent = path.at(0.0)
     speed = float(np.clip(v[leader] @ tangent, 0.0, m.leader.cruise_speed_mps))
-    plan = dataclasses.replace(base, slots=slots, leader=int(leader), followers=followers, path=path,
-                               goal_m=goal, end_m=end_point)
+    plan = dataclasses.replace(
+        base, slots=slots, leader=int(leader), followers=followers, path=path, goal_m=goal, end_m=end_point
+    )
     return plan, ReferenceState(0.0, speed)

@@ -80,4 +80,3 @@ def observer_step(state: ObserverState, v: Array, held_mps2: Array, params: Obse
 def compensate(command_mps2: Array, d_hat: Array, a_max_mps2: float) -> Array:
     """The setpoint that makes the vehicle fly ``command``: ``sat(command − d̂, a_max)``."""
     return saturate(command_mps2 - d_hat, a_max_mps2)
-

@@ -192,9 +192,7 @@ class Perception(NamedTuple):
         return np.einsum("...mk,...mc->...kc", onehot.astype(float), self.flow)
 
 
-def perceive(
-    p: Array, v: Array, tgt_p: Array, tgt_v: Array, valid: Array, params: PerceptionParams
-) -> Perception:
+def perceive(p: Array, v: Array, tgt_p: Array, tgt_v: Array, valid: Array, params: PerceptionParams) -> Perception:
     """Sector optical flow of §2.4.1 for every vehicle against its targets.
 
     ``p, v``: ``(..., N, 3)`` m, m/s; ``tgt_p, tgt_v``: ``(..., N, M, 3)``; ``valid``:
@@ -211,7 +209,12 @@ def perceive(
 
 
 def _perceive_from(
-    rel: Array, dist: Array, v: Array, dv: Array, valid: Array, params: PerceptionParams,
+    rel: Array,
+    dist: Array,
+    v: Array,
+    dv: Array,
+    valid: Array,
+    params: PerceptionParams,
     speed: Array | None = None,
 ) -> Perception:
     """:func:`perceive` from precomputed ``rel = p_j − p_i``, ``dist = ‖rel‖``, ``dv = v_j − v_i``
@@ -246,8 +249,6 @@ def _perceive_from(
     return Perception(rel, dist, visible, sector, occluded, w, gain, dv, of)
 
 
-def optical_flow(
-    p: Array, v: Array, tgt_p: Array, tgt_v: Array, valid: Array, params: PerceptionParams
-) -> Array:
+def optical_flow(p: Array, v: Array, tgt_p: Array, tgt_v: Array, valid: Array, params: PerceptionParams) -> Array:
     """``OF_i`` of §2.4.1, ``(..., N, 3)`` in 1/(m·s) (see :func:`perceive`)."""
     return perceive(p, v, tgt_p, tgt_v, valid, params).of

@@ -46,9 +46,16 @@ PX4_SIH = PlantModel(
 #: 0.44 (velocity optimum ζ 0.135, ratio 0.38, rings 65 %; sysid's model 2.25). τ = 2ζ/ωₙ, the
 #: equivalent first-order lag, for the users of a latency.
 _AP_VERTICAL = {
-    "delay_s": 0.02, "jerk_mps3": 5.0, "wn_rad_s": 20.0, "zeta": 0.5, "tau_s": 0.05, "gain": 1.03,
-    "jerk_overspeed_up_mps": 2.5, "jerk_overspeed_down_mps": 1.5,
+    "delay_s": 0.02,
+    "jerk_mps3": 5.0,
+    "wn_rad_s": 20.0,
+    "zeta": 0.5,
+    "tau_s": 0.05,
+    "gain": 1.03,
+    "jerk_overspeed_up_mps": 2.5,
+    "jerk_overspeed_down_mps": 1.5,
 }
+
 
 def _ardupilot(name: str, delay_xy_s: float, tau_xy_s: float, gain_xy: float, **horizontal: Any) -> PlantModel:
     """An ArduCopter plant: the horizontal fit given (delay, lag, gain, and ``horizontal``'s drag
@@ -76,7 +83,9 @@ ARDUPILOT = _ardupilot(
     "ardupilot",
     # Source: arducopter-4.7-dev-guid-options-48/summary.json axis_fit N amp_le_2: delay 0.03 s,
     # jerk 5 m/s³ (= PSC_JERK_XY), τ 0.12 s, gain 0.988, R² 0.999. D: see _AP_VERTICAL.
-    delay_xy_s=0.03, tau_xy_s=0.12, gain_xy=0.99,
+    delay_xy_s=0.03,
+    tau_xy_s=0.12,
+    gain_xy=0.99,
     # Source: the same folder's cruise fit, a = 0.237·v + 0.0333·v|v| (1.5–6 m/s), the SITL
     # frame's drag seen through the open loop. Vertical: none (the loop is closed, _AP_VERTICAL).
     # The 4 m/s² steps at ~6 m/s hit the 30° tilt limit.
@@ -91,7 +100,9 @@ ARDUPILOT_GUIDED = _ardupilot(
     # Source: arducopter-4.7-dev/summary.json axis_fit N amp_le_2: delay 0.08 s, jerk 5 m/s³,
     # τ 0.04 s, gain 1.014, drag 0.046 /s (cruise: 0.002 /s, so 0: the velocity loop cancels it).
     # D: the same loop as with GUID_OPTIONS 48 (_AP_VERTICAL).
-    delay_xy_s=0.08, tau_xy_s=0.04, gain_xy=1.01,
+    delay_xy_s=0.08,
+    tau_xy_s=0.04,
+    gain_xy=1.01,
     # Source: arducopter-4.7-dev-guid-options-48 cruise fit a = 0.237·v + 0.0333·v|v| (the same
     # airframe, its drag seen open loop), hidden here: the PIDs cancel it (pitch 2.5° / 6° / 15° at
     # 1.5 / 3 / 6 m/s in arducopter-4.7-dev's README) but spend tilt on it, within the 30° limit.

@@ -54,8 +54,13 @@ class SegmentState(NamedTuple):
     speed_mps: Array
 
 
-def segment_plan(start_m: ArrayLike, target_m: ArrayLike, speed_mps: float | ArrayLike, accel_mps2: float | ArrayLike,
-                 together: bool = True) -> SegmentPlan:
+def segment_plan(
+    start_m: ArrayLike,
+    target_m: ArrayLike,
+    speed_mps: float | ArrayLike,
+    accel_mps2: float | ArrayLike,
+    together: bool = True,
+) -> SegmentPlan:
     """The plan from ``start_m`` to ``target_m`` ``(N, 3)`` at ``speed_mps`` and ``accel_mps2``.
 
     ``together``: scale each vehicle's limits by its leg over the longest, so that all arrive at
@@ -149,4 +154,3 @@ def segment_duration_s(plan: SegmentPlan, dt_s: float) -> float:
     t = np.where(cruises, d / v + v / a, 2.0 * np.sqrt(d / a))
     t = np.where(d > 0.0, t, 0.0)
     return float(t.max()) + 3.0 * dt_s if t.size and float(t.max()) > 0.0 else 0.0
-

@@ -77,8 +77,19 @@ class SwarmPlan:
         end_point, end_tangent = path.at(path.length_m)
         goal = end_point + slot_offsets(slots, m.formation.spacing_m, heading_from_tangent(end_tangent))
         followers = np.array([i for i in range(len(m.vehicles)) if i != leader], dtype=np.int64)
-        return cls(m, world, AetipcParams.from_mission(m), slots, leader, followers, path, goal, end_point,
-                   path.length_m / m.leader.cruise_speed_mps, observer_params(m))
+        return cls(
+            m,
+            world,
+            AetipcParams.from_mission(m),
+            slots,
+            leader,
+            followers,
+            path,
+            goal,
+            end_point,
+            path.length_m / m.leader.cruise_speed_mps,
+            observer_params(m),
+        )
 
 
 def observer_params(m: Mission) -> ObserverParams | None:
@@ -117,13 +128,28 @@ class SwarmTick(NamedTuple):
 
 def swarm_init(n: int, plan: SwarmPlan) -> SwarmState:
     obs = observer_init((n,), plan.observer) if plan.observer is not None else None
-    return SwarmState(controller_init((n,), plan.params), transmission_init((n,)), ReferenceState(0.0, 0.0),
-                      None, None, False, None, None, None, obs)
+    return SwarmState(
+        controller_init((n,), plan.params),
+        transmission_init((n,)),
+        ReferenceState(0.0, 0.0),
+        None,
+        None,
+        False,
+        None,
+        None,
+        None,
+        obs,
+    )
 
 
 def swarm_step(
-    state: SwarmState, plan: SwarmPlan, p: Array, v: Array, t_s: float,
-    keepalive_s: float | None = None, avoidance: Avoidance | None = None,
+    state: SwarmState,
+    plan: SwarmPlan,
+    p: Array,
+    v: Array,
+    t_s: float,
+    keepalive_s: float | None = None,
+    avoidance: Avoidance | None = None,
     observed: tuple[Array, Array] | None = None,
 ) -> tuple[SwarmState, SwarmTick]:
     """One tick for every vehicle: the leader's reference and the followers' slots (§2.5,
@@ -171,8 +197,9 @@ def swarm_step(
     ctrl, out = aetipc_step(state.controller, e, ev, v, d_obs, t_s, xi, plan.params)
     command, urgent = out.command_mps2, None
     if avoidance is not None:  # §2.5.2: blend avoidance in after the composite law
-        command, urgent = avoidance(p, v, command, closest, elapsed / plan.t_total_s, float(sigma),
-                                    state.transmission.held_mps2)
+        command, urgent = avoidance(
+            p, v, command, closest, elapsed / plan.t_total_s, float(sigma), state.transmission.held_mps2
+        )
     tx = state.transmission
     obs = state.observer
     if obs is not None and plan.observer is not None:  # issue 11: fly what the law asked for
@@ -180,15 +207,19 @@ def swarm_step(
         obs = observer_step(obs, v_seen, held_seen, plan.observer)
         command = compensate(command, obs.d_hat, lim.a_max_mps2)
     if m.transmission.lead_s > 0.0:  # what is sent leads the command by about half a hold
-        tx, command = lead_command(tx, command, out.fired, t_s, m.transmission.lead_s,
-                                   m.transmission.lead_filter_s, lim.a_max_mps2)
+        tx, command = lead_command(
+            tx, command, out.fired, t_s, m.transmission.lead_s, m.transmission.lead_filter_s, lim.a_max_mps2
+        )
     tx, sent = transmission_step(tx, command, out.fired, t_s, m.transmission, keepalive_s, urgent)
 
     # Goal: the leader within tolerance of P_e and every follower of its slot, held.
     follower_err = out.error_m[fol]
     tol = m.control.goal_tolerance_m
-    at_goal = (ref.s_m >= plan.path.length_m and float(np.linalg.norm(p_l - plan.end_m)) < tol
-               and bool((follower_err < tol).all()))
+    at_goal = (
+        ref.s_m >= plan.path.length_m
+        and float(np.linalg.norm(p_l - plan.end_m)) < tol
+        and bool((follower_err < tol).all())
+    )
     goal_since = (t_s if state.goal_since_s is None else state.goal_since_s) if at_goal else None
     reached = goal_since is not None and t_s - goal_since >= m.control.goal_hold_s
 

@@ -51,8 +51,13 @@ def transmission_init(shape: tuple[int, ...]) -> TransmissionState:
 
 
 def lead_command(
-    state: TransmissionState, command_mps2: Array, fired: NDArray[np.bool_], t_s: float, lead_s: float,
-    filter_s: float, a_max_mps2: float,
+    state: TransmissionState,
+    command_mps2: Array,
+    fired: NDArray[np.bool_],
+    t_s: float,
+    lead_s: float,
+    filter_s: float,
+    a_max_mps2: float,
 ) -> tuple[TransmissionState, Array]:
     """The value to send: the command ``lead_s`` ahead along its trend (a departure, see below).
 
@@ -79,7 +84,8 @@ def lead_command(
         # "dirty derivative"); with T > 0 it stays finite even for a repeated tick time.
         dt = (t_s - state.trend_t_s)[..., None]
         rate = state.trend_rate_mps3 + (command_mps2 - state.trend_mps2 - dt * state.trend_rate_mps3) / np.maximum(
-            filter_s + dt, 1e-9)
+            filter_s + dt, 1e-9
+        )
         value = saturate(command_mps2 + lead_s * rate, a_max_mps2)
         if ok is not None:  # vehicles with no continuous command yet: sent as is, seeded now
             seeded = ok[..., None]
@@ -130,5 +136,6 @@ def transmission_step(
         if use_deficit:  # whatever sent, the vehicle now holds the command: nothing owed
             deficit = np.where(send[..., None], 0.0, deficit)
     held = np.where(send[..., None], command_mps2, state.held_mps2)
-    return state._replace(held_mps2=held, t_sent_s=np.where(send, t_s, state.t_sent_s), deficit_mps=deficit,
-                          t_step_s=t_s), send
+    return state._replace(
+        held_mps2=held, t_sent_s=np.where(send, t_s, state.t_sent_s), deficit_mps=deficit, t_step_s=t_s
+    ), send

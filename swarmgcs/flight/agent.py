@@ -62,15 +62,24 @@ def one_vehicle_mission(mission: Mission, vehicle_id: int) -> Mission:
     if vehicle_id not in ids:
         raise ValueError(f"vehicle {vehicle_id} is not in the mission (ids {ids})")
     v = dataclasses.replace(mission.vehicles[ids.index(vehicle_id)], slot=(0.0, 0.0, 0.0))  # a formation of one
-    return dataclasses.replace(mission, vehicles=(v,),
-                               formation=dataclasses.replace(mission.formation, leader_id=vehicle_id))
+    return dataclasses.replace(
+        mission, vehicles=(v,), formation=dataclasses.replace(mission.formation, leader_id=vehicle_id)
+    )
 
 
 class AgentRunner(FlightRunner):
     """Flies vehicle ``vehicle_id`` of ``mission`` over the link ``name``; the others via ``bus``."""
 
-    def __init__(self, mission: Mission, world: World, name: str, vehicle_id: int, bus: BusEndpoint,
-                 events: EventSink | None = None, stall_budget_s: float = 0.0) -> None:
+    def __init__(
+        self,
+        mission: Mission,
+        world: World,
+        name: str,
+        vehicle_id: int,
+        bus: BusEndpoint,
+        events: EventSink | None = None,
+        stall_budget_s: float = 0.0,
+    ) -> None:
         super().__init__(one_vehicle_mission(mission, vehicle_id), world, [name], events, stall_budget_s)
         self.full = mission
         self.ids = tuple(v.id for v in mission.vehicles)
@@ -91,8 +100,14 @@ class AgentRunner(FlightRunner):
     def _publish(self, t_s: float, p: Array, v: Array) -> None:
         av = self.avoidance
         zero = (0.0, 0.0, 0.0)
-        self.bus.publish_now(t_s, p[0], v[0], zero if av is None else av.r_nb[self.k],
-                             zero if av is None else av.t_nb[self.k], self.leader_id == self.vehicle_id)
+        self.bus.publish_now(
+            t_s,
+            p[0],
+            v[0],
+            zero if av is None else av.r_nb[self.k],
+            zero if av is None else av.t_nb[self.k],
+            self.leader_id == self.vehicle_id,
+        )
 
     def swarm_states(self, t_s: float, p_own: Array, v_own: Array) -> tuple[Array, Array, np.ndarray, Any]:
         """``(P, V, live, table)``: every vehicle's position and velocity (N, 3) now, this one
@@ -126,19 +141,28 @@ class AgentRunner(FlightRunner):
         # judge itself by the same rule (not also by its fly-to reference's arrival, as the
         # runner does), or they may see it staged, start the formation and leave it waiting.
         def staged(t: float, p: Array, v: Array) -> bool:
-            return bool((np.linalg.norm(p - own, axis=1) < _STAGING_TOLERANCE_M).all()
-                        and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all())
+            return bool(
+                (np.linalg.norm(p - own, axis=1) < _STAGING_TOLERANCE_M).all()
+                and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all()
+            )
 
         yield from self._fly_to(own, self.mission.autopilot.takeoff_timeout_s, "the staging position", until=staged)
         self._set_phase("staged")  # hold here until the bus shows every vehicle at its staging point
 
         def everyone_staged(t: float, p: Array, v: Array) -> bool:
             P, V, live, _ = self.swarm_states(t, p, v)
-            return bool(live.all() and (np.linalg.norm(P - staging, axis=1) < _STAGING_TOLERANCE_M).all()
-                        and (np.linalg.norm(V, axis=1) < _STAGING_SPEED_MPS).all())
+            return bool(
+                live.all()
+                and (np.linalg.norm(P - staging, axis=1) < _STAGING_TOLERANCE_M).all()
+                and (np.linalg.norm(V, axis=1) < _STAGING_SPEED_MPS).all()
+            )
 
-        yield from self._fly_to(staging[self.k : self.k + 1], self.mission.autopilot.takeoff_timeout_s,
-                                "every vehicle at its staging point (from the bus)", until=everyone_staged)
+        yield from self._fly_to(
+            staging[self.k : self.k + 1],
+            self.mission.autopilot.takeoff_timeout_s,
+            "every vehicle at its staging point (from the bus)",
+            until=everyone_staged,
+        )
 
     def _formation(self) -> Phase:
         """The swarm step over all N vehicles, from telemetry (this one) and the bus (the others)."""
@@ -183,19 +207,34 @@ class AgentRunner(FlightRunner):
                 publish = getattr(self.bus, "publish_topology", None)
                 if new_topology is not None and publish is not None:
                     publish(new_topology)
-            state, tick = swarm_step(state, plan, P, V, t, keep,
-                                     self.avoidance.step if self.avoidance is not None else None)
+            state, tick = swarm_step(
+                state, plan, P, V, t, keep, self.avoidance.step if self.avoidance is not None else None
+            )
             if tick.sent[k]:
                 self._send_setpoint(0, tick.held_mps2[k])
-                self._event("setpoint", vehicle=self.vehicle_id, accel_m=tick.held_mps2[k].round(4).tolist(),
-                            trigger=bool(tick.fired[k]))
+                self._event(
+                    "setpoint",
+                    vehicle=self.vehicle_id,
+                    accel_m=tick.held_mps2[k].round(4).tolist(),
+                    trigger=bool(tick.fired[k]),
+                )
             self.triggers[0] += int(tick.fired[k])
             self._error_m = tick.error_m[k : k + 1]
             self.own_error_m.append((tm, float(tick.error_m[k])))
             self._progress = float(state.reference.s_m / plan.path.length_m)
             if tr.length < tr.capacity:
-                tr.record(tm, P, V, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent,
-                          tick.closest.t)
+                tr.record(
+                    tm,
+                    P,
+                    V,
+                    tick.p_d,
+                    tick.v_d,
+                    tick.held_mps2,
+                    tick.threshold_m,
+                    tick.fired,
+                    tick.sent,
+                    tick.closest.t,
+                )
             self.formation_time_s = tm
             if tick.reached and reached_at is None:
                 reached_at = t

@@ -97,8 +97,14 @@ class FlightRunner:
     K a wall-clock stall costs K times as much mission time); the keep-alive leaves room for it.
     """
 
-    def __init__(self, mission: Mission, world: World, names: list[str], events: EventSink | None = None,
-                 stall_budget_s: float = 0.0) -> None:
+    def __init__(
+        self,
+        mission: Mission,
+        world: World,
+        names: list[str],
+        events: EventSink | None = None,
+        stall_budget_s: float = 0.0,
+    ) -> None:
         if len(names) != len(mission.vehicles):
             raise ValueError(f"{len(names)} links for {len(mission.vehicles)} vehicles")
         self.mission = mission
@@ -167,8 +173,10 @@ class FlightRunner:
         bring every vehicle down safely. ``reason`` is what the user is told."""
         if self._interrupt is None:
             self._interrupt = outcome
-            self._interrupt_reason = reason or {Outcome.INTERRUPTED: "interrupted (Ctrl+C)",
-                                                Outcome.TERMINATED: "terminated (SIGTERM)"}.get(outcome, "stopped")
+            self._interrupt_reason = reason or {
+                Outcome.INTERRUPTED: "interrupted (Ctrl+C)",
+                Outcome.TERMINATED: "terminated (SIGTERM)",
+            }.get(outcome, "stopped")
 
     def step(self, now_s: float) -> None:
         """Advance the mission to ``now_s`` (mission seconds)."""
@@ -179,8 +187,9 @@ class FlightRunner:
             link.poll(now_s)
         if self._interrupt is not None and not self._in_shutdown:
             self._gen.close()
-            self._begin_shutdown(FlightError(f"{self._interrupt_reason}: every vehicle brought to a safe stop",
-                                             self._interrupt))
+            self._begin_shutdown(
+                FlightError(f"{self._interrupt_reason}: every vehicle brought to a safe stop", self._interrupt)
+            )
         self._keepalive()
         try:
             next(self._gen)
@@ -215,8 +224,9 @@ class FlightRunner:
         self.phase = phase
         self._event("phase", phase=phase)
 
-    def _wait(self, ready: Callable[[], bool], timeout_s: float, why: Callable[[], str],
-              outcome: Outcome = Outcome.FAILED) -> Phase:
+    def _wait(
+        self, ready: Callable[[], bool], timeout_s: float, why: Callable[[], str], outcome: Outcome = Outcome.FAILED
+    ) -> Phase:
         deadline = self.now_s + timeout_s
         while not ready():
             if self.now_s >= deadline:
@@ -288,37 +298,60 @@ class FlightRunner:
         n = len(self.links)
 
         self._set_phase("connect")
-        yield from self._wait(lambda: all(l.telemetry.heartbeat_s is not None for l in self.links),
-                              ap.connect_timeout_s,
-                              lambda: "no heartbeat within {:g} s from: {}".format(
-                                  ap.connect_timeout_s,
-                                  ", ".join(self.names[i] for i, l in enumerate(self.links) if l.telemetry.heartbeat_s is None)),
-                              Outcome.CONNECT_FAILED)
-        shared = [f"{self.names[i]} (systems {', '.join(map(str, sorted({l.target[0]} | l.foreign_systems)))})"
-                  for i, l in enumerate(self.links) if l.foreign_systems and l.target is not None]
+        yield from self._wait(
+            lambda: all(lk.telemetry.heartbeat_s is not None for lk in self.links),
+            ap.connect_timeout_s,
+            lambda: "no heartbeat within {:g} s from: {}".format(
+                ap.connect_timeout_s,
+                ", ".join(self.names[i] for i, lk in enumerate(self.links) if lk.telemetry.heartbeat_s is None),
+            ),
+            Outcome.CONNECT_FAILED,
+        )
+        shared = [
+            f"{self.names[i]} (systems {', '.join(map(str, sorted({lk.target[0]} | lk.foreign_systems)))})"
+            for i, lk in enumerate(self.links)
+            if lk.foreign_systems and lk.target is not None
+        ]
         if shared:
-            raise FlightError("several vehicles answer on one link, so commands could reach the wrong one: "
-                              + "; ".join(shared) + ". Give each vehicle its own port.")
+            raise FlightError(
+                "several vehicles answer on one link, so commands could reach the wrong one: "
+                + "; ".join(shared)
+                + ". Give each vehicle its own port."
+            )
         for i, link in enumerate(self.links):
             s = strategy_for(link.telemetry.autopilot or 0, ap, self.names[i])
             self.strategies[i] = s
             link.param_encoding = s.param_encoding
-            self._event("autopilot", vehicle=m.vehicles[i].id, autopilot=s.name, sysid=link.target[0] if link.target else None)
+            self._event(
+                "autopilot", vehicle=m.vehicles[i].id, autopilot=s.name, sysid=link.target[0] if link.target else None
+            )
 
         self._set_phase("preflight")
-        reqs = [self.links[i].set_message_interval(msgid, hz, self.now_s)
-                for i in range(n) for msgid, hz in self._strategy(i).streams()]
+        reqs = [
+            self.links[i].set_message_interval(msgid, hz, self.now_s)
+            for i in range(n)
+            for msgid, hz in self._strategy(i).streams()
+        ]
         while not all(r.done for r in reqs):
             yield
         for r in reqs:
             if r.state == "failed":  # not fatal: the vehicle may stream it anyway
                 self._event("warning", message=r.error)
         yield from self._wait(
-            lambda: all(self._strategy(i).preflight_problem(l.telemetry, l.has_origin) is None for i, l in enumerate(self.links)),
+            lambda: all(
+                self._strategy(i).preflight_problem(lk.telemetry, lk.has_origin) is None
+                for i, lk in enumerate(self.links)
+            ),
             ap.preflight_timeout_s,
-            lambda: "pre-flight checks failed: " + "; ".join(
-                f"{self.names[i]}: {p}" for i, l in enumerate(self.links)
-                if (p := self._strategy(i).preflight_problem(l.telemetry, l.has_origin)) is not None))
+            lambda: (
+                "pre-flight checks failed: "
+                + "; ".join(
+                    f"{self.names[i]}: {p}"
+                    for i, lk in enumerate(self.links)
+                    if (p := self._strategy(i).preflight_problem(lk.telemetry, lk.has_origin)) is not None
+                )
+            ),
+        )
 
         self._set_phase("configure")
         specs = [(i, p) for i in range(n) for p in self._strategy(i).loss_params()]
@@ -334,7 +367,9 @@ class FlightRunner:
         self._set_phase("launch")
         orders = {self._strategy(i).launch for i in range(n)}
         if len(orders) > 1:
-            raise FlightError("a swarm mixing PX4 and ArduPilot vehicles is not supported yet (their launch orders differ)")
+            raise FlightError(
+                "a swarm mixing PX4 and ArduPilot vehicles is not supported yet (their launch orders differ)"
+            )
         for step in orders.pop():  # every vehicle at once; each strategy builds its own commands
             yield from self._launch_step(step)
 
@@ -353,20 +388,26 @@ class FlightRunner:
         yield from self._await(self._command(i, self._strategy(i).set_mode(mode)) for i in range(n))
         self._streaming[:] = False
         if mode == "land":
+
             def check() -> bool:
                 for i, link in enumerate(self.links):
                     t = link.telemetry
                     if not t.armed and (t.relative_alt_m or 0.0) > _LANDED_ALT_M:
-                        raise FlightError(f"{self.names[i]}: disarmed {t.relative_alt_m:.1f} m up while landing"
-                                          + (f" ({link.recent_text(self.now_s)})" if link.recent_text(self.now_s) else ""))
+                        raise FlightError(
+                            f"{self.names[i]}: disarmed {t.relative_alt_m:.1f} m up while landing"
+                            + (f" ({link.recent_text(self.now_s)})" if link.recent_text(self.now_s) else "")
+                        )
                 return not any(self._airborne(i) for i in range(n))
 
             yield from self._wait(check, ap.land_timeout_s, lambda: "vehicles still airborne after the landing timeout")
             # Both autopilots disarm by themselves a few seconds after touchdown; a vehicle that
             # has not after _AUTO_DISARM_S is disarmed, so the mission never ends armed.
             landed_at = self.now_s
-            yield from self._wait(lambda: not any(l.telemetry.armed for l in self.links) or
-                                  self.now_s - landed_at >= _AUTO_DISARM_S, math.inf, lambda: "")
+            yield from self._wait(
+                lambda: not any(lk.telemetry.armed for lk in self.links) or self.now_s - landed_at >= _AUTO_DISARM_S,
+                math.inf,
+                lambda: "",
+            )
             still = [i for i in range(n) if self.links[i].telemetry.armed]
             yield from self._await(self._command(i, self._strategy(i).arm(False)) for i in still)
             self._event("landed", disarmed_by_us=[m.vehicles[i].id for i in still])
@@ -386,28 +427,50 @@ class FlightRunner:
                 yield from self._wait(lambda: self.now_s - start >= _PRE_OFFBOARD_STREAM_S, math.inf, lambda: "")
             yield from self._await(self._command(i, self._strategy(i).set_mode("offboard")) for i in range(n))
             yield from self._wait(
-                lambda: all(self._strategy(i).in_mode(l.telemetry.custom_mode, "offboard") for i, l in enumerate(self.links)),
-                5.0, lambda: "vehicles did not report the offboard/guided mode: " + ", ".join(
-                    f"{self.names[i]} in {self._strategy(i).mode_name(l.telemetry.custom_mode)}"
-                    for i, l in enumerate(self.links) if not self._strategy(i).in_mode(l.telemetry.custom_mode, "offboard")))
+                lambda: all(
+                    self._strategy(i).in_mode(lk.telemetry.custom_mode, "offboard") for i, lk in enumerate(self.links)
+                ),
+                5.0,
+                lambda: (
+                    "vehicles did not report the offboard/guided mode: "
+                    + ", ".join(
+                        f"{self.names[i]} in {self._strategy(i).mode_name(lk.telemetry.custom_mode)}"
+                        for i, lk in enumerate(self.links)
+                        if not self._strategy(i).in_mode(lk.telemetry.custom_mode, "offboard")
+                    )
+                ),
+            )
         elif step == "arm":
             self._arm_commanded = True
             yield from self._await(self._command(i, self._strategy(i).arm()) for i in range(n))
-            yield from self._wait(lambda: all(l.telemetry.armed for l in self.links), 5.0,
-                                  lambda: "vehicles did not report armed: " + ", ".join(
-                                      self.names[i] for i, l in enumerate(self.links) if not l.telemetry.armed))
+            yield from self._wait(
+                lambda: all(lk.telemetry.armed for lk in self.links),
+                5.0,
+                lambda: (
+                    "vehicles did not report armed: "
+                    + ", ".join(self.names[i] for i, lk in enumerate(self.links) if not lk.telemetry.armed)
+                ),
+            )
             self._event("armed")
         elif step == "takeoff":
             targets = [v.staging_m[2] - v.home_m[2] for v in m.vehicles]
             yield from self._await(
-                self._command(i, self._strategy(i).takeoff(targets[i], self._home_amsl_m(i))) for i in range(n))
+                self._command(i, self._strategy(i).takeoff(targets[i], self._home_amsl_m(i))) for i in range(n)
+            )
 
             def low() -> list[int]:
-                return [i for i, l in enumerate(self.links)
-                        if l.telemetry.relative_alt_m is None or l.telemetry.relative_alt_m < targets[i] - _TAKEOFF_MARGIN_M]
+                return [
+                    i
+                    for i, lk in enumerate(self.links)
+                    if lk.telemetry.relative_alt_m is None
+                    or lk.telemetry.relative_alt_m < targets[i] - _TAKEOFF_MARGIN_M
+                ]
 
-            yield from self._wait(lambda: not low(), ap.takeoff_timeout_s,
-                                  lambda: "take-off not complete: " + ", ".join(self.names[i] for i in low()))
+            yield from self._wait(
+                lambda: not low(),
+                ap.takeoff_timeout_s,
+                lambda: "take-off not complete: " + ", ".join(self.names[i] for i in low()),
+            )
             self._event("airborne")
 
     def _states(self) -> tuple[Array, Array]:
@@ -458,15 +521,20 @@ class FlightRunner:
         fly (issue 11; :meth:`Mission.for_autopilot`). A vehicle that does not answer keeps the
         mission's (or the autopilot's default) value, with a warning: it is not worth a flight."""
         n = len(self.links)
-        reads = [(i, tp, self.links[i].param_read(tp.name, self.now_s))
-                 for i in range(n) if (tp := self._strategy(i).tilt_param) is not None]
+        reads = [
+            (i, tp, self.links[i].param_read(tp.name, self.now_s))
+            for i in range(n)
+            if (tp := self._strategy(i).tilt_param) is not None
+        ]
         while not all(r.done for _, _, r in reads):
             yield
         tilts = []
         for i, tp, r in reads:
             if r.state == "failed" or r.result is None or not 0.0 < r.result * tp.deg_per_unit < 90.0:
-                self._event("warning", message=f"{self.names[i]}: {tp.name} not read ({r.error}); "
-                                               "the mission's tilt limit is used")
+                self._event(
+                    "warning",
+                    message=f"{self.names[i]}: {tp.name} not read ({r.error}); the mission's tilt limit is used",
+                )
                 continue
             tilts.append(r.result * tp.deg_per_unit)
             self._event("param", vehicle=self.mission.vehicles[i].id, name=tp.name, value=r.result)
@@ -488,10 +556,15 @@ class FlightRunner:
             if not s.in_mode(t.custom_mode, "offboard"):
                 self._event("failsafe", vehicle=self.mission.vehicles[i].id, mode=s.mode_name(t.custom_mode))
                 reason = link.recent_text(self.now_s)
-                raise FlightError(f"{self.names[i]}: left offboard control, now {s.mode_name(t.custom_mode)}"
-                                  + (f" ({reason})" if reason else ""))
+                raise FlightError(
+                    f"{self.names[i]}: left offboard control, now {s.mode_name(t.custom_mode)}"
+                    + (f" ({reason})" if reason else "")
+                )
             if not t.armed:
-                raise FlightError(f"{self.names[i]}: disarmed in flight" + (f" ({link.recent_text(self.now_s)})" if link.recent_text(self.now_s) else ""))
+                raise FlightError(
+                    f"{self.names[i]}: disarmed in flight"
+                    + (f" ({link.recent_text(self.now_s)})" if link.recent_text(self.now_s) else "")
+                )
 
     def _control_ticks(self) -> Generator[tuple[float, Array, Array] | None, None, None]:
         """Yield ``(t, p, v)`` once per control tick (``None`` while waiting): the tick's time and
@@ -518,16 +591,16 @@ class FlightRunner:
             self._next_tick_s = self.now_s
         elif self._next_tick_s < self.now_s - 0.5 * dt:  # a gap between two phases: not a miss
             self._next_tick_s += dt * math.ceil((self.now_s - 0.5 * dt - self._next_tick_s) / dt)
-        seen = [l.telemetry.position_s or -math.inf for l in self.links]
+        seen = [lk.telemetry.position_s or -math.inf for lk in self.links]
         while True:
             while True:
                 due = self._next_tick_s
-                fresh = all((l.telemetry.position_s or -math.inf) > s for l, s in zip(self.links, seen))
+                fresh = all((lk.telemetry.position_s or -math.inf) > s for lk, s in zip(self.links, seen, strict=True))
                 if self.now_s >= due + 0.5 * dt or (fresh and self.now_s >= due - 0.5 * dt):
                     break
                 yield None
             late = self.now_s - due
-            seen = [l.telemetry.position_s or -math.inf for l in self.links]
+            seen = [lk.telemetry.position_s or -math.inf for lk in self.links]
             if late >= dt:
                 self.tick_misses += 1
                 overran = math.floor(late / dt)
@@ -547,8 +620,13 @@ class FlightRunner:
     def _locks_to_telemetry(self) -> bool:
         """Whether every vehicle was asked for LOCAL_POSITION_NED at the control rate."""
         rate = self.mission.control.rate_hz
-        rates = [hz for s in self.strategies if s is not None for msgid, hz in s.streams()
-                 if msgid == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED]
+        rates = [
+            hz
+            for s in self.strategies
+            if s is not None
+            for msgid, hz in s.streams()
+            if msgid == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+        ]
         return bool(rates) and all(math.isclose(hz, rate, rel_tol=1e-9) for hz in rates)
 
     def _landing_targets(self) -> Array:
@@ -560,8 +638,9 @@ class FlightRunner:
         targets = np.array([v.staging_m for v in self.mission.vehicles], dtype=float)
         yield from self._fly_to(targets, self.mission.autopilot.takeoff_timeout_s, "the staging positions")
 
-    def _fly_to(self, targets: Array, timeout_s: float, what: str,
-                until: Callable[[float, Array, Array], bool] | None = None) -> Phase:
+    def _fly_to(
+        self, targets: Array, timeout_s: float, what: str, until: Callable[[float, Array, Array], bool] | None = None
+    ) -> Phase:
         """Fly every vehicle to a fixed point ``targets`` (N, 3): the AETIPC law tracks a reference
         that moves from where each vehicle is to its target at a limited speed, all arriving
         together (:mod:`swarmgcs.core.fly_to`, ``fly_to:`` in the mission; issue 11, item 5), until
@@ -582,19 +661,22 @@ class FlightRunner:
                 continue
             t, p, v = tick
             if state is None:  # the references start where the vehicles are (its first tick sends to all)
-                state = fly_to_init(p, targets, m.fly_to, params, observer=obs_params,
-                                    observer_state=self._observer)
+                state = fly_to_init(p, targets, m.fly_to, params, observer=obs_params, observer_state=self._observer)
                 limit_s = timeout_s + segment_duration_s(state.plan, m.dt_s)
             if until is not None:
                 if until(t, p, v):
                     return
-            elif (state.reference_arrived and (np.linalg.norm(targets - p, axis=1) < _STAGING_TOLERANCE_M).all()
-                  and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all()):
+            elif (
+                state.reference_arrived
+                and (np.linalg.norm(targets - p, axis=1) < _STAGING_TOLERANCE_M).all()
+                and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all()
+            ):
                 return
             if t - start > limit_s:
                 raise FlightError(f"{what} not reached in {limit_s:g} s")
-            state, out = fly_to_step(state, p, v, t, t - start, params, m.transmission, keep, obs_params,
-                                     self._observed)
+            state, out = fly_to_step(
+                state, p, v, t, t - start, params, m.transmission, keep, obs_params, self._observed
+            )
             self._observer = state.observer
             for i in np.flatnonzero(out.sent):
                 self._send_setpoint(int(i), out.held_mps2[i])
@@ -628,8 +710,9 @@ class FlightRunner:
         p0, _ = self._states()
         plan = SwarmPlan.build(m, self.world, p0[m.leader_index])
         state = swarm_init(n, plan)
-        state = state._replace(transmission=state.transmission._replace(held_mps2=self._held.copy(),
-                                                                         t_sent_s=self._last_sent_s.copy()))
+        state = state._replace(
+            transmission=state.transmission._replace(held_mps2=self._held.copy(), t_sent_s=self._last_sent_s.copy())
+        )
         if self._observer is not None and state.observer is not None and len(self._observer.d_hat) == n:
             state = state._replace(observer=self._observer)  # what staging has learnt of each vehicle
         keep = self._keepalive_s()
@@ -640,19 +723,34 @@ class FlightRunner:
                 continue
             t, tm, p, v = now
             # The swarm step's transmission clock is mission time; keep-alive from the strategies.
-            state, tick = swarm_step(state, plan, p, v, t, keep,
-                                     self.avoidance.step if self.avoidance is not None else None, self._observed)
+            state, tick = swarm_step(
+                state, plan, p, v, t, keep, self.avoidance.step if self.avoidance is not None else None, self._observed
+            )
             self._observer = state.observer
             for i in np.flatnonzero(tick.sent):
                 self._send_setpoint(int(i), tick.held_mps2[i])
-                self._event("setpoint", vehicle=m.vehicles[i].id, accel_m=tick.held_mps2[i].round(4).tolist(),
-                            trigger=bool(tick.fired[i]))
+                self._event(
+                    "setpoint",
+                    vehicle=m.vehicles[i].id,
+                    accel_m=tick.held_mps2[i].round(4).tolist(),
+                    trigger=bool(tick.fired[i]),
+                )
             self.triggers += tick.fired
             self._error_m = tick.error_m
             self._progress = float(state.reference.s_m / plan.path.length_m)
             if tr.length < tr.capacity:
-                tr.record(tm, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent,
-                          tick.closest.t)
+                tr.record(
+                    tm,
+                    p,
+                    v,
+                    tick.p_d,
+                    tick.v_d,
+                    tick.held_mps2,
+                    tick.threshold_m,
+                    tick.fired,
+                    tick.sent,
+                    tick.closest.t,
+                )
             self.formation_time_s = tm
             if tick.reached:
                 self.reached_goal = True
@@ -681,7 +779,9 @@ class FlightRunner:
         while not all(r.done for r in stages[0].values()):
             yield
         for mode_of in (lambda s: s.safe_stop, lambda s: "land"):
-            stages.append({i: self._command(i, self._strategy(i).set_mode(mode_of(self._strategy(i)))) for i in airborne})
+            stages.append(
+                {i: self._command(i, self._strategy(i).set_mode(mode_of(self._strategy(i)))) for i in airborne}
+            )
             while not all(r.done for r in stages[-1].values()):
                 yield
             self._streaming[:] = False
@@ -689,15 +789,20 @@ class FlightRunner:
         landing = [i for i in airborne if stages[-1][i].state == "done"]
         deadline = self.now_s + _CONFIRM_S
         while self.now_s < deadline and not all(
-                self._strategy(i).in_mode(self.links[i].telemetry.custom_mode, "land") for i in landing):
+            self._strategy(i).in_mode(self.links[i].telemetry.custom_mode, "land") for i in landing
+        ):
             yield
         for stage in stages:
             for i, r in stage.items():
                 if r.state == "failed":
                     failures.append(r.error or r.label)
                     self._event("shutdown_failed", vehicle=self.mission.vehicles[i].id, reason=r.error)
-        self._event("shutdown_done", airborne=[self.mission.vehicles[i].id for i in airborne],
-                    disarmed=[self.mission.vehicles[i].id for i in grounded], failures=failures)
+        self._event(
+            "shutdown_done",
+            airborne=[self.mission.vehicles[i].id for i in airborne],
+            disarmed=[self.mission.vehicles[i].id for i in grounded],
+            failures=failures,
+        )
         if failures:
             raise FlightError("safe stop incomplete: " + "; ".join(failures), self.outcome or Outcome.FAILED)
 
@@ -707,19 +812,40 @@ class FlightRunner:
         limit = self.mission.autopilot.telemetry_stale_s
         elapsed = max(self.now_s, 1e-9)
         rows = []
-        for i, (vc, link) in enumerate(zip(self.mission.vehicles, self.links)):
+        for i, (vc, link) in enumerate(zip(self.mission.vehicles, self.links, strict=True)):
             s = self.strategies[i]
             t = link.telemetry
             # A finished runner's clock stops while its link still takes telemetry: a sample newer
             # than the clock is fresh (age 0), not of negative age.
             age = max(link.telemetry_age_s(self.now_s), 0.0)
             hb_ok = link.heartbeat_age_s(self.now_s) < 3.0  # MAVSDK's connection timeout
-            flags = tuple(f for f, on in (("STALE", math.isfinite(age) and age > limit),
-                                          ("LOST", not hb_ok and t.heartbeat_s is not None)) if on)
-            rows.append(VehicleStatus(
-                vc.id, "leader" if i == self.mission.leader_index else "follower", hb_ok,
-                age if math.isfinite(age) else 0.0, s.mode_name(t.custom_mode) if s else "?", t.armed,
-                None if self._error_m is None else float(self._error_m[i]), int(self.triggers[i]),
-                float(self.setpoints_sent[i]) / elapsed, flags))
-        return SwarmStatus(self.mission.name, self.phase, self.formation_time_s, min(max(self._progress, 0.0), 1.0),
-                           tuple(rows), self.error or "")
+            flags = tuple(
+                f
+                for f, on in (
+                    ("STALE", math.isfinite(age) and age > limit),
+                    ("LOST", not hb_ok and t.heartbeat_s is not None),
+                )
+                if on
+            )
+            rows.append(
+                VehicleStatus(
+                    vc.id,
+                    "leader" if i == self.mission.leader_index else "follower",
+                    hb_ok,
+                    age if math.isfinite(age) else 0.0,
+                    s.mode_name(t.custom_mode) if s else "?",
+                    t.armed,
+                    None if self._error_m is None else float(self._error_m[i]),
+                    int(self.triggers[i]),
+                    float(self.setpoints_sent[i]) / elapsed,
+                    flags,
+                )
+            )
+        return SwarmStatus(
+            self.mission.name,
+            self.phase,
+            self.formation_time_s,
+            min(max(self._progress, 0.0), 1.0),
+            tuple(rows),
+            self.error or "",
+        )

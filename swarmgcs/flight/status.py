@@ -36,9 +36,7 @@ class VehicleStatus:
 
     def __post_init__(self) -> None:
         if self.role not in ("leader", "follower"):
-            raise ValueError(
-                f"vehicle {self.id}: role must be 'leader' or 'follower', got {self.role!r}"
-            )
+            raise ValueError(f"vehicle {self.id}: role must be 'leader' or 'follower', got {self.role!r}")
         if self.telemetry_age_s < 0 or self.triggers < 0 or self.setpoint_rate_hz < 0:
             raise ValueError(f"vehicle {self.id}: age, triggers and setpoint rate must be >= 0")
 

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import swarmgcs.mavlink  # noqa: F401  (sets MAVLINK20 before pymavlink loads)
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+import swarmgcs.mavlink  # noqa: F401  (sets MAVLINK20 before pymavlink loads)
 
 MAVLinkMessage = mavlink.MAVLink_message
 

@@ -48,8 +48,9 @@ REASON_GRACE_S = 0.3
 class Request:
     """A command or parameter transaction awaiting its answer."""
 
-    def __init__(self, kind: str, label: str, key: Any, build: Callable[[int], MAVLinkMessage],
-                 timeout_s: float, retries: int) -> None:
+    def __init__(
+        self, kind: str, label: str, key: Any, build: Callable[[int], MAVLinkMessage], timeout_s: float, retries: int
+    ) -> None:
         self.kind = kind
         self.label = label
         self.key = key
@@ -68,7 +69,7 @@ class Request:
     def done(self) -> bool:
         return self.state != "pending"
 
-    def add_done_callback(self, fn: Callable[["Request"], None]) -> None:
+    def add_done_callback(self, fn: Callable[[Request], None]) -> None:
         if self.done:
             fn(self)
         else:
@@ -115,6 +116,7 @@ class Telemetry:
         if self.clock_offset_s is not None:
             return self.time_boot_s + self.clock_offset_s
         return self.time_boot_s + self.boot_offset_s if self.boot_offset_s is not None else self.position_s
+
     global_position: tuple[float, float, float] | None = None  #: lat, lon (deg), alt AMSL (m)
     relative_alt_m: float | None = None
     home: tuple[float, float, float, tuple[float, float, float]] | None = None  #: lat, lon, alt, local NED
@@ -138,8 +140,14 @@ def _int_of_float_bits(value: float) -> int:
     return struct.unpack("<i", struct.pack("<f", value))[0]
 
 
-_INT_TYPES = {mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT16,
-              mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT32}
+_INT_TYPES = {
+    mavlink.MAV_PARAM_TYPE_UINT8,
+    mavlink.MAV_PARAM_TYPE_INT8,
+    mavlink.MAV_PARAM_TYPE_UINT16,
+    mavlink.MAV_PARAM_TYPE_INT16,
+    mavlink.MAV_PARAM_TYPE_UINT32,
+    mavlink.MAV_PARAM_TYPE_INT32,
+}
 
 
 class VehicleLink:
@@ -149,8 +157,9 @@ class VehicleLink:
     a HEARTBEAT from component 1 and ignores every other system afterwards.
     """
 
-    def __init__(self, name: str, mission_origin: GeoOrigin, codec: Codec | None = None,
-                 heartbeat_period_s: float = 1.0) -> None:
+    def __init__(
+        self, name: str, mission_origin: GeoOrigin, codec: Codec | None = None, heartbeat_period_s: float = 1.0
+    ) -> None:
         self.name = name
         self.codec = codec or Codec()
         self.mission_origin = mission_origin
@@ -185,9 +194,15 @@ class VehicleLink:
             "COMMAND_ACK": self._on_command_ack,
             "PARAM_VALUE": self._on_param_value,
             # Seen and deliberately ignored: nothing in the ground station uses them.
-            "ATTITUDE": None, "GPS_RAW_INT": None, "BATTERY_STATUS": None,
-            "POSITION_TARGET_LOCAL_NED": None, "AUTOPILOT_VERSION": None, "EKF_STATUS_REPORT": None,
-            "VFR_HUD": None, "SYSTEM_TIME": None, "RADIO_STATUS": None,
+            "ATTITUDE": None,
+            "GPS_RAW_INT": None,
+            "BATTERY_STATUS": None,
+            "POSITION_TARGET_LOCAL_NED": None,
+            "AUTOPILOT_VERSION": None,
+            "EKF_STATUS_REPORT": None,
+            "VFR_HUD": None,
+            "SYSTEM_TIME": None,
+            "RADIO_STATUS": None,
         }
 
     # --- bytes in ---------------------------------------------------------------------------
@@ -199,13 +214,21 @@ class VehicleLink:
             src = (msg.get_srcSystem(), msg.get_srcComponent())
             mtype = msg.get_type()
             if self.target is None:
-                if mtype == "HEARTBEAT" and src[1] == mavlink.MAV_COMP_ID_AUTOPILOT1 and msg.type != mavlink.MAV_TYPE_GCS:
+                if (
+                    mtype == "HEARTBEAT"
+                    and src[1] == mavlink.MAV_COMP_ID_AUTOPILOT1
+                    and msg.type != mavlink.MAV_TYPE_GCS
+                ):
                     self.target = src
                 else:
                     continue
             if src[0] != self.target[0]:
                 self.ignored_foreign += 1
-                if mtype == "HEARTBEAT" and src[1] == mavlink.MAV_COMP_ID_AUTOPILOT1 and msg.type != mavlink.MAV_TYPE_GCS:
+                if (
+                    mtype == "HEARTBEAT"
+                    and src[1] == mavlink.MAV_COMP_ID_AUTOPILOT1
+                    and msg.type != mavlink.MAV_TYPE_GCS
+                ):
                     self.foreign_systems.add(src[0])
                 continue
             handler = self._handlers.get(mtype)
@@ -217,8 +240,11 @@ class VehicleLink:
     def poll(self, now_s: float) -> None:
         """Queue the 1 Hz GCS heartbeat and any retries due; fail requests out of retries."""
         if now_s >= self._next_heartbeat_s:
-            self.send(self.codec.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                                      mavlink.MAV_STATE_ACTIVE))
+            self.send(
+                self.codec.mav.heartbeat_encode(
+                    mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
+                )
+            )
             self._next_heartbeat_s = now_s + self.heartbeat_period_s
         if self.target is not None and now_s >= self._next_timesync_s:
             ts1 = int(now_s * 1e9)
@@ -235,8 +261,11 @@ class VehicleLink:
                     self._refuse(req, now_s)
                     self._requests.remove(req)
                 elif req.attempts > req.retries:
-                    req._finish("failed", error=f"{self.name}: {req.label}: no answer after {req.attempts} tries "
-                                                f"({req.timeout_s:g} s each)")
+                    req._finish(
+                        "failed",
+                        error=f"{self.name}: {req.label}: no answer after {req.attempts} tries "
+                        f"({req.timeout_s:g} s each)",
+                    )
                     self._requests.remove(req)
                 else:
                     self._attempt(req, now_s)
@@ -267,8 +296,15 @@ class VehicleLink:
             raise RuntimeError(f"{self.name}: no vehicle heard yet")
         return self.target
 
-    def command_long(self, command: int, params: tuple[float, ...], now_s: float, label: str | None = None,
-                     timeout_s: float = COMMAND_TIMEOUT_S, retries: int = COMMAND_RETRIES) -> Request:
+    def command_long(
+        self,
+        command: int,
+        params: tuple[float, ...],
+        now_s: float,
+        label: str | None = None,
+        timeout_s: float = COMMAND_TIMEOUT_S,
+        retries: int = COMMAND_RETRIES,
+    ) -> Request:
         """COMMAND_LONG with acknowledgement: done on ACCEPTED, failed with the reason otherwise."""
         sysid, compid = self._target_ids()
         p = tuple(params) + (0.0,) * (7 - len(params))
@@ -280,8 +316,9 @@ class VehicleLink:
 
         return self._start(Request("command", name, command, build, timeout_s, retries), now_s)
 
-    def param_set(self, name: str, value: float, param_type: int, now_s: float,
-                  timeout_s: float = 1.0, retries: int = 3) -> Request:
+    def param_set(
+        self, name: str, value: float, param_type: int, now_s: float, timeout_s: float = 1.0, retries: int = 3
+    ) -> Request:
         """PARAM_SET, done when the vehicle echoes the new value in PARAM_VALUE (its read-back)."""
         sysid, compid = self._target_ids()
         wire = self._encode_param(value, param_type)
@@ -304,8 +341,12 @@ class VehicleLink:
     def set_message_interval(self, message_id: int, rate_hz: float, now_s: float) -> Request:
         """MAV_CMD_SET_MESSAGE_INTERVAL (511): stream ``message_id`` at ``rate_hz``."""
         interval_us = 1e6 / rate_hz if rate_hz > 0 else -1.0
-        return self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (float(message_id), interval_us), now_s,
-                                 label=f"SET_MESSAGE_INTERVAL {message_id}")
+        return self.command_long(
+            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+            (float(message_id), interval_us),
+            now_s,
+            label=f"SET_MESSAGE_INTERVAL {message_id}",
+        )
 
     def accel_setpoint(self, accel_m: Array, now_s: float) -> bytes:
         """Queue SET_POSITION_TARGET_LOCAL_NED with a mission-frame acceleration (type_mask 0x0C3F).
@@ -315,8 +356,23 @@ class VehicleLink:
         sysid, compid = self._target_ids()
         a = self._vectors.vector_to_ned(accel_m)
         msg = self.codec.mav.set_position_target_local_ned_encode(
-            int(now_s * 1000) & 0xFFFFFFFF, sysid, compid, mavlink.MAV_FRAME_LOCAL_NED, ACCEL_ONLY_TYPE_MASK,
-            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, float(a[0]), float(a[1]), float(a[2]), 0.0, 0.0)
+            int(now_s * 1000) & 0xFFFFFFFF,
+            sysid,
+            compid,
+            mavlink.MAV_FRAME_LOCAL_NED,
+            ACCEL_ONLY_TYPE_MASK,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            float(a[0]),
+            float(a[1]),
+            float(a[2]),
+            0.0,
+            0.0,
+        )
         return self.send(msg)
 
     # --- parameter encoding -------------------------------------------------------------------
@@ -408,8 +464,11 @@ class VehicleLink:
 
     def _refuse(self, req: Request, now_s: float) -> None:
         reason = self.recent_text(now_s)
-        req._finish("failed", result=req.result,
-                    error=f"{self.name}: {req.label} refused: {req.refusal}" + (f" ({reason})" if reason else ""))
+        req._finish(
+            "failed",
+            result=req.result,
+            error=f"{self.name}: {req.label} refused: {req.refusal}" + (f" ({reason})" if reason else ""),
+        )
 
     def _on_param_value(self, msg: MAVLinkMessage, now_s: float) -> None:
         name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
@@ -424,7 +483,9 @@ class VehicleLink:
                     if math.isclose(value, req.result, rel_tol=1e-6, abs_tol=1e-6):
                         req._finish("done", result=value)
                     else:  # the vehicle answered with another value: it clamped or refused it
-                        req._finish("failed", result=value, error=f"{self.name}: {req.label}: the vehicle kept {value:g}")
+                        req._finish(
+                            "failed", result=value, error=f"{self.name}: {req.label}: the vehicle kept {value:g}"
+                        )
 
     # --- derived state ----------------------------------------------------------------------
     def recent_text(self, now_s: float) -> str:
@@ -459,4 +520,3 @@ class VehicleLink:
         if t.position_ned is None or t.velocity_ned is None:
             raise RuntimeError(f"{self.name}: no LOCAL_POSITION_NED yet")
         return self.frame.position_to_mission(t.position_ned), self.frame.vector_to_mission(t.velocity_ned)
-

@@ -140,7 +140,7 @@ class _Builder:
                 return tuple(self.build(args[0], v, f"{path}[{i}]") for i, v in enumerate(value))
             if len(value) != len(args):
                 self.fail(path, f"must have {len(args)} items, got {len(value)}")
-            return tuple(self.build(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+            return tuple(self.build(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
         if tp is float:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 self.fail(path, f"must be a number, got {_kind(value)}")

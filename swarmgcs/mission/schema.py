@@ -419,13 +419,17 @@ class Mission:
             raise ValueError("vehicles: the leader's slot must be [0, 0, 0]")
         ticks = self.control.rate_hz / self.perception.rate_hz
         if ticks < 1.0 - 1e-9 or abs(ticks - round(ticks)) > 1e-6:
-            raise ValueError(f"perception.rate_hz: {self.perception.rate_hz:g} must divide control.rate_hz "
-                             f"({self.control.rate_hz:g}) into a whole number of control ticks per frame")
+            raise ValueError(
+                f"perception.rate_hz: {self.perception.rate_hz:g} must divide control.rate_hz "
+                f"({self.control.rate_hz:g}) into a whole number of control ticks per frame"
+            )
 
         steps = self.dt_s / self.plant.step_s
         if abs(steps - round(steps)) > 1e-6:
-            raise ValueError(f"plant.step_s: {self.plant.step_s:g} must divide the control period "
-                             f"({self.dt_s:g} s) into whole physics steps")
+            raise ValueError(
+                f"plant.step_s: {self.plant.step_s:g} must divide the control period "
+                f"({self.dt_s:g} s) into whole physics steps"
+            )
 
     def plant_name(self, personality: str | None = None) -> str:
         """The plant's name: ``plant.model``, or for ``auto`` the fit of ``personality``
@@ -484,14 +488,23 @@ class Mission:
 
         t = self.tunnel
         tunnel = Tunnel(
-            t.start_m, t.end_m, t.bend_m, t.base_radius_m, t.radius_variation,
-            t.min_radius_m, t.mesh_path_points, t.mesh_segments,
+            t.start_m,
+            t.end_m,
+            t.bend_m,
+            t.base_radius_m,
+            t.radius_variation,
+            t.min_radius_m,
+            t.mesh_path_points,
+            t.mesh_segments,
         )
         o = self.obstacles
         bands = tuple(ObstacleBand(b.count, b.from_m, b.to_m) for b in o.bands)
         obstacles = generate_obstacles(
-            tunnel, bands, o.radius_m, o.radial_fraction_max, o.min_spacing_m,
+            tunnel,
+            bands,
+            o.radius_m,
+            o.radial_fraction_max,
+            o.min_spacing_m,
             self.seed if seed is None else seed,
         )
         return World(tunnel, obstacles, self.limits.uav_radius_m)
-

@@ -115,12 +115,21 @@ async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
         raise
     clock = VehicleClock(loop, options.speedup)
     bus = ZenohBus(session, mission.bus.swarm, vid, ids, clock.now_s, mission.bus.stale_s)
-    runner = AgentRunner(mission, world, url, vid, bus, recorder.event,
-                         stall_budget_s=_STALL_BUDGET_WALL_S * options.speedup)
-    recorder.event("start", 0.0, url=url, vehicle=vid, speedup=options.speedup, agent=True,
-                   seed=mission.seed if options.seed is None else options.seed)
-    recorder.event("bus", 0.0, swarm=mission.bus.swarm, listen=list(zcfg.listen_endpoints),
-                   connect=list(zcfg.connect_endpoints))
+    runner = AgentRunner(
+        mission, world, url, vid, bus, recorder.event, stall_budget_s=_STALL_BUDGET_WALL_S * options.speedup
+    )
+    recorder.event(
+        "start",
+        0.0,
+        url=url,
+        vehicle=vid,
+        speedup=options.speedup,
+        agent=True,
+        seed=mission.seed if options.seed is None else options.seed,
+    )
+    recorder.event(
+        "bus", 0.0, swarm=mission.bus.swarm, listen=list(zcfg.listen_endpoints), connect=list(zcfg.connect_endpoints)
+    )
     from swarmgcs.bus.codec import DecodeError, command_key, decode_command, swarm_id
 
     sid = swarm_id(mission.bus.swarm)
@@ -201,8 +210,14 @@ async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
         bus.close()
         session.close()
         outcome = runner.outcome or Outcome.FAILED
-        recorder.event("end", clock.now_s(), outcome=outcome.name, error=runner.error,
-                       elections=runner.elections, bus_drops=dataclasses.asdict(bus.drops))
+        recorder.event(
+            "end",
+            clock.now_s(),
+            outcome=outcome.name,
+            error=runner.error,
+            elections=runner.elections,
+            bus_drops=dataclasses.asdict(bus.drops),
+        )
         recorder.close()
     metrics = _report(runner, world, folder, clock.wall_elapsed_s())
     return FlyResult(outcome, runner.error, metrics, folder)

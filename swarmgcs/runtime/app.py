@@ -37,8 +37,7 @@ _STALL_BUDGET_WALL_S = 0.075
 _VIEW_PERIOD_S = 0.25
 
 
-def install_signals(loop: asyncio.AbstractEventLoop, runner: Any, recorder: RunRecorder,
-                    clock: Any) -> list[int]:
+def install_signals(loop: asyncio.AbstractEventLoop, runner: Any, recorder: RunRecorder, clock: Any) -> list[int]:
     """Ctrl+C and SIGTERM interrupt the runner (which then runs its safe stop); returns the
     signals installed, for :func:`remove_signals`. Outside the main thread none can be."""
 
@@ -61,9 +60,16 @@ def remove_signals(loop: asyncio.AbstractEventLoop, installed: list[int]) -> Non
         loop.remove_signal_handler(sig)
 
 
-async def drive(runner: Any, pump: Callable[[], None], view: LiveView, recorder: RunRecorder, clock: Any,
-                period_s: float, start: Callable[[], Awaitable[None]] | None = None,
-                check: Callable[[], None] | None = None) -> None:
+async def drive(
+    runner: Any,
+    pump: Callable[[], None],
+    view: LiveView,
+    recorder: RunRecorder,
+    clock: Any,
+    period_s: float,
+    start: Callable[[], Awaitable[None]] | None = None,
+    check: Callable[[], None] | None = None,
+) -> None:
     """Run a flight to its end (``fly`` and ``agent`` alike): ``start()`` (open the transports),
     then step the runner at least every ``period_s`` (retries and deadlines run on this timer;
     telemetry steps it too) and refresh the live view, calling ``check()`` first each time. Once
@@ -92,8 +98,10 @@ async def drive(runner: Any, pump: Callable[[], None], view: LiveView, recorder:
             await asyncio.sleep(period_s)
     except BaseException as exc:  # cancelled, KeyboardInterrupt, a bug: the safe stop still runs
         recorder.event("fatal", clock.now_s(), error=repr(exc))
-        runner.interrupt(Outcome.INTERRUPTED if isinstance(exc, (asyncio.CancelledError, KeyboardInterrupt))
-                         else Outcome.FAILED, f"stopped by {exc!r}")
+        runner.interrupt(
+            Outcome.INTERRUPTED if isinstance(exc, (asyncio.CancelledError, KeyboardInterrupt)) else Outcome.FAILED,
+            f"stopped by {exc!r}",
+        )
         deadline = loop.time() + _SHUTDOWN_WALL_S
         while not runner.done and loop.time() < deadline:
             pump()
@@ -187,8 +195,10 @@ def resolve_urls(mission: Mission, options: FlyOptions) -> tuple[str, ...] | Non
     """URLs from the command line, else from the mission, else None (fly the emulator)."""
     if options.urls:
         if len(options.urls) != len(mission.vehicles):
-            raise UsageError(f"--connect: {len(options.urls)} URLs for {len(mission.vehicles)} vehicles "
-                             "(give one per vehicle, in mission order)")
+            raise UsageError(
+                f"--connect: {len(options.urls)} URLs for {len(mission.vehicles)} vehicles "
+                "(give one per vehicle, in mission order)"
+            )
         return tuple(options.urls)
     urls = [v.url for v in mission.vehicles]
     if all(urls):
@@ -205,12 +215,32 @@ class EmulatorProcess:
     ground station's control loop then run on separate cores and cannot starve each other.
     """
 
-    def __init__(self, mission_path: Path, personality: str, speedup: float, seed: int | None,
-                 port_offset: int, extra: tuple[str, ...], log_path: Path) -> None:
+    def __init__(
+        self,
+        mission_path: Path,
+        personality: str,
+        speedup: float,
+        seed: int | None,
+        port_offset: int,
+        extra: tuple[str, ...],
+        log_path: Path,
+    ) -> None:
         import sys
 
-        self.args = [sys.executable, "-m", "sitl_bridge", "--mission", str(mission_path), "--personality", personality,
-                     "--speedup", repr(speedup), "--port-offset", str(port_offset), *extra]
+        self.args = [
+            sys.executable,
+            "-m",
+            "sitl_bridge",
+            "--mission",
+            str(mission_path),
+            "--personality",
+            personality,
+            "--speedup",
+            repr(speedup),
+            "--port-offset",
+            str(port_offset),
+            *extra,
+        ]
         if seed is not None:
             self.args += ["--seed", str(seed)]
         self.log_path = log_path
@@ -219,8 +249,9 @@ class EmulatorProcess:
     async def start(self) -> None:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(self.log_path, "wb", buffering=0)
-        self.proc = await asyncio.create_subprocess_exec(*self.args, stdin=asyncio.subprocess.DEVNULL,
-                                                         stdout=self._log, stderr=self._log)
+        self.proc = await asyncio.create_subprocess_exec(
+            *self.args, stdin=asyncio.subprocess.DEVNULL, stdout=self._log, stderr=self._log
+        )
 
     @property
     def exited(self) -> int | None:
@@ -231,7 +262,7 @@ class EmulatorProcess:
             self.proc.terminate()
             try:
                 await asyncio.wait_for(self.proc.wait(), 5.0)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 self.proc.kill()
                 await self.proc.wait()
         self._log.close()
@@ -247,8 +278,9 @@ def emulator_urls(personality: str, count: int, port_offset: int) -> tuple[str, 
     return tuple(f"tcp:127.0.0.1:{ports.ardupilot(i)[0]}" for i in range(count))
 
 
-def emulator_in_process(mission: Mission, world: World, personality: str, speedup: float, port_offset: int = 0,
-                        seed: int | None = None):
+def emulator_in_process(
+    mission: Mission, world: World, personality: str, speedup: float, port_offset: int = 0, seed: int | None = None
+):
     """The emulator inside this process (API use without a mission file)."""
     from sitl_bridge.bridge import Bridge
     from sitl_bridge.config import BridgeConfig, PortPlan
@@ -286,10 +318,19 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     if urls is None:
         personality = options.personality or mission.autopilot.personality
         if options.mission_path is not None:
-            bridge = EmulatorProcess(options.mission_path, personality, options.speedup, options.seed,
-                                     options.port_offset, options.emulator_args, folder / "emulator.log")
+            bridge = EmulatorProcess(
+                options.mission_path,
+                personality,
+                options.speedup,
+                options.seed,
+                options.port_offset,
+                options.emulator_args,
+                folder / "emulator.log",
+            )
         else:
-            bridge = emulator_in_process(mission, world, personality, options.speedup, options.port_offset, options.seed)
+            bridge = emulator_in_process(
+                mission, world, personality, options.speedup, options.port_offset, options.seed
+            )
         try:
             await bridge.start()
         except BaseException:
@@ -299,12 +340,25 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             raise
         urls = emulator_urls(personality, len(mission.vehicles), options.port_offset)
     clock = MissionClock(loop, options.speedup)
-    runner = FlightRunner(mission, world, list(urls), recorder.event, stall_budget_s=_STALL_BUDGET_WALL_S * options.speedup)
-    recorder.event("start", 0.0, urls=list(urls), speedup=options.speedup, emulator=bridge is not None,
-                   seed=mission.seed if options.seed is None else options.seed)
+    runner = FlightRunner(
+        mission, world, list(urls), recorder.event, stall_budget_s=_STALL_BUDGET_WALL_S * options.speedup
+    )
+    recorder.event(
+        "start",
+        0.0,
+        urls=list(urls),
+        speedup=options.speedup,
+        emulator=bridge is not None,
+        seed=mission.seed if options.seed is None else options.seed,
+    )
     if bus is not None:
-        recorder.event("bus", 0.0, swarm=mission.bus.swarm, listen=list(zcfg.listen_endpoints),
-                       connect=list(zcfg.connect_endpoints))
+        recorder.event(
+            "bus",
+            0.0,
+            swarm=mission.bus.swarm,
+            listen=list(zcfg.listen_endpoints),
+            connect=list(zcfg.connect_endpoints),
+        )
         runner.tick_observer = bus.observer(runner)
     datagram = [parse_url(u).kind in ("udpin", "udpout") for u in urls]
     transports: list[Any] = [None] * len(urls)
@@ -349,8 +403,9 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             stalls["max_ms"] = max(stalls["max_ms"], gap_ms)
             stalls["over_50ms"] += gap_ms > 50.0
             if gap_ms > 20.0 and len(stalls["list"]) < 100_000:
-                stalls["list"].append((round(time.time() - gap_ms / 1e3, 4), round(gap_ms, 1),
-                                       round((cpu - stalls["last_cpu"]) * 1e3, 1)))
+                stalls["list"].append(
+                    (round(time.time() - gap_ms / 1e3, 4), round(gap_ms, 1), round((cpu - stalls["last_cpu"]) * 1e3, 1))
+                )
         stalls["last"], stalls["last_cpu"] = wall, cpu
         if runner.done:
             return
@@ -384,6 +439,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             if msgs and not pending["scheduled"]:  # fresh telemetry: step as soon as the burst is in
                 pending["scheduled"] = True
                 loop.call_soon(pump)
+
         return handler
 
     installed = install_signals(loop, runner, recorder, clock)
@@ -421,14 +477,24 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         recorder.event("end", clock.now_s(), outcome=outcome.name, error=runner.error)
         recorder.close()
 
-    loop_stats = {"loop_stall_max_ms": stalls["max_ms"], "loop_stalls_over_50ms": stalls["over_50ms"],
-                  "loop_stalls_over_20ms": stalls["list"]}  # [UNIX start s, ms, CPU ms], in order
+    loop_stats = {
+        "loop_stall_max_ms": stalls["max_ms"],
+        "loop_stalls_over_50ms": stalls["over_50ms"],
+        "loop_stalls_over_20ms": stalls["list"],
+    }  # [UNIX start s, ms, CPU ms], in order
     metrics = _report(runner, world, folder, clock.wall_elapsed_s(), latencies_ms, stale_input_ms, loop_stats)
     return FlyResult(outcome, runner.error, metrics, folder)
 
 
-def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float,
-            latencies_ms: list[float], stale_input_ms: list[float], loop_stats: dict[str, Any]) -> dict[str, Any] | None:
+def _report(
+    runner: FlightRunner,
+    world: World,
+    folder: Path,
+    wall_s: float,
+    latencies_ms: list[float],
+    stale_input_ms: list[float],
+    loop_stats: dict[str, Any],
+) -> dict[str, Any] | None:
     """The sim contract's metrics computed from telemetry, with the trajectory and the plots."""
     tr = runner.trajectory
     if tr is None or tr.length < 2:
@@ -480,6 +546,7 @@ class StatePublisher:
 
         def observe(t_s: float, p: Any, v: Any) -> None:  # during the tick: only remember
             self._pending = (t_s, p, v)
+
         self._leader = leader
         self._runner = runner
         return observe

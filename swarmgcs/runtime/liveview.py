@@ -41,6 +41,7 @@ REDRAW_INTERVAL_S = 0.25
 #: Flags shown in red: the pilot must act or the vehicle is lost. Others are shown in yellow.
 ALARM_FLAGS = frozenset({"FAILSAFE", "CRASHED", "COLLISION", "LOST", "EMERGENCY"})
 
+
 def link_state(v: VehicleStatus, stale_after_s: float = STALE_AFTER_S) -> tuple[str, str]:
     """``(text, rich style)`` of a vehicle's link: ``ok``, ``stale 0.7 s`` or ``lost 3.2 s``."""
     if not v.link_ok:
@@ -83,9 +84,7 @@ def _vehicle_table(status: SwarmStatus, stale_after_s: float) -> Table:
     table.add_column("flags", min_width=8)  # the only column that may wrap
     for v in status.vehicles:
         link_text, link_style = link_state(v, stale_after_s)
-        flags = Text(" ").join(
-            Text(f, style="bold red" if f in ALARM_FLAGS else "yellow") for f in v.flags
-        )
+        flags = Text(" ").join(Text(f, style="bold red" if f in ALARM_FLAGS else "yellow") for f in v.flags)
         table.add_row(
             str(v.id),
             v.role,
@@ -154,9 +153,7 @@ class LiveView:
         if not self.enabled or self._live is not None or not self.console.is_terminal:
             return
         # stdout is not redirected: it carries --json. stderr is, so log lines appear above.
-        self._live = Live(
-            console=self.console, auto_refresh=False, redirect_stdout=False, redirect_stderr=True
-        )
+        self._live = Live(console=self.console, auto_refresh=False, redirect_stdout=False, redirect_stderr=True)
         self._live.start()
 
     def update(self, status: SwarmStatus) -> None:
@@ -169,9 +166,7 @@ class LiveView:
             if status.phase != self._last_phase:
                 self._last_phase = status.phase
                 if not self.console.is_terminal:
-                    self.console.print(
-                        phase_line(status), markup=False, highlight=False, soft_wrap=True
-                    )
+                    self.console.print(phase_line(status), markup=False, highlight=False, soft_wrap=True)
             return
         new_phase, self._last_phase = status.phase != self._last_phase, status.phase
         self._pending = status

@@ -40,18 +40,56 @@ class LocalSwarm:
         self.out = out
         self.ports = {vid: free_port() for vid in ids}
         self.emulator = subprocess.Popen(
-            [sys.executable, "-m", "sitl_bridge", "--mission", str(mission), "--personality", "px4",
-             "--speedup", repr(speedup), "--port-offset", str(offset), "--seed", str(seed)],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=ENV)
+            [
+                sys.executable,
+                "-m",
+                "sitl_bridge",
+                "--mission",
+                str(mission),
+                "--personality",
+                "px4",
+                "--speedup",
+                repr(speedup),
+                "--port-offset",
+                str(offset),
+                "--seed",
+                str(seed),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            env=ENV,
+        )
         self.agents: dict[int, subprocess.Popen] = {}
         for vid in ids:
-            args = [sys.executable, "-m", "swarmgcs", "agent", str(mission), "--id", str(vid), "--speedup", repr(speedup),
-                    "--port-offset", str(offset), "--seed", str(seed), "--json", "--quiet", "--out", str(out / f"uav{vid}"),
-                    "--personality", "px4", "--zenoh-listen", f"tcp/127.0.0.1:{self.ports[vid]}"]
+            args = [
+                sys.executable,
+                "-m",
+                "swarmgcs",
+                "agent",
+                str(mission),
+                "--id",
+                str(vid),
+                "--speedup",
+                repr(speedup),
+                "--port-offset",
+                str(offset),
+                "--seed",
+                str(seed),
+                "--json",
+                "--quiet",
+                "--out",
+                str(out / f"uav{vid}"),
+                "--personality",
+                "px4",
+                "--zenoh-listen",
+                f"tcp/127.0.0.1:{self.ports[vid]}",
+            ]
             for other in ids:
                 if other != vid:
                     args += ["--zenoh-connect", f"tcp/127.0.0.1:{self.ports[other]}"]
-            self.agents[vid] = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+            self.agents[vid] = subprocess.Popen(
+                args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV
+            )
 
     def endpoints(self) -> list[str]:
         return [f"tcp/127.0.0.1:{p}" for p in self.ports.values()]

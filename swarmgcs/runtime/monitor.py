@@ -47,7 +47,9 @@ class MonitorOptions:
 
 def status_line(mission_name: str, latest: dict[int, tuple[Any, float, int]], now_wall: float, ids: list[int]) -> str:
     """One line: per vehicle leader flag, position, speed, sample age (wall ms), or ``--``."""
-    parts = [f"{mission_name}: {sum(1 for i in ids if i in latest and now_wall - latest[i][1] < _GONE_S)}/{len(ids)} heard"]
+    parts = [
+        f"{mission_name}: {sum(1 for i in ids if i in latest and now_wall - latest[i][1] < _GONE_S)}/{len(ids)} heard"
+    ]
     for vid in ids:
         if vid not in latest:
             parts.append(f"uav{vid} --")
@@ -56,8 +58,10 @@ def status_line(mission_name: str, latest: dict[int, tuple[Any, float, int]], no
         speed = sum(x * x for x in s.v_mps) ** 0.5
         age_ms = (now_wall - arrival) * 1e3
         gone = " GONE" if now_wall - arrival >= _GONE_S else ""
-        parts.append(f"uav{vid}{' L' if s.leader else ''} ({s.p_m[0]:.1f},{s.p_m[1]:.1f},{s.p_m[2]:.1f}) "
-                     f"{speed:.1f} m/s {age_ms:.0f} ms{gone}")
+        parts.append(
+            f"uav{vid}{' L' if s.leader else ''} ({s.p_m[0]:.1f},{s.p_m[1]:.1f},{s.p_m[2]:.1f}) "
+            f"{speed:.1f} m/s {age_ms:.0f} ms{gone}"
+        )
     return " | ".join(parts)
 
 
@@ -123,9 +127,21 @@ async def monitor(mission: Mission, options: MonitorOptions) -> int:
 
     def snapshot(kind: str = "status") -> None:
         now = loop.time()
-        write(kind, vehicles={str(v): {"p_m": list(s.p_m), "v_mps": list(s.v_mps), "leader": s.leader,
-                                       "t_s": s.t_s, "age_wall_s": round(now - a, 3), "samples": n}
-                              for v, (s, a, n) in sorted(latest.items())}, drops=drops)
+        write(
+            kind,
+            vehicles={
+                str(v): {
+                    "p_m": list(s.p_m),
+                    "v_mps": list(s.v_mps),
+                    "leader": s.leader,
+                    "t_s": s.t_s,
+                    "age_wall_s": round(now - a, 3),
+                    "samples": n,
+                }
+                for v, (s, a, n) in sorted(latest.items())
+            },
+            drops=drops,
+        )
         if not options.quiet:
             print(status_line(mission.name, latest, now, ids), flush=True)
 
@@ -136,7 +152,7 @@ async def monitor(mission: Mission, options: MonitorOptions) -> int:
         while not stop.is_set():
             try:
                 await asyncio.wait_for(stop.wait(), _STATUS_PERIOD_S)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 pass
             snapshot()
             now = loop.time()

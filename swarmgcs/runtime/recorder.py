@@ -106,9 +106,7 @@ class RunRecorder:
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise RecorderError(
-                f"cannot create run folder {self.folder}: {exc.strerror or exc}"
-            ) from exc
+            raise RecorderError(f"cannot create run folder {self.folder}: {exc.strerror or exc}") from exc
         try:
             for i in ids:
                 self._tlogs[int(i)] = self._create(self.folder / tlog_name(int(i)))

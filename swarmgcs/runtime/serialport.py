@@ -151,9 +151,7 @@ class SerialTransport(Transport):
         self._close_fd()
 
 
-def open_serial(
-    ep: Endpoint, on_bytes: OnBytes, policy: ReconnectPolicy, url: str
-) -> SerialTransport:
+def open_serial(ep: Endpoint, on_bytes: OnBytes, policy: ReconnectPolicy, url: str) -> SerialTransport:
     """Open and configure the serial device of ``ep`` (kind ``serial``); see ``open_transport``.
 
     Raises:

@@ -170,9 +170,7 @@ def _parse_serial(url: str, rest: str) -> Endpoint:
         raise _bad(url, f"baud rate {baud_text!r} is not a number")
     baud = int(baud_text)
     if baud not in _STANDARD_BAUDS:
-        raise _bad(
-            url, f"baud rate {baud} is not a standard rate ({', '.join(map(str, _STANDARD_BAUDS))})"
-        )
+        raise _bad(url, f"baud rate {baud} is not a standard rate ({', '.join(map(str, _STANDARD_BAUDS))})")
     return Endpoint("serial", device=device, baud=baud)
 
 
@@ -329,9 +327,7 @@ class _Udp(Transport):
     async def _open(self, **kwargs: Any) -> None:
         loop = asyncio.get_running_loop()
         try:
-            self._transport, _ = await loop.create_datagram_endpoint(
-                lambda: _DatagramProtocol(self), **kwargs
-            )
+            self._transport, _ = await loop.create_datagram_endpoint(lambda: _DatagramProtocol(self), **kwargs)
         except (OSError, ValueError) as exc:  # ValueError: asyncio found no usable address
             why = getattr(exc, "strerror", None) or exc
             raise TransportError(f"cannot open {_url(self.endpoint)}: {why}") from exc
@@ -501,9 +497,7 @@ class _TcpServer(_Stream):
     async def _open(self) -> None:
         loop = asyncio.get_running_loop()
         try:
-            self._server = await loop.create_server(
-                lambda: _StreamProtocol(self), *_address(self.endpoint)
-            )
+            self._server = await loop.create_server(lambda: _StreamProtocol(self), *_address(self.endpoint))
         except (OSError, ValueError) as exc:  # ValueError: asyncio found no usable address
             why = getattr(exc, "strerror", None) or exc
             raise TransportError(f"cannot open {_url(self.endpoint)}: {why}") from exc
@@ -535,9 +529,7 @@ def _url(ep: Endpoint) -> str:
     return f"{ep.kind}:{host}:{ep.port}"
 
 
-async def open_transport(
-    url: str, on_bytes: OnBytes, *, reconnect: ReconnectPolicy | None = None
-) -> Transport:
+async def open_transport(url: str, on_bytes: OnBytes, *, reconnect: ReconnectPolicy | None = None) -> Transport:
     """Open the link ``url`` (forms in :func:`parse_url`); ``on_bytes`` gets every arrival.
 
     ``on_bytes(data)`` runs in the event loop for each datagram (whole) or stream chunk (any

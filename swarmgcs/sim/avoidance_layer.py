@@ -43,22 +43,40 @@ def params_from_mission(m: Mission) -> tuple[PerceptionParams, AvoidanceParams, 
     """The three parameter sets of the core from a mission's ``perception``/``avoidance`` sections."""
     a = m.avoidance
     perception = PerceptionParams(
-        r_blind_m=m.perception.r_blind_m, r_sense_m=m.perception.r_sense_m,
-        fov_deg=m.perception.fov_deg, n_sectors=m.perception.sectors,
-        sector_weights=a.sector_weights or None, alpha_d_per_m=a.alpha_d_per_m,
-        w_ref_m=a.w_ref_m, gamma_occ=a.gamma_occ,
+        r_blind_m=m.perception.r_blind_m,
+        r_sense_m=m.perception.r_sense_m,
+        fov_deg=m.perception.fov_deg,
+        n_sectors=m.perception.sectors,
+        sector_weights=a.sector_weights or None,
+        alpha_d_per_m=a.alpha_d_per_m,
+        w_ref_m=a.w_ref_m,
+        gamma_occ=a.gamma_occ,
     )
     avoidance = AvoidanceParams(
-        r_safe_m=a.r_safe_m, kappa_r_mps2=a.kappa_r_mps2, repulsion_form=a.repulsion_form,
-        rotation=a.rotation, kappa_t_mps2=a.kappa_t_mps2, r_rot_m=a.r_rot_m,
-        kappa_w_mps2=a.kappa_w_mps2, eta_wall=a.eta_wall, kappa_g_mps2=a.kappa_g_mps2,
-        lookahead_m=a.lookahead_m, lambda_th=a.lambda_th, mu_local=a.mu_local,
-        alpha_base=a.alpha_base, env_gain=a.env_gain, env_length_m=a.env_length_m,
-        task_gain=a.task_gain, k_of=m.gains.k_f,
+        r_safe_m=a.r_safe_m,
+        kappa_r_mps2=a.kappa_r_mps2,
+        repulsion_form=a.repulsion_form,
+        rotation=a.rotation,
+        kappa_t_mps2=a.kappa_t_mps2,
+        r_rot_m=a.r_rot_m,
+        kappa_w_mps2=a.kappa_w_mps2,
+        eta_wall=a.eta_wall,
+        kappa_g_mps2=a.kappa_g_mps2,
+        lookahead_m=a.lookahead_m,
+        lambda_th=a.lambda_th,
+        mu_local=a.mu_local,
+        alpha_base=a.alpha_base,
+        env_gain=a.env_gain,
+        env_length_m=a.env_length_m,
+        task_gain=a.task_gain,
+        k_of=m.gains.k_f,
     )
     blending = BlendingParams(
-        rho_min=a.rho_min, lambda_obs_m2=a.lambda_obs_m2, lambda_wall_m2=a.lambda_wall_m2,
-        c_density=a.c_density, a_max_mps2=m.limits.a_max_mps2,
+        rho_min=a.rho_min,
+        lambda_obs_m2=a.lambda_obs_m2,
+        lambda_wall_m2=a.lambda_wall_m2,
+        c_density=a.c_density,
+        a_max_mps2=m.limits.a_max_mps2,
     )
     return perception, avoidance, blending
 
@@ -96,7 +114,13 @@ class AvoidanceLayer:
         self._frame: AvoidanceCommand | None = None
 
     def step(
-        self, p: Array, v: Array, u_track: Array, closest: Closest, progress: float, sigma: float,
+        self,
+        p: Array,
+        v: Array,
+        u_track: Array,
+        closest: Closest,
+        progress: float,
+        sigma: float,
         held: Array,
     ) -> tuple[Array, NDArray[np.bool_]]:
         """Blend avoidance into ``u_track`` ``(N, 3)``; returns ``(command (N, 3), urgent (N,))``.
@@ -117,9 +141,22 @@ class AvoidanceLayer:
         if self.cfg.lookahead_lane:  # keep each vehicle's own offset from the centreline
             look += p - closest.point
         out = avoidance_command(
-            p, v, u_track, self.obstacles, closest.point, closest.radius, look, self.r_nb,
-            self.t_nb, self.range_m, progress, 2.0 * self.spacing_m * sigma, self.perception,
-            self.avoidance, self.blending, self.density_sigma_m,
+            p,
+            v,
+            u_track,
+            self.obstacles,
+            closest.point,
+            closest.radius,
+            look,
+            self.r_nb,
+            self.t_nb,
+            self.range_m,
+            progress,
+            2.0 * self.spacing_m * sigma,
+            self.perception,
+            self.avoidance,
+            self.blending,
+            self.density_sigma_m,
         )
         self.r_nb, self.t_nb = out.field.r, out.field.t  # broadcast for the next frame's C
         self._frame = out

@@ -44,8 +44,7 @@ def _draw_tunnel_topdown(ax: Any, world: World) -> None:
     ax.plot(c[:, 0], c[:, 1], color="0.6", linestyle="--", linewidth=0.8, label="centreline")
 
 
-def plot_avoidance_topdown(tr: Trajectory, world: World, layer: AvoidanceLayer, d_safe_m: float,
-                           path: Path) -> None:
+def plot_avoidance_topdown(tr: Trajectory, world: World, layer: AvoidanceLayer, d_safe_m: float, path: Path) -> None:
     """Top-down view: walls, obstacles (and their d_safe circles), paths coloured by ρ_avoid."""
     plt = _pyplot()
     from matplotlib.collections import LineCollection
@@ -54,8 +53,7 @@ def plot_avoidance_topdown(tr: Trajectory, world: World, layer: AvoidanceLayer, 
     _draw_tunnel_topdown(ax, world)
     for cen, rad in zip(world.obstacles.centres_m, world.obstacles.radii_m, strict=True):
         ax.add_patch(plt.Circle((cen[0], cen[1]), rad, color="tab:red", alpha=0.8))
-        ax.add_patch(plt.Circle((cen[0], cen[1]), d_safe_m, color="tab:red", fill=False,
-                                linestyle=":", linewidth=0.8))
+        ax.add_patch(plt.Circle((cen[0], cen[1]), d_safe_m, color="tab:red", fill=False, linestyle=":", linewidth=0.8))
     rho = layer.rho[: tr.length]
     norm = plt.Normalize(0.0, 1.0)
     lc = None
@@ -90,14 +88,18 @@ def risk_grid(runs: Sequence[dict[str, Any]], dt_s: float) -> tuple[np.ndarray, 
     return grid / max(len(used), 1), len(used)
 
 
-def plot_collision_risk(runs: Sequence[dict[str, Any]], world: World | None, dt_s: float,
-                        path: Path) -> None:
+def plot_collision_risk(runs: Sequence[dict[str, Any]], world: World | None, dt_s: float, path: Path) -> None:
     """Near-miss seconds per cell per run, summed over ``runs`` (their ``near_miss_cells``)."""
     plt = _pyplot()
     grid, used = risk_grid(runs, dt_s)
     fig, ax = plt.subplots(figsize=(12, 6))
-    im = ax.imshow(np.ma.masked_equal(grid.T, 0.0), origin="lower", cmap="inferno_r", aspect="equal",
-                   extent=(RISK_X_M[0], RISK_X_M[1], RISK_Y_M[0], RISK_Y_M[1]))
+    im = ax.imshow(
+        np.ma.masked_equal(grid.T, 0.0),
+        origin="lower",
+        cmap="inferno_r",
+        aspect="equal",
+        extent=(RISK_X_M[0], RISK_X_M[1], RISK_Y_M[0], RISK_Y_M[1]),
+    )
     fig.colorbar(im, ax=ax, label="close-pass time per run (vehicle·s with obstacle clearance < 2 m)")
     if world is not None:
         _draw_tunnel_topdown(ax, world)
@@ -113,8 +115,11 @@ def plot_formation_error_cdf(runs: Sequence[dict[str, Any]], path: Path) -> None
     """Empirical CDFs over runs of the per-run follower error p50, p90 and mean."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 5))
-    for key, label in (("formation_error_p50_m", "per-run p50"), ("formation_error_p90_m", "per-run p90"),
-                       ("formation_error_mean_m", "per-run mean (E_form)")):
+    for key, label in (
+        ("formation_error_p50_m", "per-run p50"),
+        ("formation_error_p90_m", "per-run p90"),
+        ("formation_error_mean_m", "per-run mean (E_form)"),
+    ):
         vals = np.sort([r[key] for r in runs if r.get(key) is not None])
         if vals.size:
             ax.step(vals, np.arange(1, vals.size + 1) / vals.size, where="post", label=label)

@@ -57,11 +57,40 @@ Array = NDArray[np.float64]
 DT_S = 0.01  #: the fitting grid (s), sysid's 100 Hz
 SMOOTH_S = 0.04  #: σ of the zero-phase Gaussian on d/dt v (sysid's SMOOTH_S)
 DELAY_GRID_S = np.round(np.arange(0.0, 0.305, DT_S), 3)
-TAU_GRID_S = np.array([0.005, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.08, 0.09, 0.1, 0.11, 0.12,
-                       0.14, 0.16, 0.18, 0.2, 0.22, 0.25, 0.27, 0.3, 0.33, 0.36, 0.4, 0.45, 0.5, 0.65,
-                       0.8, 1.0])
-JERK_GRID_MPS3 = np.array([np.inf, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0,
-                           25.0, 30.0, 40.0])
+TAU_GRID_S = np.array(
+    [
+        0.005,
+        0.01,
+        0.02,
+        0.03,
+        0.04,
+        0.05,
+        0.06,
+        0.07,
+        0.08,
+        0.09,
+        0.1,
+        0.11,
+        0.12,
+        0.14,
+        0.16,
+        0.18,
+        0.2,
+        0.22,
+        0.25,
+        0.27,
+        0.3,
+        0.33,
+        0.36,
+        0.4,
+        0.45,
+        0.5,
+        0.65,
+        0.8,
+        1.0,
+    ]
+)
+JERK_GRID_MPS3 = np.array([np.inf, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0, 40.0])
 
 #: the axes (NED indices) of each fit group: N and E jointly, or one axis alone
 GROUP_AXES = {"horizontal": (0, 1), "vertical": (2,), "N": (0,), "E": (1,), "D": (2,)}
@@ -83,6 +112,7 @@ def accel_used(type_mask: ArrayLike, frame: ArrayLike | None = None) -> NDArray[
 
 
 # -- inputs --------------------------------------------------------------------------------------
+
 
 @dataclass
 class Series:
@@ -151,13 +181,26 @@ def split_boots(s: Series, reset_s: float = 1.0) -> list[Series]:
         t_lo = tr[a] if a > 0 else -np.inf
         t_hi = tr[b] if b < len(o) else np.inf
         ks = (s.sp_t >= t_lo) & (s.sp_t < t_hi)
-        out.append(Series(s.sp_t[ks], s.sp_a[ks], s.lp_t[idx], s.lp_p[idx], s.lp_v[idx], s.lp_boot[idx],
-                          None if s.sp_ok is None else s.sp_ok[ks], s.active, f"{s.name}#{len(out)}",
-                          s.selection, s.active_axes))
+        out.append(
+            Series(
+                s.sp_t[ks],
+                s.sp_a[ks],
+                s.lp_t[idx],
+                s.lp_p[idx],
+                s.lp_v[idx],
+                s.lp_boot[idx],
+                None if s.sp_ok is None else s.sp_ok[ks],
+                s.active,
+                f"{s.name}#{len(out)}",
+                s.selection,
+                s.active_axes,
+            )
+        )
     return out
 
 
 # -- signal helpers ------------------------------------------------------------------------------
+
 
 def _kernel(dt: float, sigma: float) -> Array:
     n = int(math.ceil(3 * sigma / dt))
@@ -199,6 +242,7 @@ def simulate(u: Array, dt: float, delay_s: float, tau_s: float, jerk_mps3: float
 
 
 # -- windows on the grid -------------------------------------------------------------------------
+
 
 @dataclass
 class Window:
@@ -248,8 +292,14 @@ def _held_at_midpoints(sp_t: Array, sp_a: Array, grid: Array, dt: float) -> Arra
     return np.where(k[:, None] >= 0, sp_a[np.maximum(k, 0)], 0.0) if len(sp_t) else np.zeros((len(grid), 3))
 
 
-def windows_of(s: Series, dt: float = DT_S, max_gap_s: float = 0.5, lp_gap_s: float = 0.3,
-               burn_in_s: float = 0.5, min_fit_s: float = 1.0) -> list[Window]:
+def windows_of(
+    s: Series,
+    dt: float = DT_S,
+    max_gap_s: float = 0.5,
+    lp_gap_s: float = 0.3,
+    burn_in_s: float = 0.5,
+    min_fit_s: float = 1.0,
+) -> list[Window]:
     """The fitting windows of one boot series (see the module doc)."""
     lp_t = np.asarray(s.lp_t, float)
     boot = None if s.lp_boot is None else np.asarray(s.lp_boot, float)
@@ -325,6 +375,7 @@ def windows_of(s: Series, dt: float = DT_S, max_gap_s: float = 0.5, lp_gap_s: fl
 
 # -- the fit -------------------------------------------------------------------------------------
 
+
 @dataclass
 class AxisFit:
     """The fit of one axis group (``"horizontal"``: N and E jointly; ``"vertical"``: D)."""
@@ -345,9 +396,23 @@ class AxisFit:
     weights: dict[str, float] = field(default_factory=dict)  #: a joint fit: each axis's weight
 
     def as_dict(self) -> dict[str, Any]:
-        d = {k: getattr(self, k) for k in ("group", "delay_s", "tau_s", "gain", "drag_per_s",
-                                            "drag_quad_per_m", "intercept_mps2", "r2", "rmse_mps2",
-                                            "n_samples", "alternatives", "weights")}
+        d = {
+            k: getattr(self, k)
+            for k in (
+                "group",
+                "delay_s",
+                "tau_s",
+                "gain",
+                "drag_per_s",
+                "drag_quad_per_m",
+                "intercept_mps2",
+                "r2",
+                "rmse_mps2",
+                "n_samples",
+                "alternatives",
+                "weights",
+            )
+        }
         d["jerk_mps3"] = None if math.isinf(self.jerk_mps3) else self.jerk_mps3
         d["per_axis"] = {k: f.as_dict() for k, f in self.per_axis.items()}
         return d
@@ -385,8 +450,7 @@ class _Sums:
         return out
 
 
-def _axis_sums(w: Window, i: int, centre: bool, delays: Array, taus: Array, jerks: Array,
-               dt: float) -> _Sums:
+def _axis_sums(w: Window, i: int, centre: bool, delays: Array, taus: Array, jerks: Array, dt: float) -> _Sums:
     """Statistics of axis ``i`` of window ``w``. Regressors z: −v, −v|v| (smoothed like the data),
     then a constant; horizontal windows are centred instead (one intercept per window)."""
     u = w.u[:, i]
@@ -414,7 +478,7 @@ def _axis_sums(w: Window, i: int, centre: bool, delays: Array, taus: Array, jerk
     Y = np.concatenate((y[:, None], Z), 1)
     Yd = np.zeros((len(X), len(nds), Y.shape[1]))
     for k, nd in enumerate(nds):
-        Yd[a0 - nd:a1 - nd, k] = Y
+        Yd[a0 - nd : a1 - nd, k] = Y
     P = (X.T @ Yd.reshape(len(X), -1)).reshape(X.shape[1], len(nds), Y.shape[1])
     for k, nd in enumerate(nds):
         lo, hi = a0 - nd, a1 - nd
@@ -461,10 +525,20 @@ def _sse_at(S: _Sums, k: int, c: int, coef: Array, zsel: list[int]) -> float:
     return float(S.yy - 2 * (g * xy + b @ zy) + g * g * xx + 2 * g * (b @ xz) + b @ zz @ b)
 
 
-def fit_group(windows: Sequence[Window], group: str, dt: float = DT_S,
-              delays: Array = DELAY_GRID_S, taus: Array = TAU_GRID_S, jerks: Array = JERK_GRID_MPS3,
-              allow_quad: bool | None = None, jerk_gain: float = 0.01, quad_gain: float = 0.05,
-              max_accel_mps2: float = math.inf, centre: bool = True, weighted: bool = True) -> AxisFit:
+def fit_group(
+    windows: Sequence[Window],
+    group: str,
+    dt: float = DT_S,
+    delays: Array = DELAY_GRID_S,
+    taus: Array = TAU_GRID_S,
+    jerks: Array = JERK_GRID_MPS3,
+    allow_quad: bool | None = None,
+    jerk_gain: float = 0.01,
+    quad_gain: float = 0.05,
+    max_accel_mps2: float = math.inf,
+    centre: bool = True,
+    weighted: bool = True,
+) -> AxisFit:
     """Fit one axis group over ``windows``: ``"horizontal"`` (N, E jointly), ``"vertical"`` (D),
     or one axis alone (``"N"``, ``"E"``, ``"D"``). A window counts for the axes in its ``axes``.
     Windows commanding more than ``max_accel_mps2`` on an axis they are fitted on are left out
@@ -488,13 +562,20 @@ def fit_group(windows: Sequence[Window], group: str, dt: float = DT_S,
         if w.fit_from < int(round(delays.max() / dt)):
             raise ValueError("burn-in shorter than the longest delay of the grid")
         for i in axes:
-            if i in w.axes and np.abs(w.u[w.fit_from:w.fit_to, i]).max(initial=0.0) <= max_accel_mps2:
+            if i in w.axes and np.abs(w.u[w.fit_from : w.fit_to, i]).max(initial=0.0) <= max_accel_mps2:
                 per_axis[i] += _axis_sums(w, i, centre, delays, taus, jerks, dt)
     per_axis = {i: S for i, S in per_axis.items() if S.n > 0}
     if not per_axis:
         raise ValueError(f"no {group} data to fit: no window of streamed acceleration setpoints")
-    kw: dict[str, Any] = dict(delays=delays, taus=taus, jerks=jerks, allow_quad=allow_quad,
-                              jerk_gain=jerk_gain, quad_gain=quad_gain, centre=centre)
+    kw: dict[str, Any] = dict(
+        delays=delays,
+        taus=taus,
+        jerks=jerks,
+        allow_quad=allow_quad,
+        jerk_gain=jerk_gain,
+        quad_gain=quad_gain,
+        centre=centre,
+    )
     if len(per_axis) == 1:
         return _fit_sums(next(iter(per_axis.values())), per_axis, group, **kw)
     alone = {i: _fit_sums(S, {i: S}, _LABELS[i], **kw) for i, S in per_axis.items()}
@@ -511,8 +592,18 @@ def fit_group(windows: Sequence[Window], group: str, dt: float = DT_S,
 _LABELS = {0: "N", 1: "E", 2: "D"}
 
 
-def _fit_sums(S: _Sums, per_axis: dict[int, _Sums], group: str, delays: Array, taus: Array, jerks: Array,
-              allow_quad: bool, jerk_gain: float, quad_gain: float, centre: bool) -> AxisFit:
+def _fit_sums(
+    S: _Sums,
+    per_axis: dict[int, _Sums],
+    group: str,
+    delays: Array,
+    taus: Array,
+    jerks: Array,
+    allow_quad: bool,
+    jerk_gain: float,
+    quad_gain: float,
+    centre: bool,
+) -> AxisFit:
     """The grid search and model choice on summed statistics ``S``; R² and RMSE per axis from
     ``per_axis`` (unweighted)."""
     base = [] if centre else [2]
@@ -542,8 +633,14 @@ def _fit_sums(S: _Sums, per_axis: dict[int, _Sums], group: str, delays: Array, t
     alts["linear_drag_sse"] = {"sse": cand[3]}
     if allow_quad:
         q = choose(quad)
-        alts["quadratic_drag"] = {"sse": q[3], "drag_per_s": float(q[2][1]), "drag_quad_per_m": float(q[2][2]),
-                                  "delay_s": float(delays[q[0]]), "tau_s": float(col_tau[q[1]]), "gain": float(q[2][0])}
+        alts["quadratic_drag"] = {
+            "sse": q[3],
+            "drag_per_s": float(q[2][1]),
+            "drag_quad_per_m": float(q[2][2]),
+            "delay_s": float(delays[q[0]]),
+            "tau_s": float(col_tau[q[1]]),
+            "gain": float(q[2][0]),
+        }
         if q[2][1] >= 0.0 and q[2][2] > 0.0 and q[3] < cand[3] * (1 - quad_gain):
             cand, zsel = q, quad
     k, c, coef, _ = cand
@@ -558,9 +655,20 @@ def _fit_sums(S: _Sums, per_axis: dict[int, _Sums], group: str, delays: Array, t
         icpt = vals["bias"]
     else:  # the mean of the per-window intercepts: mean(y − gain·x − Σ coef·z)
         icpt = (S.y1 - coef[0] * S.x1[k, c] - sum(coef[j + 1] * S.z1[z] for j, z in enumerate(zsel))) / S.n
-    return AxisFit(group, float(delays[k]), float(col_jerk[c]), float(col_tau[c]), float(coef[0]),
-                   vals.get("drag", 0.0), vals.get("quad", 0.0), float(icpt), r2, rmse,
-                   int(sum(Si.n for Si in per_axis.values())), alts)
+    return AxisFit(
+        group,
+        float(delays[k]),
+        float(col_jerk[c]),
+        float(col_tau[c]),
+        float(coef[0]),
+        vals.get("drag", 0.0),
+        vals.get("quad", 0.0),
+        float(icpt),
+        r2,
+        rmse,
+        int(sum(Si.n for Si in per_axis.values())),
+        alts,
+    )
 
 
 @dataclass
@@ -578,13 +686,20 @@ class PlantFit:
 
     def as_dict(self) -> dict[str, Any]:
         m = self.model
-        model = {k: (list(getattr(m, k)) if isinstance(getattr(m, k), tuple) else getattr(m, k))
-                 for k in ("name", "delay_s", "jerk_mps3", "tau_s", "gain", "drag_per_s", "drag_quad_per_m",
-                           "bias_mps2")}
+        model = {
+            k: (list(getattr(m, k)) if isinstance(getattr(m, k), tuple) else getattr(m, k))
+            for k in ("name", "delay_s", "jerk_mps3", "tau_s", "gain", "drag_per_s", "drag_quad_per_m", "bias_mps2")
+        }
         model["jerk_mps3"] = [None if math.isinf(x) else x for x in m.jerk_mps3]
-        return {"model": model, "fit": {"horizontal": self.horizontal.as_dict(), "vertical": self.vertical.as_dict()},
-                "windows": self.n_windows, "fitted_s": round(self.fitted_s, 2), "series": self.series,
-                "open_loop_s": round(self.open_loop_s, 2), "selection": self.selection}
+        return {
+            "model": model,
+            "fit": {"horizontal": self.horizontal.as_dict(), "vertical": self.vertical.as_dict()},
+            "windows": self.n_windows,
+            "fitted_s": round(self.fitted_s, 2),
+            "series": self.series,
+            "open_loop_s": round(self.open_loop_s, 2),
+            "selection": self.selection,
+        }
 
 
 def _r(x: float, n: int = 4) -> float:
@@ -605,8 +720,14 @@ def to_model(h: AxisFit, z: AxisFit, name: str = "fitted") -> PlantModel:
     )
 
 
-def fit_plant(series: Series | Sequence[Series], name: str = "fitted", max_gap_s: float = 0.5,
-              burn_in_s: float = 0.5, min_fit_s: float = 1.0, **kw: Any) -> PlantFit:
+def fit_plant(
+    series: Series | Sequence[Series],
+    name: str = "fitted",
+    max_gap_s: float = 0.5,
+    burn_in_s: float = 0.5,
+    min_fit_s: float = 1.0,
+    **kw: Any,
+) -> PlantFit:
     """Fit the plant to one or more flights (fitted jointly). ``kw`` goes to :func:`fit_group`."""
     if isinstance(series, Series):
         series = [series]
@@ -620,8 +741,16 @@ def fit_plant(series: Series | Sequence[Series], name: str = "fitted", max_gap_s
         raise ValueError("no window of streamed acceleration setpoints with telemetry to fit")
     h = fit_group(wins, "horizontal", **kw)
     z = fit_group(wins, "vertical", **kw)
-    return PlantFit(h, z, to_model(h, z, name), len(wins), sum((w.fit_to - w.fit_from) * DT_S for w in wins), names,
-                    sum(open_loop_s(w) for w in wins), [s.selection for s in series if s.selection])
+    return PlantFit(
+        h,
+        z,
+        to_model(h, z, name),
+        len(wins),
+        sum((w.fit_to - w.fit_from) * DT_S for w in wins),
+        names,
+        sum(open_loop_s(w) for w in wins),
+        [s.selection for s in series if s.selection],
+    )
 
 
 def open_loop_s(w: Window, hold_s: float = 0.5, level: float = 0.05) -> float:
@@ -629,7 +758,7 @@ def open_loop_s(w: Window, hold_s: float = 0.5, level: float = 0.05) -> float:
     unchanged for at least ``hold_s`` and either non-zero (beyond ``level``) or right after such
     a stretch (a step's return to zero). A closed loop (position hold, formation) moves its
     setpoint at every update and counts nowhere; hovering on zeros does not excite."""
-    u = w.u[w.fit_from:w.fit_to]
+    u = w.u[w.fit_from : w.fit_to]
     if len(u) < 2:
         return 0.0
     change = np.concatenate(([True], np.any(np.abs(np.diff(u, axis=0)) > 1e-9, axis=1)))
@@ -674,8 +803,9 @@ def _read_csv(path: str) -> dict[str, Array]:
 EXCITATION_RUNS = ("step", "saturation")
 
 
-def load_recording(folder: str, run_names: Sequence[str] | None = None,
-                   max_amplitude: float | None = 2.0, pad_s: float = 0.5) -> Series:
+def load_recording(
+    folder: str, run_names: Sequence[str] | None = None, max_amplitude: float | None = 2.0, pad_s: float = 0.5
+) -> Series:
     """A recording folder in the shared layout (``raw/setpoints.csv[.gz]``,
     ``raw/local_position_ned.csv[.gz]``, ``runs.json``). Setpoints there are all type_mask
     0x0C3F.
@@ -715,15 +845,29 @@ def load_recording(folder: str, run_names: Sequence[str] | None = None,
                 active.append((r["t_start"], r["t_end"]))
             axes.append(("NED".index(r["axis"]),) if r.get("axis") in ("N", "E", "D") else (0, 1, 2))
         n_open = sum(r["name"] in EXCITATION_RUNS for r in chosen)
-        selection = (f"{len(chosen)} of {len(runs)} runs ({', '.join(sorted({r['name'] for r in chosen}))}"
-                     + (f"; amplitude ≤ {max_amplitude:g} m/s², {len(picked) - len(chosen)} larger left out"
-                        if len(picked) > len(chosen) else "")
-                     + f"), {n_open} of them open-loop excitation")
+        selection = (
+            f"{len(chosen)} of {len(runs)} runs ({', '.join(sorted({r['name'] for r in chosen}))}"
+            + (
+                f"; amplitude ≤ {max_amplitude:g} m/s², {len(picked) - len(chosen)} larger left out"
+                if len(picked) > len(chosen)
+                else ""
+            )
+            + f"), {n_open} of them open-loop excitation"
+        )
     mask = sp.get("type_mask")
-    return Series(sp["t_s"], np.stack([sp["afx"], sp["afy"], sp["afz"]], 1), lp["t_s"],
-                  np.stack([lp[c] for c in "xyz"], 1), np.stack([lp["v" + c] for c in "xyz"], 1),
-                  lp.get("t_vehicle_s"), None if mask is None else accel_used(mask), active,
-                  os.path.basename(os.path.normpath(folder)), selection, axes)
+    return Series(
+        sp["t_s"],
+        np.stack([sp["afx"], sp["afy"], sp["afz"]], 1),
+        lp["t_s"],
+        np.stack([lp[c] for c in "xyz"], 1),
+        np.stack([lp["v" + c] for c in "xyz"], 1),
+        lp.get("t_vehicle_s"),
+        None if mask is None else accel_used(mask),
+        active,
+        os.path.basename(os.path.normpath(folder)),
+        selection,
+        axes,
+    )
 
 
 def load_tlog(path: str, sysid: int | None = None) -> Series:
@@ -778,8 +922,19 @@ def load_tlog(path: str, sysid: int | None = None) -> Series:
     active = intervals(hb[vid]) if vid in hb else None
     if vid in ext:
         air = intervals(ext[vid])
-        active = air if active is None else [(max(a0, b0), min(a1, b1)) for a0, a1 in active for b0, b1 in air
-                                             if max(a0, b0) < min(a1, b1)]
-    return Series(S[:, 0], S[:, 4:7], L[:, 0], L[:, 2:5], L[:, 5:8], L[:, 1],
-                  accel_used(S[:, 2].astype(np.int64), S[:, 3].astype(np.int64)), active,
-                  os.path.basename(path))
+        active = (
+            air
+            if active is None
+            else [(max(a0, b0), min(a1, b1)) for a0, a1 in active for b0, b1 in air if max(a0, b0) < min(a1, b1)]
+        )
+    return Series(
+        S[:, 0],
+        S[:, 4:7],
+        L[:, 0],
+        L[:, 2:5],
+        L[:, 5:8],
+        L[:, 1],
+        accel_used(S[:, 2].astype(np.int64), S[:, 3].astype(np.int64)),
+        active,
+        os.path.basename(path),
+    )

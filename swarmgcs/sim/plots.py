@@ -30,15 +30,28 @@ def plot_flight_3d(tr: Trajectory, world: World, path: Path) -> None:
     fig = plt.figure(figsize=(10, 7))
     ax = fig.add_subplot(projection="3d")
     verts = world.tunnel.mesh_vertices()
-    ax.plot_wireframe(verts[..., 0], verts[..., 1], verts[..., 2], rstride=4, cstride=3,
-                      color="0.6", linewidth=0.4, alpha=0.5)
+    ax.plot_wireframe(
+        verts[..., 0], verts[..., 1], verts[..., 2], rstride=4, cstride=3, color="0.6", linewidth=0.4, alpha=0.5
+    )
     u, v = np.mgrid[0 : 2 * np.pi : 12j, 0 : np.pi : 7j]
-    for c, r in zip(world.obstacles.centres_m, world.obstacles.radii_m):
-        ax.plot_surface(c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v),
-                        c[2] + r * np.cos(v), color="tab:red", alpha=0.8, linewidth=0)
+    for c, r in zip(world.obstacles.centres_m, world.obstacles.radii_m, strict=True):
+        ax.plot_surface(
+            c[0] + r * np.cos(u) * np.sin(v),
+            c[1] + r * np.sin(u) * np.sin(v),
+            c[2] + r * np.cos(v),
+            color="tab:red",
+            alpha=0.8,
+            linewidth=0,
+        )
     for i, vid in enumerate(tr.ids):
         style = dict(linewidth=2.2) if i == tr.leader_index else dict(linewidth=1.2)
-        ax.plot(tr.p[:, i, 0], tr.p[:, i, 1], tr.p[:, i, 2], label=f"UAV {vid}" + (" (leader)" if i == tr.leader_index else ""), **style)
+        ax.plot(
+            tr.p[:, i, 0],
+            tr.p[:, i, 1],
+            tr.p[:, i, 2],
+            label=f"UAV {vid}" + (" (leader)" if i == tr.leader_index else ""),
+            **style,
+        )
     ax.set_xlabel("x along tunnel (m)")
     ax.set_ylabel("y left (m)")
     ax.set_zlabel("z up (m)")
@@ -56,7 +69,7 @@ def plot_formation_error(tr: Trajectory, path: Path) -> None:
     followers = [i for i in range(len(tr.ids)) if i != tr.leader_index]
     fig, axes = plt.subplots(len(followers), 1, figsize=(9, 2.2 * len(followers)), sharex=True, squeeze=False)
     err = np.linalg.norm(tr.p_d - tr.p, axis=-1)
-    for ax, i in zip(axes[:, 0], followers):
+    for ax, i in zip(axes[:, 0], followers, strict=True):
         ax.plot(tr.t, err[:, i], label="‖e‖ (m)", color="tab:blue", linewidth=1)
         ax.plot(tr.t, tr.threshold[:, i], label="δ final (m)", color="tab:orange", linewidth=1)
         fired = tr.fired[:, i]

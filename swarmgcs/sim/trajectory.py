@@ -46,9 +46,19 @@ class Trajectory:
         self.sent = np.zeros((c, n), dtype=bool)
         self.t_star = np.full((c, n), np.nan)
 
-    def record(self, t: float, p: Array, v: Array, p_d: Array, v_d: Array, held: Array,
-               threshold: Array, fired: NDArray[np.bool_], sent: NDArray[np.bool_],
-               t_star: Array | None = None) -> None:
+    def record(
+        self,
+        t: float,
+        p: Array,
+        v: Array,
+        p_d: Array,
+        v_d: Array,
+        held: Array,
+        threshold: Array,
+        fired: NDArray[np.bool_],
+        sent: NDArray[np.bool_],
+        t_star: Array | None = None,
+    ) -> None:
         k = self.length
         self.t[k] = t
         self.p[k] = p
@@ -63,7 +73,7 @@ class Trajectory:
             self.t_star[k] = t_star
         self.length = k + 1
 
-    def view(self) -> "Trajectory":
+    def view(self) -> Trajectory:
         """A trimmed copy holding only the filled ticks."""
         out = Trajectory(self.ids, self.leader_index, self.length)
         out.length = self.length
@@ -75,9 +85,18 @@ class Trajectory:
         """Write ``trajectory.npz`` (numpy) and ``trajectory.csv`` (one row a tick, for pandas)."""
         tr = self.view()
         np.savez_compressed(
-            folder / "trajectory.npz", ids=np.array(self.ids), leader_index=self.leader_index,
-            t=tr.t, p=tr.p, v=tr.v, p_d=tr.p_d, v_d=tr.v_d, held=tr.held,
-            threshold=tr.threshold, fired=tr.fired, sent=tr.sent,
+            folder / "trajectory.npz",
+            ids=np.array(self.ids),
+            leader_index=self.leader_index,
+            t=tr.t,
+            p=tr.p,
+            v=tr.v,
+            p_d=tr.p_d,
+            v_d=tr.v_d,
+            held=tr.held,
+            threshold=tr.threshold,
+            fired=tr.fired,
+            sent=tr.sent,
         )
         cols = ["t_s"]
         blocks = [tr.t[:, None]]
@@ -87,5 +106,6 @@ class Trajectory:
                 blocks.append(arr[:, i, :])
             cols += [f"uav{vid}_threshold_m", f"uav{vid}_fired", f"uav{vid}_sent"]
             blocks += [tr.threshold[:, i : i + 1], tr.fired[:, i : i + 1], tr.sent[:, i : i + 1]]
-        np.savetxt(folder / "trajectory.csv", np.hstack(blocks), delimiter=",", header=",".join(cols),
-                   comments="", fmt="%.6g")
+        np.savetxt(
+            folder / "trajectory.csv", np.hstack(blocks), delimiter=",", header=",".join(cols), comments="", fmt="%.6g"
+        )

@@ -126,14 +126,14 @@ class NedFrame:
     x_bearing_deg: float
 
     @classmethod
-    def from_geodetic_home(cls, lat_deg: float, lon_deg: float, alt_m: float, origin: GeoOrigin) -> "NedFrame":
+    def from_geodetic_home(cls, lat_deg: float, lon_deg: float, alt_m: float, origin: GeoOrigin) -> NedFrame:
         home = geodetic_to_mission(lat_deg, lon_deg, alt_m, origin)
         return cls(tuple(float(c) for c in home), origin.x_bearing_deg)  # type: ignore[arg-type]
 
     @classmethod
     def from_reference(
         cls, lat_deg: float, lon_deg: float, alt_m: float, ref_ned: ArrayLike, origin: GeoOrigin
-    ) -> "NedFrame":
+    ) -> NedFrame:
         """The frame in which the geodetic point (lat, lon, alt) has LOCAL_NED coordinates ``ref_ned``.
 
         With ``ref_ned = 0`` that point is the EKF origin (GPS_GLOBAL_ORIGIN); HOME_POSITION gives

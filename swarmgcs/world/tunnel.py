@@ -191,7 +191,7 @@ class Tunnel:
         theta = np.linspace(0.0, 2.0 * np.pi, self.mesh_segments, endpoint=False)[None, :]
         return self.surface(t, theta)
 
-    def mesh(self) -> "trimesh.Trimesh":
+    def mesh(self) -> trimesh.Trimesh:
         """Triangulated tunnel surface (open at both ends) as a ``trimesh.Trimesh``."""
         import trimesh
 

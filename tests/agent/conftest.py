@@ -24,7 +24,7 @@ def tolerant(text: str) -> str:
 
 def clear(text: str) -> str:
     """No obstacles (the tests about links, monitoring and shutdown)."""
-    return text[: text.index("  bands:")] + "  bands: []\n" + text[text.index("  radial_fraction_max"):]
+    return text[: text.index("  bands:")] + "  bands: []\n" + text[text.index("  radial_fraction_max") :]
 
 
 @pytest.fixture(scope="session")

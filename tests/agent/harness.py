@@ -24,8 +24,14 @@ class InMemoryAgents:
         self.observer = self.net.observer()
         self.events: list[list[tuple[str, float, dict]]] = [[] for _ in self.ids]
         self.runners = [
-            AgentRunner(mission, self.world, f"mem:px4:{vid}", vid, self.net.endpoint(vid),
-                        lambda k, t, _e=self.events[i], **f: _e.append((k, t, f)))
+            AgentRunner(
+                mission,
+                self.world,
+                f"mem:px4:{vid}",
+                vid,
+                self.net.endpoint(vid),
+                lambda k, t, _e=self.events[i], **f: _e.append((k, t, f)),
+            )
             for i, vid in enumerate(self.ids)
         ]
         self.alive = [True] * len(self.ids)  #: False: that agent was killed (its process is gone)

@@ -8,8 +8,10 @@ from ..conftest import TUNNEL_YAML
 
 
 def test_a_wildcard_or_malformed_zenoh_endpoint_is_a_usage_error_before_anything_starts(tmp_path, capsys):
-    for flag, bad, why in (("--zenoh-listen", "tcp/0.0.0.0:7447", "wildcard"),
-                           ("--zenoh-connect", "127.0.0.1:7447", "PROTO/HOST:PORT")):
+    for flag, bad, why in (
+        ("--zenoh-listen", "tcp/0.0.0.0:7447", "wildcard"),
+        ("--zenoh-connect", "127.0.0.1:7447", "PROTO/HOST:PORT"),
+    ):
         out = tmp_path / flag.strip("-")
         assert main(["fly", str(TUNNEL_YAML), flag, bad, "--out", str(out), "--quiet"]) == 2
         err = capsys.readouterr().err.strip().splitlines()

@@ -66,7 +66,8 @@ def test_replan_after_leader_loss_keeps_every_slot_and_starts_at_the_new_leader(
     np.testing.assert_allclose(new.goal_m[[0, 1, 3, 4]], plan.goal_m[[0, 1, 3, 4]], atol=0.2)
     np.testing.assert_allclose(new.end_m, plan.goal_m[0], atol=0.2)
     assert heading_from_tangent(new.path.at(new.path.length_m)[1]) == pytest.approx(
-        heading_from_tangent(plan.path.at(plan.path.length_m)[1]), abs=0.05)
+        heading_from_tangent(plan.path.at(plan.path.length_m)[1]), abs=0.05
+    )
 
 
 def test_replan_after_a_follower_loss_changes_only_the_followers(plan):

@@ -50,16 +50,31 @@ def test_monitor_sees_every_agent_and_its_stop_lands_them(clear_tolerant_yaml, t
     swarm = LocalSwarm(clear_tolerant_yaml, IDS, 2.0, _offset(), tmp_path)
     mon_out = tmp_path / "monitor"
     mon = subprocess.Popen(
-        [sys.executable, "-m", "swarmgcs", "fly", str(clear_tolerant_yaml), "--monitor", "--out", str(mon_out),
-         "--zenoh-listen", f"tcp/127.0.0.1:{free_port()}", *[a for e in swarm.endpoints() for a in ("--zenoh-connect", e)]],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+        [
+            sys.executable,
+            "-m",
+            "swarmgcs",
+            "fly",
+            str(clear_tolerant_yaml),
+            "--monitor",
+            "--out",
+            str(mon_out),
+            "--zenoh-listen",
+            f"tcp/127.0.0.1:{free_port()}",
+            *[a for e in swarm.endpoints() for a in ("--zenoh-connect", e)],
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
     try:
         deadline = time.monotonic() + 150
         seen = {}
         while time.monotonic() < deadline:  # every vehicle airborne at its staging altitude, on the bus
             log = mon_out / "monitor.jsonl"
             lines = log.read_text().splitlines() if log.exists() else []
-            status = [json.loads(l) for l in lines if '"kind": "status"' in l]
+            status = [json.loads(ln) for ln in lines if '"kind": "status"' in ln]
             if status:
                 seen = status[-1]["vehicles"]
                 if len(seen) == 5 and all(v["p_m"][2] > 15.0 and v["age_wall_s"] < 1.0 for v in seen.values()):

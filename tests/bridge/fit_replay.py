@@ -58,7 +58,7 @@ def fly(model: PlantModel, runs) -> list[np.ndarray]:
     u = np.zeros((n, len(runs), 3))
     for j, (_, g, uj, _) in enumerate(runs):
         u[: len(g), j] = uj * FLIP
-        u[len(g):, j] = uj[-1] * FLIP
+        u[len(g) :, j] = uj[-1] * FLIP
     v0 = np.array([r[3][0] for r in runs]) * FLIP
     s = plant_init(np.zeros_like(v0), v0, model, STEP_S, u0=u[0])
     vs = np.empty_like(u)
@@ -69,7 +69,9 @@ def fly(model: PlantModel, runs) -> list[np.ndarray]:
 
 
 def rms(model, runs, axis) -> np.ndarray:
-    return np.array([np.sqrt(np.mean((ve[:, axis] - r[3][:, axis]) ** 2)) for ve, r in zip(fly(model, runs), runs, strict=True)])
+    return np.array(
+        [np.sqrt(np.mean((ve[:, axis] - r[3][:, axis]) ** 2)) for ve, r in zip(fly(model, runs), runs, strict=True)]
+    )
 
 
 def limit(v: np.ndarray, axis: int) -> float:
@@ -82,14 +84,24 @@ def vertical() -> None:
     lims = np.array([limit(r[3], 2) for r in runs])
     # PSC_JERK_Z 5 m/s³ and WPNAV_SPEED_UP / _DN 2.5 / 1.5 m/s (defaults, meta.json), fixed; the
     # horizontal axes stay as fitted (the D steps do not move them).
-    base = replace(ARDUPILOT_GUIDED, tilt_max_deg=90.0, jerk_mps3=(5.0, 5.0, 5.0),
-                   jerk_overspeed_up_mps=2.5, jerk_overspeed_down_mps=1.5, drag_per_s=(0.0, 0.0, 0.0))
+    base = replace(
+        ARDUPILOT_GUIDED,
+        tilt_max_deg=90.0,
+        jerk_mps3=(5.0, 5.0, 5.0),
+        jerk_overspeed_up_mps=2.5,
+        jerk_overspeed_down_mps=1.5,
+        drag_per_s=(0.0, 0.0, 0.0),
+    )
 
     def model(x) -> PlantModel:
         d, wn, z, g = x
-        return replace(base, delay_s=(0.08, 0.08, min(max(round(d, 2), 0.0), 0.3)),
-                       wn_rad_s=(0.0, 0.0, max(wn, 1.0)), zeta=(1.0, 1.0, min(max(z, 0.1), 2.0)),
-                       gain=(1.01, 1.01, g))
+        return replace(
+            base,
+            delay_s=(0.08, 0.08, min(max(round(d, 2), 0.0), 0.3)),
+            wn_rad_s=(0.0, 0.0, max(wn, 1.0)),
+            zeta=(1.0, 1.0, min(max(z, 0.1), 2.0)),
+            gain=(1.01, 1.01, g),
+        )
 
     def cost(x) -> float:
         return float(np.sum((rms(model(x), runs, 2) / lims) ** 2))
@@ -103,19 +115,25 @@ def vertical() -> None:
             best = r
     m = model(best.x)
     wn, z = m.wn_rad_s[2], m.zeta[2]
-    print(f"best: delay {m.delay_s[2]} wn {wn:.2f} zeta {z:.3f} gain {m.gain[2]:.3f}; overshoot "
-          f"{np.exp(-z * np.pi / np.sqrt(1 - z * z)) if z < 1 else 0.0:.3f}, equivalent lag 2ζ/ωn {2 * z / wn:.3f} s")
+    print(
+        f"best: delay {m.delay_s[2]} wn {wn:.2f} zeta {z:.3f} gain {m.gain[2]:.3f}; overshoot "
+        f"{np.exp(-z * np.pi / np.sqrt(1 - z * z)) if z < 1 else 0.0:.3f}, equivalent lag 2ζ/ωn {2 * z / wn:.3f} s"
+    )
     for (tag, _, _, _), e, lim in zip(runs, rms(m, runs, 2), lims, strict=True):
         print(f"  {tag:58s} rms {e:.3f}  limit {lim:.3f}  ratio {e / lim:.2f}")
 
 
 def hidden() -> None:
-    runs = runs_of("arducopter-4.7-dev", lambda t: t.startswith("cruise") or t.startswith("step N 4")
-                   or t.startswith("saturation"))
+    runs = runs_of(
+        "arducopter-4.7-dev", lambda t: t.startswith("cruise") or t.startswith("step N 4") or t.startswith("saturation")
+    )
     print("plant_models:", np.round(rms(ARDUPILOT_GUIDED, runs, 0), 3), [r[0] for r in runs])
     for k in (0.5, 0.8, 1.0, 1.2, 1.5):
-        m = replace(ARDUPILOT_GUIDED, hidden_drag_per_s=(0.237 * k, 0.237 * k, 0.0),
-                    hidden_drag_quad_per_m=(0.0333 * k, 0.0333 * k, 0.0))
+        m = replace(
+            ARDUPILOT_GUIDED,
+            hidden_drag_per_s=(0.237 * k, 0.237 * k, 0.0),
+            hidden_drag_quad_per_m=(0.0333 * k, 0.0333 * k, 0.0),
+        )
         print(f"hidden × {k}:", np.round(rms(m, runs, 0), 3))
 
 

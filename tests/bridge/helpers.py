@@ -85,9 +85,7 @@ class Driver:
         vel=(0.0, 0.0, 0.0),
     ) -> list:
         return self.send(
-            M.MAVLink_set_position_target_local_ned_message(
-                0, sysid, 1, frame, mask, *pos, *vel, *ned, 0.0, 0.0
-            ),
+            M.MAVLink_set_position_target_local_ned_message(0, sysid, 1, frame, mask, *pos, *vel, *ned, 0.0, 0.0),
             sysid,
         )
 
@@ -101,9 +99,7 @@ class Driver:
         sysid: int = 1,
     ) -> list:
         return self.send(
-            M.MAVLink_set_position_target_local_ned_message(
-                0, sysid, 1, frame, mask, *pos, *vel, *acc, 0.0, 0.0
-            ),
+            M.MAVLink_set_position_target_local_ned_message(0, sysid, 1, frame, mask, *pos, *vel, *acc, 0.0, 0.0),
             sysid,
         )
 

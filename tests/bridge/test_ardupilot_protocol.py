@@ -46,9 +46,7 @@ def test_only_heartbeat_until_streams_requested():
 
 
 def test_waits_for_a_tcp_client_before_it_starts():
-    cfg = BridgeConfig(
-        count=1, personality="ardupilot", timing=TimingConfig(ekf_origin_delay_s=5.0)
-    )
+    cfg = BridgeConfig(count=1, personality="ardupilot", timing=TimingConfig(ekf_origin_delay_s=5.0))
     from sitl_bridge.sim import SwarmSim
 
     sim = SwarmSim(cfg)
@@ -193,13 +191,7 @@ def test_sysid_param_name_by_version_and_c_cast(version, name):
 
 
 def test_land_descends_and_disarms_after_touchdown_delay():
-    d = Driver(
-        ap_cfg(
-            timing=TimingConfig(
-                ekf_origin_delay_s=0.0, wait_for_client=False, land_disarm_delay_s=2.0
-            )
-        )
-    )
+    d = Driver(ap_cfg(timing=TimingConfig(ekf_origin_delay_s=0.0, wait_for_client=False, land_disarm_delay_s=2.0)))
     guided_airborne(d, alt_m=3.0)
     ap = d.vehicle()
     assert d.command(M.MAV_CMD_NAV_LAND).result == 0

@@ -31,9 +31,7 @@ def _count(m, mtype: str, wall_s: float) -> list:
 
 @pytest.mark.network
 def test_speedup_advances_sim_time_k_times_wall_in_whole_steps():
-    cfg = BridgeConfig(
-        count=2, personality="px4", speedup=8.0, ports=free_port_plan(), telemetry_rate_hz=10.0
-    )
+    cfg = BridgeConfig(count=2, personality="px4", speedup=8.0, ports=free_port_plan(), telemetry_rate_hz=10.0)
     with Bridge(cfg) as bridge:
         m = mavutil.mavlink_connection(bridge.urls()[0], source_system=255)
         try:

@@ -25,7 +25,6 @@ pytestmark = pytest.mark.network
 SPEEDUP = 4.0
 
 
-
 def _plant_speed(model, seconds: float) -> float:
     """North speed a plant reaches from rest under 1 m/s² north for ``seconds``."""
     import numpy as np
@@ -36,6 +35,7 @@ def _plant_speed(model, seconds: float) -> float:
     for _ in range(int(round(seconds / 0.01))):
         s, _ = plant_step(s, model, np.array([[1.0, 0.0, 0.0]]), 0.01)
     return float(s.v[0, 0])
+
 
 async def _wait_for(pred, timeout_wall_s: float, period_s: float = 0.05) -> bool:
     t0 = time.monotonic()
@@ -105,9 +105,7 @@ async def _fly(personality: Personality) -> None:
             await asyncio.sleep(0.5)
             x0, v0 = ap.position_m[0], ap.velocity_m[0]
             t0 = bridge.now_s
-            await offboard.set_acceleration_ned(
-                AccelerationNed(1.0, 0.0, 0.0)
-            )  # north = mission +x
+            await offboard.set_acceleration_ned(AccelerationNed(1.0, 0.0, 0.0))  # north = mission +x
             await asyncio.sleep(1.5)
             dt = bridge.now_s - t0
             await offboard.set_acceleration_ned(AccelerationNed(0.0, 0.0, 0.0))

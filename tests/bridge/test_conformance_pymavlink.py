@@ -24,9 +24,7 @@ SPEEDUP = 5.0
 
 
 def _connect(url: str, sysid: int) -> mavutil.mavfile:
-    m = mavutil.mavlink_connection(
-        url, source_system=255, source_component=190, dialect="ardupilotmega"
-    )
+    m = mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="ardupilotmega")
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline:
         hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=1)
@@ -61,12 +59,8 @@ def _latest(m, mtype: str, wall_s: float = 0.3):
 def _stream_accel(m, sysid: int, ned: tuple[float, float, float], wall_s: float) -> None:
     t0 = time.monotonic()
     while time.monotonic() - t0 < wall_s:
-        m.mav.set_position_target_local_ned_send(
-            0, sysid, 1, 1, ACCEL_ONLY, 0, 0, 0, 0, 0, 0, *ned, 0, 0
-        )
-        m.mav.heartbeat_send(
-            mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
-        )
+        m.mav.set_position_target_local_ned_send(0, sysid, 1, 1, ACCEL_ONLY, 0, 0, 0, 0, 0, 0, *ned, 0, 0)
+        m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         time.sleep(0.02)
 
 
@@ -107,13 +101,9 @@ def test_pymavlink_px4_swarm_each_vehicle_on_its_own_port():
 def test_pymavlink_px4_gcs_link_on_14550_carries_all_vehicles():
     ports = free_port_plan()
     gcs_port = ports.px4(0)[1][1]
-    gcs = mavutil.mavlink_connection(
-        f"udpin:127.0.0.1:{gcs_port}", source_system=255, dialect="ardupilotmega"
-    )
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255, dialect="ardupilotmega")
     try:
-        cfg = BridgeConfig(
-            count=2, personality="px4", speedup=SPEEDUP, ports=ports, homes_m=((0, 0, 0), (0, 5, 0))
-        )
+        cfg = BridgeConfig(count=2, personality="px4", speedup=SPEEDUP, ports=ports, homes_m=((0, 0, 0), (0, 5, 0)))
         with Bridge(cfg):
             seen = set()
             deadline = time.monotonic() + 5

@@ -47,13 +47,9 @@ def test_local_and_global_positions_follow_each_vehicles_home_and_the_bearing():
     assert gpi.relative_alt == pytest.approx(4000, abs=60)
     homes_reported = []
     for sysid in (1, 2):
-        msgs = d.send(
-            M.MAVLink_command_long_message(sysid, 1, 512, 0, 242, 0, 0, 0, 0, 0, 0), sysid=sysid
-        )
+        msgs = d.send(M.MAVLink_command_long_message(sysid, 1, 512, 0, 242, 0, 0, 0, 0, 0, 0), sysid=sysid)
         h = d.last("HOME_POSITION", msgs)
-        homes_reported.append(
-            geodetic_to_mission(h.latitude / 1e7, h.longitude / 1e7, h.altitude / 1000.0, ORIGIN)
-        )
+        homes_reported.append(geodetic_to_mission(h.latitude / 1e7, h.longitude / 1e7, h.altitude / 1000.0, ORIGIN))
     assert homes_reported[0] == pytest.approx(homes[0], abs=0.02)
     assert homes_reported[1] == pytest.approx(homes[1], abs=0.02)
 
@@ -78,9 +74,7 @@ def test_ardupilot_velocity_target_times_out_and_brakes():
     assert ap.velocity_m[0] == pytest.approx(3.0, abs=0.05)
     last = ap.last_setpoint_s
     d.run(3.0 + 4.0)
-    assert [t for t, w in ap.events if w == "guid_timeout"] == [
-        pytest.approx(last + 3.0 + 0.01, abs=0.011)
-    ]
+    assert [t for t, w in ap.events if w == "guid_timeout"] == [pytest.approx(last + 3.0 + 0.01, abs=0.011)]
     assert math.hypot(*ap.velocity_m) < 0.05 and ap.mode_name == "GUIDED"
 
 
@@ -122,15 +116,9 @@ def test_ardupilot_takeoff_command_int_frames():
     d = Driver(ap_cfg())
     d.command(176, 1, 4)
     d.command(400, 1)
-    amsl = d.send(
-        M.MAVLink_command_int_message(1, 1, M.MAV_FRAME_GLOBAL, 22, 0, 0, 0, 0, 0, 0, 0, 0, 500.0)
-    )
+    amsl = d.send(M.MAVLink_command_int_message(1, 1, M.MAV_FRAME_GLOBAL, 22, 0, 0, 0, 0, 0, 0, 0, 0, 500.0))
     assert d.last("COMMAND_ACK", amsl).result == M.MAV_RESULT_DENIED
-    rel = d.send(
-        M.MAVLink_command_int_message(
-            1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, 22, 0, 0, 0, 0, 0, 0, 0, 0, 3.0
-        )
-    )
+    rel = d.send(M.MAVLink_command_int_message(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, 22, 0, 0, 0, 0, 0, 0, 0, 0, 3.0))
     assert d.last("COMMAND_ACK", rel).result == 0
     d.run(6.0)
     assert d.vehicle().position_m[2] == pytest.approx(3.0, abs=0.1)
@@ -151,9 +139,7 @@ def test_px4_ignores_request_data_stream_and_set_mode_is_acked():
     before = len(d.vehicle().links[0].streams)
     d.send(M.MAVLink_request_data_stream_message(1, 1, M.MAV_DATA_STREAM_ALL, 0, 0))
     assert len(d.vehicle().links[0].streams) == before
-    msgs = d.send(
-        M.MAVLink_set_mode_message(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4 << 16 | 6 << 24)
-    )
+    msgs = d.send(M.MAVLink_set_mode_message(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4 << 16 | 6 << 24))
     assert d.last("COMMAND_ACK", msgs).result == 0 and d.vehicle().mode_name == "AUTO.LAND"
 
 

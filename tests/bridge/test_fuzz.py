@@ -118,9 +118,7 @@ def test_fuzz_sans_io_vehicle_keeps_flying(cfg):
 
 @pytest.mark.network
 def test_fuzz_over_the_px4_udp_port():
-    cfg = BridgeConfig(
-        count=1, personality="px4", speedup=5.0, ports=free_port_plan(), telemetry_rate_hz=10.0
-    )
+    cfg = BridgeConfig(count=1, personality="px4", speedup=5.0, ports=free_port_plan(), telemetry_rate_hz=10.0)
     rng = random.Random(99)
     corpus = _corpus(rng)
     (local, _remote), _ = cfg.ports.px4(0)

@@ -82,9 +82,7 @@ def test_statustext_only_on_links_with_a_gcs_heartbeat():
     d.command(CMD_SET_MODE, 1, 4, 6)  # AUTO.LAND: emits a mode STATUSTEXT
     assert d.texts() == []
     d.heartbeat(link=0)
-    out = d.sim.receive(
-        0, M.MAVLink_command_long_message(1, 1, CMD_SET_MODE, 0, 1, 4, 3, 0, 0, 0, 0).pack(d.gcs), 0
-    )
+    out = d.sim.receive(0, M.MAVLink_command_long_message(1, 1, CMD_SET_MODE, 0, 1, 4, 3, 0, 0, 0, 0).pack(d.gcs), 0)
     links_with_text = {link for _, link, data in out if b"Mode" in data}
     assert links_with_text == {0}
 
@@ -107,10 +105,7 @@ def test_integer_params_are_bytewise_and_settable():
 def test_takeoff_nan_uses_mis_takeoff_alt_then_loiters():
     d = Driver(px4_cfg())
     assert d.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
-    assert (
-        d.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan).result
-        == 0
-    )
+    assert d.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan).result == 0
     d.run(6.0)
     ap = d.vehicle()
     assert ap.position_m[2] == pytest.approx(2.5, abs=0.15)
@@ -270,9 +265,7 @@ def test_command_for_other_system_ignored_and_command_int_works():
     d = Driver(px4_cfg(count=2, homes_m=((0, 0, 0), (0, 3, 0))))
     msgs = d.send(M.MAVLink_command_long_message(2, 1, 400, 0, 1, 21196, 0, 0, 0, 0, 0), sysid=1)
     assert d.last("COMMAND_ACK", msgs) is None and not d.vehicle(1).armed
-    msgs = d.send(
-        M.MAVLink_command_int_message(2, 1, 0, 400, 0, 0, 1, 21196, 0, 0, 0, 0, 0), sysid=2
-    )
+    msgs = d.send(M.MAVLink_command_int_message(2, 1, 0, 400, 0, 0, 1, 21196, 0, 0, 0, 0, 0), sysid=2)
     assert d.last("COMMAND_ACK", msgs).result == 0 and d.vehicle(2).armed
 
 

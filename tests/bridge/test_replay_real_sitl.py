@@ -57,12 +57,18 @@ FLOOR_MPS = {"px4": 0.30, "ardupilot": 0.08}
 #: (82 of 84) is within the common tolerance, ArduPilot's vertical steps, GUIDED's 6 m/s cruise
 #: and PX4's 1.2 s offboard-loss failsafe included (docs/decisions.md, issue 11).
 KNOWN: dict[tuple[str, str], tuple[float, str]] = {
-    ("px4-sih-1.16", "step E 0.5 #1"): (0.40, "RMS 0.355 m/s: 0.5 m/s² on E is barely above SIH's "
-                                        "E-axis wander (R² 0.14–0.39 in the fit); the commanded "
-                                        "part matches"),
-    ("px4-sih-1.16", "step D 4 #0"): (0.60, "RMS 0.557 m/s: SIH ran at 0.85× the wall clock in "
-                                      "this run; the 1 s-bin clock map leaves timing errors at "
-                                      "4 m/s² (repeat #1 of the same step is within tolerance)"),
+    ("px4-sih-1.16", "step E 0.5 #1"): (
+        0.40,
+        "RMS 0.355 m/s: 0.5 m/s² on E is barely above SIH's "
+        "E-axis wander (R² 0.14–0.39 in the fit); the commanded "
+        "part matches",
+    ),
+    ("px4-sih-1.16", "step D 4 #0"): (
+        0.60,
+        "RMS 0.557 m/s: SIH ran at 0.85× the wall clock in "
+        "this run; the 1 s-bin clock map leaves timing errors at "
+        "4 m/s² (repeat #1 of the same step is within tolerance)",
+    ),
 }
 
 STEP_S = 0.01
@@ -123,7 +129,10 @@ def manoeuvres(folder: str):
 def _airborne_sim(personality: str, guid_options: int | None, v_ned, u_ned) -> SwarmSim:
     params = (("GUID_OPTIONS", float(guid_options)),) if guid_options is not None else ()
     cfg = BridgeConfig(
-        count=1, personality=personality, telemetry_rate_hz=1.0, params=params,
+        count=1,
+        personality=personality,
+        telemetry_rate_hz=1.0,
+        params=params,
         timing=TimingConfig(ekf_origin_delay_s=0.0, wait_for_client=False),
         dynamics=DynamicsConfig(),
     )
@@ -169,13 +178,29 @@ def replay(folder: str, run: dict) -> tuple[float, float, np.ndarray, np.ndarray
         while j < len(sp_t) and sp_t[j] <= t + 1e-9:
             u = sp_u[j]
             msg = M.MAVLink_set_position_target_local_ned_message(
-                int((t + offset) * 1000), 1, 1, M.MAV_FRAME_LOCAL_NED, ACCEL_ONLY,
-                0, 0, 0, 0, 0, 0, float(u[0]), float(u[1]), float(u[2]), 0, 0)
+                int((t + offset) * 1000),
+                1,
+                1,
+                M.MAV_FRAME_LOCAL_NED,
+                ACCEL_ONLY,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                float(u[0]),
+                float(u[1]),
+                float(u[2]),
+                0,
+                0,
+            )
             sim.receive(0, msg.pack(gcs), 0)
             j += 1
         if k % 100 == 0:  # the GCS heartbeat at 1 Hz, as in the recording
-            sim.receive(0, M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID,
-                                                       0, 0, 0, 3).pack(gcs), 0)
+            sim.receive(
+                0, M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3).pack(gcs), 0
+            )
         # One physics step of this vehicle (SwarmSim.step without the telemetry nobody reads).
         ap.control(sim.now_s)
         impact = f.step(STEP_S)

@@ -41,9 +41,7 @@ def test_signing_drops_unsigned_bad_and_replayed(cfg):
     assert d.last("COMMAND_ACK", msgs) is None and not ap.armed
     assert ap.counters.bad_signature == 1
     # Unsigned setpoint: dropped.
-    sp = M.MAVLink_set_position_target_local_ned_message(
-        0, 1, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, 0, 0, -1, 0, 0
-    )
+    sp = M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, 0, 0, -1, 0, 0)
     d.send(sp)
     assert ap.setpoint is None and ap.counters.unsigned_rejected == 2
     # Properly signed: accepted; replies are signed.
@@ -52,9 +50,7 @@ def test_signing_drops_unsigned_bad_and_replayed(cfg):
     msgs = d.send_raw(data)
     ack = d.last("COMMAND_ACK", msgs)
     assert ack is not None and ack.result == 0 and ap.armed
-    out = d.sim.receive(
-        0, M.MAVLink_command_long_message(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0).pack(good), 0
-    )
+    out = d.sim.receive(0, M.MAVLink_command_long_message(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0).pack(good), 0)
     assert out and all(b[2] & M.MAVLINK_IFLAG_SIGNED for _, _, b in out)
     assert not ap.armed
     # Replay of the earlier (validly signed) arm command: rejected.

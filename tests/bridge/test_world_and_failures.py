@@ -23,9 +23,7 @@ TICK = 0.01
 
 def _fly_to(d: Driver, sysid: int, ned, seconds: float, stop=None) -> None:
     sp = lambda: d.send(  # noqa: E731
-        M.MAVLink_set_position_target_local_ned_message(
-            0, sysid, 1, 1, POS_ONLY, *ned, 0, 0, 0, 0, 0, 0, 0, 0
-        ),
+        M.MAVLink_set_position_target_local_ned_message(0, sysid, 1, 1, POS_ONLY, *ned, 0, 0, 0, 0, 0, 0, 0, 0),
         sysid,
     )
     for _ in range(int(seconds / 0.5)):
@@ -141,9 +139,7 @@ def test_hitting_the_ground_hard_crashes_but_landing_does_not():
     d.run(
         3.0,
         every=lambda: d.send(
-            M.MAVLink_set_position_target_local_ned_message(
-                0, 1, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, 0, 0, 8.0, 0, 0
-            )
+            M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, 0, 0, 8.0, 0, 0)
         ),
     )  # 8 m/s² down, no flare (PX4 SIH drag 1 /s caps the sink at a/drag: 3 m/s² stops at 3 m/s)
     assert ap.crashed and ap.crash_reason.startswith("the ground at")

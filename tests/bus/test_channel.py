@@ -35,9 +35,7 @@ def fly(net, ticks, p=CROSS, t0=0.0):
 
 def test_measured_loss_at_15_percent_is_within_12_to_18_percent():
     # 5 vehicles × 4 links × 400 ticks = 8000 link samples: σ of the rate ≈ 0.4 %, the band is ±7.5σ.
-    net = InMemoryNetwork(
-        "tunnel", IDS, loss=0.15, delay=DelayModel(), rng=np.random.default_rng(2026)
-    )
+    net = InMemoryNetwork("tunnel", IDS, loss=0.15, delay=DelayModel(), rng=np.random.default_rng(2026))
     fly(net, 400)
     offered = sum(net.endpoint(i).channel_counts.offered for i in IDS)
     lost = sum(net.endpoint(i).channel_counts.lost for i in IDS)
@@ -57,9 +55,7 @@ def test_the_loss_rate_follows_the_configured_value():
 
 def test_delays_follow_the_basic_model():
     dm = DelayModel(base_s=0.01, distance_s=0.01, jitter_s=0.005, range_m=20.0)
-    net = InMemoryNetwork(
-        "tunnel", IDS, loss=0.0, delay=dm, rng=np.random.default_rng(5), record_delays=True
-    )
+    net = InMemoryNetwork("tunnel", IDS, loss=0.0, delay=dm, rng=np.random.default_rng(5), record_delays=True)
     fly(net, 300)
     rec = np.array([d for i in IDS for d in net.endpoint(i).inbox.delays])
     d_ij, tau = rec[:, 2], rec[:, 3]
@@ -71,9 +67,7 @@ def test_delays_follow_the_basic_model():
     counts = np.histogram(xi, bins=10, range=(0, 1))[0]
     assert counts.min() > 500 and counts.max() < 700
     # Longer links are slower: the 16 m opposite arms against the 8 m links to the leader.
-    assert tau[np.isclose(d_ij, 16.0)].mean() - tau[np.isclose(d_ij, 8.0)].mean() == pytest.approx(
-        0.004, abs=5e-4
-    )
+    assert tau[np.isclose(d_ij, 16.0)].mean() - tau[np.isclose(d_ij, 8.0)].mean() == pytest.approx(0.004, abs=5e-4)
 
 
 def test_a_sample_reaches_the_table_after_its_delay_and_no_sooner():
@@ -104,15 +98,11 @@ def test_enhanced_delay_adds_the_wall_multipath_term():
         osc_per_m=0.25,
     )
     # d = 1 m: sin(2π·0.25·1) = 1; d_wall = 2 m: exp(−1) → +0.005·0.3679
-    assert float(dm.delay_s(1.0, 0.5, 2.0)) == pytest.approx(
-        0.01 + 0.0005 + 0.0025 + 0.005 * np.exp(-1.0)
-    )
+    assert float(dm.delay_s(1.0, 0.5, 2.0)) == pytest.approx(0.01 + 0.0005 + 0.0025 + 0.005 * np.exp(-1.0))
     # d = 3 m: sin = −1, at the wall (d_wall = 0): −0.005, still ≥ 0
     assert float(dm.delay_s(3.0, 0.0, 0.0)) == pytest.approx(0.01 + 0.0015 - 0.005)
     assert float(DelayModel(enhanced=False).delay_s(1.0, 0.5, 0.0)) == pytest.approx(0.0130)
-    assert float(dm.delay_s(1.0, 0.5, 2.0, relayed=True)) == pytest.approx(
-        float(dm.delay_s(1.0, 0.5, 2.0)) + 0.01
-    )
+    assert float(dm.delay_s(1.0, 0.5, 2.0, relayed=True)) == pytest.approx(float(dm.delay_s(1.0, 0.5, 2.0)) + 0.01)
 
 
 def test_enhanced_model_on_the_bus_uses_the_nearer_wall():
@@ -141,19 +131,14 @@ def test_delay_model_from_the_mission_section():
 
 def test_same_seed_same_tables_and_consensus_other_seed_differs():
     def run(seed):
-        net = InMemoryNetwork(
-            "tunnel", IDS, loss=0.15, delay=DelayModel(), rng=np.random.default_rng(seed)
-        )
+        net = InMemoryNetwork("tunnel", IDS, loss=0.15, delay=DelayModel(), rng=np.random.default_rng(seed))
         return fly(net, 120)
 
     a, b, c = run(11), run(11), run(12)
     assert all(x.same_as(y) for x, y in zip(a, b, strict=True))
     assert not all(x.same_as(y) for x, y in zip(a, c, strict=True))
     v = np.tile([1.5, 0.0, 0.0], (5, 1))
-    f = [
-        formation_consensus_received(CROSS, v, CROSS, *stack_tables(t), np.ones((5, 5)), 1.0, 0.5)
-        for t in (a, b)
-    ]
+    f = [formation_consensus_received(CROSS, v, CROSS, *stack_tables(t), np.ones((5, 5)), 1.0, 0.5) for t in (a, b)]
     np.testing.assert_array_equal(f[0], f[1])
 
 
@@ -186,9 +171,7 @@ def test_topology_gates_who_hears_whom():
 def test_relayed_links_take_one_more_hop_of_delay():
     p = np.array([[0, 0, 0], [25, 0, 0]], float)
     dm = DelayModel(jitter_s=0.0)
-    net = InMemoryNetwork(
-        "tunnel", (1, 2), delay=dm, rng=np.random.default_rng(0), record_delays=True
-    )
+    net = InMemoryNetwork("tunnel", (1, 2), delay=dm, rng=np.random.default_rng(0), record_delays=True)
     net.set_topology(evaluate_topology(p, 20.0, True))
     net.exchange(0.0, p, np.zeros((2, 3)))
     net.exchange(0.02, p, np.zeros((2, 3)))
@@ -211,9 +194,7 @@ def test_lossy_network_without_a_generator_is_refused():
     with pytest.raises(BusError, match="Generator"):
         InMemoryNetwork("tunnel", IDS, loss=0.15)
     with pytest.raises(BusError):
-        InMemoryNetwork("tunnel", IDS).endpoint(1).publish(
-            VehicleState(2, 0, 0.0, (0, 0, 0), (0, 0, 0))
-        )
+        InMemoryNetwork("tunnel", IDS).endpoint(1).publish(VehicleState(2, 0, 0.0, (0, 0, 0), (0, 0, 0)))
 
 
 def test_the_per_sample_delay_path_equals_the_vectorised_model():
@@ -223,8 +204,5 @@ def test_the_per_sample_delay_path_equals_the_vectorised_model():
     for enhanced in (False, True):
         dm = DelayModel(enhanced=enhanced)
         vec = dm.delay_s(d, xi, dw, rel)
-        one = [
-            dm.delay_one_s(float(a), float(b), float(c), bool(r))
-            for a, b, c, r in zip(d, xi, dw, rel, strict=True)
-        ]
+        one = [dm.delay_one_s(float(a), float(b), float(c), bool(r)) for a, b, c, r in zip(d, xi, dw, rel, strict=True)]
         np.testing.assert_allclose(one, vec, rtol=1e-12, atol=1e-15)

@@ -24,9 +24,7 @@ from swarmgcs.bus.codec import (
 from swarmgcs.errors import BusError, SwarmgcsError
 
 SW = swarm_id("tunnel")
-S = VehicleState(
-    3, 77, 12.5, (40.25, -1.5, 20.0), (3.0, 0.0, -0.25), (0.5, 0.0, 0.0), (0.0, 0.125, 0.0), True
-)
+S = VehicleState(3, 77, 12.5, (40.25, -1.5, 20.0), (3.0, 0.0, -0.25), (0.5, 0.0, 0.0), (0.0, 0.125, 0.0), True)
 
 
 def test_swarm_id_is_crc32_of_the_name():
@@ -110,9 +108,7 @@ def test_topology_round_trip_and_layout():
     assert data[3] == 2
     assert struct.unpack_from("<IddH", data, 8) == (9, 20.0, 0.381966, 5)
     assert struct.unpack_from("<5H", data, 30) == ids
-    np.testing.assert_array_equal(
-        np.unpackbits(np.frombuffer(data, np.uint8, 4, 40), count=25).reshape(5, 5), adj
-    )
+    np.testing.assert_array_equal(np.unpackbits(np.frombuffer(data, np.uint8, 4, 40), count=25).reshape(5, 5), adj)
     back = decode_topology(data, SW)
     assert (back.seq, back.t_s, back.lambda2, back.ids) == (9, 20.0, 0.381966, ids)
     np.testing.assert_array_equal(back.adjacency, adj)
@@ -120,9 +116,7 @@ def test_topology_round_trip_and_layout():
 
 
 def test_bad_topology_bytes():
-    m = TopologyMessage(
-        1, 0.0, 1.0, (1, 2), np.array([[0, 1], [1, 0]], bool), np.zeros((2, 2), bool)
-    )
+    m = TopologyMessage(1, 0.0, 1.0, (1, 2), np.array([[0, 1], [1, 0]], bool), np.zeros((2, 2), bool))
     data = encode_topology(SW, m)
     with pytest.raises(DecodeError, match="cannot be"):
         decode_topology(data[:-1], SW)

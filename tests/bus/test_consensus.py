@@ -53,9 +53,7 @@ def test_matches_plain_loop_with_weights_and_batches():
     f = formation_consensus(p, v, o, a, 0.8, 0.3)
     assert f.shape == (b, n, 3)
     for k in range(b):
-        np.testing.assert_allclose(
-            f[k], loop_consensus(p[k], v[k], o[k], a[k], 0.8, 0.3), rtol=1e-12, atol=1e-12
-        )
+        np.testing.assert_allclose(f[k], loop_consensus(p[k], v[k], o[k], a[k], 0.8, 0.3), rtol=1e-12, atol=1e-12)
 
 
 def test_diagonal_of_adjacency_is_ignored():
@@ -98,9 +96,7 @@ def test_received_ignores_invalid_entries_even_if_nan():
     assert np.isfinite(f).all()
     a_without = a.copy()
     a_without[0, 2] = False
-    np.testing.assert_allclose(
-        f[0], formation_consensus(p, v, o, a_without, 1.0, 0.5)[0], atol=1e-12
-    )
+    np.testing.assert_allclose(f[0], formation_consensus(p, v, o, a_without, 1.0, 0.5)[0], atol=1e-12)
 
 
 def test_received_uses_the_stale_values_it_holds_not_the_truth():

@@ -40,9 +40,7 @@ def test_every_drop_is_counted_by_reason():
     assert r.ingest(b"\x00" * 71, 1.0) is Verdict.MALFORMED
     assert r.ingest(st(2, 6, 1.0)[:2] + b"\x07" + st(2, 6, 1.0)[3:], 1.0) is Verdict.UNKNOWN_VERSION
     assert (
-        r.ingest(
-            encode_state(swarm_id("grid25"), VehicleState(2, 6, 1.0, (0, 0, 0), (0, 0, 0))), 1.0
-        )
+        r.ingest(encode_state(swarm_id("grid25"), VehicleState(2, 6, 1.0, (0, 0, 0), (0, 0, 0))), 1.0)
         is Verdict.FOREIGN_SWARM
     )
     c = r.counts

@@ -33,9 +33,7 @@ def test_held_formation_gives_zero_consensus_and_a_displaced_vehicle_is_pulled_b
         tick = bus.step(0.02 * k, p2, v, leader_index=2)
     f = bus.consensus(tick, p2, v, OFFSETS, 1.0, 0.0, leader_index=2)
     assert tick.valid[0].sum() == 4
-    np.testing.assert_allclose(
-        f[0], [0.0, 0.0, -2.0 * 4], atol=1e-4
-    )  # four neighbours pull it down
+    np.testing.assert_allclose(f[0], [0.0, 0.0, -2.0 * 4], atol=1e-4)  # four neighbours pull it down
     np.testing.assert_allclose(f[2], 0.0)  # the leader does not listen
     assert f[1][2] == pytest.approx(2.0, abs=1e-4)  # the others are pulled toward it a little
     # With everything valid the result is the true-state consensus of the leader-less graph.

@@ -16,9 +16,7 @@ from swarmgcs.bus.topology import (
     range_adjacency,
 )
 
-CROSS = np.array(
-    [[0, 8, 0], [0, -8, 0], [0, 0, 0], [0, 0, 8], [0, 0, -8]], float
-)  # leader in the middle
+CROSS = np.array([[0, 8, 0], [0, -8, 0], [0, 0, 0], [0, 0, 8], [0, 0, -8]], float)  # leader in the middle
 
 
 def test_range_graph_of_the_cross():

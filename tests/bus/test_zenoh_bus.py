@@ -66,9 +66,7 @@ def test_zenoh_and_in_memory_give_identical_tables_and_consensus(mesh):
     )
     for b in zb:
         b.close()
-    zb = [
-        ZenohBus(mesh[k], "tunnel", vid, IDS, clock) for k, vid in enumerate(IDS)
-    ]  # fresh receivers
+    zb = [ZenohBus(mesh[k], "tunnel", vid, IDS, clock) for k, vid in enumerate(IDS)]  # fresh receivers
     # Their subscriptions must reach the other sessions before the first sample is published:
     # 0.2 s lost a sample under load (load average 5), so give the declarations a second.
     time.sleep(1.0)
@@ -79,23 +77,17 @@ def test_zenoh_and_in_memory_give_identical_tables_and_consensus(mesh):
         p = CROSS + rng.normal(size=(5, 3))
         v = rng.normal(size=(5, 3))
         for j, vid in enumerate(IDS):
-            s = VehicleState(
-                vid, k, t, p[j], v[j], rng.normal(size=3), rng.normal(size=3), leader=j == 2
-            )
+            s = VehicleState(vid, k, t, p[j], v[j], rng.normal(size=3), rng.normal(size=3), leader=j == 2)
             zb[j].publish(s)
             mem.endpoint(vid).publish(s)
-    assert wait_until(
-        lambda: all(b.latest() is not None and b.drops.accepted == 4 * ticks for b in zb), 5.0
-    )
+    assert wait_until(lambda: all(b.latest() is not None and b.drops.accepted == 4 * ticks for b in zb), 5.0)
     now = 1.0 + 0.02 * ticks
     t_z = [b.neighbours(now) for b in zb]
     t_m = [mem.endpoint(vid).neighbours(now) for vid in IDS]
     assert all(a.same_as(b) for a, b in zip(t_z, t_m, strict=True))
     assert all(t.valid.sum() == 4 for t in t_z)
     f = [
-        formation_consensus_received(
-            CROSS, np.zeros((5, 3)), CROSS, *stack_tables(t), np.ones((5, 5)), 1.0, 0.5
-        )
+        formation_consensus_received(CROSS, np.zeros((5, 3)), CROSS, *stack_tables(t), np.ones((5, 5)), 1.0, 0.5)
         for t in (t_z, t_m)
     ]
     np.testing.assert_array_equal(f[0], f[1])
@@ -145,11 +137,7 @@ def test_an_independent_subscriber_decodes_every_vehicle_at_the_rate(mesh):
         seqs = [s for s, _, _ in run]
         # In order, none repeated; Zenoh's congestion control may drop one on a loaded box (the
         # publisher must never block the control loop), so allow 5 %.
-        assert (
-            seqs == sorted(set(seqs))
-            and seqs[0] >= first_seq[vid]
-            and seqs[-1] < first_seq[vid] + k
-        )
+        assert seqs == sorted(set(seqs)) and seqs[0] >= first_seq[vid] and seqs[-1] < first_seq[vid] + k
         assert len(seqs) >= 0.95 * k, (vid, len(seqs), k)
         ts = np.array([t for _, t, _ in run])
         assert abs(1.0 / np.median(np.diff(ts)) - rate_hz) < 5.0
@@ -176,9 +164,7 @@ def test_loss_emulated_on_zenoh_is_within_12_to_18_percent(mesh):
     for k in range(n):
         tx.publish_now(0.0, (5.0, 0, 0), (0, 0, 0))
         if k % 10 == 0:
-            time.sleep(
-                0.001
-            )  # pace the burst: Zenoh's congestion control drops what it cannot send
+            time.sleep(0.001)  # pace the burst: Zenoh's congestion control drops what it cannot send
     wait_until(lambda: (rx.neighbours(0.0), rx.channel_counts.offered - base.offered >= n)[1], 3.0)
     c = rx.channel_counts
     offered, lost = c.offered - base.offered, c.lost - base.lost
@@ -203,12 +189,8 @@ def test_delay_emulated_on_zenoh_holds_a_sample_until_its_time(mesh):
         record_delays=True,
     )
     tx = ZenohBus(mesh[1], "tunnel", 2, IDS, clock)
-    rx.publish_now(
-        clock(), (0.0, 0, 0), (0, 0, 0)
-    )  # the receiver's own position, for the link length
-    assert probe(
-        lambda: tx.publish_now(clock(), (10.0, 0, 0), (0, 0, 0)), lambda: rx._q.qsize() > 0
-    )
+    rx.publish_now(clock(), (0.0, 0, 0), (0, 0, 0))  # the receiver's own position, for the link length
+    assert probe(lambda: tx.publish_now(clock(), (10.0, 0, 0), (0, 0, 0)), lambda: rx._q.qsize() > 0)
     time.sleep(0.05)
     rx.neighbours(clock() + 1.0)  # take the warm-up samples out of the way
     sent_s = clock()
@@ -261,9 +243,7 @@ def test_topology_and_foreign_samples_over_zenoh(mesh):
     b = ZenohBus(mesh[1], "tunnel", 1, IDS, clock)
     p = np.array([[0, 0, 0], [5, 0, 0], [30, 0, 0], [60, 0, 0], [65, 0, 0]], float)
     topo = evaluate_topology(p, 20.0, True, seq=4, t_s=30.0)
-    assert wait_until(
-        lambda: (a.publish_topology(topo), b.latest_topology() is not None)[1], 10.0, 0.02
-    )
+    assert wait_until(lambda: (a.publish_topology(topo), b.latest_topology() is not None)[1], 10.0, 0.02)
     m = b.latest_topology()
     assert (m.seq, m.t_s, m.ids) == (4, 30.0, IDS) and m.lambda2 == pytest.approx(topo.lambda2)
     np.testing.assert_array_equal(m.adjacency, topo.adjacency)
@@ -272,9 +252,7 @@ def test_topology_and_foreign_samples_over_zenoh(mesh):
     raw = mesh[0].declare_publisher(state_key("tunnel", 2))
     raw.put(encode_state(swarm_id("grid25"), VehicleState(2, 0, 0.0, (0, 0, 0), (0, 0, 0))))
     raw.put(b"\x01\x02")
-    assert wait_until(
-        lambda: (b.neighbours(0.0), b.drops.foreign_swarm == 1 and b.drops.malformed == 1)[1], 5.0
-    )
+    assert wait_until(lambda: (b.neighbours(0.0), b.drops.foreign_swarm == 1 and b.drops.malformed == 1)[1], 5.0)
     assert not b.neighbours(0.0).valid.any()
     raw.undeclare()
     a.close()

@@ -38,10 +38,7 @@ def test_a_router_endpoint_for_swarms_across_machines():
     assert read_json(zc, "listen/endpoints") == ["tcp/127.0.0.1:0"]  # still not listening outside
     assert read_json(zc, "scouting/multicast/enabled") is False
     lst = cfg.with_overrides(listen=("tcp/192.168.1.5:7448",))
-    assert (
-        lst.listen_endpoints == ("tcp/192.168.1.5:7448",)
-        and lst.connect_endpoints == cfg.connect_endpoints
-    )
+    assert lst.listen_endpoints == ("tcp/192.168.1.5:7448",) and lst.connect_endpoints == cfg.connect_endpoints
 
 
 @pytest.mark.parametrize("bad", ["tcp/0.0.0.0:7447", "tcp/[::]:7447", "udp/0.0.0.0:1"])
@@ -52,9 +49,7 @@ def test_wildcard_listen_or_connect_is_refused(bad):
         ZenohConfig(connect_endpoints=(bad,))
 
 
-@pytest.mark.parametrize(
-    "bad", ["127.0.0.1:7447", "tcp/127.0.0.1", "tcp/127.0.0.1:99999", "serial//dev/tty"]
-)
+@pytest.mark.parametrize("bad", ["127.0.0.1:7447", "tcp/127.0.0.1", "tcp/127.0.0.1:99999", "serial//dev/tty"])
 def test_malformed_endpoints_are_refused(bad):
     with pytest.raises(BusError, match="PROTO/HOST:PORT"):
         ZenohConfig(connect_endpoints=(bad,))

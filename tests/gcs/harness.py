@@ -17,9 +17,16 @@ FAST_TIMING = TimingConfig(ekf_origin_delay_s=2.0, land_disarm_delay_s=2.0)
 
 
 class InMemoryFlight:
-    def __init__(self, mission: Mission, seed: int | None = None, personality: str = "px4",
-                 timing: TimingConfig = FAST_TIMING, faults: FaultConfig | None = None,
-                 bridge_params: tuple[tuple[str, float], ...] = (), latency_s: float = 0.0) -> None:
+    def __init__(
+        self,
+        mission: Mission,
+        seed: int | None = None,
+        personality: str = "px4",
+        timing: TimingConfig = FAST_TIMING,
+        faults: FaultConfig | None = None,
+        bridge_params: tuple[tuple[str, float], ...] = (),
+        latency_s: float = 0.0,
+    ) -> None:
         self.mission = mission
         self.world = mission.build_world(seed)
         base = BridgeConfig(timing=timing, faults=faults or FaultConfig(), params=bridge_params)

@@ -1,6 +1,5 @@
 """The ground station's mission clock: wall × speedup, following a lock-stepped emulator."""
 
-
 import pytest
 
 from swarmgcs.runtime.app import MissionClock

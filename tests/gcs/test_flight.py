@@ -117,13 +117,15 @@ def test_interrupt_mid_flight_brings_every_vehicle_to_a_safe_stop_then_landing(c
         assert all(m == landing for m in _modes(f)), _modes(f)
 
 
-@pytest.mark.parametrize("personality,stall_budget_s,gap_s", [("px4", 0.0, 0.4), ("ardupilot", 0.0, 0.4),
-                                                             ("px4", 0.75, 0.25)])
+@pytest.mark.parametrize(
+    "personality,stall_budget_s,gap_s", [("px4", 0.0, 0.4), ("ardupilot", 0.0, 0.4), ("px4", 0.75, 0.25)]
+)
 def test_keepalive_holds_offboard_while_the_formation_sits_still(clear_mission, personality, stall_budget_s, gap_s):
     """The last case is speedup 10: a 75 ms wall stall is 0.75 s of mission time, so the
     keep-alive shortens to 0.25 s to keep inside the 1 s setpoint timeout."""
-    still = replace(clear_mission, formation=replace(clear_mission.formation, formup_tolerance_m=1e-6,
-                                                     formup_timeout_s=40.0))
+    still = replace(
+        clear_mission, formation=replace(clear_mission.formation, formup_tolerance_m=1e-6, formup_timeout_s=40.0)
+    )
     f = InMemoryFlight(still, personality=personality)
     f.runner.stall_budget_s = stall_budget_s
     f.run(400, until=lambda fl: fl.runner.phase == "formation")
@@ -177,8 +179,10 @@ def test_latency_is_compensated_by_predicting_what_the_vehicles_hold(clear_missi
 def test_a_vehicle_failure_from_the_missions_emulator_section_brings_the_swarm_down(clear_mission):
     from swarmgcs.mission.schema import EmulatorConfig, EmulatorFaultsConfig, FailureConfig
 
-    failing = replace(clear_mission, emulator=EmulatorConfig(EmulatorFaultsConfig(
-        failures=(FailureConfig(vehicle=5, at_s=45.0, kind="motor"),))))
+    failing = replace(
+        clear_mission,
+        emulator=EmulatorConfig(EmulatorFaultsConfig(failures=(FailureConfig(vehicle=5, at_s=45.0, kind="motor"),))),
+    )
     f = InMemoryFlight(failing)
     f.run(120)
     assert f.runner.outcome is Outcome.FAILED
@@ -189,8 +193,10 @@ def test_a_vehicle_failure_from_the_missions_emulator_section_brings_the_swarm_d
     assert [ap.mode_name for i, ap in enumerate(f.sim.vehicles) if i != 4] == ["AUTO.LAND"] * 4
 
 
-@pytest.mark.parametrize("personality,param,value,tilt_deg",
-                         [("ardupilot", "ANGLE_MAX", 2000.0, 20.0), ("px4", "MPC_TILTMAX_AIR", 35.0, 35.0)])
+@pytest.mark.parametrize(
+    "personality,param,value,tilt_deg",
+    [("ardupilot", "ANGLE_MAX", 2000.0, 20.0), ("px4", "MPC_TILTMAX_AIR", 35.0, 35.0)],
+)
 def test_commands_are_capped_at_the_tilt_each_vehicle_reports(clear_mission, personality, param, value, tilt_deg):
     """Issue 11: the ground station reads each vehicle's maximum tilt before flight and caps its
     commands at 0.9·g·tan(tilt) (ArduPilot's jerk-limited plant rang into limit cycles on 10 m/s²

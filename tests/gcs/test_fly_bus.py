@@ -47,15 +47,37 @@ def test_fly_publishes_every_vehicle_state_at_the_control_rate(tmp_path):
         with lock:
             got.append((str(s.key_expr), s.payload.to_bytes()))
 
-    subs = [session.declare_subscriber("swarmgcs/tunnel/uav/*/state", on_sample),
-            session.declare_subscriber("swarmgcs/tunnel/topology", on_sample)]
+    subs = [
+        session.declare_subscriber("swarmgcs/tunnel/uav/*/state", on_sample),
+        session.declare_subscriber("swarmgcs/tunnel/topology", on_sample),
+    ]
     out = tmp_path / "run"
     try:
         proc = subprocess.run(
-            [sys.executable, "-m", "swarmgcs", "fly", str(clear_yaml), "--speedup", "4", "--json", "--quiet",
-             "--out", str(out), "--port-offset", str(_offset()),
-             "--zenoh-connect", f"tcp/127.0.0.1:{port_sub}", "--zenoh-listen", f"tcp/127.0.0.1:{port_gcs}"],
-            capture_output=True, text=True, timeout=240, env=ENV)
+            [
+                sys.executable,
+                "-m",
+                "swarmgcs",
+                "fly",
+                str(clear_yaml),
+                "--speedup",
+                "4",
+                "--json",
+                "--quiet",
+                "--out",
+                str(out),
+                "--port-offset",
+                str(_offset()),
+                "--zenoh-connect",
+                f"tcp/127.0.0.1:{port_sub}",
+                "--zenoh-listen",
+                f"tcp/127.0.0.1:{port_gcs}",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=240,
+            env=ENV,
+        )
     finally:
         for s in subs:
             s.undeclare()
@@ -64,7 +86,7 @@ def test_fly_publishes_every_vehicle_state_at_the_control_rate(tmp_path):
     metrics = json.loads(proc.stdout)
     assert metrics["reached_goal"]
     # The Zenoh config the ground station used: loopback only (scouting is off in every config built).
-    bus_event = next(json.loads(l) for l in (out / "events.jsonl").read_text().splitlines() if '"kind":"bus"' in l)
+    bus_event = next(json.loads(ln) for ln in (out / "events.jsonl").read_text().splitlines() if '"kind":"bus"' in ln)
     assert bus_event["listen"] == [f"tcp/127.0.0.1:{port_gcs}"]
     assert bus_event["connect"] == [f"tcp/127.0.0.1:{port_sub}"]
 

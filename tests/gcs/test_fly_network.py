@@ -43,8 +43,9 @@ def _offset() -> int:
 
 
 def _fly(args: list[str], timeout_s: float = 240) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "swarmgcs", "fly", *args], capture_output=True, text=True,
-                          timeout=timeout_s, env=ENV)
+    return subprocess.run(
+        [sys.executable, "-m", "swarmgcs", "fly", *args], capture_output=True, text=True, timeout=timeout_s, env=ENV
+    )
 
 
 def _tlog_messages(path: Path, types: list[str]) -> list:
@@ -60,8 +61,21 @@ def _tlog_messages(path: Path, types: list[str]) -> list:
 
 def test_fly_embedded_px4_through_the_obstacles_reaches_the_goal_and_lands(tmp_path):
     out = tmp_path / "run"
-    proc = _fly([str(TUNNEL_YAML), "--seed", "42", "--speedup", SPEEDUP, "--json", "--quiet", "--out", str(out),
-                 "--port-offset", str(_offset())])
+    proc = _fly(
+        [
+            str(TUNNEL_YAML),
+            "--seed",
+            "42",
+            "--speedup",
+            SPEEDUP,
+            "--json",
+            "--quiet",
+            "--out",
+            str(out),
+            "--port-offset",
+            str(_offset()),
+        ]
+    )
     assert proc.returncode == 0, proc.stderr
     m = json.loads(proc.stdout)
     assert m["reached_goal"] and m["collisions"]["total"] == 0
@@ -82,9 +96,26 @@ def test_fly_embedded_px4_through_the_obstacles_reaches_the_goal_and_lands(tmp_p
 
 def test_fly_connects_to_a_separate_ardupilot_bridge_with_its_own_homes(clear_yaml, tmp_path):
     offset = _offset()
-    emu = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "--mission", str(clear_yaml), "--personality",
-                            "ardupilot", "--speedup", SPEEDUP, "--port-offset", str(offset),
-                            "--ekf-origin-delay-s", "5"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=ENV)
+    emu = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sitl_bridge",
+            "--mission",
+            str(clear_yaml),
+            "--personality",
+            "ardupilot",
+            "--speedup",
+            SPEEDUP,
+            "--port-offset",
+            str(offset),
+            "--ekf-origin-delay-s",
+            "5",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=ENV,
+    )
     try:
         args = [str(clear_yaml), "--speedup", SPEEDUP, "--json", "--quiet", "--out", str(tmp_path / "run")]
         for url in emulator_urls("ardupilot", 5, offset):
@@ -108,9 +139,26 @@ def test_fly_connects_to_a_separate_ardupilot_bridge_with_its_own_homes(clear_ya
 
 def test_ctrl_c_mid_flight_leaves_every_vehicle_stopped_then_landing(clear_yaml, tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "swarmgcs", "fly", str(clear_yaml), "--speedup", SPEEDUP,
-                             "--quiet", "--out", str(out), "--port-offset", str(_offset())],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "swarmgcs",
+            "fly",
+            str(clear_yaml),
+            "--speedup",
+            SPEEDUP,
+            "--quiet",
+            "--out",
+            str(out),
+            "--port-offset",
+            str(_offset()),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
     events = out / "events.jsonl"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
@@ -138,8 +186,9 @@ def test_ctrl_c_mid_flight_leaves_every_vehicle_stopped_then_landing(clear_yaml,
 
 def test_a_bad_url_is_a_usage_error_before_anything_starts(tmp_path):
     urls = ["udp:127.0.0.1:5"] + ["udpin:127.0.0.1:14540"] * 4
-    proc = _fly([str(TUNNEL_YAML), "--out", str(tmp_path / "run"), *[a for u in urls for a in ("--connect", u)]],
-                timeout_s=30)
+    proc = _fly(
+        [str(TUNNEL_YAML), "--out", str(tmp_path / "run"), *[a for u in urls for a in ("--connect", u)]], timeout_s=30
+    )
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "bad MAVLink URL 'udp:127.0.0.1:5'" in lines[0] and "udpin:" in lines[0]

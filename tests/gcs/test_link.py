@@ -22,8 +22,11 @@ class FakeVehicle:
 
     def heartbeat(self, custom_mode=0, armed=False):
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
-        return self.codec.encode(self.codec.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, self.autopilot, base,
-                                                                 custom_mode, mavlink.MAV_STATE_STANDBY))
+        return self.codec.encode(
+            self.codec.mav.heartbeat_encode(
+                mavlink.MAV_TYPE_QUADROTOR, self.autopilot, base, custom_mode, mavlink.MAV_STATE_STANDBY
+            )
+        )
 
     def ack(self, command, result, target=255):
         return self.codec.encode(self.codec.mav.command_ack_encode(command, result, 0, 0, target, 190))
@@ -91,7 +94,9 @@ def test_command_retried_then_fails_with_timeout(pair):
     while not req.done and t < 10:
         t = round(t + 0.01, 2)
         link.poll(t)
-        confirmations += [m.confirmation for m in vehicle.decode(link.take_outgoing()) if m.get_type() == "COMMAND_LONG"]
+        confirmations += [
+            m.confirmation for m in vehicle.decode(link.take_outgoing()) if m.get_type() == "COMMAND_LONG"
+        ]
     assert confirmations == [0, 1, 2, 3]  # first try + 3 retries, confirmation counting up
     assert req.state == "failed" and "no answer after 4 tries" in req.error
     assert t == pytest.approx(2.0)  # 4 × 0.5 s
@@ -152,15 +157,27 @@ def test_origin_from_gps_global_origin_and_home_position():
     link.receive(vehicle.heartbeat(), 0.0)
     home_m = origin_m + NedFrame((0, 0, 0), 0.0).vector_to_mission([1.0, 2.0, -0.5])
     hlat, hlon, halt = (float(x) for x in mission_to_geodetic(home_m, ORIGIN))
-    link.receive(vehicle.codec.encode(vehicle.codec.mav.home_position_encode(
-        int(hlat * 1e7), int(hlon * 1e7), int(halt * 1000), 1.0, 2.0, -0.5, [1, 0, 0, 0], 0, 0, 0)), 0.1)
+    link.receive(
+        vehicle.codec.encode(
+            vehicle.codec.mav.home_position_encode(
+                int(hlat * 1e7), int(hlon * 1e7), int(halt * 1000), 1.0, 2.0, -0.5, [1, 0, 0, 0], 0, 0, 0
+            )
+        ),
+        0.1,
+    )
     assert_allclose(link.frame.home_m, origin_m, atol=0.02)  # degE7 and mm quantisation
     # 2) GPS_GLOBAL_ORIGIN takes precedence
-    link.receive(vehicle.codec.encode(vehicle.codec.mav.gps_global_origin_encode(
-        int(lat * 1e7), int(lon * 1e7), int(alt * 1000))), 0.2)
+    link.receive(
+        vehicle.codec.encode(
+            vehicle.codec.mav.gps_global_origin_encode(int(lat * 1e7), int(lon * 1e7), int(alt * 1000))
+        ),
+        0.2,
+    )
     assert_allclose(link.frame.home_m, origin_m, atol=0.02)
     # telemetry into the mission frame through that origin
-    link.receive(vehicle.codec.encode(vehicle.codec.mav.local_position_ned_encode(100, 10.0, 0.0, -20.0, 1.0, 0.0, 0.0)), 0.3)
+    link.receive(
+        vehicle.codec.encode(vehicle.codec.mav.local_position_ned_encode(100, 10.0, 0.0, -20.0, 1.0, 0.0, 0.0)), 0.3
+    )
     p, v = link.state_m()
     assert_allclose(p, origin_m + [10.0, 0.0, 20.0], atol=0.02)
     assert_allclose(v, [1.0, 0.0, 0.0], atol=1e-6)

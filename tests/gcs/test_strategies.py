@@ -46,7 +46,9 @@ def test_loss_of_setpoints_is_set_explicitly():
     px4 = {p.name: p for p in PX4Strategy(CFG).loss_params()}
     assert px4["COM_OF_LOSS_T"].value == 1.0 and px4["COM_OF_LOSS_T"].param_type == mavlink.MAV_PARAM_TYPE_REAL32
     assert px4["COM_OBL_RC_ACT"].value == 5  # hold, never the default 0 that sinks and lands
-    assert {p.name: p.value for p in PX4Strategy(replace(CFG, on_setpoint_loss="land")).loss_params()}["COM_OBL_RC_ACT"] == 4
+    assert {p.name: p.value for p in PX4Strategy(replace(CFG, on_setpoint_loss="land")).loss_params()}[
+        "COM_OBL_RC_ACT"
+    ] == 4
     ap = {p.name: p.value for p in ArduPilotStrategy(CFG).loss_params()}
     assert ap == {"GUID_TIMEOUT": 1.0, "GUID_OPTIONS": 48.0}
 

@@ -54,11 +54,7 @@ def _text(renderable, width: int = 100) -> str:
 
 
 def _row(text: str, vehicle_id: int) -> str:
-    (line,) = [
-        ln
-        for ln in text.splitlines()
-        if ln.split("│")[1:2] and ln.split("│")[1].strip() == str(vehicle_id)
-    ]
+    (line,) = [ln for ln in text.splitlines() if ln.split("│")[1:2] and ln.split("│")[1].strip() == str(vehicle_id)]
     return line
 
 

@@ -260,13 +260,9 @@ async def test_tcp_client_connects_once_the_server_appears_and_reconnects_after_
 
         # The server drops the connection (SITL restart): the client reconnects by itself.
         accepted[-1].close()
-        await eventually(
-            lambda: client.stats.connections == 2 and client.connected, what="reconnect"
-        )
+        await eventually(lambda: client.stats.connections == 2 and client.connected, what="reconnect")
         client.send(b"after reconnect")
-        await eventually(
-            lambda: echo.data.endswith(b"after reconnect"), what="echo after reconnect"
-        )
+        await eventually(lambda: echo.data.endswith(b"after reconnect"), what="echo after reconnect")
 
         # The server goes away entirely, then comes back on the same port.
         server.close()
@@ -277,9 +273,7 @@ async def test_tcp_client_connects_once_the_server_appears_and_reconnects_after_
         failures = client.stats.connect_failures
         await eventually(lambda: client.stats.connect_failures > failures, what="retrying")
         server = await _echo_server(port, accepted)
-        await eventually(
-            lambda: client.stats.connections == 3 and client.connected, what="third connect"
-        )
+        await eventually(lambda: client.stats.connections == 3 and client.connected, what="third connect")
         client.send(b"back again")
         await eventually(lambda: echo.data.endswith(b"back again"), what="echo after restart")
         server.close()
