@@ -145,7 +145,8 @@ class Fleet:
             state, acc = plant_step(state, model, self.a_cmd, dt_s, self._wind)
             p_next, v_next = state.p, state.v
             self._queue, self._rate, self._lagged = state.queue, state.rate, state.lagged
-            self._lagged_rate = state.lagged_rate
+            if state.lagged_rate is not None:  # set by plant_step for second-order axes only
+                self._lagged_rate = state.lagged_rate
         else:
             p_next = np.empty_like(self.p)
             v_next = np.empty_like(self.v)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass
-from typing import NamedTuple, overload
+from typing import Any, NamedTuple, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -133,6 +133,8 @@ def heading_from_tangent(tangent: Array) -> Array:
 def rotate_z(vectors: Array, heading_rad: Array | float) -> Array:
     """``R_z(θ)·δ`` for vectors ``(..., N, 3)`` and headings ``(...)`` (§2.5.1, Eq. 76)."""
     x, y = vectors[..., 0], vectors[..., 1]
+    c: Any
+    s: Any
     if isinstance(heading_rad, float) or np.ndim(heading_rad) == 0:  # one heading: scalar trig
         h = float(heading_rad)
         c, s = math.cos(h), math.sin(h)

@@ -76,16 +76,17 @@ def lead_command(
     """
     any_fired = bool(np.count_nonzero(fired))
     ok = state.trend_ok
-    if state.trend_mps2 is None:  # the first tick: no trend yet; an impulse does not seed one
+    trend_t_s, trend_rate = state.trend_t_s, state.trend_rate_mps3  # set together with trend_mps2
+    if (
+        state.trend_mps2 is None or trend_t_s is None or trend_rate is None
+    ):  # the first tick: no trend yet; an impulse does not seed one
         value, rate = command_mps2, np.zeros(command_mps2.shape)
         ok = ~fired if any_fired else None
     else:
         # A first-order low-pass of the rate, r ← r + (Δu − dt·r)/(T + dt) (the backward-Euler
         # "dirty derivative"); with T > 0 it stays finite even for a repeated tick time.
-        dt = (t_s - state.trend_t_s)[..., None]
-        rate = state.trend_rate_mps3 + (command_mps2 - state.trend_mps2 - dt * state.trend_rate_mps3) / np.maximum(
-            filter_s + dt, 1e-9
-        )
+        dt = np.asarray(t_s - trend_t_s)[..., None]
+        rate = trend_rate + (command_mps2 - state.trend_mps2 - dt * trend_rate) / np.maximum(filter_s + dt, 1e-9)
         value = saturate(command_mps2 + lead_s * rate, a_max_mps2)
         if ok is not None:  # vehicles with no continuous command yet: sent as is, seeded now
             seeded = ok[..., None]
@@ -95,10 +96,10 @@ def lead_command(
             ok = None if bool(ok.all()) else ok
     if any_fired:
         value = np.where(fired[..., None], command_mps2, value)
-    if any_fired and state.trend_mps2 is not None:
+    if any_fired and state.trend_mps2 is not None and trend_t_s is not None and trend_rate is not None:
         keep = fired[..., None]
-        trend, trend_t = np.where(keep, state.trend_mps2, command_mps2), np.where(fired, state.trend_t_s, t_s)
-        rate = np.where(keep, state.trend_rate_mps3, rate)
+        trend, trend_t = np.where(keep, state.trend_mps2, command_mps2), np.where(fired, trend_t_s, t_s)
+        rate = np.where(keep, trend_rate, rate)
     else:
         trend, trend_t = command_mps2, np.full(fired.shape, t_s)
     return state._replace(trend_mps2=trend, trend_t_s=trend_t, trend_rate_mps3=rate, trend_ok=ok), value

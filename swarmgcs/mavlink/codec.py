@@ -2,11 +2,25 @@
 
 from __future__ import annotations
 
+from typing import Any, Protocol
+
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 import swarmgcs.mavlink  # noqa: F401  (sets MAVLINK20 before pymavlink loads)
 
-MAVLinkMessage = mavlink.MAVLink_message
+
+class MAVLinkMessage(Protocol):
+    """What this code uses of a pymavlink message (``mavlink.MAVLink_message``, which ships no
+    type information): the methods are checked; the fields (``msg.x``) differ per message type
+    and are typed ``Any`` through ``__getattr__``."""
+
+    def get_type(self) -> str: ...
+    def get_srcSystem(self) -> int: ...
+    def get_srcComponent(self) -> int: ...
+    def get_msgbuf(self) -> bytearray: ...
+    def pack(self, mav: Any, force_mavlink1: bool = False) -> bytes: ...
+    def __getattr__(self, name: str) -> Any: ...
+
 
 #: MAV_TYPE_GCS and the component id QGroundControl and MAVProxy use (MAV_COMP_ID_MISSIONPLANNER).
 GCS_SYSTEM_ID = 255

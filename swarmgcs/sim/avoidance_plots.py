@@ -60,7 +60,7 @@ def plot_avoidance_topdown(tr: Trajectory, world: World, layer: AvoidanceLayer, 
     for i, vid in enumerate(tr.ids):
         xy = tr.p[:, i, :2]
         segs = np.stack([xy[:-1], xy[1:]], axis=1)
-        lc = LineCollection(segs, cmap="viridis", norm=norm, linewidth=2.4 if i == tr.leader_index else 1.4)
+        lc = LineCollection(list(segs), cmap="viridis", norm=norm, linewidth=2.4 if i == tr.leader_index else 1.4)
         lc.set_array(rho[1:, i])
         ax.add_collection(lc)
         ax.annotate(f"UAV {vid}", xy[-1], fontsize=8, xytext=(4, 2), textcoords="offset points")

@@ -156,11 +156,10 @@ def clock_map(t_recv: Array, t_vehicle: Array):
     if not hc:
         j = int(np.argmin(d))
         hc, offs = [t_recv[j]], [d[j]]
-    hc, offs = np.array(hc), np.array(offs)
     order = np.argsort(hc)
-    hc, offs = hc[order], offs[order]
+    hc_s, offs_s = np.array(hc)[order], np.array(offs)[order]
     rate = float(np.polyfit(t_recv, t_vehicle, 1)[0]) if len(t_recv) > 10 else 1.0
-    return (lambda th: np.asarray(th, float) - np.interp(th, hc, offs)), rate
+    return (lambda th: np.asarray(th, float) - np.interp(th, hc_s, offs_s)), rate
 
 
 def split_boots(s: Series, reset_s: float = 1.0) -> list[Series]:
@@ -173,7 +172,7 @@ def split_boots(s: Series, reset_s: float = 1.0) -> list[Series]:
     cut = np.flatnonzero(np.diff(tb) < -reset_s) + 1
     if not len(cut):
         return [s]
-    out = []
+    out: list[Series] = []
     bounds = [0, *cut.tolist(), len(o)]
     tr = s.lp_t[o]
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
@@ -350,7 +349,7 @@ def windows_of(
     # each active interval on its own (its axes): the fit covers the interval, the burn-in comes
     # from just before it and the smoothing's reach from just after, where setpoints were streamed
     if s.active is None:
-        parts = [(usable, (0, 1, 2))]
+        parts: list[tuple[NDArray[np.bool_], tuple[int, ...]]] = [(usable, (0, 1, 2))]
     else:
         axes_of = s.active_axes or [(0, 1, 2)] * len(s.active)
         masks: dict[tuple[int, ...], NDArray[np.bool_]] = {}
@@ -428,7 +427,7 @@ class _Sums:
         self.zz = np.zeros((nz, nz))
         self.zy = np.zeros(nz)
         self.yy = 0.0
-        self.n = 0
+        self.n = 0.0  # a weighted count once scaled
         self.x1 = np.zeros((nd, nc))  # Σx, Σz, Σy (uncentred): the mean intercept afterwards
         self.z1 = np.zeros(nz)
         self.y1 = 0.0
@@ -822,7 +821,8 @@ def load_recording(
 
     sp = _read_csv(os.path.join(folder, "raw", "setpoints.csv"))
     lp = _read_csv(os.path.join(folder, "raw", "local_position_ned.csv"))
-    active = axes = None
+    active: list[tuple[float, float]] | None = None
+    axes: list[tuple[int, ...]] | None = None
     selection = "the whole recording (no runs.json)"
     runs_path = os.path.join(folder, "runs.json")
     if os.path.exists(runs_path):

@@ -42,7 +42,7 @@ class Closest(NamedTuple):
     d_tunnel: Array  #: ‖p − C(t*)‖, m (§2.2.2)
     d_wall: Array  #: R(t*) − d_tunnel, m (§2.2.2); negative outside the wall
     radius: Array  #: R(t*), m
-    in_section: Array  #: bool, 0 < t* < 1: the point is between the entrance and exit planes
+    in_section: NDArray[np.bool_]  #: 0 < t* < 1: the point is between the entrance and exit planes
 
 
 @dataclass(frozen=True)
