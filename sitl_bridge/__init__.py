@@ -25,6 +25,10 @@ Python API::
 
     cfg = config_from_mission(load_mission(path), base=BridgeConfig(...))   # homes, origin, world
 
+A ground station that starts the emulator itself needs only ``emulator_urls(personality, count,
+port_offset)`` (where to connect) and ``bridge_for_mission(mission, personality, speedup, ...)``
+(an in-process emulator, not started), from :mod:`sitl_bridge.embed`.
+
 Times are simulated seconds: at ``speedup`` K, COM_OF_LOSS_T, GUID_TIMEOUT and the heartbeat
 failsafes count simulated time, so a client must scale its own timers by K. The protocol logic
 is sans-IO (:class:`sitl_bridge.autopilot.Autopilot`, :class:`sitl_bridge.sim.SwarmSim`): drive
@@ -44,6 +48,7 @@ from .config import (
     TimingConfig,
     VehicleFailure,
 )
+from .embed import bridge_for_mission, emulator_urls
 from .mission_config import config_from_mission
 from .sim import SwarmSim
 
@@ -59,4 +64,6 @@ __all__ = [
     "VehicleFailure",
     "SwarmSim",
     "config_from_mission",
+    "bridge_for_mission",
+    "emulator_urls",
 ]
