@@ -29,8 +29,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from sitl_bridge import emulator_urls  # noqa: E402
 from swarmgcs.mission import load_mission  # noqa: E402
-from swarmgcs.runtime.app import emulator_urls  # noqa: E402
 
 
 class SleeperProbe:

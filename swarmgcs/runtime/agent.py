@@ -2,9 +2,9 @@
 
 The asyncio layer around :class:`~swarmgcs.flight.agent.AgentRunner`: one MAVLink transport (its
 own vehicle), one Zenoh session (everyone else), a timer; Ctrl+C / SIGTERM / a fatal error turn
-into the runner's safe shutdown for its vehicle. It moves bytes and runs timers only, like
-:func:`swarmgcs.runtime.app.fly`, whose loop it follows (kept separate so the two can evolve
-without merge conflicts; to be folded together).
+into the runner's safe shutdown for its vehicle. Like :func:`swarmgcs.runtime.app.fly` it is a
+configuration of :class:`~swarmgcs.runtime.session.FlightSession`, which moves the bytes, runs
+the timers and owns the stop path.
 
 The mission clock is the vehicle's own clock (LOCAL_POSITION_NED.time_boot_ms), carried forward
 at the speedup: every agent of a swarm flown by one emulator then shares it, which the bus needs
@@ -15,26 +15,26 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
-import gc
 import json
 import time
+from contextlib import AsyncExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from swarmgcs.errors import SwarmgcsError, UsageError
+from swarmgcs.errors import UsageError
 from swarmgcs.flight.outcome import Outcome
 from swarmgcs.mission.schema import Mission
-from swarmgcs.runtime.app import (
-    _STALL_BUDGET_WALL_S,
-    FlyResult,
-    MissionClock,
-    drive,
-    emulator_urls,
-    install_signals,
-    remove_signals,
+from swarmgcs.runtime.app import FlyResult, MissionClock
+from swarmgcs.runtime.session import (
+    STALL_BUDGET_WALL_S,
+    FlightSession,
+    Link,
+    RealTimeDriver,
+    bus_endpoints,
+    check_urls,
     zenoh_config_for,
 )
 
@@ -81,6 +81,8 @@ def agent_url(mission: Mission, options: AgentOptions, k: int) -> str:
     mine = mission.vehicles[k].url
     if mine:
         return mine
+    from sitl_bridge import emulator_urls  # the emulator's ports, as for real SITL
+
     personality = options.personality or mission.autopilot.personality
     return emulator_urls(personality, len(mission.vehicles), options.port_offset)[k]
 
@@ -89,50 +91,56 @@ async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
     """Fly vehicle ``options.vehicle_id`` of ``mission``; the others come from the bus."""
     from swarmgcs.bus.zenoh_bus import ZenohBus, open_session
     from swarmgcs.flight.agent import AgentRunner
-    from swarmgcs.runtime.liveview import LiveView
     from swarmgcs.runtime.recorder import RunRecorder
-    from swarmgcs.runtime.transport import open_transport, parse_url
 
     loop = asyncio.get_running_loop()
     ids = [v.id for v in mission.vehicles]
     vid = options.vehicle_id
     if vid not in ids:
         raise UsageError(f"--id: vehicle {vid} is not in the mission (ids {', '.join(map(str, ids))})")
-    k = ids.index(vid)
-    url = agent_url(mission, options, k)
-    try:
-        parse_url(url)
-    except SwarmgcsError as exc:
-        raise UsageError(str(exc)) from None
+    url = agent_url(mission, options, ids.index(vid))
+    check_urls([url])
     zcfg = zenoh_config_for(mission, options.zenoh_listen, options.zenoh_connect)
     world = mission.build_world(options.seed)
     folder = options.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S-{mission.name}-uav{vid}")
-    recorder = RunRecorder(folder, [vid])
-    try:
-        session = open_session(zcfg)
-    except BaseException:
-        recorder.close()
-        raise
-    clock = VehicleClock(loop, options.speedup)
-    bus = ZenohBus(session, mission.bus.swarm, vid, ids, clock.now_s, mission.bus.stale_s)
-    runner = AgentRunner(
-        mission, world, url, vid, bus, recorder.event, stall_budget_s=_STALL_BUDGET_WALL_S * options.speedup
-    )
-    recorder.event(
-        "start",
-        0.0,
-        url=url,
-        vehicle=vid,
-        speedup=options.speedup,
-        agent=True,
-        seed=mission.seed if options.seed is None else options.seed,
-    )
-    recorder.event(
-        "bus", 0.0, swarm=mission.bus.swarm, listen=list(zcfg.listen_endpoints), connect=list(zcfg.connect_endpoints)
-    )
+    async with AsyncExitStack() as stack:  # unwound in reverse: commands, bus, Zenoh, recorder
+        recorder = stack.enter_context(RunRecorder(folder, [vid]))
+        zsession = open_session(zcfg)
+        stack.callback(zsession.close)
+        clock = VehicleClock(loop, options.speedup)
+        bus = ZenohBus(zsession, mission.bus.swarm, vid, ids, clock.now_s, mission.bus.stale_s)
+        stack.callback(bus.close)
+        runner = AgentRunner(
+            mission, world, url, vid, bus, recorder.event, stall_budget_s=STALL_BUDGET_WALL_S * options.speedup
+        )
+        seed = mission.seed if options.seed is None else options.seed
+        recorder.event("start", 0.0, url=url, vehicle=vid, speedup=options.speedup, agent=True, seed=seed)
+        recorder.event("bus", 0.0, swarm=mission.bus.swarm, **bus_endpoints(zcfg))
+        stack.callback(listen_for_commands(loop, zsession, mission, runner, recorder, clock).undeclare)
+        t_start = loop.time()
+        session = FlightSession(
+            runner,
+            clock,
+            recorder,
+            [Link(url, vid)],
+            quiet=options.quiet,
+            ready=lambda: clock.aligned or loop.time() - t_start >= _CLOCK_WAIT_WALL_S,
+            end_fields=lambda: {"elections": runner.elections, "bus_drops": dataclasses.asdict(bus.drops)},
+        )
+        outcome = await session.run(RealTimeDriver(clock.wall_s(mission.dt_s) / 2.0))
+    metrics = _report(runner, world, folder, clock.wall_elapsed_s())
+    return FlyResult(outcome, runner.error, metrics, folder)
+
+
+def listen_for_commands(
+    loop: asyncio.AbstractEventLoop, zsession: Any, mission: Mission, runner: Any, recorder: Any, clock: Any
+) -> Any:
+    """Subscribe to the swarm's command topic: a safe stop addressed to this vehicle (the
+    monitor's Ctrl+C) interrupts the runner, as SIGTERM would. Returns the subscriber."""
     from swarmgcs.bus.codec import DecodeError, command_key, decode_command, swarm_id
 
     sid = swarm_id(mission.bus.swarm)
+    vid = runner.vehicle_id
 
     def on_command(data: bytes) -> None:  # in the event loop (handed over from Zenoh's thread)
         try:
@@ -150,77 +158,7 @@ async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
         except RuntimeError:  # the loop has closed
             pass
 
-    command_sub = session.declare_subscriber(command_key(mission.bus.swarm), on_command_sample)
-    datagram = parse_url(url).kind in ("udpin", "udpout")
-    transport: Any = None
-    t_start = loop.time()
-
-    def flush() -> None:
-        now_unix = time.time()
-        for _, data in runner.take_outgoing():
-            if transport is not None:
-                transport.send(data)
-            recorder.record_mavlink(vid, data, now_unix)
-
-    pending = {"scheduled": False}
-
-    def pump() -> None:
-        pending["scheduled"] = False
-        if runner.done or (not clock.aligned and loop.time() - t_start < _CLOCK_WAIT_WALL_S):
-            return
-        try:
-            runner.step(clock.now_s())
-            flush()
-        except Exception as exc:  # a bug or an I/O failure: still bring the vehicle down
-            recorder.event("fatal", clock.now_s(), error=repr(exc))
-            runner.interrupt(Outcome.FAILED, f"internal error {exc!r}")
-
-    def on_bytes(data: bytes) -> None:
-        msgs = runner.receive(0, data, clock.now_s(), datagram)
-        boot = runner.links[0].telemetry.time_boot_s
-        if boot is not None:
-            clock.observe(0, boot)
-        now_unix = time.time()
-        for msg in msgs:
-            recorder.record_mavlink(vid, bytes(msg.get_msgbuf()), now_unix)
-        if msgs and not pending["scheduled"]:
-            pending["scheduled"] = True
-            loop.call_soon(pump)
-
-    installed = install_signals(loop, runner, recorder, clock)
-
-    view = LiveView(enabled=not options.quiet)
-    view.start()
-    gc.collect()
-    gc.freeze()
-    period_s = clock.wall_s(mission.dt_s) / 2.0
-
-    async def start() -> None:
-        nonlocal transport
-        transport = await open_transport(url, on_bytes)
-
-    try:
-        await drive(runner, pump, view, recorder, clock, period_s, start)
-    finally:
-        view.stop()
-        remove_signals(loop, installed)
-        if transport is not None:
-            await transport.close()
-        command_sub.undeclare()
-        bus.close()
-        session.close()
-        outcome = runner.outcome or Outcome.FAILED
-        recorder.event(
-            "end",
-            clock.now_s(),
-            outcome=outcome.name,
-            error=runner.error,
-            elections=runner.elections,
-            bus_drops=dataclasses.asdict(bus.drops),
-        )
-        recorder.close()
-    metrics = _report(runner, world, folder, clock.wall_elapsed_s())
-    return FlyResult(outcome, runner.error, metrics, folder)
+    return zsession.declare_subscriber(command_key(mission.bus.swarm), on_command_sample)
 
 
 def _report(runner: Any, world: Any, folder: Path, wall_s: float) -> dict[str, Any] | None:

@@ -1,115 +1,39 @@
-"""``swarmgcs fly``: the asyncio ground station around the sans-IO flight runner (issue 5).
+"""``swarmgcs fly``: the whole swarm from one ground station (issue 5), a configuration of
+:class:`~swarmgcs.runtime.session.FlightSession`.
 
-This layer only moves bytes and runs timers: transports deliver bytes to the runner, a timer
-steps it at the mission rate and sends what it wants sent, every message goes to the tlog, and
-Ctrl+C / SIGTERM / a fatal error turn into the runner's safe shutdown before the process exits.
+``fly`` resolves where the vehicles are (the mission's or the command line's URLs, else the
+embedded emulator, which it starts), opens the bus publisher and the run folder, builds the
+:class:`~swarmgcs.flight.runner.FlightRunner` and its clock, and hands them to the session, which
+moves the bytes, runs the timers and turns Ctrl+C / SIGTERM / a fatal error into the runner's
+safe shutdown before the process exits.
 """
 
 from __future__ import annotations
 
 import asyncio
-import gc
 import json
-import signal
 import time
-from collections.abc import Awaitable, Callable
+from contextlib import AsyncExitStack
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from swarmgcs.errors import SwarmgcsError, UsageError
+from swarmgcs.errors import UsageError
 from swarmgcs.flight.outcome import Outcome
 from swarmgcs.flight.runner import FlightRunner
 from swarmgcs.mission.schema import Mission
+from swarmgcs.runtime.session import (
+    STALL_BUDGET_WALL_S,
+    Driver,
+    FlightSession,
+    Link,
+    LoopStats,
+    RealTimeDriver,
+    bus_endpoints,
+    check_urls,
+    zenoh_config_for,
+)
 from swarmgcs.world.world import World
-
-if TYPE_CHECKING:  # imported where used: `swarmgcs sim` need not load the runtime
-    from swarmgcs.runtime.liveview import LiveView
-    from swarmgcs.runtime.recorder import RunRecorder
-
-#: After an interrupt the shutdown gets this long (wall s) before the process gives up.
-_SHUTDOWN_WALL_S = 20.0
-#: Wall seconds the loop may stall (a loaded host, a collection) without a vehicle missing its
-#: setpoint timeout: 75 ms covers the longest stall measured on the shared 2-core box with five
-#: busy processes but one (67 ms). It only shortens the keep-alive at speedup > 4.
-_STALL_BUDGET_WALL_S = 0.075
-#: The live view redraws at about 4 Hz; snapshots more often would be wasted.
-_VIEW_PERIOD_S = 0.25
-
-
-def install_signals(loop: asyncio.AbstractEventLoop, runner: Any, recorder: RunRecorder, clock: Any) -> list[int]:
-    """Ctrl+C and SIGTERM interrupt the runner (which then runs its safe stop); returns the
-    signals installed, for :func:`remove_signals`. Outside the main thread none can be."""
-
-    def on_signal(outcome: Outcome) -> None:
-        recorder.event("signal", clock.now_s(), outcome=outcome.name)
-        runner.interrupt(outcome)
-
-    installed = []
-    for sig, outcome in ((signal.SIGINT, Outcome.INTERRUPTED), (signal.SIGTERM, Outcome.TERMINATED)):
-        try:
-            loop.add_signal_handler(sig, on_signal, outcome)
-            installed.append(sig)
-        except (NotImplementedError, RuntimeError, ValueError):  # not the main thread: no signals
-            pass
-    return installed
-
-
-def remove_signals(loop: asyncio.AbstractEventLoop, installed: list[int]) -> None:
-    for sig in installed:
-        loop.remove_signal_handler(sig)
-
-
-async def drive(
-    runner: Any,
-    pump: Callable[[], None],
-    view: LiveView,
-    recorder: RunRecorder,
-    clock: Any,
-    period_s: float,
-    start: Callable[[], Awaitable[None]] | None = None,
-    check: Callable[[], None] | None = None,
-) -> None:
-    """Run a flight to its end (``fly`` and ``agent`` alike): ``start()`` (open the transports),
-    then step the runner at least every ``period_s`` (retries and deadlines run on this timer;
-    telemetry steps it too) and refresh the live view, calling ``check()`` first each time. Once
-    the runner has an outcome its shutdown gets ``_SHUTDOWN_WALL_S``. Whatever stops this
-    coroutine (cancellation, KeyboardInterrupt, a bug) interrupts the runner and keeps stepping
-    its safe stop as long before re-raising: the vehicles are commanded to a safe state on
-    every path."""
-    loop = asyncio.get_running_loop()
-    ending_since: float | None = None
-    try:
-        if start is not None:
-            await start()
-        next_view = 0.0
-        while not runner.done:
-            if check is not None:
-                check()
-            pump()
-            if runner.outcome is not None and ending_since is None:
-                ending_since = loop.time()
-            if ending_since is not None and loop.time() - ending_since > _SHUTDOWN_WALL_S:
-                recorder.event("shutdown_timeout", clock.now_s())
-                break
-            if loop.time() >= next_view:
-                view.update(runner.status())
-                next_view = loop.time() + _VIEW_PERIOD_S
-            await asyncio.sleep(period_s)
-    except BaseException as exc:  # cancelled, KeyboardInterrupt, a bug: the safe stop still runs
-        recorder.event("fatal", clock.now_s(), error=repr(exc))
-        runner.interrupt(
-            Outcome.INTERRUPTED if isinstance(exc, (asyncio.CancelledError, KeyboardInterrupt)) else Outcome.FAILED,
-            f"stopped by {exc!r}",
-        )
-        deadline = loop.time() + _SHUTDOWN_WALL_S
-        while not runner.done and loop.time() < deadline:
-            pump()
-            try:
-                await asyncio.sleep(period_s)
-            except asyncio.CancelledError:
-                continue
-        raise
 
 
 @dataclass(frozen=True)
@@ -268,237 +192,106 @@ class EmulatorProcess:
         self._log.close()
 
 
-def emulator_urls(personality: str, count: int, port_offset: int) -> tuple[str, ...]:
-    """Where the ground station listens or connects for each emulated vehicle (as for real SITL)."""
-    from sitl_bridge.config import PortPlan
+async def start_emulator(stack: AsyncExitStack, mission: Mission, options: FlyOptions, folder: Path) -> Emulator:
+    """The embedded emulator, started (``stack`` stops it), with the URLs to reach its vehicles:
+    in its own process when the mission came from a file, else in this one."""
+    import sitl_bridge
 
-    ports = PortPlan(offset=port_offset)
-    if personality == "px4":
-        return tuple(f"udpin:127.0.0.1:{ports.px4(i)[0][1]}" for i in range(count))
-    return tuple(f"tcp:127.0.0.1:{ports.ardupilot(i)[0]}" for i in range(count))
+    personality = options.personality or mission.autopilot.personality
+    process: Any
+    if options.mission_path is not None:
+        process = EmulatorProcess(
+            options.mission_path,
+            personality,
+            options.speedup,
+            options.seed,
+            options.port_offset,
+            options.emulator_args,
+            folder / "emulator.log",
+        )
+    else:
+        process = sitl_bridge.bridge_for_mission(
+            mission, personality, options.speedup, options.port_offset, options.seed
+        )
+    await process.start()
+    stack.push_async_callback(process.stop)
+    return Emulator(process, sitl_bridge.emulator_urls(personality, len(mission.vehicles), options.port_offset))
 
 
-def emulator_in_process(
-    mission: Mission, world: World, personality: str, speedup: float, port_offset: int = 0, seed: int | None = None
-):
-    """The emulator inside this process (API use without a mission file)."""
-    from sitl_bridge.bridge import Bridge
-    from sitl_bridge.config import BridgeConfig, PortPlan
-    from sitl_bridge.mission_config import config_from_mission
+@dataclass(frozen=True)
+class Emulator:
+    """The embedded emulator, started: the process (or in-process bridge) and its vehicles' URLs."""
 
-    base = BridgeConfig(speedup=speedup, ports=PortPlan(offset=port_offset))
-    return Bridge(config_from_mission(mission, base, seed=seed, personality=personality))
+    process: Any
+    urls: tuple[str, ...]
+
+    def watch(self, session: FlightSession) -> None:
+        """A session ``check``: an emulator process that exited fails the flight (its safe stop
+        then gets no answer, and ends on its deadline)."""
+        status = self.process.exited if isinstance(self.process, EmulatorProcess) else None
+        if status is not None and session.runner.outcome is None:
+            session.recorder.event("emulator_exited", session.clock.now_s(), returncode=status)
+            session.runner.interrupt(Outcome.FAILED, f"the emulator exited (status {status}; see emulator.log)")
+
+
+def clock_and_driver(
+    loop: asyncio.AbstractEventLoop, mission: Mission, options: FlyOptions, emulator: Emulator | None
+) -> tuple[MissionClock, Driver]:
+    """How mission time runs and when the runner is stepped: real time, stepping at least every
+    half control period."""
+    clock = MissionClock(loop, options.speedup)
+    return clock, RealTimeDriver(clock.wall_s(mission.dt_s) / 2.0)
 
 
 async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     """Fly ``mission`` over MAVLink; returns how it ended. Every exit path runs the runner's
-    safe shutdown first, so no vehicle is left airborne and uncommanded."""
-    from swarmgcs.runtime.liveview import LiveView
+    safe shutdown first (:class:`~swarmgcs.runtime.session.FlightSession`), so no vehicle is
+    left airborne and uncommanded."""
     from swarmgcs.runtime.recorder import RunRecorder
-    from swarmgcs.runtime.transport import open_transport, parse_url
 
-    loop = asyncio.get_running_loop()
     world = mission.build_world(options.seed)
     urls = resolve_urls(mission, options)
-    for u in urls or ():
-        try:
-            parse_url(u)  # a bad URL fails before anything starts
-        except SwarmgcsError as exc:  # a usage error: exit status 2, like a bad mission
-            raise UsageError(str(exc)) from None
+    check_urls(urls or ())
     zcfg = zenoh_config_for(mission, options.zenoh_listen, options.zenoh_connect) if options.bus else None
     folder = options.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S-{mission.name}")
     ids = [v.id for v in mission.vehicles]
-    recorder = RunRecorder(folder, ids)  # first: a bad folder fails before anything starts
-    try:
+    async with AsyncExitStack() as stack:  # unwound in reverse: emulator, bus, recorder
+        recorder = stack.enter_context(RunRecorder(folder, ids))  # first: a bad folder fails before anything starts
         bus = open_state_publisher(mission, zcfg) if zcfg is not None else None
-    except BaseException:
-        recorder.close()
-        raise
-    bridge: Any = None
-    if urls is None:
-        personality = options.personality or mission.autopilot.personality
-        if options.mission_path is not None:
-            bridge = EmulatorProcess(
-                options.mission_path,
-                personality,
-                options.speedup,
-                options.seed,
-                options.port_offset,
-                options.emulator_args,
-                folder / "emulator.log",
-            )
-        else:
-            bridge = emulator_in_process(
-                mission, world, personality, options.speedup, options.port_offset, options.seed
-            )
-        try:
-            await bridge.start()
-        except BaseException:
-            if bus is not None:
-                bus.close()
-            recorder.close()
-            raise
-        urls = emulator_urls(personality, len(mission.vehicles), options.port_offset)
-    clock = MissionClock(loop, options.speedup)
-    runner = FlightRunner(
-        mission, world, list(urls), recorder.event, stall_budget_s=_STALL_BUDGET_WALL_S * options.speedup
-    )
-    recorder.event(
-        "start",
-        0.0,
-        urls=list(urls),
-        speedup=options.speedup,
-        emulator=bridge is not None,
-        seed=mission.seed if options.seed is None else options.seed,
-    )
-    if bus is not None:
-        recorder.event(
-            "bus",
-            0.0,
-            swarm=mission.bus.swarm,
-            listen=list(zcfg.listen_endpoints),
-            connect=list(zcfg.connect_endpoints),
-        )
-        runner.tick_observer = bus.observer(runner)
-    datagram = [parse_url(u).kind in ("udpin", "udpout") for u in urls]
-    transports: list[Any] = [None] * len(urls)
-
-    def flush() -> float:
-        """Send what the runner wants sent, then log it; returns when (mission s) the last
-        message was handed to its transport (the tlog writes come after: they are not on the
-        telemetry-to-setpoint path)."""
-        out = runner.take_outgoing()
-        for i, data in out:
-            tr = transports[i]
-            if tr is not None:
-                tr.send(data)
-        sent_at = clock.now_s()
-        now_unix = time.time()
-        for i, data in out:
-            recorder.record_mavlink(ids[i], data, now_unix)
-        return sent_at
-
-    # Telemetry-to-setpoint latency, per control tick that sent setpoints computed from telemetry
-    # no earlier tick had used: from when the loop read the newest sample the tick used (the
-    # bytes handed to the runner) to when its setpoints were handed to the transports. A tick
-    # that ran on its deadline with no new telemetry (the vehicles' stream was late) has no new
-    # sample to measure from: it is counted apart, with the age of its newest input.
-    latencies_ms: list[float] = []
-    stale_input_ms: list[float] = []
-    counters = {"ticks": 0, "sent": 0, "newest": -float("inf")}
-    pending = {"scheduled": False}
-
-    #: Gaps between two steps (the loop steps at least every half period): a gap over 20 ms is
-    #: a stall, kept as (UNIX start s, ms, CPU ms this thread ran meanwhile), so a benchmark can
-    #: tell the loop's own work from time the host did not run it.
-    stalls: dict[str, Any] = {"last": None, "max_ms": 0.0, "over_50ms": 0, "list": []}
-
-    def pump() -> None:
-        """Step the runner now and send what it wants sent; measure telemetry-to-setpoint latency."""
-        pending["scheduled"] = False
-        wall = loop.time()
-        cpu = time.thread_time()  # what this thread itself ran: a stall without it was the host's
-        if stalls["last"] is not None:
-            gap_ms = (wall - stalls["last"]) * 1e3
-            stalls["max_ms"] = max(stalls["max_ms"], gap_ms)
-            stalls["over_50ms"] += gap_ms > 50.0
-            if gap_ms > 20.0 and len(stalls["list"]) < 100_000:
-                stalls["list"].append(
-                    (round(time.time() - gap_ms / 1e3, 4), round(gap_ms, 1), round((cpu - stalls["last_cpu"]) * 1e3, 1))
-                )
-        stalls["last"], stalls["last_cpu"] = wall, cpu
-        if runner.done:
-            return
-        sent_at = None
-        try:
-            runner.step(clock.now_s())
-            sent_at = flush()
-            if bus is not None:  # after the setpoints: the bus is not on their path
-                bus.publish_pending()
-        except Exception as exc:  # a bug or an I/O failure here: still bring the swarm down
-            recorder.event("fatal", clock.now_s(), error=repr(exc))
-            runner.interrupt(Outcome.FAILED, f"internal error {exc!r}")
-        sent = int(runner.setpoints_sent.sum())
-        if runner.ticks != counters["ticks"] and runner.tick_inputs_s:
-            newest = max(runner.tick_inputs_s)
-            if sent != counters["sent"] and sent_at is not None:
-                age_ms = (sent_at - newest) / options.speedup * 1e3
-                (latencies_ms if newest > counters["newest"] else stale_input_ms).append(age_ms)
-            counters["newest"] = max(counters["newest"], newest)
-        counters["ticks"], counters["sent"] = runner.ticks, sent
-
-    def on_bytes(i: int):
-        def handler(data: bytes) -> None:
-            msgs = runner.receive(i, data, clock.now_s(), datagram[i])
-            boot = runner.links[i].telemetry.time_boot_s
-            if boot is not None:
-                clock.observe(i, boot)
-            now_unix = time.time()
-            for msg in msgs:
-                recorder.record_mavlink(ids[i], bytes(msg.get_msgbuf()), now_unix)
-            if msgs and not pending["scheduled"]:  # fresh telemetry: step as soon as the burst is in
-                pending["scheduled"] = True
-                loop.call_soon(pump)
-
-        return handler
-
-    installed = install_signals(loop, runner, recorder, clock)
-
-    view = LiveView(enabled=not options.quiet)
-    view.start()
-    # Everything built so far lives for the whole flight: keep it out of the collector's scans,
-    # so a full collection cannot stall the 50 Hz loop (measured: stalls up to 0.2 s at 25 vehicles).
-    gc.collect()
-    gc.freeze()
-    period_s = clock.wall_s(mission.dt_s) / 2.0  # also step on a timer: retries, deadlines
-
-    async def start() -> None:
-        for i, url in enumerate(urls):
-            transports[i] = await open_transport(url, on_bytes(i))
-
-    def check() -> None:
-        if isinstance(bridge, EmulatorProcess) and bridge.exited is not None and runner.outcome is None:
-            recorder.event("emulator_exited", clock.now_s(), returncode=bridge.exited)
-            runner.interrupt(Outcome.FAILED, f"the emulator exited (status {bridge.exited}; see emulator.log)")
-
-    try:
-        await drive(runner, pump, view, recorder, clock, period_s, start, check)
-    finally:
-        view.stop()
-        remove_signals(loop, installed)
-        for tr in transports:
-            if tr is not None:
-                await tr.close()
-        if bridge is not None:
-            await bridge.stop()
         if bus is not None:
-            bus.close()
-        outcome = runner.outcome or Outcome.FAILED
-        recorder.event("end", clock.now_s(), outcome=outcome.name, error=runner.error)
-        recorder.close()
-
-    loop_stats = {
-        "loop_stall_max_ms": stalls["max_ms"],
-        "loop_stalls_over_50ms": stalls["over_50ms"],
-        "loop_stalls_over_20ms": stalls["list"],
-    }  # [UNIX start s, ms, CPU ms], in order
-    metrics = _report(runner, world, folder, clock.wall_elapsed_s(), latencies_ms, stale_input_ms, loop_stats)
+            stack.callback(bus.close)
+        emulator = await start_emulator(stack, mission, options, folder) if urls is None else None
+        urls = emulator.urls if emulator is not None else urls or ()
+        clock, driver = clock_and_driver(asyncio.get_running_loop(), mission, options, emulator)
+        runner = FlightRunner(
+            mission, world, list(urls), recorder.event, stall_budget_s=STALL_BUDGET_WALL_S * options.speedup
+        )
+        seed = mission.seed if options.seed is None else options.seed
+        recorder.event("start", 0.0, urls=list(urls), speedup=options.speedup, emulator=emulator is not None, seed=seed)
+        if bus is not None:
+            recorder.event("bus", 0.0, swarm=mission.bus.swarm, **bus_endpoints(zcfg))
+            runner.tick_observer = bus.observer(runner)
+        session = FlightSession(
+            runner,
+            clock,
+            recorder,
+            [Link(url, vid) for url, vid in zip(urls, ids, strict=True)],
+            quiet=options.quiet,
+            after_step=None if bus is None else bus.publish_pending,
+            check=None if emulator is None else emulator.watch,
+        )
+        outcome = await session.run(driver)
+    metrics = _report(runner, world, folder, clock.wall_elapsed_s(), session.stats)
     return FlyResult(outcome, runner.error, metrics, folder)
 
 
-def _report(
-    runner: FlightRunner,
-    world: World,
-    folder: Path,
-    wall_s: float,
-    latencies_ms: list[float],
-    stale_input_ms: list[float],
-    loop_stats: dict[str, Any],
-) -> dict[str, Any] | None:
+def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float, stats: LoopStats) -> dict[str, Any] | None:
     """The sim contract's metrics computed from telemetry, with the trajectory and the plots."""
     tr = runner.trajectory
     if tr is None or tr.length < 2:
         return None
+    import numpy as np
+
     from swarmgcs.sim.metrics import flight_metrics
     from swarmgcs.sim.plots import write_plots
 
@@ -507,28 +300,15 @@ def _report(
     metrics["control_ticks"] = runner.ticks
     metrics["control_tick_misses"] = runner.tick_misses
     metrics["control_ticks_skipped"] = runner.ticks_skipped
-    import numpy as np
-
-    for key, values in (("telemetry_to_setpoint_ms", latencies_ms), ("stale_input_age_ms", stale_input_ms)):
+    for key, values in (("telemetry_to_setpoint_ms", stats.latencies_ms), ("stale_input_age_ms", stats.stale_input_ms)):
         if values:
             p50, p99 = np.percentile(values, [50, 99])
             metrics[key] = {"p50": float(p50), "p99": float(p99), "max": float(max(values)), "count": len(values)}
-    metrics.update(loop_stats)
+    metrics.update(stats.loop_metrics())
     (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     view.save(folder)
     write_plots(view, world, folder)
     return metrics
-
-
-def zenoh_config_for(mission: Mission, listen: tuple[str, ...] | None, connect: tuple[str, ...] | None):
-    """The mission's ``bus`` endpoints with ``--zenoh-listen``/``--zenoh-connect`` applied; a bad
-    endpoint is a usage error (exit 2) before anything starts."""
-    from swarmgcs.bus.zenoh_bus import ZenohConfig
-
-    try:
-        return ZenohConfig.from_config(mission.bus).with_overrides(listen=listen or None, connect=connect or None)
-    except SwarmgcsError as exc:
-        raise UsageError(str(exc)) from None
 
 
 class StatePublisher:

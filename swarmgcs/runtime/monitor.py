@@ -14,15 +14,16 @@ from __future__ import annotations
 
 import asyncio
 import json
-import signal
 import sys
 import time
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
+from swarmgcs.flight.outcome import Outcome
 from swarmgcs.mission.schema import Mission
-from swarmgcs.runtime.app import zenoh_config_for
+from swarmgcs.runtime.session import bus_endpoints, signal_handlers, zenoh_config_for
 
 #: Wall seconds between status lines.
 _STATUS_PERIOD_S = 1.0
@@ -65,122 +66,131 @@ def status_line(mission_name: str, latest: dict[int, tuple[Any, float, int]], no
     return " | ".join(parts)
 
 
+class SwarmView:
+    """What the monitor knows: the newest state sample per vehicle (with its arrival, wall s, and
+    how many were heard) and the samples dropped; it writes ``monitor.jsonl`` and the status lines."""
+
+    def __init__(self, mission: Mission, log: TextIO, quiet: bool, loop: asyncio.AbstractEventLoop) -> None:
+        from swarmgcs.bus.codec import swarm_id
+
+        self.mission = mission
+        self.ids = [v.id for v in mission.vehicles]
+        self.sid = swarm_id(mission.bus.swarm)
+        self.log = log
+        self.quiet = quiet
+        self.loop = loop
+        self.latest: dict[int, tuple[Any, float, int]] = {}
+        self.drops = {"malformed": 0, "unknown_version": 0, "foreign_swarm": 0}
+
+    def on_state(self, data: bytes, arrival: float) -> None:  # in the event loop
+        from swarmgcs.bus.codec import DecodeError, decode_state
+
+        try:
+            s = decode_state(data, self.sid)
+        except DecodeError as exc:
+            self.drops[exc.reason] = self.drops.get(exc.reason, 0) + 1
+            return
+        prev = self.latest.get(s.vehicle_id)
+        if prev is None or s.seq > prev[0].seq or s.t_s > prev[0].t_s + 1.0:  # newer, or a restart
+            self.latest[s.vehicle_id] = (s, arrival, (prev[2] if prev else 0) + 1)
+
+    def on_sample(self, sample: Any) -> None:  # on a Zenoh thread: copy, hand over
+        data = sample.payload.to_bytes()
+        try:
+            self.loop.call_soon_threadsafe(lambda: self.on_state(data, self.loop.time()))
+        except RuntimeError:
+            pass
+
+    def silent_for(self, wall_s: float) -> bool:
+        """Every vehicle heard is silent for ``wall_s`` (True when none was heard)."""
+        now = self.loop.time()
+        return all(now - a >= wall_s for _, a, _ in self.latest.values())
+
+    def write(self, kind: str, **fields: Any) -> None:
+        self.log.write(json.dumps({"kind": kind, "wall_s": round(time.time(), 3), **fields}) + "\n")
+
+    def snapshot(self, kind: str = "status") -> None:
+        now = self.loop.time()
+        vehicles = {
+            str(v): {
+                "p_m": list(s.p_m),
+                "v_mps": list(s.v_mps),
+                "leader": s.leader,
+                "t_s": s.t_s,
+                "age_wall_s": round(now - a, 3),
+                "samples": n,
+            }
+            for v, (s, a, n) in sorted(self.latest.items())
+        }
+        self.write(kind, vehicles=vehicles, drops=self.drops)
+        if not self.quiet:
+            print(status_line(self.mission.name, self.latest, now, self.ids), flush=True)
+
+
 async def monitor(mission: Mission, options: MonitorOptions) -> int:
     """Watch the swarm on the bus; Ctrl+C (130) / SIGTERM (143) command the safe stop."""
-    from swarmgcs.bus.codec import (
-        COMMAND_SAFE_STOP,
-        Command,
-        DecodeError,
-        command_key,
-        decode_state,
-        encode_command,
-        state_key_all,
-        swarm_id,
-    )
+    from swarmgcs.bus.codec import command_key, state_key_all
     from swarmgcs.bus.zenoh_bus import open_session
 
     loop = asyncio.get_running_loop()
     zcfg = zenoh_config_for(mission, options.zenoh_listen, options.zenoh_connect)
-    ids = [v.id for v in mission.vehicles]
-    sid = swarm_id(mission.bus.swarm)
     folder = options.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S-{mission.name}-monitor")
     folder.mkdir(parents=True, exist_ok=True)
-    log = open(folder / "monitor.jsonl", "x", buffering=1)
-    session = open_session(zcfg)
-    latest: dict[int, tuple[Any, float, int]] = {}
-    drops = {"malformed": 0, "unknown_version": 0, "foreign_swarm": 0}
-
-    def on_state(data: bytes, arrival: float) -> None:  # in the event loop
-        try:
-            s = decode_state(data, sid)
-        except DecodeError as exc:
-            drops[exc.reason] = drops.get(exc.reason, 0) + 1
-            return
-        prev = latest.get(s.vehicle_id)
-        if prev is None or s.seq > prev[0].seq or s.t_s > prev[0].t_s + 1.0:  # newer, or a restart
-            latest[s.vehicle_id] = (s, arrival, (prev[2] if prev else 0) + 1)
-
-    def on_sample(sample: Any) -> None:  # on a Zenoh thread: copy, hand over
-        data = sample.payload.to_bytes()
-        try:
-            loop.call_soon_threadsafe(lambda: on_state(data, loop.time()))
-        except RuntimeError:
-            pass
-
     stop = asyncio.Event()
     why = {"status": 0}
 
-    def on_signal(status: int) -> None:
-        why["status"] = status
+    def on_signal(outcome: Outcome) -> None:
+        why["status"] = outcome.value
         stop.set()
 
-    installed = []
-    for sig, status in ((signal.SIGINT, 130), (signal.SIGTERM, 143)):
-        try:
-            loop.add_signal_handler(sig, on_signal, status)
-            installed.append(sig)
-        except (NotImplementedError, RuntimeError, ValueError):
-            pass
-
-    def write(kind: str, **fields: Any) -> None:
-        log.write(json.dumps({"kind": kind, "wall_s": round(time.time(), 3), **fields}) + "\n")
-
-    def snapshot(kind: str = "status") -> None:
-        now = loop.time()
-        write(
-            kind,
-            vehicles={
-                str(v): {
-                    "p_m": list(s.p_m),
-                    "v_mps": list(s.v_mps),
-                    "leader": s.leader,
-                    "t_s": s.t_s,
-                    "age_wall_s": round(now - a, 3),
-                    "samples": n,
-                }
-                for v, (s, a, n) in sorted(latest.items())
-            },
-            drops=drops,
-        )
-        if not options.quiet:
-            print(status_line(mission.name, latest, now, ids), flush=True)
-
-    sub = session.declare_subscriber(state_key_all(mission.bus.swarm), on_sample)
-    pub = session.declare_publisher(command_key(mission.bus.swarm))
-    write("start", swarm=mission.bus.swarm, listen=list(zcfg.listen_endpoints), connect=list(zcfg.connect_endpoints))
-    try:
-        while not stop.is_set():
-            try:
-                await asyncio.wait_for(stop.wait(), _STATUS_PERIOD_S)
-            except TimeoutError:
-                pass
-            snapshot()
-            now = loop.time()
-            if latest and all(now - a >= _GONE_S for _, a, _ in latest.values()):
-                write("end", reason="every vehicle silent")
-                return 0
-        # The safe stop: every agent brings its vehicle down over its own link.
-        for seq in range(_STOP_REPEATS):
-            pub.put(encode_command(sid, Command(seq, time.time(), COMMAND_SAFE_STOP, 0)))
-            await asyncio.sleep(0.1)
-        write("stop", target=0)
-        if not options.quiet:
-            print(f"{mission.name}: safe stop commanded on the bus to every vehicle", flush=True)
-        deadline = loop.time() + _STOP_WATCH_S
-        while loop.time() < deadline:
-            await asyncio.sleep(_STATUS_PERIOD_S)
-            snapshot()
-            if all(loop.time() - a >= 2.0 for _, a, _ in latest.values()):
-                break
-        write("end", reason="stopped")
+    with ExitStack() as stack:  # unwound in reverse: publisher, subscriber, signals, Zenoh, log
+        log = stack.enter_context(open(folder / "monitor.jsonl", "x", buffering=1))
+        zsession = open_session(zcfg)
+        stack.callback(zsession.close)
+        view = SwarmView(mission, log, options.quiet, loop)
+        stack.enter_context(signal_handlers(loop, on_signal))
+        stack.callback(zsession.declare_subscriber(state_key_all(mission.bus.swarm), view.on_sample).undeclare)
+        pub = zsession.declare_publisher(command_key(mission.bus.swarm))
+        stack.callback(pub.undeclare)
+        view.write("start", swarm=mission.bus.swarm, **bus_endpoints(zcfg))
+        if not await _watch(view, stop):
+            view.write("end", reason="every vehicle silent")
+            return 0
+        await _command_safe_stop(view, pub)
+        view.write("end", reason="stopped")
         return why["status"]
-    finally:
-        for sig in installed:
-            loop.remove_signal_handler(sig)
-        sub.undeclare()
-        pub.undeclare()
-        session.close()
-        log.close()
+
+
+async def _watch(view: SwarmView, stop: asyncio.Event) -> bool:
+    """Status every second until ``stop`` (True) or every vehicle heard went silent (False)."""
+    while not stop.is_set():
+        try:
+            await asyncio.wait_for(stop.wait(), _STATUS_PERIOD_S)
+        except TimeoutError:
+            pass
+        view.snapshot()
+        if view.latest and view.silent_for(_GONE_S):
+            return False
+    return True
+
+
+async def _command_safe_stop(view: SwarmView, pub: Any) -> None:
+    """The safe stop: every agent brings its vehicle down over its own link; then watch until
+    their samples stop (each agent ends after its shutdown)."""
+    from swarmgcs.bus.codec import COMMAND_SAFE_STOP, Command, encode_command
+
+    for seq in range(_STOP_REPEATS):
+        pub.put(encode_command(view.sid, Command(seq, time.time(), COMMAND_SAFE_STOP, 0)))
+        await asyncio.sleep(0.1)
+    view.write("stop", target=0)
+    if not view.quiet:
+        print(f"{view.mission.name}: safe stop commanded on the bus to every vehicle", flush=True)
+    deadline = view.loop.time() + _STOP_WATCH_S
+    while view.loop.time() < deadline:
+        await asyncio.sleep(_STATUS_PERIOD_S)
+        view.snapshot()
+        if view.silent_for(2.0):
+            break
 
 
 def run_monitor(mission: Mission, options: MonitorOptions) -> int:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from swarmgcs.runtime.app import emulator_urls
+from sitl_bridge import emulator_urls
 from swarmgcs.sim.simulator import simulate
 
 from ..conftest import ROOT, TUNNEL_YAML
