@@ -137,7 +137,15 @@ def test_fly_connects_to_a_separate_ardupilot_bridge_with_its_own_homes(clear_ya
     assert len(origins) == 5
 
 
-def test_ctrl_c_mid_flight_leaves_every_vehicle_stopped_then_landing(clear_yaml, tmp_path):
+@pytest.mark.parametrize(
+    ("sig", "status", "said"), [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")]
+)
+def test_ctrl_c_or_sigterm_mid_flight_leaves_every_vehicle_stopped_then_landing(
+    clear_yaml, tmp_path, sig, status, said
+):
+    """The one stop path of fly (and agent: tests/agent/test_stop.py): the runner's safe stop
+    on Ctrl+C and on SIGTERM, seen in each vehicle's own telemetry: hold then land accepted, the
+    last heartbeat in AUTO.LAND."""
     out = tmp_path / "run"
     proc = subprocess.Popen(
         [
@@ -169,10 +177,10 @@ def test_ctrl_c_mid_flight_leaves_every_vehicle_stopped_then_landing(clear_yaml,
         proc.kill()
         pytest.fail("the flight never reached the formation phase")
     time.sleep(2.0)  # mid-flight
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert "interrupted" in err
+    assert proc.returncode == status, err
+    assert said in err
     for vid in range(1, 6):
         tlog = out / f"vehicle{vid}.tlog"
         acks = [a for a in _tlog_messages(tlog, ["COMMAND_ACK"]) if a.command == 176 and a.get_srcSystem() == vid]
