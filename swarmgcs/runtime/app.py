@@ -192,6 +192,22 @@ class EmulatorProcess:
         self._log.close()
 
 
+@dataclass(frozen=True)
+class Emulator:
+    """The embedded emulator, started: the process (or in-process bridge) and its vehicles' URLs."""
+
+    process: Any
+    urls: tuple[str, ...]
+
+    def watch(self, session: FlightSession) -> None:
+        """A session ``check``: an emulator process that exited fails the flight (its safe stop
+        then gets no answer, and ends on its deadline)."""
+        status = self.process.exited if isinstance(self.process, EmulatorProcess) else None
+        if status is not None and session.runner.outcome is None:
+            session.recorder.event("emulator_exited", session.clock.now_s(), returncode=status)
+            session.runner.interrupt(Outcome.FAILED, f"the emulator exited (status {status}; see emulator.log)")
+
+
 async def start_emulator(stack: AsyncExitStack, mission: Mission, options: FlyOptions, folder: Path) -> Emulator:
     """The embedded emulator, started (``stack`` stops it), with the URLs to reach its vehicles:
     in its own process when the mission came from a file, else in this one."""
@@ -216,22 +232,6 @@ async def start_emulator(stack: AsyncExitStack, mission: Mission, options: FlyOp
     await process.start()
     stack.push_async_callback(process.stop)
     return Emulator(process, sitl_bridge.emulator_urls(personality, len(mission.vehicles), options.port_offset))
-
-
-@dataclass(frozen=True)
-class Emulator:
-    """The embedded emulator, started: the process (or in-process bridge) and its vehicles' URLs."""
-
-    process: Any
-    urls: tuple[str, ...]
-
-    def watch(self, session: FlightSession) -> None:
-        """A session ``check``: an emulator process that exited fails the flight (its safe stop
-        then gets no answer, and ends on its deadline)."""
-        status = self.process.exited if isinstance(self.process, EmulatorProcess) else None
-        if status is not None and session.runner.outcome is None:
-            session.recorder.event("emulator_exited", session.clock.now_s(), returncode=status)
-            session.runner.interrupt(Outcome.FAILED, f"the emulator exited (status {status}; see emulator.log)")
 
 
 def clock_and_driver(

@@ -168,7 +168,9 @@ class LoopStats:
 
 
 @contextmanager
-def signal_handlers(loop: asyncio.AbstractEventLoop, on_signal: Callable[[Outcome], None]) -> Iterator[list[signal.Signals]]:
+def signal_handlers(
+    loop: asyncio.AbstractEventLoop, on_signal: Callable[[Outcome], None]
+) -> Iterator[list[signal.Signals]]:
     """While open, Ctrl+C calls ``on_signal(Outcome.INTERRUPTED)`` and SIGTERM
     ``on_signal(Outcome.TERMINATED)``; yields the signals installed (outside the main thread
     none can be)."""
