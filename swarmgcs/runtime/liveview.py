@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from types import TracebackType
 
-from rich.console import Console, Group, RenderableType
+from rich.console import Console, Group, JustifyMethod, RenderableType
 from rich.live import Live
 from rich.progress_bar import ProgressBar
 from rich.table import Table
@@ -76,10 +76,11 @@ def _header(status: SwarmStatus) -> Table:
 
 def _vehicle_table(status: SwarmStatus, stale_after_s: float) -> Table:
     table = Table(expand=False, header_style="bold")
-    for name, justify in (
+    columns: tuple[tuple[str, JustifyMethod], ...] = (
         ("id", "right"), ("role", "left"), ("link", "left"), ("mode", "left"),
         ("armed", "left"), ("err m", "right"), ("trig", "right"), ("setpt Hz", "right"),
-    ):  # fmt: skip
+    )  # fmt: skip
+    for name, justify in columns:
         table.add_column(name, justify=justify, no_wrap=True)
     table.add_column("flags", min_width=8)  # the only column that may wrap
     for v in status.vehicles:
