@@ -69,10 +69,10 @@ KIND_COMMAND = 3
 COMMAND_SAFE_STOP = 1
 
 _HEADER = struct.Struct("<2sBBI")
-_STATE = struct.Struct("<2sBBIHBId12f")
+STATE_STRUCT = struct.Struct("<2sBBIHBId12f")  #: public: the publisher packs states into its own buffer
 _TOPO_FIXED = struct.Struct("<2sBBIIddH")
 _COMMAND = struct.Struct("<2sBBIIdBH")
-STATE_SIZE = _STATE.size  #: 71 bytes
+STATE_SIZE = STATE_STRUCT.size  #: 71 bytes
 FLAG_LEADER = 0x01
 
 Vec3 = tuple[float, float, float]
@@ -149,7 +149,7 @@ class TopologyMessage:
 
 def encode_state(swarm: int, s: VehicleState) -> bytes:
     """The 71-byte kind-1 message for ``s`` in swarm ``swarm`` (see the module docstring)."""
-    return _STATE.pack(
+    return STATE_STRUCT.pack(
         MAGIC,
         VERSION,
         KIND_STATE,
@@ -184,7 +184,7 @@ def decode_state(data: bytes, swarm: int) -> VehicleState:
     _check_header(data, swarm, KIND_STATE)
     if len(data) != STATE_SIZE:
         raise DecodeError("malformed", f"state is {STATE_SIZE} bytes, got {len(data)}")
-    _, _, _, _, vid, flags, seq, t_s, *f = _STATE.unpack(data)
+    _, _, _, _, vid, flags, seq, t_s, *f = STATE_STRUCT.unpack(data)
     if flags & ~FLAG_LEADER:
         raise DecodeError("malformed", f"unknown flag bits {flags:#04x}")
     if vid == 0 or not math.isfinite(t_s) or not all(math.isfinite(x) for x in f):

@@ -14,10 +14,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from swarmgcs.bus.codec import (
-    _STATE,
     FLAG_LEADER,
     KIND_STATE,
     MAGIC,
+    STATE_STRUCT,
     VERSION,
     TopologyMessage,
     encode_topology,
@@ -95,7 +95,7 @@ class SwarmPublisher:
         seq = self._seq.tolist()
         for k, vid in enumerate(self.ids):  # encode_state's layout, without building a VehicleState
             self._pubs[k].put(
-                _STATE.pack(
+                STATE_STRUCT.pack(
                     MAGIC,
                     VERSION,
                     KIND_STATE,

@@ -347,7 +347,7 @@ def avoidance_field(
     the neighbours broadcast (e.g. the previous tick's ``r`` and ``t``).
     """
     away, d = _geometry(p, tgt_p)
-    return _field_from(
+    return field_from_geometry(
         away,
         d,
         p,
@@ -365,7 +365,7 @@ def avoidance_field(
     )
 
 
-def _field_from(
+def field_from_geometry(
     away: Array,
     d: Array,
     p: Array,

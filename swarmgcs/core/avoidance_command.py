@@ -17,12 +17,12 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmgcs.core.avoidance import AvoidanceField, AvoidanceParams, _field_from
+from swarmgcs.core.avoidance import AvoidanceField, AvoidanceParams, field_from_geometry
 from swarmgcs.core.blending import BlendingParams, avoidance_weight, blend, spatial_factor
 from swarmgcs.core.perception import (
     PerceptionParams,
-    _perceive_from,
-    _valid_mask,
+    perceive_from_geometry,
+    valid_mask,
 )
 
 Array = NDArray[np.float64]
@@ -47,7 +47,7 @@ def wall_points(p: Array, closest: Array, radius_m: Array) -> Array:
 def _repel_mask(n: int, k: int) -> NDArray[np.bool_]:
     """``(n, n + k + 1)``: the targets that repel (R, T): the other vehicles and the obstacles, not
     a vehicle itself and not the wall (the last column); read-only."""
-    mask = _valid_mask(n, n + k + 1).copy()
+    mask = valid_mask(n, n + k + 1).copy()
     mask[:, -1] = False
     mask.flags.writeable = False
     return mask
@@ -123,13 +123,13 @@ def avoidance_command(
     dv = np.empty(rel.shape)
     dv[..., :n, :] = v[..., None, :, :] - v[..., :, None, :]
     dv[..., n:, :] = -v[..., :, None, :]
-    valid = _valid_mask(n, n + k + 1)
+    valid = valid_mask(n, n + k + 1)
     if batch:
         valid = np.broadcast_to(valid, batch + valid.shape)
     dist = np.sqrt(np.einsum("...i,...i->...", rel, rel))
     speed2 = np.einsum("...i,...i->...", v, v)
     speed = np.sqrt(speed2)
-    perc = _perceive_from(rel, dist, v, dv, valid, perception, speed)
+    perc = perceive_from_geometry(rel, dist, v, dv, valid, perception, speed)
 
     d_obs_all = dist[..., n : n + k]  # the obstacle columns (gather_targets layout)
     if k:
@@ -144,7 +144,7 @@ def avoidance_command(
     mask = _repel_mask(n, k)  # R and T: vehicles and obstacles
     radius_m = np.asarray(radius_m)
     d_wall = radius_m - d_tunnel
-    fld = _field_from(
+    fld = field_from_geometry(
         -rel,
         dist,
         p,

@@ -146,12 +146,12 @@ def gather_targets(
     if wall_points is not None:
         tgt_p[..., -1, :] = wall_points
         kinds[-1] = KIND_WALL
-    valid = np.broadcast_to(_valid_mask(n, m), batch + (n, m))
+    valid = np.broadcast_to(valid_mask(n, m), batch + (n, m))
     return tgt_p, tgt_v, valid, kinds
 
 
 @lru_cache(maxsize=64)
-def _valid_mask(n: int, m: int) -> NDArray[np.bool_]:
+def valid_mask(n: int, m: int) -> NDArray[np.bool_]:
     """``(n, m)`` True except each vehicle's own entry (column ``i`` of row ``i``); read-only."""
     valid = np.ones((n, m), dtype=bool)
     valid[np.arange(n), np.arange(n)] = False
@@ -205,10 +205,10 @@ def perceive(p: Array, v: Array, tgt_p: Array, tgt_v: Array, valid: Array, param
     """
     rel = tgt_p - p[..., None, :]
     dist = np.sqrt(np.einsum("...i,...i->...", rel, rel))
-    return _perceive_from(rel, dist, v, tgt_v - v[..., None, :], valid, params)
+    return perceive_from_geometry(rel, dist, v, tgt_v - v[..., None, :], valid, params)
 
 
-def _perceive_from(
+def perceive_from_geometry(
     rel: Array,
     dist: Array,
     v: Array,

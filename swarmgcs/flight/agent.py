@@ -31,8 +31,8 @@ from swarmgcs.bus.topology import TopologyManager
 from swarmgcs.core.leader import elect_leader, replan
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 from swarmgcs.flight.runner import (
-    _STAGING_SPEED_MPS,
-    _STAGING_TOLERANCE_M,
+    STAGING_SPEED_MPS,
+    STAGING_TOLERANCE_M,
     Array,
     EventSink,
     FlightRunner,
@@ -142,8 +142,8 @@ class AgentRunner(FlightRunner):
         # runner does), or they may see it staged, start the formation and leave it waiting.
         def staged(t: float, p: Array, v: Array) -> bool:
             return bool(
-                (np.linalg.norm(p - own, axis=1) < _STAGING_TOLERANCE_M).all()
-                and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all()
+                (np.linalg.norm(p - own, axis=1) < STAGING_TOLERANCE_M).all()
+                and (np.linalg.norm(v, axis=1) < STAGING_SPEED_MPS).all()
             )
 
         yield from self._fly_to(own, self.mission.autopilot.takeoff_timeout_s, "the staging position", until=staged)
@@ -153,8 +153,8 @@ class AgentRunner(FlightRunner):
             P, V, live, _ = self.swarm_states(t, p, v)
             return bool(
                 live.all()
-                and (np.linalg.norm(P - staging, axis=1) < _STAGING_TOLERANCE_M).all()
-                and (np.linalg.norm(V, axis=1) < _STAGING_SPEED_MPS).all()
+                and (np.linalg.norm(P - staging, axis=1) < STAGING_TOLERANCE_M).all()
+                and (np.linalg.norm(V, axis=1) < STAGING_SPEED_MPS).all()
             )
 
         yield from self._fly_to(

@@ -42,8 +42,8 @@ Phase = Generator[None, None, Any]
 EventSink = Callable[..., None]
 
 #: Staging is reached within 1 m and 0.5 m/s of every staging point (the form-up then closes it).
-_STAGING_TOLERANCE_M = 1.0
-_STAGING_SPEED_MPS = 0.5
+STAGING_TOLERANCE_M = 1.0
+STAGING_SPEED_MPS = 0.5
 #: Take-off counts as done 1 m below the staging altitude: the staging phase flies the rest.
 _TAKEOFF_MARGIN_M = 1.0
 #: PX4 accepts OFFBOARD only once setpoints stream at more than 2 Hz; stream this long first.
@@ -668,8 +668,8 @@ class FlightRunner:
                     return
             elif (
                 state.reference_arrived
-                and (np.linalg.norm(targets - p, axis=1) < _STAGING_TOLERANCE_M).all()
-                and (np.linalg.norm(v, axis=1) < _STAGING_SPEED_MPS).all()
+                and (np.linalg.norm(targets - p, axis=1) < STAGING_TOLERANCE_M).all()
+                and (np.linalg.norm(v, axis=1) < STAGING_SPEED_MPS).all()
             ):
                 return
             if t - start > limit_s:
