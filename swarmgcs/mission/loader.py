@@ -3,7 +3,7 @@
 Every error names the file, the key path and, where YAML gives it, the line:
 ``missions/tunnel.yaml:42: trigger.delta_min_m: must be > 0, got -0.1``.
 
-Field constraints live in the dataclass field metadata (see :func:`param`), so the schema is
+Field constraints live in the dataclass field metadata (see :func:`swarmgcs.mission.fields.param`), so the schema is
 the single source of truth for types, defaults and ranges.
 """
 
@@ -22,21 +22,6 @@ import yaml
 from swarmgcs.errors import MissionError
 
 T = TypeVar("T")
-
-
-def param(
-    default: Any = dataclasses.MISSING,
-    *,
-    gt: float | None = None,
-    ge: float | None = None,
-    lt: float | None = None,
-    le: float | None = None,
-) -> Any:
-    """A dataclass field with a default and range bounds the loader enforces."""
-    meta = {k: v for k, v in (("gt", gt), ("ge", ge), ("lt", lt), ("le", le)) if v is not None}
-    if isinstance(default, (list, dict)):
-        raise TypeError("mutable default")
-    return dataclasses.field(default=default, metadata=meta)
 
 
 class _Lines:

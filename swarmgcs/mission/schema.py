@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
-from swarmgcs.mission.loader import param
+from swarmgcs.mission.fields import param
 from swarmgcs.world.frames import GeoOrigin
 
 if TYPE_CHECKING:
