@@ -7,10 +7,10 @@ import sys
 import numpy as np
 import pytest
 
+from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.sim.bench import aggregate, run_bench
 from swarmgcs.sim.metrics import flight_metrics
 from swarmgcs.sim.simulator import simulate
-from swarmgcs.sim.trajectory import Trajectory
 from swarmgcs.world.obstacles import Obstacles
 from swarmgcs.world.world import World
 

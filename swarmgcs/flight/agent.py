@@ -40,7 +40,7 @@ from swarmgcs.flight.runner import (
     landing_points,
 )
 from swarmgcs.mission.schema import Mission
-from swarmgcs.sim.trajectory import Trajectory
+from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.world.world import World
 
 #: After its own goal test passes, an agent holds the goal this long (mission s) before it

@@ -33,8 +33,8 @@ from swarmgcs.flight.status import SwarmStatus, VehicleStatus
 from swarmgcs.mavlink.codec import mavlink
 from swarmgcs.mavlink.link import Request, VehicleLink
 from swarmgcs.mission.schema import Mission
+from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.sim.avoidance_layer import AvoidanceLayer
-from swarmgcs.sim.trajectory import Trajectory
 from swarmgcs.world.world import World
 
 Array = NDArray[np.float64]

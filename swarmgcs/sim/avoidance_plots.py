@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.sim.avoidance_layer import RISK_CELL_M, RISK_X_M, RISK_Y_M, AvoidanceLayer
-from swarmgcs.sim.trajectory import Trajectory
 from swarmgcs.world.world import World
 
 

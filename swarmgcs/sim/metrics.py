@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmgcs.sim.trajectory import Trajectory
+from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.world.world import World
 
 Array = NDArray[np.float64]

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.sim.metrics import lyapunov_function
-from swarmgcs.sim.trajectory import Trajectory
 from swarmgcs.world.world import World
 
 

@@ -20,9 +20,9 @@ from swarmgcs.core.dynamics import PlantModel, plant_init, plant_step
 from swarmgcs.core.plant_models import by_name
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 from swarmgcs.mission.schema import Mission
+from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.sim.avoidance_layer import AvoidanceLayer
 from swarmgcs.sim.metrics import flight_metrics
-from swarmgcs.sim.trajectory import Trajectory
 from swarmgcs.world.world import World
 
 Array = NDArray[np.float64]

@@ -1,4 +1,5 @@
-"""A recorded flight: the arrays both the simulator and the ground station fill, and their files."""
+"""A recorded flight: the arrays both the simulator and the ground station fill, and their files
+(here, below both, since issue 14: the flight runner does not import the simulator)."""
 
 from __future__ import annotations
 
