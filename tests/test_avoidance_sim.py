@@ -52,8 +52,8 @@ def test_event_policy_with_avoidance_keeps_rate_and_accuracy(flights):
 
 
 def test_close_pass_map_lands_where_the_vehicles_passed(flights, tmp_path, mission):
-    from swarmgcs.sim.avoidance_layer import NEAR_MISS_M, RISK_CELL_M, RISK_X_M, RISK_Y_M
     from swarmgcs.sim.avoidance_plots import risk_grid, write_avoidance_plots, write_bench_plots
+    from swarmgcs.sim.avoidance_record import NEAR_MISS_M, RISK_CELL_M, RISK_X_M, RISK_Y_M
 
     r = flights["event"]
     m = r.metrics
@@ -72,17 +72,19 @@ def test_close_pass_map_lands_where_the_vehicles_passed(flights, tmp_path, missi
 
 
 def test_perception_frames_are_held_between_ticks(mission, monkeypatch):
-    """At perception.rate_hz 25 (control 50 Hz) the layer perceives on every second tick; between
+    """At perception.rate_hz 25 (control 50 Hz) the step perceives on every second tick; between
     frames the fresh tracking command is blended with the last frame's F_OF and weights."""
-    import swarmgcs.sim.avoidance_layer as layer_mod
+    import swarmgcs.core.avoidance_loop as loop
     from swarmgcs.core.blending import blend
 
     assert mission.perception.rate_hz == 25.0 and mission.perception_frame_ticks == 2
     world = mission.build_world(42)
-    layer = layer_mod.AvoidanceLayer(mission, world, 10)
+    plan = loop.AvoidancePlan.build(mission, world)
+    init = loop.avoidance_init(5)
+    state = init
     calls = []
-    real = layer_mod.avoidance_command
-    monkeypatch.setattr(layer_mod, "avoidance_command", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = loop.avoidance_command
+    monkeypatch.setattr(loop, "avoidance_command", lambda *a, **k: calls.append(1) or real(*a, **k))
     p = world.obstacles.centres_m[:5] + [[0.0, 2.5, 0.0]]  # beside five obstacles: avoidance has a say
     v = np.tile([1.0, 0.0, 0.0], (5, 1))
     closest = world.tunnel.closest(p)
@@ -90,14 +92,19 @@ def test_perception_frames_are_held_between_ticks(mission, monkeypatch):
     outs = []
     for k in range(4):
         u_track = np.full((5, 3), 0.1 * k)
-        outs.append(layer.step(p, v, u_track, closest, 0.3, 1.0, held)[0])
+        before = state
+        state, tick = loop.avoidance_step(state, plan, p, v, u_track, closest, 0.3, 1.0, held)
+        outs.append(tick.command_mps2)
+        assert tick.rho_avoid.shape == (5,)  # ρ_avoid for the caller to record on every tick
         if k % 2 == 0:
-            frame = layer._frame
-            assert frame is not None and np.allclose(outs[-1], frame.u)
+            frame = tick.perceived
+            assert frame is not None and state.frame is frame and np.allclose(outs[-1], frame.u)
+            assert state.r_nb is frame.field.r and state.t_nb is frame.field.t  # broadcast for the next frame
         else:  # not perceived again: the last frame's field with this tick's tracking command
+            assert tick.perceived is None and state.frame is before.frame
             np.testing.assert_allclose(
                 outs[-1], blend(u_track, frame.f_of, frame.rho_form, frame.rho_avoid, mission.limits.a_max_mps2)
             )
     assert len(calls) == 2
     assert not np.allclose(outs[0], outs[1])  # the tracking command still moves every tick
-    assert layer.length == 4  # ρ_avoid recorded on every tick
+    assert init.frame is None and init.to_frame == 0 and not init.r_nb.any()  # pure: the first state is untouched

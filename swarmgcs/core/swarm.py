@@ -9,7 +9,6 @@ goes in and comes out, nothing is read from a clock.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -17,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmgcs.core.aetipc import AetipcParams, ControllerState, aetipc_step, controller_init
+from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, AvoidanceTick, avoidance_init, avoidance_step
 from swarmgcs.core.formation import (
     ReferencePath,
     ReferenceState,
@@ -48,9 +48,6 @@ from swarmgcs.world.world import World
 
 Array = NDArray[np.float64]
 
-#: An avoidance layer (issue 3): ``(p, v, command, closest, progress, sigma, held) -> (command, urgent)``.
-Avoidance = Callable[[Array, Array, Array, Closest, float, float, Array], tuple[Array, NDArray[np.bool_] | None]]
-
 
 @dataclass(frozen=True)
 class SwarmPlan:
@@ -67,6 +64,7 @@ class SwarmPlan:
     end_m: Array  #: P_e, where the leader's path ends
     t_total_s: float  #: T_total of §2.3.6: the nominal traverse time at cruise speed
     observer: ObserverParams | None = None  #: the disturbance observer (issue 11), None: off
+    avoidance: AvoidancePlan | None = None  #: perception and avoidance (issue 3), None: off
 
     @classmethod
     def build(cls, mission: Mission, world: World, leader_start_m: Array) -> SwarmPlan:
@@ -89,6 +87,7 @@ class SwarmPlan:
             end_point,
             path.length_m / m.leader.cruise_speed_mps,
             observer_params(m),
+            AvoidancePlan.build(m, world) if m.avoidance.enabled else None,
         )
 
 
@@ -111,6 +110,7 @@ class SwarmState(NamedTuple):
     goal_since_s: float | None
     t0_s: float | None = None  #: time of the first step: the traverse's clock starts there
     observer: ObserverState | None = None  #: the disturbance observer's memory (issue 11)
+    avoidance: AvoidanceState | None = None  #: the avoidance step's memory (issue 3, issue 14)
 
 
 class SwarmTick(NamedTuple):
@@ -124,10 +124,12 @@ class SwarmTick(NamedTuple):
     v_d: Array  #: (N, 3) target velocities
     closest: Closest
     reached: bool  #: the goal has been held for goal_hold_s
+    avoidance: AvoidanceTick | None = None  #: this tick's avoidance output, for the caller to record
 
 
 def swarm_init(n: int, plan: SwarmPlan) -> SwarmState:
     obs = observer_init((n,), plan.observer) if plan.observer is not None else None
+    avoid = avoidance_init(n) if plan.avoidance is not None else None
     return SwarmState(
         controller_init((n,), plan.params),
         transmission_init((n,)),
@@ -139,6 +141,7 @@ def swarm_init(n: int, plan: SwarmPlan) -> SwarmState:
         None,
         None,
         obs,
+        avoid,
     )
 
 
@@ -149,11 +152,11 @@ def swarm_step(
     v: Array,
     t_s: float,
     keepalive_s: float | None = None,
-    avoidance: Avoidance | None = None,
     observed: tuple[Array, Array] | None = None,
 ) -> tuple[SwarmState, SwarmTick]:
     """One tick for every vehicle: the leader's reference and the followers' slots (§2.5,
-    §3.1.4), the composite AETIPC law (§2.3.9), optional avoidance blending (§2.5.2), the
+    §3.1.4), the composite AETIPC law (§2.3.9), avoidance blending when the plan has it (§2.5.2;
+    its memory in ``state.avoidance``, what the caller records in ``tick.avoidance``), the
     transmission decision, then the goal test, the form-up test and the leader's reference
     advance (with the slowdown of §3.1.4) for the next tick. ``observed`` is the disturbance
     observer's input when it is not ``(v, held)``: the velocity as measured and what each vehicle
@@ -196,10 +199,20 @@ def swarm_step(
     xi = progress_factor(elapsed, plan.t_total_s, m.trigger)
     ctrl, out = aetipc_step(state.controller, e, ev, v, d_obs, t_s, xi, plan.params)
     command, urgent = out.command_mps2, None
-    if avoidance is not None:  # §2.5.2: blend avoidance in after the composite law
-        command, urgent = avoidance(
-            p, v, command, closest, elapsed / plan.t_total_s, float(sigma), state.transmission.held_mps2
+    avoid, avoid_tick = state.avoidance, None
+    if plan.avoidance is not None and avoid is not None:  # §2.5.2: blend avoidance in after the composite law
+        avoid, avoid_tick = avoidance_step(
+            avoid,
+            plan.avoidance,
+            p,
+            v,
+            command,
+            closest,
+            elapsed / plan.t_total_s,
+            float(sigma),
+            state.transmission.held_mps2,
         )
+        command, urgent = avoid_tick.command_mps2, avoid_tick.urgent
     tx = state.transmission
     obs = state.observer
     if obs is not None and plan.observer is not None:  # issue 11: fly what the law asked for
@@ -230,6 +243,8 @@ def swarm_step(
     eta = float(leader_slowdown(follower_err, fc)) if len(fol) else 1.0
     ref = leader_reference_step(ref, go, eta, m.leader.cruise_speed_mps, m.leader.accel_mps2, plan.path.length_m, dt)
 
-    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, t0, obs)
-    tick = SwarmTick(command, tx.held_mps2, sent, out.fired, out.threshold_m, out.error_m, p_d, v_d, closest, reached)
+    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, t0, obs, avoid)
+    tick = SwarmTick(
+        command, tx.held_mps2, sent, out.fired, out.threshold_m, out.error_m, p_d, v_d, closest, reached, avoid_tick
+    )
     return new_state, tick

@@ -181,6 +181,7 @@ class AgentRunner(FlightRunner):
         state = state._replace(transmission=state.transmission._replace(held_mps2=held, t_sent_s=t_sent))
         keep = self._keepalive_s()
         tr = self._begin_record(m, self.ids, plan.leader)
+        self.avoidance = state.avoidance
         live_prev = np.ones(n, dtype=bool)
         reached_at: float | None = None
         for now in self._formation_ticks(self.now_s):
@@ -207,9 +208,8 @@ class AgentRunner(FlightRunner):
                 publish = getattr(self.bus, "publish_topology", None)
                 if new_topology is not None and publish is not None:
                     publish(new_topology)
-            state, tick = swarm_step(
-                state, plan, P, V, t, keep, self.avoidance.step if self.avoidance is not None else None
-            )
+            state, tick = swarm_step(state, plan, P, V, t, keep)
+            self.avoidance = state.avoidance
             if tick.sent[k]:
                 self._send_setpoint(0, tick.held_mps2[k])
                 self._event(

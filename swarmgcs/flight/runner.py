@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 from swarmgcs.autopilots import AutopilotStrategy, strategy_for
 from swarmgcs.autopilots.base import CommandSpec, UnsupportedAutopilot
 from swarmgcs.core.aetipc import AetipcParams
+from swarmgcs.core.avoidance_loop import AvoidanceState
 from swarmgcs.core.dynamics import predict_held
 from swarmgcs.core.fly_to import FlyToState, fly_to_init, fly_to_step
 from swarmgcs.core.observer import ObserverState
@@ -34,7 +35,6 @@ from swarmgcs.mavlink.codec import mavlink
 from swarmgcs.mavlink.link import Request, VehicleLink
 from swarmgcs.mission.schema import Mission
 from swarmgcs.record.trajectory import Trajectory
-from swarmgcs.sim.avoidance_layer import AvoidanceLayer
 from swarmgcs.world.world import World
 
 Array = NDArray[np.float64]
@@ -137,7 +137,9 @@ class FlightRunner:
         self._error_m: Array | None = None
         self._stale = np.zeros(len(names), dtype=bool)
         self.trajectory: Trajectory | None = None
-        self.avoidance: AvoidanceLayer | None = None
+        #: The avoidance step's memory as of the last formation tick (the bus publishes its
+        #: ``r_nb``, ``t_nb``); None before the formation phase or with avoidance off.
+        self.avoidance: AvoidanceState | None = None
         self.reached_goal = False
         self.formation_time_s = 0.0
         self.tick_misses = 0
@@ -697,10 +699,9 @@ class FlightRunner:
             yield t, t - start_s, p, v
 
     def _begin_record(self, m: Mission, ids: tuple[int, ...], leader: int) -> Trajectory:
-        """The formation phase's trajectory and avoidance layer, sized for the mission time limit."""
+        """The formation phase's trajectory, sized for the mission time limit."""
         cap = int((m.control.time_limit_s + _TRAJECTORY_MARGIN_S) * m.control.rate_hz) + 2
         self.trajectory = Trajectory(ids, leader, cap)
-        self.avoidance = AvoidanceLayer(m, self.world, cap) if m.avoidance.enabled else None
         return self.trajectory
 
     def _formation(self) -> Phase:
@@ -717,16 +718,15 @@ class FlightRunner:
             state = state._replace(observer=self._observer)  # what staging has learnt of each vehicle
         keep = self._keepalive_s()
         tr = self._begin_record(m, tuple(v.id for v in m.vehicles), plan.leader)
+        self.avoidance = state.avoidance
         for now in self._formation_ticks(self.now_s):
             if now is None:
                 yield
                 continue
             t, tm, p, v = now
             # The swarm step's transmission clock is mission time; keep-alive from the strategies.
-            state, tick = swarm_step(
-                state, plan, p, v, t, keep, self.avoidance.step if self.avoidance is not None else None, self._observed
-            )
-            self._observer = state.observer
+            state, tick = swarm_step(state, plan, p, v, t, keep, self._observed)
+            self._observer, self.avoidance = state.observer, state.avoidance
             for i in np.flatnonzero(tick.sent):
                 self._send_setpoint(int(i), tick.held_mps2[i])
                 self._event(

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from swarmgcs.record.trajectory import Trajectory
-from swarmgcs.sim.avoidance_layer import RISK_CELL_M, RISK_X_M, RISK_Y_M, AvoidanceLayer
+from swarmgcs.sim.avoidance_record import RISK_CELL_M, RISK_X_M, RISK_Y_M, AvoidanceRecord
 from swarmgcs.world.world import World
 
 
@@ -44,7 +44,7 @@ def _draw_tunnel_topdown(ax: Any, world: World) -> None:
     ax.plot(c[:, 0], c[:, 1], color="0.6", linestyle="--", linewidth=0.8, label="centreline")
 
 
-def plot_avoidance_topdown(tr: Trajectory, world: World, layer: AvoidanceLayer, d_safe_m: float, path: Path) -> None:
+def plot_avoidance_topdown(tr: Trajectory, world: World, layer: AvoidanceRecord, d_safe_m: float, path: Path) -> None:
     """Top-down view: walls, obstacles (and their d_safe circles), paths coloured by ρ_avoid."""
     plt = _pyplot()
     from matplotlib.collections import LineCollection

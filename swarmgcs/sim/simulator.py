@@ -21,7 +21,7 @@ from swarmgcs.core.plant_models import by_name
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 from swarmgcs.mission.schema import Mission
 from swarmgcs.record.trajectory import Trajectory
-from swarmgcs.sim.avoidance_layer import AvoidanceLayer
+from swarmgcs.sim.avoidance_record import AvoidanceRecord
 from swarmgcs.sim.metrics import flight_metrics
 from swarmgcs.world.world import World
 
@@ -35,7 +35,7 @@ class SimResult:
     trajectory: Trajectory
     world: World
     formup_time_s: float | None
-    avoidance: AvoidanceLayer | None = None  #: issue 3: ρ_avoid history, close-pass map
+    avoidance: AvoidanceRecord | None = None  #: issue 3: ρ_avoid history, close-pass map
 
 
 def simulate(
@@ -65,12 +65,14 @@ def simulate(
     max_ticks = int(np.ceil(m.control.time_limit_s / m.dt_s)) + 1
     tr = Trajectory(tuple(v_.id for v_ in m.vehicles), plan.leader, max_ticks)
     state = swarm_init(len(p), plan)
-    avoid = AvoidanceLayer(m, world, max_ticks) if m.avoidance.enabled else None
+    avoid = AvoidanceRecord(world, len(p), max_ticks, m.perception_frame_ticks) if plan.avoidance is not None else None
     reached = False
     next_progress = 1.0
     for k in range(max_ticks):
         t = k * m.dt_s
-        state, tick = swarm_step(state, plan, p, v, t, avoidance=avoid.step if avoid else None)
+        state, tick = swarm_step(state, plan, p, v, t)
+        if avoid is not None and tick.avoidance is not None:
+            avoid.record(p, tick.avoidance)
         tr.record(t, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent, tick.closest.t)
         if tick.reached:
             reached = True
