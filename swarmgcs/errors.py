@@ -6,6 +6,11 @@ and exits with the error's ``exit_status``.
 
 from __future__ import annotations
 
+from collections.abc import Collection, Iterable, Mapping
+from typing import TypeVar
+
+S = TypeVar("S")
+
 
 class SwarmgcsError(Exception):
     """Root of every error swarmgcs raises on purpose."""
@@ -56,3 +61,25 @@ class BusError(SwarmgcsError):
     wildcard address, a swarm name that cannot form a key) or a message cannot be encoded
     (values out of the wire format's range). Received bytes that do not decode are counted and
     dropped, never raised."""
+
+
+class IllegalTransition(SwarmgcsError):
+    """A state machine was asked for a transition its table does not hold: a bug in the code that
+    drives it (a flight phase entered out of order, a request finished twice). The message names
+    the machine, the state it was in, the state asked for and the ones it may go to."""
+
+    def __init__(self, machine: str, from_state: str, to_state: str, allowed: Iterable[str]) -> None:
+        self.machine = machine
+        self.from_state = from_state
+        self.to_state = to_state
+        self.allowed = tuple(allowed)
+        may = ", ".join(self.allowed) if self.allowed else "nothing (it is final)"
+        super().__init__(f"illegal {machine} transition {from_state} -> {to_state} (from {from_state}: {may})")
+
+    @classmethod
+    def check(cls, table: Mapping[S, Collection[S]], machine: str, current: S, new: S) -> S:
+        """``new`` when ``table[current]`` holds it; raises :class:`IllegalTransition` otherwise."""
+        allowed = table[current]
+        if new not in allowed:
+            raise cls(machine, str(current), str(new), (str(s) for s in allowed))
+        return new

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -30,15 +31,17 @@ from swarmgcs.bus.endpoint import BusEndpoint
 from swarmgcs.bus.topology import TopologyManager
 from swarmgcs.core.leader import elect_leader, replan
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
+from swarmgcs.flight.phases import AGENT_SEQUENCE, Phase
 from swarmgcs.flight.runner import (
     STAGING_SPEED_MPS,
     STAGING_TOLERANCE_M,
     Array,
     EventSink,
     FlightRunner,
-    Phase,
+    Steps,
     landing_points,
 )
+from swarmgcs.flight.status import Role
 from swarmgcs.mission.schema import Mission
 from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.world.world import World
@@ -126,14 +129,20 @@ class AgentRunner(FlightRunner):
     def status(self) -> Any:
         """The live view's status of this vehicle, its role from the election."""
         st = super().status()
-        role = "leader" if self.leader_id == self.vehicle_id else "follower"
+        role: Role = "leader" if self.leader_id == self.vehicle_id else "follower"
         return dataclasses.replace(st, vehicles=tuple(dataclasses.replace(r, role=role) for r in st.vehicles))
 
     # --- phases -----------------------------------------------------------------------------
+    SEQUENCE = AGENT_SEQUENCE
+
+    def _phase_bodies(self) -> dict[Phase, Callable[[], Steps]]:
+        return {**super()._phase_bodies(), Phase.STAGED: self._staged}
+
     def _landing_targets(self) -> Array:
         return landing_points(self.full, self.world.tunnel)[self.k : self.k + 1]
 
-    def _staging(self) -> Phase:
+    def _staging(self) -> Steps:
+        """This vehicle alone to its staging point."""
         staging = np.array([v.staging_m for v in self.full.vehicles], dtype=float)
         own = staging[self.k : self.k + 1]
 
@@ -147,7 +156,10 @@ class AgentRunner(FlightRunner):
             )
 
         yield from self._fly_to(own, self.mission.autopilot.takeoff_timeout_s, "the staging position", until=staged)
-        self._set_phase("staged")  # hold here until the bus shows every vehicle at its staging point
+
+    def _staged(self) -> Steps:
+        """Hold at the staging point until the bus shows every vehicle at its own."""
+        staging = np.array([v.staging_m for v in self.full.vehicles], dtype=float)
 
         def everyone_staged(t: float, p: Array, v: Array) -> bool:
             P, V, live, _ = self.swarm_states(t, p, v)
@@ -164,7 +176,7 @@ class AgentRunner(FlightRunner):
             until=everyone_staged,
         )
 
-    def _formation(self) -> Phase:
+    def _formation(self) -> Steps:
         """The swarm step over all N vehicles, from telemetry (this one) and the bus (the others)."""
         self.full = self.full.for_autopilot(self._strategy(0).name, self.tilt_deg)  # its command limit
         m = self.full
@@ -252,5 +264,5 @@ def own_formation_errors(tr: Trajectory, k: int, world: World) -> Array:
     tr = tr.view() if tr.length != tr.capacity else tr
     p = tr.p[:, k]
     c = world.tunnel.closest(p, t_guess=np.where(np.isfinite(tr.t_star[:, k]), tr.t_star[:, k], 0.5))
-    inside = c.in_section & (c.d_wall > 0.0)
+    inside = np.logical_and(c.in_section, c.d_wall > 0.0)
     return np.linalg.norm(tr.p_d[:, k] - p, axis=-1)[inside]

@@ -7,15 +7,17 @@ finish (land or hold). Any failure, an interrupt or a lost vehicle switches to t
 every airborne vehicle is commanded to its safe stop (PX4 hold, ArduPilot BRAKE), then to land,
 each command acknowledged or retried, before the runner is done.
 
-The phases are generators: each ``yield`` hands control back until the next :meth:`step`, so
-the sequence reads top to bottom yet needs no event loop and no clock of its own.
+The phases are data (:mod:`swarmgcs.flight.phases`: an enum, the sequence, the table of legal
+transitions, which raises on any other); each phase's body is a generator method: each ``yield``
+hands control back until the next :meth:`step`, so a phase reads top to bottom yet needs no
+event loop and no clock of its own.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Generator, Iterable
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,16 +31,19 @@ from swarmgcs.core.fly_to import FlyToState, fly_to_init, fly_to_step
 from swarmgcs.core.observer import ObserverState
 from swarmgcs.core.reference import segment_duration_s
 from swarmgcs.core.swarm import SwarmPlan, observer_params, swarm_init, swarm_step
+from swarmgcs.errors import IllegalTransition
 from swarmgcs.flight.outcome import FlightError, Outcome
+from swarmgcs.flight.phases import GROUND_STATION_SEQUENCE, Phase, advance
 from swarmgcs.flight.status import SwarmStatus, VehicleStatus
 from swarmgcs.mavlink.codec import mavlink
-from swarmgcs.mavlink.link import Request, VehicleLink
+from swarmgcs.mavlink.link import Request, RequestState, VehicleLink
 from swarmgcs.mission.schema import Mission
 from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.world.world import World
 
 Array = NDArray[np.float64]
-Phase = Generator[None, None, Any]
+#: A phase's body: each ``yield`` hands control back until the next :meth:`FlightRunner.step`.
+Steps = Generator[None, None, Any]
 EventSink = Callable[..., None]
 
 #: Staging is reached within 1 m and 0.5 m/s of every staging point (the form-up then closes it).
@@ -114,11 +119,11 @@ class FlightRunner:
         self.strategies: list[AutopilotStrategy | None] = [None] * len(names)
         self._events = events or (lambda kind, t_s, **f: None)
         self.now_s = 0.0
-        self.phase = "connect"
+        self.phase = Phase.IDLE
         self.outcome: Outcome | None = None
         self.error: str | None = None
         self.done = False
-        self._gen: Phase = self._main()
+        self._gen: Steps = self._main()
         self._in_shutdown = False
         self._interrupt: Outcome | None = None
         self._interrupt_reason = ""
@@ -222,24 +227,28 @@ class FlightRunner:
     def _event(self, kind: str, **fields: Any) -> None:
         self._events(kind, self.now_s, **fields)
 
-    def _set_phase(self, phase: str) -> None:
-        self.phase = phase
-        self._event("phase", phase=phase)
+    def _set_phase(self, phase: Phase) -> None:
+        """Enter ``phase`` (:func:`~swarmgcs.flight.phases.advance`: the table must allow it)."""
+        try:
+            self.phase = advance(self.phase, phase)
+        except IllegalTransition as exc:  # a bug in the phase code: end the flight by the safe stop
+            raise FlightError(str(exc)) from exc
+        self._event("phase", phase=phase.value)
 
     def _wait(
         self, ready: Callable[[], bool], timeout_s: float, why: Callable[[], str], outcome: Outcome = Outcome.FAILED
-    ) -> Phase:
+    ) -> Steps:
         deadline = self.now_s + timeout_s
         while not ready():
             if self.now_s >= deadline:
                 raise FlightError(why(), outcome)
             yield
 
-    def _await(self, requests: Iterable[Request]) -> Phase:
+    def _await(self, requests: Iterable[Request]) -> Steps:
         reqs = list(requests)
         while not all(r.done for r in reqs):
             yield
-        failed = [r for r in reqs if r.state == "failed"]
+        failed = [r for r in reqs if r.state == RequestState.FAILED]
         if failed:
             raise FlightError("; ".join(r.error or r.label for r in failed))
 
@@ -294,12 +303,33 @@ class FlightRunner:
                 self._send_setpoint(int(i), self._held[i])
 
     # --- the mission --------------------------------------------------------------------------
-    def _main(self) -> Phase:
+    #: The phases this runner flies, in order (:mod:`swarmgcs.flight.phases`).
+    SEQUENCE: tuple[Phase, ...] = GROUND_STATION_SEQUENCE
+
+    def _main(self) -> Steps:
+        """The mission: each phase of :attr:`SEQUENCE` entered (the table checks the order),
+        then its body run to the end."""
+        bodies = self._phase_bodies()
+        for phase in self.SEQUENCE:
+            self._set_phase(phase)
+            yield from bodies[phase]()
+
+    def _phase_bodies(self) -> dict[Phase, Callable[[], Steps]]:
+        """What each phase of :attr:`SEQUENCE` does (the shutdown is entered apart, on a failure)."""
+        return {
+            Phase.CONNECT: self._connect,
+            Phase.PREFLIGHT: self._preflight,
+            Phase.CONFIGURE: self._configure,
+            Phase.LAUNCH: self._launch,
+            Phase.STAGING: self._staging,
+            Phase.FORMATION: self._formation,
+            Phase.FINISH: self._finish,
+        }
+
+    def _connect(self) -> Steps:
+        """Every vehicle's heartbeat, one vehicle per link, and each vehicle's autopilot strategy."""
         m = self.mission
         ap = m.autopilot
-        n = len(self.links)
-
-        self._set_phase("connect")
         yield from self._wait(
             lambda: all(lk.telemetry.heartbeat_s is not None for lk in self.links),
             ap.connect_timeout_s,
@@ -328,7 +358,9 @@ class FlightRunner:
                 "autopilot", vehicle=m.vehicles[i].id, autopilot=s.name, sysid=link.target[0] if link.target else None
             )
 
-        self._set_phase("preflight")
+    def _preflight(self) -> Steps:
+        """The telemetry streams requested (a refusal is a warning), then the pre-flight checks."""
+        n = len(self.links)
         reqs = [
             self.links[i].set_message_interval(msgid, hz, self.now_s)
             for i in range(n)
@@ -337,14 +369,14 @@ class FlightRunner:
         while not all(r.done for r in reqs):
             yield
         for r in reqs:
-            if r.state == "failed":  # not fatal: the vehicle may stream it anyway
+            if r.state == RequestState.FAILED:  # not fatal: the vehicle may stream it anyway
                 self._event("warning", message=r.error)
         yield from self._wait(
             lambda: all(
                 self._strategy(i).preflight_problem(lk.telemetry, lk.has_origin) is None
                 for i, lk in enumerate(self.links)
             ),
-            ap.preflight_timeout_s,
+            self.mission.autopilot.preflight_timeout_s,
             lambda: (
                 "pre-flight checks failed: "
                 + "; ".join(
@@ -355,7 +387,9 @@ class FlightRunner:
             ),
         )
 
-        self._set_phase("configure")
+    def _configure(self) -> Steps:
+        """The loss-of-setpoint parameters set and read back, then the tilt limit read."""
+        n = len(self.links)
         specs = [(i, p) for i in range(n) for p in self._strategy(i).loss_params()]
         yield from self._await(self.links[i].param_set(p.name, p.value, p.param_type, self.now_s) for i, p in specs)
         reads = [(i, p, self.links[i].param_read(p.name, self.now_s)) for i, p in specs]
@@ -363,11 +397,12 @@ class FlightRunner:
         for i, p, r in reads:
             if not math.isclose(r.result, p.value, rel_tol=1e-6, abs_tol=1e-6):
                 raise FlightError(f"{self.names[i]}: {p.name} reads back {r.result:g}, not {p.value:g}")
-            self._event("param", vehicle=m.vehicles[i].id, name=p.name, value=r.result)
+            self._event("param", vehicle=self.mission.vehicles[i].id, name=p.name, value=r.result)
         yield from self._read_tilt()
 
-        self._set_phase("launch")
-        orders = {self._strategy(i).launch for i in range(n)}
+    def _launch(self) -> Steps:
+        """Offboard/guided, arm and take off, every vehicle at once, in the strategies' order."""
+        orders = {self._strategy(i).launch for i in range(len(self.links))}
         if len(orders) > 1:
             raise FlightError(
                 "a swarm mixing PX4 and ArduPilot vehicles is not supported yet (their launch orders differ)"
@@ -375,46 +410,49 @@ class FlightRunner:
         for step in orders.pop():  # every vehicle at once; each strategy builds its own commands
             yield from self._launch_step(step)
 
-        self._set_phase("staging")
-        yield from self._staging()
-
-        self._set_phase("formation")
-        yield from self._formation()
-
-        self._set_phase("finish")
+    def _finish(self) -> Steps:
+        """Leave the tunnel and land (or hold); landed, every vehicle disarmed."""
+        ap = self.mission.autopilot
+        n = len(self.links)
         if ap.finish == "land":
             # A cross stacks vehicles above one another, some inside the tunnel: landing where
             # they are would put one on another or into the tunnel floor. Leave the tunnel first.
             yield from self._fly_to(self._landing_targets(), ap.takeoff_timeout_s, "the landing points")
-        mode = "land" if ap.finish == "land" else "hold"
+        mode: Literal["land", "hold"] = "land" if ap.finish == "land" else "hold"
         yield from self._await(self._command(i, self._strategy(i).set_mode(mode)) for i in range(n))
         self._streaming[:] = False
         if mode == "land":
+            yield from self._land()
 
-            def check() -> bool:
-                for i, link in enumerate(self.links):
-                    t = link.telemetry
-                    if not t.armed and (t.relative_alt_m or 0.0) > _LANDED_ALT_M:
-                        raise FlightError(
-                            f"{self.names[i]}: disarmed {t.relative_alt_m:.1f} m up while landing"
-                            + (f" ({link.recent_text(self.now_s)})" if link.recent_text(self.now_s) else "")
-                        )
-                return not any(self._airborne(i) for i in range(n))
+    def _land(self) -> Steps:
+        """Wait for every vehicle on the ground, then disarmed (by itself, else by us)."""
+        ap = self.mission.autopilot
+        n = len(self.links)
 
-            yield from self._wait(check, ap.land_timeout_s, lambda: "vehicles still airborne after the landing timeout")
-            # Both autopilots disarm by themselves a few seconds after touchdown; a vehicle that
-            # has not after _AUTO_DISARM_S is disarmed, so the mission never ends armed.
-            landed_at = self.now_s
-            yield from self._wait(
-                lambda: not any(lk.telemetry.armed for lk in self.links) or self.now_s - landed_at >= _AUTO_DISARM_S,
-                math.inf,
-                lambda: "",
-            )
-            still = [i for i in range(n) if self.links[i].telemetry.armed]
-            yield from self._await(self._command(i, self._strategy(i).arm(False)) for i in still)
-            self._event("landed", disarmed_by_us=[m.vehicles[i].id for i in still])
+        def check() -> bool:
+            for i, link in enumerate(self.links):
+                t = link.telemetry
+                if not t.armed and (t.relative_alt_m or 0.0) > _LANDED_ALT_M:
+                    raise FlightError(
+                        f"{self.names[i]}: disarmed {t.relative_alt_m:.1f} m up while landing"
+                        + (f" ({link.recent_text(self.now_s)})" if link.recent_text(self.now_s) else "")
+                    )
+            return not any(self._airborne(i) for i in range(n))
 
-    def _launch_step(self, step: str) -> Phase:
+        yield from self._wait(check, ap.land_timeout_s, lambda: "vehicles still airborne after the landing timeout")
+        # Both autopilots disarm by themselves a few seconds after touchdown; a vehicle that
+        # has not after _AUTO_DISARM_S is disarmed, so the mission never ends armed.
+        landed_at = self.now_s
+        yield from self._wait(
+            lambda: not any(lk.telemetry.armed for lk in self.links) or self.now_s - landed_at >= _AUTO_DISARM_S,
+            math.inf,
+            lambda: "",
+        )
+        still = [i for i in range(n) if self.links[i].telemetry.armed]
+        yield from self._await(self._command(i, self._strategy(i).arm(False)) for i in still)
+        self._event("landed", disarmed_by_us=[self.mission.vehicles[i].id for i in still])
+
+    def _launch_step(self, step: str) -> Steps:
         m = self.mission
         n = len(self.links)
         ap = m.autopilot
@@ -518,7 +556,7 @@ class FlightRunner:
                 raise FlightError(f"{self.names[i]}: telemetry lost ({stale:.2f} s without LOCAL_POSITION_NED)")
         return p, v
 
-    def _read_tilt(self) -> Phase:
+    def _read_tilt(self) -> Steps:
         """Read each vehicle's maximum tilt and cap the commands at what the least of them can
         fly (issue 11; :meth:`Mission.for_autopilot`). A vehicle that does not answer keeps the
         mission's (or the autopilot's default) value, with a warning: it is not worth a flight."""
@@ -532,7 +570,7 @@ class FlightRunner:
             yield
         tilts = []
         for i, tp, r in reads:
-            if r.state == "failed" or r.result is None or not 0.0 < r.result * tp.deg_per_unit < 90.0:
+            if r.state == RequestState.FAILED or r.result is None or not 0.0 < r.result * tp.deg_per_unit < 90.0:
                 self._event(
                     "warning",
                     message=f"{self.names[i]}: {tp.name} not read ({r.error}); the mission's tilt limit is used",
@@ -635,14 +673,14 @@ class FlightRunner:
         """Where the vehicles this runner flies land (:func:`landing_points`); an agent flies one."""
         return landing_points(self.mission, self.world.tunnel)
 
-    def _staging(self) -> Phase:
+    def _staging(self) -> Steps:
         """Fly from the take-off point to the staging positions with the same AETIPC law."""
         targets = np.array([v.staging_m for v in self.mission.vehicles], dtype=float)
         yield from self._fly_to(targets, self.mission.autopilot.takeoff_timeout_s, "the staging positions")
 
     def _fly_to(
         self, targets: Array, timeout_s: float, what: str, until: Callable[[float, Array, Array], bool] | None = None
-    ) -> Phase:
+    ) -> Steps:
         """Fly every vehicle to a fixed point ``targets`` (N, 3): the AETIPC law tracks a reference
         that moves from where each vehicle is to its target at a limited speed, all arriving
         together (:mod:`swarmgcs.core.fly_to`, ``fly_to:`` in the mission; issue 11, item 5), until
@@ -704,7 +742,7 @@ class FlightRunner:
         self.trajectory = Trajectory(ids, leader, cap)
         return self.trajectory
 
-    def _formation(self) -> Phase:
+    def _formation(self) -> Steps:
         """Form up and traverse: the simulator's swarm step on telemetry (issue 5 §4)."""
         m = self.mission
         n = len(self.links)
@@ -758,10 +796,10 @@ class FlightRunner:
                 return
             yield
 
-    def _shutdown(self) -> Phase:
+    def _shutdown(self) -> Steps:
         """Safe stop then land for every airborne vehicle, each command acknowledged or retried;
         a vehicle armed on the ground is disarmed."""
-        self._set_phase("shutdown")
+        self._set_phase(Phase.SHUTDOWN)
         n = len(self.links)
         known = [i for i in range(n) if self.links[i].target is not None and self.strategies[i] is not None]
         airborne = [i for i in known if self._airborne(i)]
@@ -786,7 +824,7 @@ class FlightRunner:
                 yield
             self._streaming[:] = False
         # Confirm by heartbeat (1 Hz) that the landing is under way, so the logs end on it.
-        landing = [i for i in airborne if stages[-1][i].state == "done"]
+        landing = [i for i in airborne if stages[-1][i].state == RequestState.DONE]
         deadline = self.now_s + _CONFIRM_S
         while self.now_s < deadline and not all(
             self._strategy(i).in_mode(self.links[i].telemetry.custom_mode, "land") for i in landing
@@ -794,7 +832,7 @@ class FlightRunner:
             yield
         for stage in stages:
             for i, r in stage.items():
-                if r.state == "failed":
+                if r.state == RequestState.FAILED:
                     failures.append(r.error or r.label)
                     self._event("shutdown_failed", vehicle=self.mission.vehicles[i].id, reason=r.error)
         self._event(
@@ -843,7 +881,7 @@ class FlightRunner:
             )
         return SwarmStatus(
             self.mission.name,
-            self.phase,
+            self.phase.value,
             self.formation_time_s,
             min(max(self._progress, 0.0), 1.0),
             tuple(rows),

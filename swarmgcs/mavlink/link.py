@@ -9,6 +9,7 @@ the mission frame is :meth:`VehicleLink.state_m`, through the vehicle's own orig
 
 from __future__ import annotations
 
+import enum
 import math
 import struct
 from collections import deque
@@ -19,6 +20,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from swarmgcs.errors import IllegalTransition
 from swarmgcs.mavlink.codec import Codec, MAVLinkMessage, mavlink
 from swarmgcs.world.frames import GeoOrigin, NedFrame
 
@@ -45,8 +47,28 @@ REASON_WINDOW_S = 2.0
 REASON_GRACE_S = 0.3
 
 
+class RequestState(enum.StrEnum):
+    """Where a :class:`Request` is: awaiting its answer, or finished one way or the other."""
+
+    PENDING = "pending"  #: sent (perhaps retried), no answer yet; a refusal may be awaiting its reason
+    DONE = "done"  #: answered as asked (ACCEPTED, the parameter echoed)
+    FAILED = "failed"  #: refused, answered otherwise or unanswered after every retry (``error`` says which)
+
+
+#: The states each request state may go to: a request finishes once, and stays finished.
+REQUEST_TRANSITIONS: dict[RequestState, tuple[RequestState, ...]] = {
+    RequestState.PENDING: (RequestState.DONE, RequestState.FAILED),
+    RequestState.DONE: (),
+    RequestState.FAILED: (),
+}
+
+
 class Request:
-    """A command or parameter transaction awaiting its answer."""
+    """A command or parameter transaction awaiting its answer.
+
+    ``state`` moves by :data:`REQUEST_TRANSITIONS` only (:meth:`finish`); finishing a finished
+    request raises :class:`~swarmgcs.errors.IllegalTransition`.
+    """
 
     def __init__(
         self, kind: str, label: str, key: Any, build: Callable[[int], MAVLinkMessage], timeout_s: float, retries: int
@@ -59,7 +81,7 @@ class Request:
         self.retries = retries
         self.attempts = 0
         self.deadline_s = -math.inf
-        self.state: Literal["pending", "done", "failed"] = "pending"
+        self.state = RequestState.PENDING
         self.result: Any = None
         self.error: str | None = None
         self.refusal: str | None = None  #: set on a refusing ACK while the reason may still come
@@ -67,7 +89,7 @@ class Request:
 
     @property
     def done(self) -> bool:
-        return self.state != "pending"
+        return self.state is not RequestState.PENDING
 
     def add_done_callback(self, fn: Callable[[Request], None]) -> None:
         if self.done:
@@ -75,10 +97,11 @@ class Request:
         else:
             self._callbacks.append(fn)
 
-    def _finish(self, state: Literal["done", "failed"], result: Any = None, error: str | None = None) -> None:
-        if self.done:
-            return
-        self.state, self.result, self.error = state, result, error
+    def finish(self, state: RequestState, result: Any = None, error: str | None = None) -> None:
+        """End the request ``state`` (DONE or FAILED) with its ``result`` and ``error``, then call
+        its callbacks; raises :class:`~swarmgcs.errors.IllegalTransition` if it has ended already."""
+        self.state = IllegalTransition.check(REQUEST_TRANSITIONS, f"request {self.label!r}", self.state, state)
+        self.result, self.error = result, error
         for fn in self._callbacks:
             fn(self)
         self._callbacks.clear()
@@ -261,8 +284,8 @@ class VehicleLink:
                     self._refuse(req, now_s)
                     self._requests.remove(req)
                 elif req.attempts > req.retries:
-                    req._finish(
-                        "failed",
+                    req.finish(
+                        RequestState.FAILED,
                         error=f"{self.name}: {req.label}: no answer after {req.attempts} tries "
                         f"({req.timeout_s:g} s each)",
                     )
@@ -450,7 +473,7 @@ class VehicleLink:
         for req in self._requests:
             if req.kind == "command" and req.key == msg.command and not req.done:
                 if msg.result == mavlink.MAV_RESULT_ACCEPTED:
-                    req._finish("done", result=msg.result)
+                    req.finish(RequestState.DONE, result=msg.result)
                 elif msg.result == mavlink.MAV_RESULT_IN_PROGRESS:
                     req.deadline_s = now_s + IN_PROGRESS_EXTENSION_S
                 else:
@@ -464,8 +487,8 @@ class VehicleLink:
 
     def _refuse(self, req: Request, now_s: float) -> None:
         reason = self.recent_text(now_s)
-        req._finish(
-            "failed",
+        req.finish(
+            RequestState.FAILED,
             result=req.result,
             error=f"{self.name}: {req.label} refused: {req.refusal}" + (f" ({reason})" if reason else ""),
         )
@@ -478,13 +501,15 @@ class VehicleLink:
         for req in self._requests:
             if req.key == name and not req.done:
                 if req.kind == "param_read":
-                    req._finish("done", result=value)
+                    req.finish(RequestState.DONE, result=value)
                 elif req.kind == "param_set":
                     if math.isclose(value, req.result, rel_tol=1e-6, abs_tol=1e-6):
-                        req._finish("done", result=value)
+                        req.finish(RequestState.DONE, result=value)
                     else:  # the vehicle answered with another value: it clamped or refused it
-                        req._finish(
-                            "failed", result=value, error=f"{self.name}: {req.label}: the vehicle kept {value:g}"
+                        req.finish(
+                            RequestState.FAILED,
+                            result=value,
+                            error=f"{self.name}: {req.label}: the vehicle kept {value:g}",
                         )
 
     # --- derived state ----------------------------------------------------------------------

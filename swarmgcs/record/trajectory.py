@@ -100,7 +100,7 @@ class Trajectory:
             sent=tr.sent,
         )
         cols = ["t_s"]
-        blocks = [tr.t[:, None]]
+        blocks: list[np.ndarray] = [tr.t[:, None]]
         for i, vid in enumerate(self.ids):
             for name, arr in (("p", tr.p), ("v", tr.v), ("pd", tr.p_d), ("a_held", tr.held)):
                 cols += [f"uav{vid}_{name}_{ax}" for ax in "xyz"]
