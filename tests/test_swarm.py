@@ -41,3 +41,25 @@ def test_the_traverse_clock_starts_at_the_first_step(mission):
     assert abs(sent1.sum() - sent0.sum()) <= 0.02 * sent0.sum()
     # a form-up one tick apart shifts the cruise by one tick: 1.5 m/s · 20 ms = 3 cm
     np.testing.assert_allclose(p1, p0, rtol=0, atol=0.01 + mission.leader.cruise_speed_mps * mission.dt_s)
+
+
+def test_the_step_with_avoidance_is_pure(mission):
+    """Avoidance's memory (issue 14) is part of the state: stepping the same state twice gives
+    the same tick and state, and the state passed in is left as it was."""
+    world = mission.build_world(2)  # seed 2: obstacles in the followers' lanes
+    p = np.array([v.staging_m for v in mission.vehicles], dtype=float)
+    v = np.zeros_like(p)
+    plan = SwarmPlan.build(mission, world, p[mission.leader_index])
+    assert plan.avoidance is not None
+    state = swarm_init(len(p), plan)
+    for k in range(40):
+        state, tick = swarm_step(state, plan, p, v, k * mission.dt_s)
+        p, v = point_mass_step(p, v, tick.held_mps2, mission.dt_s, mission.limits.v_max_mps, mission.limits.a_max_mps2)
+    r_nb = state.avoidance.r_nb.copy()
+    a_state, a_tick = swarm_step(state, plan, p, v, 40 * mission.dt_s)
+    b_state, b_tick = swarm_step(state, plan, p, v, 40 * mission.dt_s)
+    np.testing.assert_array_equal(a_tick.command_mps2, b_tick.command_mps2)
+    np.testing.assert_array_equal(a_tick.avoidance.rho_avoid, b_tick.avoidance.rho_avoid)
+    assert a_state.avoidance.to_frame == b_state.avoidance.to_frame
+    np.testing.assert_array_equal(a_state.avoidance.r_nb, b_state.avoidance.r_nb)
+    np.testing.assert_array_equal(state.avoidance.r_nb, r_nb)
