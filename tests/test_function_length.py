@@ -1,6 +1,5 @@
-"""No function in the flight runner's package is longer than 80 lines (issue 14): a phase that
-grows past that is split into the steps it is made of. (``runtime/`` joins the list with its own
-refactor.)"""
+"""No function in the flight runner's package or in the asyncio runtime is longer than 80 lines
+(issue 14): a phase or a loop that grows past that is split into the steps it is made of."""
 
 from __future__ import annotations
 
@@ -13,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MAX_LINES = 80
 
 
-@pytest.mark.parametrize("package", ["flight"])
+@pytest.mark.parametrize("package", ["flight", "runtime"])
 def test_no_function_is_longer_than_80_lines(package):
     long = []
     for path in sorted((ROOT / "swarmgcs" / package).rglob("*.py")):

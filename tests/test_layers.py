@@ -94,8 +94,8 @@ def test_imports_go_down_the_layers():
     assert not leaks, "\n".join(leaks)
 
 
-#: Left to the runtime's own refactor (issue 14 part 1).
-PRIVATE_EXEMPT = {"runtime"}
+#: Packages exempt from the rule (none: the runtime's refactor made its shared names public).
+PRIVATE_EXEMPT: set[str] = set()
 
 
 def test_no_private_name_is_imported_from_another_module():
