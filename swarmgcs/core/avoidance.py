@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
+Mask = NDArray[np.bool_]
 
 #: Order of the five fields in ``alpha_base`` and friends: R, T, W, G, C.
 FIELDS = ("r", "t", "w", "g", "c")
@@ -110,7 +111,7 @@ def _geometry(p: Array, tgt_p: Array) -> tuple[Array, Array]:
     return away, np.sqrt(np.einsum("...i,...i->...", away, away))
 
 
-def _repulsion_from(away: Array, d: Array, mask: Array, params: AvoidanceParams) -> tuple[Array, Array]:
+def _repulsion_from(away: Array, d: Array, mask: Mask, params: AvoidanceParams) -> tuple[Array, Mask]:
     close = mask & (d < params.r_safe_m)
     # the common case away from obstacles: skip the arithmetic (count_nonzero: a cheaper any())
     if not np.count_nonzero(close):
@@ -125,7 +126,7 @@ def _repulsion_from(away: Array, d: Array, mask: Array, params: AvoidanceParams)
     return np.einsum("...m,...mi->...i", mag, away), close
 
 
-def repulsion(p: Array, tgt_p: Array, mask: Array, params: AvoidanceParams) -> tuple[Array, Array]:
+def repulsion(p: Array, tgt_p: Array, mask: Mask, params: AvoidanceParams) -> tuple[Array, Mask]:
     """Emergency repulsion ``R_i`` of §2.4.2, m/s².
 
     ``p``: ``(..., N, 3)``; ``tgt_p``: ``(..., N, M, 3)``; ``mask``: ``(..., N, M)`` bool, targets
@@ -161,7 +162,7 @@ def _rotational_from(
     away: Array,
     d: Array,
     v: Array,
-    close: Array,
+    close: Mask,
     params: AvoidanceParams,
     speed2: Array | None = None,
     speed: Array | None = None,
@@ -192,7 +193,7 @@ def _rotational_from(
     return along - np.einsum("...m,...mi->...i", coef * av, away) + side
 
 
-def rotational(p: Array, v: Array, tgt_p: Array, close: Array, params: AvoidanceParams) -> Array:
+def rotational(p: Array, v: Array, tgt_p: Array, close: Mask, params: AvoidanceParams) -> Array:
     """Rotational field ``T_i`` of §2.4.2, m/s².
 
     ``T_i = κ_t·Σ_{j∈O_close} exp(−d_ij/r_rot)·τ_ij`` with ``τ_ij = ((p_i − p_j) × v_i)^`` as
@@ -328,7 +329,7 @@ def avoidance_field(
     p: Array,
     v: Array,
     tgt_p: Array,
-    mask: Array,
+    mask: Mask,
     closest: Array,
     radius_m: Array,
     look_point: Array,
@@ -370,7 +371,7 @@ def field_from_geometry(
     d: Array,
     p: Array,
     v: Array,
-    mask: Array,
+    mask: Mask,
     closest: Array,
     radius_m: Array,
     look_point: Array,

@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
+Mask = NDArray[np.bool_]
 
 #: Kinds on the target axis of :func:`gather_targets`.
 KIND_VEHICLE, KIND_OBSTACLE, KIND_WALL = 0, 1, 2
@@ -124,7 +125,7 @@ def heading(v: Array, v_min_mps: float, speed: Array | None = None) -> tuple[Arr
 
 def gather_targets(
     p: Array, v: Array, obstacle_centres: Array, wall_points: Array | None = None
-) -> tuple[Array, Array, Array, Array]:
+) -> tuple[Array, Array, Mask, NDArray[np.int64]]:
     """Lay out every vehicle's targets on one axis (§2.4.1: other vehicles, obstacles, wall).
 
     ``p, v``: ``(..., N, 3)``; ``obstacle_centres``: ``(K, 3)`` or ``(..., K, 3)`` (static);
@@ -172,9 +173,9 @@ class Perception(NamedTuple):
 
     rel: Array
     dist: Array
-    visible: Array
-    sector: Array
-    occluded: Array
+    visible: Mask
+    sector: NDArray[np.intp]
+    occluded: Mask
     weight: Array
     gain: Array  #: ``(..., N, M)`` 1/m²: ``w_ij·D_ij/d²``
     dv: Array  #: ``(..., N, M, 3)`` m/s: ``v_j − v_i``
@@ -192,7 +193,7 @@ class Perception(NamedTuple):
         return np.einsum("...mk,...mc->...kc", onehot.astype(float), self.flow)
 
 
-def perceive(p: Array, v: Array, tgt_p: Array, tgt_v: Array, valid: Array, params: PerceptionParams) -> Perception:
+def perceive(p: Array, v: Array, tgt_p: Array, tgt_v: Array, valid: Mask, params: PerceptionParams) -> Perception:
     """Sector optical flow of §2.4.1 for every vehicle against its targets.
 
     ``p, v``: ``(..., N, 3)`` m, m/s; ``tgt_p, tgt_v``: ``(..., N, M, 3)``; ``valid``:
@@ -213,7 +214,7 @@ def perceive_from_geometry(
     dist: Array,
     v: Array,
     dv: Array,
-    valid: Array,
+    valid: Mask,
     params: PerceptionParams,
     speed: Array | None = None,
 ) -> Perception:
@@ -249,6 +250,6 @@ def perceive_from_geometry(
     return Perception(rel, dist, visible, sector, occluded, w, gain, dv, of)
 
 
-def optical_flow(p: Array, v: Array, tgt_p: Array, tgt_v: Array, valid: Array, params: PerceptionParams) -> Array:
+def optical_flow(p: Array, v: Array, tgt_p: Array, tgt_v: Array, valid: Mask, params: PerceptionParams) -> Array:
     """``OF_i`` of §2.4.1, ``(..., N, 3)`` in 1/(m·s) (see :func:`perceive`)."""
     return perceive(p, v, tgt_p, tgt_v, valid, params).of
