@@ -1,4 +1,8 @@
-"""The bridge: the sans-IO swarm (:mod:`sitl_bridge.sim`) + sockets + a lock-step clock.
+"""The bridge: the sans-IO swarm (:mod:`sitl_bridge.sim`) + sockets + a clock.
+
+The clock is the wall at ``speedup`` (:class:`~sitl_bridge.clock.LockstepClock`), or with
+``cfg.lockstep`` the clients' grants (:mod:`sitl_bridge.lockstep`: a time server on
+``cfg.ports.lockstep_port()``; the wall again once every client has gone).
 
 Python API (issue 5 uses it inside ``swarmgcs fly``; tests use the sync form)::
 
@@ -23,6 +27,7 @@ from typing import Any
 from .clock import LockstepClock
 from .config import BridgeConfig
 from .faults import FaultyPipe
+from .lockstep import LockstepServer, Mode, ProtocolError, encode
 from .personalities import PERSONALITIES
 from .sim import SwarmSim
 from .transport import MAX_DATAGRAM_BYTES, TcpEndpoint, UdpEndpoint
@@ -67,6 +72,15 @@ class Bridge:
         self._running = False
         self._thread: threading.Thread | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
+        #: The lock-step time server (None without ``cfg.lockstep``).
+        self.lockstep: LockstepServer | None = None
+        if cfg.lockstep:
+            self.lockstep = LockstepServer(cfg.dynamics.step_s, cfg.count, cfg.lockstep_clients)
+            if not self._udp:
+                self.lockstep.stream_links({(i, link) for i in range(cfg.count) for link in (0, 1)})
+        self._time_server: asyncio.base_events.Server | None = None
+        self._time_writers: dict[int, asyncio.StreamWriter] = {}
+        self._wake = asyncio.Event()
 
     # -- inspection -----------------------------------------------------------------------
     @property
@@ -99,6 +113,9 @@ class Bridge:
 
     # -- byte routing ---------------------------------------------------------------------
     def _on_receive(self, index: int, link: int, data: bytes) -> None:
+        if self.lockstep is not None:
+            self.lockstep.bytes_in(index, link, len(data))
+            self._wake.set()
         pipe = self._pipes.get((index, link, UP))
         chunks = [data] if pipe is None else pipe.push(data, self.sim.now_s)
         for chunk in chunks:
@@ -112,6 +129,18 @@ class Bridge:
 
     def _on_connect(self, index: int, link: int) -> None:
         self.sim.vehicles[index].client_connected(link, self.sim.now_s)
+        if self.lockstep is not None:
+            self._reply(self.lockstep.link_connected(index, link, self.sim.now_s))
+            self._wake.set()
+
+    def _on_disconnect(self, index: int, link: int) -> None:
+        if self.lockstep is not None:
+            self.lockstep.link_connected(index, link, self.sim.now_s, up=False)
+
+    def _emit(self, index: int, link: int, ep: UdpEndpoint | TcpEndpoint, data: bytes) -> None:
+        """Hand ``data`` to the socket, counting for the lock-step what really went out."""
+        if ep.send(data) and self.lockstep is not None:
+            self.lockstep.bytes_out(index, link, len(data))
 
     def _send(self, out: list[tuple[int, int, bytes]]) -> None:
         if not out:
@@ -127,7 +156,7 @@ class Bridge:
             pipe = self._pipes.get((index, link, DOWN))
             for dgram in _chunks(packets):
                 for passed in [dgram] if pipe is None else pipe.push(dgram, now):
-                    ep.send(passed)
+                    self._emit(index, link, ep, passed)
 
     def _drain_delayed(self) -> None:
         now = self.sim.now_s
@@ -140,7 +169,7 @@ class Bridge:
                 else:
                     ep = self.endpoints.get((index, link))
                     if ep is not None:
-                        ep.send(data)
+                        self._emit(index, link, ep, data)
 
     # -- lifecycle ------------------------------------------------------------------------
     async def start(self) -> None:
@@ -154,33 +183,113 @@ class Bridge:
                     self.endpoints[(i, link)] = udp
             else:
                 for link, port in enumerate(p.ardupilot(i)):
-                    tcp = TcpEndpoint(i, link, port, self._on_receive, self._on_connect)
+                    tcp = TcpEndpoint(i, link, port, self._on_receive, self._on_connect, self._on_disconnect)
                     await tcp.open()
                     self.endpoints[(i, link)] = tcp
+        if self.lockstep is not None:
+            self._time_server = await asyncio.start_server(self._time_client, "127.0.0.1", p.lockstep_port())
         self._running = True
         self.clock.start()
-        self._task = asyncio.create_task(self._run())
+        self._task = asyncio.create_task(self._run() if self.lockstep is None else self._run_lockstep())
+
+    def _step(self) -> None:
+        """One physics step and what it sends."""
+        try:
+            if self._pipes:
+                self._drain_delayed()
+            self._send(self.sim.step())
+        except Exception as exc:  # noqa: BLE001 - one bad step must not stop the swarm
+            self.errors += 1
+            if self.errors <= 3:
+                print(f"sitl-bridge: step failed: {exc!r}", file=sys.stderr, flush=True)
+        self.clock.advance()
 
     async def _run(self) -> None:
         while self._running:
-            due = self.clock.steps_due()
-            for n in range(due):
-                if n:
-                    # Catching up: let the loop read what arrived before the next step, so
-                    # input is stamped with the sim time it arrived in.
+            await self._run_wall()
+
+    async def _run_wall(self) -> None:
+        """The steps the wall clock has made due, then a sleep until the next one."""
+        due = self.clock.steps_due()
+        for n in range(due):
+            if n:
+                # Catching up: let the loop read what arrived before the next step, so
+                # input is stamped with the sim time it arrived in.
+                await asyncio.sleep(0)
+                if not self._running:
+                    return
+            self._step()
+        await asyncio.sleep(self.clock.wall_until_next_step())
+
+    async def _run_lockstep(self) -> None:
+        """Step as far as every client granted; run on the wall clock once they have all gone."""
+        server = self.lockstep
+        assert server is not None
+        loop = asyncio.get_running_loop()
+        free = False
+        while self._running:
+            if server.mode is Mode.FREE:
+                if not free:  # re-anchor the wall clock where the clients left time
+                    free = True
+                    self.clock.steps = self.sim.steps
+                    self.clock.start()
+                    msg = f"sitl-bridge: every lock-step client has gone at sim {self.now_s:.2f} s: running free"
+                    print(msg, file=sys.stderr, flush=True)
+                await self._run_wall()
+                continue
+            free = False
+            burst = 0
+            while server.may_step(self.sim.now_s, loop.time()):
+                self._step()
+                self._reply(server.stepped(self.sim.now_s))
+                burst += 1
+                if burst % 100 == 0:  # a long grant: let the sockets in (other clients, signals)
                     await asyncio.sleep(0)
-                    if not self._running:
-                        return
+                    if not self._running or server.mode is not Mode.LOCKSTEP:
+                        break
+            else:
+                self._wake.clear()
+                deadline = server.wall_deadline()
+                if deadline is None:
+                    await self._wake.wait()
+                else:
+                    try:
+                        await asyncio.wait_for(self._wake.wait(), max(0.0, deadline - loop.time()))
+                    except TimeoutError:
+                        pass
+
+    # -- the lock-step time server -----------------------------------------------------------
+    def _reply(self, out: list[tuple[int, bytes]]) -> None:
+        for cid, line in out:
+            w = self._time_writers.get(cid)
+            if w is not None and not w.is_closing():
+                w.write(line)
+
+    async def _time_client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        server = self.lockstep
+        assert server is not None
+        peer = writer.get_extra_info("peername")
+        if peer is None or not str(peer[0]).startswith("127."):
+            writer.close()
+            return
+        cid = server.connect()
+        self._time_writers[cid] = writer
+        try:
+            while data := await reader.read(1 << 16):
                 try:
-                    if self._pipes:
-                        self._drain_delayed()
-                    self._send(self.sim.step())
-                except Exception as exc:  # noqa: BLE001 - one bad step must not stop the swarm
-                    self.errors += 1
-                    if self.errors <= 3:
-                        print(f"sitl-bridge: step failed: {exc!r}", file=sys.stderr, flush=True)
-                self.clock.advance()
-            await asyncio.sleep(self.clock.wall_until_next_step())
+                    self._reply(server.receive(cid, data, self.sim.now_s))
+                except ProtocolError as exc:
+                    writer.write(encode({"op": "error", "reason": str(exc)}))
+                    print(f"sitl-bridge: lock-step client dropped: {exc}", file=sys.stderr, flush=True)
+                    break
+                self._wake.set()
+        except (OSError, asyncio.CancelledError):
+            pass
+        finally:
+            server.disconnect(cid)
+            self._time_writers.pop(cid, None)
+            self._wake.set()
+            writer.close()
 
     async def stop(self) -> None:
         """Stop stepping and close every endpoint."""
@@ -192,6 +301,11 @@ class Bridge:
             except asyncio.CancelledError:
                 pass
             self._task = None
+        if self._time_server is not None:
+            self._time_server.close()
+            for w in list(self._time_writers.values()):
+                w.close()
+            self._time_server = None
         for ep in self.endpoints.values():
             ep.close()
         self.endpoints.clear()

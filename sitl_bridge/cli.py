@@ -83,6 +83,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="mission-frame home of the next vehicle (repeat once per vehicle)",
     )
     ap.add_argument("--port-offset", type=int, default=0, help="shift every port (avoid a real SITL)")
+    ap.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="virtual time: physics advances only as far as the clients on the lock-step port "
+        "(TCP 4560 + offset) granted; runs free at --speedup once they have all gone",
+    )
+    ap.add_argument(
+        "--lockstep-clients",
+        type=int,
+        default=1,
+        metavar="N",
+        help="with --lockstep: time holds at 0 until N clients said hello (default 1)",
+    )
     ap.add_argument("--telemetry-rate-hz", type=float, default=50.0)
     ap.add_argument(
         "--plant",
@@ -139,6 +152,8 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
         faults=FaultConfig(tuple(args.link_fault), tuple(args.fail), seed),
         ports=PortPlan(offset=args.port_offset),
         params=tuple(params),
+        lockstep=args.lockstep,
+        lockstep_clients=args.lockstep_clients,
     )
     if args.mission:
         from swarmgcs.mission import load_mission
@@ -188,6 +203,13 @@ async def _serve(cfg: BridgeConfig) -> None:
     )
     for i, url in enumerate(bridge.urls()):
         print(f"  vehicle {i + 1}: {url}", file=sys.stderr, flush=True)
+    if cfg.lockstep:
+        print(
+            f"  lock-step time server: tcp:127.0.0.1:{cfg.ports.lockstep_port()}, "
+            f"holding time until {cfg.lockstep_clients} client(s) said hello",
+            file=sys.stderr,
+            flush=True,
+        )
     reported = 0.0
     try:
         while not stop.is_set():
@@ -197,9 +219,11 @@ async def _serve(cfg: BridgeConfig) -> None:
                 pass
             if bridge.slip_wall_s > reported + 1e-3:
                 reported = bridge.slip_wall_s
+                # Not fatal: the clock slows down instead of skipping physics (a lock-stepped
+                # client never sees this; a real-time one sees its vehicles' time slip).
                 print(
                     f"sitl-bridge: host too slow: sim time has fallen {reported:.2f} wall s behind "
-                    f"(sim {bridge.now_s:.1f} s)",
+                    f"(sim {bridge.now_s:.1f} s); running slower than speedup {cfg.speedup:g}",
                     file=sys.stderr,
                     flush=True,
                 )

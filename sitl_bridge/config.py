@@ -143,6 +143,8 @@ class PortPlan:
     ap_serial0: int = 5760
     ap_serial1: int = 5762
     ap_instance_step: int = 10
+    #: TCP, the lock-step time server. Reason: 4560 is PX4 SITL's simulator (lockstep) port.
+    lockstep: int = 4560
     offset: int = 0
     host: str = "127.0.0.1"
 
@@ -181,6 +183,9 @@ class PortPlan:
             ports = local + offboard_remote + [gcs_remote]
         else:
             ports = [p for i in range(count) for p in self.ardupilot(i)]
+        if self.lockstep_port() in ports:
+            raise ValueError(f"the lock-step port {self.lockstep_port()} collides with a vehicle's port")
+        ports.append(self.lockstep_port())
         if len(set(ports)) != len(ports):
             raise ValueError(
                 f"{count} {personality} vehicles: ports collide with this PortPlan "
@@ -188,6 +193,10 @@ class PortPlan:
             )
         if min(ports) < 1 or max(ports) > 65535:
             raise ValueError(f"{count} vehicles: ports out of range with offset {self.offset}")
+
+    def lockstep_port(self) -> int:
+        """TCP port of the lock-step time server (:mod:`sitl_bridge.lockstep`)."""
+        return self.lockstep + self.offset
 
     def ardupilot(self, i: int) -> tuple[int, int]:
         """``(serial0, serial1)`` TCP ports for ArduPilot instance i."""
@@ -268,8 +277,15 @@ class BridgeConfig:
     ports: PortPlan = field(default_factory=PortPlan)
     params: tuple[tuple[str, float], ...] = ()
     ardupilot_version: tuple[int, int, int] = (4, 7, 0)
+    #: Lock-step virtual time (:mod:`sitl_bridge.lockstep`): physics advances only as far as the
+    #: clients on ``ports.lockstep_port()`` granted; free-runs at ``speedup`` once they have gone.
+    lockstep: bool = False
+    #: Time holds at 0 until this many clients said hello (one per ``swarmgcs agent`` process).
+    lockstep_clients: int = 1
 
     def __post_init__(self) -> None:
+        if self.lockstep_clients < 1:
+            raise ValueError("lockstep_clients must be >= 1")
         if self.count < 1:
             raise ValueError("count must be >= 1")
         if self.personality not in ("px4", "ardupilot"):

@@ -20,6 +20,7 @@ MAX_DATAGRAM_BYTES = 1400
 
 Receive = Callable[[int, int, bytes], None]  # (vehicle index, link, data)
 Connected = Callable[[int, int], None]
+Disconnected = Callable[[int, int], None]
 
 
 def _is_loopback(host: str) -> bool:
@@ -58,12 +59,15 @@ class UdpEndpoint:
             lambda: _UdpProtocol(self), local_addr=(LOOPBACK, self.local_port)
         )
 
-    def send(self, data: bytes) -> None:
+    def send(self, data: bytes) -> bool:
+        """Hand ``data`` to the socket; False if it was not (closed, or the OS refused it)."""
         if self.transport is not None and not self.transport.is_closing():
             try:
                 self.transport.sendto(data, self.remote)
+                return True
             except OSError:
                 self.send_errors += 1
+        return False
 
     def close(self) -> None:
         if self.transport is not None:
@@ -73,9 +77,17 @@ class UdpEndpoint:
 class TcpEndpoint:
     """One ArduPilot serial port as a TCP server on ``127.0.0.1:port``."""
 
-    def __init__(self, index: int, link: int, port: int, on_receive: Receive, on_connect: Connected) -> None:
+    def __init__(
+        self,
+        index: int,
+        link: int,
+        port: int,
+        on_receive: Receive,
+        on_connect: Connected,
+        on_disconnect: Disconnected | None = None,
+    ) -> None:
         self.index, self.link, self.port = index, link, port
-        self.on_receive, self.on_connect = on_receive, on_connect
+        self.on_receive, self.on_connect, self.on_disconnect = on_receive, on_connect, on_disconnect
         self.server: asyncio.base_events.Server | None = None
         self.writer: asyncio.StreamWriter | None = None
         self._tasks: set[asyncio.Task] = set()
@@ -103,14 +115,19 @@ class TcpEndpoint:
         finally:
             if self.writer is writer:
                 self.writer = None
+                if self.on_disconnect is not None:
+                    self.on_disconnect(self.index, self.link)
             writer.close()
 
-    def send(self, data: bytes) -> None:
+    def send(self, data: bytes) -> bool:
+        """Hand ``data`` to the connection; False if there is none or it is not reading."""
         w = self.writer
         if w is not None and not w.is_closing():
             # A client that stops reading must not grow our buffer without bound.
             if w.transport.get_write_buffer_size() < 1 << 20:
                 w.write(data)
+                return True
+        return False
 
     def close(self) -> None:
         if self.writer is not None:

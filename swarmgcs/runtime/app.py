@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import gc
 import json
+import math
 import signal
 import time
 from collections.abc import Awaitable, Callable
@@ -224,9 +225,15 @@ class EmulatorProcess:
         port_offset: int,
         extra: tuple[str, ...],
         log_path: Path,
+        lockstep: bool = False,
     ) -> None:
         import sys
 
+        from sitl_bridge.config import PortPlan
+        from swarmgcs.runtime.lockstep import emulator_speedup
+
+        self.lockstep_port = PortPlan(offset=port_offset).lockstep_port() if lockstep else None
+        self.time_link: Any = None  #: the open lock-step connection once started (with ``lockstep``)
         self.args = [
             sys.executable,
             "-m",
@@ -236,9 +243,10 @@ class EmulatorProcess:
             "--personality",
             personality,
             "--speedup",
-            repr(speedup),
+            repr(emulator_speedup(speedup)),
             "--port-offset",
             str(port_offset),
+            *(["--lockstep"] if lockstep else []),
             *extra,
         ]
         if seed is not None:
@@ -252,6 +260,14 @@ class EmulatorProcess:
         self.proc = await asyncio.create_subprocess_exec(
             *self.args, stdin=asyncio.subprocess.DEVNULL, stdout=self._log, stderr=self._log
         )
+        if self.lockstep_port is not None:  # ready once its time server answers (issue 14)
+            from swarmgcs.runtime.lockstep import connect_time_server
+
+            try:
+                self.time_link = await connect_time_server(self.lockstep_port, lambda: self.exited, self.log_path)
+            except BaseException:
+                await self.stop()
+                raise
 
     @property
     def exited(self) -> int | None:
@@ -300,6 +316,8 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     loop = asyncio.get_running_loop()
     world = mission.build_world(options.seed)
     urls = resolve_urls(mission, options)
+    if urls is not None and not math.isfinite(options.speedup):
+        raise UsageError("--speedup max: only with the embedded emulator (real autopilots fly in real time)")
     for u in urls or ():
         try:
             parse_url(u)  # a bad URL fails before anything starts
@@ -326,6 +344,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
                 options.port_offset,
                 options.emulator_args,
                 folder / "emulator.log",
+                lockstep=True,
             )
         else:
             bridge = emulator_in_process(
@@ -339,10 +358,14 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             recorder.close()
             raise
         urls = emulator_urls(personality, len(mission.vehicles), options.port_offset)
-    clock = MissionClock(loop, options.speedup)
-    runner = FlightRunner(
-        mission, world, list(urls), recorder.event, stall_budget_s=_STALL_BUDGET_WALL_S * options.speedup
-    )
+    lockstep = None  # issue 14: virtual time with the emulator child (real autopilots: real time)
+    if isinstance(bridge, EmulatorProcess) and bridge.time_link is not None:
+        from swarmgcs.runtime.lockstep import Lockstep
+
+        lockstep = Lockstep(bridge.time_link, [(i, 0) for i in range(len(urls))], mission.dt_s, options.speedup)
+    clock: Any = lockstep.clock if lockstep is not None else MissionClock(loop, options.speedup)
+    stall_budget_s = 0.0 if lockstep is not None else _STALL_BUDGET_WALL_S * options.speedup  # time cannot stall
+    runner = FlightRunner(mission, world, list(urls), recorder.event, stall_budget_s=stall_budget_s)
     recorder.event(
         "start",
         0.0,
@@ -436,7 +459,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             now_unix = time.time()
             for msg in msgs:
                 recorder.record_mavlink(ids[i], bytes(msg.get_msgbuf()), now_unix)
-            if msgs and not pending["scheduled"]:  # fresh telemetry: step as soon as the burst is in
+            if msgs and not pending["scheduled"] and lockstep is None:  # fresh telemetry: step once the burst is in
                 pending["scheduled"] = True
                 loop.call_soon(pump)
 
@@ -454,7 +477,10 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
 
     async def start() -> None:
         for i, url in enumerate(urls):
-            transports[i] = await open_transport(url, on_bytes(i))
+            handler = on_bytes(i)
+            transports[i] = await open_transport(
+                url, handler if lockstep is None else lockstep.tap(i, handler, datagram[i])
+            )
 
     def check() -> None:
         if isinstance(bridge, EmulatorProcess) and bridge.exited is not None and runner.outcome is None:
@@ -462,7 +488,10 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             runner.interrupt(Outcome.FAILED, f"the emulator exited (status {bridge.exited}; see emulator.log)")
 
     try:
-        await drive(runner, pump, view, recorder, clock, period_s, start, check)
+        if lockstep is not None:
+            await lockstep.drive(runner, pump, view, recorder, transports, start, check)
+        else:
+            await drive(runner, pump, view, recorder, clock, period_s, start, check)
     finally:
         view.stop()
         remove_signals(loop, installed)
