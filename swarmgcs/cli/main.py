@@ -21,6 +21,16 @@ def _seed_range(text: str) -> range:
     return range(a, b)
 
 
+def _speedup(text: str) -> float:
+    """``--speedup K`` or ``max`` (infinite: the embedded emulator in lock step, unpaced)."""
+    if text.strip().lower() in ("max", "inf"):
+        return float("inf")
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or max, got {text!r}") from None
+
+
 def _zenoh_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--zenoh-listen",
@@ -79,7 +89,11 @@ def _parser() -> argparse.ArgumentParser:
         "(udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyX:BAUD)",
     )
     fly.add_argument(
-        "--speedup", type=float, default=1.0, help="run the emulator and the ground station K times faster"
+        "--speedup",
+        type=_speedup,
+        default=1.0,
+        help="run the emulator and the ground station K times faster, in lock step "
+        "(max: as fast as they can; only with the embedded emulator)",
     )
     fly.add_argument("--personality", choices=["px4", "ardupilot"], default=None, help="the emulated autopilot")
     fly.add_argument("--seed", type=int, default=None, help="obstacle seed (as swarmgcs sim --seed)")
@@ -116,6 +130,11 @@ def _parser() -> argparse.ArgumentParser:
         help="this vehicle's MAVLink URL (default: the mission's, else the emulator's port for it)",
     )
     ag.add_argument("--speedup", type=float, default=1.0, help="match the emulator's --speedup")
+    ag.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="grant the emulator's virtual time for this vehicle (sitl-bridge --lockstep --lockstep-clients N)",
+    )
     ag.add_argument(
         "--personality",
         choices=["px4", "ardupilot"],
@@ -268,7 +287,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _check_speedup_and_seed(args: argparse.Namespace) -> None:
-    if args.speedup <= 0:
+    if not args.speedup > 0:  # also NaN
         raise UsageError(f"--speedup: must be > 0, got {args.speedup}")
     if args.seed is not None and args.seed < 0:
         raise UsageError(f"--seed: must be >= 0, got {args.seed}")
@@ -336,6 +355,8 @@ def _cmd_agent(args: argparse.Namespace) -> int:
     from swarmgcs.runtime.agent import AgentOptions, run_agent
 
     _check_speedup_and_seed(args)
+    if args.speedup == float("inf"):
+        raise UsageError("--speedup: an agent paces by its vehicle's clock; give a number")
     mission = _with_plant(load_mission(args.mission), args.plant)
     listen, connect = _zenoh_endpoints(args)
     options = AgentOptions(
@@ -349,6 +370,7 @@ def _cmd_agent(args: argparse.Namespace) -> int:
         port_offset=args.port_offset,
         zenoh_listen=listen,
         zenoh_connect=connect,
+        lockstep=args.lockstep,
     )
     result = run_agent(mission, options)
     m = result.metrics or {}

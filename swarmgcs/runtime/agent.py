@@ -55,6 +55,7 @@ class AgentOptions:
     port_offset: int = 0
     zenoh_listen: tuple[str, ...] | None = None
     zenoh_connect: tuple[str, ...] | None = None
+    lockstep: bool = False  #: grant the emulator's time for this vehicle (its --lockstep; issue 14)
 
 
 class VehicleClock(MissionClock):
@@ -113,11 +114,22 @@ async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
     except BaseException:
         recorder.close()
         raise
-    clock = VehicleClock(loop, options.speedup)
+    lockstep = None  # issue 14: virtual time, granted for this vehicle to the emulator with --lockstep
+    if options.lockstep:
+        from sitl_bridge.config import PortPlan
+        from swarmgcs.runtime.lockstep import Lockstep, connect_time_server
+
+        try:
+            link = await connect_time_server(PortPlan(offset=options.port_offset).lockstep_port())
+        except BaseException:
+            session.close()
+            recorder.close()
+            raise
+        lockstep = Lockstep(link, [(k, 0)], mission.dt_s, options.speedup)
+    clock: Any = lockstep.clock if lockstep is not None else VehicleClock(loop, options.speedup)
     bus = ZenohBus(session, mission.bus.swarm, vid, ids, clock.now_s, mission.bus.stale_s)
-    runner = AgentRunner(
-        mission, world, url, vid, bus, recorder.event, stall_budget_s=_STALL_BUDGET_WALL_S * options.speedup
-    )
+    stall_budget_s = 0.0 if lockstep is not None else _STALL_BUDGET_WALL_S * options.speedup
+    runner = AgentRunner(mission, world, url, vid, bus, recorder.event, stall_budget_s=stall_budget_s)
     recorder.event(
         "start",
         0.0,
@@ -183,7 +195,7 @@ async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
         now_unix = time.time()
         for msg in msgs:
             recorder.record_mavlink(vid, bytes(msg.get_msgbuf()), now_unix)
-        if msgs and not pending["scheduled"]:
+        if msgs and not pending["scheduled"] and lockstep is None:
             pending["scheduled"] = True
             loop.call_soon(pump)
 
@@ -197,10 +209,15 @@ async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
 
     async def start() -> None:
         nonlocal transport
-        transport = await open_transport(url, on_bytes)
+        transport = await open_transport(url, on_bytes if lockstep is None else lockstep.tap(0, on_bytes, datagram))
+        transports[0] = transport
 
+    transports: list[Any] = [None]
     try:
-        await drive(runner, pump, view, recorder, clock, period_s, start)
+        if lockstep is not None:
+            await lockstep.drive(runner, pump, view, recorder, transports, start)
+        else:
+            await drive(runner, pump, view, recorder, clock, period_s, start)
     finally:
         view.stop()
         remove_signals(loop, installed)

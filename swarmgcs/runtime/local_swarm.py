@@ -54,6 +54,9 @@ class LocalSwarm:
                 str(offset),
                 "--seed",
                 str(seed),
+                "--lockstep",  # issue 14: time advances as every agent grants it
+                "--lockstep-clients",
+                str(len(ids)),
             ],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
@@ -81,6 +84,7 @@ class LocalSwarm:
                 str(out / f"uav{vid}"),
                 "--personality",
                 "px4",
+                "--lockstep",
                 "--zenoh-listen",
                 f"tcp/127.0.0.1:{self.ports[vid]}",
             ]

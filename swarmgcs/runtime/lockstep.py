@@ -58,7 +58,9 @@ def emulator_speedup(speedup: float) -> float:
     return speedup if math.isfinite(speedup) else FREE_SPEEDUP_MAX
 
 
-def log_tail(path: Path, lines: int = 8) -> str:
+def log_tail(path: Path | None, lines: int = 8) -> str:
+    if path is None:
+        return "(its log is its own)"
     try:
         text = path.read_text(errors="replace").strip().splitlines()
     except OSError:
@@ -67,7 +69,10 @@ def log_tail(path: Path, lines: int = 8) -> str:
 
 
 async def connect_time_server(
-    port: int, exited: Callable[[], int | None], log_path: Path, timeout_s: float = START_WALL_S
+    port: int,
+    exited: Callable[[], int | None] = lambda: None,
+    log_path: Path | None = None,
+    timeout_s: float = START_WALL_S,
 ) -> tuple[asyncio.StreamReader, asyncio.StreamWriter]:
     """Connect to the emulator child's time server as soon as it listens (it opens it after its
     MAVLink sockets, so then the emulator is ready). Raises :class:`EmulatorStartError` at once
@@ -98,6 +103,8 @@ class GrantedClock:
 
     After the time link is lost (:meth:`run_free`), wall seconds × ``free_speedup`` from there.
     """
+
+    aligned = True  #: (``VehicleClock``'s) the vehicles' time is this time from the start
 
     def __init__(self, loop: asyncio.AbstractEventLoop, speedup: float) -> None:
         self._loop = loop
