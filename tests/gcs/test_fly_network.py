@@ -1,7 +1,8 @@
 """`swarmgcs fly` as a user runs it: real loopback sockets, the emulator in its own process.
 
-These flights run at speedup 4 (a 2-core CI box keeps up with margin); the issue's speedup-10
-command is measured separately and reported in the closing note.
+The embedded emulator flies in lock step (issue 14), so its flight runs unpaced (`--speedup max`)
+and the Ctrl+C test at speedup 4; the separate ArduPilot bridge is real time, at speedup 4 (a
+2-core CI box keeps up with margin).
 """
 
 from __future__ import annotations
@@ -67,7 +68,7 @@ def test_fly_embedded_px4_through_the_obstacles_reaches_the_goal_and_lands(tmp_p
             "--seed",
             "42",
             "--speedup",
-            SPEEDUP,
+            "max",
             "--json",
             "--quiet",
             "--out",
