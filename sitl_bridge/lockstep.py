@@ -8,7 +8,7 @@ before a grant or a report is consumed before the other side moves on.
 The wire is JSON lines over one loopback TCP connection per client (:func:`encode`)::
 
     client -> server  {"op": "hello", "links": [[index, link], ...]}   after its MAVLink links are open
-    server -> client  {"op": "ready", "step_s": 0.01, "count": 5, "now_s": 0.0}
+    server -> client  {"op": "ready", "step_s": 0.01, "count": 5, "now_s": 0.0}  once all are in
     client -> server  {"op": "run_to", "t_s": 0.02, "sent": [bytes, ...]}
     server -> client  {"op": "at", "t_s": 0.02, "sent": [bytes, ...]}
     server -> client  {"op": "error", "reason": "..."}                  then the server closes
@@ -238,7 +238,9 @@ class LockstepServer:
         return tuple(links)
 
     def _readies(self, now_s: float) -> list[tuple[int, bytes]]:
-        out = []
+        out: list[tuple[int, bytes]] = []
+        if self.mode is Mode.HOLD:  # ready only once time can move: a client's first grant then
+            return out  # waits for physics, never for other clients still starting
         for cid, c in self._clients.items():
             linked = all(lk in self._connected for lk in c.links if lk in self._stream_links)
             if c.hello and not c.ready_sent and linked:

@@ -107,11 +107,13 @@ def test_counted_bytes_that_never_come_are_written_off_after_the_wall_timeout():
 def test_several_clients_each_grant_for_their_own_vehicles_and_time_goes_to_the_minimum():
     server = LockstepServer(STEP, count=2, expected_clients=2)
     a, out_a = _hello(server, [[0, 0]])
-    assert out_a[0]["op"] == "ready" and server.mode is Mode.HOLD  # holds until both said hello
-    assert _run_to(server, a, 0.05, [0], 0.0) == []
+    assert out_a == [] and server.mode is Mode.HOLD  # holds until both said hello
     assert not server.may_step(0.0, 0.0)
-    b, _ = _hello(server, [[1, 0]])
+    b = server.connect()
+    out = _lines(server.receive(b, encode({"op": "hello", "links": [[1, 0]]}), 0.0), None)
     assert server.mode is Mode.LOCKSTEP
+    assert [m["op"] for m in out] == ["ready", "ready"]  # both at once, when time can move
+    assert _run_to(server, a, 0.05, [0], 0.0) == []
     _run_to(server, b, 0.03, [0], 0.0)
     server.bytes_out(0, 0, 11)
     server.bytes_out(1, 0, 22)
