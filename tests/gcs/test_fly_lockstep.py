@@ -1,24 +1,29 @@
 """`swarmgcs fly` against its emulator child in lock step (issue 14 part 4): the same seed gives
 the same flight, to the bit, whatever else the machine is doing.
 
-Each personality flies ``missions/tunnel.yaml --seed 42`` twice, unpaced (``--speedup max``: the
-tests' wall time is the two processes' own work); the second PX4 flight runs beside two CPU
-burners (this is a 2-core box), which before lock-step made the emulator fall behind.
+Each personality flies ``missions/tunnel.yaml --seed 42`` twice at once, unpaced (``--speedup
+max``: the wall time is the processes' own work), each flight load for the other on this 2-core
+box; the PX4 pair also runs beside two CPU burners, which before lock-step made the emulator fall
+behind, and one of its emulators is stopped (SIGSTOP) for 1.5 s mid-tunnel: a stall that only
+delays that flight.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ..conftest import TUNNEL_YAML
-from .test_fly_network import ENV, _fly, _offset
+from .test_fly_network import ENV, _offset
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -38,9 +43,13 @@ KEYS = (
 )
 
 
-def _fly_seed_42(out: Path, personality: str) -> dict:
-    proc = _fly(
+def _start(out: Path, personality: str, offset: int) -> subprocess.Popen:
+    return subprocess.Popen(
         [
+            sys.executable,
+            "-m",
+            "swarmgcs",
+            "fly",
             str(TUNNEL_YAML),
             "--personality",
             personality,
@@ -53,16 +62,53 @@ def _fly_seed_42(out: Path, personality: str) -> dict:
             "--out",
             str(out),
             "--port-offset",
-            str(_offset()),
+            str(offset),
         ],
-        timeout_s=400,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
     )
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout)
+
+
+def _result(proc: subprocess.Popen) -> dict:
+    stdout, stderr = proc.communicate(timeout=400)
+    assert proc.returncode == 0, stderr
+    return json.loads(stdout)
+
+
+def _children(pid: int) -> list[int]:
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def _stall_the_emulator(fly_pid: int, events: Path, stall_s: float) -> None:
+    """Once the formation phase has begun, stop the emulator child for ``stall_s`` wall s."""
+    deadline = time.monotonic() + 300
+    while not (events.exists() and '"phase":"formation"' in events.read_text()):
+        assert time.monotonic() < deadline, "the flight never reached the formation phase"
+        time.sleep(0.05)
+    (emulator,) = _children(fly_pid)
+    os.kill(emulator, signal.SIGSTOP)
+    try:
+        time.sleep(stall_s)  # the stall itself: nothing to wait for
+    finally:
+        os.kill(emulator, signal.SIGCONT)
 
 
 def _burners(n: int = 2) -> list[subprocess.Popen]:
-    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    """CPU burners, at nice 10 so the test's own wall time stays bounded (the full-priority case
+    is measured in docs/decisions.md): they still take every idle cycle and preempt at wake-ups."""
+    return [
+        subprocess.Popen([sys.executable, "-c", "while True: pass"], preexec_fn=lambda: os.nice(10)) for _ in range(n)
+    ]
 
 
 def _same_flight(a: Path, b: Path, ma: dict, mb: dict) -> None:
@@ -75,19 +121,27 @@ def _same_flight(a: Path, b: Path, ma: dict, mb: dict) -> None:
 
 @pytest.mark.parametrize("personality", ["px4", "ardupilot"])
 def test_the_same_seed_flies_the_same_flight_idle_and_under_load(tmp_path, personality):
-    first = _fly_seed_42(tmp_path / "a", personality)
+    """Two flights at once (each the other's load); for PX4 also two burners, and one flight's
+    emulator stopped for 1.5 s mid-tunnel."""
+    offset = _offset()
+    burners = _burners() if personality == "px4" else []
+    procs = []
+    try:
+        procs = [_start(tmp_path / "a", personality, offset), _start(tmp_path / "b", personality, offset + 1000)]
+        if personality == "px4":
+            _stall_the_emulator(procs[1].pid, tmp_path / "b" / "events.jsonl", 1.5)
+        first, second = (_result(p) for p in procs)
+    finally:
+        for p in procs + burners:
+            if p.poll() is None:
+                p.kill()
+                p.wait(10)
     assert first["reached_goal"] and first["collisions"]["total"] == 0
     assert first["setpoint_rate_hz"] <= 10.0
-    burners = _burners() if personality == "px4" else []
-    try:
-        second = _fly_seed_42(tmp_path / "b", personality)
-    finally:
-        for b in burners:
-            b.kill()
-            b.wait(10)
     _same_flight(tmp_path / "a", tmp_path / "b", first, second)
-    kinds = [json.loads(line)["kind"] for line in (tmp_path / "b" / "events.jsonl").read_text().splitlines()]
-    assert "lockstep_lost" not in kinds and "lockstep_bytes_lost" not in kinds
+    for run in ("a", "b"):
+        kinds = [json.loads(line)["kind"] for line in (tmp_path / run / "events.jsonl").read_text().splitlines()]
+        assert "lockstep_lost" not in kinds and "lockstep_bytes_lost" not in kinds
 
 
 def test_an_emulator_that_cannot_start_fails_the_flight_at_once_with_its_log(tmp_path):
