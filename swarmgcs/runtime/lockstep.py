@@ -10,26 +10,31 @@ processes: a flight gives the same result on an idle and on a saturated machine;
 slows the run. Pacing to the wall (speedup K) only ever sleeps when ahead of ``T / K``;
 ``speedup`` infinite (``--speedup max``) does not pace at all.
 
+:class:`LockstepDriver` is a :class:`~swarmgcs.runtime.session.Driver`: the session's one stop
+path runs the runner's safe stop on every exit, time still granted meanwhile.
+
 Wall-clock safety nets: an ``at`` that does not come within :data:`AT_WAIT_WALL_S` (a hung
 emulator) closes the time link, which the emulator takes as the client gone: both sides then run
 free on the wall clock, as without lock-step, and the flight goes on (or ends) in real time;
 counted bytes that do not come within :data:`BYTES_WAIT_WALL_S` (a datagram the kernel dropped)
-are written off with an event. The runner's safe stop runs on every exit path, time still
-granted meanwhile.
+are written off with an event.
 """
 
 from __future__ import annotations
 
 import asyncio
+import functools
 import json
 import math
 from collections import deque
-from collections.abc import Awaitable, Callable, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from swarmgcs.errors import SwarmgcsError
-from swarmgcs.flight.outcome import Outcome
+
+if TYPE_CHECKING:
+    from swarmgcs.runtime.session import FlightSession
 
 #: Wall s to wait for ``at`` after a grant. Reason: a grant is one control period (a few physics
 #: steps, well under 10 ms of work); 10 s is far beyond any scheduler stall seen on the shared
@@ -40,13 +45,9 @@ BYTES_WAIT_WALL_S = 2.0
 #: Wall s for the emulator child to open its time server. Reason: at load 12 the child took
 #: over 15 s to start; a minute covers that, and a child that exits fails at once anyway.
 START_WALL_S = 60.0
-#: Wall s after the flight's outcome (or an interrupt) for its safe stop: generous, because time
-#: advances only as fast as the host lets both processes run.
-SHUTDOWN_WALL_S = 60.0
 #: The emulator's own pace when every client has gone, at ``--speedup max`` (simulated s per
 #: wall s): fast, and finite so its wall clock (the vehicles' failsafes) still runs.
 FREE_SPEEDUP_MAX = 10.0
-_VIEW_PERIOD_S = 0.25
 
 
 class EmulatorStartError(SwarmgcsError):
@@ -198,13 +199,12 @@ class ByteTap:
             self.deliver(chunk)
 
 
-class Lockstep:
-    """The ground station's lock-step driver for one flight (``fly``, or one ``agent``).
+class LockstepDriver:
+    """The session driver of a flight in lock step with the emulator (``fly``, or one ``agent``).
 
-    ``links``: ``(vehicle index, link)`` of each MAVLink transport this process flies, in its
-    transports' order; ``dt_s``: the grant (the mission's control period); ``speedup``: wall
-    pacing (``math.inf``: none). Wrap each transport's ``on_bytes`` with :meth:`tap`, then run
-    :meth:`drive` in place of the real-time ``drive``.
+    ``connection``: the open time link; ``links``: ``(vehicle index, link)`` of each of the
+    session's MAVLink transports, in its order; ``dt_s``: the grant (the mission's control
+    period); ``speedup``: wall pacing (``math.inf``: none). Its :attr:`clock` is the session's.
     """
 
     def __init__(
@@ -226,17 +226,37 @@ class Lockstep:
         self._t0_s = 0.0
         self._ticks = 0
         self._wall0 = 0.0
+        self._ready = False
         self.grants = 0  #: run_to sent
-        self.stalls_wall_s = 0.0  #: longest wall wait for one ``at``
-        self.events: Callable[..., None] = lambda kind, t_s, **kw: None
+        self.wait_max_wall_s = 0.0  #: longest wall wait for one ``at``
+        self._events: Callable[..., None] = lambda kind, t_s, **kw: None
 
-    # -- bytes ---------------------------------------------------------------------------------
-    def tap(self, k: int, on_bytes: Callable[[bytes], None], datagram: bool) -> ByteTap:
-        """The ``on_bytes`` for transport ``k``: holds arrivals until a report covers them."""
-        t = ByteTap(on_bytes, datagram, self._arrived)
-        self.taps[k] = t
+    # -- the session's Driver -------------------------------------------------------------------
+    def receiver(self, session: FlightSession, index: int) -> Callable[[bytes], None]:
+        """The ``on_bytes`` of the session's transport ``index``: holds arrivals until a report
+        covers them, then feeds them to the session."""
+        datagram = session.links[index].url.startswith(("udpin:", "udpout:"))
+        t = ByteTap(functools.partial(session.feed, index), datagram, self._arrived)
+        self.taps[index] = t
         return t
 
+    async def start(self, session: FlightSession) -> None:
+        """Wait for the stream links to connect, then hello and ``ready``."""
+        self._events = session.recorder.event
+        await self._await_connected(session)
+        await self.hello(session.transports)
+
+    def telemetry(self, session: FlightSession) -> None:
+        """Fresh messages are stepped on by the session's pump after each grant, never sooner."""
+
+    async def advance(self, session: FlightSession) -> None:
+        """One control period of granted time, its bytes delivered (the session then pumps)."""
+        if not self._ready and not self.clock.free:  # stopped before time began: nothing to grant
+            self._lose("stopped before the first grant")
+        if self._ready or self.clock.free:
+            await self.grant(session.transports)
+
+    # -- bytes ---------------------------------------------------------------------------------
     def _arrived(self) -> None:
         if self._arrival is not None and not self._arrival.done():
             self._arrival.set_result(None)
@@ -271,12 +291,13 @@ class Lockstep:
         self._t0_s = float(ready["now_s"])
         self.clock.t_s = self._t0_s
         self._wall0 = self.loop.time()
+        self._ready = True
 
     def _lose(self, why: str) -> None:
         """The time link is gone: run free on the wall clock (the emulator does too)."""
         if self.clock.free:
             return
-        self.events("lockstep_lost", self.clock.now_s(), reason=why)
+        self._events("lockstep_lost", self.clock.now_s(), reason=why)
         self.clock.run_free(emulator_speedup(self.speedup))
         for t in self.taps:
             if t is not None:
@@ -301,7 +322,7 @@ class Lockstep:
         except (TimeoutError, ConnectionError, OSError, ValueError) as exc:
             self._lose(f"no report from the emulator: {exc!r}")
             return
-        self.stalls_wall_s = max(self.stalls_wall_s, self.loop.time() - asked)
+        self.wait_max_wall_s = max(self.wait_max_wall_s, self.loop.time() - asked)
         counts = at["sent"]
         await self._await_bytes(counts)
         self._ticks += 1
@@ -319,7 +340,7 @@ class Lockstep:
             left = deadline - self.loop.time()
             if left <= 0:
                 lost = {k: t.write_off(n) for k, (t, n) in enumerate(zip(self.taps, counts, strict=True)) if t}
-                self.events("lockstep_bytes_lost", self.clock.now_s(), bytes={k: v for k, v in lost.items() if v})
+                self._events("lockstep_bytes_lost", self.clock.now_s(), bytes={k: v for k, v in lost.items() if v})
                 return
             self._arrival = self.loop.create_future()
             try:
@@ -329,76 +350,15 @@ class Lockstep:
             finally:
                 self._arrival = None
 
-    # -- the flight ----------------------------------------------------------------------------
-    async def drive(
-        self,
-        runner: Any,
-        pump: Callable[[], None],
-        view: Any,
-        recorder: Any,
-        transports: Sequence[Any],
-        start: Callable[[], Awaitable[None]] | None = None,
-        check: Callable[[], None] | None = None,
-    ) -> None:
-        """Run a flight to its end in lock step: ``start()`` (open the transports), wait for the
-        stream links to connect, hello, then grant, deliver and ``pump()`` (step the runner at the
-        granted time, send) each period, calling ``check()`` first. Whatever stops this coroutine
-        interrupts the runner and keeps granting time for its safe stop before re-raising."""
-        self.events = recorder.event
-        ending_since: float | None = None
-        try:
-            if start is not None:
-                await start()
-            await self._await_connected(runner, transports, check)
-            await self.hello(transports)
-            next_view = 0.0
-            while not runner.done:
-                if check is not None:
-                    check()
-                if runner.outcome is not None and ending_since is None:
-                    ending_since = self.loop.time()
-                if ending_since is not None and self.loop.time() - ending_since > SHUTDOWN_WALL_S:
-                    recorder.event("shutdown_timeout", self.clock.now_s())
-                    break
-                await self.grant(transports)
-                pump()
-                if self.loop.time() >= next_view:
-                    view.update(runner.status())
-                    next_view = self.loop.time() + _VIEW_PERIOD_S
-        except BaseException as exc:  # cancelled, KeyboardInterrupt, a bug: the safe stop still runs
-            recorder.event("fatal", self.clock.now_s(), error=repr(exc))
-            runner.interrupt(
-                Outcome.INTERRUPTED if isinstance(exc, (asyncio.CancelledError, KeyboardInterrupt)) else Outcome.FAILED,
-                f"stopped by {exc!r}",
-            )
-            deadline = self.loop.time() + SHUTDOWN_WALL_S
-            while not runner.done and self.loop.time() < deadline:
-                try:
-                    if self._ticks or self.clock.free:
-                        await self.grant(transports)
-                    else:  # never got going: no time to grant
-                        self._lose("interrupted before the first grant")
-                        await asyncio.sleep(0.01)
-                    pump()
-                except asyncio.CancelledError:
-                    continue
-                except Exception as inner:  # noqa: BLE001 - the safe stop must not die of it
-                    self._lose(f"shutdown: {inner!r}")
-                    pump()
-            raise
-        finally:
-            if not self.writer.is_closing():
-                self.writer.close()
-
-    async def _await_connected(self, runner: Any, transports: Sequence[Any], check: Callable[[], None] | None) -> None:
+    async def _await_connected(self, session: FlightSession) -> None:
         """Stream links (TCP) connect in the background: hello only once all are up, so the first
         bytes go out at a time that does not depend on scheduling."""
         deadline = self.loop.time() + START_WALL_S
-        while not all(tr is None or tr.connected or tr.endpoint.kind == "udpin" for tr in transports):
-            if check is not None:
-                check()
-            if runner.outcome is not None:
-                raise EmulatorStartError(runner.error or "stopped before the MAVLink links connected")
+        while not all(tr is None or tr.connected or tr.endpoint.kind == "udpin" for tr in session.transports):
+            if session.check is not None:
+                session.check(session)
+            if session.runner.outcome is not None:
+                raise EmulatorStartError(session.runner.error or "stopped before the MAVLink links connected")
             if self.loop.time() > deadline:
                 raise EmulatorStartError(f"the emulator's MAVLink ports did not accept within {START_WALL_S:g} s")
             await asyncio.sleep(0.01)

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from swarmgcs.sim.avoidance_layer import RISK_CELL_M, RISK_X_M, RISK_Y_M, AvoidanceLayer
-from swarmgcs.sim.trajectory import Trajectory
+from swarmgcs.record.trajectory import Trajectory
+from swarmgcs.sim.avoidance_record import RISK_CELL_M, RISK_X_M, RISK_Y_M, AvoidanceRecord
 from swarmgcs.world.world import World
 
 
@@ -44,7 +44,7 @@ def _draw_tunnel_topdown(ax: Any, world: World) -> None:
     ax.plot(c[:, 0], c[:, 1], color="0.6", linestyle="--", linewidth=0.8, label="centreline")
 
 
-def plot_avoidance_topdown(tr: Trajectory, world: World, layer: AvoidanceLayer, d_safe_m: float, path: Path) -> None:
+def plot_avoidance_topdown(tr: Trajectory, world: World, layer: AvoidanceRecord, d_safe_m: float, path: Path) -> None:
     """Top-down view: walls, obstacles (and their d_safe circles), paths coloured by ρ_avoid."""
     plt = _pyplot()
     from matplotlib.collections import LineCollection
@@ -60,7 +60,7 @@ def plot_avoidance_topdown(tr: Trajectory, world: World, layer: AvoidanceLayer, 
     for i, vid in enumerate(tr.ids):
         xy = tr.p[:, i, :2]
         segs = np.stack([xy[:-1], xy[1:]], axis=1)
-        lc = LineCollection(segs, cmap="viridis", norm=norm, linewidth=2.4 if i == tr.leader_index else 1.4)
+        lc = LineCollection(list(segs), cmap="viridis", norm=norm, linewidth=2.4 if i == tr.leader_index else 1.4)
         lc.set_array(rho[1:, i])
         ax.add_collection(lc)
         ax.annotate(f"UAV {vid}", xy[-1], fontsize=8, xytext=(4, 2), textcoords="offset points")
