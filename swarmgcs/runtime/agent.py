@@ -28,8 +28,10 @@ from swarmgcs.errors import UsageError
 from swarmgcs.flight.outcome import Outcome
 from swarmgcs.mission.schema import Mission
 from swarmgcs.runtime.app import FlyResult, MissionClock
+from swarmgcs.runtime.lockstep import GrantedClock
 from swarmgcs.runtime.session import (
     STALL_BUDGET_WALL_S,
+    Driver,
     FlightSession,
     Link,
     RealTimeDriver,
@@ -55,6 +57,7 @@ class AgentOptions:
     port_offset: int = 0
     zenoh_listen: tuple[str, ...] | None = None
     zenoh_connect: tuple[str, ...] | None = None
+    lockstep: bool = False  #: grant the emulator's time for this vehicle (its --lockstep; issue 14)
 
 
 class VehicleClock(MissionClock):
@@ -87,6 +90,22 @@ def agent_url(mission: Mission, options: AgentOptions, k: int) -> str:
     return emulator_urls(personality, len(mission.vehicles), options.port_offset)[k]
 
 
+async def agent_clock_and_driver(
+    loop: asyncio.AbstractEventLoop, mission: Mission, options: AgentOptions, k: int
+) -> tuple[VehicleClock | GrantedClock, Driver]:
+    """The vehicle's clock on a real-time timer, or with ``lockstep`` the emulator's virtual time,
+    granted for vehicle index ``k`` over its time server (issue 14)."""
+    if options.lockstep:
+        from sitl_bridge import PortPlan
+        from swarmgcs.runtime.lockstep import LockstepDriver, connect_time_server
+
+        link = await connect_time_server(PortPlan(offset=options.port_offset).lockstep_port())
+        lockstep = LockstepDriver(link, [(k, 0)], mission.dt_s, options.speedup)
+        return lockstep.clock, lockstep
+    clock = VehicleClock(loop, options.speedup)
+    return clock, RealTimeDriver(clock.wall_s(mission.dt_s) / 2.0)
+
+
 async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
     """Fly vehicle ``options.vehicle_id`` of ``mission``; the others come from the bus."""
     from swarmgcs.bus.zenoh_bus import ZenohBus, open_session
@@ -107,12 +126,11 @@ async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
         recorder = stack.enter_context(RunRecorder(folder, [vid]))
         zsession = open_session(zcfg)
         stack.callback(zsession.close)
-        clock = VehicleClock(loop, options.speedup)
+        clock, driver = await agent_clock_and_driver(loop, mission, options, ids.index(vid))
         bus = ZenohBus(zsession, mission.bus.swarm, vid, ids, clock.now_s, mission.bus.stale_s)
         stack.callback(bus.close)
-        runner = AgentRunner(
-            mission, world, url, vid, bus, recorder.event, stall_budget_s=STALL_BUDGET_WALL_S * options.speedup
-        )
+        stall_budget_s = 0.0 if options.lockstep else STALL_BUDGET_WALL_S * options.speedup  # virtual: no stalls
+        runner = AgentRunner(mission, world, url, vid, bus, recorder.event, stall_budget_s=stall_budget_s)
         seed = mission.seed if options.seed is None else options.seed
         recorder.event("start", 0.0, url=url, vehicle=vid, speedup=options.speedup, agent=True, seed=seed)
         recorder.event("bus", 0.0, swarm=mission.bus.swarm, **bus_endpoints(zcfg))
@@ -127,7 +145,7 @@ async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
             ready=lambda: clock.aligned or loop.time() - t_start >= _CLOCK_WAIT_WALL_S,
             end_fields=lambda: {"elections": runner.elections, "bus_drops": dataclasses.asdict(bus.drops)},
         )
-        outcome = await session.run(RealTimeDriver(clock.wall_s(mission.dt_s) / 2.0))
+        outcome = await session.run(driver)
     metrics = _report(runner, world, folder, clock.wall_elapsed_s())
     return FlyResult(outcome, runner.error, metrics, folder)
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import time
 from contextlib import AsyncExitStack
 from dataclasses import dataclass
@@ -22,6 +23,7 @@ from swarmgcs.errors import UsageError
 from swarmgcs.flight.outcome import Outcome
 from swarmgcs.flight.runner import FlightRunner
 from swarmgcs.mission.schema import Mission
+from swarmgcs.runtime.lockstep import GrantedClock
 from swarmgcs.runtime.session import (
     STALL_BUDGET_WALL_S,
     Driver,
@@ -148,9 +150,15 @@ class EmulatorProcess:
         port_offset: int,
         extra: tuple[str, ...],
         log_path: Path,
+        lockstep: bool = False,
     ) -> None:
         import sys
 
+        from sitl_bridge import PortPlan
+        from swarmgcs.runtime.lockstep import emulator_speedup
+
+        self.lockstep_port = PortPlan(offset=port_offset).lockstep_port() if lockstep else None
+        self.time_link: Any = None  #: the open lock-step connection once started (with ``lockstep``)
         self.args = [
             sys.executable,
             "-m",
@@ -160,9 +168,10 @@ class EmulatorProcess:
             "--personality",
             personality,
             "--speedup",
-            repr(speedup),
+            repr(emulator_speedup(speedup)),
             "--port-offset",
             str(port_offset),
+            *(["--lockstep"] if lockstep else []),
             *extra,
         ]
         if seed is not None:
@@ -176,12 +185,22 @@ class EmulatorProcess:
         self.proc = await asyncio.create_subprocess_exec(
             *self.args, stdin=asyncio.subprocess.DEVNULL, stdout=self._log, stderr=self._log
         )
+        if self.lockstep_port is not None:  # ready once its time server answers (issue 14)
+            from swarmgcs.runtime.lockstep import connect_time_server
+
+            try:
+                self.time_link = await connect_time_server(self.lockstep_port, lambda: self.exited, self.log_path)
+            except BaseException:
+                await self.stop()
+                raise
 
     @property
     def exited(self) -> int | None:
         return None if self.proc is None else self.proc.returncode
 
     async def stop(self) -> None:
+        if self.time_link is not None:
+            self.time_link[1].close()
         if self.proc is not None and self.proc.returncode is None:
             self.proc.terminate()
             try:
@@ -224,6 +243,7 @@ async def start_emulator(stack: AsyncExitStack, mission: Mission, options: FlyOp
             options.port_offset,
             options.emulator_args,
             folder / "emulator.log",
+            lockstep=True,
         )
     else:
         process = sitl_bridge.bridge_for_mission(
@@ -236,9 +256,16 @@ async def start_emulator(stack: AsyncExitStack, mission: Mission, options: FlyOp
 
 def clock_and_driver(
     loop: asyncio.AbstractEventLoop, mission: Mission, options: FlyOptions, emulator: Emulator | None
-) -> tuple[MissionClock, Driver]:
-    """How mission time runs and when the runner is stepped: real time, stepping at least every
-    half control period."""
+) -> tuple[MissionClock | GrantedClock, Driver]:
+    """How mission time runs and when the runner is stepped: in lock step with an emulator child
+    (issue 14: virtual time, granted a control period at a time), else real time, stepping at
+    least every half control period."""
+    time_link = getattr(emulator.process, "time_link", None) if emulator is not None else None
+    if emulator is not None and time_link is not None:
+        from swarmgcs.runtime.lockstep import LockstepDriver
+
+        lockstep = LockstepDriver(time_link, [(i, 0) for i in range(len(emulator.urls))], mission.dt_s, options.speedup)
+        return lockstep.clock, lockstep
     clock = MissionClock(loop, options.speedup)
     return clock, RealTimeDriver(clock.wall_s(mission.dt_s) / 2.0)
 
@@ -251,6 +278,8 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
 
     world = mission.build_world(options.seed)
     urls = resolve_urls(mission, options)
+    if urls is not None and not math.isfinite(options.speedup):
+        raise UsageError("--speedup max: only with the embedded emulator (real autopilots fly in real time)")
     check_urls(urls or ())
     zcfg = zenoh_config_for(mission, options.zenoh_listen, options.zenoh_connect) if options.bus else None
     folder = options.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S-{mission.name}")
@@ -263,9 +292,8 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         emulator = await start_emulator(stack, mission, options, folder) if urls is None else None
         urls = emulator.urls if emulator is not None else urls or ()
         clock, driver = clock_and_driver(asyncio.get_running_loop(), mission, options, emulator)
-        runner = FlightRunner(
-            mission, world, list(urls), recorder.event, stall_budget_s=STALL_BUDGET_WALL_S * options.speedup
-        )
+        stall_budget_s = 0.0 if isinstance(clock, GrantedClock) else STALL_BUDGET_WALL_S * options.speedup
+        runner = FlightRunner(mission, world, list(urls), recorder.event, stall_budget_s=stall_budget_s)
         seed = mission.seed if options.seed is None else options.seed
         recorder.event("start", 0.0, urls=list(urls), speedup=options.speedup, emulator=emulator is not None, seed=seed)
         if bus is not None:

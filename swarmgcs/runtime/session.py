@@ -72,6 +72,10 @@ class Driver(Protocol):
     before each :meth:`advance`; a driver may pump it at other times too. An exception out of
     :meth:`start` or :meth:`advance` stops the flight (the safe stop runs); during the safe stop a
     :class:`asyncio.CancelledError` out of :meth:`advance` is swallowed and it is called again.
+
+    A driver may also have ``receiver(session, index) -> on_bytes``: the byte callback of
+    transport ``index`` (default ``functools.partial(session.feed, index)``), so it can hold bytes
+    back and feed them later (:class:`~swarmgcs.runtime.lockstep.LockstepDriver`).
     """
 
     async def start(self, session: FlightSession) -> None: ...
@@ -344,8 +348,10 @@ class FlightSession:
     async def _open(self, driver: Driver) -> None:
         from swarmgcs.runtime.transport import open_transport
 
+        receiver = getattr(driver, "receiver", None)  # a driver may hold bytes back (lock-step)
         for i, link in enumerate(self.links):
-            self.transports[i] = await open_transport(link.url, functools.partial(self.feed, i))
+            on_bytes = functools.partial(self.feed, i) if receiver is None else receiver(self, i)
+            self.transports[i] = await open_transport(link.url, on_bytes)
         await driver.start(self)
 
     async def _fly(self, driver: Driver, view: Any) -> None:
