@@ -56,20 +56,23 @@ def mesh():
 
 def test_zenoh_and_in_memory_give_identical_tables_and_consensus(mesh):
     clock = Clock()
-    zb = [ZenohBus(mesh[k], "tunnel", vid, IDS, clock) for k, vid in enumerate(IDS)]
+    zb = [ZenohBus(mesh[k], "tunnel", vid, IDS, clock, record_arrivals=True) for k, vid in enumerate(IDS)]
     mem = InMemoryNetwork("tunnel", IDS)
     rng = np.random.default_rng(3)
-    # Wait until every session hears every other (the mesh and the subscriptions are up).
+
+    # Wait until every receiver has heard every other vehicle's publisher (the mesh is up and each
+    # subscription is known to each publishing session), with probes that leave the tables and the
+    # accepted counts alone: samples 10 s old at clock 0, which every receiver drops as stale (a
+    # late probe is dropped the same way). Receipt is the event, not a pause.
+    def heard_every_other(b: ZenohBus, vid: int) -> bool:
+        b.latest()  # drain the queue into the inbox, which records each arrival's sender
+        return {a[0] for a in b.inbox.arrivals} == set(IDS) - {vid}
+
     assert probe(
-        lambda: [b.publish_now(0.0, CROSS[0], (0, 0, 0)) for b in zb],
-        lambda: all(len(b.latest()) == 4 for b in zb),
+        lambda: [b.publish(VehicleState(vid, 0, -10.0, CROSS[0], (0, 0, 0))) for b, vid in zip(zb, IDS, strict=True)],
+        lambda: all(heard_every_other(b, vid) for b, vid in zip(zb, IDS, strict=True)),
     )
-    for b in zb:
-        b.close()
-    zb = [ZenohBus(mesh[k], "tunnel", vid, IDS, clock) for k, vid in enumerate(IDS)]  # fresh receivers
-    # Their subscriptions must reach the other sessions before the first sample is published:
-    # 0.2 s lost a sample under load (load average 5), so give the declarations a second.
-    time.sleep(1.0)
+    assert all(b.drops.accepted == 0 and not b.latest() for b in zb)
     ticks = 5
     for k in range(ticks):
         t = 1.0 + 0.02 * k
@@ -120,8 +123,7 @@ def test_an_independent_subscriber_decodes_every_vehicle_at_the_rate(mesh):
         lambda: [b.publish_now(clock(), CROSS[0], (0, 0, 0)) for b in buses],
         lambda: all(got[vid] for vid in IDS),
     )
-    time.sleep(0.1)
-    first_seq = {b.vehicle_id: b._seq for b in buses}
+    first_seq = {b.vehicle_id: b._seq for b in buses}  # probes are below these and left out
     rate_hz, duration_s = 50.0, 1.0
     start = time.monotonic()
     k = 0
@@ -129,8 +131,13 @@ def test_an_independent_subscriber_decodes_every_vehicle_at_the_rate(mesh):
         for j, b in enumerate(buses):
             b.publish_now(clock(), CROSS[j] + [0.1 * k, 0, 0], (5.0, 0, 0), leader=j == 2)
         k += 1
-        time.sleep(max(0.0, start + k / rate_hz - time.monotonic()))
-    time.sleep(0.2)
+        time.sleep(max(0.0, start + k / rate_hz - time.monotonic()))  # deliberate: pace the sender at 50 Hz
+
+    def last_arrived() -> bool:
+        with lock:
+            return all(got[vid] and got[vid][-1][0] == first_seq[vid] + k - 1 for vid in IDS)
+
+    wait_until(last_arrived, 3.0)  # the last sample of each (if one was dropped: go on after 3 s)
     sub.undeclare()
     for j, vid in enumerate(IDS):
         run = [g for g in got[vid] if g[0] >= first_seq[vid]]
@@ -191,8 +198,10 @@ def test_delay_emulated_on_zenoh_holds_a_sample_until_its_time(mesh):
     tx = ZenohBus(mesh[1], "tunnel", 2, IDS, clock)
     rx.publish_now(clock(), (0.0, 0, 0), (0, 0, 0))  # the receiver's own position, for the link length
     assert probe(lambda: tx.publish_now(clock(), (10.0, 0, 0), (0, 0, 0)), lambda: rx._q.qsize() > 0)
-    time.sleep(0.05)
-    rx.neighbours(clock() + 1.0)  # take the warm-up samples out of the way
+    # Take the warm-up samples out of the way: a marker sent after them arrives after them (one
+    # publisher's samples keep their order), so once it is held every warm-up sample is in.
+    marker = tx.publish_now(clock(), (10.0, 0, 0), (0, 0, 0))
+    assert wait_until(lambda: 2 in rx.latest() and rx.latest()[2].seq == marker.seq, 5.0)
     sent_s = clock()
     s = tx.publish_now(sent_s, (10.0, 0, 0), (0, 0, 0))
     tau = 0.05 + 0.02 * 10 / 20  # 0.06 s

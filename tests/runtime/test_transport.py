@@ -155,6 +155,12 @@ async def test_udpin_udpout_pair_both_ways_whole_datagrams_in_order(host):
 @pytest.mark.network
 @run
 async def test_udpin_replies_to_the_latest_peer_only():
+    """Replies go to the peer heard last, and to no other.
+
+    "No other" is proven with a marker, not a pause: after the replies to one peer, the other
+    peer speaks, the server replies to it, and that reply must be the first thing it got since
+    its own last reply (loopback UDP keeps the order of one socket's datagrams to another).
+    """
     server = await open_transport("udpin:127.0.0.1:0", Sink())
     port = server.local_address[1]
     a_in, b_in = Sink(), Sink()
@@ -170,16 +176,23 @@ async def test_udpin_replies_to_the_latest_peer_only():
         for i in range(5):
             server.send(b"to b %d" % i)
         await eventually(lambda: len(b_in.chunks) == 5, what="b's replies")
-        await asyncio.sleep(0.05)  # anything fanned out to a would be here by now
-        assert a_in.chunks == [b"to a"]
         assert b_in.chunks == [b"to b %d" % i for i in range(5)]
         assert server.stats.connections == 2
         a.send(b"a again")  # a speaks again: replies follow it back
         await eventually(lambda: server.peer == a.local_address, what="switch back to a")
         server.send(b"to a again")
         await eventually(lambda: a_in.chunks[-1:] == [b"to a again"], what="a's second reply")
-        await asyncio.sleep(0.02)
-        assert len(b_in.chunks) == 5
+        # "to a again" is a marker: it left the server's socket after the five replies to b, and
+        # loopback UDP between two sockets keeps order, so any of those fanned out to a would
+        # have reached a before it.
+        assert a_in.chunks == [b"to a", b"to a again"]
+        b.send(b"b again")  # and the same marker the other way round
+        await eventually(lambda: server.peer == b.local_address, what="switch back to b")
+        server.send(b"to b again")
+        await eventually(lambda: b_in.chunks[-1:] == [b"to b again"], what="b's second reply")
+        assert b_in.chunks == [b"to b %d" % i for i in range(5)] + [b"to b again"]
+        assert a_in.chunks == [b"to a", b"to a again"]
+        assert server.stats.connections == 4  # a, b, a, b
     finally:
         for t in (a, b, server):
             await t.close()
@@ -378,6 +391,13 @@ async def test_serial_device_that_is_not_a_tty_is_a_clear_transport_error(tmp_pa
 @pytest.mark.network
 @run
 async def test_tcp_server_that_accepts_and_drops_at_once_is_retried_with_backoff():
+    """A connection dropped at once counts as a failure: the client backs off, not hammers.
+
+    Stall-tolerant: instead of counting accepts in a fixed 0.5 s wall window (a stalled loop
+    made fewer), it waits for 6 accepts and checks each gap between them is at least the
+    backoff step (0.02, 0.04, 0.08, then 0.1 s). A stall only lengthens gaps, so the lower
+    bound, which is the claim ("not thousands"), holds on any load.
+    """
     port = free_tcp_port()
     accepts = []
 
@@ -388,13 +408,17 @@ async def test_tcp_server_that_accepts_and_drops_at_once_is_retried_with_backoff
     server = await asyncio.start_server(slam, "127.0.0.1", port)
     client = await open_transport(f"tcp:127.0.0.1:{port}", Sink(), reconnect=FAST)
     try:
-        await asyncio.sleep(0.5)
+        await eventually(lambda: len(accepts) >= 6, what="6 accepts")
     finally:
         await client.close()
+        # a connect the client made just before closing may still be in the server's backlog
+        await eventually(lambda: len(accepts) >= client.stats.connections, what="last accept")
         server.close()
         await server.wait_closed()
-    # Backoff 0.02, 0.04, 0.08, then 0.1 s: about 7 accepts in 0.5 s, not thousands.
-    assert 3 <= len(accepts) <= 12, len(accepts)
+    gaps = [b - a for a, b in zip(accepts, accepts[1:], strict=False)]
+    steps = [FAST.delay_s(k) for k in range(1, len(accepts))]
+    # 2 ms: the event loop's clock granularity (a sleep may end up to one tick early)
+    assert all(g >= s - 0.002 for g, s in zip(gaps, steps, strict=True)), (gaps, steps)
     assert client.stats.connections == len(accepts)
 
 
@@ -406,7 +430,7 @@ async def test_udpout_to_a_closed_port_counts_the_icmp_error_and_keeps_going():
     try:
         for _ in range(3):
             t.send(b"anyone?")
-            await asyncio.sleep(0.01)
+            await asyncio.sleep(0.01)  # deliberate pacing of the sender: one datagram per 10 ms
         await eventually(lambda: t.stats.errors >= 1, what="ICMP port unreachable")
         assert t.connected and t.stats.datagrams_out == 3
     finally:
