@@ -14,6 +14,10 @@ subscribing to all the others, as the agents of distributed mode will.
   were sent. Zenoh's congestion control drops what it cannot send; a publisher never blocks.
 - **Receive cost**: decode + receiver bookkeeping per sample, in this process, no network.
 
+Beside each run, the host's own floor: a 1 ms sleeper in a process of its own records how late
+each sleep ends (``host_floor_late_p50_ms``/``_p99_ms``/``_max_ms``, and
+``host_floor_stalls_over_20ms``; ``tools/host_floor.py``), the floor under the latency figures.
+
 Each figure is the median over ``--runs`` runs (default 5). Numbers depend on the machine; say
 which (the project's CI box is a shared 2-core machine).
 
@@ -42,6 +46,9 @@ sys.path.insert(0, str(ROOT))
 
 from swarmgcs.bus.codec import STATE_SIZE, VehicleState, encode_state, swarm_id  # noqa: E402
 from swarmgcs.bus.receiver import StateReceiver  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "tools"))
+from host_floor import HostFloor  # noqa: E402
 
 SWARM = "bench"
 _AVOID = [(14540, 14600), (5760, 6100), (18570, 18600), (7447, 7447)]
@@ -147,10 +154,14 @@ def one_run(n: int, rate_hz: float, duration_s: float, burst_s: float, warmup_s:
         pr.start()
     for _ in procs:
         ready.get(timeout=60.0)  # every agent hears every other
-    start.value = time.monotonic() + warmup_s
-    results = [q.get(timeout=warmup_s + duration_s + burst_s + 60.0) for _ in procs]
+    # The host's floor beside the run (warm-up, measurement, burst): a 1 ms sleeper in a process
+    # of its own (in thread mode this process runs the agents: it must not measure our GIL).
+    with HostFloor("process") as floor:
+        start.value = time.monotonic() + warmup_s
+        results = [q.get(timeout=warmup_s + duration_s + burst_s + 60.0) for _ in procs]
     for pr in procs:
         pr.join(10.0)
+    f = floor.summary()
     load = os.getloadavg()[0]
     lat = np.concatenate([np.asarray(r["latency_s"]) for r in results]) * 1e3
     expected = sum(r["sent"] for r in results) * (n - 1)
@@ -166,6 +177,11 @@ def one_run(n: int, rate_hz: float, duration_s: float, burst_s: float, warmup_s:
         "burst_received_bytes_per_s": received * STATE_SIZE / burst_s,
         "burst_sent_samples_per_s": sum(r["burst_sent"] for r in results) / burst_s,
         "load_avg_1min": load,
+        "host_floor_late_p50_ms": f["late_p50_ms"],
+        "host_floor_late_p99_ms": f["late_p99_ms"],
+        "host_floor_late_max_ms": f["late_max_ms"],
+        "host_floor_stalls_over_20ms": f["stalls_over_20ms"],
+        "host_floor_sleeps": f["sleeps"],
     }
 
 
@@ -221,7 +237,10 @@ def main() -> int:
             print(
                 f"run {i + 1}: p50 {r['latency_p50_ms']:.3f} ms  p99 {r['latency_p99_ms']:.3f} ms  "
                 f"max {r['latency_max_ms']:.2f} ms  delivered {100 * r['delivered_at_rate']:.2f} %  "
-                f"burst {r['burst_received_samples_per_s']:.0f} samples/s  load {r['load_avg_1min']:.1f}",
+                f"burst {r['burst_received_samples_per_s']:.0f} samples/s  load {r['load_avg_1min']:.1f}  "
+                f"host floor (1 ms sleep late) p50 {r['host_floor_late_p50_ms']:.3f} ms "
+                f"p99 {r['host_floor_late_p99_ms']:.2f} ms max {r['host_floor_late_max_ms']:.1f} ms "
+                f"stalls>20ms {r['host_floor_stalls_over_20ms']}",
                 flush=True,
             )
     med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
@@ -262,6 +281,12 @@ def main() -> int:
             f"{med['burst_sent_samples_per_s']:.0f} sent per s × {args.agents - 1} links"
         )
         print(f"  receive cost (decode + bookkeeping): {summary['receive_cost_us']:.1f} µs/sample")
+        print(
+            f"  host floor beside the runs (a 1 ms sleeper in its own process): late by p50 "
+            f"{med['host_floor_late_p50_ms']:.3f} ms, p99 {med['host_floor_late_p99_ms']:.2f} ms, "
+            f"max {med['host_floor_late_max_ms']:.1f} ms, {med['host_floor_stalls_over_20ms']:g} stalls over 20 ms "
+            f"(medians of the runs)"
+        )
         for when in ("before", "after"):
             w = summary[f"wake_up_late_ms_{when}"]
             print(

@@ -8,7 +8,9 @@ late; target under 1 %) and telemetry-to-setpoint latency (from when the ground 
 read the newest telemetry sample a tick used, one no earlier tick had used, to when that tick's
 setpoints were handed to the transports; target p99 under 5 ms), the ticks that ran on their
 deadline on old telemetry (counted apart, with its age), the longest event-loop stall, and the
-load average before and after each run (the box is shared: quote medians with it).
+load average before and after each run (the box is shared: quote medians with it), and the
+host's own floor measured beside each flight (``tools/host_floor.py``: a 1 ms sleeper's lateness
+p50/p99/max and its stalls over 20 ms), under ``host_floor`` in the JSON.
 
     python tools/bench_fly.py missions/grid25.yaml --repeat 3
 """
@@ -22,7 +24,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -32,43 +33,8 @@ sys.path.insert(0, str(ROOT))
 from swarmgcs.mission import load_mission  # noqa: E402
 from swarmgcs.runtime.app import emulator_urls  # noqa: E402
 
-
-class SleeperProbe:
-    """A thread in this otherwise idle process that sleeps 1 ms, then runs a fixed ~0.1 ms piece
-    of pure-Python work, over and over. A wake-up more than 20 ms late is a stall of the host
-    (other processes, the hypervisor); so is the fixed work taking over 20 ms (the vCPU was
-    paused while it ran: the guest then counts the pause as the thread's own CPU time, so the
-    flight's CPU figures during its stalls cannot tell the two apart). No ground-station code
-    runs here: the flight's own stalls are set beside these."""
-
-    def __init__(self) -> None:
-        self.stalls: list[tuple[float, float]] = []  # (UNIX start s, ms): late wake-ups
-        self.slow_work_ms: list[float] = []  # the fixed work, where it took over 20 ms
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def _run(self) -> None:
-        last = time.time()
-        while not self._stop.is_set():
-            time.sleep(0.001)
-            now = time.time()
-            if now - last > 0.020:
-                self.stalls.append((last, (now - last) * 1e3))
-            total = 0
-            for k in range(3000):  # ~0.1 ms
-                total += k
-            last = time.time()
-            if last - now > 0.020:
-                self.slow_work_ms.append((last - now) * 1e3)
-                self.stalls.append((now, (last - now) * 1e3))
-
-    def __enter__(self) -> SleeperProbe:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join()
+sys.path.insert(0, str(ROOT / "tools"))
+from host_floor import HostFloor  # noqa: E402
 
 
 def _overlapping(ours: list, host: list, over_ms: float) -> tuple[int, int]:
@@ -121,7 +87,9 @@ def fly_once(args: argparse.Namespace, n: int) -> dict:
         for url in emulator_urls(args.personality, n, args.port_offset):
             cmd += ["--connect", url]
         t0 = time.perf_counter()
-        with SleeperProbe() as probe:
+        # The host's floor beside the flight: a 1 ms sleeper on a thread of this process, which
+        # only waits for the flight (no ground-station code runs here).
+        with HostFloor("thread") as probe:
             proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
         wall = time.perf_counter() - t0
     finally:
@@ -163,6 +131,7 @@ def fly_once(args: argparse.Namespace, n: int) -> dict:
         "loop_stall_ms_total": sum(ms for _, ms, *_ in ours),
         "loop_stall_cpu_ms_total": sum(x[2] for x in ours if len(x) > 2),
         "loop_stalls_busy_over_20ms": sum(1 for x in ours if len(x) > 2 and x[2] > 20.0),
+        "host_floor": probe.summary(),
         "host_stalls_over_20ms": len(probe.stalls),
         "host_stalls_over_50ms": sum(ms > 50 for _, ms in probe.stalls),
         "host_stall_max_ms": max((ms for _, ms in probe.stalls), default=0.0),
@@ -190,7 +159,7 @@ def _line(r: dict) -> str:
         f"({r['latency_count']} ticks); {r['stale_input_ticks']} ticks on old telemetry "
         f"(age p99 {r['stale_input_age_p99_ms'] or nan:.0f} ms); longest loop stall "
         f"{r['loop_stall_max_ms']:.0f} ms, {r['loop_stalls_over_50ms']} over 50 ms "
-        f"({r['loop_stalls_over_50ms_shared_with_host']} of them while an idle sleeper process stalled too; "
+        f"({r['loop_stalls_over_50ms_shared_with_host']} of them while the idle sleeper stalled too; "
         f"the sleeper: {r['host_stalls_over_50ms']} stalls over 50 ms, longest {r['host_stall_max_ms']:.0f} ms, "
         f"its fixed 0.1 ms work took over 20 ms {r['host_fixed_work_over_20ms']} times, at most "
         f"{r['host_fixed_work_max_ms']:.0f} ms; "
@@ -199,6 +168,9 @@ def _line(r: dict) -> str:
         f"{r['loop_stall_ms_total']:.0f} ms as the guest counts CPU, {r['loop_stalls_busy_over_20ms']} of them "
         f"with over 20 ms); "
         f"{r['wall_s']:.0f} s wall; "
+        f"host floor beside it: a 1 ms sleep late by p50 {r['host_floor']['late_p50_ms']:.3f} ms, "
+        f"p99 {r['host_floor']['late_p99_ms']:.2f} ms, max {r['host_floor']['late_max_ms']:.1f} ms, "
+        f"{r['host_floor']['stalls_over_20ms']} stalls over 20 ms; "
         f"load average {' '.join(f'{x:.2f}' for x in r['load_before'])} before, "
         f"{' '.join(f'{x:.2f}' for x in r['load_after'])} after"
     )
@@ -236,10 +208,20 @@ def main() -> int:
         "loop_stalls_over_20ms_own",
         "host_stalls_over_50ms",
         "loop_stalls_busy_over_20ms",
+        "host_floor_late_p50_ms",
+        "host_floor_late_p99_ms",
+        "host_floor_late_max_ms",
+        "host_floor_stalls_over_20ms",
     )
+
+    def get(r: dict, k: str) -> object:
+        return r["host_floor"][k.removeprefix("host_floor_")] if k.startswith("host_floor_") else r[k]
+
     medians = (
         {
-            k: statistics.median(r[k] for r in ok if r[k] is not None) if any(r[k] is not None for r in ok) else None
+            k: statistics.median(get(r, k) for r in ok if get(r, k) is not None)
+            if any(get(r, k) is not None for r in ok)
+            else None
             for k in keys
         }
         if ok
@@ -255,7 +237,11 @@ def main() -> int:
             f"longest loop stall {medians['loop_stall_max_ms']:.0f} ms; loop stalls over 20 ms "
             f"{medians['loop_stalls_over_20ms']:g}, {medians['loop_stalls_over_20ms_own']:g} of them not shared with "
             f"the idle sleeper, which stalled over 50 ms {medians['host_stalls_over_50ms']:g} times; "
-            f"{medians['loop_stalls_busy_over_20ms']:g} stalls with over 20 ms of the loop's CPU as the guest counts it"
+            f"{medians['loop_stalls_busy_over_20ms']:g} stalls with over 20 ms of the loop's CPU as the guest "
+            f"counts it; "
+            f"host floor: a 1 ms sleep late by p50 {medians['host_floor_late_p50_ms']:.3f} ms, "
+            f"p99 {medians['host_floor_late_p99_ms']:.2f} ms, max {medians['host_floor_late_max_ms']:.1f} ms, "
+            f"{medians['host_floor_stalls_over_20ms']:g} stalls over 20 ms"
         )
     for r in runs:
         if r.get("error"):
