@@ -18,3 +18,20 @@ def mission() -> Mission:
 @pytest.fixture(scope="session")
 def world(mission):
     return mission.build_world(42)
+
+
+_SIMULATED: dict = {}
+
+
+def simulated(mission: Mission, seed: int | None, policy: str | None = None, plant: str | None = None):
+    """``simulate(mission, seed, policy, plant=plant)``, run once per session for each distinct
+    flight: the simulator is deterministic (``test_same_seed_same_numbers_to_the_bit`` checks that
+    with two separate runs), so the tests that look at the same flight share it. ``policy`` and
+    ``plant`` None mean the mission's own, as in :func:`simulate`. Read the result; do not change it.
+    """
+    from swarmgcs.sim.simulator import simulate
+
+    key = (mission, seed, policy or mission.transmission.policy, plant or mission.plant_name())
+    if key not in _SIMULATED:
+        _SIMULATED[key] = simulate(mission, seed, key[2], plant=key[3])
+    return _SIMULATED[key]

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from swarmgcs.sim.simulator import simulate
+from .conftest import simulated
 
 pytestmark = pytest.mark.slow
 
@@ -16,10 +16,10 @@ pytestmark = pytest.mark.slow
 def flights(mission):
     off = replace(mission, avoidance=replace(mission.avoidance, enabled=False))
     return {
-        "event": simulate(mission, 42, "event"),
-        "periodic": simulate(mission, 42, "periodic"),
-        "off": simulate(off, 2, "event"),
-        "on": simulate(mission, 2, "event"),
+        "event": simulated(mission, 42, "event"),  # the same flights as tests/test_sim.py's: shared
+        "periodic": simulated(mission, 42, "periodic"),
+        "off": simulated(off, 2, "event"),
+        "on": simulated(mission, 2, "event"),
     }
 
 

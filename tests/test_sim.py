@@ -14,7 +14,7 @@ from swarmgcs.sim.trajectory import Trajectory
 from swarmgcs.world.obstacles import Obstacles
 from swarmgcs.world.world import World
 
-from .conftest import TUNNEL_YAML
+from .conftest import TUNNEL_YAML, simulated
 
 pytestmark = pytest.mark.slow
 
@@ -22,9 +22,9 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def runs(mission):
     return {
-        "event": simulate(mission, 42, "event"),
-        "event_again": simulate(mission, 42, "event"),
-        "periodic": simulate(mission, 42, "periodic"),
+        "event": simulated(mission, 42, "event"),  # shared with the other tests of this flight
+        "event_again": simulate(mission, 42, "event"),  # a run of its own: the determinism check
+        "periodic": simulated(mission, 42, "periodic"),
     }
 
 
@@ -204,8 +204,12 @@ def test_cli_sim_json_is_exactly_one_object(tmp_path):
 
 
 def test_bench_aggregates_over_seeds(mission):
-    summary, runs = run_bench(mission, range(3, 6), jobs=2)
-    assert summary["runs"] == 3 and [r["seed"] for r in runs] == [3, 4, 5]
+    """Two seeds in a pool of two (seeds 3, 4, 5 before: the aggregation and the pool are the same
+    with two), seed 42 among them so the in-process run to compare with is the session's shared
+    one rather than a fourth simulation."""
+    summary, runs = run_bench(mission, range(41, 43), jobs=2)
+    assert summary["runs"] == 2 and [r["seed"] for r in runs] == [41, 42]
+    assert summary["seeds"] == [41, 43]
     assert summary["runs_reached_goal"] == sum(r["reached_goal"] for r in runs)
     assert summary["runs_with_collision"] == sum(r["collisions"]["total"] > 0 for r in runs)
     p50 = [r["formation_error_p50_m"] for r in runs]
@@ -214,7 +218,7 @@ def test_bench_aggregates_over_seeds(mission):
     assert summary["collisions"]["total"]["min"] == min(r["collisions"]["total"] for r in runs)
     assert "seed" not in summary and "reached_goal" not in summary
     # a run in the pool gives the same numbers as one in this process
-    alone = simulate(mission, 4).metrics
+    alone = simulated(mission, 42).metrics
     assert _strip(alone) == {k: v for k, v in _strip(runs[1]).items() if k != "seed"}
 
 

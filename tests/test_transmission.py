@@ -159,12 +159,12 @@ def test_lead_improves_the_event_policys_tracking(mission):
     narrowed the event policy's gap to periodic (1.124× → 1.081×, session 3); on the PX4 SIH plant
     with the observer (issue 11) the gap is ~3 % either way, and the lead lowers the event
     policy's p50 (0.247 → 0.236 m) for +10 % setpoints (7.27 → 8.00 Hz)."""
-    from swarmgcs.sim.simulator import simulate
+    from .conftest import simulated
 
     p50, rate = {}, {}
     for lead in (0.0, mission.transmission.lead_s):
         m = replace(mission, transmission=replace(mission.transmission, lead_s=lead))
-        ev = simulate(m, 42, "event", plant="px4_sih").metrics
+        ev = simulated(m, 42, "event", plant="px4_sih").metrics  # the mission's lead: the shared flight
         p50[lead], rate[lead] = ev["formation_error_p50_m"], ev["setpoint_rate_hz"]
     lead = mission.transmission.lead_s
     assert lead > 0.0

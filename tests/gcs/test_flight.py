@@ -8,8 +8,8 @@ import pytest
 from sitl_bridge.personalities.base import DENIED
 from swarmgcs.flight.outcome import Outcome
 from swarmgcs.sim.metrics import flight_metrics
-from swarmgcs.sim.simulator import simulate
 
+from ..conftest import simulated
 from .harness import InMemoryFlight
 
 pytestmark = pytest.mark.slow
@@ -57,7 +57,7 @@ def test_full_mission_through_the_obstacles_lands_every_vehicle(mission, persona
     assert m["collisions"]["total"] == 0 and m["min_obstacle_clearance_m"] >= 0.2
     assert m["setpoint_rate_hz"] <= 10.0
     # the simulator on the same plant (issue 11: within 15 %)
-    sim = simulate(mission, 42, plant=mission.plant_name(personality)).metrics
+    sim = simulated(mission, 42, plant=mission.plant_name(personality)).metrics
     assert abs(m["formation_error_p50_m"] - sim["formation_error_p50_m"]) <= 0.15 * sim["formation_error_p50_m"]
 
 
