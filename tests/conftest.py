@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -8,6 +9,8 @@ from swarmgcs.mission import Mission, load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 TUNNEL_YAML = ROOT / "missions" / "tunnel.yaml"
+#: The environment for the subprocesses tests start: this checkout's code, not an installed one.
+ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 
 
 @pytest.fixture(scope="session")

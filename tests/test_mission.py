@@ -12,7 +12,7 @@ from swarmgcs.cli.main import main
 from swarmgcs.errors import MissionError
 from swarmgcs.mission import load_mission
 
-from .conftest import TUNNEL_YAML
+from .conftest import ENV, TUNNEL_YAML
 
 
 def test_tunnel_mission_has_the_articles_values(mission):
@@ -128,7 +128,11 @@ def test_unplaceable_obstacles_fail_at_load(tmp_path):
 def test_cli_exits_2_with_one_line_and_no_traceback(tmp_path, old, new):
     path = _mutated(tmp_path, old, new)
     proc = subprocess.run(
-        [sys.executable, "-m", "swarmgcs", "sim", str(path), "--json"], capture_output=True, text=True, timeout=60
+        [sys.executable, "-m", "swarmgcs", "sim", str(path), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=ENV,
     )
     assert proc.returncode == 2
     assert proc.stdout == ""

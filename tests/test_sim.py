@@ -14,7 +14,7 @@ from swarmgcs.sim.trajectory import Trajectory
 from swarmgcs.world.obstacles import Obstacles
 from swarmgcs.world.world import World
 
-from .conftest import TUNNEL_YAML, simulated
+from .conftest import ENV, TUNNEL_YAML, simulated
 
 pytestmark = pytest.mark.slow
 
@@ -180,6 +180,7 @@ def test_cli_sim_json_is_exactly_one_object(tmp_path):
         capture_output=True,
         text=True,
         timeout=300,
+        env=ENV,
     )
     assert proc.returncode == 0, proc.stderr
     obj = json.loads(proc.stdout)  # the whole of stdout is one JSON document

@@ -16,6 +16,7 @@ from sitl_bridge.bridge import Bridge  # noqa: E402
 from sitl_bridge.cli import build_parser, config_from_args  # noqa: E402
 from sitl_bridge.config import BridgeConfig, FaultConfig, LinkFault, LinkFaultRule  # noqa: E402
 
+from ..conftest import ENV  # noqa: E402
 from .helpers import free_port_plan  # noqa: E402
 
 
@@ -31,23 +32,33 @@ def _count(m, mtype: str, wall_s: float) -> list:
 
 @pytest.mark.network
 def test_speedup_advances_sim_time_k_times_wall_in_whole_steps():
+    """Sim time runs at K x wall, except for the wall time the host lost, which is reported.
+
+    Stall-tolerant: the claim is the identity sim + lag + K·slip = K·wall, which holds however
+    much the host stalls, with the clock's four figures read together on the bridge's own thread
+    (read from this thread, a stall between two reads broke it: 7.76 against 9.75); the
+    heartbeats are counted against the sim time that passed (1 Hz in sim time), not the wall
+    time. The bound on the slip only checks that sim time did run well ahead of the wall (at
+    least 2x); it was 0.3 of the wall time, and a run with two CPU burners on the shared 2-core
+    box (load 7, a 1 ms sleeper woke p99 18 ms late) slipped 0.38 s in 1.03 s, so it is 0.75.
+    """
     cfg = BridgeConfig(count=2, personality="px4", speedup=8.0, ports=free_port_plan(), telemetry_rate_hz=10.0)
     with Bridge(cfg) as bridge:
         m = mavutil.mavlink_connection(bridge.urls()[0], source_system=255)
         try:
             m.wait_heartbeat(timeout=5)
-            t_sim0, t_wall0, slip0 = bridge.now_s, time.monotonic(), bridge.slip_wall_s
+            clock = lambda: (bridge.now_s, time.monotonic(), bridge.slip_wall_s, bridge.lag_s)  # noqa: E731
+            t_sim0, t_wall0, slip0, lag0 = bridge.call(clock)
             hbs = _count(m, "HEARTBEAT", 1.0)
-            sim_dt = bridge.now_s - t_sim0
-            wall_dt = time.monotonic() - t_wall0
-            slip = bridge.slip_wall_s - slip0
+            t_sim1, t_wall1, slip1, lag1 = bridge.call(clock)
+            sim_dt, wall_dt, slip = t_sim1 - t_sim0, t_wall1 - t_wall0, slip1 - slip0
         finally:
             m.close()
         # Sim time runs at K x wall, except for wall time the host lost, which is reported
-        # (slip) rather than made up by skipping physics.
-        assert sim_dt + 8.0 * slip == pytest.approx(8.0 * wall_dt, rel=0.05)
-        assert slip < 0.3 * wall_dt
-        assert 6 <= len(hbs) <= 10  # 1 Hz in sim time = ~8 per wall second
+        # (slip) rather than made up by skipping physics, and the steps due but not yet run (lag).
+        assert sim_dt + (lag1 - lag0) + 8.0 * slip == pytest.approx(8.0 * wall_dt, rel=0.05)
+        assert slip < 0.75 * wall_dt
+        assert abs(len(hbs) - sim_dt) <= 2  # 1 Hz in sim time (~8 per wall second on an idle host)
         assert bridge.sim.steps == round(bridge.now_s / cfg.dynamics.step_s)  # whole steps only
         assert bridge.errors == 0
         stamps = [h._timestamp for h in hbs]
@@ -56,6 +67,14 @@ def test_speedup_advances_sim_time_k_times_wall_in_whole_steps():
 
 @pytest.mark.network
 def test_uplink_outage_and_downlink_latency_on_a_real_link():
+    """An uplink outage drops what is sent in it; a downlink latency delays what is received.
+
+    Without pauses that stand for events: the arm sent in the outage is shown dropped, not late,
+    by the vehicle's own packet counter, unchanged until the outage ends and one up after the
+    arm sent then is acknowledged (this client sends nothing else). The latency is the lower
+    envelope of (sim time at receipt − time_boot_ms) over every LOCAL_POSITION_NED read in
+    0.5 s: a late read by this thread raises it on some samples, not on all of them.
+    """
     faults = FaultConfig(
         links=(
             LinkFaultRule(LinkFault(outages_s=((0.0, 4.0),)), vehicle=1, link=0, direction="up"),
@@ -77,17 +96,30 @@ def test_uplink_outage_and_downlink_latency_on_a_real_link():
         try:
             m1.wait_heartbeat(timeout=5)
             # During the uplink outage, the arm command never reaches vehicle 1.
+            ap = bridge.vehicles[0]
+            packets = ap.counters.packets
+            assert bridge.now_s < 3.5, "the test thread was stalled past the outage"
             m1.mav.command_long_send(1, 1, 400, 0, 1, 21196, 0, 0, 0, 0, 0)
-            assert m1.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.3) is None
-            assert not bridge.vehicles[0].armed
             while bridge.now_s < 4.1:
-                time.sleep(0.02)
+                assert not ap.armed and ap.counters.packets == packets
+                time.sleep(0.02)  # polls sim time: the wait is for the outage's end
             m1.mav.command_long_send(1, 1, 400, 0, 1, 21196, 0, 0, 0, 0, 0)
-            assert m1.recv_match(type="COMMAND_ACK", blocking=True, timeout=2).result == 0
+            acks = []
+            deadline = time.monotonic() + 5
+            while not acks[-1:] and time.monotonic() < deadline:
+                ack = m1.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.1)
+                if ack is not None and ack.command == 400:
+                    acks.append(ack)
+            assert [a.result for a in acks] == [0] and ap.armed
+            assert ap.counters.packets == packets + 1  # the second arm only: the first was lost
             # Vehicle 2's telemetry arrives 0.5 s (sim) late: its time_boot_ms lags the bridge.
-            lpn = _count(m2, "LOCAL_POSITION_NED", 0.5)[-1]
-            lag_s = bridge.now_s - lpn.time_boot_ms / 1000.0
-            assert 0.45 <= lag_s <= 0.5 + 0.15 * 4.0
+            lags = []
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 0.5:
+                lpn = m2.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.05)
+                if lpn is not None:
+                    lags.append(bridge.now_s - lpn.time_boot_ms / 1000.0)
+            assert lags and 0.45 <= min(lags) <= 0.5 + 0.15 * 4.0
         finally:
             m1.close()
             m2.close()
@@ -150,7 +182,7 @@ def test_python_m_sitl_bridge_runs_and_serves():
         ],
         stderr=subprocess.PIPE,
         text=True,
-        env={**os.environ, "PYTHONPATH": os.getcwd()},
+        env=ENV,
     )
     try:
         m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports.px4(0)[0][1]}", source_system=255)

@@ -116,9 +116,36 @@ def test_fuzz_sans_io_vehicle_keeps_flying(cfg):
     assert ap.position_m[2] > z0  # still obeys setpoints (climbs on -z)
 
 
+def _wait(pred, what: str, timeout_s: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not pred():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        time.sleep(0.0005)
+
+
 @pytest.mark.network
 def test_fuzz_over_the_px4_udp_port():
-    cfg = BridgeConfig(count=1, personality="px4", speedup=5.0, ports=free_port_plan(), telemetry_rate_hz=10.0)
+    """10,000 fuzz datagrams over the real UDP port, every one of them delivered.
+
+    Stall-tolerant by flow control, not by a budget: the sender sends a batch of 50 datagrams
+    and a setpoint, then waits until the vehicle has taken all of them in (its own receive
+    counter) before the next batch. At most 51 datagrams are in flight, far below the socket's
+    receive buffer, so the kernel drops none however long the bridge's thread is not scheduled
+    (blasting them, a run with two CPU burners got 8,984 of 10,000 through in 30,000 sent), and
+    the test asserts that all 10,000 arrived. Setpoints follow the vehicle's progress, so a stall
+    of this thread is a stall of the stream: COM_OF_LOSS_T is 5 s of sim time (1 s of wall time
+    at speedup 5, the PX4 default 1 s is 0.2 s), the vehicle's offboard-loss failsafe being no
+    part of what this test checks.
+    """
+    cfg = BridgeConfig(
+        count=1,
+        personality="px4",
+        speedup=5.0,
+        ports=free_port_plan(),
+        telemetry_rate_hz=10.0,
+        params=(("COM_OF_LOSS_T", 5.0),),
+    )
     rng = random.Random(99)
     corpus = _corpus(rng)
     (local, _remote), _ = cfg.ports.px4(0)
@@ -135,26 +162,26 @@ def test_fuzz_over_the_px4_udp_port():
             )
             for _ in range(10):
                 send(sp(0.0))
-                time.sleep(0.01)
+                time.sleep(0.01)  # deliberate pacing: a 100 Hz setpoint stream before arming
             send(M.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
-            time.sleep(0.05)
-            assert ap.armed
-            # Send until 10,000 fuzz datagrams have reached the vehicle (the kernel drops some
-            # when the receive buffer is full; those do not count).
+            _wait(lambda: ap.armed, "the vehicle to arm")
+            # 10,000 fuzz datagrams in batches of 50, each batch with a setpoint, each taken in
+            # by the vehicle before the next is sent (flow control: see the docstring).
             start = ap.counters.chunks
-            sent = n = 0
-            while ap.counters.chunks - start - sent // 50 < N_DATAGRAMS and n < 3 * N_DATAGRAMS:
+            datagrams = 0
+            for n in range(1, N_DATAGRAMS + 1):
                 s.sendto(_mutant(rng, corpus), ("127.0.0.1", local))
-                n += 1
+                datagrams += 1
                 if n % 50 == 0:
                     send(sp(-1.0 if ap.position_m[2] < 3 else 0.0))
-                    sent += 50
-                    time.sleep(0.002)
+                    datagrams += 1
+                    _wait(lambda d=datagrams: ap.counters.chunks - start >= d, f"the vehicle to take in {datagrams}")
+            assert ap.counters.chunks - start == datagrams  # every fuzz datagram reached it
             for _ in range(20):
                 send(sp(-1.0))
-                time.sleep(0.01)
+                time.sleep(0.01)  # deliberate pacing: a 100 Hz setpoint stream
+            _wait(lambda: ap.counters.chunks - start == datagrams + 20, "the last setpoints")
             assert ap.counters.internal_errors == 0 and ap.counters.bad_data > 1000
-            assert ap.counters.chunks - start - sent // 50 >= N_DATAGRAMS
             assert ap.armed and ap.position_m[2] > 1.0
             s.setblocking(False)  # drop the backlog of answers to the fuzz's valid queries
             try:
