@@ -122,7 +122,10 @@ def test_interrupt_mid_flight_brings_every_vehicle_to_a_safe_stop_then_landing(c
 )
 def test_keepalive_holds_offboard_while_the_formation_sits_still(clear_mission, personality, stall_budget_s, gap_s):
     """The last case is speedup 10: a 75 ms wall stall is 0.75 s of mission time, so the
-    keep-alive shortens to 0.25 s to keep inside the 1 s setpoint timeout."""
+    keep-alive shortens to 0.25 s to keep inside the 1 s setpoint timeout.
+
+    The formation sits still for 15 s (30 s before): 15 times the 1 s setpoint timeout, and at
+    least 37 keep-alives per vehicle at 0.4 s (the assertion asks for over 30, as before)."""
     still = replace(
         clear_mission, formation=replace(clear_mission.formation, formup_tolerance_m=1e-6, formup_timeout_s=40.0)
     )
@@ -130,8 +133,8 @@ def test_keepalive_holds_offboard_while_the_formation_sits_still(clear_mission, 
     f.runner.stall_budget_s = stall_budget_s
     f.run(400, until=lambda fl: fl.runner.phase == "formation")
     start = f.now_s
-    f.run(30.0)
-    assert f.runner.phase == "formation" and f.runner.outcome is None  # no failsafe in 30 s
+    f.run(15.0)
+    assert f.runner.phase == "formation" and f.runner.outcome is None  # no failsafe in 15 s
     offboard = "OFFBOARD" if personality == "px4" else "GUIDED"
     assert all(m == offboard for m in _modes(f))
     sends = [(e["vehicle"], t) for k, t, e in f.events if k == "setpoint" and t >= start]
@@ -161,9 +164,14 @@ def test_a_port_shared_by_two_vehicles_is_refused_before_anything_is_commanded(c
 
 def test_latency_is_compensated_by_predicting_what_the_vehicles_hold(clear_mission):
     """0.3 s each way (at speedup 10, 30 ms of wall-clock scheduling delay): the states are carried
-    forward under the setpoints each vehicle holds meanwhile, so the formation flies as with none."""
+    forward under the setpoints each vehicle holds meanwhile, so the formation flies as with none.
+
+    The flight without latency, which only gives the reference metrics, stops when the formation
+    has reached the goal (its metrics are those of the whole flight, measured identical: the
+    landing adds none); the flight with latency is flown to the end, landing included."""
     base = InMemoryFlight(clear_mission)
-    base.run(300)
+    base.run(300, until=lambda fl: fl.runner.phase == "finish")
+    assert base.runner.reached_goal
     late = InMemoryFlight(clear_mission, latency_s=0.3)
     late.run(300)
     assert late.runner.outcome is Outcome.COMPLETED, late.runner.error
