@@ -1,5 +1,14 @@
-"""Whole flights of the ground station against the emulator, in memory (sans-IO both sides)."""
+"""Whole flights of the ground station against the emulator, in memory (sans-IO both sides).
 
+The long flights run two at a time: each such test's flight and its assertions are a function
+(``_full_mission``, ``_interrupt``, ...) that a pool of two worker processes runs, all of this
+module's selected ones submitted when the first is needed (:func:`flown`); the test waits for
+its own and re-raises what failed there (the worker's traceback is shown). Same flights, same
+assertions; on an idle 2-core machine about half the wall time.
+"""
+
+import functools
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 
 import numpy as np
@@ -7,19 +16,81 @@ import pytest
 
 from sitl_bridge.personalities.base import DENIED
 from swarmgcs.flight.outcome import Outcome
+from swarmgcs.mission import load_mission
 from swarmgcs.sim.metrics import flight_metrics
 
-from ..conftest import simulated
+from ..conftest import TUNNEL_YAML, simulated
 from .harness import InMemoryFlight
 
 pytestmark = pytest.mark.slow
 
 
-@pytest.fixture(scope="module")
-def clear_mission(mission):
+def _clear(mission):
     """The tunnel without obstacles: until avoidance lands, a formation that flies straight
     through an obstacle crashes in the emulator (as it should)."""
     return replace(mission, obstacles=replace(mission.obstacles, bands=()))
+
+
+@functools.cache
+def _missions():
+    """(the tunnel mission, the clear one), loaded once in each process."""
+    m = load_mission(TUNNEL_YAML)
+    return m, _clear(m)
+
+
+@pytest.fixture(scope="module")
+def clear_mission(mission):
+    return _clear(mission)
+
+
+#: test name -> the pooled flights it needs, given its parameters.
+_JOBS = {
+    "test_latency_is_compensated_by_predicting_what_the_vehicles_hold": lambda p: [("_latency", ())],
+    "test_full_mission_through_the_obstacles_lands_every_vehicle": lambda p: [("_full_mission", (p["personality"],))],
+    "test_interrupt_mid_flight_brings_every_vehicle_to_a_safe_stop_then_landing": lambda p: [
+        ("_interrupt", ("px4", "AUTO.LAND")),
+        ("_interrupt", ("ardupilot", "LAND")),
+    ],
+    "test_keepalive_holds_offboard_while_the_formation_sits_still": lambda p: [
+        ("_keepalive", (p["personality"], p["stall_budget_s"], p["gap_s"]))
+    ],
+    "test_a_vehicle_failure_from_the_missions_emulator_section_brings_the_swarm_down": lambda p: [("_failure", ())],
+    "test_telemetry_stop_is_flagged_within_half_a_second_then_the_swarm_stops": lambda p: [("_telemetry_stop", ())],
+    "test_commands_are_capped_at_the_tilt_each_vehicle_reports": lambda p: [
+        ("_tilt_cap", (p["personality"], p["param"], p["value"], p["tilt_deg"]))
+    ],
+}
+
+
+#: the pooled flights, longest first (for packing two at a time)
+_ORDER = ("_latency", "_full_mission", "_interrupt", "_keepalive", "_failure", "_telemetry_stop", "_tilt_cap")
+
+
+def _run_job(name: str, args: tuple):
+    """In a worker process: one pooled flight, its assertions included."""
+    return globals()[name](*args)
+
+
+@pytest.fixture(scope="module")
+def flown(request):
+    """``flown(name, *args)``: the result of the pooled flight ``name(*args)``, raising what it raised."""
+    wanted: list[tuple[str, tuple]] = []
+    for item in request.session.items:
+        jobs = _JOBS.get(getattr(item, "originalname", item.name))
+        if item.module is request.module and jobs is not None:
+            callspec = getattr(item, "callspec", None)
+            wanted += [j for j in jobs(callspec.params if callspec else {}) if j not in wanted]
+    wanted.sort(key=lambda j: _ORDER.index(j[0]))
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        futures = {j: pool.submit(_run_job, *j) for j in wanted}
+
+        def get(name: str, *args):
+            key = (name, args)
+            if key not in futures:
+                futures[key] = pool.submit(_run_job, *key)
+            return futures[key].result(timeout=900)
+
+        yield get
 
 
 def _modes(flight):
@@ -27,9 +98,17 @@ def _modes(flight):
 
 
 @pytest.mark.parametrize("personality", ["px4", "ardupilot"])
-def test_full_mission_through_the_obstacles_lands_every_vehicle(mission, personality):
+def test_full_mission_through_the_obstacles_lands_every_vehicle(mission, personality, flown):
     """The article's tunnel with its 15 obstacles (seed 42), avoidance on: the emulator crashes a
     vehicle that touches anything, so reaching the goal means none did."""
+    m = flown("_full_mission", personality)
+    # the simulator on the same plant (issue 11: within 15 %)
+    sim = simulated(mission, 42, plant=mission.plant_name(personality)).metrics
+    assert abs(m["formation_error_p50_m"] - sim["formation_error_p50_m"]) <= 0.15 * sim["formation_error_p50_m"]
+
+
+def _full_mission(personality):
+    mission, _ = _missions()
     f = InMemoryFlight(mission, seed=42, personality=personality)
     f.run(400)
     r = f.runner
@@ -56,9 +135,7 @@ def test_full_mission_through_the_obstacles_lands_every_vehicle(mission, persona
     m = flight_metrics(r.trajectory, f.world, r.reached_goal, r.formation_time_s, 0.0)
     assert m["collisions"]["total"] == 0 and m["min_obstacle_clearance_m"] >= 0.2
     assert m["setpoint_rate_hz"] <= 10.0
-    # the simulator on the same plant (issue 11: within 15 %)
-    sim = simulated(mission, 42, plant=mission.plant_name(personality)).metrics
-    assert abs(m["formation_error_p50_m"] - sim["formation_error_p50_m"]) <= 0.15 * sim["formation_error_p50_m"]
+    return m
 
 
 def test_silent_url_fails_with_one_line_naming_it(clear_mission):
@@ -84,7 +161,12 @@ def test_refused_arm_aborts_cleanly_with_the_autopilots_reason(clear_mission):
     assert all(ap.landed for ap in f.sim.vehicles)
 
 
-def test_telemetry_stop_is_flagged_within_half_a_second_then_the_swarm_stops(clear_mission):
+def test_telemetry_stop_is_flagged_within_half_a_second_then_the_swarm_stops(flown):
+    flown("_telemetry_stop")
+
+
+def _telemetry_stop():
+    _, clear_mission = _missions()
     f = InMemoryFlight(clear_mission)
     f.run(400, until=lambda fl: fl.runner.phase == "formation" and fl.now_s > 25.0)
     cut = f.now_s
@@ -104,28 +186,38 @@ def test_telemetry_stop_is_flagged_within_half_a_second_then_the_swarm_stops(cle
     assert all(m in ("AUTO.LAND",) for m in _modes(f)), _modes(f)
 
 
-def test_interrupt_mid_flight_brings_every_vehicle_to_a_safe_stop_then_landing(clear_mission):
+def test_interrupt_mid_flight_brings_every_vehicle_to_a_safe_stop_then_landing(flown):
     for personality, landing in (("px4", "AUTO.LAND"), ("ardupilot", "LAND")):
-        f = InMemoryFlight(clear_mission, personality=personality)
-        f.run(400, until=lambda fl: fl.runner.phase == "formation" and fl.now_s > 30.0)
-        f.runner.interrupt()
-        f.run(5)
-        assert f.runner.done and f.runner.outcome is Outcome.INTERRUPTED
-        cmds = [e["command"] for k, _, e in f.events if k == "command" and e["vehicle"] == 1]
-        stop = "DO_SET_MODE HOLD" if personality == "px4" else "DO_SET_MODE BRAKE"
-        assert cmds[-2:] == [stop, "DO_SET_MODE LAND"]
-        assert all(m == landing for m in _modes(f)), _modes(f)
+        flown("_interrupt", personality, landing)
+
+
+def _interrupt(personality, landing):
+    _, clear_mission = _missions()
+    f = InMemoryFlight(clear_mission, personality=personality)
+    f.run(400, until=lambda fl: fl.runner.phase == "formation" and fl.now_s > 30.0)
+    f.runner.interrupt()
+    f.run(5)
+    assert f.runner.done and f.runner.outcome is Outcome.INTERRUPTED
+    cmds = [e["command"] for k, _, e in f.events if k == "command" and e["vehicle"] == 1]
+    stop = "DO_SET_MODE HOLD" if personality == "px4" else "DO_SET_MODE BRAKE"
+    assert cmds[-2:] == [stop, "DO_SET_MODE LAND"]
+    assert all(m == landing for m in _modes(f)), _modes(f)
 
 
 @pytest.mark.parametrize(
     "personality,stall_budget_s,gap_s", [("px4", 0.0, 0.4), ("ardupilot", 0.0, 0.4), ("px4", 0.75, 0.25)]
 )
-def test_keepalive_holds_offboard_while_the_formation_sits_still(clear_mission, personality, stall_budget_s, gap_s):
+def test_keepalive_holds_offboard_while_the_formation_sits_still(personality, stall_budget_s, gap_s, flown):
     """The last case is speedup 10: a 75 ms wall stall is 0.75 s of mission time, so the
     keep-alive shortens to 0.25 s to keep inside the 1 s setpoint timeout.
 
     The formation sits still for 15 s (30 s before): 15 times the 1 s setpoint timeout, and at
     least 37 keep-alives per vehicle at 0.4 s (the assertion asks for over 30, as before)."""
+    flown("_keepalive", personality, stall_budget_s, gap_s)
+
+
+def _keepalive(personality, stall_budget_s, gap_s):
+    _, clear_mission = _missions()
     still = replace(
         clear_mission, formation=replace(clear_mission.formation, formup_tolerance_m=1e-6, formup_timeout_s=40.0)
     )
@@ -162,13 +254,18 @@ def test_a_port_shared_by_two_vehicles_is_refused_before_anything_is_commanded(c
     assert not any(k == "command" for k in f.kinds())
 
 
-def test_latency_is_compensated_by_predicting_what_the_vehicles_hold(clear_mission):
+def test_latency_is_compensated_by_predicting_what_the_vehicles_hold(flown):
     """0.3 s each way (at speedup 10, 30 ms of wall-clock scheduling delay): the states are carried
     forward under the setpoints each vehicle holds meanwhile, so the formation flies as with none.
 
     The flight without latency, which only gives the reference metrics, stops when the formation
     has reached the goal (its metrics are those of the whole flight, measured identical: the
     landing adds none); the flight with latency is flown to the end, landing included."""
+    flown("_latency")
+
+
+def _latency():
+    _, clear_mission = _missions()
     base = InMemoryFlight(clear_mission)
     base.run(300, until=lambda fl: fl.runner.phase == "finish")
     assert base.runner.reached_goal
@@ -184,9 +281,14 @@ def test_latency_is_compensated_by_predicting_what_the_vehicles_hold(clear_missi
     assert m1["collisions"]["total"] == 0
 
 
-def test_a_vehicle_failure_from_the_missions_emulator_section_brings_the_swarm_down(clear_mission):
+def test_a_vehicle_failure_from_the_missions_emulator_section_brings_the_swarm_down(flown):
+    flown("_failure")
+
+
+def _failure():
     from swarmgcs.mission.schema import EmulatorConfig, EmulatorFaultsConfig, FailureConfig
 
+    _, clear_mission = _missions()
     failing = replace(
         clear_mission,
         emulator=EmulatorConfig(EmulatorFaultsConfig(failures=(FailureConfig(vehicle=5, at_s=45.0, kind="motor"),))),
@@ -205,12 +307,17 @@ def test_a_vehicle_failure_from_the_missions_emulator_section_brings_the_swarm_d
     "personality,param,value,tilt_deg",
     [("ardupilot", "ANGLE_MAX", 2000.0, 20.0), ("px4", "MPC_TILTMAX_AIR", 35.0, 35.0)],
 )
-def test_commands_are_capped_at_the_tilt_each_vehicle_reports(clear_mission, personality, param, value, tilt_deg):
+def test_commands_are_capped_at_the_tilt_each_vehicle_reports(personality, param, value, tilt_deg, flown):
     """Issue 11: the ground station reads each vehicle's maximum tilt before flight and caps its
     commands at 0.9·g·tan(tilt) (ArduPilot's jerk-limited plant rang into limit cycles on 10 m/s²
     commands); the emulator's vehicles report what the mission's bridge parameters set."""
+    flown("_tilt_cap", personality, param, value, tilt_deg)
+
+
+def _tilt_cap(personality, param, value, tilt_deg):
     import math
 
+    _, clear_mission = _missions()
     f = InMemoryFlight(clear_mission, personality=personality, bridge_params=((param, value),))
     f.run(120.0, until=lambda fl: "staging" in fl.phases())
     assert "staging" in f.phases(), f.runner.error
