@@ -68,16 +68,37 @@ def test_event_policy_saves_setpoints_at_a_small_cost_in_accuracy(runs):
     assert ev["formation_error_p50_m"] <= 1.1 * per["formation_error_p50_m"]
 
 
-@pytest.mark.parametrize("plant", ["ideal", "px4_sih", "ardupilot"])
-def test_event_policy_costs_nothing_on_the_bare_core(mission, plant):
+PLANTS = ("ideal", "px4_sih", "ardupilot")
+
+
+def _core_metrics(job: tuple) -> dict:
+    """(In a worker process) the metrics of seed 42 without avoidance for ``(policy, plant)``."""
+    from dataclasses import replace
+
+    from swarmgcs.mission import load_mission
+
+    m = load_mission(TUNNEL_YAML)
+    core = replace(m, avoidance=replace(m.avoidance, enabled=False))
+    return simulate(core, 42, job[0], plant=job[1]).metrics
+
+
+@pytest.fixture(scope="module")
+def core_metrics():
+    """The six bare-core flights, two at a time in a pool of two processes (as the bench runs them)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    jobs = [(policy, plant) for plant in PLANTS for policy in ("event", "periodic")]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        return dict(zip(jobs, pool.map(_core_metrics, jobs), strict=True))
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_event_policy_costs_nothing_on_the_bare_core(core_metrics, plant):
     # Without avoidance the commands are smooth: the keep-alive dominates the rate and the event
     # policy tracks as well as sending every tick, on every plant. On PX4 SIH the observer's
     # estimate moves between sends: measured 42 vs 39 mm (seed 42; observer at 1 rad/s, which
     # lags the drag while the leader accelerates), hence the 5 mm slack.
-    from dataclasses import replace
-
-    core = replace(mission, avoidance=replace(mission.avoidance, enabled=False))
-    ev, per = simulate(core, 42, "event", plant=plant).metrics, simulate(core, 42, "periodic", plant=plant).metrics
+    ev, per = core_metrics[("event", plant)], core_metrics[("periodic", plant)]
     assert ev["setpoint_rate_hz"] <= 5.0
     assert per["formation_error_p50_m"] < 0.05
     assert ev["formation_error_p50_m"] <= max(1.1 * per["formation_error_p50_m"], per["formation_error_p50_m"] + 0.005)
