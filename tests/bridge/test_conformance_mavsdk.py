@@ -138,9 +138,25 @@ async def _fly(personality: Personality) -> None:
         await bridge.stop()
 
 
-def test_mavsdk_px4_connect_health_arm_takeoff_offboard_land():
-    asyncio.run(asyncio.wait_for(_fly("px4"), timeout=90))
+def _fly_in_worker(personality: Personality) -> None:
+    asyncio.run(asyncio.wait_for(_fly(personality), timeout=90))
 
 
-def test_mavsdk_ardupilot_connect_health_arm_takeoff_offboard_land():
-    asyncio.run(asyncio.wait_for(_fly("ardupilot"), timeout=90))
+@pytest.fixture(scope="module")
+def flights(request):
+    """Both flights at once, each in a worker process with its own event loop, bridge and
+    MAVSDK (a real-time flight mostly waits: two fit on two cores); each test waits for its own
+    and re-raises what failed there."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    wanted = [p for p in ("px4", "ardupilot") if any(f"_{p}_" in it.name for it in request.session.items)]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        yield {p: pool.submit(_fly_in_worker, p) for p in wanted}
+
+
+def test_mavsdk_px4_connect_health_arm_takeoff_offboard_land(flights):
+    flights["px4"].result(timeout=120)
+
+
+def test_mavsdk_ardupilot_connect_health_arm_takeoff_offboard_land(flights):
+    flights["ardupilot"].result(timeout=120)
