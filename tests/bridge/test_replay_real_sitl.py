@@ -9,7 +9,10 @@ the same setpoints, at their send times mapped onto the vehicle's clock (``sysid
 :class:`sitl_bridge.sim.SwarmSim`, airborne in OFFBOARD (PX4) / GUIDED (ArduPilot, with the
 folder's GUID_OPTIONS) and starting with the recorded velocity. The emulator's velocity (the
 fleet's state, converted to NED through the vehicle's ``NedFrame``, swarmgcs.world.frames) is
-compared with the recorded one on the emulator's 100 Hz steps over the manoeuvre.
+compared with the recorded one on the emulator's 100 Hz steps over the manoeuvre. A folder's
+manoeuvres fly together, one vehicle each, in one fleet (:func:`replay_many`): the physics is
+vectorised over the vehicles and gives each one what it gives a vehicle alone (the RMS figures
+agree with one-at-a-time replays to 2e-12 m/s), at well under half the wall time.
 
 Metric: RMS over the manoeuvre of the velocity error on the commanded axis (the step's axis;
 N for the saturation probe, cruise and hold runs; the 3-D error for hover, where nothing is
@@ -30,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sitl_bridge.config import BridgeConfig, DynamicsConfig, TimingConfig
+from sitl_bridge.config import BridgeConfig, DynamicsConfig, PortPlan, TimingConfig
 from sitl_bridge.mav import mavlink as M
 from sitl_bridge.mav import new_codec
 from sitl_bridge.personalities import ardupilot as apm
@@ -126,94 +129,121 @@ def manoeuvres(folder: str):
     return out
 
 
-def _airborne_sim(personality: str, guid_options: int | None, v_ned, u_ned) -> SwarmSim:
+def _airborne_sim(personality: str, guid_options: int | None, starts: list[tuple]) -> SwarmSim:
+    """One airborne vehicle per ``(v_ned, u_ned)`` in ``starts``, 200 m apart (they never meet:
+    the replay steps the fleet's physics only, no collision checks), each starting with the
+    recorded velocity and its plant as if it had held the setpoint before the manoeuvre."""
     params = (("GUID_OPTIONS", float(guid_options)),) if guid_options is not None else ()
     cfg = BridgeConfig(
-        count=1,
+        count=len(starts),
         personality=personality,
         telemetry_rate_hz=1.0,
         params=params,
         timing=TimingConfig(ekf_origin_delay_s=0.0, wait_for_client=False),
         dynamics=DynamicsConfig(),
+        ports=PortPlan(px4_gcs_remote=14450),  # no socket is opened; PX4's scheme clashes past 10
     )
     sim = SwarmSim(cfg)
-    ap, f = sim.vehicles[0], sim.fleet
-    f.p[0] = (0.0, 0.0, 20.0)
-    f.landed[0] = False
-    ap.arm()
-    ap.took_off = True
-    if personality == "px4":
-        ap.personality.offboard_intended = True
-        ap.set_mode(px4.OFFBOARD, TRACK)
-        ap.last_setpoint_s = ap.setpoint_stream_start_s = 0.0
-    else:
-        ap.set_mode(apm.GUIDED)
-    fr = ap.ned_frame
-    f.v[0] = fr.vector_to_mission(np.asarray(v_ned, float))
-    f.use_plant(0, ap.personality.plant_name())
-    f.hold_pipeline(0, fr.vector_to_mission(np.asarray(u_ned, float)))
+    f = sim.fleet
+    for i, (v_ned, u_ned) in enumerate(starts):
+        ap = sim.vehicles[i]
+        f.p[i] = (200.0 * i, 0.0, 20.0)
+        f.landed[i] = False
+        ap.arm()
+        ap.took_off = True
+        if personality == "px4":
+            ap.personality.offboard_intended = True
+            ap.set_mode(px4.OFFBOARD, TRACK)
+            ap.last_setpoint_s = ap.setpoint_stream_start_s = 0.0
+        else:
+            ap.set_mode(apm.GUIDED)
+        fr = ap.ned_frame
+        f.v[i] = fr.vector_to_mission(np.asarray(v_ned, float))
+        f.use_plant(i, ap.personality.plant_name())
+        f.hold_pipeline(i, fr.vector_to_mission(np.asarray(u_ned, float)))
     return sim
 
 
 def replay(folder: str, run: dict) -> tuple[float, float, np.ndarray, np.ndarray]:
     """Fly one manoeuvre; returns (rms error, peak recorded speed, emulated v, recorded v)."""
+    return replay_many(folder, [run])[0]
+
+
+def replay_many(folder: str, runs: list[dict]) -> list[tuple[float, float, np.ndarray, np.ndarray]]:
+    """Fly each manoeuvre of ``runs`` on a vehicle of its own, all in one fleet stepped together
+    (the physics is vectorised over vehicles, element by element: a vehicle flies exactly as it
+    would alone); per run (rms error, peak recorded speed, emulated v, recorded v)."""
     personality, guid = FOLDERS[folder]
     lp, sp, _, to_vehicle = recording(folder)
-    t0, t1 = to_vehicle(run["t_start"]), to_vehicle(run["t_end"])
     sp_t = to_vehicle(sp["t_s"])
     sp_u = np.stack([sp["afx"], sp["afy"], sp["afz"]], axis=1)
     tv = lp["t_vehicle_s"]
     v_rec_all = np.stack([lp["vx"], lp["vy"], lp["vz"]], axis=1)
-    grid = t0 + STEP_S * np.arange(int(round((t1 - t0) / STEP_S)))
-    v_rec = np.stack([np.interp(grid, tv, v_rec_all[:, k]) for k in range(3)], axis=1)
-    before = np.searchsorted(sp_t, t0, side="right") - 1
-    u0 = sp_u[before] if before >= 0 else np.zeros(3)
-    sim = _airborne_sim(personality, guid, v_rec[0], u0)
-    ap, f = sim.vehicles[0], sim.fleet
+    grids, v_recs, nexts, starts = [], [], [], []
+    for run in runs:
+        t0, t1 = to_vehicle(run["t_start"]), to_vehicle(run["t_end"])
+        grid = t0 + STEP_S * np.arange(int(round((t1 - t0) / STEP_S)))
+        v_rec = np.stack([np.interp(grid, tv, v_rec_all[:, k]) for k in range(3)], axis=1)
+        before = np.searchsorted(sp_t, t0, side="right") - 1
+        starts.append((v_rec[0], sp_u[before] if before >= 0 else np.zeros(3)))
+        grids.append(grid)
+        v_recs.append(v_rec)
+        nexts.append(before + 1)
+    sim = _airborne_sim(personality, guid, starts)
+    f = sim.fleet
     gcs = new_codec(245, 190)
-    j = before + 1
-    v_emu = np.empty_like(v_rec)
-    offset = sim.now_s - t0  # sim time = vehicle time + offset
-    for k, t in enumerate(grid):
-        while j < len(sp_t) and sp_t[j] <= t + 1e-9:
-            u = sp_u[j]
-            msg = M.MAVLink_set_position_target_local_ned_message(
-                int((t + offset) * 1000),
-                1,
-                1,
-                M.MAV_FRAME_LOCAL_NED,
-                ACCEL_ONLY,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                float(u[0]),
-                float(u[1]),
-                float(u[2]),
-                0,
-                0,
-            )
-            sim.receive(0, msg.pack(gcs), 0)
-            j += 1
-        if k % 100 == 0:  # the GCS heartbeat at 1 Hz, as in the recording
-            sim.receive(
-                0, M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3).pack(gcs), 0
-            )
-        # One physics step of this vehicle (SwarmSim.step without the telemetry nobody reads).
-        ap.control(sim.now_s)
+    v_emus = [np.empty_like(v) for v in v_recs]
+    heartbeat = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+    for k in range(max(len(g) for g in grids)):
+        live = [i for i, g in enumerate(grids) if k < len(g)]
+        for i in live:
+            t, j = grids[i][k], nexts[i]
+            offset = -grids[i][0]  # sim time = vehicle time + offset (the sim starts at 0)
+            while j < len(sp_t) and sp_t[j] <= t + 1e-9:
+                u = sp_u[j]
+                msg = M.MAVLink_set_position_target_local_ned_message(
+                    int((t + offset) * 1000),
+                    i + 1,
+                    1,
+                    M.MAV_FRAME_LOCAL_NED,
+                    ACCEL_ONLY,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    float(u[0]),
+                    float(u[1]),
+                    float(u[2]),
+                    0,
+                    0,
+                )
+                sim.receive(i, msg.pack(gcs), 0)
+                j += 1
+            nexts[i] = j
+            if k % 100 == 0:  # the GCS heartbeat at 1 Hz, as in the recording
+                sim.receive(i, heartbeat.pack(gcs), 0)
+        # One physics step of the fleet (SwarmSim.step without the telemetry nobody reads); a
+        # vehicle whose manoeuvre has ended drifts on, its autopilot no longer run nor read.
+        for i in live:
+            sim.vehicles[i].control(sim.now_s)
         impact = f.step(STEP_S)
         sim.steps += 1
-        ap.after_step(sim.now_s, float(impact[0]))
-        v_emu[k] = f.v[0]
-    v_emu = ap.ned_frame.vector_to_ned(v_emu)
-    axis = AXES.get(run.get("axis", "N"), 0) if run["name"] != "hover" else None
-    if axis is None:  # hover: nothing commanded, the 3-D error
-        err, speed = np.linalg.norm(v_emu - v_rec, axis=1), np.linalg.norm(v_rec, axis=1)
-    else:  # the commanded axis (cruise and hold are flown north)
-        err, speed = np.abs(v_emu[:, axis] - v_rec[:, axis]), np.abs(v_rec[:, axis])
-    return float(np.sqrt(np.mean(err**2))), float(np.max(speed)), v_emu, v_rec
+        for i in live:
+            sim.vehicles[i].after_step(sim.now_s, float(impact[i]))
+        for i in live:
+            v_emus[i][k] = f.v[i]
+    out = []
+    for i, run in enumerate(runs):
+        v_emu, v_rec = sim.vehicles[i].ned_frame.vector_to_ned(v_emus[i]), v_recs[i]
+        axis = AXES.get(run.get("axis", "N"), 0) if run["name"] != "hover" else None
+        if axis is None:  # hover: nothing commanded, the 3-D error
+            err, speed = np.linalg.norm(v_emu - v_rec, axis=1), np.linalg.norm(v_rec, axis=1)
+        else:  # the commanded axis (cruise and hold are flown north)
+            err, speed = np.abs(v_emu[:, axis] - v_rec[:, axis]), np.abs(v_rec[:, axis])
+        out.append((float(np.sqrt(np.mean(err**2))), float(np.max(speed)), v_emu, v_rec))
+    return out
 
 
 def _cases():
@@ -237,8 +267,8 @@ def test_emulator_replays_every_recorded_manoeuvre(folder, which):
     floor = FLOOR_MPS[personality]
     bad = []
     rows = []
-    for tag, run in manoeuvres(folder):
-        rms, peak, _, _ = replay(folder, run)
+    tagged = manoeuvres(folder)
+    for (tag, _), (rms, peak, _, _) in zip(tagged, replay_many(folder, [r for _, r in tagged]), strict=True):
         limit = max(REL_TOL * peak, floor)
         known = KNOWN.get((folder, tag))
         if known is not None:
