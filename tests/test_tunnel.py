@@ -47,14 +47,18 @@ def test_arc_length_matches_numeric_integral(tunnel):
 
 
 def _brute_force(tunnel, p, samples=400001):
+    """Nearest of ``samples`` centreline points to each of ``p``, by exhaustive search. The
+    squared distances to all samples come as |c|² − 2 c·q + |q|² (one matrix-vector product
+    per point, ~10x faster than a norm of the differences; the rounding, ~1e-8 m², cannot move
+    the minimum by more than the 0.2 mm sample spacing); the distance at the minimum is exact."""
     ts = np.linspace(0, 1, samples)
     c = tunnel.centreline(ts)
+    c2 = np.einsum("ij,ij->i", c, c)
     out_t, out_d = [], []
     for q in p:
-        dq = np.linalg.norm(c - q, axis=1)
-        k = int(np.argmin(dq))
+        k = int(np.argmin(c2 - 2.0 * (c @ q)))
         out_t.append(ts[k])
-        out_d.append(dq[k])
+        out_d.append(float(np.linalg.norm(c[k] - q)))
     return np.array(out_t), np.array(out_d)
 
 
