@@ -100,7 +100,14 @@ def test_zenoh_and_in_memory_give_identical_tables_and_consensus(mesh):
 
 def test_an_independent_subscriber_decodes_every_vehicle_at_the_rate(mesh):
     """One ground-station session carries all five vehicles at 50 Hz; a separate session with a
-    plain Zenoh subscriber decodes the bytes with the documented layout, not with our codec."""
+    plain Zenoh subscriber decodes the bytes with the documented layout, not with our codec.
+
+    This one must stay real time (the claim is the rate), so it tolerates stalls by what it
+    measures: the rate is the median gap between the samples' own send stamps (a stall widens a
+    few gaps and cannot move the median), the end is the last sample's arrival (waited for, not
+    slept on), and up to 5 % may be dropped by Zenoh's congestion control while its thread is
+    not scheduled (a publisher never blocks the control loop); with two CPU burners on the
+    2-core box it passed 3 of 3."""
     gcs, listener = mesh[0], mesh[1]
     got: dict[int, list[tuple[int, float, tuple]]] = {vid: [] for vid in IDS}
     lock = threading.Lock()
@@ -154,6 +161,13 @@ def test_an_independent_subscriber_decodes_every_vehicle_at_the_rate(mesh):
 
 
 def test_loss_emulated_on_zenoh_is_within_12_to_18_percent(mesh):
+    """The emulated loss, drawn on receipt, is 15 % ± 4.6σ of 3000 samples.
+
+    Stall-tolerant by flow control: the sender publishes 100 samples, then waits until the
+    receiver has them all before the next 100 (at most 100 in flight, 7 kB), so Zenoh's
+    congestion control, which drops what its queue cannot hold while its thread is not
+    scheduled, drops none: every sample is offered to the emulated channel (asserted; it was
+    90 % of them, with a 1 ms pause per 10 samples)."""
     clock = Clock()
     rx = ZenohBus(
         mesh[0],
@@ -162,29 +176,37 @@ def test_loss_emulated_on_zenoh_is_within_12_to_18_percent(mesh):
         IDS,
         clock,
         channel=Channel(IDS, 0.15, DelayModel(), np.random.default_rng(8)),
+        record_arrivals=True,
     )
     tx = ZenohBus(mesh[1], "tunnel", 2, IDS, clock)
     assert probe(lambda: tx.publish_now(0.0, (0, 0, 0), (0, 0, 0)), lambda: rx._q.qsize() > 0)
-    rx.neighbours(0.0)
+    # The probes' stragglers out of the way: a marker (stamped -1 s) sent after them arrives after
+    # them; once the receiver has recorded its arrival (before the emulated loss), all are in.
+    tx.publish_now(-1.0, (0, 0, 0), (0, 0, 0))
+    assert wait_until(lambda: (rx.neighbours(0.0), any(a[1] == -1.0 for a in rx.inbox.arrivals))[1], 5.0)
     base = rx.channel_counts
     n = 3000  # σ of the rate ≈ 0.65 %: the band is ±4.6σ
-    for k in range(n):
+    for k in range(1, n + 1):
         tx.publish_now(0.0, (5.0, 0, 0), (0, 0, 0))
-        if k % 10 == 0:
-            time.sleep(0.001)  # pace the burst: Zenoh's congestion control drops what it cannot send
-    wait_until(lambda: (rx.neighbours(0.0), rx.channel_counts.offered - base.offered >= n)[1], 3.0)
+        if k % 100 == 0:
+            assert wait_until(lambda k=k: (rx.neighbours(0.0), rx.channel_counts.offered - base.offered >= k)[1], 10.0)
     c = rx.channel_counts
     offered, lost = c.offered - base.offered, c.lost - base.lost
-    # The emulated loss is drawn on what arrived, independent of any burst drop by the transport.
-    assert offered >= 0.9 * n
+    assert offered == n  # flow control: the transport dropped none
     assert 0.12 <= lost / offered <= 0.18
     rx.close()
     tx.close()
 
 
 def test_delay_emulated_on_zenoh_holds_a_sample_until_its_time(mesh):
-    t0 = time.monotonic()
-    clock = lambda: time.monotonic() - t0  # noqa: E731
+    """A sample is held until its send time plus the modelled delay τ (0.06 s), not released before.
+
+    Stall-tolerant by mission time: the mission clock is set by hand (it was the wall clock), so
+    a sample that Zenoh or this thread delivers late is still stamped as arriving when it was
+    sent, and its release time is exactly send + τ whatever the host did meanwhile (with the
+    wall clock, a delivery more than τ late would have been released late and failed)."""
+    clock = Clock()
+    clock.t_s = 1.0
     dm = DelayModel(base_s=0.05, distance_s=0.02, jitter_s=0.0, range_m=20.0)
     rx = ZenohBus(
         mesh[0],
