@@ -56,9 +56,13 @@ def _latest(m, mtype: str, wall_s: float = 0.3):
     return last
 
 
-def _stream_accel(m, sysid: int, ned: tuple[float, float, float], wall_s: float) -> None:
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < wall_s:
+def _stream_accel(m, sysid: int, ned: tuple[float, float, float], sim_s: float, bridge: Bridge) -> None:
+    """Stream an acceleration setpoint (and a GCS heartbeat) at 50 Hz wall (deliberate pacing of
+    a sender) for ``sim_s`` of the bridge's sim time: a slowed or stalled host stretches the wall
+    time, not what the vehicle was commanded (these windows were wall times: 0.4 s wall was 2 s
+    of sim time at speedup 5 only on a host that kept up)."""
+    t0, deadline = bridge.now_s, time.monotonic() + 30
+    while bridge.now_s - t0 < sim_s and time.monotonic() < deadline:
         m.mav.set_position_target_local_ned_send(0, sysid, 1, 1, ACCEL_ONLY, 0, 0, 0, 0, 0, 0, *ned, 0, 0)
         m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         time.sleep(0.02)
@@ -78,11 +82,11 @@ def test_pymavlink_px4_swarm_each_vehicle_on_its_own_port():
         try:
             m = conns[1]  # fly vehicle 2 only
             assert _cmd(m, 176, 1, 6, 0, sysid=2) == 0  # DO_SET_MODE OFFBOARD
-            _stream_accel(m, 2, (0, 0, 0), 0.3)
+            _stream_accel(m, 2, (0, 0, 0), 1.5, bridge)
             assert _cmd(m, 400, 1, sysid=2) == 0
-            _stream_accel(m, 2, (0, 0, -2.0), 0.4)  # climb
-            _stream_accel(m, 2, (0, 0, 1.0), 0.2)
-            _stream_accel(m, 2, (0.0, 1.0, 0.0), 0.4)  # east = mission -y (bearing 0)
+            _stream_accel(m, 2, (0, 0, -2.0), 2.0, bridge)  # climb
+            _stream_accel(m, 2, (0, 0, 1.0), 1.0, bridge)
+            _stream_accel(m, 2, (0.0, 1.0, 0.0), 2.0, bridge)  # east = mission -y (bearing 0)
             v = bridge.vehicles
             assert v[1].position_m[2] > 1.0 and v[1].velocity_m[1] < -0.5
             assert v[0].landed and v[2].landed and not v[0].armed
@@ -142,7 +146,7 @@ def test_pymavlink_ardupilot_tcp_streams_guided_takeoff_accel():
                 time.sleep(0.05)
             assert ap.position_m[2] == pytest.approx(4.0, abs=0.15)
             t0 = bridge.now_s
-            _stream_accel(m, 2, (1.0, 0, 0), 0.4)  # ~2 s sim of 1 m/s² north
+            _stream_accel(m, 2, (1.0, 0, 0), 2.0, bridge)  # 2 s sim of 1 m/s² north
             accel_s = bridge.now_s - t0  # sim time it had (a loaded host may slow sim time)
             assert accel_s > 1.0
             assert ap.velocity_m[0] == pytest.approx(accel_s, abs=0.35)  # minus setpoint latency

@@ -1,4 +1,11 @@
-"""Transports move bytes intact and in order, reply to the right peer, and reconnect."""
+"""Transports move bytes intact and in order, reply to the right peer, and reconnect.
+
+These run in real time on loopback and tolerate scheduler stalls by waiting for events, never
+for a time: every check waits (``eventually``, up to 3 s) for the arrival, connection or count
+it is about, and a claim that something did *not* happen is proven by a later marker that did
+(``test_udpin_replies_to_the_latest_peer_only``); the backoff test checks lower bounds on the
+gaps between attempts, which a stall can only lengthen.
+"""
 
 from __future__ import annotations
 
