@@ -3,6 +3,12 @@
 Connect, wait for health, arm, take off, offboard acceleration, read position, land; each
 test checks the vehicle moved as commanded, in the emulator's own state and in what MAVSDK
 reads back. Runs at speedup 4 (MAVSDK's own timeouts are wall-clock and generous enough).
+
+Real time, and stall-tolerant by measuring in sim time: the two ``asyncio.sleep`` of 0.5 s are
+deliberate settling windows and the 1.5 s one is the window the acceleration is commanded for;
+what is asserted is computed from the sim time that window actually covered (``dt`` from the
+bridge's clock, the plant's response over that ``dt``), so a slowed host shortens the window
+in sim time without breaking the comparison; every other wait is for a state (``_wait_for``).
 """
 
 from __future__ import annotations
