@@ -14,7 +14,7 @@ from swarmgcs.sim.simulator import simulate
 from swarmgcs.world.obstacles import Obstacles
 from swarmgcs.world.world import World
 
-from .conftest import TUNNEL_YAML
+from .conftest import ENV, TUNNEL_YAML, simulated
 
 pytestmark = pytest.mark.slow
 
@@ -22,9 +22,9 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def runs(mission):
     return {
-        "event": simulate(mission, 42, "event"),
-        "event_again": simulate(mission, 42, "event"),
-        "periodic": simulate(mission, 42, "periodic"),
+        "event": simulated(mission, 42, "event"),  # shared with the other tests of this flight
+        "event_again": simulate(mission, 42, "event"),  # a run of its own: the determinism check
+        "periodic": simulated(mission, 42, "periodic"),
     }
 
 
@@ -68,16 +68,37 @@ def test_event_policy_saves_setpoints_at_a_small_cost_in_accuracy(runs):
     assert ev["formation_error_p50_m"] <= 1.1 * per["formation_error_p50_m"]
 
 
-@pytest.mark.parametrize("plant", ["ideal", "px4_sih", "ardupilot"])
-def test_event_policy_costs_nothing_on_the_bare_core(mission, plant):
+PLANTS = ("ideal", "px4_sih", "ardupilot")
+
+
+def _core_metrics(job: tuple) -> dict:
+    """(In a worker process) the metrics of seed 42 without avoidance for ``(policy, plant)``."""
+    from dataclasses import replace
+
+    from swarmgcs.mission import load_mission
+
+    m = load_mission(TUNNEL_YAML)
+    core = replace(m, avoidance=replace(m.avoidance, enabled=False))
+    return simulate(core, 42, job[0], plant=job[1]).metrics
+
+
+@pytest.fixture(scope="module")
+def core_metrics():
+    """The six bare-core flights, two at a time in a pool of two processes (as the bench runs them)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    jobs = [(policy, plant) for plant in PLANTS for policy in ("event", "periodic")]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        return dict(zip(jobs, pool.map(_core_metrics, jobs), strict=True))
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_event_policy_costs_nothing_on_the_bare_core(core_metrics, plant):
     # Without avoidance the commands are smooth: the keep-alive dominates the rate and the event
     # policy tracks as well as sending every tick, on every plant. On PX4 SIH the observer's
     # estimate moves between sends: measured 42 vs 39 mm (seed 42; observer at 1 rad/s, which
     # lags the drag while the leader accelerates), hence the 5 mm slack.
-    from dataclasses import replace
-
-    core = replace(mission, avoidance=replace(mission.avoidance, enabled=False))
-    ev, per = simulate(core, 42, "event", plant=plant).metrics, simulate(core, 42, "periodic", plant=plant).metrics
+    ev, per = core_metrics[("event", plant)], core_metrics[("periodic", plant)]
     assert ev["setpoint_rate_hz"] <= 5.0
     assert per["formation_error_p50_m"] < 0.05
     assert ev["formation_error_p50_m"] <= max(1.1 * per["formation_error_p50_m"], per["formation_error_p50_m"] + 0.005)
@@ -180,6 +201,7 @@ def test_cli_sim_json_is_exactly_one_object(tmp_path):
         capture_output=True,
         text=True,
         timeout=300,
+        env=ENV,
     )
     assert proc.returncode == 0, proc.stderr
     obj = json.loads(proc.stdout)  # the whole of stdout is one JSON document
@@ -204,8 +226,12 @@ def test_cli_sim_json_is_exactly_one_object(tmp_path):
 
 
 def test_bench_aggregates_over_seeds(mission):
-    summary, runs = run_bench(mission, range(3, 6), jobs=2)
-    assert summary["runs"] == 3 and [r["seed"] for r in runs] == [3, 4, 5]
+    """Two seeds in a pool of two (seeds 3, 4, 5 before: the aggregation and the pool are the same
+    with two), seed 42 among them so the in-process run to compare with is the session's shared
+    one rather than a fourth simulation."""
+    summary, runs = run_bench(mission, range(41, 43), jobs=2)
+    assert summary["runs"] == 2 and [r["seed"] for r in runs] == [41, 42]
+    assert summary["seeds"] == [41, 43]
     assert summary["runs_reached_goal"] == sum(r["reached_goal"] for r in runs)
     assert summary["runs_with_collision"] == sum(r["collisions"]["total"] > 0 for r in runs)
     p50 = [r["formation_error_p50_m"] for r in runs]
@@ -214,7 +240,7 @@ def test_bench_aggregates_over_seeds(mission):
     assert summary["collisions"]["total"]["min"] == min(r["collisions"]["total"] for r in runs)
     assert "seed" not in summary and "reached_goal" not in summary
     # a run in the pool gives the same numbers as one in this process
-    alone = simulate(mission, 4).metrics
+    alone = simulated(mission, 42).metrics
     assert _strip(alone) == {k: v for k, v in _strip(runs[1]).items() if k != "seed"}
 
 

@@ -3,6 +3,12 @@
 Connect, wait for health, arm, take off, offboard acceleration, read position, land; each
 test checks the vehicle moved as commanded, in the emulator's own state and in what MAVSDK
 reads back. Runs at speedup 4 (MAVSDK's own timeouts are wall-clock and generous enough).
+
+Real time, and stall-tolerant by measuring in sim time: the two ``asyncio.sleep`` of 0.5 s are
+deliberate settling windows and the 1.5 s one is the window the acceleration is commanded for;
+what is asserted is computed from the sim time that window actually covered (``dt`` from the
+bridge's clock, the plant's response over that ``dt``), so a slowed host shortens the window
+in sim time without breaking the comparison; every other wait is for a state (``_wait_for``).
 """
 
 from __future__ import annotations
@@ -138,9 +144,25 @@ async def _fly(personality: Personality) -> None:
         await bridge.stop()
 
 
-def test_mavsdk_px4_connect_health_arm_takeoff_offboard_land():
-    asyncio.run(asyncio.wait_for(_fly("px4"), timeout=90))
+def _fly_in_worker(personality: Personality) -> None:
+    asyncio.run(asyncio.wait_for(_fly(personality), timeout=90))
 
 
-def test_mavsdk_ardupilot_connect_health_arm_takeoff_offboard_land():
-    asyncio.run(asyncio.wait_for(_fly("ardupilot"), timeout=90))
+@pytest.fixture(scope="module")
+def flights(request):
+    """Both flights at once, each in a worker process with its own event loop, bridge and
+    MAVSDK (a real-time flight mostly waits: two fit on two cores); each test waits for its own
+    and re-raises what failed there."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    wanted = [p for p in ("px4", "ardupilot") if any(f"_{p}_" in it.name for it in request.session.items)]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        yield {p: pool.submit(_fly_in_worker, p) for p in wanted}
+
+
+def test_mavsdk_px4_connect_health_arm_takeoff_offboard_land(flights):
+    flights["px4"].result(timeout=120)
+
+
+def test_mavsdk_ardupilot_connect_health_arm_takeoff_offboard_land(flights):
+    flights["ardupilot"].result(timeout=120)
