@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Literal
 
 import pytest
 
@@ -26,7 +27,9 @@ def world(mission):
 _SIMULATED: dict = {}
 
 
-def simulated(mission: Mission, seed: int | None, policy: str | None = None, plant: str | None = None):
+def simulated(
+    mission: Mission, seed: int | None, policy: Literal["event", "periodic"] | None = None, plant: str | None = None
+):
     """``simulate(mission, seed, policy, plant=plant)``, run once per session for each distinct
     flight: the simulator is deterministic (``test_same_seed_same_numbers_to_the_bit`` checks that
     with two separate runs), so the tests that look at the same flight share it. ``policy`` and
@@ -34,7 +37,8 @@ def simulated(mission: Mission, seed: int | None, policy: str | None = None, pla
     """
     from swarmgcs.sim.simulator import simulate
 
-    key = (mission, seed, policy or mission.transmission.policy, plant or mission.plant_name())
+    chosen = policy or mission.transmission.policy
+    key = (mission, seed, chosen, plant or mission.plant_name())
     if key not in _SIMULATED:
-        _SIMULATED[key] = simulate(mission, seed, key[2], plant=key[3])
+        _SIMULATED[key] = simulate(mission, seed, chosen, plant=key[3])
     return _SIMULATED[key]

@@ -62,7 +62,7 @@ def _modules() -> list[tuple[str, str, ast.Module]]:
 def _imports(tree: ast.Module, module: str) -> list[tuple[int, str, list[str]]]:
     """``(line, imported module, names)`` of every import, at any depth (lazy ones included);
     relative imports resolved against ``module``."""
-    out = []
+    out: list[tuple[int, str, list[str]]] = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             out.extend((node.lineno, a.name, []) for a in node.names)

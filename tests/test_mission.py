@@ -40,7 +40,7 @@ def test_tunnel_mission_has_the_articles_values(mission):
 
 def test_mission_is_immutable(mission):
     with pytest.raises(dataclasses.FrozenInstanceError):
-        mission.trigger.delta_base_m = 1.0  # type: ignore[misc]
+        mission.trigger.delta_base_m = 1.0
 
 
 def test_every_value_in_the_mission_file_says_where_it_comes_from():

@@ -26,6 +26,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -214,10 +215,10 @@ def main() -> int:
         "host_floor_stalls_over_20ms",
     )
 
-    def get(r: dict, k: str) -> object:
+    def get(r: dict, k: str) -> Any:
         return r["host_floor"][k.removeprefix("host_floor_")] if k.startswith("host_floor_") else r[k]
 
-    medians = (
+    medians: dict[str, Any] = (
         {
             k: statistics.median(get(r, k) for r in ok if get(r, k) is not None)
             if any(get(r, k) is not None for r in ok)

@@ -115,7 +115,7 @@ class HostFloor:
             self._worker.join()
         self.duration_s = time.monotonic() - self._t0
         self.late_s = self._result["late_s"]
-        self.stalls = [tuple(s) for s in self._result["stalls"]]  # type: ignore[misc]
+        self.stalls = [tuple(s) for s in self._result["stalls"]]
         self.slow_work_ms = self._result["slow_work_ms"]
 
     def summary(self) -> dict[str, Any]:

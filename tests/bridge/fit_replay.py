@@ -113,6 +113,7 @@ def vertical() -> None:
         print("start", x0, "->", np.round(r.x, 3), "cost", round(r.fun, 4))
         if best is None or r.fun < best.fun:
             best = r
+    assert best is not None
     m = model(best.x)
     wn, z = m.wn_rad_s[2], m.zeta[2]
     print(

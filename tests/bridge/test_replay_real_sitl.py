@@ -29,6 +29,7 @@ import gzip
 import json
 from functools import cache
 from pathlib import Path
+from typing import Literal, cast
 
 import numpy as np
 import pytest
@@ -42,7 +43,7 @@ from sitl_bridge.personalities.base import TRACK
 from sitl_bridge.sim import SwarmSim
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "real-sitl"
-FOLDERS = {
+FOLDERS: dict[str, tuple[Literal["px4", "ardupilot"], int | None]] = {
     "px4-sih-1.16": ("px4", None),
     "arducopter-4.7-dev": ("ardupilot", 0),
     "arducopter-4.7-dev-guid-options-48": ("ardupilot", 48),
@@ -129,7 +130,7 @@ def manoeuvres(folder: str):
     return out
 
 
-def _airborne_sim(personality: str, guid_options: int | None, starts: list[tuple]) -> SwarmSim:
+def _airborne_sim(personality: Literal["px4", "ardupilot"], guid_options: int | None, starts: list[tuple]) -> SwarmSim:
     """One airborne vehicle per ``(v_ned, u_ned)`` in ``starts``, 200 m apart (they never meet:
     the replay steps the fleet's physics only, no collision checks), each starting with the
     recorded velocity and its plant as if it had held the setpoint before the manoeuvre."""
@@ -152,7 +153,7 @@ def _airborne_sim(personality: str, guid_options: int | None, starts: list[tuple
         ap.arm()
         ap.took_off = True
         if personality == "px4":
-            ap.personality.offboard_intended = True
+            cast(px4.PX4Personality, ap.personality).offboard_intended = True
             ap.set_mode(px4.OFFBOARD, TRACK)
             ap.last_setpoint_s = ap.setpoint_stream_start_s = 0.0
         else:

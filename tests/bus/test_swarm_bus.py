@@ -75,7 +75,7 @@ def test_zenoh_swarm_bus_in_one_ground_station_session(mission):
             return tick.valid.sum() == 20
 
         assert wait_until(ticked, 5.0, 0.02)
-        topo = bus.endpoints[0].latest_topology()  # type: ignore[attr-defined]
+        topo = bus.endpoints[0].latest_topology()
         assert topo is not None and topo.ids == (1, 2, 3, 4, 5) and topo.adjacency.sum() == 20
     finally:
         bus.close()

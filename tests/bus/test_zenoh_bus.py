@@ -66,6 +66,7 @@ def test_zenoh_and_in_memory_give_identical_tables_and_consensus(mesh):
     # late probe is dropped the same way). Receipt is the event, not a pause.
     def heard_every_other(b: ZenohBus, vid: int) -> bool:
         b.latest()  # drain the queue into the inbox, which records each arrival's sender
+        assert b.inbox.arrivals is not None  # the inbox records arrivals in this test
         return {a[0] for a in b.inbox.arrivals} == set(IDS) - {vid}
 
     assert probe(
@@ -249,7 +250,7 @@ def test_callbacks_only_enqueue_and_wake_the_asyncio_loop(mesh):
             threads.add(threading.get_ident())
             orig(kind, sample)
 
-        rx._on_sample = spy  # type: ignore[method-assign]  (the subscriber looks it up per sample)
+        rx._on_sample = spy  # the subscriber looks it up per sample
         for _ in range(200):
             tx.publish_now(0.0, (1.0, 0, 0), (0, 0, 0))
             try:

@@ -57,4 +57,4 @@ def test_malformed_endpoints_are_refused(bad):
 
 def test_only_peer_mode():
     with pytest.raises(BusError, match="peer"):
-        ZenohConfig(mode="client")  # type: ignore[arg-type]
+        ZenohConfig(mode="client")

@@ -15,7 +15,7 @@ class FakeLoop:
 
 def test_real_time_clock_is_the_wall_clock():
     loop = FakeLoop()
-    c = MissionClock(loop, 1.0)  # type: ignore[arg-type]
+    c = MissionClock(loop, 1.0)
     c.observe(0, 50.0)
     loop.t += 2.0
     assert c.now_s() == pytest.approx(2.0)  # at speedup 1 vehicles never hold it back
@@ -23,7 +23,7 @@ def test_real_time_clock_is_the_wall_clock():
 
 def test_speedup_clock_waits_for_a_stalled_emulator_then_runs_free():
     loop = FakeLoop()
-    c = MissionClock(loop, 10.0)  # type: ignore[arg-type]
+    c = MissionClock(loop, 10.0)
     c.observe(0, 0.0)
     loop.t += 0.1  # 1 s of mission time by the wall...
     c.observe(0, 0.5)  # ...but the emulator only got 0.5 s done

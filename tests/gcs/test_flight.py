@@ -247,7 +247,7 @@ def test_a_port_shared_by_two_vehicles_is_refused_before_anything_is_commanded(c
             if i == 1 and link == 0:
                 f.runner.receive(0, data, f.sim.now_s, datagram=True)
 
-    f._deliver = leaky  # type: ignore[method-assign]
+    f._deliver = leaky
     f.run(30)
     assert f.runner.outcome is Outcome.FAILED
     assert "several vehicles answer on one link" in f.runner.error and "mem:px4:1 (systems 1, 2)" in f.runner.error

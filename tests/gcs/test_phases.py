@@ -74,8 +74,8 @@ def test_the_runner_turns_an_illegal_phase_change_into_the_safe_stop(mission, wo
     def nothing():
         yield from ()
 
-    runner.SEQUENCE = (Phase.CONNECT, Phase.FORMATION)  # type: ignore[misc]
-    runner._phase_bodies = lambda: {Phase.CONNECT: nothing, Phase.FORMATION: nothing}  # type: ignore[method-assign]
+    runner.SEQUENCE = (Phase.CONNECT, Phase.FORMATION)
+    runner._phase_bodies = lambda: {Phase.CONNECT: nothing, Phase.FORMATION: nothing}
     for k in range(10):
         runner.step(0.1 * k)
         if runner.done:
@@ -87,7 +87,7 @@ def test_the_runner_turns_an_illegal_phase_change_into_the_safe_stop(mission, wo
 
 
 def test_a_request_finishes_once():
-    req = Request("command", "ARM", 400, lambda attempt: None, 0.5, 3)  # type: ignore[arg-type, return-value]
+    req = Request("command", "ARM", 400, lambda attempt: None, 0.5, 3)
     assert req.state == "pending" and not req.done
     seen = []
     req.add_done_callback(seen.append)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+from typing import Any
 
 import pytest
 from rich.console import Console
@@ -11,7 +12,7 @@ from swarmgcs.runtime.liveview import LiveView, SwarmStatus, VehicleStatus, link
 
 
 def _vehicle(i: int, **kw) -> VehicleStatus:
-    base = dict(
+    base: dict[str, Any] = dict(
         id=i,
         role="leader" if i == 1 else "follower",
         link_ok=True,
@@ -48,9 +49,9 @@ def _status(
 
 
 def _text(renderable, width: int = 100) -> str:
-    console = Console(file=io.StringIO(), width=width, force_terminal=False)
-    console.print(renderable)
-    return console.file.getvalue()
+    buf = io.StringIO()
+    Console(file=buf, width=width, force_terminal=False).print(renderable)
+    return buf.getvalue()
 
 
 def _row(text: str, vehicle_id: int) -> str:

@@ -165,7 +165,7 @@ def test_a_failing_step_interrupts_the_runner_and_the_flight_ends_failed():
             raise ValueError("a bug in a step")
         real_step(now_s)
 
-    runner.step = flaky  # type: ignore[method-assign]
+    runner.step = flaky
 
     async def main() -> Outcome:
         return await _session(runner, rec).run(RealTimeDriver(PERIOD_S))
@@ -212,7 +212,7 @@ def test_a_driver_decides_how_time_advances():
     driver = StepDriver(clock)
 
     async def main() -> Outcome:
-        session = FlightSession(runner, clock, rec, [], quiet=True)  # type: ignore[arg-type]
+        session = FlightSession(runner, clock, rec, [], quiet=True)
         return await session.run(driver)
 
     assert asyncio.run(main()) is Outcome.COMPLETED
