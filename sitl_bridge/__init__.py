@@ -48,7 +48,7 @@ from .config import (
     TimingConfig,
     VehicleFailure,
 )
-from .embed import bridge_for_mission, emulator_urls
+from .embed import bridge_for_mission, emulator_urls, lockstep_port
 from .mission_config import config_from_mission
 from .sim import SwarmSim
 
@@ -66,4 +66,5 @@ __all__ = [
     "config_from_mission",
     "bridge_for_mission",
     "emulator_urls",
+    "lockstep_port",
 ]

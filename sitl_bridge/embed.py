@@ -25,6 +25,12 @@ def emulator_urls(personality: str, count: int, port_offset: int = 0) -> tuple[s
     return tuple(f"tcp:127.0.0.1:{ports.ardupilot(i)[0]}" for i in range(count))
 
 
+def lockstep_port(port_offset: int = 0) -> int:
+    """The loopback TCP port of a ``sitl-bridge --lockstep``'s time server (PX4 SITL's simulator
+    port 4560, shifted by ``port_offset``)."""
+    return PortPlan(offset=port_offset).lockstep_port()
+
+
 def bridge_for_mission(
     mission: Any, personality: str, speedup: float, port_offset: int = 0, seed: int | None = None
 ) -> Bridge:

@@ -101,6 +101,12 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--quiet", action="store_true", help="no live view")
     fly.add_argument("--json", action="store_true", help="print the metrics as one JSON object on stdout at the end")
     fly.add_argument("--port-offset", type=int, default=0, help="shift the embedded emulator's ports")
+    fly.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="the --connect URLs are a sitl-bridge --lockstep started apart: grant its virtual time "
+        "(its time server on 127.0.0.1, at its --port-offset, given here as --port-offset)",
+    )
     _zenoh_args(fly)
     fly.add_argument("--no-bus", action="store_true", help="do not publish the swarm's state on Zenoh")
     fly.add_argument(
@@ -318,6 +324,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         zenoh_listen=listen,
         zenoh_connect=connect,
         bus=not args.no_bus,
+        lockstep=args.lockstep,
     )
     result = run_fly(mission, options)
     m = result.metrics or {}

@@ -96,10 +96,10 @@ async def agent_clock_and_driver(
     """The vehicle's clock on a real-time timer, or with ``lockstep`` the emulator's virtual time,
     granted for vehicle index ``k`` over its time server (issue 14)."""
     if options.lockstep:
-        from sitl_bridge import PortPlan
+        from sitl_bridge import lockstep_port
         from swarmgcs.runtime.lockstep import LockstepDriver, connect_time_server
 
-        link = await connect_time_server(PortPlan(offset=options.port_offset).lockstep_port())
+        link = await connect_time_server(lockstep_port(options.port_offset))
         lockstep = LockstepDriver(link, [(k, 0)], mission.dt_s, options.speedup)
         return lockstep.clock, lockstep
     clock = VehicleClock(loop, options.speedup)

@@ -52,6 +52,9 @@ class FlyOptions:
     zenoh_listen: tuple[str, ...] | None = None  #: ``--zenoh-listen``: overrides the mission's bus section
     zenoh_connect: tuple[str, ...] | None = None  #: ``--zenoh-connect``
     bus: bool = True  #: publish every vehicle's state and the topology on Zenoh (issue 6)
+    #: ``--connect`` URLs of a ``sitl-bridge --lockstep`` started apart: grant its time over its
+    #: time server (127.0.0.1, its ``--port-offset``) instead of flying in real time (issue 14)
+    lockstep: bool = False
 
 
 @dataclass
@@ -254,17 +257,23 @@ async def start_emulator(stack: AsyncExitStack, mission: Mission, options: FlyOp
     return Emulator(process, sitl_bridge.emulator_urls(personality, len(mission.vehicles), options.port_offset))
 
 
-def clock_and_driver(
-    loop: asyncio.AbstractEventLoop, mission: Mission, options: FlyOptions, emulator: Emulator | None
+async def clock_and_driver(
+    loop: asyncio.AbstractEventLoop, mission: Mission, options: FlyOptions, emulator: Emulator | None, count: int
 ) -> tuple[MissionClock | GrantedClock, Driver]:
     """How mission time runs and when the runner is stepped: in lock step with an emulator child
-    (issue 14: virtual time, granted a control period at a time), else real time, stepping at
-    least every half control period."""
+    or, with ``options.lockstep``, with a ``sitl-bridge --lockstep`` started apart (issue 14:
+    virtual time, granted a control period at a time), else real time, stepping at least every
+    half control period. ``count``: the vehicles flown (emulator indices 0..count-1)."""
     time_link = getattr(emulator.process, "time_link", None) if emulator is not None else None
-    if emulator is not None and time_link is not None:
+    if time_link is None and emulator is None and options.lockstep:
+        from sitl_bridge import lockstep_port
+        from swarmgcs.runtime.lockstep import connect_time_server
+
+        time_link = await connect_time_server(lockstep_port(options.port_offset))
+    if time_link is not None:
         from swarmgcs.runtime.lockstep import LockstepDriver
 
-        lockstep = LockstepDriver(time_link, [(i, 0) for i in range(len(emulator.urls))], mission.dt_s, options.speedup)
+        lockstep = LockstepDriver(time_link, [(i, 0) for i in range(count)], mission.dt_s, options.speedup)
         return lockstep.clock, lockstep
     clock = MissionClock(loop, options.speedup)
     return clock, RealTimeDriver(clock.wall_s(mission.dt_s) / 2.0)
@@ -278,8 +287,10 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
 
     world = mission.build_world(options.seed)
     urls = resolve_urls(mission, options)
-    if urls is not None and not math.isfinite(options.speedup):
-        raise UsageError("--speedup max: only with the embedded emulator (real autopilots fly in real time)")
+    if urls is not None and not math.isfinite(options.speedup) and not options.lockstep:
+        raise UsageError("--speedup max: only in lock step with an emulator (real autopilots fly in real time)")
+    if options.lockstep and urls is None:
+        raise UsageError("--lockstep: for --connect URLs of a sitl-bridge --lockstep (the embedded one always is)")
     check_urls(urls or ())
     zcfg = zenoh_config_for(mission, options.zenoh_listen, options.zenoh_connect) if options.bus else None
     folder = options.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S-{mission.name}")
@@ -291,7 +302,7 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             stack.callback(bus.close)
         emulator = await start_emulator(stack, mission, options, folder) if urls is None else None
         urls = emulator.urls if emulator is not None else urls or ()
-        clock, driver = clock_and_driver(asyncio.get_running_loop(), mission, options, emulator)
+        clock, driver = await clock_and_driver(asyncio.get_running_loop(), mission, options, emulator, len(urls))
         stall_budget_s = 0.0 if isinstance(clock, GrantedClock) else STALL_BUDGET_WALL_S * options.speedup
         runner = FlightRunner(mission, world, list(urls), recorder.event, stall_budget_s=stall_budget_s)
         seed = mission.seed if options.seed is None else options.seed

@@ -176,3 +176,21 @@ def test_an_emulator_that_cannot_start_fails_the_flight_at_once_with_its_log(tmp
     assert proc.returncode == 1, proc.stderr
     assert "the emulator exited with status 1 before it was ready" in proc.stderr
     assert "address already in use" in proc.stderr.lower()  # the child's own last log lines
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--lockstep"], "--lockstep: for --connect URLs"),
+        (["--speedup", "max", "--connect", "udpin:127.0.0.1:14540"], "--speedup max: only in lock step"),
+    ],
+)
+def test_lockstep_and_max_speed_without_an_emulator_to_step_are_usage_errors(capsys, args, needle):
+    from swarmgcs.cli.main import main
+    from swarmgcs.mission import load_mission
+
+    n = len(load_mission(TUNNEL_YAML).vehicles)  # one --connect per vehicle: only the option is wrong
+    urls = [a for a in args if a.startswith("udpin:")]
+    extra = [x for i in range(1, n) for x in ("--connect", f"udpin:127.0.0.1:{14540 + i}")] if urls else []
+    assert main(["fly", str(TUNNEL_YAML), *args, *extra, "--quiet"]) == 2
+    assert needle in capsys.readouterr().err

@@ -96,6 +96,10 @@ def test_fly_embedded_px4_through_the_obstacles_reaches_the_goal_and_lands(tmp_p
 
 
 def test_fly_connects_to_a_separate_ardupilot_bridge_with_its_own_homes(clear_yaml, tmp_path):
+    """``sitl-bridge`` started apart (as SITL would be), ``fly --connect`` to each vehicle. Both in
+    lock step (``sitl-bridge --lockstep``, ``fly --lockstep``): in real time at speedup 4 this
+    flight lost telemetry for 2.4 s once with the box at load 4 (the ArduPilot plant alone needs
+    0.6 of a core at that speed), and the test is about URLs and homes, not the host's timing."""
     offset = _offset()
     emu = subprocess.Popen(
         [
@@ -112,13 +116,15 @@ def test_fly_connects_to_a_separate_ardupilot_bridge_with_its_own_homes(clear_ya
             str(offset),
             "--ekf-origin-delay-s",
             "5",
+            "--lockstep",
         ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         env=ENV,
     )
     try:
-        args = [str(clear_yaml), "--speedup", SPEEDUP, "--json", "--quiet", "--out", str(tmp_path / "run")]
+        args = [str(clear_yaml), "--speedup", "max", "--json", "--quiet", "--out", str(tmp_path / "run")]
+        args += ["--lockstep", "--port-offset", str(offset)]
         for url in emulator_urls("ardupilot", 5, offset):
             assert url.startswith("tcp:127.0.0.1:")
             args += ["--connect", url]
