@@ -31,9 +31,9 @@ STATE = struct.Struct("<2sBBIHBIdffffffffffff")  # docs/bus.md, "Byte layout, ve
 
 
 def test_fly_publishes_every_vehicle_state_at_the_control_rate(tmp_path):
-    # The clear tunnel with a 2 s setpoint timeout: in one full-suite run on the loaded shared box
-    # the ground station went 0.25 s of wall time (1 s of mission time at speedup 4) without
-    # sending and PX4's offboard-loss failsafe ended the flight (tests/agent/conftest.py).
+    # The clear tunnel with a 2 s setpoint timeout (tests/agent/conftest.py says why), flown in
+    # lock step as fast as it goes (--speedup max): at speedup 4 in real time one suite run at load
+    # 4 fell 17 samples short of the count asserted below (missed ticks); granted time has none.
     clear_yaml = tmp_path / "clear.yaml"
     clear_yaml.write_text(clear(tolerant(TUNNEL_YAML.read_text())))
     port_sub, port_gcs = free_port(), free_port()
@@ -61,7 +61,7 @@ def test_fly_publishes_every_vehicle_state_at_the_control_rate(tmp_path):
                 "fly",
                 str(clear_yaml),
                 "--speedup",
-                "4",
+                "max",
                 "--json",
                 "--quiet",
                 "--out",

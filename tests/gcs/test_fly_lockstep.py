@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from ..conftest import TUNNEL_YAML
-from .test_fly_network import ENV, _offset
+from .test_fly_network import ENV, _offset, _tlog_messages
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -136,12 +136,34 @@ def test_the_same_seed_flies_the_same_flight_idle_and_under_load(tmp_path, perso
             if p.poll() is None:
                 p.kill()
                 p.wait(10)
-    assert first["reached_goal"] and first["collisions"]["total"] == 0
-    assert first["setpoint_rate_hz"] <= 10.0
     _same_flight(tmp_path / "a", tmp_path / "b", first, second)
     for run in ("a", "b"):
         kinds = [json.loads(line)["kind"] for line in (tmp_path / run / "events.jsonl").read_text().splitlines()]
         assert "lockstep_lost" not in kinds and "lockstep_bytes_lost" not in kinds
+    _a_good_flight(tmp_path / "a", first, personality)
+
+
+def _a_good_flight(out: Path, m: dict, personality: str) -> None:
+    """What ``swarmgcs fly`` on the embedded emulator must give (issue 5): the goal with no contact,
+    at most 10 setpoints/s, PX4's formation error within 25 % of the simulator's on the same seed
+    and plant, and the run folder: one readable tlog per vehicle, events, metrics, plots. (This was
+    a flight of its own in test_fly_network.py; one of the pair above is the same flight.)"""
+    assert m["reached_goal"] and m["collisions"]["total"] == 0
+    assert m["setpoint_rate_hz"] <= 10.0
+    assert m["min_obstacle_clearance_m"] >= 0.2
+    if personality == "px4":  # the mission's own autopilot: the simulator flies the same plant
+        from swarmgcs.mission import load_mission
+
+        from ..conftest import simulated
+
+        sim = simulated(load_mission(TUNNEL_YAML), 42).metrics
+        assert abs(m["formation_error_p50_m"] - sim["formation_error_p50_m"]) <= 0.25 * sim["formation_error_p50_m"]
+    for vid in range(1, 6):
+        hb = _tlog_messages(out / f"vehicle{vid}.tlog", ["HEARTBEAT"])
+        assert any(h.get_srcSystem() == vid for h in hb) and any(h.get_srcSystem() == 255 for h in hb)
+    kinds = [json.loads(line)["kind"] for line in (out / "events.jsonl").read_text().splitlines()]
+    assert {"phase", "setpoint", "goal", "end"} <= set(kinds)
+    assert (out / "metrics.json").exists() and (out / "flight_3d.png").exists()
 
 
 def test_an_emulator_that_cannot_start_fails_the_flight_at_once_with_its_log(tmp_path):

@@ -19,7 +19,6 @@ from pathlib import Path
 import pytest
 
 from sitl_bridge import emulator_urls
-from swarmgcs.sim.simulator import simulate
 
 from ..conftest import ROOT, TUNNEL_YAML
 
@@ -58,41 +57,6 @@ def _tlog_messages(path: Path, types: list[str]) -> list:
     while (msg := conn.recv_match(type=types)) is not None:
         out.append(msg)
     return out
-
-
-def test_fly_embedded_px4_through_the_obstacles_reaches_the_goal_and_lands(tmp_path):
-    out = tmp_path / "run"
-    proc = _fly(
-        [
-            str(TUNNEL_YAML),
-            "--seed",
-            "42",
-            "--speedup",
-            "max",
-            "--json",
-            "--quiet",
-            "--out",
-            str(out),
-            "--port-offset",
-            str(_offset()),
-        ]
-    )
-    assert proc.returncode == 0, proc.stderr
-    m = json.loads(proc.stdout)
-    assert m["reached_goal"] and m["collisions"]["total"] == 0
-    assert m["setpoint_rate_hz"] <= 10.0
-    from swarmgcs.mission import load_mission
-
-    sim = simulate(load_mission(TUNNEL_YAML), 42).metrics
-    assert abs(m["formation_error_p50_m"] - sim["formation_error_p50_m"]) <= 0.25 * sim["formation_error_p50_m"]
-    assert m["min_obstacle_clearance_m"] >= 0.2
-    # the run folder: one readable tlog per vehicle, events, metrics, plots
-    for vid in range(1, 6):
-        hb = _tlog_messages(out / f"vehicle{vid}.tlog", ["HEARTBEAT"])
-        assert any(h.get_srcSystem() == vid for h in hb) and any(h.get_srcSystem() == 255 for h in hb)
-    kinds = [json.loads(line)["kind"] for line in (out / "events.jsonl").read_text().splitlines()]
-    assert {"phase", "setpoint", "goal", "end"} <= set(kinds)
-    assert (out / "metrics.json").exists() and (out / "flight_3d.png").exists()
 
 
 def test_fly_connects_to_a_separate_ardupilot_bridge_with_its_own_homes(clear_yaml, tmp_path):
