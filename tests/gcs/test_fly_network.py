@@ -140,14 +140,17 @@ def test_ctrl_c_or_sigterm_mid_flight_leaves_every_vehicle_stopped_then_landing(
     )
     events = out / "events.jsonl"
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        if events.exists() and '"phase":"formation"' in events.read_text():
-            break
-        time.sleep(0.2)
-    else:
-        proc.kill()
-        pytest.fail("the flight never reached the formation phase")
-    time.sleep(2.0)  # mid-flight
+
+    def mid_flight() -> bool:  # in the formation phase, with formation setpoints already sent
+        text = events.read_text() if events.exists() else ""
+        _, marker, after = text.partition('"phase":"formation"')
+        return bool(marker) and after.count('"kind":"setpoint"') >= 20
+
+    while not mid_flight():
+        if time.monotonic() > deadline:
+            proc.kill()
+            pytest.fail("the flight never got into the formation phase")
+        time.sleep(0.05)  # polling the events file: the event itself is waited for
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == status, err
