@@ -86,7 +86,22 @@ def _parser() -> argparse.ArgumentParser:
         metavar="URL",
         default=None,
         help="MAVLink URL of a vehicle, once per vehicle in mission order "
-        "(udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyX:BAUD)",
+        "(udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyX:BAUD); "
+        "fewer URLs than vehicles: links several vehicles share (a mesh radio, mavlink-router), "
+        "each vehicle matched by its vehicles[].sysid (default: its id)",
+    )
+    fly.add_argument(
+        "--forward",
+        action="append",
+        metavar="URL",
+        default=None,
+        help="also send every vehicle's traffic to URL, e.g. udpout:127.0.0.1:14550 for "
+        "QGroundControl (repeatable; what comes back is dropped unless --forward-commands)",
+    )
+    fly.add_argument(
+        "--forward-commands",
+        action="store_true",
+        help="pass what the --forward targets send to the vehicles (routed by target_system)",
     )
     fly.add_argument(
         "--speedup",
@@ -325,7 +340,11 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         zenoh_connect=connect,
         bus=not args.no_bus,
         lockstep=args.lockstep,
+        forwards=tuple(args.forward or ()),
+        forward_commands=args.forward_commands,
     )
+    if args.forward_commands and not args.forward:
+        raise UsageError("--forward-commands: give a --forward URL")
     result = run_fly(mission, options)
     m = result.metrics or {}
     summary = (

@@ -42,6 +42,7 @@ from swarmgcs.flight.runner import (
     landing_points,
 )
 from swarmgcs.flight.status import Role
+from swarmgcs.mavlink.router import LinkPlan
 from swarmgcs.mission.schema import Mission
 from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.world.world import World
@@ -83,7 +84,10 @@ class AgentRunner(FlightRunner):
         events: EventSink | None = None,
         stall_budget_s: float = 0.0,
     ) -> None:
-        super().__init__(one_vehicle_mission(mission, vehicle_id), world, [name], events, stall_budget_s)
+        own = one_vehicle_mission(mission, vehicle_id)
+        # Its own system id only: on a link several vehicles share it picks itself out (issue 15).
+        plan = LinkPlan.one_per_vehicle([name], [own.vehicles[0].system_id])
+        super().__init__(own, world, plan, events, stall_budget_s)
         self.full = mission
         self.ids = tuple(v.id for v in mission.vehicles)
         self.k = self.ids.index(vehicle_id)

@@ -35,8 +35,9 @@ from swarmgcs.errors import IllegalTransition
 from swarmgcs.flight.outcome import FlightError, Outcome
 from swarmgcs.flight.phases import GROUND_STATION_SEQUENCE, Phase, advance
 from swarmgcs.flight.status import SwarmStatus, VehicleStatus
-from swarmgcs.mavlink.codec import mavlink
+from swarmgcs.mavlink.codec import Codec, MAVLinkMessage, mavlink
 from swarmgcs.mavlink.link import Request, RequestState, VehicleLink
+from swarmgcs.mavlink.router import LinkPlan, LinkRouter
 from swarmgcs.mission.schema import Mission
 from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.world.world import World
@@ -96,8 +97,11 @@ def landing_points(mission: Mission, tunnel: Any) -> Array:
 class FlightRunner:
     """Flies ``mission`` over one :class:`VehicleLink` per vehicle (mission order).
 
-    ``names``: each vehicle's MAVLink URL, used in every message. ``events(kind, t_s, **fields)``
-    receives phase changes, triggers, transmissions and failsafes (for the JSON-lines log).
+    ``names``: each vehicle's MAVLink URL (one port each, used in every message), or a
+    :class:`~swarmgcs.mavlink.router.LinkPlan` of ports that several vehicles may share (issue
+    15): :meth:`receive` and :meth:`take_outgoing` then speak of ports, the router in between.
+    ``events(kind, t_s, **fields)`` receives phase changes, triggers, transmissions and failsafes
+    (for the JSON-lines log).
     ``stall_budget_s``: mission seconds the caller's loop may stall without sending (at speedup
     K a wall-clock stall costs K times as much mission time); the keep-alive leaves room for it.
     """
@@ -106,16 +110,29 @@ class FlightRunner:
         self,
         mission: Mission,
         world: World,
-        names: list[str],
+        names: list[str] | LinkPlan,
         events: EventSink | None = None,
         stall_budget_s: float = 0.0,
     ) -> None:
-        if len(names) != len(mission.vehicles):
-            raise ValueError(f"{len(names)} links for {len(mission.vehicles)} vehicles")
+        plan = names if isinstance(names, LinkPlan) else LinkPlan.one_per_vehicle(names)
+        if len(plan.ports) != len(mission.vehicles):
+            raise ValueError(f"{len(plan.ports)} links for {len(mission.vehicles)} vehicles")
         self.mission = mission
         self.world = world
+        self.router = LinkRouter(plan)
+        names = [plan.name(v) for v in range(len(plan.ports))]
         self.names = names
-        self.links = [VehicleLink(name, mission.origin.geo()) for name in names]
+        # Vehicles that share a port share its encoder: one sequence of the ground station's on it.
+        encoders: dict[int | None, Codec] = {}
+        self.links = [
+            VehicleLink(
+                names[v],
+                mission.origin.geo(),
+                codec=None if s is None else encoders.setdefault(p, Codec()),
+                sysid=s,
+            )
+            for v, (p, s) in enumerate(zip(plan.ports, plan.sysids, strict=True))
+        ]
         self.strategies: list[AutopilotStrategy | None] = [None] * len(names)
         self._events = events or (lambda kind, t_s, **f: None)
         self.now_s = 0.0
@@ -166,13 +183,36 @@ class FlightRunner:
 
     # --- the I/O boundary -----------------------------------------------------------------
     def receive(self, index: int, data: bytes, now_s: float, datagram: bool = False) -> list[Any]:
-        """Bytes from vehicle ``index``; returns the decoded messages (the caller logs them)."""
-        return self.links[index].receive(data, now_s, datagram)
+        """Bytes from port ``index`` (vehicle ``index``'s with one port each); returns the decoded
+        messages."""
+        return [msg for _, msg in self.receive_routed(index, data, now_s, datagram)]
+
+    def receive_routed(
+        self, port: int, data: bytes, now_s: float, datagram: bool = False
+    ) -> list[tuple[int | None, MAVLinkMessage]]:
+        """Bytes from ``port``: each message handed to its vehicle's link; returns them as
+        ``(vehicle index, message)``, vehicle None for a system not in the mission."""
+        routed = self.router.receive(port, data, datagram)
+        links = self.links
+        for v, msg in routed:
+            if v is not None:
+                links[v].handle([msg], now_s)
+        return routed
 
     def take_outgoing(self) -> list[tuple[int, bytes]]:
-        out: list[tuple[int, bytes]] = []
-        for i, link in enumerate(self.links):
-            out.extend((i, data) for data in link.take_outgoing())
+        """What to send, as ``(port, bytes)``."""
+        return [(p, data) for _, p, data in self.take_outgoing_routed()]
+
+    def take_outgoing_routed(self) -> list[tuple[int, int, bytes]]:
+        """What to send, as ``(vehicle index, port, bytes)``: a vehicle not yet heard on a port
+        it shares gets its bytes (its GCS heartbeat) on every port it may be heard on."""
+        out: list[tuple[int, int, bytes]] = []
+        ports_of = self.router.ports_of
+        for v, link in enumerate(self.links):
+            data_out = link.take_outgoing()
+            if data_out:
+                ports = ports_of(v)
+                out.extend((v, p, data) for data in data_out for p in ports)
         return out
 
     def interrupt(self, outcome: Outcome = Outcome.INTERRUPTED, reason: str | None = None) -> None:
@@ -333,22 +373,23 @@ class FlightRunner:
         yield from self._wait(
             lambda: all(lk.telemetry.heartbeat_s is not None for lk in self.links),
             ap.connect_timeout_s,
-            lambda: "no heartbeat within {:g} s from: {}".format(
-                ap.connect_timeout_s,
-                ", ".join(self.names[i] for i, lk in enumerate(self.links) if lk.telemetry.heartbeat_s is None),
+            lambda: (
+                f"no heartbeat within {ap.connect_timeout_s:g} s from: "
+                + self.router.missing([i for i, lk in enumerate(self.links) if lk.telemetry.heartbeat_s is None])
             ),
             Outcome.CONNECT_FAILED,
         )
         shared = [
             f"{self.names[i]} (systems {', '.join(map(str, sorted({lk.target[0]} | lk.foreign_systems)))})"
             for i, lk in enumerate(self.links)
-            if lk.foreign_systems and lk.target is not None
+            if lk.foreign_systems and lk.target is not None and lk.sysid is None
         ]
         if shared:
             raise FlightError(
                 "several vehicles answer on one link, so commands could reach the wrong one: "
                 + "; ".join(shared)
-                + ". Give each vehicle its own port."
+                + ". Give each vehicle its own port, or fewer URLs than vehicles: then they are told"
+                " apart by vehicles[].sysid."
             )
         for i, link in enumerate(self.links):
             s = strategy_for(link.telemetry.autopilot or 0, ap, self.names[i])

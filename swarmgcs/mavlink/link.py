@@ -177,13 +177,21 @@ class VehicleLink:
     """The ground station's end of one vehicle's MAVLink link (sans-IO).
 
     ``name`` (the URL) appears in every error. The link binds to the first autopilot that sends
-    a HEARTBEAT from component 1 and ignores every other system afterwards.
+    a HEARTBEAT from component 1 (with ``sysid``: from that system only) and ignores every other
+    system afterwards.
     """
 
     def __init__(
-        self, name: str, mission_origin: GeoOrigin, codec: Codec | None = None, heartbeat_period_s: float = 1.0
+        self,
+        name: str,
+        mission_origin: GeoOrigin,
+        codec: Codec | None = None,
+        heartbeat_period_s: float = 1.0,
+        sysid: int | None = None,
     ) -> None:
         self.name = name
+        #: Bind only to this system (a link shared by several vehicles); None: the first heard.
+        self.sysid = sysid
         self.codec = codec or Codec()
         self.mission_origin = mission_origin
         self.telemetry = Telemetry()
@@ -233,6 +241,12 @@ class VehicleLink:
         """Feed received bytes (``datagram=True`` for one whole UDP datagram); returns the decoded
         messages (for the tlog), telemetry updated."""
         msgs = self.codec.decode(data, datagram)
+        self.handle(msgs, now_s)
+        return msgs
+
+    def handle(self, msgs: list[MAVLinkMessage], now_s: float) -> None:
+        """Messages already decoded (by a :class:`~swarmgcs.mavlink.router.LinkRouter`): telemetry
+        updated, requests answered."""
         for msg in msgs:
             src = (msg.get_srcSystem(), msg.get_srcComponent())
             mtype = msg.get_type()
@@ -241,6 +255,7 @@ class VehicleLink:
                     mtype == "HEARTBEAT"
                     and src[1] == mavlink.MAV_COMP_ID_AUTOPILOT1
                     and msg.type != mavlink.MAV_TYPE_GCS
+                    and (self.sysid is None or src[0] == self.sysid)
                 ):
                     self.target = src
                 else:
@@ -257,7 +272,6 @@ class VehicleLink:
             handler = self._handlers.get(mtype)
             if handler is not None:
                 handler(msg, now_s)
-        return msgs
 
     # --- timers -----------------------------------------------------------------------------
     def poll(self, now_s: float) -> None:

@@ -96,6 +96,14 @@ class VehicleConfig:
     home_m: Vec3 = (0.0, 0.0, 0.0)  # takeoff point (mission frame, on the ground)
     staging_m: Vec3 = (0.0, 0.0, 0.0)  # airborne start point outside the entrance
     url: str | None = None  # MAVLink URL of this vehicle (``swarmgcs fly``); none: the emulator
+    #: MAVLink system id this vehicle answers as on a link shared by several (issue 15); None: its
+    #: ``id``. Reason for 1..254: 0 is the broadcast address, 255 the ground stations' id.
+    sysid: int | None = param(None, ge=1, le=254)
+
+    @property
+    def system_id(self) -> int:
+        """The MAVLink system id this vehicle is matched by: ``sysid``, else ``id``."""
+        return self.id if self.sysid is None else self.sysid
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ from typing import Any
 from swarmgcs.errors import UsageError
 from swarmgcs.flight.outcome import Outcome
 from swarmgcs.flight.runner import FlightRunner
+from swarmgcs.mavlink.router import LinkPlan
 from swarmgcs.mission.schema import Mission
 from swarmgcs.runtime.lockstep import GrantedClock
 from swarmgcs.runtime.session import (
@@ -55,6 +56,10 @@ class FlyOptions:
     #: ``--connect`` URLs of a ``sitl-bridge --lockstep`` started apart: grant its time over its
     #: time server (127.0.0.1, its ``--port-offset``) instead of flying in real time (issue 14)
     lockstep: bool = False
+    #: ``--forward``: every vehicle's traffic to these URLs too (another GCS, MAVProxy's ``--out``)
+    forwards: tuple[str, ...] = ()
+    #: ``--forward-commands``: what the forward targets send back reaches the vehicles (by target_system)
+    forward_commands: bool = False
 
 
 @dataclass
@@ -122,19 +127,46 @@ class MissionClock:
 
 def resolve_urls(mission: Mission, options: FlyOptions) -> tuple[str, ...] | None:
     """URLs from the command line, else from the mission, else None (fly the emulator)."""
+    plan = resolve_links(mission, options)
+    return None if plan is None else plan.urls
+
+
+def resolve_links(mission: Mission, options: FlyOptions) -> LinkPlan | None:
+    """Where the vehicles are: ``--connect`` URLs, else the mission's ``vehicles[].url``, else None
+    (fly the emulator). As many distinct URLs as vehicles: one each, in mission order, as before
+    issue 15 (a vehicle there is matched by ``vehicles[].sysid`` only if the mission gives one).
+    Fewer ``--connect`` URLs, or a URL the mission names for several vehicles: those links are
+    shared, and each vehicle is matched by its system id (``sysid``, default its ``id``)."""
+    vehicles = mission.vehicles
+    explicit = [v.sysid for v in vehicles]
     if options.urls:
-        if len(options.urls) != len(mission.vehicles):
+        urls = tuple(dict.fromkeys(options.urls))
+        if len(options.urls) > len(vehicles):
             raise UsageError(
-                f"--connect: {len(options.urls)} URLs for {len(mission.vehicles)} vehicles "
-                "(give one per vehicle, in mission order)"
+                f"--connect: {len(options.urls)} URLs for {len(vehicles)} vehicles "
+                "(one per vehicle in mission order, or fewer shared by several vehicles' system ids)"
             )
-        return tuple(options.urls)
-    urls = [v.url for v in mission.vehicles]
-    if all(urls):
-        return tuple(u for u in urls if u)
-    if any(urls):
+        if len(urls) == len(vehicles):
+            return _plan(LinkPlan.one_per_vehicle, urls, explicit)
+        return _plan(LinkPlan.shared, urls, [v.system_id for v in vehicles])
+    given = [v.url for v in vehicles]
+    if not any(given):
+        return None
+    if not all(given):
         raise UsageError("vehicles[].url: give a URL for every vehicle or for none (none flies the emulator)")
-    return None
+    urls = tuple(dict.fromkeys(u for u in given if u))
+    ports = tuple(urls.index(u) for u in given if u)
+    sysids = [v.system_id if ports.count(p) > 1 else v.sysid for v, p in zip(vehicles, ports, strict=True)]
+    return _plan(LinkPlan, urls, ports, sysids)
+
+
+def _plan(make: Any, *args: Any) -> LinkPlan:
+    """A :class:`LinkPlan`; one that would mix vehicles up is a usage error (exit 2)."""
+    try:
+        plan: LinkPlan = make(*args)
+    except ValueError as exc:
+        raise UsageError(f"vehicles[].sysid: {exc} (a shared link tells vehicles apart by system id)") from None
+    return plan
 
 
 class EmulatorProcess:
@@ -286,12 +318,15 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
     from swarmgcs.runtime.recorder import RunRecorder
 
     world = mission.build_world(options.seed)
-    urls = resolve_urls(mission, options)
+    plan = resolve_links(mission, options)
+    urls = None if plan is None else plan.urls
     if urls is not None and not math.isfinite(options.speedup) and not options.lockstep:
         raise UsageError("--speedup max: only in lock step with an emulator (real autopilots fly in real time)")
     if options.lockstep and urls is None:
         raise UsageError("--lockstep: for --connect URLs of a sitl-bridge --lockstep (the embedded one always is)")
-    check_urls(urls or ())
+    if options.lockstep and plan is not None and len(plan.urls) < len(plan.ports):
+        raise UsageError("--lockstep: one --connect URL per vehicle (a shared link is not lock-stepped)")
+    check_urls((urls or ()) + options.forwards)
     zcfg = zenoh_config_for(mission, options.zenoh_listen, options.zenoh_connect) if options.bus else None
     folder = options.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S-{mission.name}")
     ids = [v.id for v in mission.vehicles]
@@ -304,9 +339,19 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         urls = emulator.urls if emulator is not None else urls or ()
         clock, driver = await clock_and_driver(asyncio.get_running_loop(), mission, options, emulator, len(urls))
         stall_budget_s = 0.0 if isinstance(clock, GrantedClock) else STALL_BUDGET_WALL_S * options.speedup
-        runner = FlightRunner(mission, world, list(urls), recorder.event, stall_budget_s=stall_budget_s)
+        plan = plan or LinkPlan.one_per_vehicle(urls)
+        runner = FlightRunner(mission, world, plan, recorder.event, stall_budget_s=stall_budget_s)
         seed = mission.seed if options.seed is None else options.seed
-        recorder.event("start", 0.0, urls=list(urls), speedup=options.speedup, emulator=emulator is not None, seed=seed)
+        recorder.event(
+            "start",
+            0.0,
+            urls=list(urls),
+            sysids=list(plan.sysids),
+            forwards=list(options.forwards),
+            speedup=options.speedup,
+            emulator=emulator is not None,
+            seed=seed,
+        )
         if bus is not None:
             recorder.event("bus", 0.0, swarm=mission.bus.swarm, **bus_endpoints(zcfg))
             runner.tick_observer = bus.observer(runner)
@@ -314,14 +359,22 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
             runner,
             clock,
             recorder,
-            [Link(url, vid) for url, vid in zip(urls, ids, strict=True)],
+            [Link(url, _tlog_of(plan, p, ids)) for p, url in enumerate(urls)],
             quiet=options.quiet,
             after_step=None if bus is None else bus.publish_pending,
             check=None if emulator is None else emulator.watch,
+            forwards=options.forwards,
+            forward_commands=options.forward_commands,
         )
         outcome = await session.run(driver)
     metrics = _report(runner, world, folder, clock.wall_elapsed_s(), session.stats)
     return FlyResult(outcome, runner.error, metrics, folder)
+
+
+def _tlog_of(plan: LinkPlan, port: int, ids: list[int]) -> int | None:
+    """The vehicle id of a port one vehicle has to itself, None for a shared one."""
+    here = plan.candidates(port)
+    return ids[here[0]] if len(here) == 1 else None
 
 
 def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float, stats: LoopStats) -> dict[str, Any] | None:

@@ -111,10 +111,11 @@ class RealTimeDriver:
 
 @dataclass(frozen=True)
 class Link:
-    """One MAVLink transport of the session: its URL and the vehicle whose tlog records it."""
+    """One MAVLink transport of the session: its URL and the vehicle whose tlog records it
+    (None: a link several vehicles share; each message goes to its own vehicle's tlog)."""
 
     url: str
-    vehicle_id: int
+    vehicle_id: int | None = None
 
 
 class LoopStats:
@@ -243,11 +244,14 @@ class FlightSession:
         check: Callable[[FlightSession], None] | None = None,
         end_fields: Callable[[], dict[str, Any]] | None = None,
         shutdown_wall_s: float = SHUTDOWN_WALL_S,
+        forwards: Sequence[str] = (),
+        forward_commands: bool = False,
     ) -> None:
+        from swarmgcs.mavlink.router import Forwarder
         from swarmgcs.runtime.transport import parse_url
 
-        if len(links) != len(runner.links):
-            raise ValueError(f"{len(links)} transports for {len(runner.links)} runner links")
+        if len(links) != len(runner.router.plan.urls):
+            raise ValueError(f"{len(links)} transports for {len(runner.router.plan.urls)} runner ports")
         self.runner = runner
         self.clock = clock
         self.recorder = recorder
@@ -261,37 +265,71 @@ class FlightSession:
         self.stats = LoopStats()
         self.transports: list[Transport | None] = [None] * len(links)
         self._datagram = [parse_url(link.url).kind in ("udpin", "udpout") for link in links]
+        self._tlog_ids = [v.id for v in runner.mission.vehicles]
+        #: ``--forward``: every vehicle's traffic to these URLs, theirs back only with ``forward_commands``.
+        self.forward_urls = tuple(forwards)
+        self.forwarder = Forwarder(runner.router, len(forwards), forward_commands)
+        self.forward_transports: list[Transport | None] = [None] * len(forwards)
+        self._forward_datagram = [parse_url(url).kind in ("udpin", "udpout") for url in forwards]
         self._driver: Driver | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
 
     # --- the byte pump ------------------------------------------------------------------------
     def feed(self, index: int, data: bytes) -> None:
-        """Bytes from link ``index``: to the runner, each message to the tlog, the vehicle's time to
-        the clock; fresh messages go to the driver (it decides when to step)."""
-        msgs = self.runner.receive(index, data, self.clock.now_s(), self._datagram[index])
-        boot = self.runner.links[index].telemetry.time_boot_s
-        if boot is not None:
-            self.clock.observe(index, boot)
+        """Bytes from transport ``index``: to the runner, each message to its vehicle's tlog and to
+        the forward targets, the vehicles' time to the clock; fresh messages go to the driver (it
+        decides when to step)."""
+        routed = self.runner.receive_routed(index, data, self.clock.now_s(), self._datagram[index])
+        if not routed:
+            return
+        links, ids, record = self.runner.links, self._tlog_ids, self.recorder.record_mavlink
         now_unix = time.time()
-        vid = self.links[index].vehicle_id
-        for msg in msgs:
-            self.recorder.record_mavlink(vid, bytes(msg.get_msgbuf()), now_unix)
-        if msgs and self._driver is not None:
+        last = -1
+        for v, msg in routed:
+            if v is None:
+                continue
+            if v != last:  # one observe per run of one vehicle's messages
+                boot = links[v].telemetry.time_boot_s
+                if boot is not None:
+                    self.clock.observe(v, boot)
+                last = v
+            record(ids[v], bytes(msg.get_msgbuf()), now_unix)
+        if self.forward_urls:
+            self._forward([msg for _, msg in routed])
+        if self._driver is not None:
             self._driver.telemetry(self)
+
+    def _forward(self, msgs: list[Any]) -> None:
+        """Everything heard from the vehicles to every forward target (dropped, never queued,
+        when a target is slow or down: the transports drop rather than wait)."""
+        data = self.forwarder.outgoing(msgs)
+        for tr in self.forward_transports:
+            if tr is not None:
+                tr.send(data)
+
+    def feed_forward(self, index: int, data: bytes) -> None:
+        """Bytes from forward target ``index``: to the vehicles only as the forwarder allows."""
+        for port, out in self.forwarder.incoming(index, data, self._forward_datagram[index]):
+            tr = self.transports[port]
+            if tr is not None:
+                tr.send(out)
 
     def flush(self) -> float:
         """Send what the runner wants sent, then log it; returns when (mission s) the last message
         was handed to its transport (the tlog writes come after: they are not on the
         telemetry-to-setpoint path)."""
-        out = self.runner.take_outgoing()
-        for i, data in out:
-            tr = self.transports[i]
+        out = self.runner.take_outgoing_routed()
+        for _, port, data in out:
+            tr = self.transports[port]
             if tr is not None:
                 tr.send(data)
         sent_at = self.clock.now_s()
         now_unix = time.time()
-        for i, data in out:
-            self.recorder.record_mavlink(self.links[i].vehicle_id, data, now_unix)
+        last: bytes | None = None
+        for v, _, data in out:
+            if data is not last:  # a message sent on several ports is one message of its vehicle
+                self.recorder.record_mavlink(self._tlog_ids[v], data, now_unix)
+            last = data
         return sent_at
 
     def pump(self) -> None:
@@ -352,6 +390,8 @@ class FlightSession:
         for i, link in enumerate(self.links):
             on_bytes = functools.partial(self.feed, i) if receiver is None else receiver(self, i)
             self.transports[i] = await open_transport(link.url, on_bytes)
+        for j, url in enumerate(self.forward_urls):
+            self.forward_transports[j] = await open_transport(url, functools.partial(self.feed_forward, j))
         await driver.start(self)
 
     async def _fly(self, driver: Driver, view: Any) -> None:
@@ -395,11 +435,16 @@ class FlightSession:
         self.runner.interrupt(outcome)
 
     async def _close_transports(self) -> None:
-        for tr in self.transports:
+        for tr in [*self.transports, *self.forward_transports]:
             if tr is not None:
                 await tr.close()
 
     def _record_end(self) -> None:
         outcome = self.runner.outcome or Outcome.FAILED
         extra = self.end_fields() if self.end_fields is not None else {}
+        router = self.runner.router
+        if router.ignored or router.elsewhere:
+            extra["ignored_systems"] = {str(k): n for k, n in sorted(router.ignored.items())}
+        if self.forward_urls:
+            extra["forward"] = {"passed": self.forwarder.passed, "dropped": self.forwarder.dropped}
         self.recorder.event("end", self.clock.now_s(), outcome=outcome.name, error=self.runner.error, **extra)
