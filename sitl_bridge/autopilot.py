@@ -89,7 +89,7 @@ class Autopilot:
     ) -> None:
         self.cfg = cfg
         self.index = index
-        self.sysid = index + 1
+        self.sysid = index + 1 if cfg.sysids is None else cfg.sysids[index]
         self.fleet = fleet
         self.origin = origin
         h = fleet.p[index]

@@ -33,6 +33,8 @@ from .sim import SwarmSim
 from .transport import MAX_DATAGRAM_BYTES, TcpEndpoint, UdpEndpoint
 
 UP, DOWN = 0, 1
+#: The endpoint index of the one offboard port every vehicle shares (``PortPlan.one_port``).
+ONE_PORT = -1
 
 
 def _chunks(data: list[bytes], limit: int = MAX_DATAGRAM_BYTES) -> list[bytes]:
@@ -105,14 +107,19 @@ class Bridge:
         return self.clock.slip_wall_s
 
     def urls(self) -> list[str]:
-        """Client MAVLink URLs of the primary link of each vehicle (pymavlink style)."""
+        """Client MAVLink URLs of the primary link of each vehicle (pymavlink style; with
+        ``ports.one_port`` the one URL, for every vehicle)."""
         p = self.cfg.ports
         if self._udp:
-            return [f"udpin:127.0.0.1:{p.px4(i)[0][1]}" for i in range(self.cfg.count)]
+            return [f"udpin:127.0.0.1:{p.px4(0 if p.one_port else i)[0][1]}" for i in range(self.cfg.count)]
         return [f"tcp:127.0.0.1:{p.ardupilot(i)[0]}" for i in range(self.cfg.count)]
 
     # -- byte routing ---------------------------------------------------------------------
     def _on_receive(self, index: int, link: int, data: bytes) -> None:
+        if index == ONE_PORT:  # the swarm's one offboard port: every vehicle hears it (a radio)
+            for i in range(self.cfg.count):
+                self._on_receive(i, link, data)
+            return
         if self.lockstep is not None:
             self.lockstep.bytes_in(index, link, len(data))
             self._wake.set()
@@ -175,9 +182,16 @@ class Bridge:
     async def start(self) -> None:
         """Open every endpoint, then start stepping."""
         p = self.cfg.ports
+        shared: UdpEndpoint | None = None
+        if self._udp and p.one_port:
+            shared = UdpEndpoint(ONE_PORT, 0, *p.px4(0)[0], self._on_receive)
+            await shared.open()
         for i in range(self.cfg.count):
             if self._udp:
                 for link, (local, remote) in enumerate(p.px4(i)):
+                    if link == 0 and shared is not None:
+                        self.endpoints[(i, link)] = shared
+                        continue
                     udp = UdpEndpoint(i, link, local, remote, self._on_receive)
                     await udp.open()
                     self.endpoints[(i, link)] = udp

@@ -122,6 +122,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="loss=P,latency_s=S,outage=A-B,vehicle=N,link=0|1,dir=up|down|both",
     )
+    ap.add_argument(
+        "--one-port",
+        action="store_true",
+        help="px4: every vehicle's offboard link on one UDP port (14540+offset), told apart by "
+        "system id, as mavlink-router or a mesh radio presents a swarm",
+    )
     ap.add_argument("--fail", type=parse_failure, action="append", default=[], metavar="VEHICLE@AT_S[:KIND]")
     return ap
 
@@ -150,7 +156,7 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
             False if args.no_wait_for_client else None,
         ),
         faults=FaultConfig(tuple(args.link_fault), tuple(args.fail), seed),
-        ports=PortPlan(offset=args.port_offset),
+        ports=PortPlan(offset=args.port_offset, one_port=args.one_port),
         params=tuple(params),
         lockstep=args.lockstep,
         lockstep_clients=args.lockstep_clients,

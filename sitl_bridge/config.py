@@ -134,6 +134,11 @@ class PortPlan:
     ``14540+i``; the GCS link sends from ``18570+i`` to ``14550`` (shared by all instances).
     ArduPilot SITL: SERIAL0 serves TCP on ``5760+10·i``, SERIAL1 (the second link) on
     ``5762+10·i``. ``offset`` shifts every port (tests use it to stay clear of a real SITL).
+
+    ``one_port`` (PX4 only, issue 15): every vehicle's offboard link on one UDP socket, sending
+    from ``14580`` to ``14540`` as ``mavlink-router`` or a mesh radio presents a swarm: the
+    client tells the vehicles apart by system id, and every vehicle hears everything it sends
+    (a radio's broadcast; each autopilot ignores what is addressed to another).
     """
 
     px4_offboard_local: int = 14580
@@ -147,6 +152,7 @@ class PortPlan:
     lockstep: int = 4560
     offset: int = 0
     host: str = "127.0.0.1"
+    one_port: bool = False
 
     def __post_init__(self) -> None:
         if self.host not in ("127.0.0.1", "localhost"):
@@ -169,9 +175,14 @@ class PortPlan:
         offboard destination also meets instance 0's source port (14580). Move
         ``px4_gcs_remote`` (and for 40+ ``px4_offboard_local``) to run more PX4 vehicles.
         """
+        if self.one_port and personality != "px4":
+            raise ValueError("one_port: the px4 personality only (its links are UDP)")
         if personality == "px4":
             local = [p for i in range(count) for p in (self.px4(i)[0][0], self.px4(i)[1][0])]
             offboard_remote = [self.px4(i)[0][1] for i in range(count)]
+            if self.one_port:  # one offboard socket for all: instance 0's ports
+                local = [self.px4(0)[0][0]] + [self.px4(i)[1][0] for i in range(count)]
+                offboard_remote = offboard_remote[:1]
             gcs_remote = self.px4(0)[1][1]
             if gcs_remote in offboard_remote:
                 clash = offboard_remote.index(gcs_remote)
@@ -282,6 +293,8 @@ class BridgeConfig:
     lockstep: bool = False
     #: Time holds at 0 until this many clients said hello (one per ``swarmgcs agent`` process).
     lockstep_clients: int = 1
+    #: Each vehicle's MAVLink system id (a mission's ``vehicles[].sysid``); None: 1..N in order.
+    sysids: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.lockstep_clients < 1:
@@ -294,6 +307,10 @@ class BridgeConfig:
             raise ValueError("speedup must be > 0")
         if self.homes_m is not None and len(self.homes_m) != self.count:
             raise ValueError(f"{len(self.homes_m)} homes for {self.count} vehicles")
+        if self.sysids is not None and (len(self.sysids) != self.count or len(set(self.sysids)) != self.count):
+            raise ValueError(f"sysids {self.sysids}: one distinct system id per vehicle ({self.count})")
+        if self.lockstep and self.ports.one_port:
+            raise ValueError("one_port: not in lock step (the time server counts bytes per vehicle link)")
         self.ports.check(self.count, self.personality)
 
     def home_of(self, i: int) -> tuple[float, float, float]:

@@ -61,4 +61,5 @@ def config_from_mission(
         world=mission.build_world(seed),
         dynamics=dyn,
         faults=faults,
+        sysids=None if all(v.sysid is None for v in vehicles) else tuple(v.system_id for v in vehicles),
     )

@@ -10,6 +10,7 @@ from sitl_bridge.config import BridgeConfig, FaultConfig, TimingConfig
 from sitl_bridge.mission_config import config_from_mission
 from sitl_bridge.sim import SwarmSim
 from swarmgcs.flight.runner import FlightRunner
+from swarmgcs.mavlink.router import LinkPlan
 from swarmgcs.mission.schema import Mission
 
 #: Short autopilot timings so tests need not wait ArduPilot's 40 s EKF start.
@@ -26,6 +27,7 @@ class InMemoryFlight:
         faults: FaultConfig | None = None,
         bridge_params: tuple[tuple[str, float], ...] = (),
         latency_s: float = 0.0,
+        one_link: bool = False,
     ) -> None:
         self.mission = mission
         self.world = mission.build_world(seed)
@@ -37,7 +39,11 @@ class InMemoryFlight:
                 ap.client_connected(0, self.sim.now_s)
         names = [f"mem:{personality}:{i + 1}" for i in range(len(mission.vehicles))]
         self.events: list[tuple[str, float, dict]] = []
-        self.runner = FlightRunner(mission, self.world, names, lambda k, t, **f: self.events.append((k, t, f)))
+        #: Every vehicle on one link (issue 15), as a mesh radio or mavlink-router presents them:
+        #: their bytes all reach the ground station's port 0, and every vehicle hears all it sends.
+        self.one_link = one_link
+        plan = LinkPlan.shared([f"mem:{personality}"], [v.system_id for v in mission.vehicles]) if one_link else names
+        self.runner = FlightRunner(mission, self.world, plan, lambda k, t, **f: self.events.append((k, t, f)))
         self.uplink_alive = [True] * len(mission.vehicles)
         self.downlink_alive = [True] * len(mission.vehicles)
         #: One-way delay added to every datagram, both directions (sim s).
@@ -52,10 +58,11 @@ class InMemoryFlight:
     def _deliver(self, out) -> None:
         for i, link, data in out:
             if link == 0 and self.downlink_alive[i]:
+                port = 0 if self.one_link else i
                 if self.latency_s > 0:
-                    self._down.append((self.sim.now_s + self.latency_s, i, data))
+                    self._down.append((self.sim.now_s + self.latency_s, port, data))
                 else:
-                    self.runner.receive(i, data, self.sim.now_s, datagram=True)
+                    self.runner.receive(port, data, self.sim.now_s, datagram=True)
 
     def _due(self, queue: list[tuple[float, int, bytes]]) -> list[tuple[int, bytes]]:
         now = self.sim.now_s + 1e-9
@@ -70,12 +77,13 @@ class InMemoryFlight:
         for i, data in self._due(self._up):
             self._deliver(self.sim.receive(i, data, 0))
         self.runner.step(self.sim.now_s)
-        for i, data in self.runner.take_outgoing():
-            if self.uplink_alive[i]:
-                if self.latency_s > 0:
-                    self._up.append((self.sim.now_s + self.latency_s, i, data))
-                else:
-                    self._deliver(self.sim.receive(i, data, 0))
+        for port, data in self.runner.take_outgoing():
+            for i in range(len(self.sim.vehicles)) if self.one_link else (port,):
+                if self.uplink_alive[i]:
+                    if self.latency_s > 0:
+                        self._up.append((self.sim.now_s + self.latency_s, i, data))
+                    else:
+                        self._deliver(self.sim.receive(i, data, 0))
 
     def run(self, max_s: float, until=None) -> None:
         end = self.sim.now_s + max_s
