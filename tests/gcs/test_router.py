@@ -163,3 +163,24 @@ def test_on_one_link_a_silent_vehicle_fails_the_connect_naming_its_sysid(clear_m
     f.run(30)
     assert f.runner.outcome is Outcome.CONNECT_FAILED
     assert f.runner.error == "no heartbeat within 15 s from: sysid 3 (mem:px4 heard 1, 2, 4, 5)"
+
+
+def test_an_agent_on_a_shared_stream_picks_its_own_sysid_out_of_it(mission):
+    """``swarmgcs agent --id 2 --connect URL`` where URL carries every vehicle (a mesh radio):
+    it binds to system 2, ignores the others (no "several vehicles" refusal) and addresses its
+    commands to 2."""
+    from swarmgcs.bus.memory import InMemoryNetwork
+    from swarmgcs.flight.agent import AgentRunner
+
+    ids = [v.id for v in mission.vehicles]
+    net = InMemoryNetwork(mission.bus.swarm, ids, mission.bus.stale_s)
+    runner = AgentRunner(mission, mission.build_world(None), "udpin:127.0.0.1:14540", 2, net.endpoint(2))
+    vehicles = [FakeVehicle(sysid=s) for s in (1, 3, 2, 4)]
+    for t in range(3):
+        runner.receive(0, b"".join(v.heartbeat() for v in vehicles), float(t), datagram=True)
+        runner.step(float(t))
+    link = runner.links[0]
+    assert link.target == (2, 1) and runner.phase.value == "preflight" and runner.error is None
+    sent = [m for _, data in runner.take_outgoing() for m in Codec().decode(data)]
+    targets = {m.target_system for m in sent if m.get_type() == "COMMAND_LONG"}
+    assert targets == {2}

@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import os
 import signal
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -26,6 +27,9 @@ class FakeRunner:
 
     def __init__(self, finish_after: int | None = None, stop_steps: int = 3) -> None:
         self.links: list = []
+        #: no ports, no vehicles: what the session reads of the runner's link plan (issue 15)
+        self.router = SimpleNamespace(plan=SimpleNamespace(urls=()), ignored={}, elsewhere=0)
+        self.mission = SimpleNamespace(vehicles=())
         self.done = False
         self.outcome: Outcome | None = None
         self.error: str | None = None
@@ -58,6 +62,9 @@ class FakeRunner:
         self.done = self.safe_stop_steps >= self.stop_steps
 
     def take_outgoing(self) -> list:
+        return []
+
+    def take_outgoing_routed(self) -> list:
         return []
 
     def status(self) -> None:
