@@ -125,12 +125,6 @@ class MissionClock:
         return self._loop.time() - self._t0
 
 
-def resolve_urls(mission: Mission, options: FlyOptions) -> tuple[str, ...] | None:
-    """URLs from the command line, else from the mission, else None (fly the emulator)."""
-    plan = resolve_links(mission, options)
-    return None if plan is None else plan.urls
-
-
 def resolve_links(mission: Mission, options: FlyOptions) -> LinkPlan | None:
     """Where the vehicles are: ``--connect`` URLs, else the mission's ``vehicles[].url``, else None
     (fly the emulator). As many distinct URLs as vehicles: one each, in mission order, as before
