@@ -111,8 +111,9 @@ class RealTimeDriver:
 
 @dataclass(frozen=True)
 class Link:
-    """One MAVLink transport of the session: its URL and the vehicle whose tlog records it
-    (None: a link several vehicles share; each message goes to its own vehicle's tlog)."""
+    """One MAVLink transport of the session: its URL and the vehicle it serves alone (None: a link
+    several vehicles share). The tlogs follow the runner's routing: each message goes to the tlog
+    of the vehicle it came from or was sent to."""
 
     url: str
     vehicle_id: int | None = None
