@@ -112,7 +112,7 @@ class Bridge:
         p = self.cfg.ports
         if self._udp:
             return [f"udpin:127.0.0.1:{p.px4(0 if p.one_port else i)[0][1]}" for i in range(self.cfg.count)]
-        return [f"tcp:127.0.0.1:{p.ardupilot(i)[0]}" for i in range(self.cfg.count)]
+        return [f"tcp:127.0.0.1:{p.ardupilot(0 if p.one_port else i)[0]}" for i in range(self.cfg.count)]
 
     # -- byte routing ---------------------------------------------------------------------
     def _on_receive(self, index: int, link: int, data: bytes) -> None:
@@ -135,13 +135,17 @@ class Bridge:
         self._send(out)
 
     def _on_connect(self, index: int, link: int) -> None:
+        if index == ONE_PORT:  # a client on the swarm's one port: connected to every vehicle
+            for i in range(self.cfg.count):
+                self._on_connect(i, link)
+            return
         self.sim.vehicles[index].client_connected(link, self.sim.now_s)
         if self.lockstep is not None:
             self._reply(self.lockstep.link_connected(index, link, self.sim.now_s))
             self._wake.set()
 
     def _on_disconnect(self, index: int, link: int) -> None:
-        if self.lockstep is not None:
+        if self.lockstep is not None and index != ONE_PORT:
             self.lockstep.link_connected(index, link, self.sim.now_s, up=False)
 
     def _emit(self, index: int, link: int, ep: UdpEndpoint | TcpEndpoint, data: bytes) -> None:
@@ -182,21 +186,29 @@ class Bridge:
     async def start(self) -> None:
         """Open every endpoint, then start stepping."""
         p = self.cfg.ports
-        shared: UdpEndpoint | None = None
-        if self._udp and p.one_port:
+        shared: UdpEndpoint | TcpEndpoint | None = None
+        if p.one_port and self._udp:
             shared = UdpEndpoint(ONE_PORT, 0, *p.px4(0)[0], self._on_receive)
+        elif p.one_port:
+            shared = TcpEndpoint(
+                ONE_PORT, 0, p.ardupilot(0)[0], self._on_receive, self._on_connect, self._on_disconnect
+            )
+        if shared is not None:
             await shared.open()
+            for i in range(self.cfg.count):
+                self.endpoints[(i, 0)] = shared
         for i in range(self.cfg.count):
             if self._udp:
                 for link, (local, remote) in enumerate(p.px4(i)):
-                    if link == 0 and shared is not None:
-                        self.endpoints[(i, link)] = shared
+                    if (i, link) in self.endpoints:
                         continue
                     udp = UdpEndpoint(i, link, local, remote, self._on_receive)
                     await udp.open()
                     self.endpoints[(i, link)] = udp
             else:
                 for link, port in enumerate(p.ardupilot(i)):
+                    if (i, link) in self.endpoints:
+                        continue
                     tcp = TcpEndpoint(i, link, port, self._on_receive, self._on_connect, self._on_disconnect)
                     await tcp.open()
                     self.endpoints[(i, link)] = tcp

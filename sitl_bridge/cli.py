@@ -125,8 +125,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--one-port",
         action="store_true",
-        help="px4: every vehicle's offboard link on one UDP port (14540+offset), told apart by "
-        "system id, as mavlink-router or a mesh radio presents a swarm",
+        help="every vehicle's primary link on one port (px4: UDP 14540, ardupilot: TCP 5760, "
+        "+offset), told apart by system id, as mavlink-router or a mesh radio presents a swarm",
     )
     ap.add_argument("--fail", type=parse_failure, action="append", default=[], metavar="VEHICLE@AT_S[:KIND]")
     return ap

@@ -135,10 +135,12 @@ class PortPlan:
     ArduPilot SITL: SERIAL0 serves TCP on ``5760+10·i``, SERIAL1 (the second link) on
     ``5762+10·i``. ``offset`` shifts every port (tests use it to stay clear of a real SITL).
 
-    ``one_port`` (PX4 only, issue 15): every vehicle's offboard link on one UDP socket, sending
-    from ``14580`` to ``14540`` as ``mavlink-router`` or a mesh radio presents a swarm: the
-    client tells the vehicles apart by system id, and every vehicle hears everything it sends
-    (a radio's broadcast; each autopilot ignores what is addressed to another).
+    ``one_port`` (issue 15): every vehicle's primary link on one port, instance 0's, as
+    ``mavlink-router`` (its UDP endpoint, its TCP server on 5760) or a mesh radio presents a
+    swarm: PX4 one UDP socket sending from ``14580`` to ``14540``, ArduPilot one TCP server on
+    ``5760`` (every vehicle boots when a client connects there). The client tells the vehicles
+    apart by system id; every vehicle hears everything it sends (a radio's broadcast; each
+    autopilot ignores what is addressed to another). The second links stay one per vehicle.
     """
 
     px4_offboard_local: int = 14580
@@ -175,8 +177,6 @@ class PortPlan:
         offboard destination also meets instance 0's source port (14580). Move
         ``px4_gcs_remote`` (and for 40+ ``px4_offboard_local``) to run more PX4 vehicles.
         """
-        if self.one_port and personality != "px4":
-            raise ValueError("one_port: the px4 personality only (its links are UDP)")
         if personality == "px4":
             local = [p for i in range(count) for p in (self.px4(i)[0][0], self.px4(i)[1][0])]
             offboard_remote = [self.px4(i)[0][1] for i in range(count)]
@@ -194,6 +194,8 @@ class PortPlan:
             ports = local + offboard_remote + [gcs_remote]
         else:
             ports = [p for i in range(count) for p in self.ardupilot(i)]
+            if self.one_port:  # one SERIAL0 server for all: instance 0's
+                ports = [self.ardupilot(0)[0]] + [self.ardupilot(i)[1] for i in range(count)]
         if self.lockstep_port() in ports:
             raise ValueError(f"the lock-step port {self.lockstep_port()} collides with a vehicle's port")
         ports.append(self.lockstep_port())

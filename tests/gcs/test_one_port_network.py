@@ -1,7 +1,7 @@
 """One port for the whole swarm, and a second ground station alongside (issue 15), on loopback.
 
-The emulator serves its five vehicles behind one UDP port (``PortPlan.one_port``, as
-``mavlink-router`` presents a swarm); ``fly`` connects to it with one ``--connect`` URL and
+The emulator serves its five vehicles behind one port (``PortPlan.one_port``: PX4 on UDP,
+ArduPilot on TCP, as ``mavlink-router`` presents a swarm); ``fly`` connects to it with one ``--connect`` URL and
 forwards everything to a listener standing in for QGroundControl, which asks vehicle 2 for a
 parameter through the forward (``--forward-commands``) and gets vehicle 2's answer.
 """
@@ -31,7 +31,8 @@ EVENT_TIMEOUT_S = 10.0
 class FakeQGroundControl(asyncio.DatagramProtocol):
     """A UDP listener (as QGroundControl listens on 14550): what it hears, by system id."""
 
-    def __init__(self, sysids: set[int]) -> None:
+    def __init__(self, sysids: set[int], param: str) -> None:
+        self.param = param
         self.codec = Codec(255, 190)  # QGroundControl's own ids
         self.transport: asyncio.DatagramTransport | None = None
         self.heartbeats: set[int] = set()
@@ -51,29 +52,40 @@ class FakeQGroundControl(asyncio.DatagramProtocol):
                 self.heartbeats.add(msg.get_srcSystem())
                 if self.heartbeats >= self.sysids and not self.everyone.done():
                     self.everyone.set_result(None)
-            if msg.get_type() == "PARAM_VALUE" and msg.param_id.rstrip("\x00") == "MAV_SYS_ID":
+            if msg.get_type() == "PARAM_VALUE" and msg.param_id.rstrip("\x00") == self.param:
                 self.answers.append((msg.get_srcSystem(), msg.param_value))
                 if not self.answer.done():
                     self.answer.set_result(None)
 
     def ask(self, sysid: int) -> None:
         assert self.transport is not None and self.peer is not None
-        msg = self.codec.mav.param_request_read_encode(sysid, 1, b"MAV_SYS_ID", -1)
+        msg = self.codec.mav.param_request_read_encode(sysid, 1, self.param.encode(), -1)
         self.transport.sendto(self.codec.encode(msg), self.peer)
 
 
-def test_one_port_swarm_forwarded_to_a_second_gcs_whose_command_reaches_its_vehicle(mission, tmp_path):
+def _px4_int(value: float) -> int:
+    """PX4 sends an INT32 parameter bytewise in PARAM_VALUE's float."""
+    return struct.unpack("<i", struct.pack("<f", value))[0]
+
+
+@pytest.mark.parametrize(
+    "personality,param,decode",
+    [("px4", "MAV_SYS_ID", _px4_int), ("ardupilot", "MAV_SYSID", int)],  # UDP 14540; TCP 5760
+)
+def test_one_port_swarm_forwarded_to_a_second_gcs_whose_command_reaches_its_vehicle(
+    mission, tmp_path, personality, param, decode
+):
     offset = random.randrange(50, 90) * 100 + random.randrange(0, 50)
     clear = replace(mission, obstacles=replace(mission.obstacles, bands=()))
 
     async def run() -> None:
         loop = asyncio.get_running_loop()
         base = BridgeConfig(ports=PortPlan(offset=offset, one_port=True))
-        bridge = Bridge(config_from_mission(clear, base, personality="px4"))
+        bridge = Bridge(config_from_mission(clear, base, personality=personality))
         await bridge.start()
         (url,) = set(bridge.urls())  # one URL for all five
         qgc_transport, qgc = await loop.create_datagram_endpoint(
-            lambda: FakeQGroundControl({1, 2, 3, 4, 5}), local_addr=("127.0.0.1", 0)
+            lambda: FakeQGroundControl({1, 2, 3, 4, 5}, param), local_addr=("127.0.0.1", 0)
         )
         port = qgc_transport.get_extra_info("sockname")[1]
         options = FlyOptions(
@@ -98,9 +110,9 @@ def test_one_port_swarm_forwarded_to_a_second_gcs_whose_command_reaches_its_vehi
             qgc_transport.close()
             await bridge.stop()
         assert qgc.heartbeats >= {1, 2, 3, 4, 5}
-        # vehicle 2 answered (PX4 sends an INT32 bytewise in the float), the others ignored it
+        # vehicle 2 answered, the others ignored what was not theirs
         assert {src for src, _ in qgc.answers} == {2}
-        assert struct.unpack("<i", struct.pack("<f", qgc.answers[0][1]))[0] == 2
+        assert decode(qgc.answers[0][1]) == 2
 
     asyncio.run(run())
     events = [json.loads(line) for line in (tmp_path / "run" / "events.jsonl").read_text().splitlines()]
