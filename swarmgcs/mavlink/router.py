@@ -29,6 +29,10 @@ from dataclasses import dataclass
 
 from swarmgcs.mavlink.codec import Codec, MAVLinkMessage, mavlink
 
+#: Largest chunk forwarded at once (bytes). Reason: under the 1500-byte Ethernet MTU, so a
+#: forward to another host is never fragmented (a TCP or serial read can hold 4 kB of frames).
+FORWARD_CHUNK_BYTES = 1400
+
 
 def is_autopilot_heartbeat(msg: MAVLinkMessage) -> bool:
     """A HEARTBEAT from an autopilot (component 1, not a ground station): what binds a link."""
@@ -202,9 +206,20 @@ class Forwarder:
         self.passed = 0  #: messages from the targets passed to a vehicle port
 
     @staticmethod
-    def outgoing(msgs: Sequence[MAVLinkMessage]) -> bytes:
-        """The bytes of ``msgs`` (as received) for every forward target."""
-        return b"".join(bytes(m.get_msgbuf()) for m in msgs)
+    def outgoing(msgs: Sequence[MAVLinkMessage]) -> list[bytes]:
+        """The bytes of ``msgs`` (as received) for every forward target: whole frames joined into
+        chunks of at most :data:`FORWARD_CHUNK_BYTES` (one datagram each on UDP)."""
+        out: list[bytes] = []
+        cur = bytearray()
+        for m in msgs:
+            frame = m.get_msgbuf()
+            if cur and len(cur) + len(frame) > FORWARD_CHUNK_BYTES:
+                out.append(bytes(cur))
+                cur = bytearray()
+            cur += frame
+        if cur:
+            out.append(bytes(cur))
+        return out
 
     def incoming(self, target: int, data: bytes, datagram: bool = False) -> list[tuple[int, bytes]]:
         """Bytes from forward target ``target``: ``(port, bytes)`` to send to the vehicles."""

@@ -303,10 +303,11 @@ class FlightSession:
     def _forward(self, msgs: list[Any]) -> None:
         """Everything heard from the vehicles to every forward target (dropped, never queued,
         when a target is slow or down: the transports drop rather than wait)."""
-        data = self.forwarder.outgoing(msgs)
+        chunks = self.forwarder.outgoing(msgs)
         for tr in self.forward_transports:
             if tr is not None:
-                tr.send(data)
+                for data in chunks:
+                    tr.send(data)
 
     def feed_forward(self, index: int, data: bytes) -> None:
         """Bytes from forward target ``index``: to the vehicles only as the forwarder allows."""

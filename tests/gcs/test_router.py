@@ -126,10 +126,12 @@ def test_forwarded_commands_are_dropped_unless_allowed_then_routed_by_target_sys
     assert open_.passed == 2 and open_.dropped == 2  # for a system nobody heard; a heartbeat
 
 
-def test_the_vehicles_traffic_is_forwarded_as_received():
-    msgs = Codec().decode(FakeVehicle(sysid=1).heartbeat() + FakeVehicle(sysid=2).text("hi"))
-    data = Forwarder.outgoing(msgs)
-    assert [(m.get_type(), m.get_srcSystem()) for m in Codec().decode(data)] == [("HEARTBEAT", 1), ("STATUSTEXT", 2)]
+def test_the_vehicles_traffic_is_forwarded_as_received_in_whole_frames_under_the_mtu():
+    frames = [FakeVehicle(sysid=1).heartbeat(), FakeVehicle(sysid=2).text("hi")] * 40  # a 4 kB TCP read
+    chunks = Forwarder.outgoing(Codec().decode(b"".join(frames)))
+    assert b"".join(chunks) == b"".join(frames) and max(map(len, chunks)) <= 1400
+    decoded = [m for c in chunks for m in Codec().decode(c, datagram=True)]  # each chunk whole on its own
+    assert [(m.get_type(), m.get_srcSystem()) for m in decoded] == [("HEARTBEAT", 1), ("STATUSTEXT", 2)] * 40
 
 
 def test_a_swarm_on_one_link_flies_to_formation_then_lands_when_stopped(clear_mission):
