@@ -24,7 +24,7 @@ Nothing here opens a socket or reads a clock: ports are indices, bytes go in and
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from swarmgcs.mavlink.codec import Codec, MAVLinkMessage, mavlink
@@ -103,11 +103,15 @@ class LinkPlan:
 
 class LinkRouter:
     """The ports' bytes to the vehicles' messages, and the vehicles' bytes to the ports (see the
-    module docstring). ``bound[v]``: the port vehicle ``v`` was heard on, None until then."""
+    module docstring). ``bound[v]``: the port vehicle ``v`` was heard on, None until then.
 
-    def __init__(self, plan: LinkPlan) -> None:
+    ``decoder()`` makes each port's parser: every received byte is decoded there, not in the
+    vehicles' links, so a check on what is received (a signature) belongs in it.
+    """
+
+    def __init__(self, plan: LinkPlan, decoder: Callable[[], Codec] = Codec) -> None:
         self.plan = plan
-        self._decoders = [Codec() for _ in plan.urls]
+        self._decoders = [decoder() for _ in plan.urls]
         self.bound: list[int | None] = [p if s is None else None for p, s in zip(plan.ports, plan.sysids, strict=True)]
         #: per port: the one vehicle that takes everything heard there (a port of its own), else None
         self._whole: list[int | None] = []
