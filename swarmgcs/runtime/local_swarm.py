@@ -172,19 +172,28 @@ class BusListener:
         self.session.close()
 
 
-def pooled_follower_errors(mission: Any, world: Any, out: Path, skip: tuple[int, ...] = ()) -> np.ndarray:
+def pooled_follower_errors(
+    mission: Any, world: Any, out: Path, skip: tuple[int, ...] = (), progress_max: float = 1.0
+) -> np.ndarray:
     """Each follower's own formation error (its agent's own row of ``out/uav<id>/trajectory.npz``:
     its telemetry, its target) on the ticks inside the tunnel, pooled as the single-process
-    metrics pool every follower's."""
+    metrics pool every follower's; with ``progress_max`` < 1 only while the follower is within
+    that fraction of the tunnel (:func:`tunnel_errors`)."""
     errs = []
     for k, v in enumerate(mission.vehicles):
         if k == mission.leader_index or v.id in skip:
             continue
         z = np.load(out / f"uav{v.id}" / "trajectory.npz")
-        p, pd = z["p"][:, k], z["p_d"][:, k]
-        c = world.tunnel.closest(p)
-        errs.append(np.linalg.norm(pd - p, axis=-1)[c.in_section & (c.d_wall > 0.0)])
+        errs.append(tunnel_errors(world, z["p"][:, k], z["p_d"][:, k], progress_max))
     return np.concatenate(errs)
+
+
+def tunnel_errors(world: Any, p: np.ndarray, p_d: np.ndarray, progress_max: float = 1.0) -> np.ndarray:
+    """``|p_d − p|`` of the samples ``(..., 3)`` inside the tunnel and at most ``progress_max`` of
+    its length along (the ticks the metrics pool, cut where a test changed the flight)."""
+    c = world.tunnel.closest(p)
+    inside = c.in_section & (c.d_wall > 0.0) & (c.t <= progress_max)
+    return np.linalg.norm(p_d - p, axis=-1)[inside]
 
 
 def election_latency_s(samples: list[Any], lost_id: int) -> tuple[int, float] | None:
