@@ -24,6 +24,15 @@ def world(mission):
     return mission.build_world(42)
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Under pytest-xdist (pyproject's ``-n 2``) the tests that open loopback sockets or start
+    flights in other processes (marker ``network``) form one group, run by one worker in order:
+    no two of them share a port range or the CPU at once, as when the suite ran in one process."""
+    for item in items:
+        if item.get_closest_marker("network"):
+            item.add_marker(pytest.mark.xdist_group("loopback"))
+
+
 _SIMULATED: dict = {}
 
 
