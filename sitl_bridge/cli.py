@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import os
 import sys
 from dataclasses import replace
 
@@ -116,6 +117,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-wait-for-client", action="store_true", help="ArduPilot: start without a client")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument(
+        "--parent-pid",
+        type=int,
+        default=None,
+        help="the ground station that started this emulator (swarmgcs fly passes its own): once it is "
+        "gone without stopping us (SIGKILL), fly on until every vehicle is disarmed, then exit",
+    )
+    ap.add_argument(
         "--link-fault",
         type=parse_link_fault,
         action="append",
@@ -181,8 +189,21 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
     return cfg
 
 
-async def _serve(cfg: BridgeConfig) -> None:
-    """Run until SIGINT or SIGTERM (how a parent process such as ``swarmgcs fly`` stops it)."""
+#: An orphaned emulator (its ``--parent-pid`` gone) exits after this many wall s even if a vehicle
+#: never disarms (the default loss action holds in the air): every failsafe acts within the
+#: setpoint timeout (1-3 s) and a minute lets a watcher (a monitor, a forwarded GCS) see it.
+ORPHAN_LINGER_WALL_S = 60.0
+#: How often (wall s) the emulator looks at its parent and at its slip: a parent gone is noticed
+#: within a second, well inside every failsafe timeout the vehicles then act on.
+_POLL_WALL_S = 1.0
+
+
+async def _serve(cfg: BridgeConfig, parent_pid: int | None = None) -> None:
+    """Run until SIGINT or SIGTERM (how a parent process such as ``swarmgcs fly`` stops it), or,
+    with ``parent_pid``, until that process has gone and every vehicle has disarmed: a ground
+    station killed outright (SIGKILL) cannot stop its emulator, whose vehicles must then live out
+    their failsafes (the emulator's time runs free once no lock-step client is left) and not
+    leave the process behind for ever."""
     import signal
 
     from .bridge import Bridge
@@ -211,12 +232,25 @@ async def _serve(cfg: BridgeConfig) -> None:
             flush=True,
         )
     reported = 0.0
+    orphaned_at: float | None = None
     try:
         while not stop.is_set():
             try:
-                await asyncio.wait_for(stop.wait(), timeout=10.0)
+                await asyncio.wait_for(stop.wait(), timeout=_POLL_WALL_S)
             except TimeoutError:
                 pass
+            if parent_pid is not None and orphaned_at is None and os.getppid() != parent_pid:
+                orphaned_at = loop.time()
+                print(
+                    f"sitl-bridge: the ground station (pid {parent_pid}) is gone; flying on until every "
+                    f"vehicle is disarmed (at most {ORPHAN_LINGER_WALL_S:g} wall s)",
+                    file=sys.stderr,
+                    flush=True,
+                )
+            if orphaned_at is not None and (
+                not any(v.armed for v in bridge.vehicles) or loop.time() - orphaned_at > ORPHAN_LINGER_WALL_S
+            ):
+                break
             if bridge.slip_wall_s > reported + 1e-3:
                 reported = bridge.slip_wall_s
                 # Not fatal: the clock slows down instead of skipping physics (a lock-stepped
@@ -242,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sitl-bridge: {exc}", file=sys.stderr)
         return 2
     try:
-        asyncio.run(_serve(cfg))
+        asyncio.run(_serve(cfg, args.parent_pid))
     except KeyboardInterrupt:
         pass
     except OSError as exc:

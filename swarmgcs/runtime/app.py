@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import os
 import time
 from contextlib import AsyncExitStack
 from dataclasses import dataclass
@@ -175,6 +176,8 @@ class EmulatorProcess:
             "--port-offset",
             str(port_offset),
             *(["--lockstep"] if lockstep else []),
+            "--parent-pid",  # killed outright, fly leaves no emulator behind once its vehicles are down
+            str(os.getpid()),
             *extra,
         ]
         if seed is not None:

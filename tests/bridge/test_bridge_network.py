@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -194,3 +196,56 @@ def test_python_m_sitl_bridge_runs_and_serves():
         _, err = proc.communicate(timeout=10)
     assert "vehicle 1: udpin:127.0.0.1:" in err
     assert "stopped at sim" in err and proc.returncode == 0  # SIGTERM stops it cleanly
+
+
+#: A stand-in for ``swarmgcs fly``: starts the emulator as its child, with ``--parent-pid`` as fly
+#: passes it, prints the child's pid, and waits to be killed.
+_PARENT = """
+import os, signal, subprocess, sys
+child = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "--count", "2", "--speedup", "2",
+                          "--port-offset", sys.argv[1], "--parent-pid", str(os.getpid())],
+                         stderr=open(sys.argv[2], "w"))
+print(child.pid, flush=True)
+signal.pause()
+"""
+
+
+def _gone(pid: int) -> bool:
+    """Exited (or a zombie its new parent has not reaped yet)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return True
+
+
+@pytest.mark.network
+def test_an_emulator_whose_ground_station_is_killed_flies_on_then_exits_once_disarmed(tmp_path):
+    """``swarmgcs fly`` killed outright (SIGKILL) cannot stop its emulator child: the child sees its
+    parent gone, lets its vehicles live out their failsafes, and exits once none is armed (here
+    none ever was), instead of running on for ever."""
+    ports = free_port_plan()
+    log = tmp_path / "emulator.log"
+    parent = subprocess.Popen(
+        [sys.executable, "-c", _PARENT, str(ports.offset), str(log)], stdout=subprocess.PIPE, text=True, env=ENV
+    )
+    assert parent.stdout is not None
+    child = int(parent.stdout.readline())
+    try:
+        m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports.px4(1)[0][1]}", source_system=255)
+        beats = [m.wait_heartbeat(timeout=10) for _ in range(3)]  # 2+ s: past the emulator's 1 s look
+        m.close()
+        assert all(hb is not None for hb in beats)
+        assert not _gone(child) and "is gone" not in log.read_text()  # a live parent: it serves on
+        parent.kill()
+        parent.wait(10)
+        deadline = time.monotonic() + 20
+        while not _gone(child):
+            assert time.monotonic() < deadline, "the orphaned emulator is still running"
+            time.sleep(0.05)
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+        if not _gone(child):
+            os.kill(child, signal.SIGKILL)
+    text = log.read_text()
+    assert f"the ground station (pid {parent.pid}) is gone" in text and "stopped at sim" in text
