@@ -50,6 +50,13 @@ class TransportError(SwarmgcsError):
     """
 
 
+class SigningKeyError(SwarmgcsError):
+    """A MAVLink signing key file is missing, unreadable or not one valid passphrase line. The
+    message is one line: ``FILE: signing key: what is wrong``."""
+
+    exit_status = 2
+
+
 class RecorderError(SwarmgcsError):
     """The run record cannot be written: the run folder or a log file cannot be created, a log of
     that name already exists (a previous run is never overwritten), or the recorder is misused

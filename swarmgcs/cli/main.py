@@ -50,6 +50,37 @@ def _zenoh_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _signing_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--signing-key",
+        type=Path,
+        metavar="FILE",
+        default=None,
+        help="sign every MAVLink message with the key of the passphrase in FILE (one line; its SHA-256, "
+        "as MAVProxy and QGroundControl derive it; default: the mission's signing.key_file)",
+    )
+    p.add_argument(
+        "--require-signed",
+        action="store_true",
+        help="drop incoming packets that are unsigned, badly signed or replayed (counted in the events)",
+    )
+    p.add_argument(
+        "--provision-signing",
+        action="store_true",
+        help="first send each vehicle the key (SETUP_SIGNING) and wait until it signs; over a trusted link only",
+    )
+
+
+def _signing(args: argparse.Namespace, mission: Any) -> Any:
+    import time
+
+    from swarmgcs.runtime.keyfile import signing_from
+
+    return signing_from(
+        mission, args.mission, args.signing_key, args.require_signed, args.provision_signing, time.time()
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="swarmgcs", description="Fly a multicopter swarm through a tunnel (AETIPC).")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -108,6 +139,7 @@ def _parser() -> argparse.ArgumentParser:
         "(its time server on 127.0.0.1, at its --port-offset, given here as --port-offset)",
     )
     _zenoh_args(fly)
+    _signing_args(fly)
     fly.add_argument("--no-bus", action="store_true", help="do not publish the swarm's state on Zenoh")
     fly.add_argument(
         "--monitor",
@@ -153,6 +185,7 @@ def _parser() -> argparse.ArgumentParser:
     ag.add_argument("--json", action="store_true", help="print the metrics as one JSON object on stdout at the end")
     ag.add_argument("--port-offset", type=int, default=0, help="the emulator's --port-offset")
     _zenoh_args(ag)
+    _signing_args(ag)
 
     bench = sub.add_parser("bench", help="Monte Carlo over a range of seeds")
     bench.add_argument("mission", type=Path)
@@ -308,8 +341,8 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     if args.monitor:
         from swarmgcs.runtime.monitor import MonitorOptions, run_monitor
 
-        if args.connect:
-            raise UsageError("--monitor: the agents hold the MAVLink links; give no --connect")
+        if args.connect or args.signing_key or args.require_signed or args.provision_signing:
+            raise UsageError("--monitor: the agents hold the MAVLink links; give no --connect or signing options")
         return run_monitor(mission, MonitorOptions(*_zenoh_endpoints(args), args.out, args.quiet))
     listen, connect = _zenoh_endpoints(args)
     options = FlyOptions(
@@ -325,6 +358,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         zenoh_connect=connect,
         bus=not args.no_bus,
         lockstep=args.lockstep,
+        signing=_signing(args, mission),
     )
     result = run_fly(mission, options)
     m = result.metrics or {}
@@ -378,6 +412,7 @@ def _cmd_agent(args: argparse.Namespace) -> int:
         zenoh_listen=listen,
         zenoh_connect=connect,
         lockstep=args.lockstep,
+        signing=_signing(args, mission),
     )
     result = run_agent(mission, options)
     m = result.metrics or {}

@@ -42,6 +42,7 @@ from swarmgcs.flight.runner import (
     landing_points,
 )
 from swarmgcs.flight.status import Role
+from swarmgcs.mavlink.signing import SigningConfig
 from swarmgcs.mission.schema import Mission
 from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.world.world import World
@@ -82,8 +83,21 @@ class AgentRunner(FlightRunner):
         bus: BusEndpoint,
         events: EventSink | None = None,
         stall_budget_s: float = 0.0,
+        signing: SigningConfig | None = None,
     ) -> None:
-        super().__init__(one_vehicle_mission(mission, vehicle_id), world, [name], events, stall_budget_s)
+        # The signing link id is the vehicle's mission index: agents that share a radio send
+        # one stream each, not one stream with interleaved timestamps (the spec's link ids).
+        ids = [v.id for v in mission.vehicles]
+        index = ids.index(vehicle_id) if vehicle_id in ids else 0  # not in: one_vehicle_mission raises
+        super().__init__(
+            one_vehicle_mission(mission, vehicle_id),
+            world,
+            [name],
+            events,
+            stall_budget_s,
+            signing=signing,
+            link_id_base=index,
+        )
         self.full = mission
         self.ids = tuple(v.id for v in mission.vehicles)
         self.k = self.ids.index(vehicle_id)

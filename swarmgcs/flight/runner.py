@@ -37,6 +37,7 @@ from swarmgcs.flight.phases import GROUND_STATION_SEQUENCE, Phase, advance
 from swarmgcs.flight.status import SwarmStatus, VehicleStatus
 from swarmgcs.mavlink.codec import mavlink
 from swarmgcs.mavlink.link import Request, RequestState, VehicleLink
+from swarmgcs.mavlink.signing import SigningConfig
 from swarmgcs.mission.schema import Mission
 from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.world.world import World
@@ -68,6 +69,10 @@ _AUTO_DISARM_S = 10.0
 _LANDED_ALT_M = 0.5
 #: Extra ticks of trajectory room beyond the mission time limit (staging, hold at the goal).
 _TRAJECTORY_MARGIN_S = 60.0
+#: SETUP_SIGNING has no answer: a vehicle shows it took the key by signing its next HEARTBEAT
+#: (1 Hz on both autopilots). Resend every second (a lost datagram), give up after 5 s.
+_PROVISION_RESEND_S = 1.0
+_PROVISION_TIMEOUT_S = 5.0
 
 
 def landing_points(mission: Mission, tunnel: Any) -> Array:
@@ -100,6 +105,8 @@ class FlightRunner:
     receives phase changes, triggers, transmissions and failsafes (for the JSON-lines log).
     ``stall_budget_s``: mission seconds the caller's loop may stall without sending (at speedup
     K a wall-clock stall costs K times as much mission time); the keep-alive leaves room for it.
+    ``signing``: MAVLink 2 signing on every link (link ids ``link_id_base`` + mission index);
+    with ``signing.provision`` the connect phase sends each vehicle the key (SETUP_SIGNING).
     """
 
     def __init__(
@@ -109,13 +116,20 @@ class FlightRunner:
         names: list[str],
         events: EventSink | None = None,
         stall_budget_s: float = 0.0,
+        signing: SigningConfig | None = None,
+        link_id_base: int = 0,
     ) -> None:
         if len(names) != len(mission.vehicles):
             raise ValueError(f"{len(names)} links for {len(mission.vehicles)} vehicles")
         self.mission = mission
         self.world = world
         self.names = names
-        self.links = [VehicleLink(name, mission.origin.geo()) for name in names]
+        self.signing = signing
+        self.links = [
+            VehicleLink(name, mission.origin.geo(), signing=signing, link_id=link_id_base + i)
+            for i, name in enumerate(names)
+        ]
+        self._signing_reported = signing is None
         self.strategies: list[AutopilotStrategy | None] = [None] * len(names)
         self._events = events or (lambda kind, t_s, **f: None)
         self.now_s = 0.0
@@ -169,6 +183,22 @@ class FlightRunner:
         """Bytes from vehicle ``index``; returns the decoded messages (the caller logs them)."""
         return self.links[index].receive(data, now_s, datagram)
 
+    def set_wall_time(self, unix_s: float) -> None:
+        """The wall clock now (UTC s since 1970), for the signing timestamps only (mission time
+        runs apart from it at a speedup): the runtime reports it before each step."""
+        for link in self.links:
+            link.set_wall_time(unix_s)
+
+    def signing_counts(self) -> dict[str, dict[str, int]] | None:
+        """Each vehicle's (by id) incoming packets by signature; None without signing."""
+        if self.signing is None:
+            return None
+        return {
+            str(v.id): lk.signing.counters.as_dict()
+            for v, lk in zip(self.mission.vehicles, self.links, strict=True)
+            if lk.signing is not None
+        }
+
     def take_outgoing(self) -> list[tuple[int, bytes]]:
         out: list[tuple[int, bytes]] = []
         for i, link in enumerate(self.links):
@@ -215,6 +245,9 @@ class FlightRunner:
                 self._begin_shutdown(exc)
         except UnsupportedAutopilot as exc:
             self._begin_shutdown(FlightError(str(exc), Outcome.FAILED))
+        if self.done and not self._signing_reported:
+            self._signing_reported = True
+            self._event("signing", vehicles=self.signing_counts())
 
     def _begin_shutdown(self, exc: FlightError) -> None:
         self._in_shutdown = True
@@ -333,9 +366,10 @@ class FlightRunner:
         yield from self._wait(
             lambda: all(lk.telemetry.heartbeat_s is not None for lk in self.links),
             ap.connect_timeout_s,
-            lambda: "no heartbeat within {:g} s from: {}".format(
+            lambda: "no heartbeat within {:g} s from: {}{}".format(
                 ap.connect_timeout_s,
                 ", ".join(self.names[i] for i, lk in enumerate(self.links) if lk.telemetry.heartbeat_s is None),
+                self._signing_hint(),
             ),
             Outcome.CONNECT_FAILED,
         )
@@ -357,6 +391,46 @@ class FlightRunner:
             self._event(
                 "autopilot", vehicle=m.vehicles[i].id, autopilot=s.name, sysid=link.target[0] if link.target else None
             )
+        if self.signing is not None and self.signing.provision:
+            yield from self._provision_signing()
+
+    def _signing_hint(self) -> str:
+        """Why a link may have heard nothing: its signing policy dropped what came."""
+        dropped = sum(lk.signing.counters.dropped for lk in self.links if lk.signing is not None)
+        if not dropped:
+            return ""
+        return (
+            f" ({dropped} packets dropped as unsigned or not signed with our key: provision the "
+            "vehicles with this key (--provision-signing) or check the key file)"
+        )
+
+    def _provision_signing(self) -> Steps:
+        """SETUP_SIGNING to every vehicle (key + our timestamp, as MAVProxy's ``signing setup``),
+        resent each second until the vehicle's HEARTBEAT comes signed with the key; then the link
+        drops what its policy rejects. Over a link you trust only: the key travels in clear."""
+        since = self.now_s
+        pending = set(range(len(self.links)))
+        next_send = self.now_s
+        while pending:
+            if self.now_s >= next_send:
+                for i in sorted(pending):
+                    self.links[i].send_setup_signing()
+                next_send = self.now_s + _PROVISION_RESEND_S
+            for i in sorted(pending):
+                hb = self.links[i].telemetry.signed_heartbeat_s
+                if hb is not None and hb >= since:
+                    pending.discard(i)
+                    self.links[i].signing.enforce()  # type: ignore[union-attr]
+                    self._event("signing_provisioned", vehicle=self.mission.vehicles[i].id)
+            if pending and self.now_s - since >= _PROVISION_TIMEOUT_S:
+                raise FlightError(
+                    f"no signed heartbeat within {_PROVISION_TIMEOUT_S:g} s of SETUP_SIGNING from: "
+                    + ", ".join(self.names[i] for i in sorted(pending))
+                    + " (a vehicle keyed already with another key ignores it: remove that key over USB first)",
+                    Outcome.CONNECT_FAILED,
+                )
+            if pending:
+                yield
 
     def _preflight(self) -> Steps:
         """The telemetry streams requested (a refusal is a warning), then the pre-flight checks."""

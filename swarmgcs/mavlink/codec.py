@@ -18,6 +18,7 @@ class MAVLinkMessage(Protocol):
     def get_srcSystem(self) -> int: ...
     def get_srcComponent(self) -> int: ...
     def get_msgbuf(self) -> bytearray: ...
+    def get_signed(self) -> bool: ...
     def pack(self, mav: Any, force_mavlink1: bool = False) -> bytes: ...
     def __getattr__(self, name: str) -> Any: ...
 
@@ -25,6 +26,8 @@ class MAVLinkMessage(Protocol):
 #: MAV_TYPE_GCS and the component id QGroundControl and MAVProxy use (MAV_COMP_ID_MISSIONPLANNER).
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = 190
+#: pymavlink's BAD_DATA reason for a packet its signing policy refused (``MAVLink.decode``).
+SIGNATURE_REJECTED = "Invalid signature"
 
 
 class Codec:
@@ -61,10 +64,10 @@ class Codec:
             self.bad_frames += 1
             self._reset_parser()
         for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                self.bad_frames += 1
-            else:
+            if msg.get_type() != "BAD_DATA":
                 out.append(msg)
+            elif getattr(msg, "reason", "") != SIGNATURE_REJECTED:  # those the link's signing counts
+                self.bad_frames += 1
         return out
 
     def _reset_parser(self) -> None:

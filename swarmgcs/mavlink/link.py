@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from swarmgcs.errors import IllegalTransition
 from swarmgcs.mavlink.codec import Codec, MAVLinkMessage, mavlink
+from swarmgcs.mavlink.signing import LinkSigning, SigningConfig
 from swarmgcs.world.frames import GeoOrigin, NedFrame
 
 Array = NDArray[np.float64]
@@ -125,6 +126,9 @@ class Telemetry:
     #: the link's smallest latency, so a sample's own extra delay shows in :meth:`sample_time_s`.
     boot_offset_s: float | None = None
 
+    #: Receive time of the last HEARTBEAT signed with our key (None: none yet, or no signing).
+    signed_heartbeat_s: float | None = None
+
     #: TIMESYNC: our clock minus the vehicle's, from the round trip with the smallest delay,
     #: and that round-trip time.
     clock_offset_s: float | None = None
@@ -177,14 +181,23 @@ class VehicleLink:
     """The ground station's end of one vehicle's MAVLink link (sans-IO).
 
     ``name`` (the URL) appears in every error. The link binds to the first autopilot that sends
-    a HEARTBEAT from component 1 and ignores every other system afterwards.
+    a HEARTBEAT from component 1 and ignores every other system afterwards. With ``signing``
+    every packet it sends is signed with ``link_id`` in its signature (one id per link), and
+    incoming packets are checked (:class:`~swarmgcs.mavlink.signing.LinkSigning`).
     """
 
     def __init__(
-        self, name: str, mission_origin: GeoOrigin, codec: Codec | None = None, heartbeat_period_s: float = 1.0
+        self,
+        name: str,
+        mission_origin: GeoOrigin,
+        codec: Codec | None = None,
+        heartbeat_period_s: float = 1.0,
+        signing: SigningConfig | None = None,
+        link_id: int = 0,
     ) -> None:
         self.name = name
         self.codec = codec or Codec()
+        self.signing = LinkSigning(self.codec.mav, signing, link_id) if signing is not None else None
         self.mission_origin = mission_origin
         self.telemetry = Telemetry()
         self.target: tuple[int, int] | None = None
@@ -303,6 +316,19 @@ class VehicleLink:
         self._outbox.append(data)
         return data
 
+    def set_wall_time(self, unix_s: float) -> None:
+        """The wall clock now (UTC s since 1970): only the signing timestamps read it."""
+        if self.signing is not None:
+            self.signing.set_wall_time(unix_s)
+
+    def send_setup_signing(self) -> bytes:
+        """SETUP_SIGNING to the vehicle: our key and timestamp (MAV_CMD-less: no answer comes; the
+        vehicle's next signed HEARTBEAT, :attr:`Telemetry.signed_heartbeat_s`, shows it took)."""
+        if self.signing is None:
+            raise RuntimeError(f"{self.name}: no signing key to provision")
+        sysid, compid = self._target_ids()
+        return self.send(self.signing.setup_signing(sysid, compid))
+
     # --- requests ---------------------------------------------------------------------------
     def _attempt(self, req: Request, now_s: float) -> None:
         self.send(req.build(req.attempts))
@@ -415,6 +441,8 @@ class VehicleLink:
             return
         t = self.telemetry
         t.heartbeat_s, t.autopilot, t.mav_type = now_s, msg.autopilot, msg.type
+        if msg.get_signed():
+            t.signed_heartbeat_s = now_s
         t.base_mode, t.custom_mode, t.system_status = msg.base_mode, msg.custom_mode, msg.system_status
 
     def _on_local_position(self, msg: MAVLinkMessage, now_s: float) -> None:

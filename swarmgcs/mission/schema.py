@@ -240,6 +240,15 @@ class BusConfig:
 
 
 @dataclass(frozen=True)
+class MavlinkSigningConfig:
+    """MAVLink 2 signing (issue 15): the key *file*, never the key, so a mission can be shared."""
+
+    key_file: str = ""  # a file holding the passphrase, relative to the mission file; "" = unsigned
+    require_signed: bool = False  # drop unsigned or badly signed incoming packets (else count them)
+    provision: bool = False  # send each vehicle the key (SETUP_SIGNING) after its first heartbeat
+
+
+@dataclass(frozen=True)
 class PerceptionConfig:
     r_sense_m: float = param(25.0, gt=0.0)  # Table 1
     r_blind_m: float = param(3.0, ge=0.0)  # Table 1
@@ -400,6 +409,7 @@ class Mission:
     transmission: TransmissionConfig = TransmissionConfig()
     communication: CommunicationConfig = CommunicationConfig()
     bus: BusConfig = BusConfig()
+    signing: MavlinkSigningConfig = MavlinkSigningConfig()
     perception: PerceptionConfig = PerceptionConfig()
     avoidance: AvoidanceConfig = AvoidanceConfig()
     autopilot: AutopilotConfig = AutopilotConfig()

@@ -26,6 +26,7 @@ import numpy as np
 
 from swarmgcs.errors import UsageError
 from swarmgcs.flight.outcome import Outcome
+from swarmgcs.mavlink.signing import SigningConfig
 from swarmgcs.mission.schema import Mission
 from swarmgcs.runtime.app import FlyResult, MissionClock
 from swarmgcs.runtime.lockstep import GrantedClock
@@ -58,6 +59,7 @@ class AgentOptions:
     zenoh_listen: tuple[str, ...] | None = None
     zenoh_connect: tuple[str, ...] | None = None
     lockstep: bool = False  #: grant the emulator's time for this vehicle (its --lockstep; issue 14)
+    signing: SigningConfig | None = None  #: MAVLink 2 signing (``--signing-key``; issue 15)
 
 
 class VehicleClock(MissionClock):
@@ -130,7 +132,9 @@ async def agent(mission: Mission, options: AgentOptions) -> FlyResult:
         bus = ZenohBus(zsession, mission.bus.swarm, vid, ids, clock.now_s, mission.bus.stale_s)
         stack.callback(bus.close)
         stall_budget_s = 0.0 if options.lockstep else STALL_BUDGET_WALL_S * options.speedup  # virtual: no stalls
-        runner = AgentRunner(mission, world, url, vid, bus, recorder.event, stall_budget_s=stall_budget_s)
+        runner = AgentRunner(
+            mission, world, url, vid, bus, recorder.event, stall_budget_s=stall_budget_s, signing=options.signing
+        )
         seed = mission.seed if options.seed is None else options.seed
         recorder.event("start", 0.0, url=url, vehicle=vid, speedup=options.speedup, agent=True, seed=seed)
         recorder.event("bus", 0.0, swarm=mission.bus.swarm, **bus_endpoints(zcfg))
@@ -196,6 +200,8 @@ def _report(runner: Any, world: Any, folder: Path, wall_s: float) -> dict[str, A
     metrics["elections"] = [[t, v] for t, v in runner.elections]
     metrics["control_ticks"] = runner.ticks
     metrics["control_tick_misses"] = runner.tick_misses
+    if runner.signing is not None:
+        metrics["signing"] = runner.signing_counts()
     (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     view.save(folder)
     return metrics

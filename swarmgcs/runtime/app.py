@@ -22,6 +22,7 @@ from typing import Any
 from swarmgcs.errors import UsageError
 from swarmgcs.flight.outcome import Outcome
 from swarmgcs.flight.runner import FlightRunner
+from swarmgcs.mavlink.signing import SigningConfig
 from swarmgcs.mission.schema import Mission
 from swarmgcs.runtime.lockstep import GrantedClock
 from swarmgcs.runtime.session import (
@@ -55,6 +56,8 @@ class FlyOptions:
     #: ``--connect`` URLs of a ``sitl-bridge --lockstep`` started apart: grant its time over its
     #: time server (127.0.0.1, its ``--port-offset``) instead of flying in real time (issue 14)
     lockstep: bool = False
+    #: MAVLink 2 signing on every link (``--signing-key``; issue 15), None: unsigned
+    signing: SigningConfig | None = None
 
 
 @dataclass
@@ -304,7 +307,9 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         urls = emulator.urls if emulator is not None else urls or ()
         clock, driver = await clock_and_driver(asyncio.get_running_loop(), mission, options, emulator, len(urls))
         stall_budget_s = 0.0 if isinstance(clock, GrantedClock) else STALL_BUDGET_WALL_S * options.speedup
-        runner = FlightRunner(mission, world, list(urls), recorder.event, stall_budget_s=stall_budget_s)
+        runner = FlightRunner(
+            mission, world, list(urls), recorder.event, stall_budget_s=stall_budget_s, signing=options.signing
+        )
         seed = mission.seed if options.seed is None else options.seed
         recorder.event("start", 0.0, urls=list(urls), speedup=options.speedup, emulator=emulator is not None, seed=seed)
         if bus is not None:
@@ -344,6 +349,8 @@ def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float, sta
             p50, p99 = np.percentile(values, [50, 99])
             metrics[key] = {"p50": float(p50), "p99": float(p99), "max": float(max(values)), "count": len(values)}
     metrics.update(stats.loop_metrics())
+    if runner.signing is not None:
+        metrics["signing"] = runner.signing_counts()
     (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     view.save(folder)
     write_plots(view, world, folder)

@@ -268,14 +268,15 @@ class FlightSession:
     def feed(self, index: int, data: bytes) -> None:
         """Bytes from link ``index``: to the runner, each message to the tlog, the vehicle's time to
         the clock; fresh messages go to the driver (it decides when to step)."""
+        now_unix = time.time()
+        self.runner.set_wall_time(now_unix)  # signing timestamps (a reply may be signed)
         msgs = self.runner.receive(index, data, self.clock.now_s(), self._datagram[index])
         boot = self.runner.links[index].telemetry.time_boot_s
         if boot is not None:
             self.clock.observe(index, boot)
-        now_unix = time.time()
         vid = self.links[index].vehicle_id
         for msg in msgs:
-            self.recorder.record_mavlink(vid, bytes(msg.get_msgbuf()), now_unix)
+            self._record(vid, bytes(msg.get_msgbuf()), now_unix)
         if msgs and self._driver is not None:
             self._driver.telemetry(self)
 
@@ -291,8 +292,19 @@ class FlightSession:
         sent_at = self.clock.now_s()
         now_unix = time.time()
         for i, data in out:
-            self.recorder.record_mavlink(self.links[i].vehicle_id, data, now_unix)
+            self._record(self.links[i].vehicle_id, data, now_unix)
         return sent_at
+
+    def _record(self, vehicle_id: int, frame: bytes, now_unix: float) -> None:
+        """One packet to the tlog, as the signing spec asks of logs: no SETUP_SIGNING (the key),
+        no signature blocks (:func:`~swarmgcs.mavlink.signing.for_log`)."""
+        kept: bytes | None = frame
+        if self.runner.signing is not None:
+            from swarmgcs.mavlink.signing import for_log
+
+            kept = for_log(frame)
+        if kept is not None:
+            self.recorder.record_mavlink(vehicle_id, kept, now_unix)
 
     def pump(self) -> None:
         """Step the runner now and send what it wants sent. A failure here (a bug, an I/O error)
@@ -303,6 +315,7 @@ class FlightSession:
             return
         sent_at = None
         try:
+            runner.set_wall_time(time.time())  # signing timestamps: the wall clock, not mission time
             runner.step(self.clock.now_s())
             sent_at = self.flush()
             if self.after_step is not None:  # after the setpoints: not on their path

@@ -38,6 +38,10 @@ class FakeRunner:
         self.safe_stop_steps = 0
         self._interrupt: tuple[Outcome, str | None] | None = None
         self._stopping = False
+        self.signing = None  # unsigned (issue 15): the session logs packets as they are
+
+    def set_wall_time(self, unix_s: float) -> None:
+        pass
 
     def interrupt(self, outcome: Outcome = Outcome.INTERRUPTED, reason: str | None = None) -> None:
         if self._interrupt is None:
