@@ -22,17 +22,19 @@ def read_signing_key(path: Path) -> bytes:
         raw = path.read_bytes()
     except OSError as exc:
         raise SigningKeyError(f"{path}: signing key: cannot read it ({exc.strerror or exc})") from None
+    not_text = f"{path}: signing key: not a text file (it holds one passphrase line, not raw key bytes)"
     try:
         text = raw.decode("ascii")
     except UnicodeDecodeError:
-        raise SigningKeyError(
-            f"{path}: signing key: not a text file (it holds one passphrase line, not raw key bytes)"
-        ) from None
-    lines = text.splitlines()
-    if len(lines) > 1:
-        raise SigningKeyError(f"{path}: signing key: {len(lines)} lines; the file holds one passphrase line")
+        raise SigningKeyError(not_text) from None
+    line = text.removesuffix("\n").removesuffix("\r")
+    if not line.replace("\n", "").isprintable():
+        raise SigningKeyError(not_text)
+    if "\n" in line:
+        n = line.count("\n") + 1
+        raise SigningKeyError(f"{path}: signing key: {n} lines; the file holds one passphrase line")
     try:
-        return key_from_passphrase(lines[0] if lines else "")
+        return key_from_passphrase(line)
     except ValueError as exc:
         raise SigningKeyError(f"{path}: signing key: {exc}") from None
 
