@@ -73,6 +73,9 @@ _TRAJECTORY_MARGIN_S = 60.0
 #: (1 Hz on both autopilots). Resend every second (a lost datagram), give up after 5 s.
 _PROVISION_RESEND_S = 1.0
 _PROVISION_TIMEOUT_S = 5.0
+#: A link dropping packets by its signing policy says so in the events at once, then at most this
+#: often (s) while it goes on: an attack on the radio channel must not flood the log.
+_DROP_EVENT_PERIOD_S = 1.0
 
 
 def landing_points(mission: Mission, tunnel: Any) -> Array:
@@ -130,6 +133,8 @@ class FlightRunner:
             for i, name in enumerate(names)
         ]
         self._signing_reported = signing is None
+        self._drops_seen = [0] * len(names)
+        self._next_drop_event_s = [-math.inf] * len(names)
         self.strategies: list[AutopilotStrategy | None] = [None] * len(names)
         self._events = events or (lambda kind, t_s, **f: None)
         self.now_s = 0.0
@@ -181,7 +186,15 @@ class FlightRunner:
     # --- the I/O boundary -----------------------------------------------------------------
     def receive(self, index: int, data: bytes, now_s: float, datagram: bool = False) -> list[Any]:
         """Bytes from vehicle ``index``; returns the decoded messages (the caller logs them)."""
-        return self.links[index].receive(data, now_s, datagram)
+        link = self.links[index]
+        msgs = link.receive(data, now_s, datagram)
+        if link.signing is not None and link.signing.counters.dropped != self._drops_seen[index]:
+            if now_s >= self._next_drop_event_s[index]:
+                self._drops_seen[index] = link.signing.counters.dropped
+                self._next_drop_event_s[index] = now_s + _DROP_EVENT_PERIOD_S
+                vid = self.mission.vehicles[index].id
+                self._events("signing_dropped", now_s, vehicle=vid, **link.signing.counters.as_dict())
+        return msgs
 
     def set_wall_time(self, unix_s: float) -> None:
         """The wall clock now (UTC s since 1970), for the signing timestamps only (mission time

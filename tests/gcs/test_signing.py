@@ -203,6 +203,11 @@ def test_with_require_signed_the_ground_station_drops_and_counts_forged_telemetr
     assert (c["forged"]["bad_signature"], c["forged"]["dropped"]) == (1, 2)
     assert (c["replayed"]["replayed"], c["replayed"]["dropped"]) == (1, 3)
     assert signed_flight.position_after[0] != 1000.0
+    # said in the events at once, the two that followed in the same instant a second later (at
+    # most one event a second: an attack must not flood the log), all in the summary at the end
+    drops = [(t, e) for k, t, e in signed_flight.flight.events if k == "signing_dropped"]
+    assert [(e["vehicle"], e["unsigned"], e["dropped"]) for _, e in drops] == [(1, 1, 1), (1, 1, 3)]
+    assert drops[1][0] - drops[0][0] == pytest.approx(1.0, abs=0.1)
 
 
 def test_provisioning_keys_each_vehicle_then_the_links_require_signatures(mission):
