@@ -324,3 +324,19 @@ def test_the_key_file_path_in_the_mission_is_not_required_to_exist_until_used(tm
     assert mission.signing.key_file == "nowhere.key"
     with pytest.raises(Exception, match=r"nowhere\.key: signing key: cannot read it"):
         signing_from(mission, path, None, False, False, WALL0)
+
+
+def test_an_agent_signs_with_its_vehicles_mission_index_as_link_id(mission):
+    """Agents sharing a radio: vehicle 4's agent is stream (link 3, 255, 190), not link 0."""
+    from swarmgcs.bus.memory import InMemoryNetwork
+    from swarmgcs.flight.agent import AgentRunner
+
+    ids = [v.id for v in mission.vehicles]
+    net = InMemoryNetwork(mission.bus.swarm, ids, mission.bus.stale_s)
+    runner = AgentRunner(
+        mission, mission.build_world(42), "mem:px4:4", 4, net.endpoint(4), signing=SigningConfig(KEY, WALL0)
+    )
+    runner.set_wall_time(WALL0)
+    runner.step(0.0)
+    sent = [d for _, d in runner.take_outgoing()]
+    assert sent and {_signature(d)[0] for d in sent} == {ids.index(4)}
