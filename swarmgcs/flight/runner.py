@@ -439,7 +439,7 @@ class FlightRunner:
                 raise FlightError(
                     f"no signed heartbeat within {_PROVISION_TIMEOUT_S:g} s of SETUP_SIGNING from: "
                     + ", ".join(self.names[i] for i in sorted(pending))
-                    + " (a vehicle keyed already with another key ignores it: remove that key over USB first)",
+                    + " (a vehicle keyed already with another key ignores it: remove that key first, e.g. over USB)",
                     Outcome.CONNECT_FAILED,
                 )
             if pending:

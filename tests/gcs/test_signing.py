@@ -229,6 +229,21 @@ def test_provisioning_keys_each_vehicle_then_the_links_require_signatures(missio
     assert len(setups) >= n and all(for_log(d) is None for d in setups)
 
 
+def test_provisioning_a_vehicle_keyed_with_another_key_fails_naming_it(mission):
+    other = b"\x03" * 32
+    f = SignedFlight(
+        short_mission(mission), SigningConfig(KEY, WALL0, require_signed=True, provision=True), keyed=False
+    )
+    f.sim.vehicles[0].signing.setup(other, timestamp_units(WALL0))
+    f.run(30)
+    r = f.runner
+    assert r.outcome is Outcome.CONNECT_FAILED
+    assert r.error.startswith("no signed heartbeat within 5 s of SETUP_SIGNING from: mem:px4:1 (")
+    ap = f.sim.vehicles[0]
+    assert ap.signing.key == other and ap.counters.bad_signature >= 5  # our setups, refused
+    assert not ap.armed and "preflight" not in f.phases()
+
+
 def test_require_signed_against_unkeyed_vehicles_fails_to_connect_saying_why(mission):
     m = replace(short_mission(mission), autopilot=replace(mission.autopilot, connect_timeout_s=3.0))
     f = SignedFlight(m, SigningConfig(KEY, WALL0, require_signed=True), keyed=False)
