@@ -244,6 +244,15 @@ def test_provisioning_a_vehicle_keyed_with_another_key_fails_naming_it(mission):
     assert not ap.armed and "preflight" not in f.phases()
 
 
+def test_without_require_signed_an_unkeyed_vehicle_is_flown_and_its_unsigned_traffic_counted(mission):
+    f = SignedFlight(short_mission(mission), SigningConfig(KEY, WALL0), keyed=False)
+    f.run(30, until=lambda fl: "launch" in fl.phases())
+    assert "launch" in f.phases(), f.runner.error
+    c = f.runner.links[0].signing.counters
+    assert c.unsigned > 10 and c.signed == 0 and c.dropped == 0
+    assert f.sim.vehicles[0].counters.unsigned_rejected == 0  # an unkeyed vehicle takes signed packets
+
+
 def test_require_signed_against_unkeyed_vehicles_fails_to_connect_saying_why(mission):
     m = replace(short_mission(mission), autopilot=replace(mission.autopilot, connect_timeout_s=3.0))
     f = SignedFlight(m, SigningConfig(KEY, WALL0, require_signed=True), keyed=False)
