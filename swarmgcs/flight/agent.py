@@ -43,6 +43,7 @@ from swarmgcs.flight.runner import (
 )
 from swarmgcs.flight.status import Role
 from swarmgcs.mavlink.router import LinkPlan
+from swarmgcs.mavlink.signing import SigningConfig
 from swarmgcs.mission.schema import Mission
 from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.world.world import World
@@ -83,11 +84,16 @@ class AgentRunner(FlightRunner):
         bus: BusEndpoint,
         events: EventSink | None = None,
         stall_budget_s: float = 0.0,
+        signing: SigningConfig | None = None,
     ) -> None:
+        # The signing link id is the vehicle's mission index: agents that share a radio send
+        # one stream each, not one stream with interleaved timestamps (the spec's link ids).
+        ids = [v.id for v in mission.vehicles]
+        index = ids.index(vehicle_id) if vehicle_id in ids else 0  # not in: one_vehicle_mission raises
         own = one_vehicle_mission(mission, vehicle_id)
         # Its own system id only: on a link several vehicles share it picks itself out (issue 15).
         plan = LinkPlan.one_per_vehicle([name], [own.vehicles[0].system_id])
-        super().__init__(own, world, plan, events, stall_budget_s)
+        super().__init__(own, world, plan, events, stall_budget_s, signing=signing, link_id_base=index)
         self.full = mission
         self.ids = tuple(v.id for v in mission.vehicles)
         self.k = self.ids.index(vehicle_id)

@@ -35,9 +35,10 @@ from swarmgcs.errors import IllegalTransition
 from swarmgcs.flight.outcome import FlightError, Outcome
 from swarmgcs.flight.phases import GROUND_STATION_SEQUENCE, Phase, advance
 from swarmgcs.flight.status import SwarmStatus, VehicleStatus
-from swarmgcs.mavlink.codec import Codec, MAVLinkMessage, mavlink
+from swarmgcs.mavlink.codec import MAVLinkMessage, mavlink
 from swarmgcs.mavlink.link import Request, RequestState, VehicleLink
 from swarmgcs.mavlink.router import LinkPlan, LinkRouter
+from swarmgcs.mavlink.signing import SigningConfig
 from swarmgcs.mission.schema import Mission
 from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.world.world import World
@@ -69,6 +70,13 @@ _AUTO_DISARM_S = 10.0
 _LANDED_ALT_M = 0.5
 #: Extra ticks of trajectory room beyond the mission time limit (staging, hold at the goal).
 _TRAJECTORY_MARGIN_S = 60.0
+#: SETUP_SIGNING has no answer: a vehicle shows it took the key by signing its next HEARTBEAT
+#: (1 Hz on both autopilots). Resend every second (a lost datagram), give up after 5 s.
+_PROVISION_RESEND_S = 1.0
+_PROVISION_TIMEOUT_S = 5.0
+#: A link dropping packets by its signing policy says so in the events at once, then at most this
+#: often (s) while it goes on: an attack on the radio channel must not flood the log.
+_DROP_EVENT_PERIOD_S = 1.0
 
 
 def landing_points(mission: Mission, tunnel: Any) -> Array:
@@ -104,6 +112,8 @@ class FlightRunner:
     (for the JSON-lines log).
     ``stall_budget_s``: mission seconds the caller's loop may stall without sending (at speedup
     K a wall-clock stall costs K times as much mission time); the keep-alive leaves room for it.
+    ``signing``: MAVLink 2 signing on every link (link ids ``link_id_base`` + mission index);
+    with ``signing.provision`` the connect phase sends each vehicle the key (SETUP_SIGNING).
     """
 
     def __init__(
@@ -113,6 +123,8 @@ class FlightRunner:
         names: list[str] | LinkPlan,
         events: EventSink | None = None,
         stall_budget_s: float = 0.0,
+        signing: SigningConfig | None = None,
+        link_id_base: int = 0,
     ) -> None:
         plan = names if isinstance(names, LinkPlan) else LinkPlan.one_per_vehicle(names)
         if len(plan.ports) != len(mission.vehicles):
@@ -122,17 +134,14 @@ class FlightRunner:
         self.router = LinkRouter(plan)
         names = [plan.name(v) for v in range(len(plan.ports))]
         self.names = names
-        # Vehicles that share a port share its encoder: one sequence of the ground station's on it.
-        encoders: dict[int | None, Codec] = {}
+        self.signing = signing
         self.links = [
-            VehicleLink(
-                names[v],
-                mission.origin.geo(),
-                codec=None if s is None else encoders.setdefault(p, Codec()),
-                sysid=s,
-            )
-            for v, (p, s) in enumerate(zip(plan.ports, plan.sysids, strict=True))
+            VehicleLink(name, mission.origin.geo(), signing=signing, link_id=link_id_base + i, sysid=plan.sysids[i])
+            for i, name in enumerate(names)
         ]
+        self._signing_reported = signing is None
+        self._drops_seen = [0] * len(names)
+        self._next_drop_event_s = [-math.inf] * len(names)
         self.strategies: list[AutopilotStrategy | None] = [None] * len(names)
         self._events = events or (lambda kind, t_s, **f: None)
         self.now_s = 0.0
@@ -190,14 +199,52 @@ class FlightRunner:
     def receive_routed(
         self, port: int, data: bytes, now_s: float, datagram: bool = False
     ) -> list[tuple[int | None, MAVLinkMessage]]:
-        """Bytes from ``port``: each message handed to its vehicle's link; returns them as
-        ``(vehicle index, message)``, vehicle None for a system not in the mission."""
-        routed = self.router.receive(port, data, datagram)
-        links = self.links
-        for v, msg in routed:
-            if v is not None:
-                links[v].handle([msg], now_s)
-        return routed
+        """Bytes from ``port``, decoded by the link of the vehicle they came from (its signing
+        checks them there); returns the messages as ``(vehicle index, message)``, vehicle None
+        for a system not in the mission (on a shared port: counted, not decoded twice)."""
+        router = self.router
+        whole = router.whole(port)
+        if whole is not None:
+            msgs = self._link_receive(whole, data, now_s, datagram)
+            router.note(port, msgs)
+            return [(whole, msg) for msg in msgs]
+        out: list[tuple[int | None, MAVLinkMessage]] = []
+        for v, frame in router.receive(port, data, datagram):
+            if v is None:
+                out.append((None, frame))
+                continue
+            out.extend((v, msg) for msg in self._link_receive(v, bytes(frame.get_msgbuf()), now_s, True))
+            if router.bound[v] is None and self.links[v].target is not None:
+                router.bind(v, port)
+        return out
+
+    def _link_receive(self, index: int, data: bytes, now_s: float, datagram: bool) -> list[MAVLinkMessage]:
+        """Bytes for vehicle ``index``'s link; what its signing drops is reported as an event."""
+        link = self.links[index]
+        msgs = link.receive(data, now_s, datagram)
+        if link.signing is not None and link.signing.counters.dropped != self._drops_seen[index]:
+            if now_s >= self._next_drop_event_s[index]:
+                self._drops_seen[index] = link.signing.counters.dropped
+                self._next_drop_event_s[index] = now_s + _DROP_EVENT_PERIOD_S
+                vid = self.mission.vehicles[index].id
+                self._events("signing_dropped", now_s, vehicle=vid, **link.signing.counters.as_dict())
+        return msgs
+
+    def set_wall_time(self, unix_s: float) -> None:
+        """The wall clock now (UTC s since 1970), for the signing timestamps only (mission time
+        runs apart from it at a speedup): the runtime reports it before each step."""
+        for link in self.links:
+            link.set_wall_time(unix_s)
+
+    def signing_counts(self) -> dict[str, dict[str, int]] | None:
+        """Each vehicle's (by id) incoming packets by signature; None without signing."""
+        if self.signing is None:
+            return None
+        return {
+            str(v.id): lk.signing.counters.as_dict()
+            for v, lk in zip(self.mission.vehicles, self.links, strict=True)
+            if lk.signing is not None
+        }
 
     def take_outgoing(self) -> list[tuple[int, bytes]]:
         """What to send, as ``(port, bytes)``."""
@@ -255,6 +302,9 @@ class FlightRunner:
                 self._begin_shutdown(exc)
         except UnsupportedAutopilot as exc:
             self._begin_shutdown(FlightError(str(exc), Outcome.FAILED))
+        if self.done and not self._signing_reported:
+            self._signing_reported = True
+            self._event("signing", vehicles=self.signing_counts())
 
     def _begin_shutdown(self, exc: FlightError) -> None:
         self._in_shutdown = True
@@ -376,6 +426,7 @@ class FlightRunner:
             lambda: (
                 f"no heartbeat within {ap.connect_timeout_s:g} s from: "
                 + self.router.missing([i for i, lk in enumerate(self.links) if lk.telemetry.heartbeat_s is None])
+                + self._signing_hint()
             ),
             Outcome.CONNECT_FAILED,
         )
@@ -398,6 +449,46 @@ class FlightRunner:
             self._event(
                 "autopilot", vehicle=m.vehicles[i].id, autopilot=s.name, sysid=link.target[0] if link.target else None
             )
+        if self.signing is not None and self.signing.provision:
+            yield from self._provision_signing()
+
+    def _signing_hint(self) -> str:
+        """Why a link may have heard nothing: its signing policy dropped what came."""
+        dropped = sum(lk.signing.counters.dropped for lk in self.links if lk.signing is not None)
+        if not dropped:
+            return ""
+        return (
+            f" ({dropped} packets dropped as unsigned or not signed with our key: provision the "
+            "vehicles with this key (--provision-signing) or check the key file)"
+        )
+
+    def _provision_signing(self) -> Steps:
+        """SETUP_SIGNING to every vehicle (key + our timestamp, as MAVProxy's ``signing setup``),
+        resent each second until the vehicle's HEARTBEAT comes signed with the key; then the link
+        drops what its policy rejects. Over a link you trust only: the key travels in clear."""
+        since = self.now_s
+        pending = set(range(len(self.links)))
+        next_send = self.now_s
+        while pending:
+            if self.now_s >= next_send:
+                for i in sorted(pending):
+                    self.links[i].send_setup_signing()
+                next_send = self.now_s + _PROVISION_RESEND_S
+            for i in sorted(pending):
+                hb = self.links[i].telemetry.signed_heartbeat_s
+                if hb is not None and hb >= since:
+                    pending.discard(i)
+                    self.links[i].signing.enforce()  # type: ignore[union-attr]
+                    self._event("signing_provisioned", vehicle=self.mission.vehicles[i].id)
+            if pending and self.now_s - since >= _PROVISION_TIMEOUT_S:
+                raise FlightError(
+                    f"no signed heartbeat within {_PROVISION_TIMEOUT_S:g} s of SETUP_SIGNING from: "
+                    + ", ".join(self.names[i] for i in sorted(pending))
+                    + " (a vehicle keyed already with another key ignores it: remove that key first, e.g. over USB)",
+                    Outcome.CONNECT_FAILED,
+                )
+            if pending:
+                yield
 
     def _preflight(self) -> Steps:
         """The telemetry streams requested (a refusal is a warning), then the pre-flight checks."""

@@ -2,9 +2,9 @@
 
 A mesh radio, ``mavlink-router`` or MAVProxy delivers several autopilots on one byte stream.
 :class:`LinkRouter` stands between the ground station's transports ("ports", one per ``--connect``
-URL) and its per-vehicle :class:`~swarmgcs.mavlink.link.VehicleLink`: it parses each port's bytes
-once (MAVLink 1 and 2 framing, pymavlink's parser) and hands every message to the vehicle whose
-system id is in its header. A vehicle is bound to the port its autopilot's first HEARTBEAT came
+URL) and its per-vehicle :class:`~swarmgcs.mavlink.link.VehicleLink`: it parses a shared port's
+bytes (MAVLink 1 and 2 framing, pymavlink's parser) and hands every frame to the link of the
+vehicle whose system id is in its header. A vehicle is bound to the port its autopilot's first HEARTBEAT came
 in on; its outgoing bytes go out there (before that, on every port it may be heard on, so a
 router that waits to hear a ground station first hears one). Messages from systems that are not
 in the mission (another ground station's 255, a vehicle flown by someone else) are counted and
@@ -24,7 +24,7 @@ Nothing here opens a socket or reads a clock: ports are indices, bytes go in and
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from swarmgcs.mavlink.codec import Codec, MAVLinkMessage, mavlink
@@ -102,16 +102,20 @@ class LinkPlan:
 
 
 class LinkRouter:
-    """The ports' bytes to the vehicles' messages, and the vehicles' bytes to the ports (see the
-    module docstring). ``bound[v]``: the port vehicle ``v`` was heard on, None until then.
+    """Which vehicle's link gets the bytes of a port, and which ports a vehicle's bytes go to (see
+    the module docstring). ``bound[v]``: the port vehicle ``v`` was heard on, None until then.
 
-    ``decoder()`` makes each port's parser: every received byte is decoded there, not in the
-    vehicles' links, so a check on what is received (a signature) belongs in it.
+    A port one vehicle has to itself (:meth:`whole`) is not parsed here: its bytes go to that
+    vehicle's link as they came. A shared port's bytes are parsed here for their header system
+    ids (:meth:`receive`), and each vehicle's frames then go to its link as received, to be
+    decoded there again: the link's own parser holds its signing state (issue 15 part 1: the
+    signature check, the replay window, the counters), so a shared link checks signatures exactly
+    as a link of its own does. The price is a second parse of every frame on a shared port.
     """
 
-    def __init__(self, plan: LinkPlan, decoder: Callable[[], Codec] = Codec) -> None:
+    def __init__(self, plan: LinkPlan) -> None:
         self.plan = plan
-        self._decoders = [decoder() for _ in plan.urls]
+        self._decoders = [Codec() for _ in plan.urls]
         self.bound: list[int | None] = [p if s is None else None for p, s in zip(plan.ports, plan.sysids, strict=True)]
         #: per port: the one vehicle that takes everything heard there (a port of its own), else None
         self._whole: list[int | None] = []
@@ -129,19 +133,25 @@ class LinkRouter:
 
     @property
     def bad_frames(self) -> int:
-        """Corrupt frames the ports' parsers dropped."""
+        """Corrupt frames the shared ports' parsers dropped."""
         return sum(d.bad_frames for d in self._decoders)
 
-    def receive(self, port: int, data: bytes, datagram: bool = False) -> list[tuple[int | None, MAVLinkMessage]]:
-        """Bytes from ``port`` as ``(vehicle, message)`` in arrival order; vehicle None: ignored."""
-        msgs = self._decoders[port].decode(data, datagram)
-        whole = self._whole[port]
+    def whole(self, port: int) -> int | None:
+        """The vehicle that takes every byte of ``port`` (a port of its own), None for a shared port."""
+        return self._whole[port]
+
+    def note(self, port: int, msgs: Sequence[MAVLinkMessage]) -> None:
+        """What the vehicle of a port of its own decoded (for :meth:`missing` and :meth:`port_of_sysid`)."""
         heard = self.heard[port]
-        if whole is not None:
-            for msg in msgs:
-                heard.add(msg.get_srcSystem())
-            return [(whole, msg) for msg in msgs]
-        table, bound = self._by_sysid[port], self.bound
+        for msg in msgs:
+            heard.add(msg.get_srcSystem())
+
+    def receive(self, port: int, data: bytes, datagram: bool = False) -> list[tuple[int | None, MAVLinkMessage]]:
+        """Bytes from shared ``port`` as ``(vehicle, message)`` in arrival order: the vehicle whose
+        link should decode ``message.get_msgbuf()`` (one bound here, or an unbound one's autopilot
+        HEARTBEAT: :meth:`bind` it once its link took it), None: ignored."""
+        msgs = self._decoders[port].decode(data, datagram)
+        table, bound, heard = self._by_sysid[port], self.bound, self.heard[port]
         out: list[tuple[int | None, MAVLinkMessage]] = []
         for msg in msgs:
             sysid = msg.get_srcSystem()
@@ -149,17 +159,18 @@ class LinkRouter:
             v = table.get(sysid)
             if v is None:
                 self.ignored[sysid] += 1
-            elif bound[v] == port:
-                out.append((v, msg))
-                continue
-            elif bound[v] is None and is_autopilot_heartbeat(msg):
-                bound[v] = port
+            elif bound[v] == port or (bound[v] is None and is_autopilot_heartbeat(msg)):
                 out.append((v, msg))
                 continue
             elif bound[v] is not None:
                 self.elsewhere += 1
             out.append((None, msg))
         return out
+
+    def bind(self, v: int, port: int) -> None:
+        """Vehicle ``v``'s link took its autopilot's HEARTBEAT from ``port``: its bytes go there now."""
+        if self.bound[v] is None:
+            self.bound[v] = port
 
     def ports_of(self, v: int) -> tuple[int, ...]:
         """Where vehicle ``v``'s bytes go: its port once bound, else every port it may be heard on."""

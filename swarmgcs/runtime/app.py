@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import os
 import time
 from contextlib import AsyncExitStack
 from dataclasses import dataclass
@@ -23,6 +24,7 @@ from swarmgcs.errors import UsageError
 from swarmgcs.flight.outcome import Outcome
 from swarmgcs.flight.runner import FlightRunner
 from swarmgcs.mavlink.router import LinkPlan
+from swarmgcs.mavlink.signing import SigningConfig
 from swarmgcs.mission.schema import Mission
 from swarmgcs.runtime.lockstep import GrantedClock
 from swarmgcs.runtime.session import (
@@ -56,6 +58,8 @@ class FlyOptions:
     #: ``--connect`` URLs of a ``sitl-bridge --lockstep`` started apart: grant its time over its
     #: time server (127.0.0.1, its ``--port-offset``) instead of flying in real time (issue 14)
     lockstep: bool = False
+    #: MAVLink 2 signing on every link (``--signing-key``; issue 15), None: unsigned
+    signing: SigningConfig | None = None
     #: ``--forward``: every vehicle's traffic to these URLs too (another GCS, MAVProxy's ``--out``)
     forwards: tuple[str, ...] = ()
     #: ``--forward-commands``: what the forward targets send back reaches the vehicles (by target_system)
@@ -201,6 +205,8 @@ class EmulatorProcess:
             "--port-offset",
             str(port_offset),
             *(["--lockstep"] if lockstep else []),
+            "--parent-pid",  # killed outright, fly leaves no emulator behind once its vehicles are down
+            str(os.getpid()),
             *extra,
         ]
         if seed is not None:
@@ -334,7 +340,9 @@ async def fly(mission: Mission, options: FlyOptions) -> FlyResult:
         clock, driver = await clock_and_driver(asyncio.get_running_loop(), mission, options, emulator, len(urls))
         stall_budget_s = 0.0 if isinstance(clock, GrantedClock) else STALL_BUDGET_WALL_S * options.speedup
         plan = plan or LinkPlan.one_per_vehicle(urls)
-        runner = FlightRunner(mission, world, plan, recorder.event, stall_budget_s=stall_budget_s)
+        runner = FlightRunner(
+            mission, world, plan, recorder.event, stall_budget_s=stall_budget_s, signing=options.signing
+        )
         seed = mission.seed if options.seed is None else options.seed
         recorder.event(
             "start",
@@ -391,6 +399,8 @@ def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float, sta
             p50, p99 = np.percentile(values, [50, 99])
             metrics[key] = {"p50": float(p50), "p99": float(p99), "max": float(max(values)), "count": len(values)}
     metrics.update(stats.loop_metrics())
+    if runner.signing is not None:
+        metrics["signing"] = runner.signing_counts()
     (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     view.save(folder)
     write_plots(view, world, folder)

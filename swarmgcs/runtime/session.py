@@ -280,11 +280,12 @@ class FlightSession:
         """Bytes from transport ``index``: to the runner, each message to its vehicle's tlog and to
         the forward targets, the vehicles' time to the clock; fresh messages go to the driver (it
         decides when to step)."""
+        now_unix = time.time()
+        self.runner.set_wall_time(now_unix)  # signing timestamps (a reply may be signed)
         routed = self.runner.receive_routed(index, data, self.clock.now_s(), self._datagram[index])
         if not routed:
             return
-        links, ids, record = self.runner.links, self._tlog_ids, self.recorder.record_mavlink
-        now_unix = time.time()
+        links, ids = self.runner.links, self._tlog_ids
         last = -1
         for v, msg in routed:
             if v is None:
@@ -294,7 +295,7 @@ class FlightSession:
                 if boot is not None:
                     self.clock.observe(v, boot)
                 last = v
-            record(ids[v], bytes(msg.get_msgbuf()), now_unix)
+            self._record(ids[v], bytes(msg.get_msgbuf()), now_unix)
         if self.forward_urls:
             self._forward([msg for _, msg in routed])
         if self._driver is not None:
@@ -330,9 +331,20 @@ class FlightSession:
         last: bytes | None = None
         for v, _, data in out:
             if data is not last:  # a message sent on several ports is one message of its vehicle
-                self.recorder.record_mavlink(self._tlog_ids[v], data, now_unix)
+                self._record(self._tlog_ids[v], data, now_unix)
             last = data
         return sent_at
+
+    def _record(self, vehicle_id: int, frame: bytes, now_unix: float) -> None:
+        """One packet to the tlog, as the signing spec asks of logs: no SETUP_SIGNING (the key),
+        no signature blocks (:func:`~swarmgcs.mavlink.signing.for_log`)."""
+        kept: bytes | None = frame
+        if self.runner.signing is not None:
+            from swarmgcs.mavlink.signing import for_log
+
+            kept = for_log(frame)
+        if kept is not None:
+            self.recorder.record_mavlink(vehicle_id, kept, now_unix)
 
     def pump(self) -> None:
         """Step the runner now and send what it wants sent. A failure here (a bug, an I/O error)
@@ -343,6 +355,7 @@ class FlightSession:
             return
         sent_at = None
         try:
+            runner.set_wall_time(time.time())  # signing timestamps: the wall clock, not mission time
             runner.step(self.clock.now_s())
             sent_at = self.flush()
             if self.after_step is not None:  # after the setpoints: not on their path

@@ -25,6 +25,16 @@ def _gcs_heartbeat(sysid=255):
     return c.encode(c.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0))
 
 
+def _route(router: LinkRouter, port: int, data: bytes, datagram: bool = False):
+    """``router.receive``, binding each vehicle whose HEARTBEAT it hands over, as the runner does
+    once the vehicle's link has taken it."""
+    routed = router.receive(port, data, datagram)
+    for v, msg in routed:
+        if v is not None and msg.get_type() == "HEARTBEAT":
+            router.bind(v, port)
+    return routed
+
+
 def _v1(vehicle: FakeVehicle, text: str) -> bytes:
     """A MAVLink 1 frame (a v1-only radio or an old autopilot)."""
     msg = vehicle.codec.mav.statustext_encode(mavlink.MAV_SEVERITY_INFO, text.encode())
@@ -50,7 +60,7 @@ def test_one_stream_is_split_by_header_sysid_v1_and_v2_alike_strangers_ignored()
     )
     routed = []
     for cut in range(0, len(stream), 7):  # 7-byte chunks: every frame split across reads
-        routed += router.receive(0, stream[cut : cut + 7])
+        routed += _route(router, 0, stream[cut : cut + 7])
     got = [(who, m.get_type(), m.get_srcSystem()) for who, m in routed]
     assert got == [
         (1, "HEARTBEAT", 2),
@@ -69,10 +79,10 @@ def test_one_stream_is_split_by_header_sysid_v1_and_v2_alike_strangers_ignored()
 def test_a_vehicle_is_bound_to_the_port_its_heartbeat_came_in_on_and_sent_to_there_only():
     router = LinkRouter(LinkPlan.shared(["udpin:127.0.0.1:14540", "udpin:127.0.0.1:14541"], [1, 2]))
     assert router.ports_of(0) == (0, 1) and router.ports_of(1) == (0, 1)  # unheard: its GCS heartbeat to both
-    router.receive(1, FakeVehicle(sysid=2).heartbeat(), datagram=True)
+    _route(router, 1, FakeVehicle(sysid=2).heartbeat(), datagram=True)
     assert router.ports_of(1) == (1,) and router.ports_of(0) == (0, 1)
     # the same system heard on the other port too (a second radio) is not handed over twice
-    assert router.receive(0, FakeVehicle(sysid=2).heartbeat(), datagram=True)[0][0] is None
+    assert _route(router, 0, FakeVehicle(sysid=2).heartbeat(), datagram=True)[0][0] is None
     assert router.elsewhere == 1 and router.port_of_sysid(2) == 1 and router.port_of_sysid(1) is None
 
 
@@ -109,8 +119,8 @@ def test_fewer_urls_than_vehicles_share_them_by_sysid_and_one_each_stays_as_befo
 
 def test_forwarded_commands_are_dropped_unless_allowed_then_routed_by_target_system():
     router = LinkRouter(LinkPlan.shared(["udpin:127.0.0.1:14540", "udpin:127.0.0.1:14541"], [1, 2, 3]))
-    router.receive(0, FakeVehicle(sysid=1).heartbeat(), datagram=True)
-    router.receive(1, FakeVehicle(sysid=2).heartbeat(), datagram=True)
+    _route(router, 0, FakeVehicle(sysid=1).heartbeat(), datagram=True)
+    _route(router, 1, FakeVehicle(sysid=2).heartbeat(), datagram=True)
     qgc = Codec(255, 190)  # QGroundControl's ids
     to2 = qgc.encode(qgc.mav.command_long_encode(2, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
     to_all = qgc.encode(qgc.mav.param_request_read_encode(0, 0, b"MAV_SYS_ID", -1))
@@ -186,3 +196,43 @@ def test_an_agent_on_a_shared_stream_picks_its_own_sysid_out_of_it(mission):
     sent = [m for _, data in runner.take_outgoing() for m in Codec().decode(data)]
     targets = {m.target_system for m in sent if m.get_type() == "COMMAND_LONG"}
     assert targets == {2}
+
+
+def test_a_signed_swarm_on_one_link_checks_every_vehicles_signatures_on_its_own_link(clear_mission):
+    """Signing (part 1) through a shared link: each vehicle's frames are checked by its own
+    link's signing state, so the swarm connects signed with ``require_signed``, and an unsigned
+    position claiming to be vehicle 2 is dropped and counted on vehicle 2's link."""
+    from swarmgcs.flight.runner import FlightRunner
+    from swarmgcs.mavlink.signing import SigningConfig, key_from_passphrase, timestamp_units
+
+    key, wall0 = key_from_passphrase("correct horse battery staple"), 1_800_000_000.0
+    f = InMemoryFlight(clear_mission, one_link=True)
+    for ap in f.sim.vehicles:  # keyed already, as if provisioned earlier
+        ap.signing.setup(key, timestamp_units(wall0))
+    events = f.events
+    f.runner = FlightRunner(
+        clear_mission,
+        f.world,
+        f.runner.router.plan,
+        lambda k, t, **e: events.append((k, t, e)),
+        signing=SigningConfig(key, wall0, require_signed=True),
+    )
+    step = f.step
+
+    def signed_step() -> None:
+        f.runner.set_wall_time(wall0 + f.now_s)
+        step()
+
+    f.step = signed_step
+    f.run(30, until=lambda f: f.runner.phase.value == "launch")
+    assert f.runner.phase.value == "launch" and f.now_s > 1.0, f.runner.error
+    links = f.runner.links
+    assert all(lk.signing is not None and lk.signing.counters.signed > 0 for lk in links)
+    assert [lk.signing.link_id for lk in links] == [0, 1, 2, 3, 4]
+    before = links[1].telemetry.position_ned.copy()
+    forger = FakeVehicle(sysid=2)
+    forged = forger.codec.encode(forger.codec.mav.local_position_ned_encode(0, 99.0, 99.0, -99.0, 0, 0, 0))
+    dropped = links[1].signing.counters.dropped
+    assert f.runner.receive(0, forged, f.now_s, datagram=True) == []
+    assert links[1].signing.counters.dropped == dropped + 1
+    assert (links[1].telemetry.position_ned == before).all()
