@@ -28,7 +28,7 @@ from swarmgcs.core.avoidance_command import AvoidanceCommand, avoidance_command
 from swarmgcs.core.blending import BlendingParams, blend
 from swarmgcs.core.perception import PerceptionParams
 from swarmgcs.mission.schema import Mission
-from swarmgcs.world.tunnel import Closest, Tunnel
+from swarmgcs.world.tunnel import Closest, TunnelGeometry
 from swarmgcs.world.world import World
 
 Array = NDArray[np.float64]
@@ -83,7 +83,7 @@ class AvoidancePlan:
     perception: PerceptionParams
     avoidance: AvoidanceParams
     blending: BlendingParams
-    tunnel: Tunnel
+    tunnel: TunnelGeometry
     t_tab: Array  #: (2001,) centreline parameters t
     t_look_tab: Array  #: (2001,) the look-ahead point's t for a vehicle at each t_tab (lookahead_m further on)
     obstacles_m: Array  #: (K, 3) obstacle centres, m

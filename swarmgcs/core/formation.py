@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarmgcs.mission.schema import FormationConfig
-from swarmgcs.world.tunnel import Tunnel
+from swarmgcs.world.tunnel import TunnelGeometry
 
 Array = NDArray[np.float64]
 
@@ -38,7 +38,7 @@ class ReferencePath:
     tangents: Array
 
     @classmethod
-    def through_tunnel(cls, start_m: ArrayLike, tunnel: Tunnel) -> ReferencePath:
+    def through_tunnel(cls, start_m: ArrayLike, tunnel: TunnelGeometry) -> ReferencePath:
         """Straight from ``start_m`` to the entrance ``C(0)``, then along the centreline to ``C(1)``.
 
         The spec leaves the leader's reference undefined (§2.5); this is its Choice: the centreline.

@@ -18,11 +18,19 @@ def load_mission(path: str | Path) -> Mission:
     from swarmgcs.mission.loader import load_dataclass, read_yaml
 
     mission = load_dataclass(Mission, path)
-    try:  # the obstacle layout must be placeable: fail at load time, not mid-flight
+    mesh = mission.tunnel.mesh
+    if mesh is not None:  # relative to the mission file; absolute from here on (any process)
+        import dataclasses
+
+        mesh = str((Path(path).parent / mesh).resolve())
+        mission = dataclasses.replace(mission, tunnel=dataclasses.replace(mission.tunnel, mesh=mesh))
+    try:  # the mesh must be flyable and the obstacle layout placeable: fail at load time
         mission.build_world()
     except ValueError as exc:
         from swarmgcs.errors import MissionError
+        from swarmgcs.world.mesh_tunnel import MeshTunnelError
 
+        key = "tunnel.mesh" if isinstance(exc, MeshTunnelError) else "obstacles.bands"
         _, lines = read_yaml(path)
-        raise MissionError(str(path), "obstacles.bands", str(exc), lines.get("obstacles.bands")) from None
+        raise MissionError(str(path), key, str(exc), lines.get(key)) from None
     return mission

@@ -50,6 +50,10 @@ class TunnelConfig:
     min_radius_m: float = param(15.0, gt=0.0)  # Table 1 r_min
     mesh_path_points: int = param(80, ge=2)  # Table 1 N_path
     mesh_segments: int = param(30, ge=3)  # Table 1 N_seg
+    # issue 15: the bore's wall as a mesh file (STL, OBJ, PLY; mission frame, m), relative to the
+    # mission file; its centreline and radius are fitted (swarmgcs.world.mesh_tunnel) and the
+    # analytic keys above are not used
+    mesh: str | None = None
 
     def __post_init__(self) -> None:
         if self.start_m == self.end_m:
@@ -483,20 +487,26 @@ class Mission:
     def build_world(self, seed: int | None = None) -> World:
         """The tunnel and the obstacles placed by ``seed`` (default: the mission's)."""
         from swarmgcs.world.obstacles import ObstacleBand, generate_obstacles
-        from swarmgcs.world.tunnel import Tunnel
+        from swarmgcs.world.tunnel import Tunnel, TunnelGeometry
         from swarmgcs.world.world import World
 
         t = self.tunnel
-        tunnel = Tunnel(
-            t.start_m,
-            t.end_m,
-            t.bend_m,
-            t.base_radius_m,
-            t.radius_variation,
-            t.min_radius_m,
-            t.mesh_path_points,
-            t.mesh_segments,
-        )
+        tunnel: TunnelGeometry
+        if t.mesh is not None:
+            from swarmgcs.world.mesh_tunnel import tunnel_from_mesh
+
+            tunnel = tunnel_from_mesh(t.mesh, self.limits.uav_radius_m)
+        else:
+            tunnel = Tunnel(
+                t.start_m,
+                t.end_m,
+                t.bend_m,
+                t.base_radius_m,
+                t.radius_variation,
+                t.min_radius_m,
+                t.mesh_path_points,
+                t.mesh_segments,
+            )
         o = self.obstacles
         bands = tuple(ObstacleBand(b.count, b.from_m, b.to_m) for b in o.bands)
         obstacles = generate_obstacles(

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmgcs.world.tunnel import Tunnel
+from swarmgcs.world.tunnel import TunnelGeometry
 
 Array = NDArray[np.float64]
 
@@ -52,7 +52,7 @@ class ObstacleLayoutError(ValueError):
 
 
 def generate_obstacles(
-    tunnel: Tunnel,
+    tunnel: TunnelGeometry,
     bands: tuple[ObstacleBand, ...],
     radius_m: float,
     radial_fraction_max: float,

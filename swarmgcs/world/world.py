@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarmgcs.world.obstacles import Obstacles
-from swarmgcs.world.tunnel import Closest, Tunnel
+from swarmgcs.world.tunnel import Closest, TunnelGeometry
 
 Array = NDArray[np.float64]
 
@@ -35,7 +35,7 @@ class Clearances(NamedTuple):
 class World:
     """Tunnel + obstacles + vehicle radius (§2.2, §3.1.2: r_uav = 0.5 m)."""
 
-    tunnel: Tunnel
+    tunnel: TunnelGeometry  #: the analytic tunnel or one fitted to a mesh
     obstacles: Obstacles
     uav_radius_m: float
 
