@@ -12,16 +12,17 @@ The centreline is marched from the entrance to the exit: every ``STATION_M`` the
 the plane normal to the passage, the cross-section's loop that encloses the passage is found,
 and its area centroid is the next station (the plane is re-cut normal to the chord to it from
 ``TANGENT_BASELINE_M`` back, once).
-The radius at a station is that of the largest ball about it that the wall does not enter, as
-the sections within reach show it (its own section's radius is the *inscribed* one about the
-centroid; a bump's flank in the next sections can come nearer): so the fitted wall is not
-farther than the true one from any point, to the sections' sampling (docs/decisions.md,
-"Issue 15 part 4", measures both).
+The radius at a station is its exact distance to the mesh's triangles: the largest ball about it
+that the wall does not enter (in a round section, its inscribed radius; a bump's flank ahead can
+come nearer than the section's own wall). So the fitted wall is never farther than the true one
+from a point on the centreline, and off it by no more than the stations' spacing allows
+(docs/decisions.md, "Issue 15 part 4", measures both).
 """
 
 from __future__ import annotations
 
 import functools
+import math
 import os
 from typing import TYPE_CHECKING
 
@@ -35,10 +36,11 @@ if TYPE_CHECKING:
 
 Array = NDArray[np.float64]
 
-#: Distance between stations along the passage, m. Reason: measured on the test meshes (a pipe
-#: with 1.2 m bumps 2 m long, a 10 × 6 m drift): halving it to 0.25 m changes the fitted radii by
-#: < 2 cm and doubles the extraction time; at 1 m a bump's crest falls between stations.
-STATION_M = 0.25
+#: Distance between stations along the passage, m. Reason: measured on the test meshes
+#: (tools/mesh_profile_error.py: a 12 m pipe with 2.5 m bumps, a 30 × 20 m drift): the fitted
+#: wall is nowhere farther than the true one at 0.5 m as at 0.25 m, and extraction takes half
+#: as long (0.7-1.4 s for 60 m on the shared host).
+STATION_M = 0.5
 
 
 #: The passage's direction is the chord from the station this far back to the new centroid, m.
@@ -67,7 +69,7 @@ def load_mesh(path: str) -> trimesh.Trimesh:
     except Exception as exc:  # trimesh raises many kinds for a bad file; all mean "cannot read"
         raise MeshTunnelError(f"{path}: cannot read as a mesh: {exc}") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise MeshTunnelError(f"{path}: holds no triangles")
+        raise MeshTunnelError(f"{path}: cannot read as a mesh: no triangles in it")
     return mesh
 
 
@@ -155,9 +157,7 @@ class _Loop:
         x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
         cross = x0 * y1 - x1 * y0
         self.area_m2 = abs(0.5 * float(cross.sum()))
-        a2 = float(cross.sum())
-        if abs(a2) < 1e-12:
-            raise MeshTunnelError("no through-passage: a cross-section of zero area")
+        a2 = float(cross.sum()) if abs(float(cross.sum())) > 1e-12 else 1e-12  # a sliver: area ~0
         cx = float(((x0 + x1) * cross).sum()) / (3.0 * a2)
         cy = float(((y0 + y1) * cross).sum()) / (3.0 * a2)
         self.xy = xy
@@ -225,7 +225,9 @@ def _section(geo: _Edges, origin: Array, normal: Array) -> tuple[list[_Loop], bo
             loop.append(cur)
             seen.add(cur)
         if closed and len(loop) >= 3:
-            loops.append(_Loop(pts[loop], normal))
+            section = _Loop(pts[loop], normal)
+            if section.area_m2 > 1e-9:  # a cut grazing a vertex leaves a sliver, not a wall
+                loops.append(section)
         else:
             open_chain = True
     return loops, open_chain
@@ -273,7 +275,7 @@ def extract_profile(mesh: trimesh.Trimesh, clear_radius_m: float, station_m: flo
     entry, exit_ = portals
     inward = _inward(geo, entry)
     outward = -_inward(geo, exit_)
-    stations, walls = [entry.centroid], [entry]
+    stations = [entry.centroid]
     c, tan = entry.centroid, inward
     baseline = max(1, int(round(TANGENT_BASELINE_M / station_m)))
     max_steps = int(geo.area_m2 / (2.0 * np.pi * clear_radius_m * station_m)) + 10
@@ -292,12 +294,10 @@ def extract_profile(mesh: trimesh.Trimesh, clear_radius_m: float, station_m: flo
         tan /= np.linalg.norm(tan)
         c = second.centroid
         stations.append(c)
-        walls.append(second)
     else:
         raise MeshTunnelError("no through-passage: the march from the entrance never reached the exit")
     stations.append(exit_.centroid)
-    walls.append(exit_)
-    return _profile(np.array(stations), walls, clear_radius_m)
+    return _profile(np.array(stations), mesh, clear_radius_m)
 
 
 def _inward(geo: _Edges, portal: _Loop) -> Array:
@@ -307,16 +307,18 @@ def _inward(geo: _Edges, portal: _Loop) -> Array:
     return n if float(((near - portal.centroid) @ n).sum()) >= 0.0 else -n
 
 
-def _profile(stations: Array, walls: list[_Loop], clear_radius_m: float) -> ProfileTunnel:
-    """Each station's radius: the largest ball about it free of the wall, as the sections show
-    it (the nearest of their loops within ±R along the passage, R its own section's inscribed
-    radius); then check the passage is wider than the vehicles."""
+def _profile(stations: Array, mesh: trimesh.Trimesh, clear_radius_m: float) -> ProfileTunnel:
+    """Each station's radius: its exact distance to the mesh (the largest ball about it the wall
+    does not enter); then check the passage is wider than the vehicles."""
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(stations, axis=0), axis=1))])
+    tri = np.asarray(mesh.triangles, dtype=float)
+    edge = float(np.max(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=-1)))
     radii = np.empty(len(stations))
     for i, c in enumerate(stations):
-        reach = walls[i].radius_m
-        near = [w for w, s_j in zip(walls, s, strict=True) if abs(s_j - s[i]) <= reach]
-        radii[i] = min(float(_segment_distance(c, w.points, np.roll(w.points, -1, axis=0)).min()) for w in near)
+        # The nearest triangle has a vertex within (nearest vertex + longest edge): search those.
+        dv = np.linalg.norm(tri - c, axis=-1).min(axis=1)
+        near = tri[dv <= dv.min() + edge]
+        radii[i] = math.sqrt(float(_triangle_d2(c[None, None, :], near[:, 0], near[:, 1], near[:, 2]).min()))
     worst = int(np.argmin(radii))
     if radii[worst] <= clear_radius_m:
         raise MeshTunnelError(
