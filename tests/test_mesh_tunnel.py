@@ -117,7 +117,8 @@ def _holed(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 def _plugged(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     plug = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
     plug.apply_translation([16.0, 0.0, 20.0])
-    return trimesh.util.concatenate([mesh, plug])
+    v = np.vstack([mesh.vertices, plug.vertices])
+    return trimesh.Trimesh(v, np.vstack([mesh.faces, np.asarray(plug.faces) + len(mesh.vertices)]), process=False)
 
 
 @pytest.mark.parametrize(
