@@ -2,7 +2,7 @@
 
 The tunnel mission with its ``tunnel`` section replaced by ``{mesh: NAME}``, no obstacles, and
 its five vehicles staged in their cross (scaled by the elastic factor at the entrance) just
-before the entrance, so the swarm enters through the portal.
+before the entrance, so the swarm enters through the portal, their homes in a line across it.
 """
 
 from __future__ import annotations
@@ -24,9 +24,10 @@ from .conftest import TUNNEL_YAML
 _STAGING_BACK_M = 3.0
 
 
-def write_mission(folder: Path, mesh, name: str, **extra) -> Path:
+def write_mission(folder: Path, mesh, name: str, abreast: bool = False, **extra) -> Path:
     """Save ``mesh`` as ``folder/scans/NAME`` and a mission flying it as ``folder/NAME.yaml``
     (the mesh path relative to the mission, as a user writes it); returns the mission's path.
+    ``abreast``: only the leader and the two side vehicles (ids 1-3, leader 2), a cheaper flight.
     ``extra``: sections to merge over the tunnel mission's."""
     (folder / "scans").mkdir(parents=True, exist_ok=True)
     mesh.export(folder / "scans" / name)
@@ -44,9 +45,16 @@ def write_mission(folder: Path, mesh, name: str, **extra) -> Path:
         fwd, left, up = (sigma * f["spacing_m"] * c for c in v["slot"])
         staging = lead + fwd * tan + left * np.array([-math.sin(heading), math.cos(heading), 0.0]) + [0, 0, up]
         v["staging_m"] = [float(c) for c in staging]
-        # distinct homes: the up and down vehicles take off 3 and 6 m behind the others
-        home = staging - (3.0 * (up > 0) + 6.0 * (up < 0)) * tan
+        # distinct homes in a line across the axis (right, down, leader, up, left), so the
+        # landing points (the homes' pattern carried past the exit) lie outside the tunnel too
+        across = left if left else (up / 2.0)
+        home = lead + across * np.array([-math.sin(heading), math.cos(heading), 0.0])
         v["home_m"] = [float(home[0]), float(home[1]), 0.0]
+    if abreast:
+        three = [v for v in data["vehicles"] if v["slot"][2] == 0.0]
+        leader = [v["id"] for v in three].index(f["leader_id"])
+        data["vehicles"] = [dict(v, id=i + 1) for i, v in enumerate(three)]
+        data["formation"] = dict(f, leader_id=leader + 1)
     for key, value in extra.items():
         data[key] = dict(data.get(key) or {}, **value)
     path = folder / f"{Path(name).stem}.yaml"

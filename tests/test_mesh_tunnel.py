@@ -7,6 +7,7 @@ import pytest
 import trimesh
 
 from swarmgcs.errors import MissionError
+from swarmgcs.sim.metrics import flight_metrics
 from swarmgcs.sim.simulator import simulate
 from swarmgcs.world.mesh_shapes import bent_pipe, drift
 from swarmgcs.world.mesh_tunnel import MeshTunnelError, extract_profile, surface_distance
@@ -84,6 +85,30 @@ def test_an_obj_mesh_loads_the_same_profile_as_its_stl(tmp_path):
     np.testing.assert_allclose(obj.centreline(t), stl.centreline(t), atol=1e-6)
     np.testing.assert_allclose(obj.radius(t), stl.radius(t), atol=1e-6)
     np.testing.assert_allclose(stl.centreline(t)[:, 0], 10.0 + 12.0 * t, atol=1e-6)  # the straight pipe's axis
+
+
+@pytest.mark.slow
+def test_a_mesh_tunnel_flies_over_mavlink_against_the_emulator(tmp_path):
+    """The ground station's runner and the emulator in memory (tests/gcs/harness.py): take-off,
+    staging, the traverse of a 20 m bumped pipe, the finish and landing. The emulator builds its
+    world from the same mission and crashes a vehicle that touches the mesh's wall."""
+    from swarmgcs.flight.outcome import Outcome
+
+    from .gcs.harness import InMemoryFlight
+
+    pipe = bent_pipe(
+        start_m=(10.0, 0.0, 14.0), length_m=20.0, bend_m=2.0, bumps=((10.0, 0.5, 2.5),), ring_step_m=0.5, ring_points=32
+    )
+    mission = load(write_mission(tmp_path, pipe, "short.stl", abreast=True))
+    f = InMemoryFlight(mission, personality="px4")
+    assert f.sim.world.tunnel.length_m == pytest.approx(f.world.tunnel.length_m)  # one world, both sides
+    f.run(400)
+    assert f.runner.outcome is Outcome.COMPLETED, f.runner.error
+    assert f.runner.reached_goal
+    assert f.phases() == ["connect", "preflight", "configure", "launch", "staging", "formation", "finish"]
+    assert not any(ap.crashed for ap in f.sim.vehicles) and all(ap.landed for ap in f.sim.vehicles)
+    m = flight_metrics(f.runner.trajectory, f.world, True, f.runner.formation_time_s, 0.0)
+    assert m["collisions"]["total"] == 0 and m["min_wall_clearance_m"] > 1.0
 
 
 # --- refusals -------------------------------------------------------------------------------------
