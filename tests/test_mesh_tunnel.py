@@ -190,3 +190,28 @@ def test_an_unreadable_or_missing_mesh_is_refused_in_one_line(content, message, 
 def test_extract_refuses_a_closed_surface_directly():
     with pytest.raises(MeshTunnelError, match="both ends capped"):
         extract_profile(trimesh.creation.icosphere(), 0.5)
+
+
+# --- the profile's queries --------------------------------------------------------------------------
+def test_the_profiles_closest_point_matches_a_hand_worked_straight_tube():
+    from swarmgcs.world.profile import ProfileTunnel
+
+    prof = ProfileTunnel(np.array([[0.0, 0.0, 5.0], [4.0, 0.0, 5.0], [10.0, 0.0, 5.0]]), np.array([2.0, 3.0, 3.0]))
+    c = prof.closest([[2.0, 1.0, 5.0], [-1.0, 0.0, 5.0], [12.0, 0.0, 6.0]])
+    np.testing.assert_allclose(c.t, [0.2, 0.0, 1.0])
+    np.testing.assert_allclose(c.d_tunnel, [1.0, 1.0, np.hypot(2.0, 1.0)])
+    np.testing.assert_allclose(c.radius, [2.5, 2.0, 3.0])  # linear between stations
+    np.testing.assert_allclose(c.d_wall, [1.5, 1.0, 3.0 - np.hypot(2.0, 1.0)])
+    assert c.in_section.tolist() == [True, False, False]
+    assert prof.length_m == 10.0 and prof.heading(0.5) == 0.0
+
+
+def test_a_warm_start_finds_what_the_full_search_finds(profiles):
+    prof = profiles["pipe"]
+    rng = np.random.default_rng(5)
+    t = rng.uniform(0.0, 1.0, 400)
+    p = prof.centreline(t) + rng.normal(0.0, 4.0, (400, 3))
+    full = prof.closest(p)
+    for k in range(0, 400, 5):  # five vehicles at a time, guesses 0.24 m off (one tick at 12 m/s)
+        warm = prof.closest(p[k : k + 5], full.t[k : k + 5] + 0.24 / prof.length_m)
+        np.testing.assert_array_equal(warm.t, full.t[k : k + 5])
