@@ -27,8 +27,8 @@ obstacles:
     - {count: 1, from_m: 15.0, to_m: 25.0}   #   (the tunnel's is 15-20 m): entrance region
     - {count: 2, from_m: 40.0, to_m: 55.0}   #   the bumped middle
     - {count: 1, from_m: 65.0, to_m: 72.0}   #   exit approach
-  radial_fraction_max: 0.6    # Reason: centres within 0.6 R of the centreline (9-12 m), the band
-                              #   the cross formation (8 m arms) sweeps: every obstacle is a hazard.
+  radial_fraction_max: 0.6    # Reason: as the tunnel mission's: centres within 0.6 R of the centreline
+                              #   (here 5.4-7.2 m), the band the cross (4.8 m arms here) sweeps.
   min_spacing_m: 4.0          # Reason: centre-to-centre; leaves >= 2 m between surfaces, so a
                               #   1 m vehicle always has a gap (the article: "slalom" layouts).
   density_sigma_m: 5.0        # Source: §3.1.2, sigma
