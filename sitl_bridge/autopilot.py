@@ -243,7 +243,11 @@ class Autopilot:
     def emit(self, link: int, msg: Message) -> None:
         if not self.powered or not self.links[link].connected:
             return
-        self._out.append((link, msg.pack(self.links[link].codec)))
+        codec = self.links[link].codec
+        self._out.append((link, msg.pack(codec)))
+        # One sequence number per link, counting up, as both autopilots send (MAVLink's packet
+        # loss detection; pymavlink's ``pack`` alone leaves it at 0).
+        codec.seq = (codec.seq + 1) % 256
 
     def emit_all(self, msg: Message) -> None:
         for i in range(len(self.links)):

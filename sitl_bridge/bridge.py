@@ -26,27 +26,11 @@ from typing import Any
 
 from .clock import LockstepClock
 from .config import BridgeConfig
-from .faults import FaultyPipe
+from .faults import UP, LinkFaults
 from .lockstep import LockstepServer, Mode, ProtocolError, encode
 from .personalities import PERSONALITIES
 from .sim import SwarmSim
-from .transport import MAX_DATAGRAM_BYTES, TcpEndpoint, UdpEndpoint
-
-UP, DOWN = 0, 1
-
-
-def _chunks(data: list[bytes], limit: int = MAX_DATAGRAM_BYTES) -> list[bytes]:
-    """Join whole MAVLink packets into datagrams of at most ``limit`` bytes."""
-    out: list[bytes] = []
-    cur = bytearray()
-    for pkt in data:
-        if cur and len(cur) + len(pkt) > limit:
-            out.append(bytes(cur))
-            cur = bytearray()
-        cur += pkt
-    if cur:
-        out.append(bytes(cur))
-    return out
+from .transport import TcpEndpoint, UdpEndpoint
 
 
 class Bridge:
@@ -58,14 +42,7 @@ class Bridge:
         self._udp = PERSONALITIES[cfg.personality].transport == "udp"
         self.clock = LockstepClock(cfg.dynamics.step_s, cfg.speedup)
         self.endpoints: dict[tuple[int, int], UdpEndpoint | TcpEndpoint] = {}
-        self._pipes: dict[tuple[int, int, int], FaultyPipe] = {}
-        for i in range(cfg.count):
-            for link in (0, 1):
-                for d, name in ((UP, "up"), (DOWN, "down")):
-                    fault = cfg.faults.link_fault(i + 1, link, name)
-                    if not fault.is_clean:
-                        seed = cfg.faults.seed * 100003 + i * 4 + link * 2 + d
-                        self._pipes[(i, link, d)] = FaultyPipe(fault, seed)
+        self._pipes = LinkFaults(cfg.faults, cfg.count)
         self._task: asyncio.Task | None = None
         #: Steps that raised (should stay 0; the stepping goes on regardless).
         self.errors = 0
@@ -116,9 +93,7 @@ class Bridge:
         if self.lockstep is not None:
             self.lockstep.bytes_in(index, link, len(data))
             self._wake.set()
-        pipe = self._pipes.get((index, link, UP))
-        chunks = [data] if pipe is None else pipe.push(data, self.sim.now_s)
-        for chunk in chunks:
+        for chunk in self._pipes.up(index, link, data, self.sim.now_s):
             self._deliver(index, link, chunk)
 
     def _deliver(self, index: int, link: int, data: bytes) -> None:
@@ -145,31 +120,19 @@ class Bridge:
     def _send(self, out: list[tuple[int, int, bytes]]) -> None:
         if not out:
             return
-        grouped: dict[tuple[int, int], list[bytes]] = {}
-        for index, link, data in out:
-            grouped.setdefault((index, link), []).append(data)
-        now = self.sim.now_s
-        for (index, link), packets in grouped.items():
-            ep = self.endpoints.get((index, link))
-            if ep is None:
-                continue
-            pipe = self._pipes.get((index, link, DOWN))
-            for dgram in _chunks(packets):
-                for passed in [dgram] if pipe is None else pipe.push(dgram, now):
-                    self._emit(index, link, ep, passed)
+        # Only links with a socket: bytes for a link nobody opened are not offered to the faults.
+        out = [o for o in out if (o[0], o[1]) in self.endpoints]
+        for index, link, dgram in self._pipes.down(out, self.sim.now_s):
+            self._emit(index, link, self.endpoints[(index, link)], dgram)
 
     def _drain_delayed(self) -> None:
-        now = self.sim.now_s
-        for (index, link, d), pipe in self._pipes.items():
-            if not pipe.pending:
-                continue
-            for data in pipe.due(now):
-                if d == UP:
-                    self._deliver(index, link, data)
-                else:
-                    ep = self.endpoints.get((index, link))
-                    if ep is not None:
-                        self._emit(index, link, ep, data)
+        for index, link, d, data in self._pipes.due(self.sim.now_s):
+            if d == UP:
+                self._deliver(index, link, data)
+            else:
+                ep = self.endpoints.get((index, link))
+                if ep is not None:
+                    self._emit(index, link, ep, data)
 
     # -- lifecycle ------------------------------------------------------------------------
     async def start(self) -> None:

@@ -12,11 +12,12 @@ import asyncio
 from collections.abc import Callable
 from typing import Any
 
+from . import faults
+
 LOOPBACK = "127.0.0.1"
 
-#: Largest datagram the PX4 endpoints send (bytes). Reason: PX4 fills UDP packets up to its
-#: buffer; under the 1500-byte Ethernet MTU avoids fragmentation on any interface.
-MAX_DATAGRAM_BYTES = 1400
+#: Largest datagram the PX4 endpoints send (bytes; its reason is in :mod:`sitl_bridge.faults`).
+MAX_DATAGRAM_BYTES = faults.MAX_DATAGRAM_BYTES
 
 Receive = Callable[[int, int, bytes], None]  # (vehicle index, link, data)
 Connected = Callable[[int, int], None]

@@ -1,12 +1,16 @@
 """Wire the ground station's FlightRunner to the emulator's sans-IO swarm, in memory.
 
 No sockets, no event loop: both sides take bytes and time and give bytes back, so a whole
-mission flies deterministically in a test, on simulated time.
+mission flies deterministically in a test, on simulated time. Link faults (the mission's
+``emulator.faults`` and ``faults=``) act here as in the emulator's bridge, through the same
+:class:`~sitl_bridge.faults.LinkFaults`: seeded loss per link and direction, latency and outages
+in simulated time, on the same datagrams (one per vehicle and step).
 """
 
 from __future__ import annotations
 
 from sitl_bridge.config import BridgeConfig, FaultConfig, TimingConfig
+from sitl_bridge.faults import DOWN, UP, LinkFaults
 from sitl_bridge.mission_config import config_from_mission
 from sitl_bridge.sim import SwarmSim
 from swarmgcs.flight.runner import FlightRunner
@@ -32,6 +36,9 @@ class InMemoryFlight:
         base = BridgeConfig(timing=timing, faults=faults or FaultConfig(), params=bridge_params)
         cfg = config_from_mission(mission, base, seed=seed, personality=personality)
         self.sim = SwarmSim(cfg)
+        self.faults = LinkFaults(cfg.faults, cfg.count, links=(0,))
+        #: The ground station runs: False once it is "killed" (no more steps, no more bytes).
+        self.gcs_alive = True
         for ap in self.sim.vehicles:
             if not ap.booted:
                 ap.client_connected(0, self.sim.now_s)
@@ -50,8 +57,11 @@ class InMemoryFlight:
         return self.sim.now_s
 
     def _deliver(self, out) -> None:
-        for i, link, data in out:
-            if link == 0 and self.downlink_alive[i]:
+        out = [o for o in out if o[1] == 0]
+        if self.faults:
+            out = self.faults.down(out, self.sim.now_s)
+        for i, _link, data in out:
+            if self.downlink_alive[i] and self.gcs_alive:
                 if self.latency_s > 0:
                     self._down.append((self.sim.now_s + self.latency_s, i, data))
                 else:
@@ -63,23 +73,41 @@ class InMemoryFlight:
         queue[:] = [q for q in queue if q[0] > now]
         return ready
 
+    def _uplink(self, i: int, data: bytes) -> None:
+        for passed in self.faults.up(i, 0, data, self.sim.now_s) if self.faults else [data]:
+            self._deliver(self.sim.receive(i, passed, 0))
+
     def step(self) -> None:
+        if self.faults:
+            for i, _link, d, data in self.faults.due(self.sim.now_s):
+                if d == UP:
+                    self._deliver(self.sim.receive(i, data, 0))
+                elif d == DOWN and self.downlink_alive[i] and self.gcs_alive:
+                    self.runner.receive(i, data, self.sim.now_s, datagram=True)
         self._deliver(self.sim.step())
         for i, data in self._due(self._down):
-            self.runner.receive(i, data, self.sim.now_s, datagram=True)
+            if self.gcs_alive:
+                self.runner.receive(i, data, self.sim.now_s, datagram=True)
         for i, data in self._due(self._up):
-            self._deliver(self.sim.receive(i, data, 0))
+            self._uplink(i, data)
+        if not self.gcs_alive:  # killed: the emulator runs on, nothing steps the ground station
+            return
         self.runner.step(self.sim.now_s)
         for i, data in self.runner.take_outgoing():
             if self.uplink_alive[i]:
                 if self.latency_s > 0:
                     self._up.append((self.sim.now_s + self.latency_s, i, data))
                 else:
-                    self._deliver(self.sim.receive(i, data, 0))
+                    self._uplink(i, data)
+
+    def kill(self) -> None:
+        """The ground station's process killed (SIGKILL): it is never stepped again, and the
+        bytes it had queued but not sent are gone (``_up``: what was in flight still lands)."""
+        self.gcs_alive = False
 
     def run(self, max_s: float, until=None) -> None:
         end = self.sim.now_s + max_s
-        while self.sim.now_s < end and not self.runner.done:
+        while self.sim.now_s < end and (not self.runner.done or not self.gcs_alive):
             self.step()
             if until is not None and until(self):
                 return
