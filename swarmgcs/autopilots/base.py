@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar, Literal
@@ -23,6 +24,31 @@ _HEALTH_BITS = (
     | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
     | mavlink.MAV_SYS_STATUS_SENSOR_GPS
 )
+
+
+#: What risk of a setpoint timeout a lossy link may carry, per run of sends (issue 15 part 5):
+#: at 30 % loss each way that is 10 losses in a row survived, 11.5 sends per second per vehicle
+#: with the 1 s timeout. Reason: over a 150 s flight of 5 vehicles (~9,000 sends) a timeout
+#: then happens in about 1 flight of 20; one that does is survived (the vehicle holds or
+#: brakes, then takes the stream back), at a cost in formation error.
+LOSS_RISK = 1e-5
+
+
+def survivable_losses(loss: float) -> int:
+    """How many datagrams in a row may be lost so that losing more happens with probability
+    under :data:`LOSS_RISK` (at least 1: one lost datagram never trips a timeout)."""
+    if loss <= 0.0:
+        return 1
+    if loss >= 0.9:  # a link this bad cannot be outrun by sending more (cap: 0.9 → 110 in a row)
+        loss = 0.9
+    return max(1, math.ceil(math.log(LOSS_RISK) / math.log(loss)))
+
+
+def recovers_from_setpoint_loss(strategy: AutopilotStrategy, custom_mode: int) -> bool:
+    """Whether ``custom_mode`` is the strategy's own loss-of-setpoint failsafe, which the vehicle
+    leaves by itself once setpoints arrive again (:meth:`AutopilotStrategy.loss_mode`)."""
+    mode = strategy.loss_mode
+    return mode is not None and strategy.in_mode(custom_mode, mode)
 
 
 class UnsupportedAutopilot(SwarmgcsError):
@@ -76,7 +102,20 @@ class AutopilotStrategy(ABC):
     def keepalive_s(self) -> float:
         """Longest gap between setpoints: 2.5 sends per loss timeout, so one lost datagram never
         trips it; for PX4 also under 0.5 s (offboard needs more than 2 Hz)."""
-        return self.cfg.setpoint_timeout_s / 2.5
+        return self.keepalive_for(0.0)
+
+    def keepalive_for(self, loss: float) -> float:
+        """Longest gap between setpoints on a link losing the fraction ``loss`` of its datagrams:
+        enough sends per loss timeout that the vehicle misses every one of them with probability
+        under :data:`LOSS_RISK` each time (``survivable_losses`` in a row, plus 1.5 sends of
+        margin: 2.5 sends per timeout on a clean link, as before issue 15)."""
+        return self.cfg.setpoint_timeout_s / (survivable_losses(loss) + 1.5)
+
+    #: The mode the vehicle reports in its loss-of-setpoint failsafe, which it leaves for
+    #: offboard/guided by itself when setpoints arrive again; None: it never changes mode.
+    @property
+    def loss_mode(self) -> Mode | None:
+        return None
 
     #: Where the vehicle keeps its maximum tilt (the command cap, issue 11); None: not read.
     tilt_param: ClassVar[TiltParam | None] = None

@@ -32,10 +32,15 @@ class PX4Strategy(AutopilotStrategy):
     stream_before_offboard = True
     safe_stop = "hold"
 
-    @property
-    def keepalive_s(self) -> float:
+    def keepalive_for(self, loss: float) -> float:
         # Offboard needs a stream of more than 2 Hz: 0.4 s keeps a 20 % margin under 0.5 s.
-        return min(0.4, super().keepalive_s)
+        return min(0.4, super().keepalive_for(loss))
+
+    @property
+    def loss_mode(self) -> Mode | None:
+        # COM_OBL_RC_ACT (set below) is what PX4 does when setpoints stop; its failsafe framework
+        # goes back to OFFBOARD, the intended mode, when they resume (recorded on 1.16 SITL).
+        return self.cfg.on_setpoint_loss
 
     tilt_param = TiltParam("MPC_TILTMAX_AIR", 1.0)  # degrees
 

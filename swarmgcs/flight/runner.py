@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmgcs.autopilots import AutopilotStrategy, strategy_for
-from swarmgcs.autopilots.base import CommandSpec, UnsupportedAutopilot
+from swarmgcs.autopilots.base import CommandSpec, UnsupportedAutopilot, recovers_from_setpoint_loss
 from swarmgcs.core.aetipc import AetipcParams
 from swarmgcs.core.avoidance_loop import AvoidanceState
 from swarmgcs.core.dynamics import predict_held
@@ -53,8 +53,17 @@ STAGING_SPEED_MPS = 0.5
 _TAKEOFF_MARGIN_M = 1.0
 #: PX4 accepts OFFBOARD only once setpoints stream at more than 2 Hz; stream this long first.
 _PRE_OFFBOARD_STREAM_S = 1.0
-#: A vehicle whose telemetry has been stale this many times `telemetry_stale_s` is lost.
-_LOST_FACTOR = 2.0
+#: A vehicle with no telemetry for this long is lost and the mission ends (issue 15 part 5: a
+#: 3 s outage is survived). Reason: ArduPilot's own GCS failsafe, FS_GCS_TIMEOUT, defaults to
+#: 5 s; meanwhile a stale vehicle is sent nothing, so its own setpoint failsafe holds it.
+_LOST_S = 5.0
+#: A vehicle seen in its own loss-of-setpoint failsafe (PX4 hold after COM_OF_LOSS_T) may take
+#: this long to show offboard again before the mission ends: it returns by itself when setpoints
+#: arrive, and its 1 Hz heartbeat shows it within 1 s, 3 s with two of them lost.
+_FAILSAFE_RECOVERY_S = 3.0
+#: A PX4 OFFBOARD switch refused TEMPORARILY_REJECTED (the stream looked too sparse: a lossy
+#: link) is asked again this many times (MAVLink: "retrying later should work").
+_OFFBOARD_RETRIES = 5
 #: After the shutdown's LAND is acknowledged, wait this long for a heartbeat (1 Hz) to show it.
 _CONFIRM_S = 2.5
 #: Telemetry older than this is not extrapolated further (it is stale, and flagged).
@@ -141,6 +150,8 @@ class FlightRunner:
         self.triggers = np.zeros(len(names), dtype=np.int64)
         self._error_m: Array | None = None
         self._stale = np.zeros(len(names), dtype=bool)
+        #: When each vehicle was first seen in its own loss-of-setpoint failsafe (nan: it is not).
+        self._failsafe_since = np.full(len(names), math.nan)
         self.trajectory: Trajectory | None = None
         #: The avoidance step's memory as of the last formation tick (the bus publishes its
         #: ``r_nb``, ``t_nb``); None before the formation phase or with avoidance off.
@@ -275,6 +286,10 @@ class FlightRunner:
         return t.armed
 
     def _send_setpoint(self, i: int, accel_m: Array) -> None:
+        if self._stale[i]:
+            # Flying blind: nothing is sent, so the vehicle's own setpoint failsafe (PX4 hold,
+            # ArduPilot brake) takes it after the timeout; the stream resumes with its telemetry.
+            return
         self._held[i] = accel_m
         self._last_sent_s[i] = self.now_s
         self._sent_times[i, :-1] = self._sent_times[i, 1:]
@@ -288,9 +303,12 @@ class FlightRunner:
         """The swarm's keep-alive: every strategy's, and short enough that a loop stall of
         ``stall_budget_s`` still lands inside the setpoint timeout (never under 0.1 s)."""
         timeout = self.mission.autopilot.setpoint_timeout_s
-        strategies = [s for s in self.strategies if s is not None]
-        keep = min(s.keepalive_s for s in strategies) if strategies else timeout / 2.5
-        return max(0.1, min(keep, timeout - self.stall_budget_s))
+        # A lossy link (issue 15 part 5) sends more often: each link's downlink loss stands for
+        # its uplink's too (the ground station cannot see what it loses on the way up).
+        keeps = [s.keepalive_for(lk.downlink_loss) for s, lk in zip(self.strategies, self.links, strict=True) if s]
+        keep = min(keeps) if keeps else timeout / 2.5
+        # never more often than every other control tick (0.1 s on a clean link, as before)
+        return max(min(0.1, keep), 2.0 * self.mission.dt_s, min(keep, timeout - self.stall_budget_s))
 
     def _keepalive(self) -> None:
         """Outside the control loop (before OFFBOARD, between phases) keep the held setpoint alive."""
@@ -465,7 +483,7 @@ class FlightRunner:
                 self._streaming |= streams
                 start = self.now_s
                 yield from self._wait(lambda: self.now_s - start >= _PRE_OFFBOARD_STREAM_S, math.inf, lambda: "")
-            yield from self._await(self._command(i, self._strategy(i).set_mode("offboard")) for i in range(n))
+            yield from self._enter_offboard()
             yield from self._wait(
                 lambda: all(
                     self._strategy(i).in_mode(lk.telemetry.custom_mode, "offboard") for i, lk in enumerate(self.links)
@@ -494,8 +512,8 @@ class FlightRunner:
             self._event("armed")
         elif step == "takeoff":
             targets = [v.staging_m[2] - v.home_m[2] for v in m.vehicles]
-            yield from self._await(
-                self._command(i, self._strategy(i).takeoff(targets[i], self._home_amsl_m(i))) for i in range(n)
+            yield from self._await_takeoff(
+                [self._command(i, self._strategy(i).takeoff(targets[i], self._home_amsl_m(i))) for i in range(n)]
             )
 
             def low() -> list[int]:
@@ -512,6 +530,36 @@ class FlightRunner:
                 lambda: "take-off not complete: " + ", ".join(self.names[i] for i in low()),
             )
             self._event("airborne")
+
+    def _enter_offboard(self) -> Steps:
+        """Every vehicle commanded into offboard/guided; a TEMPORARILY_REJECTED refusal (PX4 saw
+        the setpoint stream too sparse, a lossy link) is asked again, up to
+        :data:`_OFFBOARD_RETRIES` times, after the stream's next send."""
+        n = len(self.links)
+        reqs = {i: self._command(i, self._strategy(i).set_mode("offboard")) for i in range(n)}
+        tries = 0
+        while True:
+            while not all(r.done for r in reqs.values()):
+                yield
+            again = [i for i, r in reqs.items() if r.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED]
+            if not again or tries >= _OFFBOARD_RETRIES:
+                break
+            tries += 1
+            wait_until = self.now_s + self._keepalive_s()
+            while self.now_s < wait_until:
+                yield
+            reqs.update({i: self._command(i, self._strategy(i).set_mode("offboard")) for i in again})
+        yield from self._await(reqs.values())
+
+    def _await_takeoff(self, requests: list[Request]) -> Steps:
+        """:meth:`_await` for NAV_TAKEOFF, where a refusal of a retry is not a failure: the first
+        attempt's ACK may have been lost with the vehicle already climbing, and ArduPilot refuses
+        a take-off in the air (MAV_RESULT_FAILED). The climb that is awaited next is the check."""
+        while not all(r.done for r in requests):
+            yield
+        failed = [r for r in requests if r.state == RequestState.FAILED and (r.attempts <= 1 or r.refusal is None)]
+        if failed:
+            raise FlightError("; ".join(r.error or r.label for r in failed))
 
     def _states(self) -> tuple[Array, Array]:
         """Every vehicle's mission-frame position and velocity now, and the staleness check.
@@ -552,7 +600,7 @@ class FlightRunner:
             elif stale <= limit and self._stale[i]:
                 self._stale[i] = False
                 self._event("telemetry_resumed", vehicle=self.mission.vehicles[i].id)
-            if stale > _LOST_FACTOR * limit:
+            if stale > _LOST_S:
                 raise FlightError(f"{self.names[i]}: telemetry lost ({stale:.2f} s without LOCAL_POSITION_NED)")
         return p, v
 
@@ -593,7 +641,12 @@ class FlightRunner:
         for i, link in enumerate(self.links):
             s = self._strategy(i)
             t = link.telemetry
+            if s.in_mode(t.custom_mode, "offboard") and not math.isnan(self._failsafe_since[i]):
+                self._failsafe_since[i] = math.nan
+                self._event("failsafe_recovered", vehicle=self.mission.vehicles[i].id)
             if not s.in_mode(t.custom_mode, "offboard"):
+                if self._recovering(i):
+                    continue
                 self._event("failsafe", vehicle=self.mission.vehicles[i].id, mode=s.mode_name(t.custom_mode))
                 reason = link.recent_text(self.now_s)
                 raise FlightError(
@@ -605,6 +658,17 @@ class FlightRunner:
                     f"{self.names[i]}: disarmed in flight"
                     + (f" ({link.recent_text(self.now_s)})" if link.recent_text(self.now_s) else "")
                 )
+
+    def _recovering(self, i: int) -> bool:
+        """Vehicle i is in its own loss-of-setpoint failsafe (a lossy link or an outage), since
+        less than :data:`_FAILSAFE_RECOVERY_S`: it takes the stream back by itself."""
+        s, t = self._strategy(i), self.links[i].telemetry
+        if not t.armed or not recovers_from_setpoint_loss(s, t.custom_mode):
+            return False
+        if math.isnan(self._failsafe_since[i]):
+            self._failsafe_since[i] = self.now_s
+            self._event("failsafe_recovering", vehicle=self.mission.vehicles[i].id, mode=s.mode_name(t.custom_mode))
+        return self.now_s - self._failsafe_since[i] < _FAILSAFE_RECOVERY_S
 
     def _control_ticks(self) -> Generator[tuple[float, Array, Array] | None, None, None]:
         """Yield ``(t, p, v)`` once per control tick (``None`` while waiting): the tick's time and
@@ -689,7 +753,6 @@ class FlightRunner:
         ``timeout_s`` (the whole budget of the step this replaced, so never less)."""
         m = self.mission
         params = AetipcParams.from_mission(m)
-        keep = self._keepalive_s()
         start = self.now_s
         state: FlyToState | None = None
         obs_params = observer_params(m)
@@ -715,7 +778,7 @@ class FlightRunner:
             if t - start > limit_s:
                 raise FlightError(f"{what} not reached in {limit_s:g} s")
             state, out = fly_to_step(
-                state, p, v, t, t - start, params, m.transmission, keep, obs_params, self._observed
+                state, p, v, t, t - start, params, m.transmission, self._keepalive_s(), obs_params, self._observed
             )
             self._observer = state.observer
             for i in np.flatnonzero(out.sent):
@@ -754,7 +817,6 @@ class FlightRunner:
         )
         if self._observer is not None and state.observer is not None and len(self._observer.d_hat) == n:
             state = state._replace(observer=self._observer)  # what staging has learnt of each vehicle
-        keep = self._keepalive_s()
         tr = self._begin_record(m, tuple(v.id for v in m.vehicles), plan.leader)
         self.avoidance = state.avoidance
         for now in self._formation_ticks(self.now_s):
@@ -763,9 +825,9 @@ class FlightRunner:
                 continue
             t, tm, p, v = now
             # The swarm step's transmission clock is mission time; keep-alive from the strategies.
-            state, tick = swarm_step(state, plan, p, v, t, keep, self._observed)
+            state, tick = swarm_step(state, plan, p, v, t, self._keepalive_s(), self._observed)
             self._observer, self.avoidance = state.observer, state.avoidance
-            for i in np.flatnonzero(tick.sent):
+            for i in np.flatnonzero(tick.sent & ~self._stale):
                 self._send_setpoint(int(i), tick.held_mps2[i])
                 self._event(
                     "setpoint",

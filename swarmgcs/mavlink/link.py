@@ -30,9 +30,16 @@ ParamEncoding = Literal["bytewise", "cast"]
 #: SET_POSITION_TARGET_LOCAL_NED type_mask for acceleration only: ignore position (1|2|4),
 #: velocity (8|16|32), yaw (1024) and yaw rate (2048) = 0x0C3F = 3135 (MAVLink common.xml).
 ACCEL_ONLY_TYPE_MASK = 0x0C3F
-#: MAVSDK's command defaults: 0.5 s per attempt, 3 retries (MavlinkCommandSender).
+#: 0.5 s per attempt: MAVSDK's command default (MavlinkCommandSender). 15 retries, not MAVSDK's 3
+#: (issue 15 part 5): on a radio losing 30 % each way an attempt's round trip gets through with
+#: p = 0.7² = 0.49, so 4 attempts fail 1 time in 15 (a flight makes ~75 requests: it would not
+#: get off the ground); 16 attempts fail 1 time in 48,000 (0.51¹⁶). A vehicle that is not there
+#: at all is reported after 8 s instead of 2 s.
 COMMAND_TIMEOUT_S = 0.5
-COMMAND_RETRIES = 3
+COMMAND_RETRIES = 15
+#: Parameter reads and writes: the same budget (PARAM_VALUE answers as fast as an ACK).
+PARAM_TIMEOUT_S = COMMAND_TIMEOUT_S
+PARAM_RETRIES = COMMAND_RETRIES
 #: A COMMAND_ACK of IN_PROGRESS (e.g. a long calibration) extends the wait by this much each time.
 IN_PROGRESS_EXTENSION_S = 3.0
 #: TIMESYNC every second; the offset comes from the smallest round trip of the last 10.
@@ -45,6 +52,9 @@ REASON_WINDOW_S = 2.0
 #: Autopilots often send the reason for a refusal just *after* the COMMAND_ACK (PX4 queues its
 #: STATUSTEXT separately): a refusal waits this long for it before it is reported.
 REASON_GRACE_S = 0.3
+#: The downlink's loss is estimated from the vehicle's sequence numbers over this many of its
+#: last messages (at 50 Hz position telemetry and the other streams: about the last 4 s).
+LOSS_WINDOW = 256
 
 
 class RequestState(enum.StrEnum):
@@ -197,6 +207,10 @@ class VehicleLink:
         self._outbox: list[bytes] = []
         self._sent: list[bytes] = []
         self._requests: list[Request] = []
+        #: Commands waiting for an earlier one of the same id to finish: a COMMAND_ACK names only
+        #: the command, so two in flight at once (SET_MESSAGE_INTERVAL for two messages) cannot
+        #: be told apart, and on a lossy link one's ACK would finish the other (issue 15 part 5).
+        self._queued: list[Request] = []
         self._frame: NedFrame | None = None
         #: Vectors need only the mission's bearing, so setpoints can go out before the origin is known.
         self._vectors = NedFrame((0.0, 0.0, 0.0), mission_origin.x_bearing_deg)
@@ -204,6 +218,11 @@ class VehicleLink:
         #: Other autopilots heard on this link: a port shared by several vehicles (a
         #: misconfiguration: a ``udpin:`` socket answers whoever spoke last).
         self.foreign_systems: set[int] = set()
+        #: Per message of the vehicle's autopilot: how many of its messages were missed before it
+        #: (MAVLink's 8-bit sequence number; one counter per link on both autopilots).
+        self._seq_gaps: deque[int] = deque(maxlen=LOSS_WINDOW)
+        self._seq_missed = 0
+        self._last_seq: int | None = None
         self._handlers: dict[str, Callable[[MAVLinkMessage, float], None] | None] = {
             "HEARTBEAT": self._on_heartbeat,
             "LOCAL_POSITION_NED": self._on_local_position,
@@ -254,10 +273,30 @@ class VehicleLink:
                 ):
                     self.foreign_systems.add(src[0])
                 continue
+            if src[1] == self.target[1]:
+                self._count_sequence(msg.get_seq())
             handler = self._handlers.get(mtype)
             if handler is not None:
                 handler(msg, now_s)
         return msgs
+
+    def _count_sequence(self, seq: int) -> None:
+        if self._last_seq is not None:
+            gap = (seq - self._last_seq - 1) % 256
+            # A gap of more than half the counter is a reordered or repeated packet, not a loss.
+            gap = gap if gap < 128 else 0
+            if len(self._seq_gaps) == self._seq_gaps.maxlen:
+                self._seq_missed -= self._seq_gaps[0]
+            self._seq_gaps.append(gap)
+            self._seq_missed += gap
+        self._last_seq = seq
+
+    @property
+    def downlink_loss(self) -> float:
+        """Fraction of the vehicle's messages lost on the way here over its last
+        :data:`LOSS_WINDOW` (from sequence gaps; 0 before two messages)."""
+        n = len(self._seq_gaps)
+        return self._seq_missed / (self._seq_missed + n) if n else 0.0
 
     # --- timers -----------------------------------------------------------------------------
     def poll(self, now_s: float) -> None:
@@ -276,6 +315,7 @@ class VehicleLink:
                 self._timesync_sent.pop(next(iter(self._timesync_sent)))
             self.send(self.codec.mav.timesync_encode(0, ts1))
             self._next_timesync_s = now_s + TIMESYNC_PERIOD_S
+        self._start_queued(now_s)
         for req in list(self._requests):
             if req.done:
                 self._requests.remove(req)
@@ -310,9 +350,25 @@ class VehicleLink:
         req.deadline_s = now_s + req.timeout_s
 
     def _start(self, req: Request, now_s: float) -> Request:
+        if self._busy(req):
+            self._queued.append(req)
+            return req
         self._requests.append(req)
         self._attempt(req, now_s)
         return req
+
+    def _busy(self, req: Request) -> bool:
+        """Whether a command of the same id is in flight (its answer would be ambiguous)."""
+        return req.kind == "command" and any(
+            r.kind == "command" and r.key == req.key and not r.done for r in self._requests
+        )
+
+    def _start_queued(self, now_s: float) -> None:
+        for req in list(self._queued):
+            if not self._busy(req):
+                self._queued.remove(req)
+                self._requests.append(req)
+                self._attempt(req, now_s)
 
     def _target_ids(self) -> tuple[int, int]:
         if self.target is None:
@@ -340,7 +396,13 @@ class VehicleLink:
         return self._start(Request("command", name, command, build, timeout_s, retries), now_s)
 
     def param_set(
-        self, name: str, value: float, param_type: int, now_s: float, timeout_s: float = 1.0, retries: int = 3
+        self,
+        name: str,
+        value: float,
+        param_type: int,
+        now_s: float,
+        timeout_s: float = PARAM_TIMEOUT_S,
+        retries: int = PARAM_RETRIES,
     ) -> Request:
         """PARAM_SET, done when the vehicle echoes the new value in PARAM_VALUE (its read-back)."""
         sysid, compid = self._target_ids()
@@ -353,7 +415,9 @@ class VehicleLink:
         req.result = value
         return self._start(req, now_s)
 
-    def param_read(self, name: str, now_s: float, timeout_s: float = 1.0, retries: int = 3) -> Request:
+    def param_read(
+        self, name: str, now_s: float, timeout_s: float = PARAM_TIMEOUT_S, retries: int = PARAM_RETRIES
+    ) -> Request:
         sysid, compid = self._target_ids()
 
         def build(attempt: int) -> MAVLinkMessage:
