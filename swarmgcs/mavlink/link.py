@@ -165,6 +165,11 @@ class Telemetry:
         return bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
 
+def _plausible_geodetic(lat_e7: int, lon_e7: int, alt_mm: int) -> bool:
+    """A latitude and longitude on Earth (degE7, MAVLink's units); any altitude an int holds."""
+    return abs(lat_e7) <= 900_000_000 and abs(lon_e7) <= 1_800_000_000
+
+
 def _float_bits_of_int(value: int) -> float:
     return struct.unpack("<f", struct.pack("<i", int(value)))[0]
 
@@ -220,6 +225,9 @@ class VehicleLink:
         self.foreign_systems: set[int] = set()
         #: Per message of the vehicle's autopilot: how many of its messages were missed before it
         #: (MAVLink's 8-bit sequence number; one counter per link on both autopilots).
+        #: Messages whose values cannot be true (non-finite positions, a second EKF origin)
+        #: dropped by the handlers: garbage that got past the CRC, or a spoofer.
+        self.implausible = 0
         self._seq_gaps: deque[int] = deque(maxlen=LOSS_WINDOW)
         self._seq_missed = 0
         self._last_seq: int | None = None
@@ -283,8 +291,11 @@ class VehicleLink:
     def _count_sequence(self, seq: int) -> None:
         if self._last_seq is not None:
             gap = (seq - self._last_seq - 1) % 256
-            # A gap of more than half the counter is a reordered or repeated packet, not a loss.
-            gap = gap if gap < 128 else 0
+            if gap >= 128:
+                # More than half the counter: a repeated or reordered packet (or the counter
+                # lapped in an outage). Not a message more, not a loss: resynchronise only.
+                self._last_seq = seq
+                return
             if len(self._seq_gaps) == self._seq_gaps.maxlen:
                 self._seq_missed -= self._seq_gaps[0]
             self._seq_gaps.append(gap)
@@ -483,6 +494,9 @@ class VehicleLink:
 
     def _on_local_position(self, msg: MAVLinkMessage, now_s: float) -> None:
         t = self.telemetry
+        if not all(math.isfinite(x) for x in (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)):
+            self.implausible += 1  # a NaN would reach the control core and every setpoint
+            return
         t.position_ned = np.array([msg.x, msg.y, msg.z], dtype=float)
         t.velocity_ned = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
         t.position_s = now_s
@@ -496,13 +510,26 @@ class VehicleLink:
         self.telemetry.relative_alt_m = msg.relative_alt * 1e-3
 
     def _on_home(self, msg: MAVLinkMessage, now_s: float) -> None:
+        if not all(math.isfinite(x) for x in (msg.x, msg.y, msg.z)) or not _plausible_geodetic(
+            msg.latitude, msg.longitude, msg.altitude
+        ):
+            self.implausible += 1
+            return
         self.telemetry.home = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3, (msg.x, msg.y, msg.z))
         if self.telemetry.origin is None:  # EKF origin = home minus home's local position
             lat, lon, alt, ned = self.telemetry.home
             self._frame = NedFrame.from_reference(lat, lon, alt, ned, self.mission_origin)
 
     def _on_origin(self, msg: MAVLinkMessage, now_s: float) -> None:
-        self.telemetry.origin = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        origin = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        if not _plausible_geodetic(msg.latitude, msg.longitude, msg.altitude) or (
+            self.telemetry.origin is not None and origin != self.telemetry.origin
+        ):
+            # A vehicle's EKF origin does not move in flight (both autopilots set it once): a
+            # different one would shift every position under the swarm.
+            self.implausible += 1
+            return
+        self.telemetry.origin = origin
         self._frame = NedFrame.from_reference(*self.telemetry.origin, (0.0, 0.0, 0.0), self.mission_origin)
 
     def _on_extended_state(self, msg: MAVLinkMessage, now_s: float) -> None:

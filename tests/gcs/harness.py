@@ -9,8 +9,10 @@ in simulated time, on the same datagrams (one per vehicle and step).
 
 from __future__ import annotations
 
-from sitl_bridge.config import BridgeConfig, FaultConfig, TimingConfig
-from sitl_bridge.faults import DOWN, UP, LinkFaults
+from dataclasses import replace
+
+from sitl_bridge.config import BridgeConfig, FaultConfig, LinkFault, TimingConfig
+from sitl_bridge.faults import DOWN, UP, FaultyPipe, LinkFaults
 from sitl_bridge.mission_config import config_from_mission
 from sitl_bridge.sim import SwarmSim
 from swarmgcs.flight.runner import FlightRunner
@@ -99,6 +101,15 @@ class InMemoryFlight:
                     self._up.append((self.sim.now_s + self.latency_s, i, data))
                 else:
                     self._uplink(i, data)
+
+    def add_outage(self, index: int, start_s: float, end_s: float) -> None:
+        """Vehicle ``index``'s link down both ways from ``start_s`` to ``end_s`` (sim s), on top of
+        its faults (for an outage placed by what the flight did, e.g. mid-formation)."""
+        for d in (UP, DOWN):
+            pipe = self.faults.pipes.get((index, 0, d))
+            if pipe is None:
+                pipe = self.faults.pipes[(index, 0, d)] = FaultyPipe(LinkFault(), seed=index * 4 + d)
+            pipe.fault = replace(pipe.fault, outages_s=pipe.fault.outages_s + ((start_s, end_s),))
 
     def kill(self) -> None:
         """The ground station's process killed (SIGKILL): it is never stepped again, and the
