@@ -136,15 +136,17 @@ def _kill_times(run: Path) -> list[float]:
     return out
 
 
-def _listen(personality: str, offset: int, seconds: float, killed_at: list[float]) -> list[dict[str, Any]]:
+def _listen(personality: str, offset: int, seconds: float, run: Path) -> list[dict[str, Any]]:
     """Each vehicle's telemetry on its primary link after the ground station died: PX4's
     offboard link streams to its fixed port (bound here now), ArduPilot's SERIAL0 takes this new
     TCP client, asked for LOCAL_POSITION_NED (a command: no setpoint, no heartbeat is sent).
 
     The failsafe's moment, on the vehicle's clock from ``killed_at``: PX4's STATUSTEXT "Failsafe
-    activated" (sent on links that have had a GCS); ArduPilot says nothing when GUID_TIMEOUT
-    brakes it, so there it is the first sample 0.15 m/s slower than the fastest since the kill
-    (its brake decelerates at about 0.6 m/s², so that is ~0.25 s late)."""
+    activated" (sent on links that have had a GCS), if it came after the listener was up;
+    otherwise (and for ArduPilot, which says nothing when GUID_TIMEOUT brakes it) the first
+    sample 0.15 m/s slower than the fastest since the kill (the stops decelerate at about
+    0.6 m/s², so that is ~0.25 s late). ``run``: the killed flight's folder (its tlogs, read
+    after listening, give the kill's moment on each vehicle's clock)."""
     from pymavlink import mavutil
 
     from sitl_bridge import emulator_urls
@@ -185,11 +187,13 @@ def _listen(personality: str, offset: int, seconds: float, killed_at: list[float
             time.sleep(0.002)
     for conn in conns:
         conn.close()
+    killed_at = _kill_times(run)
     out = []
     for i in range(len(conns)):
         s, k = samples[i], killed_at[i]
         fs = next((t for t, text in texts[i] if "Failsafe activated" in text), math.nan)
-        if personality == "ardupilot":
+        told = math.isfinite(fs)
+        if not told:
             fastest = 0.0
             for t, v in s:
                 fastest = max(fastest, v)
@@ -204,6 +208,7 @@ def _listen(personality: str, offset: int, seconds: float, killed_at: list[float
                 "first_sample_after_kill_s": (s[0][0] - k) if s else math.nan,
                 "speed_first_mps": s[0][1] if s else math.nan,
                 "failsafe_after_kill_s": fs - k,
+                "failsafe_from": "STATUSTEXT" if told else "deceleration",
                 "still_after_kill_s": still - k,
                 "speed_end_mps": s[-1][1] if s else math.nan,
                 "modes": modes[i],
@@ -233,7 +238,7 @@ def _process_kill(personality: str) -> dict[str, Any]:
             t_kill = _wait_mid_tunnel(out / "events.jsonl", fly, KILL_AFTER_S, 600.0)
             os.kill(fly.pid, signal.SIGKILL)
             fly.wait(10)
-            rows = _listen(personality, offset, LISTEN_S, _kill_times(out))
+            rows = _listen(personality, offset, LISTEN_S, out)
         finally:
             if fly is not None and fly.poll() is None:
                 fly.kill()

@@ -36,7 +36,7 @@ from swarmgcs.flight.outcome import FlightError, Outcome
 from swarmgcs.flight.phases import GROUND_STATION_SEQUENCE, Phase, advance
 from swarmgcs.flight.status import SwarmStatus, VehicleStatus
 from swarmgcs.mavlink.codec import mavlink
-from swarmgcs.mavlink.link import Request, RequestState, VehicleLink
+from swarmgcs.mavlink.link import COMMAND_RETRIES, Request, RequestState, VehicleLink
 from swarmgcs.mission.schema import Mission
 from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.world.world import World
@@ -61,6 +61,13 @@ _LOST_S = 5.0
 #: this long to show offboard again before the mission ends: it returns by itself when setpoints
 #: arrive, and its 1 Hz heartbeat shows it within 1 s, 3 s with two of them lost.
 _FAILSAFE_RECOVERY_S = 3.0
+#: A vehicle whose telemetry is stale when the shutdown starts (often why it started) gets each
+#: stop command 4 times (MAVSDK's 1 + 3 retries, 2 s), not 16: it may not be able to answer,
+#: and its landing should not wait 8 s for an ACK that cannot come.
+_BLIND_RETRIES = 3
+#: Above this downlink loss a changed setpoint is sent twice (:meth:`_repeat_new_setpoints`).
+#: Reason: a clean loopback or radio link loses well under 1 %; 2 % is clearly a lossy one.
+_REPEAT_LOSS = 0.02
 #: A PX4 OFFBOARD switch refused TEMPORARILY_REJECTED (the stream looked too sparse: a lossy
 #: link) is asked again this many times (MAVLink: "retrying later should work").
 _OFFBOARD_RETRIES = 5
@@ -152,6 +159,8 @@ class FlightRunner:
         self._stale = np.zeros(len(names), dtype=bool)
         #: When each vehicle was first seen in its own loss-of-setpoint failsafe (nan: it is not).
         self._failsafe_since = np.full(len(names), math.nan)
+        #: Vehicles whose setpoint changed on the last tick, over a lossy link: sent again.
+        self._repeat = np.zeros(len(names), dtype=bool)
         self.trajectory: Trajectory | None = None
         #: The avoidance step's memory as of the last formation tick (the bus publishes its
         #: ``r_nb``, ``t_nb``); None before the formation phase or with avoidance off.
@@ -263,9 +272,9 @@ class FlightRunner:
         if failed:
             raise FlightError("; ".join(r.error or r.label for r in failed))
 
-    def _command(self, i: int, spec: CommandSpec) -> Request:
+    def _command(self, i: int, spec: CommandSpec, retries: int = COMMAND_RETRIES) -> Request:
         self._event("command", vehicle=self.mission.vehicles[i].id, command=spec.label)
-        return self.links[i].command_long(spec.command, spec.params, self.now_s, label=spec.label)
+        return self.links[i].command_long(spec.command, spec.params, self.now_s, label=spec.label, retries=retries)
 
     def _strategy(self, i: int) -> AutopilotStrategy:
         s = self.strategies[i]
@@ -298,6 +307,16 @@ class FlightRunner:
         self._sent_accels[i, -1] = accel_m
         self.setpoints_sent[i] += 1
         self.links[i].accel_setpoint(accel_m, self.now_s)
+
+    def _repeat_new_setpoints(self, sent: NDArray[np.bool_], held: Array) -> None:
+        """On a lossy link, a setpoint that changed what a vehicle holds is sent again on the
+        next tick (unless a newer one goes then): a lost one then costs one tick, not a keep-alive
+        period of flying the old acceleration. Call before this tick's sends."""
+        again = self._repeat & ~sent & ~self._stale
+        for i in np.flatnonzero(again):
+            self._send_setpoint(int(i), self._held[i])
+        lossy = np.array([lk.downlink_loss > _REPEAT_LOSS for lk in self.links])
+        self._repeat = sent & lossy & (np.abs(held - self._held).max(axis=1) > 0.0)
 
     def _keepalive_s(self) -> float:
         """The swarm's keep-alive: every strategy's, and short enough that a loop stall of
@@ -827,6 +846,7 @@ class FlightRunner:
             # The swarm step's transmission clock is mission time; keep-alive from the strategies.
             state, tick = swarm_step(state, plan, p, v, t, self._keepalive_s(), self._observed)
             self._observer, self.avoidance = state.observer, state.avoidance
+            self._repeat_new_setpoints(tick.sent, tick.held_mps2)
             for i in np.flatnonzero(tick.sent & ~self._stale):
                 self._send_setpoint(int(i), tick.held_mps2[i])
                 self._event(
@@ -873,20 +893,26 @@ class FlightRunner:
         self._streaming[:] = False
         self._streaming[airborne] = True
         failures: list[str] = []
+        retries = {i: _BLIND_RETRIES if self._stale[i] else COMMAND_RETRIES for i in known}
         stages: list[dict[int, Request]] = [
-            {i: self._command(i, self._strategy(i).arm(False)) for i in grounded},
+            {i: self._command(i, self._strategy(i).arm(False), retries[i]) for i in grounded},
         ]
         while not all(r.done for r in stages[0].values()):
             yield
-        for mode_of in (lambda s: s.safe_stop, lambda s: "land"):
-            stages.append(
-                {i: self._command(i, self._strategy(i).set_mode(mode_of(self._strategy(i)))) for i in airborne}
-            )
-            while not all(r.done for r in stages[-1].values()):
-                yield
-            self._streaming[:] = False
+        # Each vehicle is told to land once its own stop is answered: a silent one holds up no other.
+        stop = {
+            i: self._command(i, self._strategy(i).set_mode(self._strategy(i).safe_stop), retries[i]) for i in airborne
+        }
+        land: dict[int, Request] = {}
+        stages += [stop, land]
+        while len(land) < len(airborne) or not all(r.done for r in land.values()):
+            for i in [i for i, r in stop.items() if r.done and i not in land]:
+                self._streaming[i] = False
+                land[i] = self._command(i, self._strategy(i).set_mode("land"), retries[i])
+            yield
+        self._streaming[:] = False
         # Confirm by heartbeat (1 Hz) that the landing is under way, so the logs end on it.
-        landing = [i for i in airborne if stages[-1][i].state == RequestState.DONE]
+        landing = [i for i in airborne if land[i].state == RequestState.DONE]
         deadline = self.now_s + _CONFIRM_S
         while self.now_s < deadline and not all(
             self._strategy(i).in_mode(self.links[i].telemetry.custom_mode, "land") for i in landing
