@@ -65,9 +65,11 @@ _FAILSAFE_RECOVERY_S = 3.0
 #: stop command 4 times (MAVSDK's 1 + 3 retries, 2 s), not 16: it may not be able to answer,
 #: and its landing should not wait 8 s for an ACK that cannot come.
 _BLIND_RETRIES = 3
-#: Above this downlink loss a changed setpoint is sent twice (:meth:`_repeat_new_setpoints`).
-#: Reason: a clean loopback or radio link loses well under 1 %; 2 % is clearly a lossy one.
-_REPEAT_LOSS = 0.02
+#: Above this downlink loss a link is lossy: the keep-alive shortens and a changed setpoint is
+#: sent twice (:meth:`_repeat_new_setpoints`). Reason: a clean loopback or radio link loses well
+#: under 1 %; below 2 % the flight stays exactly the clean one (a datagram the kernel drops on a
+#: loaded host must not change results).
+_LOSSY_LINK = 0.02
 #: A PX4 OFFBOARD switch refused TEMPORARILY_REJECTED (the stream looked too sparse: a lossy
 #: link) is asked again this many times (MAVLink: "retrying later should work").
 _OFFBOARD_RETRIES = 5
@@ -315,7 +317,7 @@ class FlightRunner:
         again = self._repeat & ~sent & ~self._stale
         for i in np.flatnonzero(again):
             self._send_setpoint(int(i), self._held[i])
-        lossy = np.array([lk.downlink_loss > _REPEAT_LOSS for lk in self.links])
+        lossy = np.array([lk.downlink_loss > _LOSSY_LINK for lk in self.links])
         self._repeat = sent & lossy & (np.abs(held - self._held).max(axis=1) > 0.0)
 
     def _keepalive_s(self) -> float:
@@ -324,7 +326,11 @@ class FlightRunner:
         timeout = self.mission.autopilot.setpoint_timeout_s
         # A lossy link (issue 15 part 5) sends more often: each link's downlink loss stands for
         # its uplink's too (the ground station cannot see what it loses on the way up).
-        keeps = [s.keepalive_for(lk.downlink_loss) for s, lk in zip(self.strategies, self.links, strict=True) if s]
+        keeps = [
+            s.keepalive_for(lk.downlink_loss if lk.downlink_loss > _LOSSY_LINK else 0.0)
+            for s, lk in zip(self.strategies, self.links, strict=True)
+            if s
+        ]
         keep = min(keeps) if keeps else timeout / 2.5
         # never more often than every other control tick (0.1 s on a clean link, as before)
         return max(min(0.1, keep), 2.0 * self.mission.dt_s, min(keep, timeout - self.stall_budget_s))

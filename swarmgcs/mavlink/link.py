@@ -55,6 +55,8 @@ REASON_GRACE_S = 0.3
 #: The downlink's loss is estimated from the vehicle's sequence numbers over this many of its
 #: last messages (at 50 Hz position telemetry and the other streams: about the last 4 s).
 LOSS_WINDOW = 256
+#: Fewer messages than this say nothing yet (one lost of the first ten is not a 10 % link).
+LOSS_MIN_MESSAGES = 64
 
 
 class RequestState(enum.StrEnum):
@@ -305,9 +307,9 @@ class VehicleLink:
     @property
     def downlink_loss(self) -> float:
         """Fraction of the vehicle's messages lost on the way here over its last
-        :data:`LOSS_WINDOW` (from sequence gaps; 0 before two messages)."""
+        :data:`LOSS_WINDOW` (from sequence gaps; 0 before :data:`LOSS_MIN_MESSAGES`)."""
         n = len(self._seq_gaps)
-        return self._seq_missed / (self._seq_missed + n) if n else 0.0
+        return self._seq_missed / (self._seq_missed + n) if n >= LOSS_MIN_MESSAGES else 0.0
 
     # --- timers -----------------------------------------------------------------------------
     def poll(self, now_s: float) -> None:

@@ -68,7 +68,7 @@ def mutate(rng: random.Random, data: bytes) -> bytes:
     elif kind == 5:
         d = d + d  # a duplicate: both copies are genuine packets
     else:
-        d = bytes(rng.randrange(256) for _ in range(rng.randint(0, 6))) + d + b"\xfd" * rng.randint(0, 3)
+        d = bytearray(bytes(rng.randrange(256) for _ in range(rng.randint(0, 6)))) + d + b"\xfd" * rng.randint(0, 3)
     return bytes(d)
 
 
@@ -177,7 +177,9 @@ def fuzz_link(count: int, seed: int, recorder: Any = None) -> dict[str, Any]:
                 recorder.record_mavlink(1, bytes(msg.get_msgbuf()), 1.0 + k * 1e-3)
         link.poll(1.0 + k * 1e-3)
     t = link.telemetry
-    finite = t.position_ned is None or bool(np.isfinite(t.position_ned).all() and np.isfinite(t.velocity_ned).all())
+    finite = t.position_ned is None or (
+        t.velocity_ned is not None and bool(np.isfinite(t.position_ned).all() and np.isfinite(t.velocity_ned).all())
+    )
     # the link still reads a genuine sample, in the frame of the genuine origin
     after = 1.0 + count * 1e-3 + 1.0
     link.receive(b"\x00" * 3, after, datagram=True)  # any partial stream frame is dropped
