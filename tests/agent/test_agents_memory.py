@@ -7,6 +7,7 @@ from __future__ import annotations
 import pytest
 
 from swarmgcs.flight.outcome import Outcome
+from swarmgcs.mission import load_mission
 from swarmgcs.sim.metrics import flight_metrics
 
 from .harness import InMemoryAgents
@@ -14,12 +15,13 @@ from .harness import InMemoryAgents
 pytestmark = pytest.mark.slow
 
 
-def test_the_leader_lost_mid_tunnel_a_new_leader_within_a_second_and_the_rest_reach_the_goal(mission):
+def test_the_leader_lost_mid_tunnel_a_new_leader_within_a_second_and_the_rest_reach_the_goal(tunnel_yaml):
+    mission = load_mission(tunnel_yaml)  # the tunnel's first half, holding at the goal (conftest.py)
     f = InMemoryAgents(mission, seed=42)
     lead = f.runners[mission.leader_index]
-    f.run(300, until=lambda f: lead.phase == "formation" and lead.formation_time_s > 30.0)
-    assert lead.formation_time_s > 30.0
-    f.kill(3)  # its agent is gone: no setpoints, no samples; PX4 holds after the 1 s timeout
+    f.run(300, until=lambda f: lead.phase == "formation" and lead.formation_time_s > 20.0)
+    assert lead.formation_time_s > 20.0
+    f.kill(3)  # its agent is gone: no setpoints, no samples; PX4 holds after the 2 s timeout
     seen = {"old": None, "new": None}
 
     def watch(f: InMemoryAgents) -> bool:

@@ -1,7 +1,8 @@
 """Five ``swarmgcs agent`` processes and one emulator process (issue 6, Done when 3 and 4), in one
 flight: the five fly into the tunnel, the leader's agent is killed mid-tunnel, the other four
-elect a new leader and fly on to the goal. (Two flights once, one without the kill: 76 s of the
-suite's idle time each; the first 30 % of the tunnel is the formation flight without a kill.)
+elect a new leader and fly on to the goal. (Two flights of the whole mission once, one without the
+kill, 76 s of the suite's idle time each; now one flight of the tunnel's first half with its five
+obstacles, holding at the goal: before the kill it is the flight without one.)
 
 Each agent has its own MAVLink link (the emulator's offboard port for its vehicle) and its own
 Zenoh session (peer, scouting off, listening on its own 127.0.0.1 port, connected to the others').
@@ -21,6 +22,7 @@ import time
 import numpy as np
 import pytest
 
+from swarmgcs.mission import load_mission
 from swarmgcs.runtime.local_swarm import (
     BusListener,
     LocalSwarm,
@@ -37,17 +39,17 @@ SPEEDUP = 2.0
 IDS = [1, 2, 3, 4, 5]
 #: The leader's agent is killed once the leader is this far along the tunnel; the formation
 #: error is compared with the simulator's before that, over the first WINDOW of it.
-KILL_PROGRESS = 0.35
-WINDOW = 0.30
+KILL_PROGRESS = 0.5
+WINDOW = 0.45
 
 
 def _offset() -> int:
     return random.randrange(50, 90) * 100 + random.randrange(50, 99)
 
 
-def test_five_agents_fly_into_the_tunnel_lose_their_leader_elect_a_new_one_and_reach_the_goal(
-    mission, world, tunnel_yaml, tmp_path
-):
+def test_five_agents_fly_into_the_tunnel_lose_their_leader_elect_a_new_one_and_reach_the_goal(tunnel_yaml, tmp_path):
+    mission = load_mission(tunnel_yaml)  # the tunnel's first half, holding at the goal (conftest.py)
+    world = mission.build_world(42)
     swarm = LocalSwarm(tunnel_yaml, IDS, SPEEDUP, _offset(), tmp_path)
     listener = BusListener(swarm.endpoints())
     assert_loopback_only(listener.config)
@@ -92,7 +94,7 @@ def test_five_agents_fly_into_the_tunnel_lose_their_leader_elect_a_new_one_and_r
         assert all(e.startswith("tcp/127.0.0.1:") for e in bus["connect"])
     assert max(goals) - min(goals) <= 0.5  # every agent decided the goal from the bus, about together
     # Before the kill the agents fly the simulator's formation: the followers' own errors over
-    # the first 30 % of the tunnel, against the simulator's (same seed and plant) over the same.
+    # the first WINDOW of the tunnel, against the simulator's (same seed and plant) over the same.
     tr = simulated(mission, 42).trajectory
     followers = [k for k in range(len(IDS)) if k != mission.leader_index]
     sim = float(np.percentile(tunnel_errors(world, tr.p[:, followers], tr.p_d[:, followers], WINDOW), 50))

@@ -20,9 +20,8 @@ import pytest
 
 from swarmgcs.bus.zenoh_bus import ZenohConfig, open_session
 
-from ..agent.conftest import clear, tolerant
 from ..bus.helpers import assert_loopback_only, free_port
-from ..conftest import TUNNEL_YAML
+from ..mission_text import clear, hovering, short, tolerant, write_variant
 from .test_fly_network import ENV, _offset
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
@@ -31,11 +30,11 @@ STATE = struct.Struct("<2sBBIHBIdffffffffffff")  # docs/bus.md, "Byte layout, ve
 
 
 def test_fly_publishes_every_vehicle_state_at_the_control_rate(tmp_path):
-    # The clear tunnel with a 2 s setpoint timeout (tests/agent/conftest.py says why), flown in
-    # lock step as fast as it goes (--speedup max): at speedup 4 in real time one suite run at load
-    # 4 fell 17 samples short of the count asserted below (missed ticks); granted time has none.
-    clear_yaml = tmp_path / "clear.yaml"
-    clear_yaml.write_text(clear(tolerant(TUNNEL_YAML.read_text())))
+    # The tunnel's first half, clear, holding at the goal, with a 2 s setpoint timeout
+    # (tests/mission_text.py says why), flown in lock step as fast as it goes (--speedup max): at
+    # speedup 4 in real time one suite run at load 4 fell 17 samples short of the count asserted
+    # below (missed ticks); granted time has none.
+    clear_yaml = write_variant(tmp_path, "clear.yaml", clear, tolerant, short, hovering)
     port_sub, port_gcs = free_port(), free_port()
     cfg = ZenohConfig(listen_endpoints=(f"tcp/127.0.0.1:{port_sub}",))
     assert_loopback_only(cfg)

@@ -1,7 +1,7 @@
 """`swarmgcs fly` against its emulator child in lock step (issue 14 part 4): the same seed gives
 the same flight, to the bit, whatever else the machine is doing.
 
-Each personality flies ``missions/tunnel.yaml --seed 42`` twice at once, unpaced (``--speedup
+Each personality flies ``missions/tunnel.yaml --seed 42`` (ArduPilot its first half) twice at once, unpaced (``--speedup
 max``: the wall time is the processes' own work), each flight load for the other on this 2-core
 box; the PX4 pair also runs beside two CPU burners, which before lock-step made the emulator fall
 behind, and one of its emulators is stopped (SIGSTOP) for 1.5 s mid-tunnel: a stall that only
@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from ..conftest import TUNNEL_YAML
+from ..mission_text import hovering, short, write_variant
 from .test_fly_network import ENV, _offset, _tlog_messages
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
@@ -43,14 +44,14 @@ KEYS = (
 )
 
 
-def _start(out: Path, personality: str, offset: int) -> subprocess.Popen:
+def _start(out: Path, personality: str, offset: int, mission: Path = TUNNEL_YAML) -> subprocess.Popen:
     return subprocess.Popen(
         [
             sys.executable,
             "-m",
             "swarmgcs",
             "fly",
-            str(TUNNEL_YAML),
+            str(mission),
             "--personality",
             personality,
             "--seed",
@@ -125,9 +126,16 @@ def test_the_same_seed_flies_the_same_flight_idle_and_under_load(tmp_path, perso
     emulator stopped for 1.5 s mid-tunnel."""
     offset = _offset()
     burners = _burners() if personality == "px4" else []
+    # PX4 flies the article's whole mission (its flight is also checked against the simulator);
+    # ArduPilot the tunnel's first half with its five obstacles, holding at the goal: the same
+    # checks of lock step at half the CPU (tests/mission_text.py).
+    mission = TUNNEL_YAML if personality == "px4" else write_variant(tmp_path, "short.yaml", short, hovering)
     procs = []
     try:
-        procs = [_start(tmp_path / "a", personality, offset), _start(tmp_path / "b", personality, offset + 1000)]
+        procs = [
+            _start(tmp_path / "a", personality, offset, mission),
+            _start(tmp_path / "b", personality, offset + 1000, mission),
+        ]
         if personality == "px4":
             _stall_the_emulator(procs[1].pid, tmp_path / "b" / "events.jsonl", 1.5)
         first, second = (_result(p) for p in procs)

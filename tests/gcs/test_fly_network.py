@@ -21,6 +21,7 @@ import pytest
 from sitl_bridge import emulator_urls
 
 from ..conftest import ROOT, TUNNEL_YAML
+from ..mission_text import clear, hovering, short, write_variant
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 SPEEDUP = "4"
@@ -29,13 +30,9 @@ ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 
 @pytest.fixture(scope="module")
 def clear_yaml(tmp_path_factory) -> Path:
-    """The tunnel mission without obstacles, for the tests about links and shutdown."""
-    text = TUNNEL_YAML.read_text()
-    start = text.index("  bands:")
-    end = text.index("  radial_fraction_max")
-    path = tmp_path_factory.mktemp("missions") / "clear.yaml"
-    path.write_text(text[:start] + "  bands: []\n" + text[end:])
-    return path
+    """The tunnel's first half without obstacles, holding at the goal, for the tests about links
+    and shutdown (tests/mission_text.py)."""
+    return write_variant(tmp_path_factory.mktemp("missions"), "clear.yaml", clear, short, hovering)
 
 
 def _offset() -> int:
