@@ -8,8 +8,11 @@ from swarmgcs.errors import UsageError
 from swarmgcs.flight.outcome import Outcome
 from swarmgcs.mavlink.codec import Codec, mavlink
 from swarmgcs.mavlink.router import Forwarder, LinkPlan, LinkRouter
+from swarmgcs.mission import load_mission
 from swarmgcs.runtime.app import FlyOptions, resolve_links
+from swarmgcs.sim.metrics import flight_metrics
 
+from ..mission_text import hovering, short, write_variant
 from .harness import InMemoryFlight
 from .test_link import FakeVehicle
 
@@ -167,6 +170,22 @@ def test_a_swarm_on_one_link_flies_to_formation_then_lands_when_stopped(clear_mi
         cmds = [e["command"] for k, _, e in f.events if k == "command" and e["vehicle"] == v.id]
         assert cmds[-2:] == ["DO_SET_MODE HOLD", "DO_SET_MODE LAND"]
     assert [ap.mode_name for ap in f.sim.vehicles] == ["AUTO.LAND"] * 5
+
+
+def test_a_swarm_on_one_link_flies_the_mission_to_the_goal_with_no_contact(tmp_path):
+    """The mission flown with every vehicle behind one port, to the goal: the tunnel's first half
+    with its five obstacles, holding there (tests/mission_text.py; the whole mission this way took
+    40 s of wall time on the loaded box, beyond the suite's budget)."""
+    mission = load_mission(write_variant(tmp_path, "short.yaml", short, hovering))
+    f = InMemoryFlight(mission, seed=42, one_link=True)
+    f.run(200)
+    r = f.runner
+    assert r.outcome is Outcome.COMPLETED and r.reached_goal, r.error
+    assert f.phases() == ["connect", "preflight", "configure", "launch", "staging", "formation", "finish"]
+    m = flight_metrics(r.trajectory, f.world, True, r.formation_time_s, 0.0)
+    assert m["collisions"]["total"] == 0 and m["setpoint_rate_hz"] <= 10.0
+    assert not any(ap.crashed for ap in f.sim.vehicles)
+    assert [ap.mode_name for ap in f.sim.vehicles] == ["AUTO.LOITER"] * 5  # holding at the goal
 
 
 def test_on_one_link_a_silent_vehicle_fails_the_connect_naming_its_sysid(clear_mission):
