@@ -16,7 +16,7 @@ pytestmark = pytest.mark.slow
 
 
 def test_the_leader_lost_mid_tunnel_a_new_leader_within_a_second_and_the_rest_reach_the_goal(tunnel_yaml):
-    mission = load_mission(tunnel_yaml)  # the tunnel's first half, holding at the goal (conftest.py)
+    mission = load_mission(tunnel_yaml)  # the tunnel's first half, holding at the goal (mission_text.py)
     f = InMemoryAgents(mission, seed=42)
     lead = f.runners[mission.leader_index]
     f.run(300, until=lambda f: lead.phase == "formation" and lead.formation_time_s > 20.0)

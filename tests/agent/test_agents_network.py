@@ -7,8 +7,8 @@ obstacles, holding at the goal: before the kill it is the flight without one.)
 Each agent has its own MAVLink link (the emulator's offboard port for its vehicle) and its own
 Zenoh session (peer, scouting off, listening on its own 127.0.0.1 port, connected to the others').
 Speedup 2: six processes share the 2-core box; at speedup 4 agents missed the 1 s setpoint
-timeout on this box. The mission is the tunnel mission with a 2 s setpoint timeout
-(conftest.py says why; docs/decisions.md).
+timeout on this box. The mission is a tunnel-mission variant with a 2 s setpoint timeout
+(tests/mission_text.py says why; docs/decisions.md).
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ def _offset() -> int:
 
 
 def test_five_agents_fly_into_the_tunnel_lose_their_leader_elect_a_new_one_and_reach_the_goal(tunnel_yaml, tmp_path):
-    mission = load_mission(tunnel_yaml)  # the tunnel's first half, holding at the goal (conftest.py)
+    mission = load_mission(tunnel_yaml)  # the tunnel's first half, holding at the goal (mission_text.py)
     world = mission.build_world(42)
     swarm = LocalSwarm(tunnel_yaml, IDS, SPEEDUP, _offset(), tmp_path)
     listener = BusListener(swarm.endpoints())
