@@ -61,3 +61,51 @@ def test_the_smoothed_path_passes_through_every_waypoint_and_stays_near_the_poly
 def test_two_waypoints_give_their_segment_and_repeats_are_dropped():
     samples = smooth_path([[0.0, 0, 0], [0, 0, 0], [3, 0, 0]], spacing_m=1.0)
     assert np.allclose(samples, [[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]])
+
+
+# --- the composite force (swarmgcs/core/apf.py) ------------------------------------------------
+
+
+def _forces(p, leader=0, obstacles=((20.0, 0.0, 0.0),), radii=(1.0,), centre=None, d_tunnel=None, radius=10.0):
+    from swarmgcs.core.apf import ApfParams, apf_forces
+
+    p = np.asarray(p, dtype=float)
+    centre = np.zeros_like(p) if centre is None else np.asarray(centre, dtype=float)
+    d_tunnel = np.linalg.norm(p - centre, axis=-1) if d_tunnel is None else np.asarray(d_tunnel, dtype=float)
+    return apf_forces(
+        p, [100.0, 0.0, 0.0], obstacles, radii, centre, d_tunnel, np.full(len(p), radius), leader, ApfParams()
+    )
+
+
+def test_each_apf_force_points_the_right_way():
+    # vehicle 0 (the leader) at the origin, vehicle 1 4 m to its left, an obstacle 5 m ahead of 0
+    f = _forces([[0.0, 0, 0], [0.0, 4, 0]], obstacles=[[5.0, 0, 0]], centre=[[0.0, 0, 0], [0.0, 0, 0]])
+    assert np.allclose(f["att"], [[1, 0, 0], [0.99920064, -0.03996803, 0]])  # toward the goal, unit
+    assert f["rep_obs"][0, 0] < 0 and np.isclose(f["rep_obs"][0, 1], 0)  # away from the obstacle ahead
+    assert np.isclose(np.linalg.norm(f["rep_obs"][0]), 15 * (1 / 4 - 1 / 10) ** 2)  # 4 m from its surface
+    assert f["rep_uav"][0, 1] < 0 and f["rep_uav"][1, 1] > 0  # the two push apart, equally
+    assert np.allclose(f["rep_uav"][0], -f["rep_uav"][1])
+    assert np.allclose(f["follow"][0], 0) and np.allclose(f["follow"][1], [0, -2, 0])  # followers to the leader
+    assert np.allclose(f["tunnel"][0], 0)  # on the centreline: no tunnel force
+    assert f["tunnel"][1, 1] < 0 and np.isclose(np.linalg.norm(f["tunnel"][1]), 12 * (4 / 10) ** 2)  # to the centre
+
+
+def test_repulsion_stops_at_its_range_and_the_tunnel_pull_grows_toward_the_wall():
+    far = _forces([[0.0, 0, 0], [0.0, 16, 0]], obstacles=[[12.0, 0, 0]], centre=[[0.0, 0, 0], [0.0, 0, 0]])
+    assert np.allclose(far["rep_obs"], 0) and np.allclose(far["rep_uav"], 0)  # 11 m and 16 m: beyond d0
+    near, nearer = (
+        np.linalg.norm(_forces([[0.0, y, 0], [0.0, -30, 0]], obstacles=[[50.0, 0, 0]])["tunnel"][0]) for y in (3, 8)
+    )
+    assert nearer > near > 0
+
+
+def test_the_composite_command_weights_path_apf_and_damping_with_the_obstacle_density():
+    from swarmgcs.core.apf import ApfParams, apf_acceleration
+
+    zero = {"att": np.zeros((1, 3))}
+    a = apf_acceleration(zero, [[0.0, 0, 0]], [[0.0, 0, 2]], [[10.0, 0, 0]], [0.0], ApfParams())
+    assert np.allclose(a, [[1.5, 0, -1.2]])  # w_path toward the waypoint, −w_damp·v
+    dense = apf_acceleration(
+        {"att": np.array([[0.0, 1, 0]])}, [[0.0, 0, 0]], [[0.0, 0, 0]], [[10.0, 0, 0]], [1.0], ApfParams()
+    )
+    assert np.allclose(dense, [[0.75, 3.75, 0]])  # ρ = 1: w_path 1.5·0.5, w_apf 2.5·1.5
