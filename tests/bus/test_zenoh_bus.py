@@ -222,9 +222,16 @@ def test_delay_emulated_on_zenoh_holds_a_sample_until_its_time(mesh):
     rx.publish_now(clock(), (0.0, 0, 0), (0, 0, 0))  # the receiver's own position, for the link length
     assert probe(lambda: tx.publish_now(clock(), (10.0, 0, 0), (0, 0, 0)), lambda: rx._q.qsize() > 0)
     # Take the warm-up samples out of the way: a marker sent after them arrives after them (one
-    # publisher's samples keep their order), so once it is held every warm-up sample is in.
-    marker = tx.publish_now(clock(), (10.0, 0, 0), (0, 0, 0))
-    assert wait_until(lambda: 2 in rx.latest() and rx.latest()[2].seq == marker.seq, 5.0)
+    # publisher's samples keep their order), so once the newest marker is held every earlier
+    # sample is in or lost. Markers are sent until one is held: Zenoh may drop a sample when its
+    # thread is not scheduled (one CI run on the loaded box never saw a single marker in 5 s).
+    markers: list = []
+
+    def newest_marker_held() -> bool:
+        latest = rx.latest()
+        return 2 in latest and latest[2].seq == markers[-1].seq
+
+    assert probe(lambda: markers.append(tx.publish_now(clock(), (10.0, 0, 0), (0, 0, 0))), newest_marker_held)
     sent_s = clock()
     s = tx.publish_now(sent_s, (10.0, 0, 0), (0, 0, 0))
     tau = 0.05 + 0.02 * 10 / 20  # 0.06 s
