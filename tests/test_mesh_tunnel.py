@@ -11,7 +11,7 @@ from swarmgcs.sim.metrics import flight_metrics
 from swarmgcs.sim.simulator import simulate
 from swarmgcs.world.mesh_shapes import bent_pipe, drift
 from swarmgcs.world.mesh_tunnel import MeshTunnelError, extract_profile, surface_distance
-from swarmgcs.world.profile import ring_mesh
+from swarmgcs.world.tunnel import ring_mesh
 
 from .mesh_missions import load, write_mission
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarmgcs.world.profile import ring_mesh
+from swarmgcs.world.tunnel import ring_mesh
 
 #: Default rings of the generated meshes: 0.25 m apart, 48 points round each (a 60 m tunnel:
 #: 23,040 triangles, 1.1 MB as binary STL).

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmgcs.world.tunnel import Closest
+from swarmgcs.world.tunnel import Closest, ring_mesh
 
 if TYPE_CHECKING:
     import trimesh
@@ -172,21 +172,3 @@ class ProfileTunnel:
     def mesh(self) -> trimesh.Trimesh:
         """The fitted profile's surface (open at both ends) as a ``trimesh.Trimesh``."""
         return ring_mesh(self.mesh_vertices())
-
-
-def ring_mesh(rings: ArrayLike) -> trimesh.Trimesh:
-    """An open tube through ``rings`` ``(P, S, 3)`` (P rings of S points each, in order round
-    the ring), triangulated ring to ring, as a ``trimesh.Trimesh``; its two end rings are left
-    open (the portals)."""
-    import trimesh
-
-    rings = np.asarray(rings, dtype=float)
-    n_p, n_s = rings.shape[:2]
-    i = np.arange(n_p - 1)[:, None]
-    j = np.arange(n_s)[None, :]
-    a = i * n_s + j
-    b = i * n_s + (j + 1) % n_s
-    c = (i + 1) * n_s + j
-    d = (i + 1) * n_s + (j + 1) % n_s
-    faces = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
-    return trimesh.Trimesh(vertices=rings.reshape(-1, 3), faces=faces, process=False)

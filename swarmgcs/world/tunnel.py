@@ -211,15 +211,22 @@ class Tunnel:
 
     def mesh(self) -> trimesh.Trimesh:
         """Triangulated tunnel surface (open at both ends) as a ``trimesh.Trimesh``."""
-        import trimesh
+        return ring_mesh(self.mesh_vertices())
 
-        n_p, n_s = self.mesh_path_points, self.mesh_segments
-        verts = self.mesh_vertices().reshape(-1, 3)
-        i = np.arange(n_p - 1)[:, None]
-        j = np.arange(n_s)[None, :]
-        a = i * n_s + j
-        b = i * n_s + (j + 1) % n_s
-        c = (i + 1) * n_s + j
-        d = (i + 1) * n_s + (j + 1) % n_s
-        faces = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
-        return trimesh.Trimesh(vertices=verts, faces=faces, process=False)
+
+def ring_mesh(rings: ArrayLike) -> trimesh.Trimesh:
+    """An open tube through ``rings`` ``(P, S, 3)`` (P rings of S points each, in order round
+    the ring), triangulated ring to ring, as a ``trimesh.Trimesh``; its two end rings are left
+    open (the portals)."""
+    import trimesh
+
+    rings = np.asarray(rings, dtype=float)
+    n_p, n_s = rings.shape[:2]
+    i = np.arange(n_p - 1)[:, None]
+    j = np.arange(n_s)[None, :]
+    a = i * n_s + j
+    b = i * n_s + (j + 1) % n_s
+    c = (i + 1) * n_s + j
+    d = (i + 1) * n_s + (j + 1) % n_s
+    faces = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
+    return trimesh.Trimesh(vertices=rings.reshape(-1, 3), faces=faces, process=False)
