@@ -275,3 +275,27 @@ observer:
                               #   up the rest; PX4's exact 0.13/0.06 s gave the same seed-42 p50.
   model_tau_s: 0.08           # Reason: likewise between the fitted lags (0.04-0.12 s horizontal).
   max_mps2: 5.0               # Reason: the estimate never asks for more than half of a_max.
+
+# Issue 12: the safety filter (swarmgcs/core/safety.py). Every command, in staging, form-up, the
+# traverse and the finish, is projected onto the accelerations that keep each vehicle out of the
+# walls, the obstacles and its neighbours (control barrier functions, Wang, Ames & Egerstedt,
+# IEEE T-RO 2017); the article has none of it (docs/decisions.md, "Safety filter").
+safety:
+  enabled: true               # Reason: issue 12; contact is impossible within the model, not unlikely.
+  margin_m: 0.5               # Reason: issue 12's bar, clearance >= 0.5 m on the article's tunnel; the
+                              #   filter keeps it to within a few cm in the worst cases (tests/test_safety.py).
+  brake_fraction: 0.5         # Reason: each barrier counts on braking at half the command limit (5 m/s^2
+                              #   ideal, 4.4 PX4, 2.5 ArduPilot); the other half is headroom for the wall,
+                              #   an obstacle and a neighbour at once, and for what a sampled tick lost.
+  gamma_per_s: 2.0            # Reason: a barrier may close at 2 1/s of its value: the filter begins to act
+                              #   about 0.5 s before braking must begin, not at the last tick.
+  # lag_s: unset              # Reason: from the plant flown: delay + lag + half the jerk ramp (PX4 SIH
+                              #   0.19 s, ArduPilot 0.66 s), plus one control tick.
+  max_constraints: 4          # Reason: a vehicle is never near more than a wall, two obstacles and a
+                              #   neighbour or two at once; the tightest four are solved exactly.
+  sweeps: 12                  # Reason: Dykstra's projection onto 4 half-spaces and the ball is within
+                              #   1e-3 m/s^2 of the exact QP after 12 sweeps (tests/test_safety.py).
+  hold_tolerance_mps2: 0.05   # Reason: a held setpoint that misses a barrier's bound by more is resent at
+                              #   once; below it is noise of the estimate (5 % of a 1 m/s^2 command).
+  mouth_m: 5.0                # Reason: the bore's wall counts 5 m before the entrance plane: the
+                              #   formation enters in its slots and must already be inside the disc.

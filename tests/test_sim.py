@@ -72,13 +72,14 @@ PLANTS = ("ideal", "px4_sih", "ardupilot")
 
 
 def _core_metrics(job: tuple) -> dict:
-    """(In a worker process) the metrics of seed 42 without avoidance for ``(policy, plant)``."""
+    """(In a worker process) the metrics of seed 42 without avoidance or the safety filter for
+    ``(policy, plant)``."""
     from dataclasses import replace
 
     from swarmgcs.mission import load_mission
 
     m = load_mission(TUNNEL_YAML)
-    core = replace(m, avoidance=replace(m.avoidance, enabled=False))
+    core = replace(m, avoidance=replace(m.avoidance, enabled=False), safety=replace(m.safety, enabled=False))
     return simulate(core, 42, job[0], plant=job[1]).metrics
 
 

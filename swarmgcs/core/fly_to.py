@@ -36,6 +36,7 @@ from swarmgcs.core.reference import (
     segment_plan,
     segment_step,
 )
+from swarmgcs.core.safety import SafetyOut, SafetyPlan, SafetyState, safety_filter, safety_init
 from swarmgcs.core.transmission import TransmissionState, transmission_init, transmission_step
 from swarmgcs.mission.schema import FlyToConfig, TransmissionConfig
 
@@ -48,6 +49,7 @@ class FlyToState(NamedTuple):
     controller: ControllerState
     transmission: TransmissionState
     observer: ObserverState | None = None  #: the disturbance observer (issue 11), None: off
+    safety: SafetyState | None = None  #: the safety filter's memory (issue 12), None: not yet
 
     @property
     def reference_arrived(self) -> bool:
@@ -62,6 +64,7 @@ class FlyToTick(NamedTuple):
     sent: NDArray[np.bool_]  #: ``(N,)`` who gets a new setpoint
     held_mps2: Array  #: ``(N, 3)`` what every vehicle holds after this tick
     reference_arrived: bool  #: every reference is on its target
+    safety: SafetyOut | None = None  #: what the safety filter did this tick (issue 12)
 
 
 def fly_to_init(
@@ -103,13 +106,15 @@ def fly_to_step(
     keepalive_s: float | None = None,
     observer: ObserverParams | None = None,
     observed: tuple[Array, Array] | None = None,
+    safety: SafetyPlan | None = None,
 ) -> tuple[FlyToState, FlyToTick]:
     """One tick at mission time ``t_s`` (``t_rel_s`` since the fly-to began, the trigger's clock):
     advance the references by one control period, fly the AETIPC law at them and decide the
     transmissions. No obstacles (``d_obs`` infinite, as before), no progress factor. With
     ``observer`` (and an observer state) the command is compensated for the estimated
     disturbance, as in the formation phase (``observed`` as in
-    :func:`~swarmgcs.core.swarm.swarm_step`)."""
+    :func:`~swarmgcs.core.swarm.swarm_step`). With ``safety`` every command goes through the
+    safety filter (issue 12: staging and the finish keep the vehicles apart and off the walls)."""
     ref, p_ref, v_ref = segment_step(state.reference, state.plan, params.dt_s)
     n = p.shape[0]
     ctrl, out = aetipc_step(state.controller, p_ref - p, v_ref - v, v, np.full(n, np.inf), t_rel_s, 0.0, params)
@@ -118,6 +123,12 @@ def fly_to_step(
         v_seen, held_seen = (v, state.transmission.held_mps2) if observed is None else observed
         obs = observer_step(obs, v_seen, held_seen, observer)
         command = compensate(command, obs.d_hat, params.a_max_mps2)
-    tx, sent = transmission_step(state.transmission, command, out.fired, t_s, tx_cfg, keepalive_s)
-    new = FlyToState(state.plan, ref, ctrl, tx, obs)
-    return new, FlyToTick(p_ref, v_ref, out, sent, tx.held_mps2, new.reference_arrived)
+    safe, memory, urgent = None, state.safety, None
+    if safety is not None:
+        held = state.transmission.held_mps2
+        memory = safety_init(p, held) if memory is None else memory
+        memory, safe = safety_filter(safety, memory, p, v, command, held, obs.d_hat if obs is not None else None)
+        command, urgent = safe.command_mps2, safe.unsafe_held
+    tx, sent = transmission_step(state.transmission, command, out.fired, t_s, tx_cfg, keepalive_s, urgent)
+    new = FlyToState(state.plan, ref, ctrl, tx, obs, memory)
+    return new, FlyToTick(p_ref, v_ref, out, sent, tx.held_mps2, new.reference_arrived, safe)

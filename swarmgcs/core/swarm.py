@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from swarmgcs.core.aetipc import AetipcParams, ControllerState, aetipc_step, controller_init
 from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, AvoidanceTick, avoidance_init, avoidance_step
+from swarmgcs.core.dynamics import PlantModel
 from swarmgcs.core.formation import (
     ReferencePath,
     ReferenceState,
@@ -34,6 +35,16 @@ from swarmgcs.core.observer import (
     compensate,
     observer_init,
     observer_step,
+)
+from swarmgcs.core.plant_models import by_name
+from swarmgcs.core.safety import (
+    SafetyOut,
+    SafetyParams,
+    SafetyPlan,
+    SafetyState,
+    plant_lag_s,
+    safety_filter,
+    safety_init,
 )
 from swarmgcs.core.transmission import (
     TransmissionState,
@@ -65,9 +76,12 @@ class SwarmPlan:
     t_total_s: float  #: T_total of §2.3.6: the nominal traverse time at cruise speed
     observer: ObserverParams | None = None  #: the disturbance observer (issue 11), None: off
     avoidance: AvoidancePlan | None = None  #: perception and avoidance (issue 3), None: off
+    safety: SafetyPlan | None = None  #: the safety filter (issue 12), None: off
 
     @classmethod
-    def build(cls, mission: Mission, world: World, leader_start_m: Array) -> SwarmPlan:
+    def build(cls, mission: Mission, world: World, leader_start_m: Array, plant: PlantModel | None = None) -> SwarmPlan:
+        """The plan of ``mission`` in ``world``; ``plant``: what the vehicles fly (its lag sets the
+        safety filter's horizon; default the mission's ``plant``)."""
         m = mission
         slots = np.array([v.slot for v in m.vehicles], dtype=float)
         leader = m.leader_index
@@ -88,7 +102,34 @@ class SwarmPlan:
             path.length_m / m.leader.cruise_speed_mps,
             observer_params(m),
             AvoidancePlan.build(m, world) if m.avoidance.enabled else None,
+            safety_plan(m, world, plant),
         )
+
+
+def safety_plan(m: Mission, world: World, plant: PlantModel | None = None) -> SafetyPlan | None:
+    """The safety filter of mission ``m`` in ``world`` for vehicles flying ``plant`` (None: off)."""
+    cfg = m.safety
+    if not cfg.enabled:
+        return None
+    model = plant if plant is not None else by_name(m.plant_name(), m.limits.v_max_mps, m.limits.a_max_mps2)
+    a_max = m.limits.a_max_mps2  # the mission's command limit, already capped for the autopilot
+    brake = cfg.brake_fraction * a_max
+    lag = (plant_lag_s(model, brake) if cfg.lag_s is None else cfg.lag_s) + m.dt_s  # + the tick held
+    params = SafetyParams(
+        m.limits.uav_radius_m,
+        cfg.margin_m,
+        brake,
+        cfg.gamma_per_s,
+        lag,
+        m.dt_s,
+        a_max,
+        cfg.max_constraints,
+        cfg.sweeps,
+        cfg.hold_tolerance_mps2,
+        cfg.mouth_m,
+    )
+    obstacles = world.obstacles
+    return SafetyPlan.build(params, world.tunnel, obstacles.centres_m, obstacles.radii_m)
 
 
 def observer_params(m: Mission) -> ObserverParams | None:
@@ -111,6 +152,7 @@ class SwarmState(NamedTuple):
     t0_s: float | None = None  #: time of the first step: the traverse's clock starts there
     observer: ObserverState | None = None  #: the disturbance observer's memory (issue 11)
     avoidance: AvoidanceState | None = None  #: the avoidance step's memory (issue 3, issue 14)
+    safety: SafetyState | None = None  #: the safety filter's acceleration estimate (issue 12)
 
 
 class SwarmTick(NamedTuple):
@@ -125,6 +167,7 @@ class SwarmTick(NamedTuple):
     closest: Closest
     reached: bool  #: the goal has been held for goal_hold_s
     avoidance: AvoidanceTick | None = None  #: this tick's avoidance output, for the caller to record
+    safety: SafetyOut | None = None  #: this tick's safety filter output (issue 12)
 
 
 def swarm_init(n: int, plan: SwarmPlan) -> SwarmState:
@@ -223,6 +266,14 @@ def swarm_step(
         tx, command = lead_command(
             tx, command, out.fired, t_s, m.transmission.lead_s, m.transmission.lead_filter_s, lim.a_max_mps2
         )
+    safe, safety = None, state.safety
+    if plan.safety is not None:  # issue 12: the command made safe before it is held or sent
+        safety = safety_init(p, tx.held_mps2) if safety is None else safety
+        safety, safe = safety_filter(
+            plan.safety, safety, p, v, command, tx.held_mps2, obs.d_hat if obs is not None else None, closest
+        )
+        command = safe.command_mps2
+        urgent = safe.unsafe_held if urgent is None else urgent | safe.unsafe_held
     tx, sent = transmission_step(tx, command, out.fired, t_s, m.transmission, keepalive_s, urgent)
 
     # Goal: the leader within tolerance of P_e and every follower of its slot, held.
@@ -243,8 +294,19 @@ def swarm_step(
     eta = float(leader_slowdown(follower_err, fc)) if len(fol) else 1.0
     ref = leader_reference_step(ref, go, eta, m.leader.cruise_speed_mps, m.leader.accel_mps2, plan.path.length_m, dt)
 
-    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, t0, obs, avoid)
+    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, t0, obs, avoid, safety)
     tick = SwarmTick(
-        command, tx.held_mps2, sent, out.fired, out.threshold_m, out.error_m, p_d, v_d, closest, reached, avoid_tick
+        command,
+        tx.held_mps2,
+        sent,
+        out.fired,
+        out.threshold_m,
+        out.error_m,
+        p_d,
+        v_d,
+        closest,
+        reached,
+        avoid_tick,
+        safe,
     )
     return new_state, tick

@@ -30,6 +30,7 @@ import numpy as np
 from swarmgcs.bus.endpoint import BusEndpoint
 from swarmgcs.bus.topology import TopologyManager
 from swarmgcs.core.leader import elect_leader, replan
+from swarmgcs.core.safety import SafetyOut
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 from swarmgcs.flight.phases import AGENT_SEQUENCE, Phase
 from swarmgcs.flight.runner import (
@@ -186,6 +187,11 @@ class AgentRunner(FlightRunner):
             until=everyone_staged,
         )
 
+    def _count_safety(self, out: SafetyOut | None) -> None:
+        """What the safety filter did to this vehicle's command (issue 12)."""
+        if out is not None:
+            self.safety.record(out.acted[self.k : self.k + 1], out.unsafe_held[self.k : self.k + 1])
+
     def _formation(self) -> Steps:
         """The swarm step over all N vehicles, from telemetry (this one) and the bus (the others)."""
         self.full = self.full.for_autopilot(self._strategy(0).name, self.tilt_deg)  # its command limit
@@ -193,7 +199,7 @@ class AgentRunner(FlightRunner):
         n = len(self.ids)
         k = self.k
         staging = np.array([v.staging_m for v in m.vehicles], dtype=float)
-        base = SwarmPlan.build(m, self.world, staging[m.leader_index])  # the same in every agent
+        base = SwarmPlan.build(m, self.world, staging[m.leader_index], self.plant())  # the same in every agent
         plan = base
         state = swarm_init(n, plan)
         held = np.zeros((n, 3))
@@ -232,6 +238,7 @@ class AgentRunner(FlightRunner):
                     publish(new_topology)
             state, tick = swarm_step(state, plan, P, V, t, keep)
             self.avoidance = state.avoidance
+            self._count_safety(tick.safety)
             if tick.sent[k]:
                 self._send_setpoint(0, tick.held_mps2[k])
                 self._event(

@@ -26,11 +26,12 @@ from swarmgcs.autopilots import AutopilotStrategy, strategy_for
 from swarmgcs.autopilots.base import CommandSpec, UnsupportedAutopilot, recovers_from_setpoint_loss
 from swarmgcs.core.aetipc import AetipcParams
 from swarmgcs.core.avoidance_loop import AvoidanceState
-from swarmgcs.core.dynamics import predict_held
+from swarmgcs.core.dynamics import PlantModel, predict_held
 from swarmgcs.core.fly_to import FlyToState, fly_to_init, fly_to_step
 from swarmgcs.core.observer import ObserverState
+from swarmgcs.core.plant_models import by_name
 from swarmgcs.core.reference import segment_duration_s
-from swarmgcs.core.swarm import SwarmPlan, observer_params, swarm_init, swarm_step
+from swarmgcs.core.swarm import SwarmPlan, observer_params, safety_plan, swarm_init, swarm_step
 from swarmgcs.errors import IllegalTransition
 from swarmgcs.flight.outcome import FlightError, Outcome
 from swarmgcs.flight.phases import GROUND_STATION_SEQUENCE, Phase, advance
@@ -40,6 +41,7 @@ from swarmgcs.mavlink.link import COMMAND_RETRIES, Request, RequestState, Vehicl
 from swarmgcs.mavlink.router import LinkPlan, LinkRouter
 from swarmgcs.mavlink.signing import SigningConfig
 from swarmgcs.mission.schema import Mission
+from swarmgcs.record.safety import SafetyCount
 from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.world.world import World
 
@@ -193,6 +195,8 @@ class FlightRunner:
         #: The avoidance step's memory as of the last formation tick (the bus publishes its
         #: ``r_nb``, ``t_nb``); None before the formation phase or with avoidance off.
         self.avoidance: AvoidanceState | None = None
+        #: What the safety filter did, over staging, the formation phase and the finish (issue 12).
+        self.safety = SafetyCount(len(names))
         self.reached_goal = False
         self.formation_time_s = 0.0
         self.tick_misses = 0
@@ -367,6 +371,12 @@ class FlightRunner:
     def _command(self, i: int, spec: CommandSpec, retries: int = COMMAND_RETRIES) -> Request:
         self._event("command", vehicle=self.mission.vehicles[i].id, command=spec.label)
         return self.links[i].command_long(spec.command, spec.params, self.now_s, label=spec.label, retries=retries)
+
+    def plant(self) -> PlantModel:
+        """The fitted plant of the autopilot flown (its lag sets the safety filter's horizon)."""
+        m = self.mission
+        personality = self.strategies[0].name if self.strategies and self.strategies[0] is not None else None
+        return by_name(m.plant_name(personality), m.limits.v_max_mps, m.limits.a_max_mps2)
 
     def _strategy(self, i: int) -> AutopilotStrategy:
         s = self.strategies[i]
@@ -913,6 +923,7 @@ class FlightRunner:
         start = self.now_s
         state: FlyToState | None = None
         obs_params = observer_params(m)
+        safety = safety_plan(m, self.world, self.plant())
         limit_s = timeout_s
         self._streaming[:] = False  # the control loop sends from here on
         for tick in self._control_ticks():
@@ -935,9 +946,21 @@ class FlightRunner:
             if t - start > limit_s:
                 raise FlightError(f"{what} not reached in {limit_s:g} s")
             state, out = fly_to_step(
-                state, p, v, t, t - start, params, m.transmission, self._keepalive_s(), obs_params, self._observed
+                state,
+                p,
+                v,
+                t,
+                t - start,
+                params,
+                m.transmission,
+                self._keepalive_s(),
+                obs_params,
+                self._observed,
+                safety,
             )
             self._observer = state.observer
+            if out.safety is not None:
+                self.safety.record(out.safety.acted, out.safety.unsafe_held)
             for i in np.flatnonzero(out.sent):
                 self._send_setpoint(int(i), out.held_mps2[i])
             self._error_m = out.out.error_m
@@ -967,7 +990,7 @@ class FlightRunner:
         m = self.mission
         n = len(self.links)
         p0, _ = self._states()
-        plan = SwarmPlan.build(m, self.world, p0[m.leader_index])
+        plan = SwarmPlan.build(m, self.world, p0[m.leader_index], self.plant())
         state = swarm_init(n, plan)
         state = state._replace(
             transmission=state.transmission._replace(held_mps2=self._held.copy(), t_sent_s=self._last_sent_s.copy())
@@ -984,6 +1007,8 @@ class FlightRunner:
             # The swarm step's transmission clock is mission time; keep-alive from the strategies.
             state, tick = swarm_step(state, plan, p, v, t, self._keepalive_s(), self._observed)
             self._observer, self.avoidance = state.observer, state.avoidance
+            if tick.safety is not None:
+                self.safety.record(tick.safety.acted, tick.safety.unsafe_held)
             self._repeat_new_setpoints(tick.sent, tick.held_mps2)
             for i in np.flatnonzero(tick.sent & ~self._stale):
                 self._send_setpoint(int(i), tick.held_mps2[i])

@@ -393,6 +393,22 @@ class PlantConfig:
     step_s: float = param(0.01, gt=0.0, le=0.1)
 
 
+@dataclass(frozen=True)
+class SafetyConfig:
+    """The safety filter (issue 12; swarmgcs.core.safety): barrier constraints on every command
+    for the walls, the obstacles and every pair of vehicles."""
+
+    enabled: bool = True
+    margin_m: float = param(0.5, ge=0.0)  # clearance kept beyond contact
+    brake_fraction: float = param(0.5, gt=0.0, le=1.0)  # a_b as a share of the command limit
+    gamma_per_s: float = param(2.0, gt=0.0)  # γ of ḣ ≥ −γ·h
+    lag_s: float | None = param(None, ge=0.0, le=5.0)  # None: the plant's (delay, lag, jerk ramp)
+    max_constraints: int = param(4, ge=1, le=64)  # the tightest constraints kept per vehicle
+    sweeps: int = param(12, ge=1, le=1000)  # Dykstra sweeps of the projection
+    hold_tolerance_mps2: float = param(0.05, ge=0.0)  # a held setpoint this far off a bound is resent
+    mouth_m: float = param(5.0, ge=0.0)  # the bore's wall counts this far before its entrance
+
+
 #: The autopilots' default maximum tilt (deg): PX4 MPC_TILTMAX_AIR 45 (px4-sih-1.16/meta.json),
 #: ArduPilot ANGLE_MAX 3000 cdeg (arducopter-4.7-dev/meta.json).
 _DEFAULT_TILT_DEG = {"px4": 45.0, "ardupilot": 30.0}
@@ -428,6 +444,7 @@ class Mission:
     emulator: EmulatorConfig = EmulatorConfig()
     plant: PlantConfig = PlantConfig()
     observer: ObserverConfig = ObserverConfig()
+    safety: SafetyConfig = SafetyConfig()
 
     def __post_init__(self) -> None:
         ids = [v.id for v in self.vehicles]

@@ -195,6 +195,8 @@ def _report(runner: Any, world: Any, folder: Path, wall_s: float) -> dict[str, A
     metrics = flight_metrics(view, world, runner.reached_goal, runner.formation_time_s + runner.full.dt_s, wall_s)
     own = own_formation_errors(view, runner.k, world)
     metrics["vehicle_id"] = runner.vehicle_id
+    if runner.full.safety.enabled:
+        metrics["safety"] = runner.safety.metrics()
     metrics["own_formation_error_p50_m"] = float(np.percentile(own, 50)) if own.size else None
     metrics["own_formation_error_p90_m"] = float(np.percentile(own, 90)) if own.size else None
     metrics["elections"] = [[t, v] for t, v in runner.elections]

@@ -392,6 +392,8 @@ def _report(runner: FlightRunner, world: World, folder: Path, wall_s: float, sta
     view = tr.view()
     metrics = flight_metrics(view, world, runner.reached_goal, runner.formation_time_s + runner.mission.dt_s, wall_s)
     metrics["control_ticks"] = runner.ticks
+    if runner.mission.safety.enabled:
+        metrics["safety"] = runner.safety.metrics()
     metrics["control_tick_misses"] = runner.tick_misses
     metrics["control_ticks_skipped"] = runner.ticks_skipped
     for key, values in (("telemetry_to_setpoint_ms", stats.latencies_ms), ("stale_input_age_ms", stats.stale_input_ms)):

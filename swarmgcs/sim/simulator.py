@@ -20,6 +20,7 @@ from swarmgcs.core.dynamics import PlantModel, plant_init, plant_step
 from swarmgcs.core.plant_models import by_name
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 from swarmgcs.mission.schema import Mission
+from swarmgcs.record.safety import SafetyCount
 from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.sim.avoidance_record import AvoidanceRecord
 from swarmgcs.sim.metrics import flight_metrics
@@ -61,16 +62,19 @@ def simulate(
     step_s = m.dt_s / m.physics_steps
     wind = np.asarray(m.plant.wind_mps, dtype=float)
     body = plant_init(p, v, model, step_s)
-    plan = SwarmPlan.build(m, world, p[m.leader_index])
+    plan = SwarmPlan.build(m, world, p[m.leader_index], model)
     max_ticks = int(np.ceil(m.control.time_limit_s / m.dt_s)) + 1
     tr = Trajectory(tuple(v_.id for v_ in m.vehicles), plan.leader, max_ticks)
     state = swarm_init(len(p), plan)
     avoid = AvoidanceRecord(world, len(p), max_ticks, m.perception_frame_ticks) if plan.avoidance is not None else None
     reached = False
     next_progress = 1.0
+    safety = SafetyCount(len(p))
     for k in range(max_ticks):
         t = k * m.dt_s
         state, tick = swarm_step(state, plan, p, v, t)
+        if tick.safety is not None:
+            safety.record(tick.safety.acted, tick.safety.unsafe_held)
         if avoid is not None and tick.avoidance is not None:
             avoid.record(p, tick.avoidance)
         tr.record(t, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent, tick.closest.t)
@@ -89,6 +93,8 @@ def simulate(
     metrics["formup_time_s"] = state.formup_time_s
     if avoid is not None:
         metrics.update(avoid.metrics(m.dt_s))
+    if plan.safety is not None:
+        metrics["safety"] = safety.metrics()
     metrics["wall_time_s"] = time.perf_counter() - wall_start
     return SimResult(metrics, tr.view(), world, state.formup_time_s, avoid)
 
