@@ -162,6 +162,13 @@ def reach_m(w: Array | float, a: Array | float, brake: float, gamma: float, curv
     return np.asarray(x * x / (2.0 * brake))
 
 
+def _reach(w: float, a: float, brake: float, gamma: float, curvature: float) -> float:
+    """:func:`reach_m` on floats (the class checks of :func:`constraints`)."""
+    big_b = gamma * w + a + curvature
+    x = (big_b + math.sqrt(big_b * big_b + 4.0 * gamma * brake * w)) / (2.0 * gamma)
+    return x * x / (2.0 * brake)
+
+
 def constraints(
     plan: SafetyPlan,
     p: Array,
@@ -187,29 +194,28 @@ def constraints(
     parts_n: list[Array] = []
     parts_b: list[Array] = []
     near_wall = near_obstacles = near_pairs = True
-    if a_bound is not None:
-        speed = np.sqrt(_dot(v, v))
-        a_h = np.sqrt(_dot(a_now, a_now))
-        w = speed + a_h * lag  # ‖ẏ‖'s bound
-        travel = speed * lag  # ‖y − p‖
+    if a_bound is not None:  # whole-swarm bounds, as floats: a few operations decide each class
+        speed = float(np.sqrt(_dot(v, v).max()))
+        w = speed + float(np.sqrt(_dot(a_now, a_now).max())) * lag  # ‖ẏ‖'s bound
+        a_top = float(np.max(a_bound))
         gamma, brake = q.gamma_per_s, q.brake_mps2
-        keep = q.r_uav_m + q.margin_m + travel
+        keep = q.r_uav_m + q.margin_m + speed * lag  # + ‖y − p‖'s bound
         if plan.tunnel is not None:
             c = plan.tunnel.closest(p) if closest is None else closest
-            rho = np.maximum(c.d_tunnel - travel, 1.0)
             # Before the entrance (and within reach of it) the face or the bore is ahead: near.
             before = ~c.in_section & (c.t <= 0.0) & (c.d_tunnel < c.radius + q.mouth_m + 20.0)
-            slack = np.where(c.in_section, c.d_wall, np.where(before, 0.0, np.inf))
-            near_wall = bool(np.any(slack - keep <= reach_m(w, a_bound, brake, gamma, w * w / rho)))
+            slack = float(np.where(c.in_section, c.d_wall, np.where(before, 0.0, np.inf)).min())
+            near_wall = slack - keep <= _reach(w, a_top, brake, gamma, w * w)  # curvature: ρ ≥ 1 m
         if len(plan.obstacle_radii_m):
-            gap = np.sqrt(((p[..., :, None, :] - plan.obstacle_centres_m) ** 2).sum(-1)) - plan.obstacle_radii_m
-            near_obstacles = bool(np.any(gap.min(axis=-1) - keep <= reach_m(w, a_bound, brake, gamma, 0.0)))
+            diff = p[..., :, None, :] - plan.obstacle_centres_m
+            gap = float((np.sqrt(_dot(diff, diff)) - plan.obstacle_radii_m).min())
+            near_obstacles = gap - keep <= _reach(w, a_top, brake, gamma, 0.0)
         if p.shape[-2] > 1:
             diff = p[..., :, None, :] - p[..., None, :, :]
-            sep = np.sqrt(_dot(diff, diff)) + np.eye(p.shape[-2]) * 1e9
-            w_max, a_max, t_max = float(w.max()), float(np.max(a_bound)), float(travel.max())
-            reach_pair = reach_m(2.0 * w_max, 2.0 * a_max, 2.0 * brake, gamma, 0.0)
-            near_pairs = bool(sep.min() - 2.0 * (q.r_uav_m + t_max) - q.margin_m <= reach_pair)
+            sq = _dot(diff, diff)
+            sq[..., np.arange(p.shape[-2]), np.arange(p.shape[-2])] = np.inf
+            sep = math.sqrt(float(sq.min()))
+            near_pairs = sep - 2.0 * keep + q.margin_m <= _reach(2.0 * w, 2.0 * a_top, 2.0 * brake, gamma, 0.0)
     if plan.tunnel is not None and near_wall:
         c = plan.tunnel.closest(p) if closest is None else closest
         n_w, b_w = _wall(plan, p_hat, v_hat, c)
@@ -305,11 +311,25 @@ def project(u0: Array, cons: Constraints, offset: Array, a_max: float, k: int, s
     ``offset``: what the plant adds to the setpoint (the observer's disturbance estimate), so
     the constraints hold on the acceleration flown. Dykstra's alternating projections over the
     ``k`` tightest constraints (smallest slack at ``u0``) and the ball, ``sweeps`` times; exact in
-    the limit, and exact at once for one active constraint that leaves the ball alone.
+    the limit. First, per vehicle, the projection onto its most violated constraint alone: where
+    that meets every other constraint and the ball it is the answer (the set lies inside that
+    half-space), and Dykstra runs only for the rest.
     """
     n, b = cons.normal, cons.bound - _dot(cons.normal, offset[..., None, :])
-    kk = min(k, b.shape[-1])
     slack = _dot(n, u0[..., None, :]) - b
+    if b.shape[-1] == 0:
+        return u0.copy()
+    worst = np.argmin(slack, axis=-1)[..., None]
+    n_w = np.take_along_axis(n, worst[..., None], axis=-2)[..., 0, :]
+    u1 = u0 + np.maximum(-np.take_along_axis(slack, worst, axis=-1), 0.0) * n_w
+    ok = (_dot(n, u1[..., None, :]) - b >= -1e-9).all(axis=-1) & (_dot(u1, u1) <= a_max * a_max)
+    if ok.all():
+        return u1
+    if ok.any():
+        rest = ~ok
+        u1[rest] = project(u0[rest], Constraints(cons.normal[rest], cons.bound[rest]), offset[rest], a_max, k, sweeps)
+        return u1
+    kk = min(k, b.shape[-1])
     if kk < b.shape[-1]:
         idx = np.argpartition(slack, kk - 1, axis=-1)[..., :kk]
         n = np.take_along_axis(n, idx[..., None], axis=-2)
