@@ -3,24 +3,35 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from typing import Any
+from dataclasses import replace
+from typing import Any, cast
 
 import numpy as np
 
+from swarmgcs.mission.families import scenario
+from swarmgcs.mission.family_schema import Family
 from swarmgcs.mission.schema import Mission
 from swarmgcs.sim.simulator import Policy, simulate
 
-#: Keys of a run's metrics that are labels, not figures to aggregate.
-_NOT_AGGREGATED = {"reached_goal", "seed"}
+#: Keys of a run's metrics that are labels, not figures to aggregate (a family's run carries its
+#: family's name and the parameters drawn for it, issue 12).
+_NOT_AGGREGATED = {"reached_goal", "seed", "family", "params"}
+#: Drawn parameters a family's summary breaks its runs down by (each value: its own counts).
+BREAKDOWN_KEYS = ("shape", "fits")
+
+Task = tuple[Mission, int, "Policy | None"] | tuple[Mission, int, "Policy | None", dict[str, Any]]
 
 
-def run_one(args: tuple[Mission, int, Policy | None]) -> dict[str, Any]:
-    """Fly one seed; the metrics with the seed added (a process-pool worker)."""
-    mission, seed, policy = args
+def run_one(args: Task) -> dict[str, Any]:
+    """Fly one seed; the metrics with the seed added, and the labels of a 4-tuple (a family's
+    ``family`` and ``params``) merged in (a process-pool worker)."""
+    mission, seed, policy = args[:3]
     metrics = simulate(mission, seed, policy).metrics
     metrics["seed"] = seed
+    if len(args) == 4:
+        metrics.update(args[3])
     return metrics
 
 
@@ -66,8 +77,72 @@ def run_bench(
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Fly every seed in ``seeds`` over ``jobs`` processes; returns ``(summary, runs by seed)``."""
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(seeds) or 1))
-    tasks = [(mission, s, policy) for s in seeds]
+    runs = _run_tasks([(mission, s, policy) for s in seeds], jobs, progress)
+    summary = aggregate(runs)
+    summary["seeds"] = [seeds.start, seeds.stop]
+    summary["policy"] = policy or mission.transmission.policy
+    return summary, runs
+
+
+def run_family_bench(
+    families: Sequence[Family],
+    seeds: range,
+    policy: Policy | None = None,
+    jobs: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    plant: str | None = None,
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Fly every family's mission of every seed in ``seeds`` (issue 12): the missions are drawn
+    here, flown over ``jobs`` processes. Returns ``(summary, runs)``; each run carries
+    ``family`` and ``params`` (what was drawn), the summary all runs together and, under
+    ``families``, each family's own (with ``params`` stats and a breakdown by shape and fit).
+    ``plant``: the plant flown instead of the missions' ``plant.model`` (``bench --plant``)."""
+    tasks: list[Task] = []
+    for family in families:
+        for s in seeds:
+            sc = scenario(family, s)
+            m = (
+                sc.mission
+                if plant is None
+                else replace(sc.mission, plant=replace(sc.mission.plant, model=cast(Any, plant)))
+            )
+            tasks.append((m, s, policy, {"family": family.family, "params": sc.params}))
+    runs = _run_tasks(tasks, jobs, progress)
+    summary = aggregate(runs)
+    summary["seeds"] = [seeds.start, seeds.stop]
+    summary["policy"] = policy or (tasks[0][0].transmission.policy if tasks else "event")
+    summary["families"] = {f.family: family_summary([r for r in runs if r["family"] == f.family]) for f in families}
+    return summary, runs
+
+
+def family_summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """One family's runs: :func:`aggregate`, stats of every numeric drawn parameter, and the run
+    counts for each value of :data:`BREAKDOWN_KEYS`."""
+    out = aggregate(runs)
+    if not runs:
+        return out
+    params = runs[0]["params"]
+    numeric = [k for k, v in params.items() if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "seed"]
+    out["params"] = {k: stats(r["params"][k] for r in runs) for k in numeric}
+    for key in BREAKDOWN_KEYS:
+        groups: dict[str, list[dict[str, Any]]] = {}
+        for r in runs:
+            groups.setdefault(str(r["params"][key]), []).append(r)
+        out[f"by_{key}"] = {
+            value: {
+                "runs": len(g),
+                "runs_reached_goal": sum(1 for r in g if r["reached_goal"]),
+                "runs_with_collision": sum(1 for r in g if r["collisions"]["total"] > 0),
+            }
+            for value, g in sorted(groups.items())
+        }
+    return out
+
+
+def _run_tasks(
+    tasks: Sequence[Task], jobs: int | None, progress: Callable[[int, int], None] | None
+) -> list[dict[str, Any]]:
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(tasks) or 1))
     runs: list[dict[str, Any]] = []
     if jobs == 1:
         for task in tasks:
@@ -80,7 +155,4 @@ def run_bench(
                 runs.append(result)
                 if progress:
                     progress(len(runs), len(tasks))
-    summary = aggregate(runs)
-    summary["seeds"] = [seeds.start, seeds.stop]
-    summary["policy"] = policy or mission.transmission.policy
-    return summary, runs
+    return runs
