@@ -49,6 +49,8 @@ END_MARGIN_M = 10.0
 #: the apex L²/(8h) = R_b): beyond it the tube folds on itself on the inside of the bend and the
 #: closest-point query (one minimum within the bore) no longer holds.
 BEND_FRACTION_MAX = 0.75
+#: The largest volume fraction a band's obstacles' exclusion spheres take (see _band_capacity).
+FILL_MAX = 0.15
 #: Leader positions at which the formation's wall clearance is checked (uniform in t).
 _FIT_SAMPLES = 41
 #: Bisection steps for the largest spacing that fits (1/2¹² of the range).
@@ -302,8 +304,10 @@ def formation_clearance(tunnel: Tunnel, slots: Array, spacing_m: float) -> float
 def _draw_obstacles(
     family: Family, rng: np.random.Generator, tunnel: Tunnel, base: ObstaclesConfig, seed: int, params: dict[str, Any]
 ) -> ObstaclesConfig:
-    """Bands spread over the bore between the end margins; the count split by width. A layout the
-    seed cannot place loses one obstacle at a time from its densest band (recorded)."""
+    """Bands spread over the bore between the end margins; the count split by width and held
+    within each band's capacity (:func:`_band_capacity`; the excess moved to bands with room, else
+    dropped). Should the seed still not place a layout, its densest band loses one obstacle at a
+    time. Both are recorded in ``obstacles_dropped``."""
     f = family.obstacles
     count = _draw_int(rng, f.count)
     radius = _draw(rng, f.radius_m)
@@ -316,9 +320,10 @@ def _draw_obstacles(
     for i in range(n_bands):
         width = seg * _draw(rng, f.band_fill)
         start = END_MARGIN_M + i * seg + float(rng.uniform()) * (seg - width)
-        spans.append((round(start, 3), round(start + width, 3)))
+        spans.append((math.ceil(start * 1e3) / 1e3, math.floor((start + width) * 1e3) / 1e3))  # mm, inward
     counts = _split(count, [b - a for a, b in spans])
-    dropped = 0
+    caps = [_band_capacity(tunnel, a, b, fraction, spacing) for a, b in spans]
+    counts, dropped = _fit_counts(counts, caps)
     while True:
         bands = tuple(ObstacleBand(c, a, b) for c, (a, b) in zip(counts, spans, strict=True) if c > 0)
         try:
@@ -343,6 +348,34 @@ def _draw_obstacles(
         radial_fraction_max=fraction,
         min_spacing_m=spacing,
     )
+
+
+def _band_capacity(tunnel: Tunnel, from_m: float, to_m: float, fraction: float, spacing_m: float) -> int:
+    """The most obstacles a band is given: their exclusion spheres (diameter ``spacing_m``) fill at
+    most :data:`FILL_MAX` of the volume their centres may take (the band's slab of the disc of
+    radius ``fraction·R``, at its narrowest, grown by ``spacing_m``/2), far below where random
+    placement jams (38 % in 3D), so the seeded rejection sampler places them at its first tries."""
+    if spacing_m <= 0.0:
+        return 1 << 30
+    radius = float(tunnel.radius(tunnel.param_at(np.linspace(from_m, to_m, 9))).min())
+    half = 0.5 * spacing_m
+    volume = (to_m - from_m + spacing_m) * math.pi * (fraction * radius + half) ** 2
+    return int(FILL_MAX * volume / (4.0 / 3.0 * math.pi * half**3))
+
+
+def _fit_counts(counts: list[int], caps: list[int]) -> tuple[list[int], int]:
+    """Counts within the capacities: a band's excess goes to the band with the most room left
+    (ties: the first), and what no band has room for is dropped. Returns (counts, dropped)."""
+    out = [min(c, k) for c, k in zip(counts, caps, strict=True)]
+    excess = sum(counts) - sum(out)
+    while excess > 0:
+        room = [k - c for c, k in zip(out, caps, strict=True)]
+        best = max(range(len(out)), key=lambda i: room[i])
+        if room[best] <= 0:
+            break
+        out[best] += 1
+        excess -= 1
+    return out, excess
 
 
 def _split(total: int, weights: list[float]) -> list[int]:
