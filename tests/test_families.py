@@ -242,6 +242,17 @@ def test_a_bad_family_fails_the_cli_with_exit_status_2(tmp_path, capsys):
     assert re.fullmatch(r"swarmgcs: \S*f\.yaml:4: tunnel\.length_m: must be > 0\.0, got -5\.0", err), err
 
 
+def test_sim_given_a_family_file_points_to_the_family_command(capsys):
+    path = FAMILIES / "quick.yaml"
+    line = next(n for n, text in enumerate(path.read_text().splitlines(), 1) if text.startswith("family:"))
+    assert main(["sim", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        f"swarmgcs: {path}:{line}: family: a scenario family, not a mission: "
+        f"write one with `swarmgcs family {path} --seed S --out m.yaml`"
+    )
+
+
 def test_bench_runs_a_folder_of_families_with_a_per_family_breakdown(tmp_path, capsys):
     """Two copies of the quick family (a short bore, three vehicles), one seed each, in-process."""
     quick = (FAMILIES / "quick.yaml").read_text().replace("base: ../tunnel.yaml", f"base: {TUNNEL_YAML}")

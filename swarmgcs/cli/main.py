@@ -228,6 +228,24 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _load_mission(path: Path) -> Any:
+    """``load_mission``, with a pointer to ``swarmgcs family`` when ``path`` is a family file."""
+    from swarmgcs.errors import MissionError
+    from swarmgcs.mission import load_mission
+
+    try:
+        return load_mission(path)
+    except MissionError as exc:
+        if exc.key_path == "family":
+            raise MissionError(
+                str(path),
+                "family",
+                f"a scenario family, not a mission: write one with `swarmgcs family {path} --seed S --out m.yaml`",
+                exc.line,
+            ) from None
+        raise
+
+
 def _with_plant(mission: Any, plant: str | None) -> Any:
     """The mission with ``--plant`` applied (issue 11): sim, bench and the emulator fly it."""
     if plant is None:
@@ -242,10 +260,9 @@ def _progress_sim(t_s: float, limit_s: float) -> None:
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
-    from swarmgcs.mission import load_mission
     from swarmgcs.sim.simulator import simulate
 
-    mission = _with_plant(load_mission(args.mission), args.plant)
+    mission = _with_plant(_load_mission(args.mission), args.plant)
     seed = mission.seed if args.seed is None else args.seed
     if seed < 0:
         raise UsageError(f"--seed: must be >= 0, got {seed}")
@@ -341,14 +358,13 @@ def _cmd_family(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from swarmgcs.mission import load_mission
     from swarmgcs.sim.bench import run_bench, run_family_bench
 
     seeds = _seed_range(args.seeds)
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs: must be >= 1, got {args.jobs}")
     families = _families(args.mission)
-    mission = None if families is not None else _with_plant(load_mission(args.mission), args.plant)
+    mission = None if families is not None else _with_plant(_load_mission(args.mission), args.plant)
     tty = sys.stderr.isatty()
     step = max(1, len(seeds) // 10)
 
@@ -381,9 +397,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             f"{s['runs_reached_goal']} reached the goal, {s['runs_with_collision']} with a collision"
         )
         for name, fs in s.get("families", {}).items():
+            fit = fs.get("by_fits", {}).get("True", {}).get("runs", 0)
             print(
                 f"  family {name:12s} {fs['runs']} runs: {fs['runs_reached_goal']} reached the goal, "
-                f"{fs['runs_with_collision']} with a collision; fits the bore: {fs['by_fits']}"
+                f"{fs['runs_with_collision']} with a collision; the formation fits the bore in {fit}"
             )
         for key in (
             "formation_error_p50_m",
@@ -410,11 +427,10 @@ def _check_speedup_and_seed(args: argparse.Namespace) -> None:
 
 
 def _cmd_fly(args: argparse.Namespace) -> int:
-    from swarmgcs.mission import load_mission
     from swarmgcs.runtime.app import FlyOptions, run_fly
 
     _check_speedup_and_seed(args)
-    mission = _with_plant(load_mission(args.mission), args.plant)
+    mission = _with_plant(_load_mission(args.mission), args.plant)
     if args.monitor:
         from swarmgcs.runtime.monitor import MonitorOptions, run_monitor
 
@@ -473,13 +489,12 @@ def _zenoh_endpoints(args: argparse.Namespace) -> tuple[tuple[str, ...] | None, 
 
 
 def _cmd_agent(args: argparse.Namespace) -> int:
-    from swarmgcs.mission import load_mission
     from swarmgcs.runtime.agent import AgentOptions, run_agent
 
     _check_speedup_and_seed(args)
     if args.speedup == float("inf"):
         raise UsageError("--speedup: an agent paces by its vehicle's clock; give a number")
-    mission = _with_plant(load_mission(args.mission), args.plant)
+    mission = _with_plant(_load_mission(args.mission), args.plant)
     listen, connect = _zenoh_endpoints(args)
     options = AgentOptions(
         args.vehicle_id,
