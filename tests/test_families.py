@@ -224,7 +224,8 @@ def test_a_layout_the_bore_cannot_hold_is_reduced_deterministically_and_recorded
         ("tunnel:\n  base_radius_m: [12.0, 8.0]\n", r"f\.yaml:4: tunnel\.base_radius_m: a range is \[lo, hi\]"),
         ("formation:\n  shapes: [cross]\n", r"f\.yaml:4: formation\.shapes: unknown key \(did you mean 'shape'\?\)"),
         ("formation:\n  shape: [cross, hexagon]\n", r"f\.yaml:4: formation\.shape\[1\]: must be one of"),
-        ("obstacles:\n  count: {one_of: []}\n", r"f\.yaml:4: obstacles\.count: "),
+        ("obstacles:\n  count: {one_of: []}\n", r"f\.yaml:4: obstacles\.count\.one_of: give at least one choice"),
+        ("tunnel:\n  bend_m: [1.0, 2.0, 3.0]\n", r"f\.yaml:4: tunnel\.bend_m: must have 2 items, got 3"),
         ("tunnel:\n  radius_variation: 1.5\n", r"f\.yaml:4: tunnel\.radius_variation: must be < 1\.0, got 1\.5"),
     ],
 )

@@ -33,6 +33,7 @@ from swarmgcs.mission.schema import (
     ObstacleBandConfig,
     ObstaclesConfig,
     TunnelConfig,
+    Vec3,
     VehicleConfig,
 )
 from swarmgcs.world.obstacles import ObstacleBand, ObstacleLayoutError, generate_obstacles
@@ -109,15 +110,15 @@ def scenario(family: Family, seed: int) -> Scenario:
     slots, leader = _draw_formation(family, rng, params)
     spacing = _draw_spacing(family, rng, tunnel, slots, params)
     obstacles = _draw_obstacles(family, rng, tunnel, base.obstacles, seed, params)
-    staging = staging_points(tunnel, len(slots), family.staging.distance_m, family.staging.spacing_m,
-                             family.staging.wall_clearance_m)  # fmt: skip
+    st = family.staging
+    staging = staging_points(tunnel, len(slots), st.distance_m, st.spacing_m, st.wall_clearance_m)
     order = _assign(slots, leader, spacing, staging, tunnel)
     vehicles = tuple(
         VehicleConfig(
             id=i + 1,
-            slot=tuple(float(c) for c in slots[i]),  # type: ignore[arg-type]
-            home_m=(float(staging[order[i], 0]), float(staging[order[i], 1]), 0.0),
-            staging_m=tuple(float(c) for c in staging[order[i]]),  # type: ignore[arg-type]
+            slot=_vec3(slots[i]),
+            home_m=_vec3((staging[order[i], 0], staging[order[i], 1], 0.0)),  # on the ground below
+            staging_m=_vec3(staging[order[i]]),
         )
         for i in range(len(slots))
     )
@@ -142,6 +143,10 @@ def scenario(family: Family, seed: int) -> Scenario:
     )
     mission.build_world()  # what load_mission checks: the layout places (it does, by construction)
     return Scenario(mission, params)
+
+
+def _vec3(a: Any) -> Vec3:
+    return (float(a[0]), float(a[1]), float(a[2]))
 
 
 # --- draws ---------------------------------------------------------------------------------------
@@ -248,8 +253,9 @@ def formation_slots(shape: Shape, n: int, rows: int = 3, cols: int = 3) -> Array
 def _draw_spacing(
     family: Family, rng: np.random.Generator, tunnel: Tunnel, slots: Array, params: dict[str, Any]
 ) -> float:
-    """The formation spacing, uniform over the family's range below the largest spacing that keeps
-    ``wall_clearance_m`` (the draw is a fraction of the range, so one draw whatever the cap)."""
+    """The formation spacing: for a range, uniform over it below the largest spacing that keeps
+    ``wall_clearance_m`` (one draw, a fraction of the range, whatever the cap); a fixed value or
+    a choice is taken as drawn. ``fits`` says whether the clearance is kept."""
     f = family.formation
     need = f.wall_clearance_m
     if isinstance(f.spacing_m, tuple):

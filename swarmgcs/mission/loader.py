@@ -115,8 +115,14 @@ class _Builder:
                 try:
                     return self.build(arg, value, path)
                 except MissionError as exc:
-                    errors.append(exc.reason)
-            self.fail(path, errors[0] if len(errors) == 1 else f"invalid value {value!r}")
+                    errors.append((arg, exc))
+            # Of several forms (a family's number, [lo, hi] or {one_of: [...]}), report the error
+            # of the one written: a list against the tuple, a mapping against the dataclass.
+            same = [e for a, e in errors if _same_kind(a, value)]
+            if len(errors) == 1 or len(same) == 1:
+                first = (same or [errors[0][1]])[0]
+                raise MissionError(self.file, first.key_path, first.reason, first.line)
+            self.fail(path, f"invalid value {value!r}")
         if origin is tuple:
             args = get_args(tp)
             if not isinstance(value, list):
@@ -190,6 +196,16 @@ class _Builder:
                 self.fail(path, f"must be < {m['lt']}, got {v}")
             if "le" in m and not v <= m["le"]:
                 self.fail(path, f"must be <= {m['le']}, got {v}")
+
+
+def _same_kind(tp: Any, value: Any) -> bool:
+    """Whether ``value`` is written in the form of ``tp``: a list for a tuple, a mapping for a
+    dataclass, anything else for a scalar type."""
+    if get_origin(tp) is tuple:
+        return isinstance(value, list)
+    if dataclasses.is_dataclass(tp):
+        return isinstance(value, Mapping)
+    return not isinstance(value, (list, Mapping))
 
 
 def _kind(value: Any) -> str:
