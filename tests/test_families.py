@@ -31,7 +31,8 @@ from swarmgcs.world.tunnel import Tunnel
 from .conftest import ROOT, TUNNEL_YAML
 
 FAMILIES = ROOT / "missions" / "families"
-FILES = sorted(FAMILIES.glob("*.yaml"))
+QUICK = FAMILIES / "smoke" / "quick.yaml"  # the short family for tests, outside the folder's bench
+FILES = sorted(FAMILIES.glob("*.yaml")) + [QUICK]
 SEEDS = range(20)
 _CACHE: dict[tuple[str, int], Scenario] = {}
 
@@ -44,7 +45,7 @@ def _scenario(path: Path, seed: int) -> Scenario:
 
 
 def test_there_are_at_least_ten_families_and_each_is_a_family_file():
-    assert len(FILES) >= 10
+    assert len(FILES) >= 11
     assert all(is_family_file(f) for f in FILES)
     assert not is_family_file(TUNNEL_YAML)
     names = {load_family(f).family for f in FILES}
@@ -244,7 +245,7 @@ def test_a_bad_family_fails_the_cli_with_exit_status_2(tmp_path, capsys):
 
 
 def test_sim_given_a_family_file_points_to_the_family_command(capsys):
-    path = FAMILIES / "quick.yaml"
+    path = QUICK
     line = next(n for n, text in enumerate(path.read_text().splitlines(), 1) if text.startswith("family:"))
     assert main(["sim", str(path)]) == 2
     err = capsys.readouterr().err.strip()
@@ -256,7 +257,7 @@ def test_sim_given_a_family_file_points_to_the_family_command(capsys):
 
 def test_bench_runs_a_folder_of_families_with_a_per_family_breakdown(tmp_path, capsys):
     """Two copies of the quick family (a short bore, three vehicles), one seed each, in-process."""
-    quick = (FAMILIES / "quick.yaml").read_text().replace("base: ../tunnel.yaml", f"base: {TUNNEL_YAML}")
+    quick = QUICK.read_text().replace("base: ../../tunnel.yaml", f"base: {TUNNEL_YAML}")
     for name in ("qa", "qb"):
         (tmp_path / f"{name}.yaml").write_text(quick.replace("family: quick", f"family: {name}"))
     (tmp_path / "notes.yaml").write_text("just: a file\n")  # not a family: skipped

@@ -1,9 +1,9 @@
 # Scenario family "quick" (issue 12 part 1): a short, small family for tests and smoke runs (a run
 # takes about a second of CPU): 30-40 m of the article's bore, three vehicles, 0-3 obstacles.
-# Outside the issue's ranges on purpose (length); not one of the families to report on.
-# Conventions: see article.yaml.
+# Outside the issue's ranges on purpose (length); not one of the families to report on, so it
+# lives in a subfolder that `bench missions/families/` does not read. Conventions: ../article.yaml.
 family: quick
-base: ../tunnel.yaml          # Reason: every other value is the article mission's, with its sources
+base: ../../tunnel.yaml       # Reason: every other value is the article mission's, with its sources
 
 tunnel:
   length_m: [30.0, 40.0]      # Reason: short, so a run is quick; > the two 10 m end margins
