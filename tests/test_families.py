@@ -16,7 +16,6 @@ from swarmgcs.cli.main import main
 from swarmgcs.errors import MissionError
 from swarmgcs.mission import load_mission
 from swarmgcs.mission.families import (
-    END_MARGIN_M,
     Scenario,
     formation_slots,
     generate,
@@ -24,7 +23,7 @@ from swarmgcs.mission.families import (
     load_family,
     scenario,
 )
-from swarmgcs.mission.family_schema import Family, spec_bounds
+from swarmgcs.mission.family_schema import END_MARGIN_M, Family, spec_bounds
 from swarmgcs.mission.writer import write_mission
 from swarmgcs.world.tunnel import Tunnel
 
@@ -69,7 +68,7 @@ def test_generate_is_deterministic_in_the_seed_and_differs_between_seeds(path):
     drawn = {json.dumps(_scenario(path, s).params | {"seed": 0}, sort_keys=True) for s in SEEDS}
     assert len(drawn) > len(SEEDS) // 2  # fixed-geometry families still vary their formation or obstacles
     worlds = [_scenario(path, s).mission.build_world() for s in (0, 1)]
-    assert generate(family, 0) != generate(family, 1)
+    assert _scenario(path, 0).mission != _scenario(path, 1).mission
     if len(worlds[0].obstacles) and len(worlds[1].obstacles):
         assert not np.array_equal(worlds[0].obstacles.centres_m, worlds[1].obstacles.centres_m)
 
@@ -227,6 +226,7 @@ def test_a_layout_the_bore_cannot_hold_is_reduced_deterministically_and_recorded
         ("formation:\n  shape: [cross, hexagon]\n", r"f\.yaml:4: formation\.shape\[1\]: must be one of"),
         ("obstacles:\n  count: {one_of: []}\n", r"f\.yaml:4: obstacles\.count\.one_of: give at least one choice"),
         ("tunnel:\n  bend_m: [1.0, 2.0, 3.0]\n", r"f\.yaml:4: tunnel\.bend_m: must have 2 items, got 3"),
+        ("tunnel:\n  length_m: [15.0, 30.0]\n", r"f\.yaml:4: tunnel\.length_m: obstacles keep 10 m from each end"),
         ("tunnel:\n  radius_variation: 1.5\n", r"f\.yaml:4: tunnel\.radius_variation: must be < 1\.0, got 1\.5"),
     ],
 )

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from swarmgcs.mission.family_schema import (
     ARTICLE_MISSION,
+    END_MARGIN_M,
     Family,
     FloatSpec,
     IntSpec,
@@ -43,9 +44,6 @@ Array = NDArray[np.float64]
 
 #: The generator's stream constant: a family's draws never share a stream with the obstacles'.
 _STREAM = 0xFA3117
-#: Obstacles stay out of the first and last 10 m of the bore: the formation forms up and enters,
-#: and recovers its full size before the goal (§3.1.4 recovery over 35 m), in open bore.
-END_MARGIN_M = 10.0
 #: The bend is kept below this fraction of the largest the bore allows (radius of curvature at
 #: the apex L²/(8h) = R_b): beyond it the tube folds on itself on the inside of the bend and the
 #: closest-point query (one minimum within the bore) no longer holds.

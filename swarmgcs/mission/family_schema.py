@@ -13,11 +13,15 @@ is written in one of three ways:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
 from swarmgcs.mission.fields import param
+
+#: Obstacles stay out of the first and last 10 m of the bore: the formation forms up and enters,
+#: and recovers its full size before the goal (§3.1.4 recovery over 35 m), in open bore.
+END_MARGIN_M = 10.0
 
 
 @dataclass(frozen=True)
@@ -175,17 +179,17 @@ class Family:
     def __post_init__(self) -> None:
         if not self.family or not all(c.isascii() and (c.isalnum() or c in "-_") for c in self.family):
             raise ValueError("family: use letters, digits, '-' and '_' only")
+        if spec_bounds(self.obstacles.count)[1] > 0 and spec_bounds(self.tunnel.length_m)[0] <= 2 * END_MARGIN_M:
+            raise ValueError(
+                f"tunnel.length_m: obstacles keep {END_MARGIN_M:g} m from each end; a bore of "
+                f"{spec_bounds(self.tunnel.length_m)[0]:g} m has no room for them"
+            )
         r_lo = spec_bounds(self.tunnel.base_radius_m)[0]
         if r_lo <= self.staging.wall_clearance_m:
             raise ValueError(
                 f"staging.wall_clearance_m: {self.staging.wall_clearance_m} leaves no room in a bore of "
                 f"radius {r_lo} m (tunnel.base_radius_m)"
             )
-
-
-def family_keys() -> set[str]:
-    """The top-level keys of a family file."""
-    return {f.name for f in fields(Family)}
 
 
 ARTICLE_MISSION = Path(__file__).resolve().parents[2] / "missions" / "tunnel.yaml"
