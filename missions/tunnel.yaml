@@ -87,6 +87,20 @@ formation:
                               #   of its slot (below the 2.5 m p90 target, above hover noise).
   formup_timeout_s: 30.0      # Reason: a follower that cannot form up in 30 s will not; go anyway
                               #   and let the leader slowdown hold the formation together.
+  assign: hungarian           # Reason: issue 12; the vehicles take the listed slots by the least summed
+                              #   squared staging-to-slot distance (the leader keeps its own), so
+                              #   straight form-up paths do not cross; `as_listed`: each flies its `slot`.
+                              #   Here it changes nothing: the line abreast already matches the cross.
+  min_separation_m: 2.4       # Reason: issue 12; 2 (r_uav + delta) = 1.4 m, contact with both margins,
+                              #   plus 1 m for two vehicles' tracking errors (p90 0.8 m on seed 42):
+                              #   slots closer than this in the cross-section spread along the axis.
+  fit_clearance_m: 1.0        # Reason: issue 12; slots stay within R - r_uav - delta - 1 m of the axis:
+                              #   a vehicle 0.8 m (p90) off its slot still clears the wall by delta.
+  fit_lookahead_m: 10.0       # Reason: = avoidance.lookahead_m (~7 s at cruise): the formation fits the
+                              #   bore 10 m before its front gets there.
+  fit_taper: 0.5              # Reason: slots move at most 0.5 m per metre the leader flies (0.75 m/s at
+                              #   cruise, half the fly-to speed): a 9-vehicle column (19 m tail) forms
+                              #   within ~40 m. Inert here: the cross fits the 15 m bore (sigma_fit >= 1.66).
 
 leader:
   cruise_speed_mps: 1.5       # Reason: the article's time axes span ~100 s for ~92 m of tunnel.

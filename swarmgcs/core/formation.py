@@ -215,11 +215,16 @@ def follower_offsets(
     stretch: Array | float,
     p: Array,
     p_goal: Array,
+    sigma_standard: float = 1.0,
+    axial_m: Array | None = None,
 ) -> Array:
     """Offsets of every vehicle from the leader with recovery: ``(1 − λ)·dynamic + λ·standard`` (§3.1.4).
 
-    ``dynamic`` is the elastic, stretched slot of §2.5.1; ``standard`` the plain slot. Both are
-    rotated by the leader heading; the rotation is linear, so it is applied once to the blend.
+    ``dynamic`` is the elastic, stretched slot of §2.5.1; ``standard`` the plain slot, scaled by
+    ``sigma_standard`` where the bore is too narrow for it, and ``axial_m`` ``(N,)`` m is added to
+    the forward part of both (the fit of issue 12, swarmgcs.core.fit; the defaults leave the
+    article's law). Both are rotated by the leader heading; the rotation is linear, so it is
+    applied once to the blend.
     """
     # One σ, μ and θ for the swarm (floats, np.float64 included) stay scalars; batched ones get
     # an axis to broadcast over the vehicles.
@@ -232,9 +237,12 @@ def follower_offsets(
     base = slots * cfg.spacing_m
     lam = recovery_weight(p, p_goal, cfg.recovery_distance_m)  # (..., N)
     dynamic = (1.0 - lam) * sigma  # the elastic share of the blend
-    blended = base * (dynamic + lam)[..., None]  # elastic factor blended toward 1
+    standard = lam if sigma_standard == 1.0 else lam * sigma_standard
+    blended = base * (dynamic + standard)[..., None]  # elastic factor blended toward the standard
     # The stretch acts on the forward part of the dynamic slot only (§3.1.4).
-    blended[..., 0] = base[..., 0] * (dynamic * stretch + lam)
+    blended[..., 0] = base[..., 0] * (dynamic * stretch + standard)
+    if axial_m is not None:
+        blended[..., 0] += axial_m
     return rotate_z(blended, heading_rad)
 
 

@@ -9,6 +9,7 @@ goes in and comes out, nothing is read from a clock.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -16,7 +17,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmgcs.core.aetipc import AetipcParams, ControllerState, aetipc_step, controller_init
+from swarmgcs.core.assignment import assign_slots
 from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, AvoidanceTick, avoidance_init, avoidance_step
+from swarmgcs.core.fit import FitPlan, fit_at
 from swarmgcs.core.formation import (
     ReferencePath,
     ReferenceState,
@@ -65,15 +68,23 @@ class SwarmPlan:
     t_total_s: float  #: T_total of §2.3.6: the nominal traverse time at cruise speed
     observer: ObserverParams | None = None  #: the disturbance observer (issue 11), None: off
     avoidance: AvoidancePlan | None = None  #: perception and avoidance (issue 3), None: off
+    fit: FitPlan | None = None  #: the formation's fit to the bore (issue 12), None: the article's law
 
     @classmethod
     def build(cls, mission: Mission, world: World, leader_start_m: Array) -> SwarmPlan:
+        """The plan of ``mission`` in ``world``, the leader's path from ``leader_start_m``.
+
+        ``slots`` are the mission's set of slots as flown: with ``formation.assign: hungarian``
+        vehicle ``i`` flies the slot :func:`formup_assignment` gives it (from the mission's staging
+        points, so every agent builds the same plan), with ``as_listed`` its own ``slot``.
+        """
         m = mission
-        slots = np.array([v.slot for v in m.vehicles], dtype=float)
         leader = m.leader_index
+        slots, fit = formup_assignment(m, world)
         path = ReferencePath.through_tunnel(leader_start_m, world.tunnel)
         end_point, end_tangent = path.at(path.length_m)
-        goal = end_point + slot_offsets(slots, m.formation.spacing_m, heading_from_tangent(end_tangent))
+        end_offsets = fitted_offsets(m, fit, slots, float(world.tunnel.closest(end_point).t), 1.0, 1.0, leader)
+        goal = end_point + end_offsets(heading_from_tangent(end_tangent))
         followers = np.array([i for i in range(len(m.vehicles)) if i != leader], dtype=np.int64)
         return cls(
             m,
@@ -88,7 +99,46 @@ class SwarmPlan:
             path.length_m / m.leader.cruise_speed_mps,
             observer_params(m),
             AvoidancePlan.build(m, world) if m.avoidance.enabled else None,
+            fit,
         )
+
+
+def formup_assignment(m: Mission, world: World) -> tuple[Array, FitPlan]:
+    """Who flies which slot (issue 12 part 4): ``(slots (N, 3), fit)`` in vehicle order.
+
+    Each slot's point at form-up is where :func:`swarm_step` puts it with the leader at its
+    staging point (the fit there included); with ``assign: hungarian`` the followers take the
+    slots by :func:`~swarmgcs.core.assignment.assign_slots` from their staging points."""
+    listed = np.array([v.slot for v in m.vehicles], dtype=float)
+    leader = m.leader_index
+    fit = FitPlan.build(world.tunnel, listed, leader, m.formation, m.limits, m.leader.cruise_speed_mps)
+    if m.formation.assign == "as_listed":
+        return listed, fit
+    staging = np.array([v.staging_m for v in m.vehicles], dtype=float)
+    c = world.tunnel.closest(staging[leader])
+    t0 = float(c.t)
+    sigma = elastic_factor(float(c.radius), 0.0, m.formation, m.limits.v_max_mps)
+    offsets = fitted_offsets(m, fit, listed, t0, sigma, None, leader)(world.tunnel.heading(t0))
+    order = assign_slots(staging, staging[leader] + offsets, leader)
+    return listed[order], fit.permuted(order)
+
+
+def fitted_offsets(
+    m: Mission, fit: FitPlan, slots: Array, t_leader: float, sigma: float, standard: float | None, leader: int
+) -> Callable[[float], Array]:
+    """Slot offsets ``(N, 3)`` m at a leader station as a function of the heading: the elastic
+    slots at ``sigma`` (``standard`` not None: the standard slots at that scale), fitted."""
+    sig, sig_std, axial = fit_at(fit, t_leader, sigma, leader)
+    scale = sig if standard is None else min(standard, sig_std)
+
+    def at(heading: float) -> Array:
+        base = slots * scale
+        if axial is not None:
+            base = base.copy()
+            base[:, 0] += axial / m.formation.spacing_m
+        return slot_offsets(base, m.formation.spacing_m, heading)
+
+    return at
 
 
 def observer_params(m: Mission) -> ObserverParams | None:
@@ -173,7 +223,10 @@ def swarm_step(
     speed_l = math.sqrt(float(v_l @ v_l))
     heading = world.tunnel.heading(float(closest.t[li]))
     sigma = elastic_factor(closest.radius[li], speed_l, fc, lim.v_max_mps)
-    offsets = follower_offsets(plan.slots, fc, heading, sigma, stretch_factor(speed_l, fc), p, plan.goal_m)
+    sigma, sigma_std, axial = fit_at(plan.fit, float(closest.t[li]), sigma, li)  # issue 12: fit the bore
+    offsets = follower_offsets(
+        plan.slots, fc, heading, sigma, stretch_factor(speed_l, fc), p, plan.goal_m, sigma_std, axial
+    )
     offsets_prev = offsets if state.offsets_prev is None else state.offsets_prev
     p_d = p_l + offsets
     v_d = v_l + (offsets - offsets_prev) / dt

@@ -125,6 +125,19 @@ class FormationConfig:
     slowdown_min: float = param(0.5, gt=0.0, le=1.0)  # §3.1.4 lower clip of η
     formup_tolerance_m: float = param(1.5, gt=0.0)
     formup_timeout_s: float = param(30.0, ge=0.0)
+    # issue 12 part 4: who flies which slot. hungarian: the assignment of the listed slots to the
+    # vehicles that minimises the summed squared staging-to-slot distance (the leader keeps its
+    # own); as_listed: each vehicle flies its own ``slot``
+    assign: Literal["hungarian", "as_listed"] = "hungarian"
+    # issue 12 part 3: formations that fit the bore (swarmgcs.core.fit). Slots are kept within
+    # R − r_uav − δ − fit_clearance_m of the centreline over the stretch from fit_behind (the
+    # formation's longest possible tail) to fit_lookahead_m ahead of the leader, tapering by at
+    # most fit_taper m per m; where that leaves less than min_separation_m between vehicles in
+    # the cross-section, slots spread along the tunnel axis, at most fit_taper m per m too.
+    min_separation_m: float = param(2.4, gt=0.0)
+    fit_clearance_m: float = param(1.0, ge=0.0)
+    fit_lookahead_m: float = param(10.0, ge=0.0)
+    fit_taper: float = param(0.2, gt=0.0)
 
 
 @dataclass(frozen=True)
