@@ -91,11 +91,14 @@ formation:
                               #   squared staging-to-slot distance (the leader keeps its own), so
                               #   straight form-up paths do not cross; `as_listed`: each flies its `slot`.
                               #   Here it changes nothing: the line abreast already matches the cross.
+  fit: true                   # Reason: issue 12; slots shrink and spread to fit the bore (swarmgcs/core/fit.py);
+                              #   false keeps the article's sigma alone.
   min_separation_m: 2.4       # Reason: issue 12; 2 (r_uav + delta) = 1.4 m, contact with both margins,
                               #   plus 1 m for two vehicles' tracking errors (p90 0.8 m on seed 42):
                               #   slots closer than this in the cross-section spread along the axis.
-  fit_clearance_m: 1.0        # Reason: issue 12; slots stay within R - r_uav - delta - 1 m of the axis:
-                              #   a vehicle 0.8 m (p90) off its slot still clears the wall by delta.
+  fit_clearance_m: 1.7        # Reason: issue 12; slots stay within R - r_uav - delta - 1.7 m of the axis:
+                              #   the outermost centre 2.4 m from the wall, where the wall's avoidance
+                              #   weight is 0.5 (lambda_wall_m2 4); closer, avoidance outweighs tracking.
   fit_lookahead_m: 10.0       # Reason: = avoidance.lookahead_m (~7 s at cruise): the formation fits the
                               #   bore 10 m before its front gets there.
   fit_taper: 0.5              # Reason: slots move at most 0.5 m per metre the leader flies (0.75 m/s at

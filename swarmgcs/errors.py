@@ -42,6 +42,19 @@ class UsageError(SwarmgcsError):
     exit_status = 2
 
 
+class InfeasibleMission(SwarmgcsError):
+    """The pre-flight check (swarmgcs.mission.preflight) found the mission cannot fit its world:
+    ``reasons`` holds one line each, with the numbers; the CLI prints one ``preflight:`` line per
+    reason and exits 4 (distinct from a bad file, 2, and a failed flight, 1)."""
+
+    exit_status = 4
+
+    def __init__(self, name: str, seed: int, reasons: Iterable[str]) -> None:
+        self.reasons = tuple(reasons)
+        lines = [f"mission {name}, seed {seed}: refused before flight"] + [f"preflight: {r}" for r in self.reasons]
+        super().__init__("\nswarmgcs: ".join(lines))
+
+
 class TransportError(SwarmgcsError):
     """A MAVLink link URL is malformed, or its socket or serial device cannot be opened.
 

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from swarmgcs.errors import SwarmgcsError, UsageError
+from swarmgcs.errors import InfeasibleMission, SwarmgcsError, UsageError
 
 
 def _seed_range(text: str) -> range:
@@ -227,6 +227,16 @@ def _with_plant(mission: Any, plant: str | None) -> Any:
     return replace(mission, plant=replace(mission.plant, model=plant))
 
 
+def _refuse_infeasible(mission: Any, seed: int) -> None:
+    """Raise :class:`InfeasibleMission` when the pre-flight check (issue 12) finds a reason the
+    mission cannot fit its world with the obstacles of ``seed``; a feasible one flies as before."""
+    from swarmgcs.mission.preflight import preflight
+
+    reasons = preflight(mission, mission.build_world(seed))
+    if reasons:
+        raise InfeasibleMission(mission.name, seed, reasons)
+
+
 def _progress_sim(t_s: float, limit_s: float) -> None:
     print(f"\rsim: t = {t_s:6.1f} s (limit {limit_s:.0f} s)", end="", file=sys.stderr, flush=True)
 
@@ -239,6 +249,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     seed = mission.seed if args.seed is None else args.seed
     if seed < 0:
         raise UsageError(f"--seed: must be >= 0, got {seed}")
+    _refuse_infeasible(mission, seed)
     progress = _progress_sim if sys.stderr.isatty() else None
     result = simulate(mission, seed, args.policy, progress=progress)
     if progress:
@@ -314,15 +325,19 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         from swarmgcs.sim.avoidance_plots import write_bench_plots  # issue 3
 
-        write_bench_plots(runs, mission, args.out)
+        write_bench_plots([r for r in runs if "refused" not in r], mission, args.out)
     if args.json:
         print(json.dumps(summary))
     else:
         s = summary
+        refused = f", {s['runs_refused']} refused before flight" if s["runs_refused"] else ""
         print(
             f"{s['runs']} runs (seeds {seeds.start}:{seeds.stop}, policy {s['policy']}): "
-            f"{s['runs_reached_goal']} reached the goal, {s['runs_with_collision']} with a collision"
+            f"{s['runs_reached_goal']} reached the goal, {s['runs_with_collision']} with a collision{refused}"
         )
+        for r in runs:
+            for reason in r.get("refused", ()):
+                print(f"  seed {r['seed']} refused: {reason}")
         for key in (
             "formation_error_p50_m",
             "formation_error_p90_m",
@@ -337,7 +352,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
                     f"  {key:28s} median {st['median']:.3f}  p90 {st['p90']:.3f}"
                     f"  min {st['min']:.3f}  max {st['max']:.3f}"
                 )
-    return 0
+    # Every seed refused: nothing was flown, which is the pre-flight check's exit status.
+    return InfeasibleMission.exit_status if summary["runs_refused"] == summary["runs"] > 0 else 0
 
 
 def _check_speedup_and_seed(args: argparse.Namespace) -> None:
@@ -359,6 +375,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         if args.connect or args.signing_key or args.require_signed or args.provision_signing:
             raise UsageError("--monitor: the agents hold the MAVLink links; give no --connect or signing options")
         return run_monitor(mission, MonitorOptions(*_zenoh_endpoints(args), args.out, args.quiet))
+    _refuse_infeasible(mission, mission.seed if args.seed is None else args.seed)
     listen, connect = _zenoh_endpoints(args)
     options = FlyOptions(
         urls=tuple(args.connect) if args.connect else None,

@@ -133,7 +133,6 @@ class FitPlan:
         leader: int,
         cfg: FormationConfig,
         limits: LimitsConfig,
-        cruise_mps: float,
     ) -> FitPlan:
         """Tabulate the fit for ``slots`` ``(N, 3)`` (spacings) with vehicle ``leader`` leading."""
         ranks = spread_ranks(slots, leader)
@@ -152,7 +151,10 @@ class FitPlan:
         # The scale a tick can fly at a station is no smaller than this (γ_v at its least, speed 0).
         gamma_min = 1.0 - 0.5 * cfg.beta_v
         sigma_el = cfg.sigma_base * np.minimum(1.0, radius / cfg.ref_radius_m) * gamma_min
-        need = spread_needed_m(np.minimum(sigma_el, sigma_fit), slots, spacing, ranks, cfg.min_separation_m)
+        sigma = np.minimum(sigma_el, sigma_fit)
+        # A tick interpolates between stations: take the smaller scale of each station's neighbours.
+        sigma = np.minimum(sigma, np.minimum(np.roll(sigma, 1), np.roll(sigma, -1)))
+        need = spread_needed_m(sigma, slots, spacing, ranks, cfg.min_separation_m)
         # Exactly 0 where no station within reach needs a spread (the j = k term is need_k = 0).
         spread = taper_envelope(s, need, 0.0, 0.0, cfg.fit_taper / max(gap, 1.0), lower=False)
         return cls(t, sigma_fit, spread, ranks)

@@ -84,7 +84,7 @@ class SwarmPlan:
         path = ReferencePath.through_tunnel(leader_start_m, world.tunnel)
         end_point, end_tangent = path.at(path.length_m)
         end_offsets = fitted_offsets(m, fit, slots, float(world.tunnel.closest(end_point).t), 1.0, 1.0, leader)
-        goal = end_point + end_offsets(heading_from_tangent(end_tangent))
+        goal = end_point + end_offsets(float(heading_from_tangent(end_tangent)))
         followers = np.array([i for i in range(len(m.vehicles)) if i != leader], dtype=np.int64)
         return cls(
             m,
@@ -99,7 +99,7 @@ class SwarmPlan:
             path.length_m / m.leader.cruise_speed_mps,
             observer_params(m),
             AvoidancePlan.build(m, world) if m.avoidance.enabled else None,
-            fit,
+            fit if m.formation.fit else None,
         )
 
 
@@ -111,7 +111,7 @@ def formup_assignment(m: Mission, world: World) -> tuple[Array, FitPlan]:
     slots by :func:`~swarmgcs.core.assignment.assign_slots` from their staging points."""
     listed = np.array([v.slot for v in m.vehicles], dtype=float)
     leader = m.leader_index
-    fit = FitPlan.build(world.tunnel, listed, leader, m.formation, m.limits, m.leader.cruise_speed_mps)
+    fit = FitPlan.build(world.tunnel, listed, leader, m.formation, m.limits)
     if m.formation.assign == "as_listed":
         return listed, fit
     staging = np.array([v.staging_m for v in m.vehicles], dtype=float)
@@ -127,8 +127,9 @@ def fitted_offsets(
     m: Mission, fit: FitPlan, slots: Array, t_leader: float, sigma: float, standard: float | None, leader: int
 ) -> Callable[[float], Array]:
     """Slot offsets ``(N, 3)`` m at a leader station as a function of the heading: the elastic
-    slots at ``sigma`` (``standard`` not None: the standard slots at that scale), fitted."""
-    sig, sig_std, axial = fit_at(fit, t_leader, sigma, leader)
+    slots at ``sigma`` (``standard`` not None: the standard slots at that scale), fitted unless
+    ``formation.fit`` is off."""
+    sig, sig_std, axial = fit_at(fit if m.formation.fit else None, t_leader, sigma, leader)
     scale = sig if standard is None else min(standard, sig_std)
 
     def at(heading: float) -> Array:

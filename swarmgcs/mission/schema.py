@@ -134,8 +134,9 @@ class FormationConfig:
     # formation's longest possible tail) to fit_lookahead_m ahead of the leader, tapering by at
     # most fit_taper m per m; where that leaves less than min_separation_m between vehicles in
     # the cross-section, slots spread along the tunnel axis, at most fit_taper m per m too.
+    fit: bool = True  # false: the article's σ alone (for comparison)
     min_separation_m: float = param(2.4, gt=0.0)
-    fit_clearance_m: float = param(1.0, ge=0.0)
+    fit_clearance_m: float = param(1.7, ge=0.0)
     fit_lookahead_m: float = param(10.0, ge=0.0)
     fit_taper: float = param(0.2, gt=0.0)
 

@@ -17,8 +17,15 @@ _NOT_AGGREGATED = {"reached_goal", "seed"}
 
 
 def run_one(args: tuple[Mission, int, Policy | None]) -> dict[str, Any]:
-    """Fly one seed; the metrics with the seed added (a process-pool worker)."""
+    """Fly one seed; the metrics with the seed added (a process-pool worker). A seed whose world
+    the mission cannot fit (issue 12's pre-flight check) is not flown: ``{"seed", "refused":
+    [reasons]}``."""
+    from swarmgcs.mission.preflight import preflight
+
     mission, seed, policy = args
+    reasons = preflight(mission, mission.build_world(seed))
+    if reasons:
+        return {"seed": seed, "refused": reasons}
     metrics = simulate(mission, seed, policy).metrics
     metrics["seed"] = seed
     return metrics
@@ -40,9 +47,15 @@ def stats(values: Iterable[float | int | None]) -> dict[str, float | int | None]
 
 
 def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """The bench contract: run counts, and stats of every numeric sim key (collisions nested)."""
+    """The bench contract: run counts, and stats of every numeric sim key (collisions nested)
+    over the runs flown; ``runs`` counts every seed, ``runs_refused`` those the pre-flight check
+    refused (not flown, in no other figure)."""
+    refused = sum(1 for r in runs if "refused" in r)
+    runs = [r for r in runs if "refused" not in r]
     out: dict[str, Any] = {
-        "runs": len(runs),
+        "runs": len(runs) + refused,
+        "runs_flown": len(runs),
+        "runs_refused": refused,
         "runs_reached_goal": sum(1 for r in runs if r["reached_goal"]),
         "runs_with_collision": sum(1 for r in runs if r["collisions"]["total"] > 0),
     }
