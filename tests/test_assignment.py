@@ -82,3 +82,15 @@ def test_the_plan_flies_the_assigned_slots_and_the_goal_follows(mission, world):
     worst_hung = closest_approach(staging, formup_points(hung)).min()
     assert worst_kept < 2.5 < 4.0 < worst_hung
     assert segments_cross(staging, formup_points(kept), 1.0) and not segments_cross(staging, formup_points(hung), 1.0)
+
+
+def test_every_ground_station_builds_the_same_assignment(mission, world):
+    """The runner builds its plan from the leader's telemetry, each agent from the mission's staging
+    point: the assignment comes from the mission's staging points alone, so they agree."""
+    swapped = _swapped(mission)
+    staging = np.array([v.staging_m for v in swapped.vehicles])
+    li = swapped.leader_index
+    a = SwarmPlan.build(swapped, world, staging[li])
+    b = SwarmPlan.build(swapped, world, staging[li] + [0.7, -0.4, 0.3])  # where the telemetry put it
+    assert_array_equal(a.slots, b.slots)
+    assert_array_equal(a.fit.ranks, b.fit.ranks)
