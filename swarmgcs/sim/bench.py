@@ -26,8 +26,18 @@ Task = tuple[Mission, int, "Policy | None"] | tuple[Mission, int, "Policy | None
 
 def run_one(args: Task) -> dict[str, Any]:
     """Fly one seed; the metrics with the seed added, and the labels of a 4-tuple (a family's
-    ``family`` and ``params``) merged in (a process-pool worker)."""
+    ``family`` and ``params``) merged in (a process-pool worker). A seed whose world the mission
+    cannot fit (issue 12's pre-flight check) is not flown: ``{"seed", "refused": [reasons]}``
+    (with the labels)."""
+    from swarmgcs.mission.preflight import preflight
+
     mission, seed, policy = args[:3]
+    reasons = preflight(mission, mission.build_world(seed))
+    if reasons:
+        refused: dict[str, Any] = {"seed": seed, "refused": reasons}
+        if len(args) == 4:
+            refused.update(args[3])
+        return refused
     metrics = simulate(mission, seed, policy).metrics
     metrics["seed"] = seed
     if len(args) == 4:
@@ -51,9 +61,15 @@ def stats(values: Iterable[float | int | None]) -> dict[str, float | int | None]
 
 
 def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """The bench contract: run counts, and stats of every numeric sim key (collisions nested)."""
+    """The bench contract: run counts, and stats of every numeric sim key (collisions nested)
+    over the runs flown; ``runs`` counts every seed, ``runs_refused`` those the pre-flight check
+    refused (not flown, in no other figure)."""
+    refused = sum(1 for r in runs if "refused" in r)
+    runs = [r for r in runs if "refused" not in r]
     out: dict[str, Any] = {
-        "runs": len(runs),
+        "runs": len(runs) + refused,
+        "runs_flown": len(runs),
+        "runs_refused": refused,
         "runs_reached_goal": sum(1 for r in runs if r["reached_goal"]),
         "runs_with_collision": sum(1 for r in runs if r["collisions"]["total"] > 0),
     }
