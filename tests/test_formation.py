@@ -99,3 +99,28 @@ def test_leader_reference_ramps_cruises_and_stops_at_the_end():
     # η halves the cruise speed
     slow = ReferenceState(10.0, 0.75)
     assert leader_reference_step(slow, True, 0.5, 1.5, 0.5, 100.0, 0.02).speed_mps == pytest.approx(0.75)
+
+
+def test_slots_behind_the_leader_follow_its_path_round_a_bend():
+    """A column's slots bend with the tunnel (issue 12): each lies on the leader's path at its
+    distance behind, its left and up parts in the path's frame there; slots in the
+    cross-section keep their heading-rotated offsets to the bit."""
+    from swarmgcs.core.formation import along_path
+    from swarmgcs.world.tunnel import Tunnel
+
+    tunnel = Tunnel((10.0, 0.0, 20.0), (90.0, 0.0, 20.0), 30.0, 12.0, 0.0, 12.0)  # a 30 m bend
+    path = ReferencePath.through_tunnel([0.0, 0.0, 20.0], tunnel)
+    s_leader = 60.0
+    leader_point, tangent = path.at(s_leader)
+    heading = float(heading_from_tangent(tangent))
+    local = np.array([[0.0, 0.0, 0.0], [0.0, 4.0, 0.0], [-20.0, 0.0, 0.0], [-40.0, 2.0, 1.0]])
+    rotated = rotate_z(local, heading)
+    out = along_path(rotated, local, path, s_leader)
+    assert np.array_equal(out[:2], rotated[:2])
+    behind, _ = path.points_at(np.array([s_leader - 20.0]))
+    assert_allclose(leader_point + out[2], behind[0], atol=1e-9)
+    # Straight behind the leader the tail would leave the bore; along the path it stays near the axis.
+    for k in (2, 3):
+        straight = tunnel.closest(leader_point + rotated[k]).d_tunnel
+        bent = tunnel.closest(leader_point + out[k]).d_tunnel
+        assert bent <= np.linalg.norm(local[k, 1:]) + 0.05 < straight

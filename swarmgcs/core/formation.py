@@ -76,6 +76,17 @@ class ReferencePath:
         tangent = [ta[0] * u + tb[0] * w, ta[1] * u + tb[1] * w, ta[2] * u + tb[2] * w]
         return np.array(point), np.array(tangent)
 
+    def points_at(self, s_m: Array) -> tuple[Array, Array]:
+        """Points ``(K, 3)`` and unit tangents at arc lengths ``s_m`` ``(K,)``; beyond either end
+        the path goes on straight along its end tangent (a column's tail behind the start)."""
+        s = np.asarray(s_m, float)
+        sc = np.minimum(np.maximum(s, 0.0), self.length_m)
+        pts = np.column_stack([np.interp(sc, self.s_m, self.points_m[:, i]) for i in range(3)])
+        tan = np.column_stack([np.interp(sc, self.s_m, self.tangents[:, i]) for i in range(3)])
+        tan /= np.linalg.norm(tan, axis=1, keepdims=True)
+        pts += (s - sc)[:, None] * tan
+        return pts, tan
+
     @property
     def _s_list(self) -> list[float]:
         cached = self.__dict__.get("_s_cache")
@@ -207,6 +218,29 @@ def recovery_weight(p: Array, p_goal: Array, recovery_distance_m: float) -> Arra
     return np.minimum(np.maximum(1.0 - d / recovery_distance_m, 0.0), 1.0)
 
 
+def along_path(offsets: Array, local: Array, path: ReferencePath, s_m: float) -> Array:
+    """Slots with a forward part follow the leader's path instead of its heading (issue 12).
+
+    ``offsets`` ``(N, 3)``: the slots rotated by the leader's heading; ``local`` ``(N, 3)``: the
+    same in the leader's frame (forward, left, up); ``s_m``: the leader's arc length on ``path``.
+    A slot ``f`` metres ahead (behind, when negative) is put at the path's point ``s + f`` and its
+    left and up parts in the path's frame there: a column, a V's arms or a reshaped layer bend
+    with the tunnel rather than sticking out of it straight. Slots in the cross-section (the
+    article's cross) keep their rotated offsets to the bit.
+    """
+    fwd = local[:, 0]
+    move = np.abs(fwd) > 1e-9
+    if not np.count_nonzero(move):
+        return offsets
+    pts, tan = path.points_at(np.concatenate([[s_m], s_m + fwd[move]]))
+    left = np.cross(np.array([0.0, 0.0, 1.0]), tan[1:])
+    left /= np.maximum(np.linalg.norm(left, axis=1, keepdims=True), 1e-12)
+    up = np.cross(tan[1:], left)
+    out = offsets.copy()
+    out[move] = pts[1:] - pts[0] + local[move, 1:2] * left + local[move, 2:3] * up
+    return out
+
+
 def follower_offsets(
     slots: Array,
     cfg: FormationConfig,
@@ -217,6 +251,7 @@ def follower_offsets(
     p_goal: Array,
     sigma_standard: float = 1.0,
     axial_m: Array | None = None,
+    local: bool = False,
 ) -> Array:
     """Offsets of every vehicle from the leader with recovery: ``(1 − λ)·dynamic + λ·standard`` (§3.1.4).
 
@@ -224,7 +259,7 @@ def follower_offsets(
     ``sigma_standard`` where the bore is too narrow for it, and ``axial_m`` ``(N,)`` m is added to
     the forward part of both (the fit of issue 12, swarmgcs.core.fit; the defaults leave the
     article's law). Both are rotated by the leader heading; the rotation is linear, so it is
-    applied once to the blend.
+    applied once to the blend. ``local``: the blend before that rotation (forward, left, up).
     """
     # One σ, μ and θ for the swarm (floats, np.float64 included) stay scalars; batched ones get
     # an axis to broadcast over the vehicles.
@@ -243,7 +278,7 @@ def follower_offsets(
     blended[..., 0] = base[..., 0] * (dynamic * stretch + standard)
     if axial_m is not None:
         blended[..., 0] += axial_m
-    return rotate_z(blended, heading_rad)
+    return blended if local else rotate_z(blended, heading_rad)
 
 
 def leader_slowdown(follower_error_m: Array, cfg: FormationConfig) -> Array | float:

@@ -24,11 +24,13 @@ from swarmgcs.core.fit import FitPlan, fit_at
 from swarmgcs.core.formation import (
     ReferencePath,
     ReferenceState,
+    along_path,
     elastic_factor,
     follower_offsets,
     heading_from_tangent,
     leader_reference_step,
     leader_slowdown,
+    rotate_z,
     slot_offsets,
     stretch_factor,
 )
@@ -97,7 +99,9 @@ class SwarmPlan:
         slots, fit = formup_assignment(m, world)
         path = ReferencePath.through_tunnel(leader_start_m, world.tunnel)
         end_point, end_tangent = path.at(path.length_m)
-        end_offsets = fitted_offsets(m, fit, slots, float(world.tunnel.closest(end_point).t), 1.0, 1.0, leader)
+        end_offsets = fitted_offsets(
+            m, fit, slots, float(world.tunnel.closest(end_point).t), 1.0, 1.0, leader, path, path.length_m
+        )
         goal = end_point + end_offsets(float(heading_from_tangent(end_tangent)))
         followers = np.array([i for i in range(len(m.vehicles)) if i != leader], dtype=np.int64)
         return cls(
@@ -159,17 +163,27 @@ def formup_assignment(m: Mission, world: World) -> tuple[Array, FitPlan]:
     c = world.tunnel.closest(staging[leader])
     t0 = float(c.t)
     sigma = elastic_factor(float(c.radius), 0.0, m.formation, m.limits.v_max_mps)
-    offsets = fitted_offsets(m, fit, listed, t0, sigma, None, leader)(world.tunnel.heading(t0))
+    path = ReferencePath.through_tunnel(staging[leader], world.tunnel)
+    offsets = fitted_offsets(m, fit, listed, t0, sigma, None, leader, path, 0.0)(world.tunnel.heading(t0))
     order = assign_slots(staging, staging[leader] + offsets, leader)
     return listed[order], fit.permuted(order)
 
 
 def fitted_offsets(
-    m: Mission, fit: FitPlan, slots: Array, t_leader: float, sigma: float, standard: float | None, leader: int
+    m: Mission,
+    fit: FitPlan,
+    slots: Array,
+    t_leader: float,
+    sigma: float,
+    standard: float | None,
+    leader: int,
+    path: ReferencePath | None = None,
+    s_m: float = 0.0,
 ) -> Callable[[float], Array]:
     """Slot offsets ``(N, 3)`` m at a leader station as a function of the heading: the elastic
     slots at ``sigma`` (``standard`` not None: the standard slots at that scale), fitted unless
-    ``formation.fit`` is off."""
+    ``formation.fit`` is off; with ``path``, slots with a forward part follow it from the
+    leader's arc length ``s_m`` (:func:`~swarmgcs.core.formation.along_path`)."""
     sig, sig_std, axial = fit_at(fit if m.formation.fit else None, t_leader, sigma, leader)
     scale = sig if standard is None else min(standard, sig_std)
 
@@ -178,7 +192,10 @@ def fitted_offsets(
         if axial is not None:
             base = base.copy()
             base[:, 0] += axial / m.formation.spacing_m
-        return slot_offsets(base, m.formation.spacing_m, heading)
+        offsets = slot_offsets(base, m.formation.spacing_m, heading)
+        if path is None:
+            return offsets
+        return along_path(offsets, base * m.formation.spacing_m, path, s_m)
 
     return at
 
@@ -268,9 +285,10 @@ def swarm_step(
     heading = world.tunnel.heading(float(closest.t[li]))
     sigma = elastic_factor(closest.radius[li], speed_l, fc, lim.v_max_mps)
     sigma, sigma_std, axial = fit_at(plan.fit, float(closest.t[li]), sigma, li)  # issue 12: fit the bore
-    offsets = follower_offsets(
-        plan.slots, fc, heading, sigma, stretch_factor(speed_l, fc), p, plan.goal_m, sigma_std, axial
+    local = follower_offsets(
+        plan.slots, fc, heading, sigma, stretch_factor(speed_l, fc), p, plan.goal_m, sigma_std, axial, local=True
     )
+    offsets = along_path(rotate_z(local, heading), local, plan.path, state.reference.s_m)
     offsets_prev = offsets if state.offsets_prev is None else state.offsets_prev
     p_d = p_l + offsets
     v_d = v_l + (offsets - offsets_prev) / dt
