@@ -331,3 +331,19 @@ def test_params_reject_unknown_form():
         AvoidanceParams(repulsion_form="quadratic")
     with pytest.raises(ValueError):
         AvoidanceParams(rotation="clockwise")
+
+
+def test_before_the_entrance_the_wall_is_the_extended_bore_s():
+    """Issue 12: a vehicle staged before the entrance measures its wall from the bore's axis
+    carried on straight, not from the entrance's centre point (which read its distance to the
+    entrance as its distance from the axis and pushed it at the entrance)."""
+    from swarmgcs.core.avoidance_loop import bore_axis_point
+    from swarmgcs.world.tunnel import Tunnel
+
+    tunnel = Tunnel((10.0, 0.0, 20.0), (90.0, 0.0, 20.0), 0.0, 8.6, 0.0, 8.6)
+    p = np.array([[-2.0, 3.0, 21.0], [50.0, 2.0, 20.0]])
+    c = tunnel.closest(p)
+    axis = bore_axis_point(tunnel, p, c)
+    np.testing.assert_allclose(axis[0], [-2.0, 0.0, 20.0], atol=1e-9)  # on the extended axis, abreast
+    np.testing.assert_allclose(axis[1], c.point[1])  # inside: the closest centreline point
+    assert np.linalg.norm(p[0] - axis[0]) < 3.2 < c.d_tunnel[0]

@@ -170,14 +170,15 @@ def avoidance_step(
         tick = AvoidanceTick(u, _urgent(u, frame.rho_avoid, held, plan), frame.rho_avoid, None)
         return state._replace(to_frame=state.to_frame - 1), tick
     look = plan.tunnel.centreline(np.interp(closest.t, plan.t_tab, plan.t_look_tab))
+    axis = bore_axis_point(plan.tunnel, p, closest)
     if plan.lookahead_lane:  # keep each vehicle's own offset from the centreline
-        look += p - closest.point
+        look += p - axis
     out = avoidance_command(
         p,
         v,
         u_track,
         plan.obstacles_m,
-        closest.point,
+        axis,
         closest.radius,
         look,
         state.r_nb,
@@ -193,6 +194,21 @@ def avoidance_step(
     # R and T are broadcast for the next frame's cooperative term C.
     new_state = AvoidanceState(out.field.r, out.field.t, plan.frame_ticks - 1, out)
     return new_state, AvoidanceTick(out.u, _urgent(out.u, out.rho_avoid, held, plan), out.rho_avoid, out)
+
+
+def bore_axis_point(tunnel: TunnelGeometry, p: Array, closest: Closest) -> Array:
+    """The point of the bore's axis a vehicle's wall is measured from: ``C(t*)`` inside the
+    section; before the entrance or past the exit, the axis carried on straight along the end
+    tangent (issue 12). Measured from ``C(0)`` itself, a vehicle staged 12 m before the entrance
+    of an 8.6 m bore read its own distance to the entrance as its distance from the axis, felt the
+    whole wall repulsion toward the entrance and a wall-dominated blend, and its form-up ran into
+    the 30 s timeout (family ``narrow``, training seed 1)."""
+    if bool(closest.in_section.all()):
+        return closest.point
+    tangent = tunnel.tangent(closest.t)
+    axial = np.einsum("...i,...i->...", p - closest.point, tangent)
+    outside = ~closest.in_section
+    return np.where(outside[..., None], closest.point + axial[..., None] * tangent, closest.point)
 
 
 def _urgent(u: Array, rho_avoid: Array, held: Array, plan: AvoidancePlan) -> NDArray[np.bool_]:

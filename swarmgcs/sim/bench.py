@@ -107,12 +107,14 @@ def run_family_bench(
     jobs: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     plant: str | None = None,
+    transform: Callable[[Mission], Mission] | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Fly every family's mission of every seed in ``seeds`` (issue 12): the missions are drawn
     here, flown over ``jobs`` processes. Returns ``(summary, runs)``; each run carries
     ``family`` and ``params`` (what was drawn), the summary all runs together and, under
     ``families``, each family's own (with ``params`` stats and a breakdown by shape and fit).
-    ``plant``: the plant flown instead of the missions' ``plant.model`` (``bench --plant``)."""
+    ``plant``: the plant flown instead of the missions' ``plant.model`` (``bench --plant``);
+    ``transform``: applied to every drawn mission (``tools/compare_variants.py``'s overrides)."""
     tasks: list[Task] = []
     for family in families:
         for s in seeds:
@@ -122,6 +124,8 @@ def run_family_bench(
                 if plant is None
                 else replace(sc.mission, plant=replace(sc.mission.plant, model=cast(Any, plant)))
             )
+            if transform is not None:
+                m = transform(m)
             tasks.append((m, s, policy, {"family": family.family, "params": sc.params}))
     runs = _run_tasks(tasks, jobs, progress)
     summary = aggregate(runs)
