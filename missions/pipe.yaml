@@ -231,7 +231,10 @@ autopilot:
 # The article gives none of these; each was chosen on training seeds 0-999 (docs/decisions.md,
 # "Perception and avoidance", with the Monte Carlo numbers). k_OF is gains.k_f (Table 1).
 avoidance:
-  enabled: true               # Reason: issue 3; false flies the bare control core (for comparison).
+  enabled: true               # Reason: issue 3; false flies the bare control core with only the safety
+                              #   filter (issue 12): better on PX4 SIH, but on ArduPilot's jerk-limited
+                              #   plants a filter acting all the time loses its margin and rings
+                              #   (docs/decisions.md, "The article's avoidance field stays on").
   alpha_d_per_m: 0.35         # Source: §2.4.1, alpha_d
   w_ref_m: 3.5                # Source: §2.4.1, "detection priority sphere of about 3.5 m":
                               #   w_ij = 1/(1 + (d/3.5)^2), the "inverse quadratic" weight.

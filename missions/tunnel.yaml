@@ -237,7 +237,10 @@ autopilot:
 # The article gives none of these; each was chosen on training seeds 0-999 (docs/decisions.md,
 # "Perception and avoidance", with the Monte Carlo numbers). k_OF is gains.k_f (Table 1).
 avoidance:
-  enabled: true               # Reason: issue 3; false flies the bare control core (for comparison).
+  enabled: true               # Reason: issue 3; false flies the bare control core with only the safety
+                              #   filter (issue 12): better on PX4 SIH, but on ArduPilot's jerk-limited
+                              #   plants a filter acting all the time loses its margin and rings
+                              #   (docs/decisions.md, "The article's avoidance field stays on").
   alpha_d_per_m: 0.35         # Source: §2.4.1, alpha_d
   w_ref_m: 3.5                # Source: §2.4.1, "detection priority sphere of about 3.5 m":
                               #   w_ij = 1/(1 + (d/3.5)^2), the "inverse quadratic" weight.
@@ -299,8 +302,9 @@ observer:
 # IEEE T-RO 2017); the article has none of it (docs/decisions.md, "Safety filter").
 safety:
   enabled: true               # Reason: issue 12; contact is impossible within the model, not unlikely.
-  margin_m: 0.5               # Reason: issue 12's bar, clearance >= 0.5 m on the article's tunnel; the
-                              #   filter keeps it to within a few cm in the worst cases (tests/test_safety.py).
+  margin_m: 0.6               # Reason: issue 12's bar is clearance >= 0.5 m on the article's tunnel; the
+                              #   filter keeps its margin to within a few cm (tests/test_safety.py; the
+                              #   families' training seeds 0-5 at 0.6: 0.54 m at the least).
   brake_fraction: 0.5         # Reason: each barrier counts on braking at half the command limit (5 m/s^2
                               #   ideal, 4.4 PX4, 2.5 ArduPilot); the other half is headroom for the wall,
                               #   an obstacle and a neighbour at once, and for what a sampled tick lost.

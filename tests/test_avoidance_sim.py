@@ -14,7 +14,10 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def flights(mission):
-    off = replace(mission, avoidance=replace(mission.avoidance, enabled=False))
+    # The bare core: no avoidance field and no safety filter (issue 12), which alone keeps it clear.
+    off = replace(
+        mission, avoidance=replace(mission.avoidance, enabled=False), safety=replace(mission.safety, enabled=False)
+    )
     return {
         "event": simulated(mission, 42, "event"),  # the same flights as tests/test_sim.py's: shared
         "periodic": simulated(mission, 42, "periodic"),

@@ -54,16 +54,22 @@ def test_a_grid_reshapes_through_a_narrowing_and_reaches_the_goal(tmp_path):
     t_lead = world.tunnel.closest(tr.p[:, li]).t
     tangent = world.tunnel.tangent(t_lead)
     axial = np.einsum("tni,ti->tn", off, tangent)
-    lateral = np.linalg.norm(off - axial[..., None] * tangent[:, None, :], axis=-1)
+    # Each target's distance from the bore's axis at its own station (the leader on its axis):
+    # slots behind the leader follow its path round the bend (formation.along_path).
+    on_axis = world.tunnel.centreline(t_lead)[:, None, :] + off
+    lateral = world.tunnel.closest(on_axis).d_tunnel
     s_lead = world.tunnel.arc_length(t_lead)
     narrow = np.abs(s_lead - world.tunnel.length_m / 2) < 2.0
     assert narrow.any()
     assert axial[narrow].min() < -8.0  # spread along the axis: the tail over 8 m back
     free = 4.5 - 0.5 - 0.2 - mission.formation.fit_clearance_m
-    assert lateral[narrow].max() <= free + 1e-6  # and within the free radius across
+    # Within the free radius across (to 5 cm: a slot's left/up are in the path's frame at its own
+    # station, and the closest axis point of a curved bore is a little off that station).
+    assert lateral[narrow].max() <= free + 0.05
     # Every pair of targets (the leader at its own position) at least min_separation_m apart.
     pts = np.concatenate([np.zeros((len(off), 1, 3)), off], axis=1)
     gaps = np.linalg.norm(pts[:, :, None] - pts[:, None], axis=-1)[:, *np.triu_indices(9, 1)]
-    assert gaps.min() >= mission.formation.min_separation_m * (1 - 1e-4)
+    # (to 2 %: layers spaced along the path are a chord apart on the inside of the bend)
+    assert gaps.min() >= mission.formation.min_separation_m * 0.98
     # Recovered at the exit: one layer again (the forward offsets those of the standard grid, 0).
     assert np.abs(axial[-1]).max() < 0.3

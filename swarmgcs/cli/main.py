@@ -512,6 +512,7 @@ def _cmd_agent(args: argparse.Namespace) -> int:
     if args.speedup == float("inf"):
         raise UsageError("--speedup: an agent paces by its vehicle's clock; give a number")
     mission = _with_plant(_load_mission(args.mission), args.plant)
+    _refuse_infeasible(mission, mission.seed if args.seed is None else args.seed)
     listen, connect = _zenoh_endpoints(args)
     options = AgentOptions(
         args.vehicle_id,

@@ -38,10 +38,13 @@ class ReferencePath:
     tangents: Array
 
     @classmethod
-    def through_tunnel(cls, start_m: ArrayLike, tunnel: TunnelGeometry) -> ReferencePath:
-        """Straight from ``start_m`` to the entrance ``C(0)``, then along the centreline to ``C(1)``.
+    def through_tunnel(cls, start_m: ArrayLike, tunnel: TunnelGeometry, beyond_m: float = 0.0) -> ReferencePath:
+        """Straight from ``start_m`` to the entrance ``C(0)``, then along the centreline to ``C(1)``,
+        then ``beyond_m`` further straight on along the exit tangent.
 
         The spec leaves the leader's reference undefined (§2.5); this is its Choice: the centreline.
+        ``beyond_m`` (issue 12): a formation deep behind its leader (a column, a V) ends with its
+        last slot at the exit plane, not inside the tunnel beside an obstacle.
         """
         start = np.asarray(start_m, float)
         entry = tunnel.centreline(0.0)
@@ -49,6 +52,10 @@ class ReferencePath:
         ts = np.linspace(0.0, 1.0, _TUNNEL_SAMPLES)
         inside = tunnel.centreline(ts)
         pts = np.concatenate([approach, inside[1:]])
+        if beyond_m > 0.0:
+            exit_tangent = np.asarray(tunnel.tangent(1.0), float)
+            steps = np.linspace(0.0, beyond_m, max(2, int(np.ceil(beyond_m / 0.5)) + 1))[1:]
+            pts = np.concatenate([pts, inside[-1] + steps[:, None] * exit_tangent])
         seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         keep = np.concatenate([[True], seg > 1e-9])  # a start on the entrance adds no length
         pts = pts[keep]

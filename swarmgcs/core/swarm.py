@@ -97,7 +97,9 @@ class SwarmPlan:
         m = mission
         leader = m.leader_index
         slots, fit = formup_assignment(m, world)
-        path = ReferencePath.through_tunnel(leader_start_m, world.tunnel)
+        # The formation ends with its deepest slot at the exit plane (issue 12): 0 for the cross.
+        depth = max(0.0, -float(slots[:, 0].min()) * m.formation.spacing_m)
+        path = ReferencePath.through_tunnel(leader_start_m, world.tunnel, depth)
         end_point, end_tangent = path.at(path.length_m)
         end_offsets = fitted_offsets(
             m, fit, slots, float(world.tunnel.closest(end_point).t), 1.0, 1.0, leader, path, path.length_m

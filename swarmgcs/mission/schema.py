@@ -413,7 +413,7 @@ class SafetyConfig:
     for the walls, the obstacles and every pair of vehicles."""
 
     enabled: bool = True
-    margin_m: float = param(0.5, ge=0.0)  # clearance kept beyond contact
+    margin_m: float = param(0.6, ge=0.0)  # clearance kept beyond contact (missions/tunnel.yaml)
     brake_fraction: float = param(0.5, gt=0.0, le=1.0)  # a_b as a share of the command limit
     gamma_per_s: float = param(2.0, gt=0.0)  # γ of ḣ ≥ −γ·h
     lag_s: float | None = param(None, ge=0.0, le=5.0)  # None: the plant's (delay, lag, jerk ramp)
