@@ -95,6 +95,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("--seed", type=int, default=None, help="obstacle seed (default: the mission's)")
     sim.add_argument(
+        "--method",
+        choices=["aetipc", "apf-astar"],
+        default=None,
+        help="the article's method or its APF-A* baseline (default: the mission's control.method)",
+    )
+    sim.add_argument(
         "--policy",
         choices=["event", "periodic"],
         default=None,
@@ -215,6 +221,12 @@ def _parser() -> argparse.ArgumentParser:
         help="the plant flown (default: the mission's plant.model)",
     )
     bench.add_argument("--seeds", required=True, help="half-open range A:B")
+    bench.add_argument(
+        "--method",
+        choices=["aetipc", "apf-astar"],
+        default=None,
+        help="the article's method or its APF-A* baseline (default: the mission's control.method)",
+    )
     bench.add_argument("--policy", choices=["event", "periodic"], default=None)
     bench.add_argument("--jobs", type=int, default=None, help="parallel processes (default: all cores)")
     bench.add_argument("--out", type=Path, default=None, help="folder for per-run metrics and the summary")
@@ -246,6 +258,15 @@ def _load_mission(path: Path) -> Any:
         raise
 
 
+def _with_method(mission: Any, method: str | None) -> Any:
+    """The mission with ``--method`` applied (issue 13): ``aetipc`` or ``apf-astar``."""
+    if method is None:
+        return mission
+    from dataclasses import replace
+
+    return replace(mission, control=replace(mission.control, method=method.replace("-", "_")))
+
+
 def _with_plant(mission: Any, plant: str | None) -> Any:
     """The mission with ``--plant`` applied (issue 11): sim, bench and the emulator fly it."""
     if plant is None:
@@ -272,7 +293,7 @@ def _progress_sim(t_s: float, limit_s: float) -> None:
 def _cmd_sim(args: argparse.Namespace) -> int:
     from swarmgcs.sim.simulator import simulate
 
-    mission = _with_plant(_load_mission(args.mission), args.plant)
+    mission = _with_method(_with_plant(_load_mission(args.mission), args.plant), args.method)
     seed = mission.seed if args.seed is None else args.seed
     if seed < 0:
         raise UsageError(f"--seed: must be >= 0, got {seed}")
@@ -375,7 +396,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs: must be >= 1, got {args.jobs}")
     families = _families(args.mission)
-    mission = None if families is not None else _with_plant(_load_mission(args.mission), args.plant)
+    mission = None
+    if families is None:
+        mission = _with_method(_with_plant(_load_mission(args.mission), args.plant), args.method)
     tty = sys.stderr.isatty()
     step = max(1, len(seeds) // 10)
 
@@ -386,7 +409,15 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             print(f"bench: {done}/{total} runs", file=sys.stderr, flush=True)
 
     if mission is None:
-        summary, runs = run_family_bench(families or [], seeds, args.policy, args.jobs, progress, args.plant)
+        summary, runs = run_family_bench(
+            families or [],
+            seeds,
+            args.policy,
+            args.jobs,
+            progress,
+            args.plant,
+            transform=(lambda m: _with_method(m, args.method)) if args.method else None,
+        )
     else:
         summary, runs = run_bench(mission, seeds, args.policy, args.jobs, progress)
     if args.out is not None:

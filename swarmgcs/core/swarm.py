@@ -258,6 +258,74 @@ def swarm_init(n: int, plan: SwarmPlan) -> SwarmState:
     )
 
 
+class Targets(NamedTuple):
+    """Where the formation wants every vehicle this tick (§2.5, §3.1.4)."""
+
+    closest: Closest  #: the tunnel's closest points of the vehicles
+    p_d: Array  #: (N, 3) targets: the leader's reference point, the followers' slots
+    v_d: Array  #: (N, 3) their velocities
+    offsets: Array  #: (N, 3) the slots' offsets from the leader (the next tick's ``offsets_prev``)
+    sigma: float  #: the elastic factor flown (after the fit)
+
+
+def formation_targets(plan: SwarmPlan, state: SwarmState, p: Array, v: Array) -> Targets:
+    """The leader's reference and the followers' slots around the leader (elastic, fitted to the
+    bore, slots behind the leader along its path), with their velocities: what
+    :func:`swarm_step` tracks, and what a baseline method is measured against (issue 13)."""
+    m = plan.mission
+    fc, lim = m.formation, m.limits
+    li = plan.leader
+    closest = plan.world.tunnel.closest(p, state.t_guess)
+    p_l, v_l = p[li], v[li]
+    speed_l = math.sqrt(float(v_l @ v_l))
+    heading = plan.world.tunnel.heading(float(closest.t[li]))
+    sigma = elastic_factor(closest.radius[li], speed_l, fc, lim.v_max_mps)
+    sigma, sigma_std, axial = fit_at(plan.fit, float(closest.t[li]), sigma, li)  # issue 12: fit the bore
+    local = follower_offsets(
+        plan.slots, fc, heading, sigma, stretch_factor(speed_l, fc), p, plan.goal_m, sigma_std, axial, local=True
+    )
+    offsets = along_path(rotate_z(local, heading), local, plan.path, state.reference.s_m)
+    offsets_prev = offsets if state.offsets_prev is None else state.offsets_prev
+    p_d = p_l + offsets
+    v_d = v_l + (offsets - offsets_prev) / plan.params.dt_s
+    ref = state.reference
+    ref_point, ref_tangent = plan.path.at(ref.s_m)
+    p_d[li] = ref_point
+    v_d[li] = ref.speed_mps * ref_tangent
+    return Targets(closest, p_d, v_d, offsets, float(sigma))
+
+
+def formation_progress(
+    plan: SwarmPlan, state: SwarmState, error_m: Array, p_leader: Array, t_s: float, elapsed_s: float
+) -> tuple[bool, float | None, float | None, bool, ReferenceState]:
+    """After a tick with tracking errors ``error_m`` ``(N,)``: the goal test (the leader within
+    tolerance of ``P_e`` and every follower of its slot, held ``goal_hold_s``), the form-up test,
+    and the leader's reference advanced with the §3.1.4 slowdown. Returns ``(go, formup_time_s,
+    goal_since_s, reached, reference)``."""
+    m = plan.mission
+    fc = m.formation
+    ref = state.reference
+    follower_err = error_m[plan.followers]
+    tol = m.control.goal_tolerance_m
+    at_goal = (
+        ref.s_m >= plan.path.length_m
+        and float(np.linalg.norm(p_leader - plan.end_m)) < tol
+        and bool((follower_err < tol).all())
+    )
+    goal_since = (t_s if state.goal_since_s is None else state.goal_since_s) if at_goal else None
+    reached = goal_since is not None and t_s - goal_since >= m.control.goal_hold_s
+
+    # Form up, then traverse with the slowdown (§3.1.4).
+    go, formup_time = state.go, state.formup_time_s
+    if not go and (bool((follower_err < fc.formup_tolerance_m).all()) or elapsed_s >= fc.formup_timeout_s):
+        go, formup_time = True, elapsed_s
+    eta = float(leader_slowdown(follower_err, fc)) if len(plan.followers) else 1.0
+    ref = leader_reference_step(
+        ref, go, eta, m.leader.cruise_speed_mps, m.leader.accel_mps2, plan.path.length_m, plan.params.dt_s
+    )
+    return go, formup_time, goal_since, reached, ref
+
+
 def swarm_step(
     state: SwarmState,
     plan: SwarmPlan,
@@ -276,28 +344,13 @@ def swarm_step(
     held then (the live ground station predicts ``p, v`` past the telemetry's age).
     """
     m = plan.mission
-    fc, lim = m.formation, m.limits
+    lim = m.limits
     world = plan.world
-    li, fol = plan.leader, plan.followers
-    dt = plan.params.dt_s
+    li = plan.leader
 
-    closest = world.tunnel.closest(p, state.t_guess)
-    p_l, v_l = p[li], v[li]
-    speed_l = math.sqrt(float(v_l @ v_l))
-    heading = world.tunnel.heading(float(closest.t[li]))
-    sigma = elastic_factor(closest.radius[li], speed_l, fc, lim.v_max_mps)
-    sigma, sigma_std, axial = fit_at(plan.fit, float(closest.t[li]), sigma, li)  # issue 12: fit the bore
-    local = follower_offsets(
-        plan.slots, fc, heading, sigma, stretch_factor(speed_l, fc), p, plan.goal_m, sigma_std, axial, local=True
-    )
-    offsets = along_path(rotate_z(local, heading), local, plan.path, state.reference.s_m)
-    offsets_prev = offsets if state.offsets_prev is None else state.offsets_prev
-    p_d = p_l + offsets
-    v_d = v_l + (offsets - offsets_prev) / dt
+    closest, p_d, v_d, offsets, sigma = formation_targets(plan, state, p, v)
+    p_l = p[li]
     ref = state.reference
-    ref_point, ref_tangent = plan.path.at(ref.s_m)
-    p_d[li] = ref_point
-    v_d[li] = ref.speed_mps * ref_tangent
 
     e = p_d - p
     ev = v_d - v
@@ -350,23 +403,7 @@ def swarm_step(
         urgent = safe.unsafe_held if urgent is None else urgent | safe.unsafe_held
     tx, sent = transmission_step(tx, command, out.fired, t_s, m.transmission, keepalive_s, urgent)
 
-    # Goal: the leader within tolerance of P_e and every follower of its slot, held.
-    follower_err = out.error_m[fol]
-    tol = m.control.goal_tolerance_m
-    at_goal = (
-        ref.s_m >= plan.path.length_m
-        and float(np.linalg.norm(p_l - plan.end_m)) < tol
-        and bool((follower_err < tol).all())
-    )
-    goal_since = (t_s if state.goal_since_s is None else state.goal_since_s) if at_goal else None
-    reached = goal_since is not None and t_s - goal_since >= m.control.goal_hold_s
-
-    # Form up, then traverse with the slowdown (§3.1.4).
-    go, formup_time = state.go, state.formup_time_s
-    if not go and (bool((follower_err < fc.formup_tolerance_m).all()) or elapsed >= fc.formup_timeout_s):
-        go, formup_time = True, elapsed
-    eta = float(leader_slowdown(follower_err, fc)) if len(fol) else 1.0
-    ref = leader_reference_step(ref, go, eta, m.leader.cruise_speed_mps, m.leader.accel_mps2, plan.path.length_m, dt)
+    go, formup_time, goal_since, reached, ref = formation_progress(plan, state, out.error_m, p_l, t_s, elapsed)
 
     new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, t0, obs, avoid, safety)
     tick = SwarmTick(

@@ -38,6 +38,8 @@ class ControlConfig:
     time_limit_s: float = param(240.0, gt=0.0)  # ends a run that never reaches the goal
     goal_tolerance_m: float = param(1.0, gt=0.0)  # issue 2: leader within 1 m of P_e, followers of their slots
     goal_hold_s: float = param(2.0, ge=0.0)  # issue 2: held for 2 s
+    # issue 13: the article's method, or its APF-A* baseline (§3.1.3) for the comparison
+    method: Literal["aetipc", "apf_astar"] = "aetipc"
 
 
 @dataclass(frozen=True)

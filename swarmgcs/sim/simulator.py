@@ -16,6 +16,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from swarmgcs.core.apf_astar import ApfPlan, apf_init, apf_step
 from swarmgcs.core.dynamics import PlantModel, plant_init, plant_step
 from swarmgcs.core.plant_models import by_name
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
@@ -66,13 +67,19 @@ def simulate(
     max_ticks = int(np.ceil(m.control.time_limit_s / m.dt_s)) + 1
     tr = Trajectory(tuple(v_.id for v_ in m.vehicles), plan.leader, max_ticks)
     state = swarm_init(len(p), plan)
+    baseline = ApfPlan.build(plan, p) if m.control.method == "apf_astar" else None  # issue 13
+    apf = apf_init(len(p), baseline) if baseline is not None else None
     avoid = AvoidanceRecord(world, len(p), max_ticks, m.perception_frame_ticks) if plan.avoidance is not None else None
     reached = False
     next_progress = 1.0
     safety = SafetyCount(len(p))
     for k in range(max_ticks):
         t = k * m.dt_s
-        state, tick = swarm_step(state, plan, p, v, t)
+        if baseline is not None and apf is not None:
+            apf, tick = apf_step(apf, baseline, p, v, t)
+            state = apf.swarm
+        else:
+            state, tick = swarm_step(state, plan, p, v, t)
         if tick.safety is not None:
             safety.record(tick.safety.acted, tick.safety.unsafe_held)
         if avoid is not None and tick.avoidance is not None:
