@@ -93,13 +93,13 @@ class SafetyPlan:
     obstacle_radii_m: Array  #: (M,)
     t_tab: Array  #: centreline parameters of :attr:`slope_tab`
     slope_tab: Array  #: R'(s) at :attr:`t_tab` (:func:`radius_slope_table`)
+    grade: float = 0.0  #: max |R'(s)|: the most the bore's radius changes per metre
 
     @classmethod
     def build(cls, params: SafetyParams, tunnel: TunnelGeometry | None, centres_m: Array, radii_m: Array) -> SafetyPlan:
         t_tab, slope = radius_slope_table(tunnel) if tunnel is not None else (np.zeros(1), np.zeros(1))
-        return cls(
-            params, tunnel, np.asarray(centres_m, float).reshape(-1, 3), np.asarray(radii_m, float), t_tab, slope
-        )
+        centres = np.asarray(centres_m, float).reshape(-1, 3)
+        return cls(params, tunnel, centres, np.asarray(radii_m, float), t_tab, slope, float(np.abs(slope).max()))
 
 
 class SafetyState(NamedTuple):
@@ -150,20 +150,13 @@ def _bound(d: Array, d_rate: Array, curvature: Array, brake: float, gamma: float
     return np.minimum(b, limit)
 
 
-def reach_m(w: Array | float, a: Array | float, brake: float, gamma: float, curvature: Array | float) -> Array:
+def reach_m(w: float, a: float, brake: float, gamma: float, curvature: float) -> float:
     """Distance beyond which no barrier can bind: for any closing speed up to ``w`` and any
     command up to ``a`` in norm, ``b ≤ −a`` (so ``n·u ≥ b`` holds for every such ``u``).
 
     From :func:`_bound` with ``ḋ ≥ −w``: ``b ≤ −γx + γw + a_b·w/x + c``, ``x = √(2·a_b·d)``, which
     is ``≤ −a`` once ``γx² − (γw + a + c)·x − a_b·w ≥ 0``; ``c`` bounds the curvature term.
     """
-    big_b = gamma * np.asarray(w) + a + curvature
-    x = (big_b + np.sqrt(big_b * big_b + 4.0 * gamma * brake * np.asarray(w))) / (2.0 * gamma)
-    return np.asarray(x * x / (2.0 * brake))
-
-
-def _reach(w: float, a: float, brake: float, gamma: float, curvature: float) -> float:
-    """:func:`reach_m` on floats (the class checks of :func:`constraints`)."""
     big_b = gamma * w + a + curvature
     x = (big_b + math.sqrt(big_b * big_b + 4.0 * gamma * brake * w)) / (2.0 * gamma)
     return x * x / (2.0 * brake)
@@ -205,17 +198,20 @@ def constraints(
             # Before the entrance (and within reach of it) the face or the bore is ahead: near.
             before = ~c.in_section & (c.t <= 0.0) & (c.d_tunnel < c.radius + q.mouth_m + 20.0)
             slack = float(np.where(c.in_section, c.d_wall, np.where(before, 0.0, np.inf)).min())
-            near_wall = slack - keep <= _reach(w, a_top, brake, gamma, w * w)  # curvature: ρ ≥ 1 m
+            # The bore's radius changes by R'(s) along the shift and closes at R'·v_axial.
+            grade = plan.grade
+            w_wall = w * (1.0 + grade)
+            near_wall = slack - keep - grade * speed * lag <= reach_m(w_wall, a_top, brake, gamma, w * w)  # ρ ≥ 1 m
         if len(plan.obstacle_radii_m):
             diff = p[..., :, None, :] - plan.obstacle_centres_m
             gap = float((np.sqrt(_dot(diff, diff)) - plan.obstacle_radii_m).min())
-            near_obstacles = gap - keep <= _reach(w, a_top, brake, gamma, 0.0)
+            near_obstacles = gap - keep <= reach_m(w, a_top, brake, gamma, 0.0)
         if p.shape[-2] > 1:
             diff = p[..., :, None, :] - p[..., None, :, :]
             sq = _dot(diff, diff)
             sq[..., np.arange(p.shape[-2]), np.arange(p.shape[-2])] = np.inf
             sep = math.sqrt(float(sq.min()))
-            near_pairs = sep - 2.0 * keep + q.margin_m <= _reach(2.0 * w, 2.0 * a_top, 2.0 * brake, gamma, 0.0)
+            near_pairs = sep - 2.0 * keep + q.margin_m <= reach_m(2.0 * w, 2.0 * a_top, 2.0 * brake, gamma, 0.0)
     if plan.tunnel is not None and near_wall:
         c = plan.tunnel.closest(p) if closest is None else closest
         n_w, b_w = _wall(plan, p_hat, v_hat, c)
