@@ -73,6 +73,7 @@ def test_the_plan_flies_the_assigned_slots_and_the_goal_follows(mission, world):
     assert_array_equal(hung.slots[li], [0.0, 0.0, 0.0])
 
     def formup_points(p: SwarmPlan):
+        assert p.fit is not None
         c = world.tunnel.closest(staging[li])
         return staging[li] + fitted_offsets(swapped, p.fit, p.slots, float(c.t), 1.0, None, li)(
             world.tunnel.heading(float(c.t))

@@ -115,9 +115,11 @@ def main() -> int:
         overrides = [] if variant == "base" else split_variant(variant)
         t0 = time.perf_counter()
         if families:
-            summary, _ = run_family_bench(
-                families, range(a, b), args.policy, args.jobs, transform=lambda m, o=overrides: apply(m, o)
-            )
+
+            def transform(m: Mission, o: list[str] = overrides) -> Mission:
+                return apply(m, o)
+
+            summary, _ = run_family_bench(families, range(a, b), args.policy, args.jobs, transform=transform)
             parts = list(summary["families"].items())
         else:
             assert base is not None

@@ -35,8 +35,8 @@ def family_rows(runs: list[dict]) -> list[dict]:
         refused = [r for r in rs if "refused" in r]
         fits = [r for r in flown if r.get("params", {}).get("fits", True)]
 
-        def least(key: str) -> float | None:
-            vals = [r[key] for r in flown if r.get(key) is not None]
+        def least(key: str, among: list[dict]) -> float | None:
+            vals = [r[key] for r in among if r.get(key) is not None]
             return min(vals) if vals else None
 
         def median(key: str, among: list[dict]) -> float | None:
@@ -53,9 +53,9 @@ def family_rows(runs: list[dict]) -> list[dict]:
                 "reached": sum(1 for r in flown if r["reached_goal"]),
                 "with_contact": sum(1 for r in flown if r["collisions"]["total"] > 0),
                 "contacts": sum(r["collisions"]["total"] for r in flown),
-                "min_obstacle_clearance_m": least("min_obstacle_clearance_m"),
-                "min_wall_clearance_m": least("min_wall_clearance_m"),
-                "min_uav_separation_m": least("min_uav_separation_m"),
+                "min_obstacle_clearance_m": least("min_obstacle_clearance_m", flown),
+                "min_wall_clearance_m": least("min_wall_clearance_m", flown),
+                "min_uav_separation_m": least("min_uav_separation_m", flown),
                 "p90_median_m": median("formation_error_p90_m", flown),
                 "p90_median_fitting_m": median("formation_error_p90_m", fits),
                 "fitting_runs": len(fits),
