@@ -1,7 +1,7 @@
 """`swarmgcs fly` against its emulator child in lock step (issue 14 part 4): the same seed gives
 the same flight, to the bit, whatever else the machine is doing.
 
-Each personality flies ``missions/tunnel.yaml --seed 42`` (ArduPilot its first half) twice at once, unpaced (``--speedup
+Each personality flies the first half of ``missions/tunnel.yaml --seed 42`` twice at once, unpaced (``--speedup
 max``: the wall time is the processes' own work), each flight load for the other on this 2-core
 box; the PX4 pair also runs beside two CPU burners, which before lock-step made the emulator fall
 behind, and one of its emulators is stopped (SIGSTOP) for 1.5 s mid-tunnel: a stall that only
@@ -126,10 +126,11 @@ def test_the_same_seed_flies_the_same_flight_idle_and_under_load(tmp_path, perso
     emulator stopped for 1.5 s mid-tunnel."""
     offset = _offset()
     burners = _burners() if personality == "px4" else []
-    # PX4 flies the article's whole mission (its flight is also checked against the simulator);
-    # ArduPilot the tunnel's first half with its five obstacles, holding at the goal: the same
-    # checks of lock step at half the CPU (tests/mission_text.py).
-    mission = TUNNEL_YAML if personality == "px4" else write_variant(tmp_path, "short.yaml", short, hovering)
+    # Both fly the tunnel's first half with its five obstacles, holding at the goal: the same
+    # checks of lock step at half the CPU (tests/mission_text.py); the PX4 flight is also checked
+    # against the simulator on that mission. The article's whole mission is flown over MAVLink by
+    # tests/gcs/test_flight.py (in memory, both autopilots), and the suite must stay under 5 min.
+    mission = write_variant(tmp_path, "short.yaml", short, hovering)
     procs = []
     try:
         procs = [
@@ -148,10 +149,10 @@ def test_the_same_seed_flies_the_same_flight_idle_and_under_load(tmp_path, perso
     for run in ("a", "b"):
         kinds = [json.loads(line)["kind"] for line in (tmp_path / run / "events.jsonl").read_text().splitlines()]
         assert "lockstep_lost" not in kinds and "lockstep_bytes_lost" not in kinds
-    _a_good_flight(tmp_path / "a", first, personality)
+    _a_good_flight(tmp_path / "a", first, personality, mission)
 
 
-def _a_good_flight(out: Path, m: dict, personality: str) -> None:
+def _a_good_flight(out: Path, m: dict, personality: str, mission: Path) -> None:
     """What ``swarmgcs fly`` on the embedded emulator must give (issue 5): the goal with no contact,
     at most 10 setpoints/s, PX4's formation error within 25 % of the simulator's on the same seed
     and plant, and the run folder: one readable tlog per vehicle, events, metrics, plots. (This was
@@ -164,7 +165,7 @@ def _a_good_flight(out: Path, m: dict, personality: str) -> None:
 
         from ..conftest import simulated
 
-        sim = simulated(load_mission(TUNNEL_YAML), 42).metrics
+        sim = simulated(load_mission(mission), 42).metrics
         assert abs(m["formation_error_p50_m"] - sim["formation_error_p50_m"]) <= 0.25 * sim["formation_error_p50_m"]
     for vid in range(1, 6):
         hb = _tlog_messages(out / f"vehicle{vid}.tlog", ["HEARTBEAT"])
