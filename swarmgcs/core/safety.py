@@ -187,14 +187,14 @@ def constraints(
     parts_n: list[Array] = []
     parts_b: list[Array] = []
     near_wall = near_obstacles = near_pairs = True
+    c = None if plan.tunnel is None else (plan.tunnel.closest(p) if closest is None else closest)
     if a_bound is not None:  # whole-swarm bounds, as floats: a few operations decide each class
         speed = float(np.sqrt(_dot(v, v).max()))
         w = speed + float(np.sqrt(_dot(a_now, a_now).max())) * lag  # ‖ẏ‖'s bound
         a_top = float(np.max(a_bound))
         gamma, brake = q.gamma_per_s, q.brake_mps2
         keep = q.r_uav_m + q.margin_m + speed * lag  # + ‖y − p‖'s bound
-        if plan.tunnel is not None:
-            c = plan.tunnel.closest(p) if closest is None else closest
+        if c is not None:
             # Before the entrance (and within reach of it) the face or the bore is ahead: near.
             before = ~c.in_section & (c.t <= 0.0) & (c.d_tunnel < c.radius + q.mouth_m + 20.0)
             slack = float(np.where(c.in_section, c.d_wall, np.where(before, 0.0, np.inf)).min())
@@ -212,8 +212,7 @@ def constraints(
             sq[..., np.arange(p.shape[-2]), np.arange(p.shape[-2])] = np.inf
             sep = math.sqrt(float(sq.min()))
             near_pairs = sep - 2.0 * keep + q.margin_m <= reach_m(2.0 * w, 2.0 * a_top, 2.0 * brake, gamma, 0.0)
-    if plan.tunnel is not None and near_wall:
-        c = plan.tunnel.closest(p) if closest is None else closest
+    if c is not None and near_wall:
         n_w, b_w = _wall(plan, p_hat, v_hat, c)
         parts_n.append(n_w[..., None, :])
         parts_b.append(b_w[..., None])

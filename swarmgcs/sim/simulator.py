@@ -100,7 +100,7 @@ def simulate(
     metrics["formup_time_s"] = state.formup_time_s
     if avoid is not None:
         metrics.update(avoid.metrics(m.dt_s))
-    if plan.safety is not None:
+    if plan.safety is not None and baseline is None:  # the APF-A* baseline flies no filter
         metrics["safety"] = safety.metrics()
     metrics["wall_time_s"] = time.perf_counter() - wall_start
     return SimResult(metrics, tr.view(), world, state.formup_time_s, avoid)
