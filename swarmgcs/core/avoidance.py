@@ -236,8 +236,11 @@ def wall_repulsion(p: Array, closest: Array, radius_m: Array, params: AvoidanceP
     return _wall_from(inward, np.sqrt(np.einsum("...i,...i->...", inward, inward)), radius_m, params)
 
 
-def _wall_from(inward: Array, d_t: Array, radius_m: Array, params: AvoidanceParams) -> Array:
-    ratio = np.minimum(d_t / radius_m, 1.0)
+def _wall_from(
+    inward: Array, d_t: Array, radius_m: Array, params: AvoidanceParams, ratio: Array | None = None
+) -> Array:
+    if ratio is None:
+        ratio = np.minimum(d_t / radius_m, 1.0)
     mag = params.kappa_w_mps2 * ratio**params.eta_wall
     return (mag / np.maximum(d_t, 1e-12))[..., None] * inward
 
@@ -385,15 +388,17 @@ def field_from_geometry(
     speed2: Array | None = None,
     speed: Array | None = None,
     d_wall: Array | None = None,
+    wall_ratio: Array | None = None,
 ) -> AvoidanceField:
     """:func:`avoidance_field` from precomputed ``away = p_i − p_j``, ``d = ‖away‖`` and
     (optionally) ``d_tunnel = ‖p − C(t*)‖``, ``speed2 = ‖v‖²``, ``speed = ‖v‖`` and
-    ``d_wall = R(t*) − d_tunnel``."""
+    ``d_wall = R(t*) − d_tunnel``; ``wall_ratio``: ``W``'s ``d_tunnel/R(t*)`` (clipped to [0, 1])
+    when the caller measures the wall otherwise (default from ``d_tunnel``)."""
     r, close = _repulsion_from(away, d, mask, params)
     t = _rotational_from(away, d, v, close, params, speed2, speed)
     if d_tunnel is None:
         d_tunnel = _norm(closest - p)
-    w = _wall_from(closest - p, d_tunnel, radius_m, params)
+    w = _wall_from(closest - p, d_tunnel, radius_m, params, wall_ratio)
     g = lookahead(p, look_point, params)
     if np.count_nonzero(r_nb) or np.count_nonzero(t_nb):
         c = cooperative(r_nb, t_nb, adjacency)

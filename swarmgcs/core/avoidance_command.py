@@ -89,6 +89,7 @@ def avoidance_command(
     avoidance: AvoidanceParams,
     blending: BlendingParams,
     density_sigma_m: float = 5.0,
+    wall_stretch: Array | None = None,
 ) -> AvoidanceCommand:
     """Perceive, build ``F_OF`` and blend it with the tracking command (§2.4.1–2.5.2).
 
@@ -99,7 +100,9 @@ def avoidance_command(
     communication range in m (vehicles within it hear each other; from the distances computed
     here anyway);
     ``progress``: ``t/T_total``; ``formation_diameter_m``: for the §2.5.3 narrow-section factor
-    ``γ_spatial`` with ``D_tunnel = 2R(t*)``; ``density_sigma_m``: σ of the §3.1.2 density (5 m).
+    ``γ_spatial`` with ``D_tunnel = 2R(t*)``; ``density_sigma_m``: σ of the §3.1.2 density (5 m);
+    ``wall_stretch``: ``(..., N)`` ≥ 1, the factor the wall terms (``W``, its weight ``α_w``, the
+    blend's ``λ_wall`` term) stretch each vehicle's wall distance by (None: 1, the article's).
 
     Targets that repel (``R``, ``T``) are the other vehicles and the obstacles; perception sees
     those and the nearest wall point. ``d_obs`` for ``f_env`` and ``ρ_avoid`` is the nearest
@@ -144,6 +147,12 @@ def avoidance_command(
     mask = _repel_mask(n, k)  # R and T: vehicles and obstacles
     radius_m = np.asarray(radius_m)
     d_wall = radius_m - d_tunnel
+    wall_ratio = None
+    if wall_stretch is not None:  # issue 12: the wall felt from the slot (avoidance_loop.slot_wall_stretch)
+        stretched = wall_stretch > 1.0
+        d_wall = np.where(stretched, d_wall * wall_stretch, d_wall)
+        ratio = np.minimum(d_tunnel / radius_m, 1.0)
+        wall_ratio = np.where(stretched, np.clip(1.0 - d_wall / radius_m, 0.0, 1.0), ratio)
     fld = field_from_geometry(
         -rel,
         dist,
@@ -163,6 +172,7 @@ def avoidance_command(
         speed2,
         speed,
         d_wall,
+        wall_ratio,
     )
     f_of = avoidance.k_of * perc.of + fld.f_avoid
     gamma = spatial_factor(2.0 * radius_m, formation_diameter_m)

@@ -94,6 +94,7 @@ class AvoidancePlan:
     urgent_rho: float  #: ρ_avoid at or above which a moved command is sent at once
     urgent_tolerance_mps2: float  #: how far the command must have moved from what is held, m/s²
     frame_ticks: int  #: control ticks per perception frame
+    slot_wall_m: float = 0.0  #: the wall distance a slot nearer the wall is felt at, m (0: off)
 
     @classmethod
     def build(cls, mission: Mission, world: World) -> AvoidancePlan:
@@ -119,6 +120,7 @@ class AvoidancePlan:
             cfg.urgent_rho,
             cfg.urgent_tolerance_mps2,
             mission.perception_frame_ticks,
+            cfg.slot_wall_m,
         )
 
 
@@ -155,12 +157,14 @@ def avoidance_step(
     progress: float,
     sigma: float,
     held: Array,
+    p_d: Array | None = None,
 ) -> tuple[AvoidanceState, AvoidanceTick]:
     """Blend avoidance into ``u_track`` ``(N, 3)`` m/s² for vehicles at ``p, v`` ``(N, 3)``.
 
     ``closest``: this tick's closest-point query of ``p``; ``progress``: ``t/T_total``;
     ``sigma``: the formation's elastic factor (its diameter is ``2·spacing·σ``);
-    ``held``: what each vehicle holds now ``(N, 3)``. The tick's ``urgent`` asks the
+    ``held``: what each vehicle holds now ``(N, 3)``; ``p_d``: the vehicles' slots ``(N, 3)``,
+    whose wall distance sets how the wall is felt (:func:`slot_wall_stretch`). The tick's ``urgent`` asks the
     transmission to send at once where avoidance dominates (``ρ_avoid ≥ urgent_rho``) and the
     command moved by more than ``urgent_tolerance_mps2`` from what the vehicle holds.
     """
@@ -190,10 +194,34 @@ def avoidance_step(
         plan.avoidance,
         plan.blending,
         plan.density_sigma_m,
+        slot_wall_stretch(plan, p_d),
     )
     # R and T are broadcast for the next frame's cooperative term C.
     new_state = AvoidanceState(out.field.r, out.field.t, plan.frame_ticks - 1, out)
     return new_state, AvoidanceTick(out.u, _urgent(out.u, out.rho_avoid, held, plan), out.rho_avoid, out)
+
+
+def slot_wall_stretch(plan: AvoidancePlan, p_d: Array | None) -> Array | None:
+    """How much farther than it is each vehicle feels the wall, ``(N,)`` (None: as it is).
+
+    ``max(1, slot_wall_m / d_wall(slot))``, with the slot's wall distance measured from the
+    bore's axis (:func:`bore_axis_point`). A formation fitted to a tight bore (issue 12) puts
+    slots 2–3 m from the wall; there the article's field pushed a vehicle on its slot inward at
+    1.5 m/s² and its blend gave the formation a weight of 0.3, so the vehicle settled 2 m inside
+    its slot and never met the goal test (family ``mixed``, training seed 39, a 4 × 3 grid in a
+    7.5 m bore). Stretched, the vehicle on its slot feels the wall at ``slot_wall_m``; at the wall
+    itself the stretch changes nothing (0 stays 0), and the safety filter keeps the margin.
+    """
+    if p_d is None or plan.slot_wall_m <= 0.0:
+        return None
+    c = plan.tunnel.closest(p_d)
+    axis = bore_axis_point(plan.tunnel, p_d, c)
+    off = p_d - axis
+    d_wall = c.radius - np.sqrt(np.einsum("ni,ni->n", off, off))
+    stretch = plan.slot_wall_m / np.maximum(d_wall, 1e-3)
+    if not np.count_nonzero(stretch > 1.0):
+        return None
+    return np.maximum(stretch, 1.0)
 
 
 def bore_axis_point(tunnel: TunnelGeometry, p: Array, closest: Closest) -> Array:

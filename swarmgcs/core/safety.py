@@ -195,8 +195,8 @@ def constraints(
         gamma, brake = q.gamma_per_s, q.brake_mps2
         keep = q.r_uav_m + q.margin_m + speed * lag  # + ‖y − p‖'s bound
         if c is not None:
-            # Before the entrance (and within reach of it) the face or the bore is ahead: near.
-            before = ~c.in_section & (c.t <= 0.0) & (c.d_tunnel < c.radius + q.mouth_m + 20.0)
+            # Before the entrance or past the exit (and within reach of it): the face or the bore is near.
+            before = ~c.in_section & (c.d_tunnel < c.radius + q.mouth_m + 20.0)
             slack = float(np.where(c.in_section, c.d_wall, np.where(before, 0.0, np.inf)).min())
             # The bore's radius changes by R'(s) along the shift and closes at R'·v_axial.
             grade = plan.grade
@@ -261,8 +261,10 @@ def _wall(plan: SafetyPlan, p: Array, v: Array, c: Closest) -> tuple[Array, Arra
     centreline; ``ḋ = n·v + R'(s)·v_axial`` (the bore narrowing ahead closes on the vehicle) and
     the curvature ``−v_⊥²/ρ`` (a concave wall comes at a vehicle that moves round it). Before the
     entrance plane and within ``mouth_m`` of it, a vehicle inside the bore's disc has the bore's
-    wall ahead of it; one outside the disc has the entrance face (normal −tangent). Elsewhere
-    (behind the exit, far before the entrance) no wall: ``b = −inf``.
+    wall ahead of it; one outside the disc has the entrance face (normal −tangent). Past the
+    exit plane, the same with the exit face (normal +tangent): a follower that falls back into
+    the exit from outside has the rim ahead of it (family ``mixed``, training seed 19, came
+    within 0.14 m of it). Elsewhere (far from either plane) no wall: ``b = −inf``.
     """
     q = plan.params
     tunnel = plan.tunnel
@@ -282,13 +284,16 @@ def _wall(plan: SafetyPlan, p: Array, v: Array, c: Closest) -> tuple[Array, Arra
     b = _bound(d, rate, -v_perp_sq / np.maximum(rho, 1.0), q.brake_mps2, q.gamma_per_s, q.a_max_mps2)
 
     before = (c.t <= 0.0) & (axial < 0.0)
-    active = c.in_section | (before & (-axial <= q.mouth_m))
-    if np.count_nonzero(before):
-        face = before & (rho >= c.radius - q.r_uav_m - q.margin_m)  # outside the disc: the face ahead
-        d_face = -axial - q.r_uav_m - q.margin_m
-        b_face = _bound(d_face, -v_axial, np.zeros_like(d_face), q.brake_mps2, q.gamma_per_s, q.a_max_mps2)
-        n = np.where(face[..., None], -tangent, n)
-        b = np.where(face, b_face, b)
+    after = (c.t >= 1.0) & (axial > 0.0)
+    active = c.in_section | (before & (-axial <= q.mouth_m)) | (after & (axial <= q.mouth_m))
+    for side, sign in ((before, -1.0), (after, 1.0)):
+        if np.count_nonzero(side):
+            face = side & (rho >= c.radius - q.r_uav_m - q.margin_m)  # outside the disc: the face
+            d_face = sign * axial - q.r_uav_m - q.margin_m
+            zero = np.zeros_like(d_face)
+            b_face = _bound(d_face, sign * v_axial, zero, q.brake_mps2, q.gamma_per_s, q.a_max_mps2)
+            n = np.where(face[..., None], sign * tangent, n)
+            b = np.where(face, b_face, b)
     return n, np.where(active, b, -np.inf)
 
 

@@ -97,8 +97,7 @@ class SwarmPlan:
         m = mission
         leader = m.leader_index
         slots, fit = formup_assignment(m, world)
-        # The formation ends with its deepest slot at the exit plane (issue 12): 0 for the cross.
-        depth = max(0.0, -float(slots[:, 0].min()) * m.formation.spacing_m)
+        depth = end_depth_m(m, fit, slots, leader)
         path = ReferencePath.through_tunnel(leader_start_m, world.tunnel, depth)
         end_point, end_tangent = path.at(path.length_m)
         end_offsets = fitted_offsets(
@@ -122,6 +121,24 @@ class SwarmPlan:
             safety_plan(m, world, plant),
             fit if m.formation.fit else None,
         )
+
+
+def end_depth_m(m: Mission, fit: FitPlan, slots: Array, leader: int) -> float:
+    """How far behind the leader the formation's deepest slot is at the exit, m: the formation
+    ends with it at the exit plane (issue 12), 0 for the article's cross.
+
+    The standard slots at full scale, spread along the axis where the fit spreads them at the
+    exit: a line of 16 abreast that the fit turns into a 36 m column left its tail among the
+    tunnel's last obstacles, held off its goal slot until the time limit (family ``mixed``,
+    training seed 11).
+    """
+    spacing = m.formation.spacing_m
+    forward = slots[:, 0] * spacing
+    if m.formation.fit:
+        _sig, sig_std, axial = fit_at(fit, 1.0, 1.0, leader)
+        if axial is not None:
+            forward = slots[:, 0] * min(1.0, sig_std) * spacing + axial
+    return max(0.0, -float(forward.min()))
 
 
 def safety_plan(m: Mission, world: World, plant: PlantModel | None = None) -> SafetyPlan | None:
@@ -381,6 +398,7 @@ def swarm_step(
             elapsed / plan.t_total_s,
             float(sigma),
             state.transmission.held_mps2,
+            p_d,
         )
         command, urgent = avoid_tick.command_mps2, avoid_tick.urgent
     tx = state.transmission

@@ -330,6 +330,12 @@ class AvoidanceConfig:
     lambda_obs_m2: float = param(4.5, ge=0.0)
     lambda_wall_m2: float = param(4.0, ge=0.0)
     c_density: float = param(0.3, ge=0.0)
+    # Issue 12: where the fitted formation puts a slot nearer the wall than this, the wall terms
+    # (W, its weight, the blend's λ_wall term) read the vehicle's wall distance stretched by
+    # slot_wall_m / (the slot's own wall distance), so a vehicle on its slot feels the wall as at
+    # slot_wall_m and the full wall field still acts at the wall. 5 m: the blend then leaves
+    # ρ_form ≥ 0.85 on the slot (φ = 1 − exp(−4/25)). 0: the article's field alone.
+    slot_wall_m: float = param(5.0, ge=0.0)
     # Transmission: send at once when avoidance dominates and the command moved this far.
     urgent_rho: float = param(0.5, ge=0.0, le=1.0)
     urgent_tolerance_mps2: float = param(0.3, ge=0.0)
