@@ -112,6 +112,12 @@ def _parser() -> argparse.ArgumentParser:
     fly = sub.add_parser("fly", help="fly the mission over MAVLink (the built-in emulator when no URL is given)")
     fly.add_argument("mission", type=Path)
     fly.add_argument(
+        "--method",
+        choices=["aetipc", "apf-astar"],
+        default=None,
+        help="the article's method or its APF-A* baseline (default: the mission's control.method)",
+    )
+    fly.add_argument(
         "--plant",
         choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"],
         default=None,
@@ -231,6 +237,20 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--jobs", type=int, default=None, help="parallel processes (default: all cores)")
     bench.add_argument("--out", type=Path, default=None, help="folder for per-run metrics and the summary")
     bench.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
+
+    cmp_ = sub.add_parser(
+        "compare", help="fly every seed with AETIPC and with the APF-A* baseline: the article's table"
+    )
+    cmp_.add_argument("mission", type=Path)
+    cmp_.add_argument("--seeds", required=True, help="half-open range A:B")
+    cmp_.add_argument(
+        "--plant",
+        choices=["auto", "ideal", "px4_sih", "ardupilot", "ardupilot_guided"],
+        default=None,
+        help="the plant flown (default: the mission's plant.model)",
+    )
+    cmp_.add_argument("--jobs", type=int, default=None, help="parallel processes (default: all cores)")
+    cmp_.add_argument("--out", type=Path, required=True, help="folder for compare.json, compare.md, runs, figures")
 
     fam = sub.add_parser("family", help="write the mission a scenario family draws for a seed (issue 12)")
     fam.add_argument("family", type=Path, help="a family file (missions/families/*.yaml)")
@@ -466,6 +486,30 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return InfeasibleMission.exit_status if summary["runs_refused"] == summary["runs"] > 0 else 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from swarmgcs.sim.compare import LABELS, compare, markdown_table, write_comparison
+
+    seeds = _seed_range(args.seeds)
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError(f"--jobs: must be >= 1, got {args.jobs}")
+    mission = _load_mission(args.mission)
+    step = max(1, len(seeds) // 10)
+    tty = sys.stderr.isatty()
+
+    def progress(method: str, done: int, total: int) -> None:
+        text = f"compare: {LABELS[method]} {done}/{total} runs"
+        if tty:
+            print(f"\r{text}", end="" if done < total else "\n", file=sys.stderr, flush=True)
+        elif done % step == 0 or done == total:
+            print(text, file=sys.stderr, flush=True)
+
+    comparison, runs = compare(mission, seeds, args.jobs, progress, args.plant)
+    write_comparison(comparison, runs, mission, args.out)
+    print(markdown_table(comparison), end="")
+    print(f"(seeds {seeds.start}:{seeds.stop}, {comparison['wall_time_s']:.0f} s; written to {args.out}/)")
+    return 0
+
+
 def _check_speedup_and_seed(args: argparse.Namespace) -> None:
     if not args.speedup > 0:  # also NaN
         raise UsageError(f"--speedup: must be > 0, got {args.speedup}")
@@ -477,7 +521,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     from swarmgcs.runtime.app import FlyOptions, run_fly
 
     _check_speedup_and_seed(args)
-    mission = _with_plant(_load_mission(args.mission), args.plant)
+    mission = _with_method(_with_plant(_load_mission(args.mission), args.plant), args.method)
     if args.monitor:
         from swarmgcs.runtime.monitor import MonitorOptions, run_monitor
 
@@ -582,6 +626,8 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_agent(args)
         if args.command == "family":
             return _cmd_family(args)
+        if args.command == "compare":
+            return _cmd_compare(args)
     except SwarmgcsError as exc:
         print(f"swarmgcs: {exc}", file=sys.stderr)
         return exc.exit_status

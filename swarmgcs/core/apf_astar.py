@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmgcs.core.apf import ApfParams, apf_acceleration, apf_forces
+from swarmgcs.core.avoidance import AvoidanceParams, local_minimum
 from swarmgcs.core.dynamics import saturate
 from swarmgcs.core.grid_path import NoPath, astar, smooth_path
 from swarmgcs.core.swarm import (
@@ -60,6 +61,9 @@ class ApfPlan:
     origin_m: Array  #: (3,) the centre of cell (0, 0, 0)
     cell_m: float
     replan_s: float
+    #: The §2.4.3 local-minimum indicator's λ_th and ε (the mission's ``avoidance.lambda_th``), so
+    #: the baseline's local minima are detected as AETIPC's are (measured only, never flown).
+    indicator: AvoidanceParams
 
     @classmethod
     def build(cls, swarm: SwarmPlan, staging_m: Array) -> ApfPlan:
@@ -67,7 +71,8 @@ class ApfPlan:
         free, origin = occupancy_grid(
             swarm.world, np.vstack([staging_m, swarm.goal_m]), CELL_M, m.limits.uav_radius_m, m.limits.safety_margin_m
         )
-        return cls(swarm, ApfParams(), free, origin, CELL_M, REPLAN_S)
+        indicator = AvoidanceParams(lambda_th=m.avoidance.lambda_th)
+        return cls(swarm, ApfParams(), free, origin, CELL_M, REPLAN_S, indicator)
 
 
 def occupancy_grid(
@@ -122,11 +127,24 @@ class ApfState(NamedTuple):
     swarm: SwarmState  #: the formation's bookkeeping (reference, form-up, goal), as for AETIPC
     paths: tuple[Array, ...]  #: each vehicle's smoothed path
     next_plan_s: float  #: when the paths are planned again
+    #: ``(N,)`` this tick's local-minimum flag (issue 13 part 2, a measurement: nothing reads it):
+    #: the §2.4.3 indicator ``λ_i > λ_th`` on the baseline's own repulsion, obstacles and vehicles
+    #: for ``R_i``, the tunnel term for ``W_i`` (:func:`apf_trapped`).
+    trapped: NDArray[np.bool_]
 
 
 def apf_init(n: int, plan: ApfPlan) -> ApfState:
     """Nothing planned yet: the first tick plans every path."""
-    return ApfState(swarm_init(n, plan.swarm), (), -math.inf)
+    return ApfState(swarm_init(n, plan.swarm), (), -math.inf, np.zeros(n, dtype=bool))
+
+
+def apf_trapped(forces: dict[str, Array], v: Array, indicator: AvoidanceParams) -> NDArray[np.bool_]:
+    """The §2.4.3 local-minimum test ``λ_i > λ_th`` for the baseline, ``(..., N)``: AETIPC's
+    indicator ``λ_i = −(R_i + W_i)·v_i/(‖R_i + W_i‖‖v_i‖ + ε)`` with the APF's repulsion from
+    obstacles and vehicles (``F_rep,obs + F_rep,uav``, what ``R_i`` repels from) for ``R_i`` and
+    its tunnel term for ``W_i``: true where the repulsion points against the motion."""
+    _lam, trapped = local_minimum(forces["rep_obs"] + forces["rep_uav"], forces["tunnel"], v, indicator)
+    return np.asarray(trapped, dtype=bool)
 
 
 def _waypoints(paths: tuple[Array, ...], p: Array) -> Array:
@@ -190,4 +208,4 @@ def apf_step(state: ApfState, plan: ApfPlan, p: Array, v: Array, t_s: float) -> 
         closest,
         reached,
     )
-    return ApfState(new_swarm, paths, next_plan), tick
+    return ApfState(new_swarm, paths, next_plan, apf_trapped(forces, v, plan.indicator)), tick

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from swarmgcs.autopilots import AutopilotStrategy, strategy_for
 from swarmgcs.autopilots.base import CommandSpec, UnsupportedAutopilot, recovers_from_setpoint_loss
 from swarmgcs.core.aetipc import AetipcParams
+from swarmgcs.core.apf_astar import ApfPlan, apf_init, apf_step
 from swarmgcs.core.avoidance_loop import AvoidanceState
 from swarmgcs.core.dynamics import PlantModel, predict_held
 from swarmgcs.core.fly_to import FlyToState, fly_to_init, fly_to_step
@@ -997,6 +998,10 @@ class FlightRunner:
         )
         if self._observer is not None and state.observer is not None and len(self._observer.d_hat) == n:
             state = state._replace(observer=self._observer)  # what staging has learnt of each vehicle
+        # The APF-A* baseline (issue 13, `--method apf-astar`): its step in place of the swarm's,
+        # from the same bookkeeping; it sends every tick, so keep-alive and observer are unused.
+        baseline = ApfPlan.build(plan, p0) if m.control.method == "apf_astar" else None
+        apf = apf_init(n, baseline)._replace(swarm=state) if baseline is not None else None
         tr = self._begin_record(m, tuple(v.id for v in m.vehicles), plan.leader)
         self.avoidance = state.avoidance
         for now in self._formation_ticks(self.now_s):
@@ -1005,7 +1010,11 @@ class FlightRunner:
                 continue
             t, tm, p, v = now
             # The swarm step's transmission clock is mission time; keep-alive from the strategies.
-            state, tick = swarm_step(state, plan, p, v, t, self._keepalive_s(), self._observed)
+            if baseline is not None and apf is not None:
+                apf, tick = apf_step(apf, baseline, p, v, t)
+                state = apf.swarm
+            else:
+                state, tick = swarm_step(state, plan, p, v, t, self._keepalive_s(), self._observed)
             self._observer, self.avoidance = state.observer, state.avoidance
             if tick.safety is not None:
                 self.safety.record(tick.safety.acted, tick.safety.unsafe_held)

@@ -32,7 +32,8 @@ def _pyplot():
     return plt
 
 
-def _draw_tunnel_topdown(ax: Any, world: World) -> None:
+def draw_tunnel_topdown(ax: Any, world: World) -> None:
+    """The tunnel's walls and centreline from above on ``ax`` (also the comparison's maps)."""
     tun = world.tunnel
     t = np.linspace(0.0, 1.0, 200)
     c = tun.centreline(t)
@@ -50,7 +51,7 @@ def plot_avoidance_topdown(tr: Trajectory, world: World, layer: AvoidanceRecord,
     from matplotlib.collections import LineCollection
 
     fig, ax = plt.subplots(figsize=(12, 7))
-    _draw_tunnel_topdown(ax, world)
+    draw_tunnel_topdown(ax, world)
     for cen, rad in zip(world.obstacles.centres_m, world.obstacles.radii_m, strict=True):
         ax.add_patch(plt.Circle((cen[0], cen[1]), rad, color="tab:red", alpha=0.8))
         ax.add_patch(plt.Circle((cen[0], cen[1]), d_safe_m, color="tab:red", fill=False, linestyle=":", linewidth=0.8))
@@ -102,7 +103,7 @@ def plot_collision_risk(runs: Sequence[dict[str, Any]], world: World | None, dt_
     )
     fig.colorbar(im, ax=ax, label="close-pass time per run (vehicle·s with obstacle clearance < 2 m)")
     if world is not None:
-        _draw_tunnel_topdown(ax, world)
+        draw_tunnel_topdown(ax, world)
     ax.set_xlabel("x along tunnel (m)")
     ax.set_ylabel("y left (m)")
     ax.set_title(f"Collision risk over {used} runs (obstacles re-drawn per seed)")
@@ -138,7 +139,7 @@ def plot_formation_error_cdf(runs: Sequence[dict[str, Any]], path: Path) -> None
 
 def write_avoidance_plots(result: Any, mission: Any, out: Path) -> list[str]:
     """``sim --out``: the top-down avoidance plot (nothing when avoidance is off)."""
-    if getattr(result, "avoidance", None) is None:
+    if getattr(result, "avoidance", None) is None or result.avoidance.length == 0:  # off, or the baseline
         return []
     lim = mission.limits
     d_safe = mission.obstacles.radius_m + lim.uav_radius_m + lim.safety_margin_m

@@ -1,9 +1,12 @@
-"""What a simulated run records of its avoidance (issue 3): ``ρ_avoid`` per tick, close passes.
+"""What a simulated run records of its avoidance (issue 3): ``ρ_avoid`` per tick, close passes,
+local minima (time in them and, issue 13 part 2, the events: entries into one).
 
 The avoidance step itself is pure and lives in the core
 (:func:`swarmgcs.core.avoidance_loop.avoidance_step`, its memory part of the swarm state); the
 simulator hands each tick's :class:`~swarmgcs.core.avoidance_loop.AvoidanceTick` to an
-:class:`AvoidanceRecord`, which keeps the history the metrics and plots read.
+:class:`AvoidanceRecord`, which keeps the history the metrics and plots read. The APF-A* baseline
+has no avoidance step; the simulator hands its frames to :meth:`AvoidanceRecord.record_frame`
+(the same near-miss map and local-minimum counts, on the same perception-frame ticks).
 """
 
 from __future__ import annotations
@@ -42,27 +45,40 @@ class AvoidanceRecord:
         ny = int(round((RISK_Y_M[1] - RISK_Y_M[0]) / RISK_CELL_M))
         self.near_miss = np.zeros((nx, ny), dtype=np.int64)
         self.trapped_ticks = 0
+        #: Local-minimum events: a vehicle's entries into the local-minimum state (its flag going
+        #: from clear on one frame to set on the next; set on the first frame counts).
+        self.trapped_events = 0
+        self._trapped = np.zeros(n, dtype=bool)
 
     def record(self, p: Array, tick: AvoidanceTick) -> None:
         """Record one control tick of vehicles at ``p`` ``(N, 3)``: its ρ_avoid and, on a
         perception frame, the close passes and the vehicles in a local minimum."""
         frame = tick.perceived
         if frame is not None:
-            # The near-miss map and the local-minimum time count control ticks: a frame stands
-            # for the frame_ticks ticks it is held.
-            near = frame.d_obs_m - self.gap_m < NEAR_MISS_M
-            if np.count_nonzero(near):
-                ix = ((p[near, 0] - RISK_X_M[0]) / RISK_CELL_M).astype(int)
-                iy = ((p[near, 1] - RISK_Y_M[0]) / RISK_CELL_M).astype(int)
-                ok = (ix >= 0) & (ix < self.near_miss.shape[0]) & (iy >= 0) & (iy < self.near_miss.shape[1])
-                np.add.at(self.near_miss, (ix[ok], iy[ok]), self.frame_ticks)
-            self.trapped_ticks += int(np.count_nonzero(frame.field.trapped)) * self.frame_ticks
+            self.record_frame(p, frame.d_obs_m, frame.field.trapped)
         if self.length < self.rho.shape[0]:
             self.rho[self.length] = tick.rho_avoid
             self.length += 1
 
-    def metrics(self, dt_s: float) -> dict[str, Any]:
-        """Figures for the run's metrics: mean/p90 of ρ_avoid, local-minimum time, near misses.
+    def record_frame(self, p: Array, d_obs_m: Array, trapped: NDArray[Any]) -> None:
+        """One perception frame of vehicles at ``p`` ``(N, 3)``: ``d_obs_m`` ``(N,)`` each one's
+        nearest obstacle centre distance, ``trapped`` ``(N,)`` its local-minimum flag. Call it on
+        frame ticks only (every ``frame_ticks`` control ticks)."""
+        # The near-miss map and the local-minimum time count control ticks: a frame stands
+        # for the frame_ticks ticks it is held.
+        near = d_obs_m - self.gap_m < NEAR_MISS_M
+        if np.count_nonzero(near):
+            ix = ((p[near, 0] - RISK_X_M[0]) / RISK_CELL_M).astype(int)
+            iy = ((p[near, 1] - RISK_Y_M[0]) / RISK_CELL_M).astype(int)
+            ok = (ix >= 0) & (ix < self.near_miss.shape[0]) & (iy >= 0) & (iy < self.near_miss.shape[1])
+            np.add.at(self.near_miss, (ix[ok], iy[ok]), self.frame_ticks)
+        self.trapped_ticks += int(np.count_nonzero(trapped)) * self.frame_ticks
+        self.trapped_events += int(np.count_nonzero(trapped & ~self._trapped))
+        self._trapped = np.array(trapped, dtype=bool)
+
+    def metrics(self, dt_s: float, weights: bool = True) -> dict[str, Any]:
+        """Figures for the run's metrics: mean/p90 of ρ_avoid (``weights``: not for the baseline,
+        which has none), local-minimum time and events, near misses.
 
         ``near_miss_cells`` is the sparse near-miss map ``[[ix, iy, vehicle-ticks], ...]`` on the
         ``RISK_*`` grid (a list, so the bench leaves it out of its statistics and the heat map
@@ -70,10 +86,12 @@ class AvoidanceRecord:
         """
         rho = self.rho[: self.length]
         ix, iy = np.nonzero(self.near_miss)
-        return {
-            "avoidance_weight_mean": float(rho.mean()) if rho.size else 0.0,
-            "avoidance_weight_p90": float(np.percentile(rho, 90)) if rho.size else 0.0,
-            "local_minimum_time_s": self.trapped_ticks * dt_s,
-            "near_miss_time_s": float(self.near_miss.sum() * dt_s),
-            "near_miss_cells": [[int(a), int(b), int(self.near_miss[a, b])] for a, b in zip(ix, iy, strict=True)],
-        }
+        out: dict[str, Any] = {}
+        if weights:
+            out["avoidance_weight_mean"] = float(rho.mean()) if rho.size else 0.0
+            out["avoidance_weight_p90"] = float(np.percentile(rho, 90)) if rho.size else 0.0
+        out["local_minimum_time_s"] = self.trapped_ticks * dt_s
+        out["local_minimum_events"] = self.trapped_events
+        out["near_miss_time_s"] = float(self.near_miss.sum() * dt_s)
+        out["near_miss_cells"] = [[int(a), int(b), int(self.near_miss[a, b])] for a, b in zip(ix, iy, strict=True)]
+        return out

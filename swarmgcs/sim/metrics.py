@@ -42,6 +42,21 @@ def lyapunov_exponent(t_s: Array, v: Array) -> float | None:
     return float(slope)
 
 
+#: Sampling period of the per-run V(t) series kept in the metrics (s). Reason: Fig. 4's curves
+#: over a ~100–240 s flight need no finer step, and 1 Hz keeps a run's series to ≤ 240 numbers.
+V_SERIES_PERIOD_S = 1.0
+
+
+def lyapunov_series(t_s: Array, v: Array, period_s: float = V_SERIES_PERIOD_S) -> list[float]:
+    """``V`` at the first tick at or after each multiple of ``period_s`` from the first tick, to 4
+    significant digits (what a plot over seeds needs; the run's own figures use every tick)."""
+    if t_s.size == 0:
+        return []
+    marks = t_s[0] + period_s * np.arange(int(np.floor((t_s[-1] - t_s[0]) / period_s + 1e-9)) + 1)
+    idx = np.minimum(np.searchsorted(t_s, marks - 1e-9), t_s.size - 1)
+    return [float(f"{x:.4g}") for x in v[idx]]
+
+
 def _finite(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
@@ -118,4 +133,5 @@ def flight_metrics(
         "setpoints_sent": sent,
         "setpoint_rate_hz": sent / n / mission_time_s if mission_time_s > 0 else 0.0,
         "wall_time_s": float(wall_time_s),
+        "lyapunov_v_1hz": lyapunov_series(tr.t, v_lyap),  # Fig. 4 over seeds (issue 13 part 2)
     }

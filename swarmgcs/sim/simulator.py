@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmgcs.core.apf_astar import ApfPlan, apf_init, apf_step
+from swarmgcs.core.avoidance import nearest_distance
 from swarmgcs.core.dynamics import PlantModel, plant_init, plant_step
 from swarmgcs.core.plant_models import by_name
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
@@ -69,7 +70,9 @@ def simulate(
     state = swarm_init(len(p), plan)
     baseline = ApfPlan.build(plan, p) if m.control.method == "apf_astar" else None  # issue 13
     apf = apf_init(len(p), baseline) if baseline is not None else None
-    avoid = AvoidanceRecord(world, len(p), max_ticks, m.perception_frame_ticks) if plan.avoidance is not None else None
+    # The baseline's record has no ρ_avoid; its frames come from apf_step (issue 13 part 2).
+    recorded = plan.avoidance is not None or baseline is not None
+    avoid = AvoidanceRecord(world, len(p), max_ticks, m.perception_frame_ticks) if recorded else None
     reached = False
     next_progress = 1.0
     safety = SafetyCount(len(p))
@@ -78,6 +81,8 @@ def simulate(
         if baseline is not None and apf is not None:
             apf, tick = apf_step(apf, baseline, p, v, t)
             state = apf.swarm
+            if avoid is not None and k % m.perception_frame_ticks == 0:  # on AETIPC's frame ticks
+                avoid.record_frame(p, nearest_distance(p, world.obstacles.centres_m), apf.trapped)
         else:
             state, tick = swarm_step(state, plan, p, v, t)
         if tick.safety is not None:
@@ -99,7 +104,7 @@ def simulate(
     metrics = flight_metrics(tr, world, reached, mission_time, 0.0)
     metrics["formup_time_s"] = state.formup_time_s
     if avoid is not None:
-        metrics.update(avoid.metrics(m.dt_s))
+        metrics.update(avoid.metrics(m.dt_s, weights=baseline is None))
     if plan.safety is not None and baseline is None:  # the APF-A* baseline flies no filter
         metrics["safety"] = safety.metrics()
     metrics["wall_time_s"] = time.perf_counter() - wall_start
