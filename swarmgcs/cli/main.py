@@ -507,7 +507,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     write_comparison(comparison, runs, mission, args.out)
     print(markdown_table(comparison), end="")
     print(f"(seeds {seeds.start}:{seeds.stop}, {comparison['wall_time_s']:.0f} s; written to {args.out}/)")
-    return 0
+    # Every seed refused by the pre-flight check: nothing was flown, the bench's exit status.
+    flown = sum(c["table"]["runs_flown"] for c in comparison["methods"].values())
+    return InfeasibleMission.exit_status if flown == 0 else 0
 
 
 def _check_speedup_and_seed(args: argparse.Namespace) -> None:
