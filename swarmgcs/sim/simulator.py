@@ -16,10 +16,10 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmgcs.core.apf_astar import ApfPlan, apf_init, apf_step
-from swarmgcs.core.dynamics import PlantModel, plant_init, plant_step
+from swarmgcs.core.apf_astar import ApfPlan, ApfState, apf_init, apf_step
+from swarmgcs.core.dynamics import PlantModel, PlantState, plant_init, plant_step
 from swarmgcs.core.plant_models import by_name
-from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
+from swarmgcs.core.swarm import SwarmPlan, SwarmState, swarm_init, swarm_step
 from swarmgcs.mission.schema import Mission
 from swarmgcs.record.safety import SafetyCount
 from swarmgcs.record.trajectory import Trajectory
@@ -54,15 +54,102 @@ def simulate(
     time_limit_s)`` is called about once per simulated second.
     """
     wall_start = time.perf_counter()
+    flight, body = start_flight(mission, seed, policy, plant)
+    m = flight.mission
+    next_progress = 1.0
+    for k in range(flight.max_ticks):
+        t = k * m.dt_s
+        held = flight.control(body.p, body.v, t)
+        if flight.reached:
+            break
+        # The vehicles fly what they hold, through the plant (§2.1 for the ideal one).
+        body = flight.fly(body, held)
+        if progress is not None and t >= next_progress:
+            progress(t, m.control.time_limit_s)
+            next_progress += 1.0
+    result = flight.result()
+    result.metrics["wall_time_s"] = time.perf_counter() - wall_start
+    return result
+
+
+@dataclass
+class Flight:
+    """One seed's flight in progress (the simulator's and the batched simulator's, issue 13):
+    its world and plan, the control core's state, and what is recorded tick by tick. The
+    vehicles' plant state is kept apart (``PlantState``) so that a batch of flights can step
+    theirs as one set of arrays."""
+
+    mission: Mission  #: as flown: the policy applied, the autopilot's command limit
+    world: World
+    model: PlantModel
+    plan: SwarmPlan
+    state: SwarmState
+    baseline: ApfPlan | None  #: the APF-A* baseline's plan (issue 13), None: AETIPC
+    apf: ApfState | None
+    tr: Trajectory
+    avoid: AvoidanceRecord | None
+    safety: SafetyCount
+    max_ticks: int
+    reached: bool = False
+
+    @property
+    def step_s(self) -> float:
+        return self.mission.dt_s / self.mission.physics_steps
+
+    @property
+    def wind_mps(self) -> Array:
+        return np.asarray(self.mission.plant.wind_mps, dtype=float)
+
+    def control(self, p: Array, v: Array, t: float) -> Array:
+        """One control tick of vehicles at ``p, v`` ``(N, 3)`` at time ``t`` s: the control core's
+        step, recorded; returns what each vehicle holds ``(N, 3)``. Sets :attr:`reached`."""
+        if self.baseline is not None and self.apf is not None:
+            self.apf, tick = apf_step(self.apf, self.baseline, p, v, t)
+            self.state = self.apf.swarm
+        else:
+            self.state, tick = swarm_step(self.state, self.plan, p, v, t)
+        if tick.safety is not None:
+            self.safety.record(tick.safety.acted, tick.safety.unsafe_held)
+        if self.avoid is not None and tick.avoidance is not None:
+            self.avoid.record(p, tick.avoidance)
+        self.tr.record(
+            t, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent, tick.closest.t
+        )
+        self.reached = bool(tick.reached)
+        return tick.held_mps2
+
+    def fly(self, body: PlantState, held: Array) -> PlantState:
+        """The plant over one control tick under ``held`` (any leading batch axes)."""
+        step_s, wind = self.step_s, self.wind_mps
+        for _ in range(self.mission.physics_steps):
+            body, _acc = plant_step(body, self.model, held, step_s, wind)
+        return body
+
+    def result(self) -> SimResult:
+        """The flight's metrics (all but ``wall_time_s``, left 0) and its trajectory."""
+        m, tr = self.mission, self.tr
+        mission_time = tr.t[tr.length - 1] + m.dt_s if tr.length else 0.0
+        metrics = flight_metrics(tr, self.world, self.reached, mission_time, 0.0)
+        metrics["formup_time_s"] = self.state.formup_time_s
+        if self.avoid is not None:
+            metrics.update(self.avoid.metrics(m.dt_s))
+        if self.plan.safety is not None and self.baseline is None:  # the APF-A* baseline flies no filter
+            metrics["safety"] = self.safety.metrics()
+        return SimResult(metrics, tr.view(), self.world, self.state.formup_time_s, self.avoid)
+
+
+def start_flight(
+    mission: Mission, seed: int | None = None, policy: Policy | None = None, plant: str | None = None
+) -> tuple[Flight, PlantState]:
+    """A flight of ``mission`` in the world of ``seed`` at its first tick, and its plant's state
+    (the vehicles airborne at rest at their staging points); arguments as :func:`simulate`'s."""
     m = mission if policy is None else replace(mission, transmission=replace(mission.transmission, policy=policy))
     world = m.build_world(seed)
     p = np.array([v.staging_m for v in m.vehicles], dtype=float)
     v = np.zeros_like(p)
     model = mission_plant(m, plant)
     m = m.for_autopilot(plant_autopilot(model.name))  # the vehicles' own command limit (issue 11)
-    step_s = m.dt_s / m.physics_steps
-    wind = np.asarray(m.plant.wind_mps, dtype=float)
-    body = plant_init(p, v, model, step_s)
+    body = plant_init(p, v, model, m.dt_s / m.physics_steps)
     plan = SwarmPlan.build(m, world, p[m.leader_index], model)
     max_ticks = int(np.ceil(m.control.time_limit_s / m.dt_s)) + 1
     tr = Trajectory(tuple(v_.id for v_ in m.vehicles), plan.leader, max_ticks)
@@ -70,40 +157,8 @@ def simulate(
     baseline = ApfPlan.build(plan, p) if m.control.method == "apf_astar" else None  # issue 13
     apf = apf_init(len(p), baseline) if baseline is not None else None
     avoid = AvoidanceRecord(world, len(p), max_ticks, m.perception_frame_ticks) if plan.avoidance is not None else None
-    reached = False
-    next_progress = 1.0
-    safety = SafetyCount(len(p))
-    for k in range(max_ticks):
-        t = k * m.dt_s
-        if baseline is not None and apf is not None:
-            apf, tick = apf_step(apf, baseline, p, v, t)
-            state = apf.swarm
-        else:
-            state, tick = swarm_step(state, plan, p, v, t)
-        if tick.safety is not None:
-            safety.record(tick.safety.acted, tick.safety.unsafe_held)
-        if avoid is not None and tick.avoidance is not None:
-            avoid.record(p, tick.avoidance)
-        tr.record(t, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent, tick.closest.t)
-        if tick.reached:
-            reached = True
-            break
-        # The vehicles fly what they hold, through the plant (§2.1 for the ideal one).
-        for _ in range(m.physics_steps):
-            body, _acc = plant_step(body, model, tick.held_mps2, step_s, wind)
-        p, v = body.p, body.v
-        if progress is not None and t >= next_progress:
-            progress(t, m.control.time_limit_s)
-            next_progress += 1.0
-    mission_time = tr.t[tr.length - 1] + m.dt_s if tr.length else 0.0
-    metrics = flight_metrics(tr, world, reached, mission_time, 0.0)
-    metrics["formup_time_s"] = state.formup_time_s
-    if avoid is not None:
-        metrics.update(avoid.metrics(m.dt_s))
-    if plan.safety is not None and baseline is None:  # the APF-A* baseline flies no filter
-        metrics["safety"] = safety.metrics()
-    metrics["wall_time_s"] = time.perf_counter() - wall_start
-    return SimResult(metrics, tr.view(), world, state.formup_time_s, avoid)
+    flight = Flight(m, world, model, plan, state, baseline, apf, tr, avoid, SafetyCount(len(p)), max_ticks)
+    return flight, body
 
 
 def plant_autopilot(plant: str) -> str | None:
