@@ -1,0 +1,36 @@
+"""The batched simulator (issue 13 part 4): each seed of a batch is the single-run sim's, to the bit."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from swarmgcs.mission import load_mission
+from swarmgcs.sim.batch import simulate_batch
+from swarmgcs.sim.simulator import simulate
+
+from .conftest import TUNNEL_YAML
+
+
+def _strip(m):
+    return {k: v for k, v in m.items() if k != "wall_time_s"}
+
+
+@pytest.fixture(scope="module")
+def cut_short():
+    """The tunnel mission's first 8 s (form-up and the first obstacles' approach): cheap."""
+    m = load_mission(TUNNEL_YAML)
+    return replace(m, control=replace(m.control, time_limit_s=8.0))
+
+
+def test_batched_seeds_are_the_single_run_sims_to_the_bit(cut_short):
+    seeds = [3, 517, 998]  # sampled from the training seeds; their obstacles differ
+    batch = simulate_batch(cut_short, seeds)
+    assert len(batch) == len(seeds)
+    for seed, b in zip(seeds, batch, strict=True):
+        a = simulate(cut_short, seed)
+        assert _strip(a.metrics) == _strip(b.metrics)
+        for name in ("p", "v", "p_d", "held", "threshold", "fired", "sent"):
+            assert np.array_equal(getattr(a.trajectory, name), getattr(b.trajectory, name)), (seed, name)
+    # the seeds' worlds differ, so the batch really flew different flights
+    assert not np.array_equal(batch[0].trajectory.p, batch[1].trajectory.p)
