@@ -7,6 +7,7 @@ import pytest
 
 from swarmgcs.mission import load_mission
 from swarmgcs.sim.batch import simulate_batch
+from swarmgcs.sim.bench import run_bench
 from swarmgcs.sim.simulator import simulate
 
 from .conftest import TUNNEL_YAML
@@ -34,3 +35,13 @@ def test_batched_seeds_are_the_single_run_sims_to_the_bit(cut_short):
             assert np.array_equal(getattr(a.trajectory, name), getattr(b.trajectory, name)), (seed, name)
     # the seeds' worlds differ, so the batch really flew different flights
     assert not np.array_equal(batch[0].trajectory.p, batch[1].trajectory.p)
+
+
+def test_bench_batch_gives_the_runs_of_the_single_run_bench(cut_short):
+    m = replace(cut_short, control=replace(cut_short.control, time_limit_s=1.0))
+    seeds = range(40, 43)
+    _, single = run_bench(m, seeds, jobs=1)
+    _, batched = run_bench(m, seeds, jobs=1, batch=2)  # a batch of two, then one of one
+    assert [r["seed"] for r in batched] == list(seeds)
+    assert [_strip(r) for r in batched] == [_strip(r) for r in single]
+    assert all(r["wall_time_s"] > 0.0 for r in batched)  # the batch's time, shared

@@ -229,6 +229,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--policy", choices=["event", "periodic"], default=None)
     bench.add_argument("--jobs", type=int, default=None, help="parallel processes (default: all cores)")
+    bench.add_argument(
+        "--batch",
+        type=int,
+        default=None,
+        help="fly B seeds at a time through the batched simulator (the same figures; issue 13)",
+    )
     bench.add_argument("--out", type=Path, default=None, help="folder for per-run metrics and the summary")
     bench.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
 
@@ -395,17 +401,23 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     seeds = _seed_range(args.seeds)
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs: must be >= 1, got {args.jobs}")
+    if args.batch is not None and args.batch < 1:
+        raise UsageError(f"--batch: must be >= 1, got {args.batch}")
     families = _families(args.mission)
+    if families is not None and args.batch is not None:
+        raise UsageError("--batch: a family's seeds fly missions of their own; batch a mission file")
     mission = None
     if families is None:
         mission = _with_method(_with_plant(_load_mission(args.mission), args.plant), args.method)
     tty = sys.stderr.isatty()
     step = max(1, len(seeds) // 10)
+    shown = [0]  # tenths printed (a batch finishes several runs at once)
 
     def progress(done: int, total: int) -> None:
         if tty:
             print(f"\rbench: {done}/{total} runs", end="" if done < total else "\n", file=sys.stderr, flush=True)
-        elif done % step == 0 or done == total:
+        elif done // step > shown[0] or done == total:
+            shown[0] = done // step
             print(f"bench: {done}/{total} runs", file=sys.stderr, flush=True)
 
     if mission is None:
@@ -419,7 +431,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             transform=(lambda m: _with_method(m, args.method)) if args.method else None,
         )
     else:
-        summary, runs = run_bench(mission, seeds, args.policy, args.jobs, progress)
+        summary, runs = run_bench(mission, seeds, args.policy, args.jobs, progress, args.batch)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         with open(args.out / "runs.jsonl", "w") as fh:

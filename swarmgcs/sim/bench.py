@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
@@ -85,15 +86,46 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def run_batch(args: tuple[Mission, Sequence[int], Policy | None]) -> list[dict[str, Any]]:
+    """Fly seeds together through the batched simulator (issue 13 part 4); each seed's metrics
+    as :func:`run_one` gives them (refused seeds too), but ``wall_time_s``: the batch's wall
+    time shared evenly among the seeds it flew (a batch has no per-seed clock)."""
+    from swarmgcs.mission.preflight import preflight
+    from swarmgcs.sim.batch import simulate_batch
+
+    mission, seeds, policy = args
+    runs: dict[int, dict[str, Any]] = {}
+    for seed in seeds:
+        reasons = preflight(mission, mission.build_world(seed))
+        if reasons:
+            runs[seed] = {"seed": seed, "refused": reasons}
+    flown = [s for s in seeds if s not in runs]
+    start = time.perf_counter()
+    results = simulate_batch(mission, flown, policy)
+    share = (time.perf_counter() - start) / max(1, len(flown))
+    for seed, r in zip(flown, results, strict=True):
+        r.metrics["wall_time_s"] = share
+        r.metrics["seed"] = seed
+        runs[seed] = r.metrics
+    return [runs[s] for s in seeds]
+
+
 def run_bench(
     mission: Mission,
     seeds: range,
     policy: Policy | None = None,
     jobs: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    batch: int | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Fly every seed in ``seeds`` over ``jobs`` processes; returns ``(summary, runs by seed)``."""
-    runs = _run_tasks([(mission, s, policy) for s in seeds], jobs, progress)
+    """Fly every seed in ``seeds`` over ``jobs`` processes; returns ``(summary, runs by seed)``.
+    ``batch``: fly the seeds ``batch`` at a time through the batched simulator (the same
+    figures; :func:`run_batch`), each batch one process's task."""
+    if batch is not None and batch > 1:
+        chunks = [(mission, list(seeds[i : i + batch]), policy) for i in range(0, len(seeds), batch)]
+        runs = _run_batches(chunks, jobs, progress, len(seeds))
+    else:
+        runs = _run_tasks([(mission, s, policy) for s in seeds], jobs, progress)
     summary = aggregate(runs)
     summary["seeds"] = [seeds.start, seeds.stop]
     summary["policy"] = policy or mission.transmission.policy
@@ -175,4 +207,26 @@ def _run_tasks(
                 runs.append(result)
                 if progress:
                     progress(len(runs), len(tasks))
+    return runs
+
+
+def _run_batches(
+    chunks: Sequence[tuple[Mission, Sequence[int], Policy | None]],
+    jobs: int | None,
+    progress: Callable[[int, int], None] | None,
+    total: int,
+) -> list[dict[str, Any]]:
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(chunks) or 1))
+    runs: list[dict[str, Any]] = []
+    if jobs == 1:
+        for chunk in chunks:
+            runs += run_batch(chunk)
+            if progress:
+                progress(len(runs), total)
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            for result in pool.map(run_batch, chunks):
+                runs += result
+                if progress:
+                    progress(len(runs), total)
     return runs
