@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmgcs.core.aetipc import AetipcParams, ControllerState, aetipc_step, controller_init
+from swarmgcs.core.aetipc import AetipcParams, ControllerState, StepOutput, aetipc_step, controller_init
 from swarmgcs.core.assignment import assign_slots
 from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, AvoidanceTick, avoidance_init, avoidance_step
 from swarmgcs.core.dynamics import PlantModel
@@ -326,6 +326,42 @@ def formation_progress(
     return go, formup_time, goal_since, reached, ref
 
 
+class LawInput(NamedTuple):
+    """What the composite law of one tick is given (:func:`law_input`), and the targets it
+    tracks: the first half of :func:`swarm_step`, which the batched simulator runs per seed
+    before it steps every seed's law as one set of arrays (issue 13 part 4)."""
+
+    targets: Targets
+    e: Array  #: (N, 3) p^d − p, m
+    ev: Array  #: (N, 3) v^d − v, m/s
+    d_obs: Callable[[], Array]  #: (N,) the nearest obstacle surface, m: asked for only when one fires
+    t0_s: float  #: the first step's time
+    elapsed_s: float  #: since the first step
+    xi: Array | float  #: the progress factor of §2.3.6
+
+
+def law_input(state: SwarmState, plan: SwarmPlan, p: Array, v: Array, t_s: float) -> LawInput:
+    """The targets and the composite law's input of one tick (see :func:`swarm_step`)."""
+    m = plan.mission
+    targets = formation_targets(plan, state, p, v)
+    e = targets.p_d - p
+    ev = targets.v_d - v
+    obstacles = plan.world.obstacles
+
+    def d_obs() -> Array:  # nearest obstacle surface; the impulse law asks for it when one fires
+        if not len(obstacles):
+            return np.full(len(p), np.inf)
+        diff = p[:, None, :] - obstacles.centres_m
+        return (np.sqrt(np.einsum("nmi,nmi->nm", diff, diff)) - obstacles.radii_m).min(axis=1)
+
+    # Mission progress counts from the first step (the live ground station's clock has already
+    # run through take-off and staging when the formation phase begins).
+    t0 = t_s if state.t0_s is None else state.t0_s
+    elapsed = t_s - t0
+    xi = progress_factor(elapsed, plan.t_total_s, m.trigger)
+    return LawInput(targets, e, ev, d_obs, t0, elapsed, xi)
+
+
 def swarm_step(
     state: SwarmState,
     plan: SwarmPlan,
@@ -343,31 +379,32 @@ def swarm_step(
     observer's input when it is not ``(v, held)``: the velocity as measured and what each vehicle
     held then (the live ground station predicts ``p, v`` past the telemetry's age).
     """
+    law = law_input(state, plan, p, v, t_s)
+    ctrl, out = aetipc_step(state.controller, law.e, law.ev, v, law.d_obs, t_s, law.xi, plan.params)
+    return swarm_after_law(state, plan, p, v, t_s, law, ctrl, out, keepalive_s, observed)
+
+
+def swarm_after_law(
+    state: SwarmState,
+    plan: SwarmPlan,
+    p: Array,
+    v: Array,
+    t_s: float,
+    law: LawInput,
+    ctrl: ControllerState,
+    out: StepOutput,
+    keepalive_s: float | None = None,
+    observed: tuple[Array, Array] | None = None,
+) -> tuple[SwarmState, SwarmTick]:
+    """The second half of :func:`swarm_step`, given the tick's law input and the composite
+    law's new state and output: avoidance, the observer, the lead, the safety filter, the
+    transmission, then the goal and form-up tests and the reference's advance."""
     m = plan.mission
     lim = m.limits
-    world = plan.world
     li = plan.leader
-
-    closest, p_d, v_d, offsets, sigma = formation_targets(plan, state, p, v)
+    closest, p_d, v_d, offsets, sigma = law.targets
     p_l = p[li]
-    ref = state.reference
-
-    e = p_d - p
-    ev = v_d - v
-    obstacles = world.obstacles
-
-    def d_obs() -> Array:  # nearest obstacle surface; the impulse law asks for it when one fires
-        if not len(obstacles):
-            return np.full(len(p), np.inf)
-        diff = p[:, None, :] - obstacles.centres_m
-        return (np.sqrt(np.einsum("nmi,nmi->nm", diff, diff)) - obstacles.radii_m).min(axis=1)
-
-    # Mission progress counts from the first step (the live ground station's clock has already
-    # run through take-off and staging when the formation phase begins).
-    t0 = t_s if state.t0_s is None else state.t0_s
-    elapsed = t_s - t0
-    xi = progress_factor(elapsed, plan.t_total_s, m.trigger)
-    ctrl, out = aetipc_step(state.controller, e, ev, v, d_obs, t_s, xi, plan.params)
+    elapsed = law.elapsed_s
     command, urgent = out.command_mps2, None
     avoid, avoid_tick = state.avoidance, None
     if plan.avoidance is not None and avoid is not None:  # §2.5.2: blend avoidance in after the composite law
@@ -405,7 +442,7 @@ def swarm_step(
 
     go, formup_time, goal_since, reached, ref = formation_progress(plan, state, out.error_m, p_l, t_s, elapsed)
 
-    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, t0, obs, avoid, safety)
+    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, law.t0_s, obs, avoid, safety)
     tick = SwarmTick(
         command,
         tx.held_mps2,
