@@ -268,14 +268,18 @@ class Targets(NamedTuple):
     sigma: float  #: the elastic factor flown (after the fit)
 
 
-def formation_targets(plan: SwarmPlan, state: SwarmState, p: Array, v: Array) -> Targets:
+def formation_targets(
+    plan: SwarmPlan, state: SwarmState, p: Array, v: Array, closest: Closest | None = None
+) -> Targets:
     """The leader's reference and the followers' slots around the leader (elastic, fitted to the
     bore, slots behind the leader along its path), with their velocities: what
-    :func:`swarm_step` tracks, and what a baseline method is measured against (issue 13)."""
+    :func:`swarm_step` tracks, and what a baseline method is measured against (issue 13).
+    ``closest``: the tunnel's closest points of ``p`` from ``state.t_guess``, when the caller has
+    them (the batched simulator asks for every seed's at once)."""
     m = plan.mission
     fc, lim = m.formation, m.limits
     li = plan.leader
-    closest = plan.world.tunnel.closest(p, state.t_guess)
+    closest = plan.world.tunnel.closest(p, state.t_guess) if closest is None else closest
     p_l, v_l = p[li], v[li]
     speed_l = math.sqrt(float(v_l @ v_l))
     heading = plan.world.tunnel.heading(float(closest.t[li]))
@@ -340,10 +344,13 @@ class LawInput(NamedTuple):
     xi: Array | float  #: the progress factor of §2.3.6
 
 
-def law_input(state: SwarmState, plan: SwarmPlan, p: Array, v: Array, t_s: float) -> LawInput:
-    """The targets and the composite law's input of one tick (see :func:`swarm_step`)."""
+def law_input(
+    state: SwarmState, plan: SwarmPlan, p: Array, v: Array, t_s: float, closest: Closest | None = None
+) -> LawInput:
+    """The targets and the composite law's input of one tick (see :func:`swarm_step`;
+    ``closest`` as :func:`formation_targets` takes it)."""
     m = plan.mission
-    targets = formation_targets(plan, state, p, v)
+    targets = formation_targets(plan, state, p, v, closest)
     e = targets.p_d - p
     ev = targets.v_d - v
     obstacles = plan.world.obstacles

@@ -1,13 +1,21 @@
 """The batched simulator (issue 13 part 4): many seeds flown in lock step, one set of arrays.
 
 Every seed is the single-run simulator's flight (:class:`~swarmgcs.sim.simulator.Flight`: its
-own world, plan, control-core state and records); the batch steps them tick by tick together
-and flies all their plants as one ``(B, N, ·)`` state through the same
-:func:`~swarmgcs.core.dynamics.plant_step` (the leading batch axis the core allows). A seed that
-reaches its goal leaves the batch at that tick (its rows are dropped, the others' untouched), so
-each seed's result is the single-run ``sim``'s to the bit (``tests/test_batch.py``; elementwise
-numpy results do not depend on the batch's shape, and the plant reduces only over each
-vehicle's own 3-vector).
+own world, plan, control-core state and records). Each tick the batch runs every seed's first
+half of :func:`~swarmgcs.core.swarm.swarm_step` (targets, the law's input), then the composite
+AETIPC law of all seeds as one :func:`~swarmgcs.core.aetipc.aetipc_step` over ``(B, N, ·)``
+arrays (its memory kept batched here), then every seed's second half (avoidance, observer,
+lead, safety filter, transmission, the goal test), and flies all plants as one ``(B, N, ·)``
+state through :func:`~swarmgcs.core.dynamics.plant_step`: the leading batch axis the core
+allows. A seed that reaches its goal leaves the batch at that tick (its rows are dropped, the
+others' untouched), so each seed's result is the single-run ``sim``'s to the bit
+(``tests/test_batch.py``): the law and the plant are elementwise per vehicle (their only
+reductions are over a vehicle's own 3-vector or its own trigger window), and each seed's
+progress factor and obstacle distances are its own.
+
+What is still flown seed by seed (the formation targets, perception and avoidance, the safety
+filter with each seed's obstacles, the transmission) is most of a tick's CPU: see
+``docs/decisions.md`` (issue 13 part 4) for the measured ratio and what batching the rest takes.
 """
 
 from __future__ import annotations
@@ -22,6 +30,7 @@ from swarmgcs.core.aetipc import ControllerState, aetipc_step
 from swarmgcs.core.dynamics import PlantState
 from swarmgcs.mission.schema import Mission
 from swarmgcs.sim.simulator import Flight, Policy, SimResult, start_flight
+from swarmgcs.world.tunnel import Closest, Tunnel
 
 Array = NDArray[np.float64]
 T = TypeVar("T")
@@ -108,7 +117,16 @@ def _aetipc_tick(
     law of all of them as one ``(B, N, ·)`` step, then each seed's avoidance, filter and
     transmission. Returns the law's new memory and what every vehicle holds ``(B, N, 3)``."""
     p, v = body.p, body.v
-    laws = [flights[i].law_input(p[j], v[j], t) for j, i in enumerate(active)]
+    closest: list[Closest | None] = [None] * len(active)
+    tunnel = flights[active[0]].world.tunnel
+    if isinstance(tunnel, Tunnel) and all(flights[i].world.tunnel == tunnel for i in active):
+        # One tunnel (the seeds draw only the obstacles): every seed's closest points at once.
+        guesses = [flights[i].state.t_guess for i in active]
+        known = [g for g in guesses if g is not None]
+        if not known or len(known) == len(guesses):  # the first tick's or warm starts: all alike
+            both = tunnel.closest(p, np.stack(known) if known else None)
+            closest = [take_tree(both, j) for j in range(len(active))]
+    laws = [flights[i].law_input(p[j], v[j], t, closest[j]) for j, i in enumerate(active)]
     e = np.stack([law.e for law in laws])
     ev = np.stack([law.ev for law in laws])
     xi = np.array([law.xi for law in laws], dtype=float)[:, None]  # each seed's own clock

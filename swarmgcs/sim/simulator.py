@@ -35,6 +35,7 @@ from swarmgcs.record.safety import SafetyCount
 from swarmgcs.record.trajectory import Trajectory
 from swarmgcs.sim.avoidance_record import AvoidanceRecord
 from swarmgcs.sim.metrics import flight_metrics
+from swarmgcs.world.tunnel import Closest
 from swarmgcs.world.world import World
 
 Array = NDArray[np.float64]
@@ -120,10 +121,10 @@ class Flight:
             self.state, tick = swarm_step(self.state, self.plan, p, v, t)
         return self._record(p, v, t, tick)
 
-    def law_input(self, p: Array, v: Array, t: float) -> LawInput:
+    def law_input(self, p: Array, v: Array, t: float, closest: Closest | None = None) -> LawInput:
         """The first half of an AETIPC control tick (:func:`~swarmgcs.core.swarm.law_input`):
         the batched simulator steps the law of every seed at once between the two halves."""
-        return law_input(self.state, self.plan, p, v, t)
+        return law_input(self.state, self.plan, p, v, t, closest)
 
     def after_law(self, p: Array, v: Array, t: float, law: LawInput, ctrl: ControllerState, out: StepOutput) -> Array:
         """The second half (:func:`~swarmgcs.core.swarm.swarm_after_law`) given this seed's
