@@ -21,7 +21,7 @@ filter with each seed's obstacles, the transmission) is most of a tick's CPU: se
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import TypeVar
+from typing import Any, TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,21 +39,29 @@ T = TypeVar("T")
 def stack_tree(states: Sequence[T]) -> T:
     """States of the seeds of a batch (NamedTuples of arrays, nested, None kept) as one, the
     batch axis leading: each array ``(B, ·)``."""
-    first = states[0]
-    if first is None:
-        return first
-    if isinstance(first, tuple):
-        return type(first)(*(stack_tree(parts) for parts in zip(*states, strict=True)))  # type: ignore[return-value]
-    return np.stack(states)  # type: ignore[return-value]
+    return cast(T, _stack(states))
 
 
 def take_tree(state: T, keep: NDArray[np.bool_] | NDArray[np.int64] | int) -> T:
     """The rows ``keep`` of a batch's state (a mask, indices or one seed's index)."""
+    return cast(T, _take(state, keep))
+
+
+def _stack(states: Sequence[Any]) -> Any:
+    first = states[0]
+    if first is None:
+        return None
+    if isinstance(first, tuple):
+        return type(first)(*(_stack(parts) for parts in zip(*states, strict=True)))
+    return np.stack(states)
+
+
+def _take(state: Any, keep: Any) -> Any:
     if state is None:
-        return state
+        return None
     if isinstance(state, tuple):
-        return type(state)(*(take_tree(part, keep) for part in state))  # type: ignore[return-value]
-    return state[keep]  # type: ignore[index, no-any-return]
+        return type(state)(*(_take(part, keep) for part in state))
+    return state[keep]
 
 
 def stack_plants(bodies: Sequence[PlantState]) -> PlantState:
