@@ -19,9 +19,9 @@ def _strip(m):
 
 @pytest.fixture(scope="module")
 def cut_short():
-    """The tunnel mission's first 8 s (form-up and the first obstacles' approach): cheap."""
+    """The tunnel mission's first 6 s (form-up, the trigger firing, the first avoidance): cheap."""
     m = load_mission(TUNNEL_YAML)
-    return replace(m, control=replace(m.control, time_limit_s=8.0))
+    return replace(m, control=replace(m.control, time_limit_s=6.0))
 
 
 def test_batched_seeds_are_the_single_run_sims_to_the_bit(cut_short):
@@ -33,6 +33,7 @@ def test_batched_seeds_are_the_single_run_sims_to_the_bit(cut_short):
         assert _strip(a.metrics) == _strip(b.metrics)
         for name in ("p", "v", "p_d", "held", "threshold", "fired", "sent"):
             assert np.array_equal(getattr(a.trajectory, name), getattr(b.trajectory, name)), (seed, name)
+    assert all(b.metrics["triggers"] > 0 for b in batch)  # the impulse law ran, batched
     # the seeds' worlds differ, so the batch really flew different flights
     assert not np.array_equal(batch[0].trajectory.p, batch[1].trajectory.p)
 
@@ -45,3 +46,32 @@ def test_bench_batch_gives_the_runs_of_the_single_run_bench(cut_short):
     assert [r["seed"] for r in batched] == list(seeds)
     assert [_strip(r) for r in batched] == [_strip(r) for r in single]
     assert all(r["wall_time_s"] > 0.0 for r in batched)  # the batch's time, shared
+
+
+def test_a_seed_that_finishes_early_leaves_the_others_to_the_bit(cut_short, monkeypatch):
+    """The article's seeds all meet the goal on one tick; here some are made to finish at 0.6 s
+    (the goal test forced for worlds whose first obstacle lies nearer the entrance), in the
+    single-run sim and in the batch alike, and the rest fly on unchanged."""
+    import swarmgcs.core.swarm as swarm
+    import swarmgcs.sim.simulator as simulator
+
+    m = replace(cut_short, control=replace(cut_short.control, time_limit_s=1.5))
+    seeds = [11, 12, 13, 14]
+    first_x = {s: float(m.build_world(s).obstacles.centres_m[0, 0]) for s in seeds}
+    cut_x = float(np.median(list(first_x.values())))
+    real = swarm.swarm_after_law
+
+    def forced(state, plan, p, v, t_s, *args, **kwargs):
+        new_state, tick = real(state, plan, p, v, t_s, *args, **kwargs)
+        early = t_s >= 0.6 and float(plan.world.obstacles.centres_m[0, 0]) < cut_x
+        return new_state, tick._replace(reached=tick.reached or early)
+
+    monkeypatch.setattr(swarm, "swarm_after_law", forced)
+    monkeypatch.setattr(simulator, "swarm_after_law", forced)
+    batch = simulate_batch(m, seeds)
+    times = [b.metrics["mission_time_s"] for b in batch]
+    assert min(times) < max(times)  # some left the batch early, some flew on
+    for seed, b in zip(seeds, batch, strict=True):
+        a = simulate(m, seed)
+        assert _strip(a.metrics) == _strip(b.metrics)
+        assert np.array_equal(a.trajectory.p, b.trajectory.p)
