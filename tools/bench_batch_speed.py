@@ -8,6 +8,7 @@ and whether every seed's metrics (all but ``wall_time_s``) came out identical. C
 wall clock: the box is shared, and a ratio measured in one run is what counts (rule 7).
 
     python tools/bench_batch_speed.py missions/tunnel.yaml --seeds 10000:10016 --batch 16
+    python tools/bench_batch_speed.py --kernels   # the batched pieces alone, B = 1 ... 256
 """
 
 from __future__ import annotations
@@ -31,6 +32,39 @@ def _strip(m: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in m.items() if k != "wall_time_s"}
 
 
+def kernels(mission: Any, sizes: list[int], n: int = 2000) -> list[dict[str, float]]:
+    """CPU µs a call of the two batched pieces, ``plant_step`` and ``aetipc_step``, on batches
+    of ``sizes`` seeds (random inputs, the mission's plant and law): what a tick over ``(B, N, ·)``
+    arrays costs against one seed's, where Python overhead dominates."""
+    import numpy as np
+
+    from swarmgcs.core.aetipc import aetipc_step
+    from swarmgcs.core.dynamics import plant_step
+    from swarmgcs.sim.batch import stack_tree
+    from swarmgcs.sim.simulator import start_flight
+
+    flight, body = start_flight(mission, 0)
+    rng = np.random.default_rng(0)
+    out = []
+    for b in sizes:
+        plants = stack_tree([body] * b)
+        n_v = body.p.shape[-2]
+        u = rng.normal(size=(b, n_v, 3))
+        c0 = time.process_time()
+        for _ in range(n):
+            plant_step(plants, flight.model, u, flight.step_s, flight.wind_mps)
+        plant_us = (time.process_time() - c0) / n * 1e6
+        ctrl = stack_tree([flight.state.controller] * b)
+        v = rng.normal(size=(b, n_v, 3))
+        d_obs = np.ones((b, n_v))
+        c0 = time.process_time()
+        for k in range(n):
+            aetipc_step(ctrl, u, u, v, d_obs, k * mission.dt_s, 0.5, flight.plan.params)
+        law_us = (time.process_time() - c0) / n * 1e6
+        out.append({"batch": b, "plant_step_us": plant_us, "aetipc_step_us": law_us})
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("mission", type=Path, nargs="?", default=Path("missions/tunnel.yaml"))
@@ -38,6 +72,11 @@ def main() -> int:
     ap.add_argument("--batch", type=int, default=None, help="seeds a batch (default: all of them)")
     ap.add_argument("--time-limit-s", type=float, default=None, help="cut every flight short (s)")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument(
+        "--kernels",
+        action="store_true",
+        help="instead: µs a call of plant_step and aetipc_step on batches of 1, 8, 64, 256 seeds",
+    )
     args = ap.parse_args()
     a, b = (int(x) for x in args.seeds.split(":"))
     seeds = list(range(a, b))
@@ -46,6 +85,17 @@ def main() -> int:
         from dataclasses import replace
 
         mission = replace(mission, control=replace(mission.control, time_limit_s=args.time_limit_s))
+    if args.kernels:
+        rows = kernels(mission, [1, 8, 64, 256])
+        for r in rows:
+            size = int(r["batch"])
+            print(
+                json.dumps(r)
+                if args.json
+                else f"B={size:4d}: plant_step {r['plant_step_us']:6.0f} us ({r['plant_step_us'] / size:5.1f} a seed), "
+                f"aetipc_step {r['aetipc_step_us']:6.0f} us ({r['aetipc_step_us'] / size:5.1f} a seed)"
+            )
+        return 0
     size = args.batch or len(seeds)
     simulate(mission, seeds[0])  # warm-up: imports, caches
     wall0 = time.perf_counter()

@@ -342,6 +342,7 @@ class LawInput(NamedTuple):
     t0_s: float  #: the first step's time
     elapsed_s: float  #: since the first step
     xi: Array | float  #: the progress factor of §2.3.6
+    f_consensus: Array | float = 0.0  #: (N, 3) the §2.3.8 consensus input (0: k_c = 0)
 
 
 def law_input(
@@ -387,7 +388,9 @@ def swarm_step(
     held then (the live ground station predicts ``p, v`` past the telemetry's age).
     """
     law = law_input(state, plan, p, v, t_s)
-    ctrl, out = aetipc_step(state.controller, law.e, law.ev, v, law.d_obs, t_s, law.xi, plan.params)
+    ctrl, out = aetipc_step(
+        state.controller, law.e, law.ev, v, law.d_obs, t_s, law.xi, plan.params, f_consensus=law.f_consensus
+    )
     return swarm_after_law(state, plan, p, v, t_s, law, ctrl, out, keepalive_s, observed)
 
 

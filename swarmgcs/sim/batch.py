@@ -142,7 +142,11 @@ def _aetipc_tick(
     def d_obs() -> Array:
         return np.stack([law.d_obs() for law in laws])
 
-    ctrl, out = aetipc_step(ctrl, e, ev, v, d_obs, t, xi, flights[active[0]].plan.params)
+    forces = [law.f_consensus for law in laws]
+    f_consensus: Array | float = 0.0
+    if any(not isinstance(f, float) or f != 0.0 for f in forces):  # a consensus term (issue 13)
+        f_consensus = np.stack([np.broadcast_to(f, e.shape[1:]) for f in forces])
+    ctrl, out = aetipc_step(ctrl, e, ev, v, d_obs, t, xi, flights[active[0]].plan.params, f_consensus=f_consensus)
     held = [
         flights[i].after_law(p[j], v[j], t, laws[j], take_tree(ctrl, j), take_tree(out, j))
         for j, i in enumerate(active)
