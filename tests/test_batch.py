@@ -53,21 +53,19 @@ def test_a_seed_that_finishes_early_leaves_the_others_to_the_bit(cut_short, monk
     (the goal test forced for worlds whose first obstacle lies nearer the entrance), in the
     single-run sim and in the batch alike, and the rest fly on unchanged."""
     import swarmgcs.core.swarm as swarm
-    import swarmgcs.sim.simulator as simulator
 
     m = replace(cut_short, control=replace(cut_short.control, time_limit_s=1.5))
     seeds = [11, 12, 13, 14]
     first_x = {s: float(m.build_world(s).obstacles.centres_m[0, 0]) for s in seeds}
     cut_x = float(np.median(list(first_x.values())))
-    real = swarm.swarm_after_law
+    real = swarm.formation_progress
 
-    def forced(state, plan, p, v, t_s, *args, **kwargs):
-        new_state, tick = real(state, plan, p, v, t_s, *args, **kwargs)
+    def forced(plan, state, error_m, p_leader, t_s, elapsed_s):
+        go, formup, since, reached, ref = real(plan, state, error_m, p_leader, t_s, elapsed_s)
         early = t_s >= 0.6 and float(plan.world.obstacles.centres_m[0, 0]) < cut_x
-        return new_state, tick._replace(reached=tick.reached or early)
+        return go, formup, since, reached or early, ref
 
-    monkeypatch.setattr(swarm, "swarm_after_law", forced)
-    monkeypatch.setattr(simulator, "swarm_after_law", forced)
+    monkeypatch.setattr(swarm, "formation_progress", forced)
     batch = simulate_batch(m, seeds)
     times = [b.metrics["mission_time_s"] for b in batch]
     assert min(times) < max(times)  # some left the batch early, some flew on

@@ -408,51 +408,114 @@ def swarm_after_law(
 ) -> tuple[SwarmState, SwarmTick]:
     """The second half of :func:`swarm_step`, given the tick's law input and the composite
     law's new state and output: avoidance, the observer, the lead, the safety filter, the
-    transmission, then the goal and form-up tests and the reference's advance."""
+    transmission, then the goal and form-up tests and the reference's advance. The batched
+    simulator runs the same pieces, the per-vehicle ones (:func:`shape_command`,
+    ``transmission_step``) over every seed at once."""
+    avoided = swarm_avoidance(state, plan, p, v, law, out)
+    obs, tx, command = shape_command(
+        plan, state.observer, state.transmission, v, avoided.command, out.fired, t_s, observed
+    )
+    safety, safe, command, urgent = swarm_safety(
+        state, plan, p, v, command, tx, obs, law.targets.closest, avoided.urgent
+    )
+    tx, sent = transmission_step(tx, command, out.fired, t_s, plan.mission.transmission, keepalive_s, urgent)
+    return swarm_finish(state, plan, p, t_s, law, ctrl, out, tx, sent, obs, avoided, safety, safe, command)
+
+
+class Avoided(NamedTuple):
+    """The tick's command with avoidance blended in (:func:`swarm_avoidance`)."""
+
+    avoidance: AvoidanceState | None  #: the avoidance step's new memory
+    tick: AvoidanceTick | None  #: what the caller records (None: avoidance off)
+    command: Array  #: (N, 3) m/s²
+    urgent: NDArray[np.bool_] | None  #: (N,) send now (None: avoidance off)
+
+
+def swarm_avoidance(state: SwarmState, plan: SwarmPlan, p: Array, v: Array, law: LawInput, out: StepOutput) -> Avoided:
+    """Avoidance blended into the composite law's command (§2.5.2), when the plan has it."""
+    command = out.command_mps2
+    avoid = state.avoidance
+    if plan.avoidance is None or avoid is None:
+        return Avoided(avoid, None, command, None)
+    closest, sigma = law.targets.closest, law.targets.sigma
+    progress = law.elapsed_s / plan.t_total_s
+    held = state.transmission.held_mps2
+    avoid, tick = avoidance_step(avoid, plan.avoidance, p, v, command, closest, progress, float(sigma), held)
+    return Avoided(avoid, tick, tick.command_mps2, tick.urgent)
+
+
+def shape_command(
+    plan: SwarmPlan,
+    obs: ObserverState | None,
+    tx: TransmissionState,
+    v: Array,
+    command: Array,
+    fired: NDArray[np.bool_],
+    t_s: float,
+    observed: tuple[Array, Array] | None = None,
+) -> tuple[ObserverState | None, TransmissionState, Array]:
+    """The disturbance observer's compensation and the command lead, per vehicle
+    ``(..., N, 3)``: returns ``(observer, transmission state, command)``."""
     m = plan.mission
     lim = m.limits
-    li = plan.leader
-    closest, p_d, v_d, offsets, sigma = law.targets
-    p_l = p[li]
-    elapsed = law.elapsed_s
-    command, urgent = out.command_mps2, None
-    avoid, avoid_tick = state.avoidance, None
-    if plan.avoidance is not None and avoid is not None:  # §2.5.2: blend avoidance in after the composite law
-        avoid, avoid_tick = avoidance_step(
-            avoid,
-            plan.avoidance,
-            p,
-            v,
-            command,
-            closest,
-            elapsed / plan.t_total_s,
-            float(sigma),
-            state.transmission.held_mps2,
-        )
-        command, urgent = avoid_tick.command_mps2, avoid_tick.urgent
-    tx = state.transmission
-    obs = state.observer
     if obs is not None and plan.observer is not None:  # issue 11: fly what the law asked for
         v_seen, held_seen = (v, tx.held_mps2) if observed is None else observed
         obs = observer_step(obs, v_seen, held_seen, plan.observer)
         command = compensate(command, obs.d_hat, lim.a_max_mps2)
     if m.transmission.lead_s > 0.0:  # what is sent leads the command by about half a hold
         tx, command = lead_command(
-            tx, command, out.fired, t_s, m.transmission.lead_s, m.transmission.lead_filter_s, lim.a_max_mps2
+            tx, command, fired, t_s, m.transmission.lead_s, m.transmission.lead_filter_s, lim.a_max_mps2
         )
-    safe, safety = None, state.safety
-    if plan.safety is not None:  # issue 12: the command made safe before it is held or sent
-        safety = safety_init(p, tx.held_mps2) if safety is None else safety
-        safety, safe = safety_filter(
-            plan.safety, safety, p, v, command, tx.held_mps2, obs.d_hat if obs is not None else None, closest
-        )
-        command = safe.command_mps2
-        urgent = safe.unsafe_held if urgent is None else urgent | safe.unsafe_held
-    tx, sent = transmission_step(tx, command, out.fired, t_s, m.transmission, keepalive_s, urgent)
+    return obs, tx, command
 
-    go, formup_time, goal_since, reached, ref = formation_progress(plan, state, out.error_m, p_l, t_s, elapsed)
 
-    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, law.t0_s, obs, avoid, safety)
+def swarm_safety(
+    state: SwarmState,
+    plan: SwarmPlan,
+    p: Array,
+    v: Array,
+    command: Array,
+    tx: TransmissionState,
+    obs: ObserverState | None,
+    closest: Closest,
+    urgent: NDArray[np.bool_] | None,
+) -> tuple[SafetyState | None, SafetyOut | None, Array, NDArray[np.bool_] | None]:
+    """The safety filter (issue 12), when the plan has it: ``(its state, its output, the
+    command made safe, urgent with the unsafe holds added)``."""
+    safety = state.safety
+    if plan.safety is None:
+        return safety, None, command, urgent
+    safety = safety_init(p, tx.held_mps2) if safety is None else safety
+    d_hat = obs.d_hat if obs is not None else None
+    safety, safe = safety_filter(plan.safety, safety, p, v, command, tx.held_mps2, d_hat, closest)
+    urgent = safe.unsafe_held if urgent is None else urgent | safe.unsafe_held
+    return safety, safe, safe.command_mps2, urgent
+
+
+def swarm_finish(
+    state: SwarmState,
+    plan: SwarmPlan,
+    p: Array,
+    t_s: float,
+    law: LawInput,
+    ctrl: ControllerState,
+    out: StepOutput,
+    tx: TransmissionState,
+    sent: NDArray[np.bool_],
+    obs: ObserverState | None,
+    avoided: Avoided,
+    safety: SafetyState | None,
+    safe: SafetyOut | None,
+    command: Array,
+) -> tuple[SwarmState, SwarmTick]:
+    """The goal and form-up tests and the reference's advance, then the new state and the tick."""
+    closest, p_d, v_d, offsets, _ = law.targets
+    go, formup_time, goal_since, reached, ref = formation_progress(
+        plan, state, out.error_m, p[plan.leader], t_s, law.elapsed_s
+    )
+    new_state = SwarmState(
+        ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, law.t0_s, obs, avoided.avoidance, safety
+    )
     tick = SwarmTick(
         command,
         tx.held_mps2,
@@ -464,7 +527,7 @@ def swarm_after_law(
         v_d,
         closest,
         reached,
-        avoid_tick,
+        avoided.tick,
         safe,
     )
     return new_state, tick

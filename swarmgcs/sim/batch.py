@@ -21,13 +21,16 @@ filter with each seed's obstacles, the transmission) is most of a tick's CPU: se
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any, TypeVar, cast
+from typing import Any, NamedTuple, TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from swarmgcs.core.aetipc import ControllerState, aetipc_step
 from swarmgcs.core.dynamics import PlantState
+from swarmgcs.core.observer import ObserverState
+from swarmgcs.core.swarm import shape_command, swarm_avoidance, swarm_finish, swarm_safety
+from swarmgcs.core.transmission import TransmissionState, transmission_step
 from swarmgcs.mission.schema import Mission
 from swarmgcs.sim.simulator import Flight, Policy, SimResult, start_flight
 from swarmgcs.world.tunnel import Closest, Tunnel
@@ -53,12 +56,16 @@ def _stack(states: Sequence[Any]) -> Any:
         return None
     if isinstance(first, tuple):
         return type(first)(*(_stack(parts) for parts in zip(*states, strict=True)))
+    if isinstance(first, (bool, int, float)):  # one per swarm (a flag, a tick's time): alike in lock step
+        if any(s != first for s in states):
+            raise ValueError(f"seeds in lock step differ in a per-swarm value: {sorted(set(states))}")
+        return first
     return np.stack(states)
 
 
 def _take(state: Any, keep: Any) -> Any:
-    if state is None:
-        return None
+    if state is None or isinstance(state, (bool, int, float)):
+        return state
     if isinstance(state, tuple):
         return type(state)(*(_take(part, keep) for part in state))
     return state[keep]
@@ -93,21 +100,22 @@ def simulate_batch(
     active = np.arange(len(flights))
     first = flights[0]
     dt_s = first.mission.dt_s
-    # AETIPC's law steps every seed at once, its memory kept (B, N, ·) here; the baseline's
-    # step (issue 13) is flown seed by seed.
-    aetipc = first.baseline is None
-    ctrl = stack_tree([f.state.controller for f in flights]) if aetipc else None
+    # AETIPC's law, observer, lead and transmission step every seed at once, their memory
+    # kept (B, N, ·) here; the baseline's step (issue 13) is flown seed by seed.
+    memory = None
+    if first.baseline is None:
+        memory = Memory(*(stack_tree([getattr(f.state, name) for f in flights]) for name in Memory._fields))
     for k in range(first.max_ticks):
         t = k * dt_s
-        if ctrl is not None:
-            ctrl, held = _aetipc_tick(flights, active, ctrl, body, t)
+        if memory is not None:
+            memory, held = _aetipc_tick(flights, active, memory, body, t)
         else:
             held = np.stack([flights[i].control(body.p[j], body.v[j], t) for j, i in enumerate(active)])
         done = np.array([flights[i].reached for i in active])
         if done.any():
             keep = ~done
             active, body, held = active[keep], take_plants(body, keep), held[keep]
-            ctrl = take_tree(ctrl, keep) if ctrl is not None else None
+            memory = take_tree(memory, keep) if memory is not None else None
             if progress is not None:
                 progress(len(flights) - len(active), len(flights))
             if not len(active):
@@ -118,23 +126,45 @@ def simulate_batch(
     return [f.result() for f in flights]
 
 
-def _aetipc_tick(
-    flights: Sequence[Flight], active: NDArray[np.int64], ctrl: ControllerState, body: PlantState, t: float
-) -> tuple[ControllerState, Array]:
-    """One AETIPC tick of the active seeds: each seed's targets and law input, the composite
-    law of all of them as one ``(B, N, ·)`` step, then each seed's avoidance, filter and
-    transmission. Returns the law's new memory and what every vehicle holds ``(B, N, 3)``."""
-    p, v = body.p, body.v
-    closest: list[Closest | None] = [None] * len(active)
+class Memory(NamedTuple):
+    """The batch's share of the seeds' swarm states, ``(B, N, ·)``: what the per-vehicle pieces
+    of a tick remember (the fields are :class:`~swarmgcs.core.swarm.SwarmState`'s)."""
+
+    controller: ControllerState
+    observer: ObserverState | None
+    transmission: TransmissionState
+
+
+def _closest(flights: Sequence[Flight], active: NDArray[np.int64], p: Array) -> list[Closest | None]:
+    """Every seed's closest points at once when the seeds share one tunnel (they draw only the
+    obstacles), from last tick's warm starts; else None for each (each seed asks its own)."""
     tunnel = flights[active[0]].world.tunnel
     if isinstance(tunnel, Tunnel) and all(flights[i].world.tunnel == tunnel for i in active):
-        # One tunnel (the seeds draw only the obstacles): every seed's closest points at once.
         guesses = [flights[i].state.t_guess for i in active]
         known = [g for g in guesses if g is not None]
         if not known or len(known) == len(guesses):  # the first tick's or warm starts: all alike
             both = tunnel.closest(p, np.stack(known) if known else None)
-            closest = [take_tree(both, j) for j in range(len(active))]
-    laws = [flights[i].law_input(p[j], v[j], t, closest[j]) for j, i in enumerate(active)]
+            return [take_tree(both, j) for j in range(len(active))]
+    return [None] * len(active)
+
+
+def _urgent(rows: Sequence[NDArray[np.bool_] | None]) -> NDArray[np.bool_] | None:
+    return None if rows[0] is None else np.stack(cast(Sequence[NDArray[np.bool_]], rows))
+
+
+def _aetipc_tick(
+    flights: Sequence[Flight], active: NDArray[np.int64], memory: Memory, body: PlantState, t: float
+) -> tuple[Memory, Array]:
+    """One AETIPC tick of the active seeds (:func:`~swarmgcs.core.swarm.swarm_after_law`'s
+    pieces in its order): each seed's targets and law input, the composite law of all of them
+    as one ``(B, N, ·)`` step, each seed's avoidance, the observer and lead of all, each seed's
+    safety filter, the transmission of all, each seed's goal test and record. Returns the new
+    memory and what every vehicle holds ``(B, N, 3)``."""
+    p, v = body.p, body.v
+    seeds = [flights[i] for i in active]
+    plan = seeds[0].plan
+    closest = _closest(flights, active, p)
+    laws = [f.law_input(p[j], v[j], t, closest[j]) for j, f in enumerate(seeds)]
     e = np.stack([law.e for law in laws])
     ev = np.stack([law.ev for law in laws])
     xi = np.array([law.xi for law in laws], dtype=float)[:, None]  # each seed's own clock
@@ -146,9 +176,46 @@ def _aetipc_tick(
     f_consensus: Array | float = 0.0
     if any(not isinstance(f, float) or f != 0.0 for f in forces):  # a consensus term (issue 13)
         f_consensus = np.stack([np.broadcast_to(f, e.shape[1:]) for f in forces])
-    ctrl, out = aetipc_step(ctrl, e, ev, v, d_obs, t, xi, flights[active[0]].plan.params, f_consensus=f_consensus)
-    held = [
-        flights[i].after_law(p[j], v[j], t, laws[j], take_tree(ctrl, j), take_tree(out, j))
-        for j, i in enumerate(active)
+    ctrl, out = aetipc_step(memory.controller, e, ev, v, d_obs, t, xi, plan.params, f_consensus=f_consensus)
+    outs = [take_tree(out, j) for j in range(len(seeds))]
+    avoided = [swarm_avoidance(f.state, f.plan, p[j], v[j], laws[j], outs[j]) for j, f in enumerate(seeds)]
+    command = np.stack([a.command for a in avoided])
+    obs, tx, command = shape_command(plan, memory.observer, memory.transmission, v, command, out.fired, t)
+    safe = [
+        swarm_safety(
+            f.state,
+            f.plan,
+            p[j],
+            v[j],
+            command[j],
+            take_tree(tx, j),
+            take_tree(obs, j),
+            laws[j].targets.closest,
+            a.urgent,
+        )
+        for j, (f, a) in enumerate(zip(seeds, avoided, strict=True))
     ]
-    return ctrl, np.stack(held)
+    command = np.stack([s[2] for s in safe])
+    tx, sent = transmission_step(
+        tx, command, out.fired, t, plan.mission.transmission, None, _urgent([s[3] for s in safe])
+    )
+    held = []
+    for j, f in enumerate(seeds):
+        f.state, tick = swarm_finish(
+            f.state,
+            f.plan,
+            p[j],
+            t,
+            laws[j],
+            take_tree(ctrl, j),
+            outs[j],
+            take_tree(tx, j),
+            sent[j],
+            take_tree(obs, j),
+            avoided[j],
+            safe[j][0],
+            safe[j][1],
+            command[j],
+        )
+        held.append(f.record(p[j], v[j], t, tick))
+    return Memory(ctrl, obs, tx), np.stack(held)

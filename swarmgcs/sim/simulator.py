@@ -16,7 +16,6 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmgcs.core.aetipc import ControllerState, StepOutput
 from swarmgcs.core.apf_astar import ApfPlan, ApfState, apf_init, apf_step
 from swarmgcs.core.dynamics import PlantModel, PlantState, plant_init, plant_step
 from swarmgcs.core.plant_models import by_name
@@ -26,7 +25,6 @@ from swarmgcs.core.swarm import (
     SwarmState,
     SwarmTick,
     law_input,
-    swarm_after_law,
     swarm_init,
     swarm_step,
 )
@@ -119,20 +117,15 @@ class Flight:
             self.state = self.apf.swarm
         else:
             self.state, tick = swarm_step(self.state, self.plan, p, v, t)
-        return self._record(p, v, t, tick)
+        return self.record(p, v, t, tick)
 
     def law_input(self, p: Array, v: Array, t: float, closest: Closest | None = None) -> LawInput:
         """The first half of an AETIPC control tick (:func:`~swarmgcs.core.swarm.law_input`):
         the batched simulator steps the law of every seed at once between the two halves."""
         return law_input(self.state, self.plan, p, v, t, closest)
 
-    def after_law(self, p: Array, v: Array, t: float, law: LawInput, ctrl: ControllerState, out: StepOutput) -> Array:
-        """The second half (:func:`~swarmgcs.core.swarm.swarm_after_law`) given this seed's
-        law state and output; recorded as :meth:`control` records; returns what is held."""
-        self.state, tick = swarm_after_law(self.state, self.plan, p, v, t, law, ctrl, out)
-        return self._record(p, v, t, tick)
-
-    def _record(self, p: Array, v: Array, t: float, tick: SwarmTick) -> Array:
+    def record(self, p: Array, v: Array, t: float, tick: SwarmTick) -> Array:
+        """Record a tick of vehicles at ``p, v`` and its output; returns what is held (N, 3)."""
         if tick.safety is not None:
             self.safety.record(tick.safety.acted, tick.safety.unsafe_held)
         if self.avoid is not None and tick.avoidance is not None:
