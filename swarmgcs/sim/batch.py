@@ -1,20 +1,21 @@
 """The batched simulator (issue 13 part 4): many seeds flown in lock step, one set of arrays.
 
 Every seed is the single-run simulator's flight (:class:`~swarmgcs.sim.simulator.Flight`: its
-own world, plan, control-core state and records). Each tick the batch runs every seed's first
-half of :func:`~swarmgcs.core.swarm.swarm_step` (targets, the law's input), then the composite
-AETIPC law of all seeds as one :func:`~swarmgcs.core.aetipc.aetipc_step` over ``(B, N, ·)``
-arrays (its memory kept batched here), then every seed's second half (avoidance, observer,
-lead, safety filter, transmission, the goal test), and flies all plants as one ``(B, N, ·)``
-state through :func:`~swarmgcs.core.dynamics.plant_step`: the leading batch axis the core
-allows. A seed that reaches its goal leaves the batch at that tick (its rows are dropped, the
-others' untouched), so each seed's result is the single-run ``sim``'s to the bit
-(``tests/test_batch.py``): the law and the plant are elementwise per vehicle (their only
-reductions are over a vehicle's own 3-vector or its own trigger window), and each seed's
+own world, plan, control-core state and records). Each tick runs the pieces of
+:func:`~swarmgcs.core.swarm.swarm_step` in its order: the tunnel's closest points of every seed
+in one query, each seed's targets and law input, the composite AETIPC law of all seeds as one
+:func:`~swarmgcs.core.aetipc.aetipc_step` over ``(B, N, ·)`` arrays, each seed's avoidance, the
+observer and lead of all (:func:`~swarmgcs.core.swarm.shape_command`), each seed's safety
+filter, the transmission of all, each seed's goal test and record; then all plants as one
+``(B, N, ·)`` state through :func:`~swarmgcs.core.dynamics.plant_step`: the leading batch axis
+the core allows. A seed that reaches its goal leaves the batch at that tick (its rows are
+dropped, the others' untouched), so each seed's result is the single-run ``sim``'s to the bit
+(``tests/test_batch.py``): the batched pieces are elementwise per vehicle (their only reductions
+are over a vehicle's own 3-vector or its own trigger window, or ``min``/``max``), and each seed's
 progress factor and obstacle distances are its own.
 
 What is still flown seed by seed (the formation targets, perception and avoidance, the safety
-filter with each seed's obstacles, the transmission) is most of a tick's CPU: see
+filter with each seed's obstacles, the goal test) is most of a tick's CPU: see
 ``docs/decisions.md`` (issue 13 part 4) for the measured ratio and what batching the rest takes.
 """
 
