@@ -73,3 +73,15 @@ def test_a_seed_that_finishes_early_leaves_the_others_to_the_bit(cut_short, monk
         a = simulate(m, seed)
         assert _strip(a.metrics) == _strip(b.metrics)
         assert np.array_equal(a.trajectory.p, b.trajectory.p)
+
+
+def test_other_plant_and_policy_batched_to_the_bit(cut_short):
+    """ArduPilot's plant (jerk limit, second-order axes) and the periodic policy, batched."""
+    m = replace(cut_short, control=replace(cut_short.control, time_limit_s=3.0))
+    seeds = [21, 22]
+    batch = simulate_batch(m, seeds, policy="periodic", plant="ardupilot")
+    for seed, b in zip(seeds, batch, strict=True):
+        a = simulate(m, seed, policy="periodic", plant="ardupilot")
+        assert _strip(a.metrics) == _strip(b.metrics)
+        assert np.array_equal(a.trajectory.held, b.trajectory.held)
+    assert batch[0].metrics["setpoint_rate_hz"] == pytest.approx(m.control.rate_hz)  # periodic: every tick
