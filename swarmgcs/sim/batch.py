@@ -65,11 +65,12 @@ def _stack(states: Sequence[Any]) -> Any:
 
 
 def _take(state: Any, keep: Any) -> Any:
-    if state is None or isinstance(state, (bool, int, float)):
-        return state
+    # Called for every seed's rows of every batched state each tick: arrays first, no generators.
+    if isinstance(state, np.ndarray):
+        return state[keep]
     if isinstance(state, tuple):
-        return type(state)(*(_take(part, keep) for part in state))
-    return state[keep]
+        return tuple.__new__(type(state), [_take(part, keep) for part in state])
+    return state  # None, or a per-swarm scalar
 
 
 def stack_plants(bodies: Sequence[PlantState]) -> PlantState:
