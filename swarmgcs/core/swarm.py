@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmgcs.core.aetipc import AetipcParams, ControllerState, aetipc_step, controller_init
+from swarmgcs.core.aetipc import AetipcParams, ControllerState, StepOutput, aetipc_step, controller_init
 from swarmgcs.core.assignment import assign_slots
 from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, AvoidanceTick, avoidance_init, avoidance_step
 from swarmgcs.core.dynamics import PlantModel
@@ -285,14 +285,18 @@ class Targets(NamedTuple):
     sigma: float  #: the elastic factor flown (after the fit)
 
 
-def formation_targets(plan: SwarmPlan, state: SwarmState, p: Array, v: Array) -> Targets:
+def formation_targets(
+    plan: SwarmPlan, state: SwarmState, p: Array, v: Array, closest: Closest | None = None
+) -> Targets:
     """The leader's reference and the followers' slots around the leader (elastic, fitted to the
     bore, slots behind the leader along its path), with their velocities: what
-    :func:`swarm_step` tracks, and what a baseline method is measured against (issue 13)."""
+    :func:`swarm_step` tracks, and what a baseline method is measured against (issue 13).
+    ``closest``: the tunnel's closest points of ``p`` from ``state.t_guess``, when the caller has
+    them (the batched simulator asks for every seed's at once)."""
     m = plan.mission
     fc, lim = m.formation, m.limits
     li = plan.leader
-    closest = plan.world.tunnel.closest(p, state.t_guess)
+    closest = plan.world.tunnel.closest(p, state.t_guess) if closest is None else closest
     p_l, v_l = p[li], v[li]
     speed_l = math.sqrt(float(v_l @ v_l))
     heading = plan.world.tunnel.heading(float(closest.t[li]))
@@ -343,6 +347,46 @@ def formation_progress(
     return go, formup_time, goal_since, reached, ref
 
 
+class LawInput(NamedTuple):
+    """What the composite law of one tick is given (:func:`law_input`), and the targets it
+    tracks: the first half of :func:`swarm_step`, which the batched simulator runs per seed
+    before it steps every seed's law as one set of arrays (issue 13 part 4)."""
+
+    targets: Targets
+    e: Array  #: (N, 3) p^d − p, m
+    ev: Array  #: (N, 3) v^d − v, m/s
+    d_obs: Callable[[], Array]  #: (N,) the nearest obstacle surface, m: asked for only when one fires
+    t0_s: float  #: the first step's time
+    elapsed_s: float  #: since the first step
+    xi: Array | float  #: the progress factor of §2.3.6
+    f_consensus: Array | float = 0.0  #: (N, 3) the §2.3.8 consensus input (0: k_c = 0)
+
+
+def law_input(
+    state: SwarmState, plan: SwarmPlan, p: Array, v: Array, t_s: float, closest: Closest | None = None
+) -> LawInput:
+    """The targets and the composite law's input of one tick (see :func:`swarm_step`;
+    ``closest`` as :func:`formation_targets` takes it)."""
+    m = plan.mission
+    targets = formation_targets(plan, state, p, v, closest)
+    e = targets.p_d - p
+    ev = targets.v_d - v
+    obstacles = plan.world.obstacles
+
+    def d_obs() -> Array:  # nearest obstacle surface; the impulse law asks for it when one fires
+        if not len(obstacles):
+            return np.full(len(p), np.inf)
+        diff = p[:, None, :] - obstacles.centres_m
+        return (np.sqrt(np.einsum("nmi,nmi->nm", diff, diff)) - obstacles.radii_m).min(axis=1)
+
+    # Mission progress counts from the first step (the live ground station's clock has already
+    # run through take-off and staging when the formation phase begins).
+    t0 = t_s if state.t0_s is None else state.t0_s
+    elapsed = t_s - t0
+    xi = progress_factor(elapsed, plan.t_total_s, m.trigger)
+    return LawInput(targets, e, ev, d_obs, t0, elapsed, xi)
+
+
 def swarm_step(
     state: SwarmState,
     plan: SwarmPlan,
@@ -360,70 +404,136 @@ def swarm_step(
     observer's input when it is not ``(v, held)``: the velocity as measured and what each vehicle
     held then (the live ground station predicts ``p, v`` past the telemetry's age).
     """
+    law = law_input(state, plan, p, v, t_s)
+    ctrl, out = aetipc_step(
+        state.controller, law.e, law.ev, v, law.d_obs, t_s, law.xi, plan.params, f_consensus=law.f_consensus
+    )
+    return swarm_after_law(state, plan, p, v, t_s, law, ctrl, out, keepalive_s, observed)
+
+
+def swarm_after_law(
+    state: SwarmState,
+    plan: SwarmPlan,
+    p: Array,
+    v: Array,
+    t_s: float,
+    law: LawInput,
+    ctrl: ControllerState,
+    out: StepOutput,
+    keepalive_s: float | None = None,
+    observed: tuple[Array, Array] | None = None,
+) -> tuple[SwarmState, SwarmTick]:
+    """The second half of :func:`swarm_step`, given the tick's law input and the composite
+    law's new state and output: avoidance, the observer, the lead, the safety filter, the
+    transmission, then the goal and form-up tests and the reference's advance. The batched
+    simulator runs the same pieces, the per-vehicle ones (:func:`shape_command`,
+    ``transmission_step``) over every seed at once."""
+    avoided = swarm_avoidance(state, plan, p, v, law, out)
+    obs, tx, command = shape_command(
+        plan, state.observer, state.transmission, v, avoided.command, out.fired, t_s, observed
+    )
+    safety, safe, command, urgent = swarm_safety(
+        state, plan, p, v, command, tx, obs, law.targets.closest, avoided.urgent
+    )
+    tx, sent = transmission_step(tx, command, out.fired, t_s, plan.mission.transmission, keepalive_s, urgent)
+    return swarm_finish(state, plan, p, t_s, law, ctrl, out, tx, sent, obs, avoided, safety, safe, command)
+
+
+class Avoided(NamedTuple):
+    """The tick's command with avoidance blended in (:func:`swarm_avoidance`)."""
+
+    avoidance: AvoidanceState | None  #: the avoidance step's new memory
+    tick: AvoidanceTick | None  #: what the caller records (None: avoidance off)
+    command: Array  #: (N, 3) m/s²
+    urgent: NDArray[np.bool_] | None  #: (N,) send now (None: avoidance off)
+
+
+def swarm_avoidance(state: SwarmState, plan: SwarmPlan, p: Array, v: Array, law: LawInput, out: StepOutput) -> Avoided:
+    """Avoidance blended into the composite law's command (§2.5.2), when the plan has it."""
+    command = out.command_mps2
+    avoid = state.avoidance
+    if plan.avoidance is None or avoid is None:
+        return Avoided(avoid, None, command, None)
+    closest, sigma = law.targets.closest, law.targets.sigma
+    progress = law.elapsed_s / plan.t_total_s
+    held = state.transmission.held_mps2
+    p_d = law.targets.p_d
+    avoid, tick = avoidance_step(avoid, plan.avoidance, p, v, command, closest, progress, float(sigma), held, p_d)
+    return Avoided(avoid, tick, tick.command_mps2, tick.urgent)
+
+
+def shape_command(
+    plan: SwarmPlan,
+    obs: ObserverState | None,
+    tx: TransmissionState,
+    v: Array,
+    command: Array,
+    fired: NDArray[np.bool_],
+    t_s: float,
+    observed: tuple[Array, Array] | None = None,
+) -> tuple[ObserverState | None, TransmissionState, Array]:
+    """The disturbance observer's compensation and the command lead, per vehicle
+    ``(..., N, 3)``: returns ``(observer, transmission state, command)``."""
     m = plan.mission
     lim = m.limits
-    world = plan.world
-    li = plan.leader
-
-    closest, p_d, v_d, offsets, sigma = formation_targets(plan, state, p, v)
-    p_l = p[li]
-    ref = state.reference
-
-    e = p_d - p
-    ev = v_d - v
-    obstacles = world.obstacles
-
-    def d_obs() -> Array:  # nearest obstacle surface; the impulse law asks for it when one fires
-        if not len(obstacles):
-            return np.full(len(p), np.inf)
-        diff = p[:, None, :] - obstacles.centres_m
-        return (np.sqrt(np.einsum("nmi,nmi->nm", diff, diff)) - obstacles.radii_m).min(axis=1)
-
-    # Mission progress counts from the first step (the live ground station's clock has already
-    # run through take-off and staging when the formation phase begins).
-    t0 = t_s if state.t0_s is None else state.t0_s
-    elapsed = t_s - t0
-    xi = progress_factor(elapsed, plan.t_total_s, m.trigger)
-    ctrl, out = aetipc_step(state.controller, e, ev, v, d_obs, t_s, xi, plan.params)
-    command, urgent = out.command_mps2, None
-    avoid, avoid_tick = state.avoidance, None
-    if plan.avoidance is not None and avoid is not None:  # §2.5.2: blend avoidance in after the composite law
-        avoid, avoid_tick = avoidance_step(
-            avoid,
-            plan.avoidance,
-            p,
-            v,
-            command,
-            closest,
-            elapsed / plan.t_total_s,
-            float(sigma),
-            state.transmission.held_mps2,
-            p_d,
-        )
-        command, urgent = avoid_tick.command_mps2, avoid_tick.urgent
-    tx = state.transmission
-    obs = state.observer
     if obs is not None and plan.observer is not None:  # issue 11: fly what the law asked for
         v_seen, held_seen = (v, tx.held_mps2) if observed is None else observed
         obs = observer_step(obs, v_seen, held_seen, plan.observer)
         command = compensate(command, obs.d_hat, lim.a_max_mps2)
     if m.transmission.lead_s > 0.0:  # what is sent leads the command by about half a hold
         tx, command = lead_command(
-            tx, command, out.fired, t_s, m.transmission.lead_s, m.transmission.lead_filter_s, lim.a_max_mps2
+            tx, command, fired, t_s, m.transmission.lead_s, m.transmission.lead_filter_s, lim.a_max_mps2
         )
-    safe, safety = None, state.safety
-    if plan.safety is not None:  # issue 12: the command made safe before it is held or sent
-        safety = safety_init(p, tx.held_mps2) if safety is None else safety
-        safety, safe = safety_filter(
-            plan.safety, safety, p, v, command, tx.held_mps2, obs.d_hat if obs is not None else None, closest
-        )
-        command = safe.command_mps2
-        urgent = safe.unsafe_held if urgent is None else urgent | safe.unsafe_held
-    tx, sent = transmission_step(tx, command, out.fired, t_s, m.transmission, keepalive_s, urgent)
+    return obs, tx, command
 
-    go, formup_time, goal_since, reached, ref = formation_progress(plan, state, out.error_m, p_l, t_s, elapsed)
 
-    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, t0, obs, avoid, safety)
+def swarm_safety(
+    state: SwarmState,
+    plan: SwarmPlan,
+    p: Array,
+    v: Array,
+    command: Array,
+    tx: TransmissionState,
+    obs: ObserverState | None,
+    closest: Closest,
+    urgent: NDArray[np.bool_] | None,
+) -> tuple[SafetyState | None, SafetyOut | None, Array, NDArray[np.bool_] | None]:
+    """The safety filter (issue 12), when the plan has it: ``(its state, its output, the
+    command made safe, urgent with the unsafe holds added)``."""
+    safety = state.safety
+    if plan.safety is None:
+        return safety, None, command, urgent
+    safety = safety_init(p, tx.held_mps2) if safety is None else safety
+    d_hat = obs.d_hat if obs is not None else None
+    safety, safe = safety_filter(plan.safety, safety, p, v, command, tx.held_mps2, d_hat, closest)
+    urgent = safe.unsafe_held if urgent is None else urgent | safe.unsafe_held
+    return safety, safe, safe.command_mps2, urgent
+
+
+def swarm_finish(
+    state: SwarmState,
+    plan: SwarmPlan,
+    p: Array,
+    t_s: float,
+    law: LawInput,
+    ctrl: ControllerState,
+    out: StepOutput,
+    tx: TransmissionState,
+    sent: NDArray[np.bool_],
+    obs: ObserverState | None,
+    avoided: Avoided,
+    safety: SafetyState | None,
+    safe: SafetyOut | None,
+    command: Array,
+) -> tuple[SwarmState, SwarmTick]:
+    """The goal and form-up tests and the reference's advance, then the new state and the tick."""
+    closest, p_d, v_d, offsets, _ = law.targets
+    go, formup_time, goal_since, reached, ref = formation_progress(
+        plan, state, out.error_m, p[plan.leader], t_s, law.elapsed_s
+    )
+    new_state = SwarmState(
+        ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, law.t0_s, obs, avoided.avoidance, safety
+    )
     tick = SwarmTick(
         command,
         tx.held_mps2,
@@ -435,7 +545,7 @@ def swarm_step(
         v_d,
         closest,
         reached,
-        avoid_tick,
+        avoided.tick,
         safe,
     )
     return new_state, tick
