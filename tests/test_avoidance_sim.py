@@ -111,3 +111,35 @@ def test_perception_frames_are_held_between_ticks(mission, monkeypatch):
     assert len(calls) == 2
     assert not np.allclose(outs[0], outs[1])  # the tracking command still moves every tick
     assert init.frame is None and init.to_frame == 0 and not init.r_nb.any()  # pure: the first state is untouched
+
+
+def test_a_vehicle_on_a_slot_near_the_wall_feels_the_wall_from_its_slot(mission):
+    """Issue 12: a slot the fit puts 2.5 m from the wall. On it, the wall field and the blend's
+    avoidance weight are those of a wall ``slot_wall_m`` (5 m) away, so the vehicle is not pushed
+    off its slot; at the wall itself the field is the article's (a stretched zero is zero)."""
+    import swarmgcs.core.avoidance_loop as loop
+    from swarmgcs.world.obstacles import Obstacles
+
+    world = replace(mission.build_world(42), obstacles=Obstacles(np.zeros((0, 3)), np.zeros(0)))
+    plan = loop.AvoidancePlan.build(mission, world)
+    assert plan.slot_wall_m == 5.0
+    t = 0.5
+    axis = world.tunnel.centreline(t)
+    radius = float(world.tunnel.radius(t))
+    up = np.array([0.0, 0.0, 1.0])
+    slot = axis + (radius - 2.5) * up  # 2.5 m from the wall, straight up
+    for d_wall, stretched in ((2.5, True), (0.05, False)):
+        p = (axis + (radius - d_wall) * up)[None, :]
+        v = np.array([[1.0, 0.0, 0.0]])
+        closest = world.tunnel.closest(p)
+        u = np.zeros((1, 3))
+        _, plain = loop.avoidance_step(loop.avoidance_init(1), plan, p, v, u, closest, 0.3, 1.0, u)
+        _, felt = loop.avoidance_step(loop.avoidance_init(1), plan, p, v, u, closest, 0.3, 1.0, u, slot[None, :])
+        w_plain, w_felt = (float(np.linalg.norm(x.perceived.field.w)) for x in (plain, felt))
+        if stretched:
+            # about φ(5 m) = 1 − exp(−4/25) = 0.15 (the bore bends: the slot's own wall distance
+            # is measured at its closest axis point), against φ(2.5 m) = 0.47 unstretched
+            assert felt.rho_avoid[0] < 0.2 and plain.rho_avoid[0] > 0.4
+            assert w_felt < 0.5 * w_plain
+        else:
+            assert felt.rho_avoid[0] > 0.99 and w_felt == pytest.approx(w_plain, rel=0.05)

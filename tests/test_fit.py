@@ -134,3 +134,18 @@ def test_the_articles_cross_never_binds(mission, world):
     slots = np.array([v.slot for v in mission.vehicles])
     fit = FitPlan.build(world.tunnel, slots, mission.leader_index, mission.formation, mission.limits)
     assert fit.sigma_fit.min() > 1.4 and fit.spread_m.max() == 0.0
+
+
+def test_a_formation_spread_at_the_exit_ends_with_its_tail_at_the_exit(mission):
+    """Issue 12: the leader's path runs past the exit by the depth the fit gives the formation
+    there, so a grid spread into a column in a narrow bore ends with its tail at the exit plane."""
+    from swarmgcs.core.swarm import end_depth_m
+
+    cfg = _cfg(mission)
+    m = replace(mission, formation=cfg)
+    fit = FitPlan.build(_straight(3.0), GRID, LEADER, cfg, mission.limits)
+    off, _ = _shape(mission, _straight(3.0), 1.0)
+    depth = end_depth_m(m, fit, GRID, LEADER)
+    assert depth == pytest.approx(-off[:, 0].min()) and depth > 12.0
+    wide = FitPlan.build(_straight(20.0), GRID, LEADER, cfg, mission.limits)
+    assert end_depth_m(m, wide, GRID, LEADER) == 0.0  # fits at full scale: no depth, as before

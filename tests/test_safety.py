@@ -252,3 +252,18 @@ def test_the_filter_alone_keeps_the_bare_core_out_of_the_obstacles():
     assert metrics["collisions"]["total"] == 0
     assert metrics["min_obstacle_clearance_m"] >= m.safety.margin_m - TOLERANCE_M
     assert metrics["safety"]["vehicles_acted_on"] >= 1 and metrics["safety"]["forced_sends"] >= 1
+
+
+def test_a_vehicle_falling_back_into_the_exit_from_outside_the_bore_stops_at_the_face():
+    # Past the exit plane, outside the bore's disc, backing at 4 m/s toward the exit face (the rock
+    # round the opening): the face is a wall within mouth_m of the plane (mixed seed 19 came
+    # within 0.14 m of the rim).
+    q = params("px4_sih")
+    radius, length = 6.0, 100.0
+    plan = SafetyPlan.build(q, straight_tunnel(radius, length), np.zeros((0, 3)), np.zeros(0))
+    p0 = [[length + 4.0, radius + 1.0, 20.0]]
+    v0 = [[-4.0, 0.0, 0.0]]
+    track, _ = fly(plan, "px4_sih", p0, v0, toward(np.array([[length - 20.0, radius + 1.0, 20.0]])), 4.0)
+    gap = track[:, 0, 0] - length - R_UAV_M  # the hull's distance to the exit face
+    assert gap.min() >= MARGIN_M - TOLERANCE_M
+    assert track[-1, 0, 0] < length + 2.0  # it came close: the face, not a far-off rule, stopped it
