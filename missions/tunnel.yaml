@@ -170,6 +170,10 @@ terminal:
 consensus:
   w1: 1.0                     # Reason: equal weight to offset error (used once k_c > 0).
   w2: 0.5                     # Reason: velocity agreement at half weight.
+  comm_model: true            # Source: spec §3.3.2 / Table 1: in sim, neighbours as received over the
+                              #   radio of `communication:` (20 m, 15 % loss, delay model, 10 s topology)
+  leader_silent_at: null      # Reason: a test knob (issue 13): the leader stops transmitting at this
+                              #   fraction of its path; null: never
 
 transmission:
   policy: event               # Source: the article's method; `--policy periodic` sends every tick

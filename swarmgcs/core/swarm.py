@@ -19,6 +19,16 @@ from numpy.typing import NDArray
 from swarmgcs.core.aetipc import AetipcParams, ControllerState, aetipc_step, controller_init
 from swarmgcs.core.assignment import assign_slots
 from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, AvoidanceTick, avoidance_init, avoidance_step
+from swarmgcs.core.comm import (
+    CommPlan,
+    CommState,
+    Received,
+    comm_draws,
+    comm_init,
+    comm_step,
+    consensus_input,
+    received,
+)
 from swarmgcs.core.dynamics import PlantModel
 from swarmgcs.core.fit import FitPlan, fit_at
 from swarmgcs.core.formation import (
@@ -83,6 +93,7 @@ class SwarmPlan:
     avoidance: AvoidancePlan | None = None  #: perception and avoidance (issue 3), None: off
     safety: SafetyPlan | None = None  #: the safety filter (issue 12), None: off
     fit: FitPlan | None = None  #: the formation's fit to the bore (issue 12), None: the article's law
+    comm: CommPlan | None = None  #: the sim's radio for consensus (issue 13), None: states as given
 
     @classmethod
     def build(cls, mission: Mission, world: World, leader_start_m: Array, plant: PlantModel | None = None) -> SwarmPlan:
@@ -223,6 +234,7 @@ class SwarmState(NamedTuple):
     observer: ObserverState | None = None  #: the disturbance observer's memory (issue 11)
     avoidance: AvoidanceState | None = None  #: the avoidance step's memory (issue 3, issue 14)
     safety: SafetyState | None = None  #: the safety filter's acceleration estimate (issue 12)
+    comm: CommState | None = None  #: the sim's radio (issue 13), when the plan has one
 
 
 class SwarmTick(NamedTuple):
@@ -334,6 +346,7 @@ def swarm_step(
     t_s: float,
     keepalive_s: float | None = None,
     observed: tuple[Array, Array] | None = None,
+    heard: Received | None = None,
 ) -> tuple[SwarmState, SwarmTick]:
     """One tick for every vehicle: the leader's reference and the followers' slots (§2.5,
     §3.1.4), the composite AETIPC law (§2.3.9), avoidance blending when the plan has it (§2.5.2;
@@ -341,7 +354,9 @@ def swarm_step(
     transmission decision, then the goal test, the form-up test and the leader's reference
     advance (with the slowdown of §3.1.4) for the next tick. ``observed`` is the disturbance
     observer's input when it is not ``(v, held)``: the velocity as measured and what each vehicle
-    held then (the live ground station predicts ``p, v`` past the telemetry's age).
+    held then (the live ground station predicts ``p, v`` past the telemetry's age). With
+    ``gains.k_c > 0`` the consensus term (§2.3.8) uses the neighbours as ``plan.comm``'s radio
+    delivers them (sim), else as ``heard`` (an agent's bus table), else ``p, v`` as given.
     """
     m = plan.mission
     lim = m.limits
@@ -367,7 +382,8 @@ def swarm_step(
     t0 = t_s if state.t0_s is None else state.t0_s
     elapsed = t_s - t0
     xi = progress_factor(elapsed, plan.t_total_s, m.trigger)
-    ctrl, out = aetipc_step(state.controller, e, ev, v, d_obs, t_s, xi, plan.params)
+    comm, f_cons = consensus_term(plan, state, p, v, offsets, t_s, closest, heard)
+    ctrl, out = aetipc_step(state.controller, e, ev, v, d_obs, t_s, xi, plan.params, f_consensus=f_cons)
     command, urgent = out.command_mps2, None
     avoid, avoid_tick = state.avoidance, None
     if plan.avoidance is not None and avoid is not None:  # §2.5.2: blend avoidance in after the composite law
@@ -405,7 +421,7 @@ def swarm_step(
 
     go, formup_time, goal_since, reached, ref = formation_progress(plan, state, out.error_m, p_l, t_s, elapsed)
 
-    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, t0, obs, avoid, safety)
+    new_state = SwarmState(ctrl, tx, ref, closest.t, offsets, go, formup_time, goal_since, t0, obs, avoid, safety, comm)
     tick = SwarmTick(
         command,
         tx.held_mps2,
@@ -421,3 +437,32 @@ def swarm_step(
         safe,
     )
     return new_state, tick
+
+
+def consensus_term(
+    plan: SwarmPlan,
+    state: SwarmState,
+    p: Array,
+    v: Array,
+    offsets: Array,
+    t_s: float,
+    closest: Closest,
+    heard: Received | None,
+) -> tuple[CommState | None, Array | float]:
+    """``(comm state, F_consensus)`` of this tick (issue 13); ``0.0`` and no radio when ``k_c = 0``,
+    so the flight is the one without consensus to the bit."""
+    m = plan.mission
+    if m.gains.k_c <= 0.0:
+        return state.comm, 0.0
+    comm, table = state.comm, heard
+    if plan.comm is not None:
+        comm = comm_init(p.shape[:-1], plan.comm) if comm is None else comm
+        sending = None
+        silent = m.consensus.leader_silent_at
+        if silent is not None and state.reference.s_m >= silent * plan.path.length_m:
+            sending = np.ones(p.shape[:-1], bool)
+            sending[..., plan.leader] = False  # issue 13 test knob: the leader is lost to the radio
+        draws = comm_draws(plan.comm.seed, comm.k, p.shape[:-1] + (p.shape[-2],))
+        comm = comm_step(comm, plan.comm, p, v, t_s, draws, sending, closest.d_wall)
+        table = received(comm, plan.comm, t_s)
+    return comm, consensus_input(p, v, offsets, plan.leader, m.consensus.w1, m.consensus.w2, table)

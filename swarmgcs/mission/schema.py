@@ -221,6 +221,12 @@ class TerminalConfig:
 class ConsensusConfig:
     w1: float = param(1.0, ge=0.0)  # §2.3.8 w1
     w2: float = param(0.5, ge=0.0)  # §2.3.8 w2
+    # issue 13: in `sim` the neighbours' states reach a vehicle through the §3.3.2 radio model
+    # (the `communication` section: range, loss, delay, topology period); false: the true states
+    comm_model: bool = True
+    # issue 13 test knob: the leader stops transmitting once its reference has covered this
+    # fraction of its path (0.5: mid-tunnel); None: it never does
+    leader_silent_at: float | None = param(None, ge=0.0, le=1.0)
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmgcs.core.apf_astar import ApfPlan, apf_init, apf_step
+from swarmgcs.core.comm import CommPlan
 from swarmgcs.core.dynamics import PlantModel, plant_init, plant_step
 from swarmgcs.core.plant_models import by_name
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
@@ -64,6 +65,8 @@ def simulate(
     wind = np.asarray(m.plant.wind_mps, dtype=float)
     body = plant_init(p, v, model, step_s)
     plan = SwarmPlan.build(m, world, p[m.leader_index], model)
+    if m.gains.k_c > 0.0 and m.consensus.comm_model:  # issue 13: consensus hears the §3.3.2 radio
+        plan = replace(plan, comm=CommPlan.from_mission(m, m.seed if seed is None else seed))
     max_ticks = int(np.ceil(m.control.time_limit_s / m.dt_s)) + 1
     tr = Trajectory(tuple(v_.id for v_ in m.vehicles), plan.leader, max_ticks)
     state = swarm_init(len(p), plan)
