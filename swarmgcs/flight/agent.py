@@ -29,6 +29,7 @@ import numpy as np
 
 from swarmgcs.bus.endpoint import BusEndpoint
 from swarmgcs.bus.topology import TopologyManager
+from swarmgcs.core.comm import Received
 from swarmgcs.core.leader import elect_leader, replan
 from swarmgcs.core.safety import SafetyOut
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
@@ -217,7 +218,7 @@ class AgentRunner(FlightRunner):
                 yield
                 continue
             t, tm, p_own, v_own = now
-            P, V, live, _ = self.swarm_states(t, p_own, v_own)
+            P, V, live, table = self.swarm_states(t, p_own, v_own)
             leader = elect_leader(self.ids, live, m.formation.leader_id)
             assert leader is not None  # this vehicle is live
             if leader != self.ids[plan.leader] or not np.array_equal(live, live_prev):
@@ -236,7 +237,7 @@ class AgentRunner(FlightRunner):
                 publish = getattr(self.bus, "publish_topology", None)
                 if new_topology is not None and publish is not None:
                     publish(new_topology)
-            state, tick = swarm_step(state, plan, P, V, t, keep)
+            state, tick = swarm_step(state, plan, P, V, t, keep, heard=heard_over_bus(P, V, table.valid))
             self.avoidance = state.avoidance
             self._count_safety(tick.safety)
             if tick.sent[k]:
@@ -283,3 +284,12 @@ def own_formation_errors(tr: Trajectory, k: int, world: World) -> Array:
     c = world.tunnel.closest(p, t_guess=np.where(np.isfinite(tr.t_star[:, k]), tr.t_star[:, k], 0.5))
     inside = np.logical_and(c.in_section, c.d_wall > 0.0)
     return np.linalg.norm(tr.p_d[:, k] - p, axis=-1)[inside]
+
+
+def heard_over_bus(p: Array, v: Array, valid: np.ndarray) -> Received:
+    """The consensus table (issue 13) of an agent: the others' states ``(N, 3)`` as received over
+    Zenoh, carried forward from when they were measured (:meth:`AgentRunner.swarm_states`), used where
+    the bus sample is fresh (``valid`` ``(N,)``, ``bus.stale_s``); every row the same, as an agent
+    uses only its own."""
+    n = len(p)
+    return Received(np.broadcast_to(p, (n, n, 3)), np.broadcast_to(v, (n, n, 3)), np.broadcast_to(valid, (n, n)))
