@@ -222,3 +222,23 @@ def test_an_agent_uses_only_fresh_bus_samples():
     assert f[1, 1] < -0.5  # the displaced agent is still pulled back by the fresh ones
     f_all = consensus_input(p, v, offsets, 0, 1.0, 0.5, heard_over_bus(p, v, np.ones(5, bool)))
     np.testing.assert_allclose(f_all, consensus_input(p, v, offsets, 0, 1.0, 0.5, None))
+
+
+def test_a_batch_of_swarms_gets_what_each_gets_alone():
+    """The leading batch axis (the batched simulator's): two swarms stepped as one, each with its
+    own seed's draws, hold exactly what each holds when stepped alone."""
+    plan = _plan(keep_connected=True)
+    p = np.stack([_cross(), _cross() * [1.0, 3.0, 1.0]])  # the second wider: 1 and 2 need relays
+    v = np.zeros((2, 5, 3))
+    both = comm_init((2, 5), plan)
+    alone = [comm_init((5,), plan), comm_init((5,), plan)]
+    for k in range(60):
+        t = k * DT
+        draws = [comm_draws(s, k, (5, 5)) for s in (3, 4)]
+        both = comm_step(both, plan, p, v, t, np.stack(draws))
+        alone = [comm_step(alone[b], plan, p[b], v[b], t, draws[b]) for b in range(2)]
+    for b in range(2):
+        np.testing.assert_array_equal(both.rx_t[b], alone[b].rx_t)
+        np.testing.assert_array_equal(both.rx_p[b], alone[b].rx_p)
+        np.testing.assert_array_equal(both.adjacency[b], alone[b].adjacency)
+    assert alone[1].relayed.any() and not alone[0].relayed.any()

@@ -194,11 +194,11 @@ def _deliver(state: CommState, t_s: float) -> CommState:
     best_t = np.take_along_axis(score, best[..., None, :, :], axis=-3)[..., 0, :, :]
     newer = best_t > state.rx_t
     d, n = state.pend_p.shape[-3], state.pend_p.shape[-2]
-    shape = state.pend_p.shape[:-3] + (d, n, n, 3)
-    idx = best[..., None, :, :, None]
+    batch = state.pend_p.shape[:-3]
+    flat = (best * n + np.arange(n)).reshape(batch + (n * n, 1))  # row (slot, sender) of each link
 
     def gather(x: Array) -> Array:  # x (..., D, N_sender, 3) -> (..., N_recv, N_sender, 3)
-        return np.take_along_axis(np.broadcast_to(x[..., :, None, :, :], shape), idx, axis=-4)[..., 0, :, :, :]
+        return np.take_along_axis(x.reshape(batch + (d * n, 3)), flat, axis=-2).reshape(batch + (n, n, 3))
 
     return state._replace(
         rx_p=np.where(newer[..., None], gather(state.pend_p), state.rx_p),
@@ -290,3 +290,17 @@ def consensus_input(
     if table is None:
         return formation_consensus(p, v, offsets_m, listen, w1, w2)
     return formation_consensus_received(p, v, offsets_m, table.p_m, table.v_mps, table.valid, listen, w1, w2)
+
+
+def comm_summary(state: CommState) -> dict[str, float]:
+    """What the radio did over a run (for the simulator's metrics): samples offered over the
+    graph, the fractions out of range, lost and late (of those offered and in range)."""
+    c = state.counts
+    offered = float(c.offered.sum())
+    in_range = offered - float(c.out_of_range.sum())
+    return {
+        "offered": offered,
+        "out_of_range_fraction": float(c.out_of_range.sum()) / offered if offered else 0.0,
+        "loss_rate": float(c.lost.sum()) / in_range if in_range else 0.0,
+        "late_fraction": float(c.late.sum()) / in_range if in_range else 0.0,
+    }

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmgcs.core.apf_astar import ApfPlan, apf_init, apf_step
-from swarmgcs.core.comm import CommPlan
+from swarmgcs.core.comm import CommPlan, comm_summary
 from swarmgcs.core.dynamics import PlantModel, plant_init, plant_step
 from swarmgcs.core.plant_models import by_name
 from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
@@ -103,6 +103,8 @@ def simulate(
     metrics["formup_time_s"] = state.formup_time_s
     if avoid is not None:
         metrics.update(avoid.metrics(m.dt_s))
+    if state.comm is not None:  # issue 13: what the consensus radio did
+        metrics["consensus_comm"] = comm_summary(state.comm)
     if plan.safety is not None and baseline is None:  # the APF-A* baseline flies no filter
         metrics["safety"] = safety.metrics()
     metrics["wall_time_s"] = time.perf_counter() - wall_start
