@@ -145,8 +145,10 @@ gains:
   k_d: 3.0                    # Reason: as k_p (Table 1's k_v is 1.5): zeta = k_d / (2 sqrt(k_p)) 0.87.
   k_i: 0.15                   # Source: Table 1
   k_f: 0.6                    # Source: Table 1
-  k_c: 0.0                    # Reason: consensus is off until the bus issue supplies neighbour
-                              #   states; the leader-follower law already closes the formation.
+  k_c: 0.0                    # Reason: measured (issue 13, held-out seeds 10000-10099): 1.0 cuts the
+                              #   formation p90 27 % but sends 19 % more setpoints and costs 0.17 m of
+                              #   median obstacle clearance; the leader-follower law already closes
+                              #   the formation 9x better than the article. docs/decisions.md.
   i_max_ms: 2.0               # Reason: k_i I_max = 0.3 m/s^2, a bias trim that cannot saturate.
   c_v_s2pm2: 0.5              # Reason: lambda = 1/(1 + 0.5 v^2) halves the integral at 1.4 m/s.
   e_max_m: 1.5                # Reason: issue 11; a far target (form-up, fly-to) is approached at
