@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from swarmgcs.core.apf_astar import ApfPlan, ApfState, apf_init, apf_step
 from swarmgcs.core.avoidance import nearest_distance
+from swarmgcs.core.comm import CommPlan, comm_summary
 from swarmgcs.core.dynamics import PlantModel, PlantState, plant_init, plant_step
 from swarmgcs.core.plant_models import by_name
 from swarmgcs.core.swarm import (
@@ -155,6 +156,8 @@ class Flight:
         metrics["formup_time_s"] = self.state.formup_time_s
         if self.avoid is not None:
             metrics.update(self.avoid.metrics(m.dt_s, weights=self.baseline is None))
+        if self.state.comm is not None:  # issue 13: what the consensus radio did
+            metrics["consensus_comm"] = comm_summary(self.state.comm)
         if self.plan.safety is not None and self.baseline is None:  # the APF-A* baseline flies no filter
             metrics["safety"] = self.safety.metrics()
         return SimResult(metrics, tr.view(), self.world, self.state.formup_time_s, self.avoid)
@@ -173,6 +176,8 @@ def start_flight(
     m = m.for_autopilot(plant_autopilot(model.name))  # the vehicles' own command limit (issue 11)
     body = plant_init(p, v, model, m.dt_s / m.physics_steps)
     plan = SwarmPlan.build(m, world, p[m.leader_index], model)
+    if m.gains.k_c > 0.0 and m.consensus.comm_model:  # issue 13: consensus hears the §3.3.2 radio
+        plan = replace(plan, comm=CommPlan.from_mission(m, m.seed if seed is None else seed))
     max_ticks = int(np.ceil(m.control.time_limit_s / m.dt_s)) + 1
     tr = Trajectory(tuple(v_.id for v_ in m.vehicles), plan.leader, max_ticks)
     state = swarm_init(len(p), plan)
