@@ -63,9 +63,11 @@ def test_a_grid_reshapes_through_a_narrowing_and_reaches_the_goal(tmp_path):
     assert narrow.any()
     assert axial[narrow].min() < -8.0  # spread along the axis: the tail over 8 m back
     free = 4.5 - 0.5 - 0.2 - mission.formation.fit_clearance_m
-    # Within the free radius across (to 5 cm: a slot's left/up are in the path's frame at its own
-    # station, and the closest axis point of a curved bore is a little off that station).
-    assert lateral[narrow].max() <= free + 0.05
+    # Within the free radius across (to 10 cm: a slot's left/up are in the path's frame at its own
+    # station, and the closest axis point of a curved bore is a little off that station; the
+    # leader, 0.06–0.12 m off the axis at the neck, moves that station: 2.125 m with the article's
+    # wall field, 2.178 m with the wall felt from the slots, issue 12 session 8, of 2.1 m).
+    assert lateral[narrow].max() <= free + 0.1
     # Every pair of targets (the leader at its own position) at least min_separation_m apart.
     pts = np.concatenate([np.zeros((len(off), 1, 3)), off], axis=1)
     gaps = np.linalg.norm(pts[:, :, None] - pts[:, None], axis=-1)[:, *np.triu_indices(9, 1)]
