@@ -15,6 +15,7 @@ from swarmgcs.world.obstacles import Obstacles
 from swarmgcs.world.world import World
 
 from .conftest import ENV, TUNNEL_YAML, simulated
+from .mission_text import short, write_variant
 
 pytestmark = pytest.mark.slow
 
@@ -186,13 +187,15 @@ SIM_KEYS = {
 
 
 def test_cli_sim_json_is_exactly_one_object(tmp_path):
+    # The tunnel's first 40 m: the CLI's output is the point, not the whole traverse.
+    mission = write_variant(tmp_path, "short.yaml", short)
     proc = subprocess.run(
         [
             sys.executable,
             "-m",
             "swarmgcs",
             "sim",
-            str(TUNNEL_YAML),
+            str(mission),
             "--seed",
             "42",
             "--json",
