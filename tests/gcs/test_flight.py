@@ -8,8 +8,10 @@ assertions; on an idle 2-core machine about half the wall time.
 """
 
 import functools
+import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +22,7 @@ from swarmgcs.mission import load_mission
 from swarmgcs.sim.metrics import flight_metrics
 
 from ..conftest import TUNNEL_YAML, simulated
+from ..mission_text import short, write_variant
 from .harness import InMemoryFlight
 
 pytestmark = pytest.mark.slow
@@ -36,6 +39,20 @@ def _missions():
     """(the tunnel mission, the clear one), loaded once in each process."""
     m = load_mission(TUNNEL_YAML)
     return m, _clear(m)
+
+
+@functools.cache
+def _short_mission():
+    """The tunnel's first 40 m with its first five obstacles, the finish and landing kept."""
+    with tempfile.TemporaryDirectory() as folder:
+        return load_mission(write_variant(Path(folder), "short.yaml", short))
+
+
+def _full_mission_of(personality: str):
+    """What the full-mission flight flies: PX4 the article's whole tunnel, ArduPilot its first
+    40 m, take-off to landing (the whole traverse over MAVLink on ArduPilot cost the suite 60 s of
+    CPU; the PX4 lock-step pair, tools/ and `fly` fly it whole)."""
+    return _missions()[0] if personality == "px4" else _short_mission()
 
 
 @pytest.fixture(scope="module")
@@ -103,12 +120,13 @@ def test_full_mission_through_the_obstacles_lands_every_vehicle(mission, persona
     vehicle that touches anything, so reaching the goal means none did."""
     m = flown("_full_mission", personality)
     # the simulator on the same plant (issue 11: within 15 %)
-    sim = simulated(mission, 42, plant=mission.plant_name(personality)).metrics
+    flown_mission = _full_mission_of(personality)
+    sim = simulated(flown_mission, 42, plant=flown_mission.plant_name(personality)).metrics
     assert abs(m["formation_error_p50_m"] - sim["formation_error_p50_m"]) <= 0.15 * sim["formation_error_p50_m"]
 
 
 def _full_mission(personality):
-    mission, _ = _missions()
+    mission = _full_mission_of(personality)
     f = InMemoryFlight(mission, seed=42, personality=personality)
     f.run(400)
     r = f.runner
