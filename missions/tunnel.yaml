@@ -275,6 +275,8 @@ avoidance:
                               #   training seeds 0-47 (largest worst-run clearance with p90 <= 1.25 m).
   lambda_wall_m2: 4.0         # Reason: rho_avoid = 0.08 for a follower 7 m from the wall, 0.5 at 2.4 m.
   c_density: 0.3              # Source: §2.5.3, +25-35 % avoidance weight in dense regions.
+  slot_wall_m: 5.0            # Reason: issue 12; a slot the fit puts nearer the wall is felt from
+                              #   5 m away (rho_form >= 0.85 on it). docs/decisions.md, session 8.
   urgent_rho: 0.5             # Reason: send at once when avoidance dominates the command...
   urgent_tolerance_mps2: 0.3  # Reason: ...and it moved by half the normal 0.6 m/s^2 tolerance.
 
