@@ -8,6 +8,7 @@ import pytest
 from swarmgcs.core.aetipc import AetipcParams
 from swarmgcs.core.comm import (
     CommPlan,
+    DelayModel,
     Received,
     comm_draws,
     comm_init,
@@ -21,17 +22,11 @@ from swarmgcs.core.swarm import SwarmPlan, swarm_init, swarm_step
 DT = 0.02  # the mission's 50 Hz control tick
 
 
-def _plan(**kw) -> CommPlan:
+def _plan(delay_distance_s: float = 0.01, delay_jitter_s: float = 0.005, **kw) -> CommPlan:
     base = dict(
         range_m=20.0,
         loss=0.15,
-        delay_base_s=0.01,
-        delay_distance_s=0.01,
-        delay_jitter_s=0.005,
-        enhanced=False,
-        delay_wall_s=0.005,
-        wall_decay_per_m=0.5,
-        osc_per_m=0.25,
+        delay=DelayModel(0.01, delay_distance_s, delay_jitter_s, 20.0),
         topology_period_s=10.0,
         keep_connected=False,
         stale_s=0.5,

@@ -28,76 +28,19 @@ import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from swarmgcs.bus.codec import VehicleState, peek_state
 from swarmgcs.bus.receiver import StateReceiver
 from swarmgcs.bus.topology import Topology
+from swarmgcs.core.comm import DelayModel
 
-if TYPE_CHECKING:
-    from swarmgcs.mission.schema import CommunicationConfig
+__all__ = ["Channel", "DelayModel", "Inbox", "InboxCounts", "WallDistance"]
 
 Array = NDArray[np.float64]
 WallDistance = Callable[[Array], Array]  #: positions (K, 3) m -> wall distances (K,) m
-
-
-@dataclass(frozen=True)
-class DelayModel:
-    """Parameters of the §3.3.2 delay model (seconds, metres, 1/m)."""
-
-    base_s: float = 0.01  #: τ_base, Table 1
-    distance_s: float = 0.01  #: α: extra delay at the edge of range
-    jitter_s: float = 0.005  #: β: width of the uniform jitter
-    range_m: float = 20.0  #: r_comm, Table 1
-    enhanced: bool = False  #: add the wall-multipath term
-    wall_s: float = 0.005  #: γ: amplitude of the multipath term
-    wall_decay_per_m: float = 0.5  #: δ_w
-    osc_per_m: float = 0.25  #: f_osc, cycles per metre of link length
-
-    @classmethod
-    def from_config(cls, comm: CommunicationConfig) -> DelayModel:
-        """The mission's ``communication`` section (Table 1, §3.3.2)."""
-        return cls(
-            comm.delay_base_s,
-            comm.delay_distance_s,
-            comm.delay_jitter_s,
-            comm.range_m,
-            comm.delay_model == "enhanced",
-            comm.delay_wall_s,
-            comm.wall_decay_per_m,
-            comm.osc_per_m,
-        )
-
-    def delay_one_s(self, d_ij_m: float, xi: float, d_wall_m: float = math.inf, relayed: bool = False) -> float:
-        """:meth:`delay_s` for one link, in plain floats (the per-sample path)."""
-        tau = self.base_s + self.distance_s * d_ij_m / self.range_m + self.jitter_s * xi
-        if self.enhanced:
-            dw = max(d_wall_m, 0.0)
-            tau += (
-                self.wall_s * math.exp(-self.wall_decay_per_m * dw) * math.sin(2.0 * math.pi * self.osc_per_m * d_ij_m)
-            )
-        if relayed:
-            tau += self.base_s
-        return max(tau, 0.0)
-
-    def delay_s(
-        self,
-        d_ij_m: ArrayLike,
-        xi: ArrayLike,
-        d_wall_m: ArrayLike = np.inf,
-        relayed: ArrayLike = False,
-    ) -> Array:
-        """τ for link lengths ``d_ij_m``, jitter draws ``xi`` in [0, 1), wall distances (vectorised)."""
-        d = np.asarray(d_ij_m, float)
-        tau = self.base_s + self.distance_s * d / self.range_m + self.jitter_s * np.asarray(xi, float)
-        if self.enhanced:
-            dw = np.maximum(np.asarray(d_wall_m, float), 0.0)
-            tau = tau + self.wall_s * np.exp(-self.wall_decay_per_m * dw) * np.sin(2.0 * np.pi * self.osc_per_m * d)
-        tau = tau + self.base_s * np.asarray(relayed, bool)
-        return np.maximum(tau, 0.0)
 
 
 class Channel:

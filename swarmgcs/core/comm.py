@@ -17,7 +17,7 @@ The model, per ordered link j → i and control tick (every vehicle sends its st
 - **loss**: Bernoulli, ``loss`` per sample and link (Table 1: 15 %), independent.
 - **delay** (§3.3.2): ``τ = τ_base + α·d_ij/r_comm + β·ξ`` (+ ``γ·exp(−δ_w·d_wall)·sin(2π f_osc d_ij)``
   in the enhanced model, ``d_wall`` the smaller of the two vehicles'), ``+ τ_base`` over a relay;
-  ``d_ij`` at the time of sending. The same constants as :class:`swarmgcs.bus.channel.DelayModel`.
+  ``d_ij`` at the time of sending: :class:`DelayModel`, the bus's model too (:mod:`swarmgcs.bus.channel`).
 - **delivery**: a sample is held from the tick it arrives (``t_send + τ ≤ t``); a vehicle keeps the
   newest-measured sample per sender (an older one arriving late is dropped, as the bus receiver
   does). Samples still in flight after ``horizon_s`` are dropped as late (none at Table 1's
@@ -31,14 +31,15 @@ and column j the sender; pending samples ``(..., D, N, ...)`` in a ring of ``D``
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from swarmgcs.core.consensus import formation_consensus, formation_consensus_received
 from swarmgcs.core.topology import connect_components
-from swarmgcs.mission.schema import Mission
+from swarmgcs.mission.schema import CommunicationConfig, Mission
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -48,18 +49,68 @@ COMM_STREAM = 13  # Reason: the issue's number; keeps these draws apart from any
 HORIZON_S = 0.1  # Reason: > 2× the longest Table-1 delay (0.045 s on a 40 m relayed link)
 
 
+@dataclass(frozen=True)
+class DelayModel:
+    """Parameters of the §3.3.2 delay model (seconds, metres, 1/m)."""
+
+    base_s: float = 0.01  #: τ_base, Table 1
+    distance_s: float = 0.01  #: α: extra delay at the edge of range
+    jitter_s: float = 0.005  #: β: width of the uniform jitter
+    range_m: float = 20.0  #: r_comm, Table 1
+    enhanced: bool = False  #: add the wall-multipath term
+    wall_s: float = 0.005  #: γ: amplitude of the multipath term
+    wall_decay_per_m: float = 0.5  #: δ_w
+    osc_per_m: float = 0.25  #: f_osc, cycles per metre of link length
+
+    @classmethod
+    def from_config(cls, comm: CommunicationConfig) -> DelayModel:
+        """The mission's ``communication`` section (Table 1, §3.3.2)."""
+        return cls(
+            comm.delay_base_s,
+            comm.delay_distance_s,
+            comm.delay_jitter_s,
+            comm.range_m,
+            comm.delay_model == "enhanced",
+            comm.delay_wall_s,
+            comm.wall_decay_per_m,
+            comm.osc_per_m,
+        )
+
+    def delay_one_s(self, d_ij_m: float, xi: float, d_wall_m: float = math.inf, relayed: bool = False) -> float:
+        """:meth:`delay_s` for one link, in plain floats (the per-sample path)."""
+        tau = self.base_s + self.distance_s * d_ij_m / self.range_m + self.jitter_s * xi
+        if self.enhanced:
+            dw = max(d_wall_m, 0.0)
+            tau += (
+                self.wall_s * math.exp(-self.wall_decay_per_m * dw) * math.sin(2.0 * math.pi * self.osc_per_m * d_ij_m)
+            )
+        if relayed:
+            tau += self.base_s
+        return max(tau, 0.0)
+
+    def delay_s(
+        self,
+        d_ij_m: ArrayLike,
+        xi: ArrayLike,
+        d_wall_m: ArrayLike = np.inf,
+        relayed: ArrayLike = False,
+    ) -> Array:
+        """τ for link lengths ``d_ij_m``, jitter draws ``xi`` in [0, 1), wall distances (vectorised)."""
+        d = np.asarray(d_ij_m, float)
+        tau = self.base_s + self.distance_s * d / self.range_m + self.jitter_s * np.asarray(xi, float)
+        if self.enhanced:
+            dw = np.maximum(np.asarray(d_wall_m, float), 0.0)
+            tau = tau + self.wall_s * np.exp(-self.wall_decay_per_m * dw) * np.sin(2.0 * np.pi * self.osc_per_m * d)
+        tau = tau + self.base_s * np.asarray(relayed, bool)
+        return np.maximum(tau, 0.0)
+
+
 class CommPlan(NamedTuple):
     """The constants of the model (the mission's ``communication`` and ``bus`` sections)."""
 
     range_m: float
     loss: float
-    delay_base_s: float
-    delay_distance_s: float
-    delay_jitter_s: float
-    enhanced: bool
-    delay_wall_s: float
-    wall_decay_per_m: float
-    osc_per_m: float
+    delay: DelayModel  #: the §3.3.2 delay (the bus's channel flies the same model)
     topology_period_s: float
     keep_connected: bool
     stale_s: float
@@ -72,13 +123,7 @@ class CommPlan(NamedTuple):
         return cls(
             c.range_m,
             c.loss,
-            c.delay_base_s,
-            c.delay_distance_s,
-            c.delay_jitter_s,
-            c.delay_model == "enhanced",
-            c.delay_wall_s,
-            c.wall_decay_per_m,
-            c.osc_per_m,
+            DelayModel.from_config(c),
             c.topology_period_s,
             c.keep_connected,
             m.bus.stale_s,
@@ -153,14 +198,12 @@ def pair_distances(p: Array) -> Array:
 
 
 def link_delay_s(plan: CommPlan, d_ij_m: Array, xi: Array, d_wall_m: Array | None, relayed: BoolArray) -> Array:
-    """τ of §3.3.2 for link lengths ``d_ij_m`` and jitter draws ``xi`` (same shape), ``≥ 0``."""
-    tau = plan.delay_base_s + plan.delay_distance_s * d_ij_m / plan.range_m + plan.delay_jitter_s * xi
-    if plan.enhanced and d_wall_m is not None:
-        dw = np.maximum(np.minimum(d_wall_m[..., :, None], d_wall_m[..., None, :]), 0.0)
-        tau = tau + plan.delay_wall_s * np.exp(-plan.wall_decay_per_m * dw) * np.sin(
-            2.0 * np.pi * plan.osc_per_m * d_ij_m
-        )
-    return np.maximum(tau + plan.delay_base_s * relayed, 0.0)
+    """τ of §3.3.2 for link lengths ``d_ij_m`` ``(..., N, N)`` and jitter draws ``xi`` (same shape),
+    ``≥ 0``; ``d_wall_m`` ``(..., N)``: each vehicle's wall distance (the link's is the smaller)."""
+    if d_wall_m is None:
+        return plan.delay.delay_s(d_ij_m, xi, np.inf, relayed)
+    dw = np.minimum(d_wall_m[..., :, None], d_wall_m[..., None, :])
+    return plan.delay.delay_s(d_ij_m, xi, dw, relayed)
 
 
 def range_graph(plan: CommPlan, p: Array) -> tuple[BoolArray, BoolArray]:
