@@ -453,7 +453,7 @@ def swarm_after_law(
     ``transmission_step``) over every seed at once."""
     avoided = swarm_avoidance(state, plan, p, v, law, out)
     obs, tx, command = shape_command(
-        plan, state.observer, state.transmission, v, avoided.command, out.fired, t_s, observed
+        plan, state.observer, state.transmission, v, avoided.command, out.fired, t_s, observed, avoided.rho_form
     )
     safety, safe, command, urgent = swarm_safety(
         state, plan, p, v, command, tx, obs, law.targets.closest, avoided.urgent
@@ -469,6 +469,11 @@ class Avoided(NamedTuple):
     tick: AvoidanceTick | None  #: what the caller records (None: avoidance off)
     command: Array  #: (N, 3) m/s²
     urgent: NDArray[np.bool_] | None  #: (N,) send now (None: avoidance off)
+
+    @property
+    def rho_form(self) -> Array | None:
+        """(N,) the formation's weight in this tick's blend (None: avoidance off)."""
+        return None if self.tick is None else 1.0 - self.tick.rho_avoid
 
 
 def swarm_avoidance(state: SwarmState, plan: SwarmPlan, p: Array, v: Array, law: LawInput, out: StepOutput) -> Avoided:
@@ -494,15 +499,24 @@ def shape_command(
     fired: NDArray[np.bool_],
     t_s: float,
     observed: tuple[Array, Array] | None = None,
+    rho_form: Array | None = None,
 ) -> tuple[ObserverState | None, TransmissionState, Array]:
     """The disturbance observer's compensation and the command lead, per vehicle
-    ``(..., N, 3)``: returns ``(observer, transmission state, command)``."""
+    ``(..., N, 3)``: returns ``(observer, transmission state, command)``. ``rho_form``
+    ``(..., N)``: the blend's formation weight; with ``observer.compensate: formation`` only that
+    share of ``d̂`` is compensated (None: all of it)."""
     m = plan.mission
     lim = m.limits
     if obs is not None and plan.observer is not None:  # issue 11: fly what the law asked for
         v_seen, held_seen = (v, tx.held_mps2) if observed is None else observed
         obs = observer_step(obs, v_seen, held_seen, plan.observer)
-        command = compensate(command, obs.d_hat, lim.a_max_mps2)
+        d_hat = obs.d_hat
+        if rho_form is not None and m.observer.compensate == "formation":
+            # Issue 12: beside obstacles the blend gives the tracking law's damping a tenth of its
+            # weight; compensating drag in full then left the vehicle undamped (docs/decisions.md,
+            # "What the `narrow` pathology is"). Where avoidance dominates, the drag damps it.
+            d_hat = d_hat * rho_form[..., None]
+        command = compensate(command, d_hat, lim.a_max_mps2)
     if m.transmission.lead_s > 0.0:  # what is sent leads the command by about half a hold
         tx, command = lead_command(
             tx, command, fired, t_s, m.transmission.lead_s, m.transmission.lead_filter_s, lim.a_max_mps2

@@ -407,6 +407,9 @@ class ObserverConfig:
     model_delay_s: float = param(0.1, ge=0.0, le=1.0)
     model_tau_s: float = param(0.08, ge=0.0, le=1.0)
     max_mps2: float = param(5.0, gt=0.0)
+    # What share of d̂ each setpoint compensates: `full` (issue 11), or `formation`: ρ_form's
+    # share, so where avoidance dominates the plant's own drag still damps it (issue 12).
+    compensate: Literal["full", "formation"] = "formation"
 
 
 @dataclass(frozen=True)

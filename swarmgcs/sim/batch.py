@@ -182,7 +182,11 @@ def _aetipc_tick(
     outs = [take_tree(out, j) for j in range(len(seeds))]
     avoided = [swarm_avoidance(f.state, f.plan, p[j], v[j], laws[j], outs[j]) for j, f in enumerate(seeds)]
     command = np.stack([a.command for a in avoided])
-    obs, tx, command = shape_command(plan, memory.observer, memory.transmission, v, command, out.fired, t)
+    rho = [a.rho_form for a in avoided]
+    rho_form = None if rho[0] is None else np.stack(rho)
+    obs, tx, command = shape_command(
+        plan, memory.observer, memory.transmission, v, command, out.fired, t, None, rho_form
+    )
     safe = [
         swarm_safety(
             f.state,
