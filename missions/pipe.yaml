@@ -291,3 +291,8 @@ observer:
                               #   up the rest; PX4's exact 0.13/0.06 s gave the same seed-42 p50.
   model_tau_s: 0.08           # Reason: likewise between the fitted lags (0.04-0.12 s horizontal).
   max_mps2: 5.0               # Reason: the estimate never asks for more than half of a_max.
+  compensate: formation       # Reason: issue 12; only the blend's formation share of the estimate is
+                              #   compensated, so where avoidance dominates the drag still damps the
+                              #   vehicle. Full compensation left it undamped beside obstacles in narrow
+                              #   bores (family narrow training seeds 0-47: p90 mean 1.59 -> 0.89 m,
+                              #   worst 13.4 -> 2.6 m; docs/decisions.md, "Issue 12, session 9").

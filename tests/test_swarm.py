@@ -63,3 +63,48 @@ def test_the_step_with_avoidance_is_pure(mission):
     assert a_state.avoidance.to_frame == b_state.avoidance.to_frame
     np.testing.assert_array_equal(a_state.avoidance.r_nb, b_state.avoidance.r_nb)
     np.testing.assert_array_equal(state.avoidance.r_nb, r_nb)
+
+
+def _coast(mission, compensate: str, rho_form: float) -> float:
+    """Speed after 6 s of a vehicle on PX4 SIH that cruised at 4 m/s for 10 s (the observer has
+    learnt the drag) and is then given a blended command of zero, the observer's compensation as
+    ``compensate`` with the blend's formation weight ``rho_form``."""
+    from swarmgcs.core.dynamics import plant_init, plant_step
+    from swarmgcs.core.plant_models import PX4_SIH
+    from swarmgcs.core.swarm import shape_command
+
+    m = replace(
+        mission,
+        observer=replace(mission.observer, compensate=compensate),
+        transmission=replace(mission.transmission, lead_s=0.0),
+    )
+    world = m.build_world(42)
+    p = np.array([v.staging_m for v in m.vehicles], dtype=float)
+    plan = SwarmPlan.build(m, world, p[m.leader_index])
+    state = swarm_init(len(p), plan)
+    obs, tx = state.observer, state.transmission
+    sub = int(round(m.dt_s / m.plant.step_s))
+    body = plant_init(p, np.tile([4.0, 0.0, 0.0], (len(p), 1)), PX4_SIH, m.plant.step_s)
+    fired = np.zeros(len(p), dtype=bool)
+    cruise = np.tile([4.0, 0.0, 0.0], (len(p), 1))
+    for k in range(int(round(16.0 / m.dt_s))):
+        coasting = k * m.dt_s >= 10.0
+        blended = np.zeros_like(p) if coasting else 3.0 * (cruise - body.v)
+        rho = np.full(len(p), rho_form if coasting else 1.0)
+        obs, tx, command = shape_command(plan, obs, tx, body.v, blended, fired, k * m.dt_s, None, rho)
+        tx = tx._replace(held_mps2=command)
+        for _ in range(sub):
+            body, _ = plant_step(body, PX4_SIH, command, m.plant.step_s)
+    return float(np.linalg.norm(body.v, axis=1).max())
+
+
+def test_where_avoidance_dominates_the_drag_is_left_to_damp(mission):
+    """Issue 12 (family ``narrow``): with avoidance at 0.9 of the blend, compensating PX4's drag in
+    full left a vehicle undamped, coasting on at 4 m/s (it overshot its slot by 22 m); with only
+    the formation's share compensated the drag brakes it. Where the formation has all the weight
+    both compensate in full, so the vehicle holds its speed (what issue 11's cruise needs)."""
+    full = _coast(mission, "full", 0.1)
+    shared = _coast(mission, "formation", 0.1)
+    assert full > 3.5  # the observer learns the drag and cancels it: the vehicle coasts
+    assert shared < 1.0  # 90 % of the drag left: it slows as the plant's own drag would slow it
+    assert abs(_coast(mission, "formation", 1.0) - _coast(mission, "full", 1.0)) < 1e-12
