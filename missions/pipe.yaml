@@ -244,6 +244,10 @@ avoidance:
   kappa_r_mps2: 20.0          # Reason: 0.51 kappa_r at d_safe saturates a_max = 10 m/s^2.
   repulsion_form: linear      # Reason: the printed (1 - d/r_safe)^2; the APF form lost on training seeds.
   rotation: tangential        # Reason: the printed cross product stalls behind a dead-ahead sphere.
+  rotation_velocity: relative # Reason: issue 12; T about another vehicle turns v_i - v_j, so vehicles
+                              #   flying together do not push each other along their motion (read as
+                              #   printed, a 5x3 grid at 3 m spacing fled 1 km backwards: family mixed
+                              #   training seed 29; docs/decisions.md, "Issue 12, session 9").
   kappa_t_mps2: 4.0           # Reason: a sideways push a fifth of the repulsion's peak.
   r_rot_m: 3.0                # Reason: rotation acts within ~the 3 m blind zone of the obstacle.
   kappa_w_mps2: 6.0           # Reason: at the wall, 60 % of a_max toward the centreline.

@@ -37,7 +37,8 @@ def test_composition_equals_public_functions():
     tp, tv, valid, kind = gather_targets(p, v, obs, wall)
     of = perceive(p, v, tp, tv, valid, P).of
     d_obs = nearest_distance(p, obs)
-    fld = avoidance_field(p, v, tp, valid & (kind != KIND_WALL), closest, radius, look, r_nb, t_nb, adj, d_obs, 0.3, A)
+    repel = valid & (kind != KIND_WALL)
+    fld = avoidance_field(p, v, tp, repel, closest, radius, look, r_nb, t_nb, adj, d_obs, 0.3, A, tgt_v=tv)
     f_of = A.k_of * of + fld.f_avoid
     d_wall = radius - np.linalg.norm(p - closest, axis=-1)
     rf, ra = avoidance_weight(
@@ -112,3 +113,29 @@ def test_printed_rotational_field_stalls_behind_a_dead_ahead_obstacle():
     d_min, p = _fly_at_obstacle(AvoidanceParams(rotation="printed"))
     assert d_min >= 1.7
     assert p[0] < 13.0
+
+
+def test_formation_mates_flying_together_do_not_turn_one_another():
+    """Issue 12: ``T`` about another vehicle turns the relative velocity. Two vehicles 3 m apart,
+    side by side, both at 4 m/s forward: read with the printed ``v_i`` each pushes the other
+    forward at κ_t·e^-1 (the runaway of a tight grid); relative, not at all. About a still
+    obstacle the two readings are one field, and a head-on pair still turns."""
+    tgt_p = lambda p: np.stack([p[[1]], p[[0]]])  # noqa: E731 (each vehicle's one target)
+    p = np.array([[0.0, 0.0, 20.0], [0.0, 3.0, 20.0]])
+    together = np.array([[4.0, 0.0, 0.0], [4.0, 0.0, 0.0]])
+    closest, radius = np.array([[0.0, 1.5, 20.0]] * 2), np.full(2, 16.0)
+    nb, adj, mask = np.zeros((2, 3)), np.zeros((2, 2)), np.ones((2, 1), dtype=bool)
+    own = AvoidanceParams(rotation_velocity="own")
+
+    def t_field(v, params, tgt_v):
+        args = (p, v, tgt_p(p), mask, closest, radius, closest, nb, nb, adj, np.full(2, np.inf), 0.5, params)
+        return avoidance_field(*args, tgt_v=tgt_v).t
+
+    printed = t_field(together, own, tgt_p(together))
+    np.testing.assert_allclose(printed[:, 0], 4.0 * np.exp(-1.0), rtol=1e-12)  # along the motion
+    np.testing.assert_allclose(t_field(together, A, tgt_p(together)), 0.0, atol=1e-15)
+    still = np.zeros((2, 1, 3))  # the target as a still obstacle: the printed field either way
+    np.testing.assert_allclose(t_field(together, A, still), printed, rtol=1e-12)
+    head_on = np.array([[4.0, 0.0, 0.0], [-4.0, 0.0, 0.0]])
+    swirl = t_field(head_on, A, tgt_p(head_on))
+    assert swirl[0, 0] > 1.0 and swirl[1, 0] < -1.0  # each turned along its motion past the other

@@ -20,6 +20,9 @@ Readings taken where the article is silent or ambiguous (``docs/decisions.md``):
   one. Both are undefined when the obstacle is dead ahead or behind (``sin∠ < dead_ahead_sin``):
   then ``T`` points left of the heading (``(ẑ × v̂)^``, or +y for vertical flight). Zero below
   ``v_min_mps`` (no heading, no rotation).
+- ``T`` about another vehicle turns the relative velocity ``v_i − v_j`` (``rotation_velocity``,
+  default ``"relative"``; ``"own"`` is the printed ``v_i``), so formation-mates flying together
+  do not push one another along their motion; about an obstacle it is ``v_i`` as printed.
 - ``W`` points inward (from ``p_i`` toward ``C(t*)``); the printed outward sign is a lost minus.
 - ``f_env`` raises a field's weight by ``1 + e_x·exp(−d/ℓ_env)`` with ``d`` the nearest-obstacle
   distance (R, T, C) or the wall distance (W); ``f_task = 1 + s_x·τ``, ``τ = t/T_total`` clipped to
@@ -59,6 +62,14 @@ class AvoidanceParams:
     # cross product; "printed": the cross product itself (a swirl about v_i, which traps a vehicle
     # behind a dead-ahead obstacle: tests/test_avoidance_command.py). Monte Carlo choice.
     rotation: str = "tangential"
+    # "relative": T about another vehicle turns the relative velocity v_i − v_j, not v_i (issue 12).
+    # Read literally (v_i), T pushes every vehicle along the part of its own velocity across the
+    # offset to each neighbour within r_safe: in a grid at 3 m spacing ~10 m/s² along the motion,
+    # so a formation that avoidance dominates ran away (family `mixed` training seed 29: the
+    # grid of 15 reversed at x = 200 m and fled 1 km back out of the tunnel at 7-8 m/s). Vehicles
+    # flying together have no relative motion to turn; a head-on pair still swirls. Obstacles are
+    # still, so about them v_i − 0 = v_i: the article's field.
+    rotation_velocity: str = "relative"
     dead_ahead_sin: float = 0.05  # ~3°: below this the printed cross product is numerically noise
     v_min_mps: float = 0.1  # below this there is no heading to rotate about
     # Wall: (d_tunnel/R)^η; η = 4 keeps it under 10 % of κ_w until 56 % of the radius.
@@ -90,6 +101,8 @@ class AvoidanceParams:
     def __post_init__(self) -> None:
         if self.rotation not in ("tangential", "printed"):
             raise ValueError("rotation must be 'tangential' or 'printed'")
+        if self.rotation_velocity not in ("relative", "own"):
+            raise ValueError("rotation_velocity must be 'relative' or 'own'")
         if self.repulsion_form not in ("linear", "inverse"):
             raise ValueError("repulsion_form must be 'linear' or 'inverse'")
         if self.r_safe_m <= 0 or self.r_rot_m <= 0:
@@ -190,6 +203,30 @@ def _rotational_from(
     if any_dead:
         coef = np.where(dead, 0.0, coef)
     along = np.einsum("...m,...m->...", coef, d * d)[..., None] * v
+    return along - np.einsum("...m,...mi->...i", coef * av, away) + side
+
+
+def _rotational_relative(away: Array, d: Array, v_rel: Array, close: Mask, params: AvoidanceParams) -> Array:
+    """:func:`_rotational_from` with each target's own relative velocity ``v_rel`` ``(..., N, M, 3)``
+    (``v_i − v_j``; ``v_i`` for a still obstacle) in place of the vehicle's ``v``: the same
+    geometry per pair, the cross products written out per target."""
+    if not np.count_nonzero(close):
+        return np.zeros(away.shape[:-2] + (3,))
+    speed2 = np.einsum("...mi,...mi->...m", v_rel, v_rel)
+    speed = np.sqrt(speed2)
+    av = np.einsum("...mi,...mi->...m", away, v_rel)
+    dv = d * speed
+    cn = np.sqrt(np.maximum(dv * dv - av * av, 0.0))
+    dead = cn < params.dead_ahead_sin * dv
+    active = close & (speed >= params.v_min_mps)
+    mag = np.where(active, params.kappa_t_mps2 * np.exp(-d * (1.0 / params.r_rot_m)), 0.0)
+    any_dead = np.count_nonzero(dead & active)
+    side = np.einsum("...m,...mi->...i", mag * dead, _left_of(v_rel)) if any_dead else 0.0
+    if params.rotation == "printed":
+        coef = np.where(dead, 0.0, mag / np.maximum(cn, 1e-12))
+        return np.einsum("...m,...mi->...i", coef, _cross(away, v_rel)) + side
+    coef = np.where(dead, 0.0, mag / np.maximum(cn * d, 1e-12))
+    along = np.einsum("...m,...mi->...i", coef * d * d, v_rel)
     return along - np.einsum("...m,...mi->...i", coef * av, away) + side
 
 
@@ -342,15 +379,18 @@ def avoidance_field(
     d_obs_m: Array,
     progress: Array | float,
     params: AvoidanceParams,
+    tgt_v: Array | None = None,
 ) -> AvoidanceField:
     """Hybrid avoidance field ``F_avoid`` of §2.4.4 with all of its parts.
 
     Shapes: ``p, v, closest, look_point, r_nb, t_nb`` ``(..., N, 3)``; ``tgt_p`` ``(..., N, M, 3)``
     and ``mask`` ``(..., N, M)`` (repelling targets); ``radius_m, d_obs_m`` ``(..., N)``;
     ``adjacency`` ``(..., N, N)``; ``progress`` scalar or ``(..., N)``. ``r_nb, t_nb`` are what
-    the neighbours broadcast (e.g. the previous tick's ``r`` and ``t``).
+    the neighbours broadcast (e.g. the previous tick's ``r`` and ``t``). ``tgt_v``: the targets'
+    velocities ``(..., N, M, 3)``, which ``T`` turns relative to (None: every target still).
     """
     away, d = _geometry(p, tgt_p)
+    v_rel = None if tgt_v is None else v[..., None, :] - tgt_v
     return field_from_geometry(
         away,
         d,
@@ -366,6 +406,7 @@ def avoidance_field(
         d_obs_m,
         progress,
         params,
+        v_rel=v_rel,
     )
 
 
@@ -389,13 +430,19 @@ def field_from_geometry(
     speed: Array | None = None,
     d_wall: Array | None = None,
     wall_ratio: Array | None = None,
+    v_rel: Array | None = None,
 ) -> AvoidanceField:
     """:func:`avoidance_field` from precomputed ``away = p_i − p_j``, ``d = ‖away‖`` and
     (optionally) ``d_tunnel = ‖p − C(t*)‖``, ``speed2 = ‖v‖²``, ``speed = ‖v‖`` and
     ``d_wall = R(t*) − d_tunnel``; ``wall_ratio``: ``W``'s ``d_tunnel/R(t*)`` (clipped to [0, 1])
-    when the caller measures the wall otherwise (default from ``d_tunnel``)."""
+    when the caller measures the wall otherwise (default from ``d_tunnel``); ``v_rel``: ``v_i − v_j``
+    of every target ``(..., N, M, 3)``, which ``T`` turns with ``rotation_velocity="relative"``
+    (None: ``v_i`` for every target, the printed field)."""
     r, close = _repulsion_from(away, d, mask, params)
-    t = _rotational_from(away, d, v, close, params, speed2, speed)
+    if v_rel is not None and params.rotation_velocity == "relative":
+        t = _rotational_relative(away, d, v_rel, close, params)
+    else:
+        t = _rotational_from(away, d, v, close, params, speed2, speed)
     if d_tunnel is None:
         d_tunnel = _norm(closest - p)
     w = _wall_from(closest - p, d_tunnel, radius_m, params, wall_ratio)

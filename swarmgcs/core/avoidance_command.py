@@ -173,6 +173,7 @@ def avoidance_command(
         speed,
         d_wall,
         wall_ratio,
+        -dv,  # v_i − v_j: T turns the relative velocity (AvoidanceParams.rotation_velocity)
     )
     f_of = avoidance.k_of * perc.of + fld.f_avoid
     gamma = spatial_factor(2.0 * radius_m, formation_diameter_m)

@@ -316,6 +316,8 @@ class AvoidanceConfig:
     kappa_r_mps2: float = param(20.0, ge=0.0)
     repulsion_form: Literal["linear", "inverse"] = "linear"
     rotation: Literal["tangential", "printed"] = "tangential"
+    # whose velocity T turns about another vehicle: "relative" (v_i − v_j) or the printed "own" v_i
+    rotation_velocity: Literal["relative", "own"] = "relative"
     kappa_t_mps2: float = param(4.0, ge=0.0)
     r_rot_m: float = param(3.0, gt=0.0)
     # §2.4.3 wall, look-ahead, local minimum
