@@ -64,6 +64,13 @@ def parse_failure(text: str) -> VehicleFailure:
     return VehicleFailure(int(who), float(at), kind or "motor")  # type: ignore[arg-type]
 
 
+def _ports(args: argparse.Namespace) -> PortPlan:
+    ports = PortPlan(offset=args.port_offset, one_port=args.one_port)
+    if args.px4_gcs_port is not None:  # an absolute port: take the offset back out
+        ports = replace(ports, px4_gcs_remote=args.px4_gcs_port - args.port_offset)
+    return ports
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="sitl-bridge",
@@ -84,6 +91,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="mission-frame home of the next vehicle (repeat once per vehicle)",
     )
     ap.add_argument("--port-offset", type=int, default=0, help="shift every port (avoid a real SITL)")
+    ap.add_argument(
+        "--px4-gcs-port",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help="PX4: where every instance's GCS link sends (default 14550 + offset, as PX4 SITL; "
+        "past 10 instances PX4's own scheme puts instance 10's offboard link there)",
+    )
     ap.add_argument(
         "--lockstep",
         action="store_true",
@@ -164,7 +179,7 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
             False if args.no_wait_for_client else None,
         ),
         faults=FaultConfig(tuple(args.link_fault), tuple(args.fail), seed),
-        ports=PortPlan(offset=args.port_offset, one_port=args.one_port),
+        ports=_ports(args),
         params=tuple(params),
         lockstep=args.lockstep,
         lockstep_clients=args.lockstep_clients,

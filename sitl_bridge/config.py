@@ -8,7 +8,7 @@ SITL. A client running against a sped-up bridge must scale its own timers by K t
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 from swarmgcs.world.frames import GeoOrigin
@@ -206,6 +206,17 @@ class PortPlan:
             )
         if min(ports) < 1 or max(ports) > 65535:
             raise ValueError(f"{count} vehicles: ports out of range with offset {self.offset}")
+
+    def for_count(self, count: int, personality: str) -> PortPlan:
+        """This plan, with PX4's GCS link moved clear of the offboard links when ``count`` PX4
+        vehicles would put instance 10's offboard link on it (:meth:`check`): to ``14540 + count``,
+        the first port past the offboard block, as a PX4 user moves it (``mavlink start -o`` in
+        ``px4-rc.mavlink``). A ground station that starts the emulator itself and does not listen
+        on the GCS link flies more than 10 PX4 vehicles so (issue 12: grids of up to 25)."""
+        clash = self.px4_gcs_remote - self.px4_offboard_remote
+        if personality != "px4" or self.one_port or not 0 <= clash < count:
+            return self
+        return replace(self, px4_gcs_remote=self.px4_offboard_remote + count)
 
     def lockstep_port(self) -> int:
         """TCP port of the lock-step time server (:mod:`sitl_bridge.lockstep`)."""

@@ -35,6 +35,8 @@ def bridge_for_mission(
     mission: Any, personality: str, speedup: float, port_offset: int = 0, seed: int | None = None
 ) -> Bridge:
     """An emulator of ``mission``'s vehicles (homes, origin, world) in this process, not started:
-    ``await bridge.start()`` / ``await bridge.stop()``. Its URLs are :func:`emulator_urls`'."""
-    base = BridgeConfig(speedup=speedup, ports=PortPlan(offset=port_offset))
+    ``await bridge.start()`` / ``await bridge.stop()``. Its URLs are :func:`emulator_urls`'; past
+    10 PX4 vehicles their GCS link is moved off 14550 (:meth:`PortPlan.for_count`)."""
+    ports = PortPlan(offset=port_offset).for_count(len(mission.vehicles), personality)
+    base = BridgeConfig(speedup=speedup, ports=ports)
     return Bridge(config_from_mission(mission, base, seed=seed, personality=personality))

@@ -270,13 +270,16 @@ async def start_emulator(stack: AsyncExitStack, mission: Mission, options: FlyOp
     personality = options.personality or mission.autopilot.personality
     process: Any
     if options.mission_path is not None:
+        plan = sitl_bridge.PortPlan(offset=options.port_offset)
+        moved = plan.for_count(len(mission.vehicles), personality)  # past 10 PX4 vehicles
+        gcs = () if moved == plan else ("--px4-gcs-port", str(moved.px4_gcs_remote + options.port_offset))
         process = EmulatorProcess(
             options.mission_path,
             personality,
             options.speedup,
             options.seed,
             options.port_offset,
-            options.emulator_args,
+            (*gcs, *options.emulator_args),
             folder / "emulator.log",
             lockstep=True,
         )

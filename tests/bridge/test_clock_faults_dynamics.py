@@ -197,3 +197,32 @@ def test_fault_config_from_plain_data_as_a_mission_section_would_give_it():
     assert fc.link_fault(1, 0, "up") == LinkFault(0.2, 0.05, ((10.0, 15.0),))
     assert fc.link_fault(1, 0, "down").is_clean and fc.link_fault(2, 0, "up").is_clean
     assert fc.failures[0].vehicle == 2 and fc.failures[0].kind == "power"
+
+
+def test_an_emulator_started_for_more_than_ten_px4_vehicles_moves_their_gcs_link():
+    """PX4's scheme puts instance 10's offboard link on the GCS port 14550 (above); a ground
+    station that starts the emulator itself moves the GCS link past the offboard block instead
+    of refusing a swarm of 11-39 (issue 12 flies grids of up to 25), in process or apart."""
+    from pathlib import Path
+
+    from sitl_bridge import bridge_for_mission
+    from sitl_bridge.cli import build_parser, config_from_args
+    from sitl_bridge.config import PortPlan
+    from swarmgcs.mission import load_mission
+
+    assert PortPlan().for_count(10, "px4") == PortPlan()  # as PX4 SITL, up to 10
+    assert PortPlan().for_count(40, "ardupilot") == PortPlan()
+    assert PortPlan(offset=7).for_count(25, "px4").px4_gcs_remote == 14540 + 25
+    path = Path(__file__).resolve().parents[2] / "missions" / "grid25.yaml"
+    mission = load_mission(path)
+    bridge = bridge_for_mission(mission, "px4", 1.0, port_offset=300)  # refused before: ValueError
+    ports = bridge.cfg.ports
+    assert ports.px4(24)[0] == (14580 + 24 + 300, 14540 + 24 + 300)  # the offboard links as PX4's
+    assert ports.px4(0)[1][1] == 14565 + 300 and all(ports.px4(i)[0][1] != 14865 for i in range(25))
+    args = build_parser().parse_args(["--count", "25", "--personality", "px4", "--port-offset", "300"])
+    with pytest.raises(ValueError, match="instance 10"):
+        config_from_args(args)
+    args = build_parser().parse_args(
+        ["--count", "25", "--personality", "px4", "--port-offset", "300", "--px4-gcs-port", "14865"]
+    )
+    assert config_from_args(args).ports == ports
