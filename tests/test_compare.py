@@ -13,8 +13,8 @@ from swarmgcs.core.apf import ApfParams, apf_forces
 from swarmgcs.core.apf_astar import apf_trapped
 from swarmgcs.core.avoidance import AvoidanceParams
 from swarmgcs.sim.avoidance_record import AvoidanceRecord
-from swarmgcs.sim.compare import ARTICLE, LABELS, METHODS, ROWS, local_minimum_rate, lyapunov_band
-from swarmgcs.sim.metrics import lyapunov_series
+from swarmgcs.sim.compare import ARTICLE, LABELS, METHODS, ROWS, local_minimum_rate, lyapunov_band, table_figures
+from swarmgcs.sim.metrics import LYAPUNOV_INITIAL_S, lyapunov_exponent, lyapunov_series
 
 from .mission_text import _replace, short, write_variant
 
@@ -79,6 +79,28 @@ def test_the_baselines_local_minimum_flag_is_its_repulsion_against_the_motion():
     ind = AvoidanceParams()
     for v, expect in (([1.0, 0.0, 0.0], True), ([-1.0, 0.0, 0.0], False), ([0.0, 1.0, 0.0], False)):
         assert apf_trapped(forces, np.array([v]), ind).tolist() == [expect]
+
+
+def test_the_initial_exponent_fits_only_the_first_20_s():
+    """λ's row (issue 13) is the decay of V over §3.3.1 Fig. 6's "initial stage (0–20 s)": a V
+    that decays at 0.5 /s for 20 s and then climbs back gives λ = −0.5 there, while a line through
+    the whole 60 s flight is nearly flat."""
+    t = np.arange(0.0, 60.0, 0.02)
+    v = np.where(t <= 20.0, np.exp(-0.5 * t), np.exp(-10.0 + 0.25 * (t - 20.0)))
+    assert lyapunov_exponent(t, v, LYAPUNOV_INITIAL_S) == pytest.approx(-0.5)
+    assert abs(lyapunov_exponent(t, v)) < 0.1
+    assert table_figures([_run(v=-0.5, flight=0.05), _run(v=-0.3, flight=-0.01), _run(v=-0.4, flight=0.0)])[
+        "lyapunov_exponent_median"
+    ] == pytest.approx(-0.4)
+
+
+def _run(v: float, flight: float) -> dict:
+    return {
+        "collisions": {"total": 0},
+        "reached_goal": True,
+        "lyapunov_exponent_initial": v,
+        "lyapunov_exponent": flight,
+    }
 
 
 def test_the_v_series_is_sampled_once_a_second_and_banded_over_the_runs_still_flying():

@@ -361,7 +361,8 @@ def _print_summary(name: str, seed: int, m: dict[str, Any], out: Path | None) ->
         f"  formation error: E_form {f(m['formation_error_mean_m'], ' m')},"
         f" followers p50 {f(m['formation_error_p50_m'], ' m')},"
         f" p90 {f(m['formation_error_p90_m'], ' m')}",
-        f"  stability: Lyapunov exponent {f(m['lyapunov_exponent'], ' 1/s')}, tau_c {f(m['convergence_time_s'], ' s')}",
+        f"  stability: Lyapunov exponent {f(m['lyapunov_exponent'], ' 1/s')} (first 20 s "
+        f"{f(m.get('lyapunov_exponent_initial'), ' 1/s')}), tau_c {f(m['convergence_time_s'], ' s')}",
         f"  control: {m['triggers']} triggers, {m['setpoints_sent']} setpoints,"
         f" {m['setpoint_rate_hz']:.2f} Hz per vehicle",
         f"  simulated in {m['wall_time_s']:.2f} s ({m['mission_time_s'] / max(m['wall_time_s'], 1e-9):.0f}x real time)",

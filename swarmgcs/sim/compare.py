@@ -47,8 +47,9 @@ ROWS: tuple[tuple[str, str, str], ...] = (
     ("min_obstacle_clearance_mean_m", "minimum obstacle clearance, mean over runs (m)", "{:.2f}"),
     ("e_form_median_m", "E_form (per-run mean error), median over runs (m)", "{:.2f}"),
     ("e_form_p90_m", "E_form, 90th percentile over runs (m)", "{:.2f}"),
-    ("lyapunov_exponent_median", "Lyapunov exponent λ, median over runs (1/s)", "{:.4f}"),
+    ("lyapunov_exponent_median", "Lyapunov exponent λ, first 20 s, median over runs (1/s)", "{:.4f}"),
     ("tau_c_s", "τ_c = −1/λ of that median (s)", "{:.2f}"),
+    ("lyapunov_exponent_flight_median", "λ fitted over the whole flight, median over runs (1/s)", "{:.4f}"),
     ("local_minimum_per_min_mean", "local-minimum events per minute, mean over runs", "{:.2f}"),
     ("follower_p50_median_m", "follower error p50, median over runs (m)", "{:.2f}"),
     ("follower_p90_median_m", "follower error p90, median over runs (m)", "{:.2f}"),
@@ -67,6 +68,7 @@ PER_RUN_KEYS = (
     "formation_error_p50_m",
     "formation_error_p90_m",
     "lyapunov_exponent",
+    "lyapunov_exponent_initial",
     "local_minimum_events",
     "setpoint_rate_hz",
 )
@@ -95,7 +97,7 @@ def table_figures(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     contacts = np.array([r["collisions"]["total"] for r in runs], dtype=float)
     e_form = _defined(runs, "formation_error_mean_m")
     clearance = _defined(runs, "min_obstacle_clearance_m")
-    lam = _median(_defined(runs, "lyapunov_exponent"))
+    lam = _median(_defined(runs, "lyapunov_exponent_initial"))
     rates = np.array([x for x in map(local_minimum_rate, runs) if x is not None], dtype=float)
     pct = (lambda k: 100.0 * k / n) if n else (lambda k: None)
     return {
@@ -108,6 +110,7 @@ def table_figures(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "e_form_p90_m": float(np.percentile(e_form, 90)) if e_form.size else None,
         "lyapunov_exponent_median": lam,
         "tau_c_s": -1.0 / lam if lam is not None and lam < 0 else None,
+        "lyapunov_exponent_flight_median": _median(_defined(runs, "lyapunov_exponent")),
         "local_minimum_per_min_mean": float(rates.mean()) if rates.size else None,
         "follower_p50_median_m": _median(_defined(runs, "formation_error_p50_m")),
         "follower_p90_median_m": _median(_defined(runs, "formation_error_p90_m")),

@@ -33,9 +33,19 @@ def lyapunov_function(tr: Trajectory) -> Array:
     return 0.5 * (np.einsum("tni,tni->t", e, e) + np.einsum("tni,tni->t", ev, ev))
 
 
-def lyapunov_exponent(t_s: Array, v: Array) -> float | None:
-    """Slope λ of a least-squares line through ``ln V(t)`` (§3.3.1); None if undefined."""
+#: The window of the convergence exponent, from the first tick (s). Source: §3.3.1, Fig. 6's text,
+#: "an initial stage (0–20 s) exhibiting exponential decay"; the article fits λ "by taking the
+#: logarithm of the Lyapunov function and performing linear fitting" over a window it does not
+#: give, and τ_c = 7.46 s is a decay's time constant (docs/decisions.md, "λ's window").
+LYAPUNOV_INITIAL_S = 20.0
+
+
+def lyapunov_exponent(t_s: Array, v: Array, window_s: float | None = None) -> float | None:
+    """Slope λ of a least-squares line through ``ln V(t)`` (§3.3.1), over the whole flight or its
+    first ``window_s`` seconds; None if undefined."""
     ok = v > 0
+    if window_s is not None and t_s.size:
+        ok &= t_s <= t_s[0] + window_s + 1e-9
     if ok.sum() < 2:
         return None
     slope = np.polyfit(t_s[ok], np.log(v[ok]), 1)[0]
@@ -113,6 +123,7 @@ def flight_metrics(
     v_lyap = lyapunov_function(tr)
     lam = lyapunov_exponent(tr.t, v_lyap)
     tau_c = -1.0 / lam if lam is not None and lam < 0 else None
+    lam_initial = lyapunov_exponent(tr.t, v_lyap, LYAPUNOV_INITIAL_S)
 
     sent = int(tr.sent.sum())
     total = obstacle_events + wall_events + uav_events
@@ -129,6 +140,8 @@ def flight_metrics(
         "formation_error_p90_m": _finite(p90),
         "lyapunov_exponent": lam,
         "convergence_time_s": tau_c,
+        # the decay from the start (issue 13: the comparison's λ row; see LYAPUNOV_INITIAL_S)
+        "lyapunov_exponent_initial": lam_initial,
         "triggers": int(tr.fired.sum()),
         "setpoints_sent": sent,
         "setpoint_rate_hz": sent / n / mission_time_s if mission_time_s > 0 else 0.0,
