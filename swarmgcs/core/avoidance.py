@@ -105,6 +105,20 @@ def _unit(x: Array) -> Array:
     return x / np.maximum(n, 1e-12)[..., None]
 
 
+def per_swarm(value: Array, gate: NDArray[np.bool_], otherwise: float) -> Array:
+    """``value`` ``(..., N, ·)`` where a swarm's ``gate`` ``(..., N, ·)`` has any True, else
+    ``otherwise``: a gate the single swarm ``(N, ·)`` takes on its whole mask (``if any: compute,
+    else otherwise``), taken per swarm of a batch ``(B, N, ·)`` (issue 13 part 4), so that each
+    swarm's bits are the ones it gets alone. Without a batch axis (or with every swarm open)
+    ``value`` is returned as it is."""
+    if gate.ndim <= 2:
+        return value
+    some = gate.any(axis=(-2, -1))
+    if bool(some.all()):
+        return value
+    return np.where(some.reshape(some.shape + (1,) * (value.ndim - some.ndim)), value, otherwise)
+
+
 def _geometry(p: Array, tgt_p: Array) -> tuple[Array, Array]:
     """``away = p_i − p_j`` ``(..., N, M, 3)`` and its norm ``d`` ``(..., N, M)``."""
     away = p[..., None, :] - tgt_p
@@ -123,7 +137,7 @@ def _repulsion_from(away: Array, d: Array, mask: Mask, params: AvoidanceParams) 
         g = 1.0 / np.maximum(d, 1e-6) - 1.0 / params.r_safe_m
         g *= g
     mag = close * g * (params.kappa_r_mps2 / np.maximum(d, 1e-9))
-    return np.einsum("...m,...mi->...i", mag, away), close
+    return per_swarm(np.einsum("...m,...mi->...i", mag, away), close, 0.0), close
 
 
 def repulsion(p: Array, tgt_p: Array, mask: Mask, params: AvoidanceParams) -> tuple[Array, Mask]:
@@ -170,6 +184,18 @@ def _rotational_from(
     # Σ_j c_j·(a_j × v) = (Σ_j c_j·a_j) × v, and ‖a × v‖² = ‖a‖²‖v‖² − (a·v)²: no per-target cross.
     if not np.count_nonzero(close):
         return np.zeros(v.shape)
+    return per_swarm(_rotational_close(away, d, v, close, params, speed2, speed), close, 0.0)
+
+
+def _rotational_close(
+    away: Array,
+    d: Array,
+    v: Array,
+    close: Mask,
+    params: AvoidanceParams,
+    speed2: Array | None = None,
+    speed: Array | None = None,
+) -> Array:
     if speed is None:
         speed = np.sqrt(np.einsum("...i,...i->...", v, v) if speed2 is None else speed2)
     av = np.einsum("...mi,...i->...m", away, v)
@@ -179,7 +205,7 @@ def _rotational_from(
     active = close & (speed[..., None] >= params.v_min_mps)
     mag = np.where(active, params.kappa_t_mps2 * np.exp(-d * (1.0 / params.r_rot_m)), 0.0)
     any_dead = np.count_nonzero(dead)
-    side = (mag * dead).sum(axis=-1)[..., None] * _left_of(v) if any_dead else 0.0
+    side = per_swarm((mag * dead).sum(axis=-1)[..., None] * _left_of(v), dead, 0.0) if any_dead else 0.0
     if params.rotation == "printed":
         coef = mag / np.maximum(cn, 1e-12)
         if any_dead:
@@ -401,7 +427,7 @@ def field_from_geometry(
     w = _wall_from(closest - p, d_tunnel, radius_m, params, wall_ratio)
     g = lookahead(p, look_point, params)
     if np.count_nonzero(r_nb) or np.count_nonzero(t_nb):
-        c = cooperative(r_nb, t_nb, adjacency)
+        c = per_swarm(cooperative(r_nb, t_nb, adjacency), (r_nb != 0.0) | (t_nb != 0.0), 0.0)
     else:  # nobody broadcast a field: C = 0 (the common case away from obstacles)
         c = np.zeros(r_nb.shape)
     lam, trapped = local_minimum(r, w, v, params, speed2)

@@ -84,7 +84,7 @@ def avoidance_command(
     t_nb: Array,
     adjacency: Array | float,
     progress: Array | float,
-    formation_diameter_m: float,
+    formation_diameter_m: Array | float,
     perception: PerceptionParams,
     avoidance: AvoidanceParams,
     blending: BlendingParams,
@@ -119,8 +119,13 @@ def avoidance_command(
     rel[..., :n, :] = p[..., None, :, :] - p[..., :, None, :]
     rel[..., n : n + k, :] = obstacle_centres[..., None, :, :] - p[..., :, None, :]
     # Nearest wall point minus p: (p − C)·(R/d_tunnel − 1); +y on the centreline (wall_points).
-    if np.count_nonzero(d_tunnel < 1e-9):
-        rel[..., -1, :] = wall_points(p, closest, radius_m) - p
+    on_axis = d_tunnel < 1e-9
+    if np.count_nonzero(on_axis):
+        wall = wall_points(p, closest, radius_m) - p
+        if on_axis.ndim > 1:  # a batch of swarms: each takes the formula it takes alone
+            off_axis = from_axis * (radius_m / np.where(on_axis, 1.0, d_tunnel) - 1.0)[..., None]
+            wall = np.where(on_axis.any(axis=-1)[..., None, None], wall, off_axis)
+        rel[..., -1, :] = wall
     else:
         rel[..., -1, :] = from_axis * (radius_m / d_tunnel - 1.0)[..., None]
     dv = np.empty(rel.shape)

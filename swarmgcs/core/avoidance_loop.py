@@ -154,12 +154,18 @@ def avoidance_step(
     v: Array,
     u_track: Array,
     closest: Closest,
-    progress: float,
-    sigma: float,
+    progress: Array | float,
+    sigma: Array | float,
     held: Array,
     p_d: Array | None = None,
+    obstacles_m: Array | None = None,
 ) -> tuple[AvoidanceState, AvoidanceTick]:
     """Blend avoidance into ``u_track`` ``(N, 3)`` m/s² for vehicles at ``p, v`` ``(N, 3)``.
+
+    A batch of swarms (issue 13 part 4) passes ``(B, N, ·)`` arrays, a state whose arrays are
+    ``(B, N, ·)`` (its ``to_frame`` one for all: they fly in lock step), ``progress`` and
+    ``sigma`` as ``(B, 1)`` columns and each swarm's obstacle centres ``obstacles_m`` ``(B, K, 3)``
+    (default: the plan's); each swarm's bits are the ones it gets alone.
 
     ``closest``: this tick's closest-point query of ``p``; ``progress``: ``t/T_total``;
     ``sigma``: the formation's elastic factor (its diameter is ``2·spacing·σ``);
@@ -181,7 +187,7 @@ def avoidance_step(
         p,
         v,
         u_track,
-        plan.obstacles_m,
+        plan.obstacles_m if obstacles_m is None else obstacles_m,
         axis,
         closest.radius,
         look,
@@ -217,7 +223,7 @@ def slot_wall_stretch(plan: AvoidancePlan, p_d: Array | None) -> Array | None:
     c = plan.tunnel.closest(p_d)
     axis = bore_axis_point(plan.tunnel, p_d, c)
     off = p_d - axis
-    d_wall = c.radius - np.sqrt(np.einsum("ni,ni->n", off, off))
+    d_wall = c.radius - np.sqrt(np.einsum("...i,...i->...", off, off))
     stretch = plan.slot_wall_m / np.maximum(d_wall, 1e-3)
     if not np.count_nonzero(stretch > 1.0):
         return None
@@ -244,5 +250,5 @@ def _urgent(u: Array, rho_avoid: Array, held: Array, plan: AvoidancePlan) -> NDA
     urgent = rho_avoid >= plan.urgent_rho
     if np.count_nonzero(urgent):  # count_nonzero: a cheaper any() on (N,) masks
         moved = u - held
-        urgent &= np.einsum("ni,ni->n", moved, moved) > plan.urgent_tolerance_mps2**2
+        urgent &= np.einsum("...i,...i->...", moved, moved) > plan.urgent_tolerance_mps2**2
     return urgent

@@ -27,10 +27,11 @@ from typing import Any, NamedTuple, TypeVar, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmgcs.core.aetipc import ControllerState, aetipc_step
+from swarmgcs.core.aetipc import ControllerState, StepOutput, aetipc_step
+from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, AvoidanceTick, avoidance_step
 from swarmgcs.core.dynamics import PlantState
 from swarmgcs.core.observer import ObserverState
-from swarmgcs.core.swarm import shape_command, swarm_avoidance, swarm_finish, swarm_safety
+from swarmgcs.core.swarm import Avoided, LawInput, shape_command, swarm_avoidance, swarm_finish, swarm_safety
 from swarmgcs.core.transmission import TransmissionState, transmission_step
 from swarmgcs.mission.schema import Mission
 from swarmgcs.sim.simulator import Flight, Policy, SimResult, start_flight
@@ -105,12 +106,16 @@ def simulate_batch(
     # AETIPC's law, observer, lead and transmission step every seed at once, their memory
     # kept (B, N, ·) here; the baseline's step (issue 13) is flown seed by seed.
     memory = None
+    obstacles = None  # (B, K, 3): every seed's obstacles, when avoidance steps batched
     if first.baseline is None:
-        memory = Memory(*(stack_tree([getattr(f.state, name) for f in flights]) for name in Memory._fields))
+        names = Memory._fields if uniform(flights) else Memory._fields[:-1]
+        memory = Memory(*(stack_tree([getattr(f.state, name) for f in flights]) for name in names))
+        if memory.avoidance is not None:
+            obstacles = np.stack([cast(AvoidancePlan, f.plan.avoidance).obstacles_m for f in flights])
     for k in range(first.max_ticks):
         t = k * dt_s
         if memory is not None:
-            memory, held = _aetipc_tick(flights, active, memory, body, t)
+            memory, held = _aetipc_tick(flights, active, memory, body, t, obstacles)
         else:
             held = np.stack([flights[i].control(body.p[j], body.v[j], t) for j, i in enumerate(active)])
         done = np.array([flights[i].reached for i in active])
@@ -118,6 +123,7 @@ def simulate_batch(
             keep = ~done
             active, body, held = active[keep], take_plants(body, keep), held[keep]
             memory = take_tree(memory, keep) if memory is not None else None
+            obstacles = obstacles[keep] if obstacles is not None else None
             if progress is not None:
                 progress(len(flights) - len(active), len(flights))
             if not len(active):
@@ -135,19 +141,41 @@ class Memory(NamedTuple):
     controller: ControllerState
     observer: ObserverState | None
     transmission: TransmissionState
+    avoidance: AvoidanceState | None = None  #: when the batch is :func:`uniform`, else each seed's own
 
 
-def _closest(flights: Sequence[Flight], active: NDArray[np.int64], p: Array) -> list[Closest | None]:
+def _closest(
+    flights: Sequence[Flight], active: NDArray[np.int64], p: Array
+) -> tuple[Closest | None, list[Closest | None]]:
     """Every seed's closest points at once when the seeds share one tunnel (they draw only the
-    obstacles), from last tick's warm starts; else None for each (each seed asks its own)."""
+    obstacles), from last tick's warm starts: ``(the batch's (B, N), each seed's)``; else None
+    for each (each seed asks its own)."""
     tunnel = flights[active[0]].world.tunnel
     if isinstance(tunnel, Tunnel) and all(flights[i].world.tunnel == tunnel for i in active):
         guesses = [flights[i].state.t_guess for i in active]
         known = [g for g in guesses if g is not None]
         if not known or len(known) == len(guesses):  # the first tick's or warm starts: all alike
             both = tunnel.closest(p, np.stack(known) if known else None)
-            return [take_tree(both, j) for j in range(len(active))]
-    return [None] * len(active)
+            return both, [take_tree(both, j) for j in range(len(active))]
+    return None, [None] * len(active)
+
+
+def uniform(flights: Sequence[Flight]) -> bool:
+    """Whether the seeds' avoidance can step as one ``(B, N, ·)`` batch: one tunnel, the same
+    number of vehicles and of obstacles, avoidance on for all (the article's tunnel mission:
+    every seed draws 15 obstacles in the one tunnel). Else each seed's avoidance steps alone."""
+    first = flights[0]
+    plan = first.plan.avoidance
+    if plan is None or not isinstance(first.world.tunnel, Tunnel):
+        return False
+    shape = plan.obstacles_m.shape
+    return all(
+        f.world.tunnel == first.world.tunnel
+        and f.plan.avoidance is not None
+        and f.plan.avoidance.obstacles_m.shape == shape
+        and f.tr.p.shape[1:] == first.tr.p.shape[1:]
+        for f in flights
+    )
 
 
 def _urgent(rows: Sequence[NDArray[np.bool_] | None]) -> NDArray[np.bool_] | None:
@@ -155,17 +183,23 @@ def _urgent(rows: Sequence[NDArray[np.bool_] | None]) -> NDArray[np.bool_] | Non
 
 
 def _aetipc_tick(
-    flights: Sequence[Flight], active: NDArray[np.int64], memory: Memory, body: PlantState, t: float
+    flights: Sequence[Flight],
+    active: NDArray[np.int64],
+    memory: Memory,
+    body: PlantState,
+    t: float,
+    obstacles: Array | None = None,
 ) -> tuple[Memory, Array]:
     """One AETIPC tick of the active seeds (:func:`~swarmgcs.core.swarm.swarm_after_law`'s
     pieces in its order): each seed's targets and law input, the composite law of all of them
-    as one ``(B, N, ·)`` step, each seed's avoidance, the observer and lead of all, each seed's
-    safety filter, the transmission of all, each seed's goal test and record. Returns the new
-    memory and what every vehicle holds ``(B, N, 3)``."""
+    as one ``(B, N, ·)`` step, the avoidance of all (``obstacles`` ``(B, K, 3)`` given: the batch
+    is :func:`uniform`; else each seed's), the observer and lead of all, each seed's safety
+    filter, the transmission of all, each seed's goal test and record. Returns the new memory
+    and what every vehicle holds ``(B, N, 3)``."""
     p, v = body.p, body.v
     seeds = [flights[i] for i in active]
     plan = seeds[0].plan
-    closest = _closest(flights, active, p)
+    both, closest = _closest(flights, active, p)
     laws = [f.law_input(p[j], v[j], t, closest[j]) for j, f in enumerate(seeds)]
     e = np.stack([law.e for law in laws])
     ev = np.stack([law.ev for law in laws])
@@ -180,10 +214,28 @@ def _aetipc_tick(
         f_consensus = np.stack([np.broadcast_to(f, e.shape[1:]) for f in forces])
     ctrl, out = aetipc_step(memory.controller, e, ev, v, d_obs, t, xi, plan.params, f_consensus=f_consensus)
     outs = [take_tree(out, j) for j in range(len(seeds))]
-    avoided = [swarm_avoidance(f.state, f.plan, p[j], v[j], laws[j], outs[j]) for j, f in enumerate(seeds)]
-    command = np.stack([a.command for a in avoided])
-    rho = [a.rho_form for a in avoided]
-    rho_form = None if rho[0] is None else np.stack(rho)
+    avoid_memory = memory.avoidance
+    if avoid_memory is not None and obstacles is not None and both is not None:
+        avoid_memory, avoided = _avoid_all(seeds, avoid_memory, p, v, laws, out, both, memory.transmission, obstacles)
+        command = out.command_mps2 if avoided is None else avoided.command_mps2
+        rho_form = None if avoided is None else 1.0 - avoided.rho_avoid
+        urgent_avoid = None if avoided is None else avoided.urgent
+        ticks = [None if avoided is None else take_tree(avoided, j) for j in range(len(seeds))]
+        per_seed = [
+            Avoided(
+                None,
+                tick,
+                out.command_mps2[j] if tick is None else tick.command_mps2,
+                None if tick is None else tick.urgent,
+            )
+            for j, tick in enumerate(ticks)
+        ]
+    else:
+        per_seed = [swarm_avoidance(f.state, f.plan, p[j], v[j], laws[j], outs[j]) for j, f in enumerate(seeds)]
+        command = np.stack([a.command for a in per_seed])
+        rho = [a.rho_form for a in per_seed]
+        rho_form = None if rho[0] is None else np.stack(rho)
+        urgent_avoid = None
     obs, tx, command = shape_command(
         plan, memory.observer, memory.transmission, v, command, out.fired, t, None, rho_form
     )
@@ -199,8 +251,9 @@ def _aetipc_tick(
             laws[j].targets.closest,
             a.urgent,
         )
-        for j, (f, a) in enumerate(zip(seeds, avoided, strict=True))
+        for j, (f, a) in enumerate(zip(seeds, per_seed, strict=True))
     ]
+    del urgent_avoid
     command = np.stack([s[2] for s in safe])
     tx, sent = transmission_step(
         tx, command, out.fired, t, plan.mission.transmission, None, _urgent([s[3] for s in safe])
@@ -218,10 +271,36 @@ def _aetipc_tick(
             take_tree(tx, j),
             sent[j],
             take_tree(obs, j),
-            avoided[j],
+            per_seed[j],
             safe[j][0],
             safe[j][1],
             command[j],
         )
         held.append(f.record(p[j], v[j], t, tick))
-    return Memory(ctrl, obs, tx), np.stack(held)
+    return Memory(ctrl, obs, tx, avoid_memory), np.stack(held)
+
+
+def _avoid_all(
+    seeds: Sequence[Flight],
+    state: AvoidanceState,
+    p: Array,
+    v: Array,
+    laws: Sequence[LawInput],
+    out: StepOutput,
+    closest: Closest,
+    tx: TransmissionState,
+    obstacles: Array,
+) -> tuple[AvoidanceState, AvoidanceTick | None]:
+    """:func:`~swarmgcs.core.swarm.swarm_avoidance` of every seed of a :func:`uniform` batch as
+    one ``(B, N, ·)`` step: each seed's progress ``t/T_total``, elastic factor and slots, its
+    obstacles ``(B, K, 3)``; the state ``(B, N, ·)``."""
+    plan = seeds[0].plan
+    avoidance = plan.avoidance
+    if avoidance is None:
+        return state, None
+    progress = np.array([law.elapsed_s / f.plan.t_total_s for f, law in zip(seeds, laws, strict=True)])[:, None]
+    sigma = np.array([float(law.targets.sigma) for law in laws])[:, None]
+    p_d = np.stack([law.targets.p_d for law in laws])
+    return avoidance_step(
+        state, avoidance, p, v, out.command_mps2, closest, progress, sigma, tx.held_mps2, p_d, obstacles
+    )
