@@ -437,3 +437,118 @@ def _solve(u0: Array, cons: Constraints, offset: Array, need: NDArray[np.bool_],
                 q.sweeps,
             )
     return u
+
+
+def _reach_rows(w: Array, a: Array, brake: Array | float, gamma: float, curvature: Array | float) -> Array:
+    """:func:`reach_m` of every swarm of a batch, ``(B,)`` m: the same operations in the same
+    order, on arrays (IEEE arithmetic and a correctly rounded square root, as ``math``'s)."""
+    big_b = gamma * w + a + curvature
+    x = (big_b + np.sqrt(big_b * big_b + 4.0 * gamma * brake * w)) / (2.0 * gamma)
+    return x * x / (2.0 * brake)
+
+
+class BatchCheck(NamedTuple):
+    """:func:`safety_check_batch`'s answer for a batch of swarms ``(B, N, ·)``."""
+
+    state: SafetyState  #: the acceleration estimates ``(B, N, 3)``
+    need: NDArray[np.bool_]  #: (B, N) the command misses a constraint: the filter must act
+    unsafe_held: NDArray[np.bool_]  #: (B, N) what the vehicle holds is no longer safe
+
+
+def safety_check_batch(
+    plan: SafetyPlan,
+    state: SafetyState,
+    p: Array,
+    v: Array,
+    command_mps2: Array,
+    held_mps2: Array,
+    offset_mps2: Array | None,
+    closest: Closest,
+    centres_m: Array,
+    radii_m: Array,
+) -> BatchCheck:
+    """The safety filter's test of B swarms at once (issue 13 part 4): for each swarm, what
+    :func:`safety_filter` decides before it projects anything, to the bit.
+
+    ``p, v, command_mps2, held_mps2, offset_mps2`` ``(B, N, 3)``; ``closest``: ``(B, N)``; each
+    swarm's obstacles ``centres_m`` ``(B, M, 3)``, ``radii_m`` ``(B, M)``; ``plan``: one swarm's
+    plan (its tunnel and parameters, alike across the batch). Each swarm's reach checks
+    (:func:`constraints` with ``a_bound``) are its own, as ``(B,)`` flags: a class of hazards a
+    swarm leaves out alone is masked out of its rows (its bounds ``−inf``), so the worst miss of
+    every vehicle is the one it has alone (``max`` is exact in any order). Where ``need`` has a
+    vehicle, the caller runs that swarm's :func:`safety_filter` for the projection."""
+    q = plan.params
+    offset = np.zeros(p.shape) if offset_mps2 is None else offset_mps2
+    flown, flown_held = command_mps2 + offset, held_mps2 + offset
+    decay = math.exp(-q.dt_s / q.lag_s) if q.lag_s > 0.0 else 0.0
+    a_now = flown_held + (state.a_est_mps2 - flown_held) * decay
+    a_bound = np.sqrt(np.maximum(_dot(flown, flown), _dot(flown_held, flown_held)))
+    lag = q.lag_s
+    p_hat = p + v * lag
+    v_hat = v + a_now * lag
+    # The reach checks of constraints(), per swarm.
+    speed = np.sqrt(_dot(v, v).max(axis=-1))
+    w = speed + np.sqrt(_dot(a_now, a_now).max(axis=-1)) * lag
+    a_top = a_bound.max(axis=-1)
+    gamma, brake = q.gamma_per_s, q.brake_mps2
+    keep = q.r_uav_m + q.margin_m + speed * lag
+    c = closest
+    before = ~c.in_section & (c.d_tunnel < c.radius + q.mouth_m + 20.0)
+    slack = np.where(c.in_section, c.d_wall, np.where(before, 0.0, np.inf)).min(axis=-1)
+    grade = plan.grade
+    w_wall = w * (1.0 + grade)
+    near_wall = slack - keep - grade * speed * lag <= _reach_rows(w_wall, a_top, brake, gamma, w * w)
+    m = radii_m.shape[-1]
+    n_veh = p.shape[-2]
+    near_obstacles = np.zeros(speed.shape, bool)
+    if m:
+        diff = p[..., :, None, :] - centres_m[..., None, :, :]
+        gap = (np.sqrt(_dot(diff, diff)) - radii_m[..., None, :]).min(axis=(-2, -1))
+        near_obstacles = gap - keep <= _reach_rows(w, a_top, brake, gamma, 0.0)
+    near_pairs = np.zeros(speed.shape, bool)
+    if n_veh > 1:
+        diff = p[..., :, None, :] - p[..., None, :, :]
+        sq = _dot(diff, diff)
+        sq[..., np.arange(n_veh), np.arange(n_veh)] = np.inf
+        sep = np.sqrt(sq.min(axis=(-2, -1)))
+        near_pairs = sep - 2.0 * keep + q.margin_m <= _reach_rows(2.0 * w, 2.0 * a_top, 2.0 * brake, gamma, 0.0)
+
+    u_cmd = (command_mps2 + offset)[..., None, :]
+    u_held = (held_mps2 + offset)[..., None, :]
+    worst_cmd = np.full(p.shape[:-1], -np.inf)
+    worst_held = np.full(p.shape[:-1], -np.inf)
+
+    def count(normal: Array, bound: Array, rows: NDArray[np.bool_]) -> None:
+        """Add a class's worst miss ``(B, N)`` for the swarms ``rows`` that keep it."""
+        keep_rows = rows[:, None]
+        for u, worst in ((u_cmd, worst_cmd), (u_held, worst_held)):
+            miss = (bound - _dot(normal, u)).max(axis=-1)
+            np.maximum(worst, np.where(keep_rows, miss, -np.inf), out=worst)
+
+    if plan.tunnel is not None and bool(near_wall.any()):
+        n_w, b_w = _wall(plan, p_hat, v_hat, c)
+        count(n_w[..., None, :], b_w[..., None], near_wall)
+    if m and bool(near_obstacles.any()):
+        diff = p_hat[..., :, None, :] - centres_m[..., None, :, :]  # (B, N, M, 3)
+        dist = np.sqrt(np.maximum(_dot(diff, diff), _TINY))
+        n_o = diff / dist[..., None]
+        d = dist - radii_m[..., None, :] - q.r_uav_m - q.margin_m
+        rate = _dot(n_o, v_hat[..., :, None, :])
+        tangential = np.maximum(_dot(v_hat, v_hat)[..., None] - rate * rate, 0.0) / dist
+        count(n_o, _bound(d, rate, tangential, q.brake_mps2, q.gamma_per_s, q.a_max_mps2), near_obstacles)
+    if n_veh > 1 and bool(near_pairs.any()):
+        diff = p_hat[..., :, None, :] - p_hat[..., None, :, :]
+        dv = v_hat[..., :, None, :] - v_hat[..., None, :, :]
+        sq = _dot(diff, diff)
+        dist = np.sqrt(np.maximum(sq, _TINY))
+        n_p = diff / dist[..., None]
+        d = dist - 2.0 * q.r_uav_m - q.margin_m
+        rate = _dot(n_p, dv)
+        tangential = np.maximum(_dot(dv, dv) - rate * rate, 0.0) / dist
+        b = 0.5 * _bound(d, rate, tangential, 2.0 * q.brake_mps2, q.gamma_per_s, 2.0 * q.a_max_mps2)
+        eye = np.eye(n_veh, dtype=bool)
+        b = np.where(eye, -np.inf, b)
+        count(np.where(eye[..., None], 0.0, n_p), b, near_pairs)
+    unsafe_held = worst_held > q.hold_tolerance_mps2
+    need = worst_cmd > 0.0
+    return BatchCheck(SafetyState(a_now), need, unsafe_held)

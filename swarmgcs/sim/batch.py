@@ -31,6 +31,7 @@ from swarmgcs.core.aetipc import ControllerState, StepOutput, aetipc_step
 from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, AvoidanceTick, avoidance_step
 from swarmgcs.core.dynamics import PlantState
 from swarmgcs.core.observer import ObserverState
+from swarmgcs.core.safety import SafetyOut, SafetyPlan, SafetyState, safety_check_batch, safety_filter, safety_init
 from swarmgcs.core.swarm import Avoided, LawInput, shape_command, swarm_avoidance, swarm_finish, swarm_safety
 from swarmgcs.core.transmission import TransmissionState, transmission_step
 from swarmgcs.mission.schema import Mission
@@ -108,7 +109,7 @@ def simulate_batch(
     memory = None
     obstacles = None  # (B, K, 3): every seed's obstacles, when avoidance steps batched
     if first.baseline is None:
-        names = Memory._fields if uniform(flights) else Memory._fields[:-1]
+        names = Memory._fields if uniform(flights) else Memory._fields[:-2]
         memory = Memory(*(stack_tree([getattr(f.state, name) for f in flights]) for name in names))
         if memory.avoidance is not None:
             obstacles = np.stack([cast(AvoidancePlan, f.plan.avoidance).obstacles_m for f in flights])
@@ -142,6 +143,7 @@ class Memory(NamedTuple):
     observer: ObserverState | None
     transmission: TransmissionState
     avoidance: AvoidanceState | None = None  #: when the batch is :func:`uniform`, else each seed's own
+    safety: SafetyState | None = None  #: as ``avoidance``
 
 
 def _closest(
@@ -162,8 +164,9 @@ def _closest(
 
 def uniform(flights: Sequence[Flight]) -> bool:
     """Whether the seeds' avoidance can step as one ``(B, N, ·)`` batch: one tunnel, the same
-    number of vehicles and of obstacles, avoidance on for all (the article's tunnel mission:
-    every seed draws 15 obstacles in the one tunnel). Else each seed's avoidance steps alone."""
+    number of vehicles and of obstacles, avoidance on for all and the safety filter on for all
+    or none (the article's tunnel mission: every seed draws 15 obstacles in the one tunnel).
+    Else each seed's avoidance and filter step alone."""
     first = flights[0]
     plan = first.plan.avoidance
     if plan is None or not isinstance(first.world.tunnel, Tunnel):
@@ -174,6 +177,7 @@ def uniform(flights: Sequence[Flight]) -> bool:
         and f.plan.avoidance is not None
         and f.plan.avoidance.obstacles_m.shape == shape
         and f.tr.p.shape[1:] == first.tr.p.shape[1:]
+        and (f.plan.safety is None) == (first.plan.safety is None)
         for f in flights
     )
 
@@ -239,25 +243,29 @@ def _aetipc_tick(
     obs, tx, command = shape_command(
         plan, memory.observer, memory.transmission, v, command, out.fired, t, None, rho_form
     )
-    safe = [
-        swarm_safety(
-            f.state,
-            f.plan,
-            p[j],
-            v[j],
-            command[j],
-            take_tree(tx, j),
-            take_tree(obs, j),
-            laws[j].targets.closest,
-            a.urgent,
+    safety_memory = memory.safety
+    if avoid_memory is not None and obstacles is not None and both is not None and plan.safety is not None:
+        safety_memory, safe, command, urgent = _safety_all(
+            seeds, safety_memory, p, v, command, tx, obs, both, urgent_avoid, obstacles
         )
-        for j, (f, a) in enumerate(zip(seeds, per_seed, strict=True))
-    ]
-    del urgent_avoid
-    command = np.stack([s[2] for s in safe])
-    tx, sent = transmission_step(
-        tx, command, out.fired, t, plan.mission.transmission, None, _urgent([s[3] for s in safe])
-    )
+    else:
+        safe = [
+            swarm_safety(
+                f.state,
+                f.plan,
+                p[j],
+                v[j],
+                command[j],
+                take_tree(tx, j),
+                take_tree(obs, j),
+                laws[j].targets.closest,
+                a.urgent,
+            )
+            for j, (f, a) in enumerate(zip(seeds, per_seed, strict=True))
+        ]
+        command = np.stack([s[2] for s in safe])
+        urgent = _urgent([s[3] for s in safe])
+    tx, sent = transmission_step(tx, command, out.fired, t, plan.mission.transmission, None, urgent)
     held = []
     for j, f in enumerate(seeds):
         f.state, tick = swarm_finish(
@@ -277,7 +285,53 @@ def _aetipc_tick(
             command[j],
         )
         held.append(f.record(p[j], v[j], t, tick))
-    return Memory(ctrl, obs, tx, avoid_memory), np.stack(held)
+    return Memory(ctrl, obs, tx, avoid_memory, safety_memory), np.stack(held)
+
+
+def _safety_all(
+    seeds: Sequence[Flight],
+    state: SafetyState | None,
+    p: Array,
+    v: Array,
+    command: Array,
+    tx: TransmissionState,
+    obs: ObserverState | None,
+    closest: Closest,
+    urgent: NDArray[np.bool_] | None,
+    obstacles: Array,
+) -> tuple[SafetyState, list[tuple[None, SafetyOut]], Array, NDArray[np.bool_]]:
+    """:func:`~swarmgcs.core.swarm.swarm_safety` of every seed of a :func:`uniform` batch: the
+    test of all at once (:func:`~swarmgcs.core.safety.safety_check_batch`), the projection only
+    for the seeds with a vehicle whose command misses a constraint, each by its own
+    :func:`~swarmgcs.core.safety.safety_filter` (rare: seed 42 never needs one). Returns the
+    batch's filter state, each seed's ``(None, output)``, the commands ``(B, N, 3)`` and who is
+    urgent ``(B, N)``."""
+    plan = cast(SafetyPlan, seeds[0].plan.safety)
+    held = tx.held_mps2
+    state = safety_init(p, held) if state is None else state
+    d_hat = obs.d_hat if obs is not None else None
+    radii = np.stack([cast(SafetyPlan, f.plan.safety).obstacle_radii_m for f in seeds])
+    check = safety_check_batch(plan, state, p, v, command, held, d_hat, closest, obstacles, radii)
+    need, unsafe = check.need, check.unsafe_held
+    outs = [SafetyOut(command[j], need[j], unsafe[j]) for j in range(len(seeds))]
+    rows = np.flatnonzero(need.any(axis=-1))
+    if len(rows):
+        command = command.copy()
+        for j in rows:
+            f = seeds[j]
+            _, outs[j] = safety_filter(
+                cast(SafetyPlan, f.plan.safety),
+                SafetyState(state.a_est_mps2[j]),
+                p[j],
+                v[j],
+                command[j],
+                held[j],
+                None if d_hat is None else d_hat[j],
+                take_tree(closest, int(j)),
+            )
+            command[j] = outs[j].command_mps2
+    urgent = unsafe if urgent is None else urgent | unsafe
+    return check.state, [(None, o) for o in outs], command, urgent
 
 
 def _avoid_all(
