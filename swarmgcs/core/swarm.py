@@ -9,9 +9,9 @@ goes in and comes out, nothing is read from a clock.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +40,7 @@ from swarmgcs.core.formation import (
     heading_from_tangent,
     leader_reference_step,
     leader_slowdown,
+    recovery_weight,
     rotate_z,
     slot_offsets,
     stretch_factor,
@@ -326,6 +327,86 @@ def formation_targets(
     p_d[li] = ref_point
     v_d[li] = ref.speed_mps * ref_tangent
     return Targets(closest, p_d, v_d, offsets, float(sigma))
+
+
+def formation_targets_batch(
+    plans: Sequence[SwarmPlan],
+    states: Sequence[SwarmState],
+    p: Array,
+    v: Array,
+    closest: Closest,
+    offsets_prev: Array | None,
+    goal_m: Array,
+) -> Targets:
+    """:func:`formation_targets` of B swarms of one mission at once (issue 13 part 4), each to
+    the bit: ``p, v`` ``(B, N, 3)``, ``closest`` ``(B, N)``, last tick's offsets ``(B, N, 3)``
+    (None on the first tick), each swarm's goal slots ``goal_m`` ``(B, N, 3)``; returns the
+    targets as ``(B, N, ·)`` arrays, ``sigma`` ``(B,)``.
+
+    What :func:`formation_targets` computes as floats for the swarm (the leader's speed and
+    heading, ``σ``, the fit, the stretch, the reference point) is computed here the same way,
+    swarm by swarm; what it computes on ``(N, ·)`` arrays is computed once on ``(B, N, ·)``
+    with each swarm's floats as a ``(B, 1)`` column (the same operations elementwise; a scale
+    of 1, an axial shift of None and a heading's ``cos``/``sin`` taken as they are alone).
+    Slots that follow the path (:func:`~swarmgcs.core.formation.along_path`) are moved swarm by
+    swarm, for the swarms that have any."""
+    plan = plans[0]
+    m = plan.mission
+    fc, lim = m.formation, m.limits
+    li = plan.leader
+    b = len(plans)
+    tunnel = plan.world.tunnel
+    t_l = closest.t[:, li].tolist()
+    r_l = closest.radius[:, li]
+    cos_h, sin_h, sig, sig_std, stretch = (np.empty((b, 1)) for _ in range(5))
+    axial: Array | None = None
+    ref_points, ref_tangents = np.empty((b, 3)), np.empty((b, 3))
+    ref_speed = np.empty((b, 1))
+    sigmas = np.empty(b)
+    for j in range(b):
+        pl, st = plans[j], states[j]
+        v_l = v[j, li]
+        speed_l = math.sqrt(float(v_l @ v_l))
+        heading = tunnel.heading(float(t_l[j]))
+        sigma = elastic_factor(r_l[j], speed_l, fc, lim.v_max_mps)
+        sigma, sigma_std, ax = fit_at(pl.fit, float(t_l[j]), sigma, li)
+        cos_h[j, 0], sin_h[j, 0] = math.cos(heading), math.sin(heading)
+        sig[j, 0], sig_std[j, 0], stretch[j, 0] = sigma, sigma_std, stretch_factor(speed_l, fc)
+        sigmas[j] = sigma
+        if ax is not None:
+            if axial is None:
+                axial = np.full((b, len(pl.slots)), np.nan)
+            axial[j] = ax
+        ref = st.reference
+        point, tangent = pl.path.at(ref.s_m)
+        ref_points[j], ref_tangents[j] = point, tangent
+        ref_speed[j, 0] = ref.speed_mps
+    # follower_offsets(..., local=True) with each swarm's floats as columns
+    base = plan.slots * fc.spacing_m
+    lam = recovery_weight(p, goal_m, fc.recovery_distance_m)  # (B, N)
+    dynamic = (1.0 - lam) * sig
+    standard = lam * sig_std  # a σ_standard of 1 leaves lam to the bit
+    local = base * (dynamic + standard)[..., None]
+    local[..., 0] = base[..., 0] * (dynamic * stretch + standard)
+    if axial is not None:
+        shifted = ~np.isnan(axial[:, :1])
+        local[..., 0] = np.where(shifted, local[..., 0] + np.where(shifted, axial, 0.0), local[..., 0])
+    # rotate_z with each swarm's heading (math.cos and math.sin, as alone)
+    offsets = np.empty(local.shape)
+    x, y = local[..., 0], local[..., 1]
+    offsets[..., 0] = cos_h * x - sin_h * y
+    offsets[..., 1] = sin_h * x + cos_h * y
+    offsets[..., 2] = local[..., 2]
+    moving = (np.abs(local[..., 0]) > 1e-9).any(axis=-1)
+    for j in np.flatnonzero(moving):
+        offsets[j] = along_path(offsets[j], local[j], plans[j].path, states[j].reference.s_m)
+    prev = offsets if offsets_prev is None else offsets_prev
+    p_l, v_l_all = p[:, li : li + 1], v[:, li : li + 1]
+    p_d = p_l + offsets
+    v_d = v_l_all + (offsets - prev) / plan.params.dt_s
+    p_d[:, li] = ref_points
+    v_d[:, li] = ref_speed * ref_tangents
+    return Targets(closest, p_d, v_d, offsets, cast(float, sigmas))
 
 
 def formation_progress(

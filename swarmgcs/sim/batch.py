@@ -27,14 +27,23 @@ from typing import Any, NamedTuple, TypeVar, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmgcs.core.aetipc import ControllerState, StepOutput, aetipc_step
-from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, AvoidanceTick, avoidance_step
+import swarmgcs.core.swarm as swarm_module
+from swarmgcs.core.aetipc import ControllerState, aetipc_step
+from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, avoidance_step
 from swarmgcs.core.dynamics import PlantState
 from swarmgcs.core.observer import ObserverState
-from swarmgcs.core.safety import SafetyOut, SafetyPlan, SafetyState, safety_check_batch, safety_filter, safety_init
-from swarmgcs.core.swarm import Avoided, LawInput, shape_command, swarm_avoidance, swarm_finish, swarm_safety
+from swarmgcs.core.safety import SafetyPlan, SafetyState, safety_check_batch, safety_filter, safety_init
+from swarmgcs.core.swarm import (
+    formation_targets_batch,
+    shape_command,
+    swarm_avoidance,
+    swarm_finish,
+    swarm_safety,
+)
 from swarmgcs.core.transmission import TransmissionState, transmission_step
+from swarmgcs.core.trigger import progress_factor
 from swarmgcs.mission.schema import Mission
+from swarmgcs.sim.avoidance_record import AvoidanceRecord
 from swarmgcs.sim.simulator import Flight, Policy, SimResult, start_flight
 from swarmgcs.world.tunnel import Closest, Tunnel
 
@@ -106,17 +115,18 @@ def simulate_batch(
     dt_s = first.mission.dt_s
     # AETIPC's law, observer, lead and transmission step every seed at once, their memory
     # kept (B, N, ·) here; the baseline's step (issue 13) is flown seed by seed.
+    if first.baseline is None and uniform(flights):
+        _fly_uniform(flights, body, progress)
+        return [f.result() for f in flights]
+    # AETIPC's law, observer, lead and transmission step every seed at once, their memory
+    # kept (B, N, ·) here; the baseline's step (issue 13) is flown seed by seed.
     memory = None
-    obstacles = None  # (B, K, 3): every seed's obstacles, when avoidance steps batched
     if first.baseline is None:
-        names = Memory._fields if uniform(flights) else Memory._fields[:-2]
-        memory = Memory(*(stack_tree([getattr(f.state, name) for f in flights]) for name in names))
-        if memory.avoidance is not None:
-            obstacles = np.stack([cast(AvoidancePlan, f.plan.avoidance).obstacles_m for f in flights])
+        memory = Memory(*(stack_tree([getattr(f.state, name) for f in flights]) for name in Memory._fields))
     for k in range(first.max_ticks):
         t = k * dt_s
         if memory is not None:
-            memory, held = _aetipc_tick(flights, active, memory, body, t, obstacles)
+            memory, held = _aetipc_tick(flights, active, memory, body, t)
         else:
             held = np.stack([flights[i].control(body.p[j], body.v[j], t) for j, i in enumerate(active)])
         done = np.array([flights[i].reached for i in active])
@@ -124,7 +134,6 @@ def simulate_batch(
             keep = ~done
             active, body, held = active[keep], take_plants(body, keep), held[keep]
             memory = take_tree(memory, keep) if memory is not None else None
-            obstacles = obstacles[keep] if obstacles is not None else None
             if progress is not None:
                 progress(len(flights) - len(active), len(flights))
             if not len(active):
@@ -142,8 +151,6 @@ class Memory(NamedTuple):
     controller: ControllerState
     observer: ObserverState | None
     transmission: TransmissionState
-    avoidance: AvoidanceState | None = None  #: when the batch is :func:`uniform`, else each seed's own
-    safety: SafetyState | None = None  #: as ``avoidance``
 
 
 def _closest(
@@ -169,8 +176,9 @@ def uniform(flights: Sequence[Flight]) -> bool:
     Else each seed's avoidance and filter step alone."""
     first = flights[0]
     plan = first.plan.avoidance
-    if plan is None or not isinstance(first.world.tunnel, Tunnel):
-        return False
+    m = first.mission
+    if plan is None or not isinstance(first.world.tunnel, Tunnel) or m.gains.k_c > 0.0:
+        return False  # no consensus radio batched (issue 13 part 3): each seed's own
     shape = plan.obstacles_m.shape
     return all(
         f.world.tunnel == first.world.tunnel
@@ -178,6 +186,9 @@ def uniform(flights: Sequence[Flight]) -> bool:
         and f.plan.avoidance.obstacles_m.shape == shape
         and f.tr.p.shape[1:] == first.tr.p.shape[1:]
         and (f.plan.safety is None) == (first.plan.safety is None)
+        and f.plan.leader == first.plan.leader
+        and np.array_equal(f.plan.slots, first.plan.slots)
+        and f.mission == m
         for f in flights
     )
 
@@ -187,23 +198,17 @@ def _urgent(rows: Sequence[NDArray[np.bool_] | None]) -> NDArray[np.bool_] | Non
 
 
 def _aetipc_tick(
-    flights: Sequence[Flight],
-    active: NDArray[np.int64],
-    memory: Memory,
-    body: PlantState,
-    t: float,
-    obstacles: Array | None = None,
+    flights: Sequence[Flight], active: NDArray[np.int64], memory: Memory, body: PlantState, t: float
 ) -> tuple[Memory, Array]:
     """One AETIPC tick of the active seeds (:func:`~swarmgcs.core.swarm.swarm_after_law`'s
     pieces in its order): each seed's targets and law input, the composite law of all of them
-    as one ``(B, N, ·)`` step, the avoidance of all (``obstacles`` ``(B, K, 3)`` given: the batch
-    is :func:`uniform`; else each seed's), the observer and lead of all, each seed's safety
-    filter, the transmission of all, each seed's goal test and record. Returns the new memory
-    and what every vehicle holds ``(B, N, 3)``."""
+    as one ``(B, N, ·)`` step, each seed's avoidance, the observer and lead of all, each seed's
+    safety filter, the transmission of all, each seed's goal test and record. Returns the new
+    memory and what every vehicle holds ``(B, N, 3)``."""
     p, v = body.p, body.v
     seeds = [flights[i] for i in active]
     plan = seeds[0].plan
-    both, closest = _closest(flights, active, p)
+    _, closest = _closest(flights, active, p)
     laws = [f.law_input(p[j], v[j], t, closest[j]) for j, f in enumerate(seeds)]
     e = np.stack([law.e for law in laws])
     ev = np.stack([law.ev for law in laws])
@@ -218,54 +223,31 @@ def _aetipc_tick(
         f_consensus = np.stack([np.broadcast_to(f, e.shape[1:]) for f in forces])
     ctrl, out = aetipc_step(memory.controller, e, ev, v, d_obs, t, xi, plan.params, f_consensus=f_consensus)
     outs = [take_tree(out, j) for j in range(len(seeds))]
-    avoid_memory = memory.avoidance
-    if avoid_memory is not None and obstacles is not None and both is not None:
-        avoid_memory, avoided = _avoid_all(seeds, avoid_memory, p, v, laws, out, both, memory.transmission, obstacles)
-        command = out.command_mps2 if avoided is None else avoided.command_mps2
-        rho_form = None if avoided is None else 1.0 - avoided.rho_avoid
-        urgent_avoid = None if avoided is None else avoided.urgent
-        ticks = [None if avoided is None else take_tree(avoided, j) for j in range(len(seeds))]
-        per_seed = [
-            Avoided(
-                None,
-                tick,
-                out.command_mps2[j] if tick is None else tick.command_mps2,
-                None if tick is None else tick.urgent,
-            )
-            for j, tick in enumerate(ticks)
-        ]
-    else:
-        per_seed = [swarm_avoidance(f.state, f.plan, p[j], v[j], laws[j], outs[j]) for j, f in enumerate(seeds)]
-        command = np.stack([a.command for a in per_seed])
-        rho = [a.rho_form for a in per_seed]
-        rho_form = None if rho[0] is None else np.stack(rho)
-        urgent_avoid = None
+    avoided = [swarm_avoidance(f.state, f.plan, p[j], v[j], laws[j], outs[j]) for j, f in enumerate(seeds)]
+    command = np.stack([a.command for a in avoided])
+    rho = [a.rho_form for a in avoided]
+    rho_form = None if rho[0] is None else np.stack(rho)
     obs, tx, command = shape_command(
         plan, memory.observer, memory.transmission, v, command, out.fired, t, None, rho_form
     )
-    safety_memory = memory.safety
-    if avoid_memory is not None and obstacles is not None and both is not None and plan.safety is not None:
-        safety_memory, safe, command, urgent = _safety_all(
-            seeds, safety_memory, p, v, command, tx, obs, both, urgent_avoid, obstacles
+    safe = [
+        swarm_safety(
+            f.state,
+            f.plan,
+            p[j],
+            v[j],
+            command[j],
+            take_tree(tx, j),
+            take_tree(obs, j),
+            laws[j].targets.closest,
+            a.urgent,
         )
-    else:
-        safe = [
-            swarm_safety(
-                f.state,
-                f.plan,
-                p[j],
-                v[j],
-                command[j],
-                take_tree(tx, j),
-                take_tree(obs, j),
-                laws[j].targets.closest,
-                a.urgent,
-            )
-            for j, (f, a) in enumerate(zip(seeds, per_seed, strict=True))
-        ]
-        command = np.stack([s[2] for s in safe])
-        urgent = _urgent([s[3] for s in safe])
-    tx, sent = transmission_step(tx, command, out.fired, t, plan.mission.transmission, None, urgent)
+        for j, (f, a) in enumerate(zip(seeds, avoided, strict=True))
+    ]
+    command = np.stack([s[2] for s in safe])
+    tx, sent = transmission_step(
+        tx, command, out.fired, t, plan.mission.transmission, None, _urgent([s[3] for s in safe])
+    )
     held = []
     for j, f in enumerate(seeds):
         f.state, tick = swarm_finish(
@@ -279,13 +261,13 @@ def _aetipc_tick(
             take_tree(tx, j),
             sent[j],
             take_tree(obs, j),
-            per_seed[j],
+            avoided[j],
             safe[j][0],
             safe[j][1],
             command[j],
         )
         held.append(f.record(p[j], v[j], t, tick))
-    return Memory(ctrl, obs, tx, avoid_memory, safety_memory), np.stack(held)
+    return Memory(ctrl, obs, tx), np.stack(held)
 
 
 def _safety_all(
@@ -297,29 +279,27 @@ def _safety_all(
     tx: TransmissionState,
     obs: ObserverState | None,
     closest: Closest,
-    urgent: NDArray[np.bool_] | None,
+    radii: Array,
     obstacles: Array,
-) -> tuple[SafetyState, list[tuple[None, SafetyOut]], Array, NDArray[np.bool_]]:
+) -> tuple[SafetyState, NDArray[np.bool_], NDArray[np.bool_], Array]:
     """:func:`~swarmgcs.core.swarm.swarm_safety` of every seed of a :func:`uniform` batch: the
     test of all at once (:func:`~swarmgcs.core.safety.safety_check_batch`), the projection only
     for the seeds with a vehicle whose command misses a constraint, each by its own
     :func:`~swarmgcs.core.safety.safety_filter` (rare: seed 42 never needs one). Returns the
-    batch's filter state, each seed's ``(None, output)``, the commands ``(B, N, 3)`` and who is
-    urgent ``(B, N)``."""
+    batch's filter state, where it acted and where a hold is unsafe ``(B, N)``, and the
+    commands ``(B, N, 3)``."""
     plan = cast(SafetyPlan, seeds[0].plan.safety)
     held = tx.held_mps2
     state = safety_init(p, held) if state is None else state
     d_hat = obs.d_hat if obs is not None else None
-    radii = np.stack([cast(SafetyPlan, f.plan.safety).obstacle_radii_m for f in seeds])
     check = safety_check_batch(plan, state, p, v, command, held, d_hat, closest, obstacles, radii)
-    need, unsafe = check.need, check.unsafe_held
-    outs = [SafetyOut(command[j], need[j], unsafe[j]) for j in range(len(seeds))]
+    need = check.need
     rows = np.flatnonzero(need.any(axis=-1))
     if len(rows):
         command = command.copy()
         for j in rows:
             f = seeds[j]
-            _, outs[j] = safety_filter(
+            _, out = safety_filter(
                 cast(SafetyPlan, f.plan.safety),
                 SafetyState(state.a_est_mps2[j]),
                 p[j],
@@ -329,32 +309,195 @@ def _safety_all(
                 None if d_hat is None else d_hat[j],
                 take_tree(closest, int(j)),
             )
-            command[j] = outs[j].command_mps2
-    urgent = unsafe if urgent is None else urgent | unsafe
-    return check.state, [(None, o) for o in outs], command, urgent
+            command[j] = out.command_mps2
+    return check.state, need, check.unsafe_held, command
 
 
-def _avoid_all(
-    seeds: Sequence[Flight],
-    state: AvoidanceState,
-    p: Array,
-    v: Array,
-    laws: Sequence[LawInput],
-    out: StepOutput,
-    closest: Closest,
-    tx: TransmissionState,
-    obstacles: Array,
-) -> tuple[AvoidanceState, AvoidanceTick | None]:
-    """:func:`~swarmgcs.core.swarm.swarm_avoidance` of every seed of a :func:`uniform` batch as
-    one ``(B, N, ·)`` step: each seed's progress ``t/T_total``, elastic factor and slots, its
-    obstacles ``(B, K, 3)``; the state ``(B, N, ·)``."""
-    plan = seeds[0].plan
-    avoidance = plan.avoidance
-    if avoidance is None:
-        return state, None
-    progress = np.array([law.elapsed_s / f.plan.t_total_s for f, law in zip(seeds, laws, strict=True)])[:, None]
-    sigma = np.array([float(law.targets.sigma) for law in laws])[:, None]
-    p_d = np.stack([law.targets.p_d for law in laws])
-    return avoidance_step(
-        state, avoidance, p, v, out.command_mps2, closest, progress, sigma, tx.held_mps2, p_d, obstacles
+class Batch(NamedTuple):
+    """A :func:`uniform` batch's whole control-core memory, ``(B, N, ·)`` (the fields of
+    :class:`~swarmgcs.core.swarm.SwarmState` that are arrays), and its seeds' worlds as arrays.
+    Each seed's :class:`~swarmgcs.core.swarm.SwarmState` keeps its per-swarm floats (the
+    reference, the form-up and goal clocks)."""
+
+    controller: ControllerState
+    observer: ObserverState | None
+    transmission: TransmissionState
+    avoidance: AvoidanceState
+    safety: SafetyState | None
+    t_guess: Array | None  #: (B, N) last tick's closest-point parameters
+    offsets_prev: Array | None  #: (B, N, 3) last tick's slot offsets
+    obstacles: Array  #: (B, K, 3) every seed's obstacle centres, m
+    radii: Array  #: (B, K) their radii, m
+    goal: Array  #: (B, N, 3) every seed's goal slots, m
+
+
+class Records(NamedTuple):
+    """The batch's trajectories ``(B, T, N, ·)``: each seed's :class:`Trajectory` arrays are
+    views of its rows, so a tick is recorded for every seed by one assignment per array."""
+
+    t: Array
+    p: Array
+    v: Array
+    p_d: Array
+    v_d: Array
+    held: Array
+    threshold: Array
+    fired: NDArray[np.bool_]
+    sent: NDArray[np.bool_]
+    t_star: Array
+    rho: Array | None  #: (B, T, N) ρ_avoid (the seeds' AvoidanceRecord)
+
+
+def _records(flights: Sequence[Flight]) -> Records:
+    """Batch arrays for the flights' records, each flight's record made views of its rows."""
+    names = ("t", "p", "v", "p_d", "v_d", "held", "threshold", "fired", "sent", "t_star")
+    arrays = [np.stack([getattr(f.tr, name) for f in flights]) for name in names]
+    for j, f in enumerate(flights):
+        for name, array in zip(names, arrays, strict=True):
+            setattr(f.tr, name, array[j])
+    rho = None
+    if all(f.avoid is not None for f in flights):
+        rho = np.stack([cast(AvoidanceRecord, f.avoid).rho for f in flights])
+        for j, f in enumerate(flights):
+            cast(AvoidanceRecord, f.avoid).rho = rho[j]
+    return Records(*arrays, rho)
+
+
+def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable[[int, int], None] | None) -> None:
+    """Fly a :func:`uniform` batch to the end: every piece of the tick over ``(B, N, ·)``."""
+    first = flights[0]
+    dt_s = first.mission.dt_s
+    active = np.arange(len(flights))
+    names = ("controller", "observer", "transmission", "avoidance", "safety", "t_guess", "offsets_prev")
+    state = [stack_tree([getattr(f.state, name) for f in flights]) for name in names]
+    safety = [f.plan.safety for f in flights]
+    radii = np.stack([s.obstacle_radii_m for s in safety]) if safety[0] is not None else np.zeros((len(flights), 0))
+    batch = Batch(
+        *state,
+        np.stack([cast(AvoidancePlan, f.plan.avoidance).obstacles_m for f in flights]),
+        radii,
+        np.stack([f.plan.goal_m for f in flights]),
     )
+    records = _records(flights)
+    for k in range(first.max_ticks):
+        t = k * dt_s
+        batch, held = _uniform_tick(flights, active, batch, records, body, t, k)
+        done = np.array([flights[i].reached for i in active])
+        if done.any():
+            keep = ~done
+            active, body, held = active[keep], take_plants(body, keep), held[keep]
+            batch = take_tree(batch, keep)
+            if progress is not None:
+                progress(len(flights) - len(active), len(flights))
+            if not len(active):
+                break
+        body = first.fly(body, held)
+    if progress is not None and len(active):
+        progress(len(flights), len(flights))
+
+
+def _uniform_tick(
+    flights: Sequence[Flight],
+    active: NDArray[np.int64],
+    batch: Batch,
+    records: Records,
+    body: PlantState,
+    t: float,
+    k: int,
+) -> tuple[Batch, Array]:
+    """One control tick of a :func:`uniform` batch, :func:`~swarmgcs.core.swarm.swarm_step`'s
+    pieces in its order, each over ``(B, N, ·)``: the closest points, the formation targets
+    (:func:`~swarmgcs.core.swarm.formation_targets_batch`), the composite law, avoidance, the
+    observer and lead, the safety filter's test (its projection per seed where a command misses),
+    the transmission, the goal and form-up tests (per seed: floats) and the record. Returns the
+    new memory and what every vehicle holds ``(B, N, 3)``."""
+    p, v = body.p, body.v
+    seeds = [flights[i] for i in active]
+    plans = [f.plan for f in seeds]
+    states = [f.state for f in seeds]
+    plan = plans[0]
+    m = plan.mission
+    closest = cast(Tunnel, seeds[0].world.tunnel).closest(p, batch.t_guess)
+    targets = formation_targets_batch(plans, states, p, v, closest, batch.offsets_prev, batch.goal)
+    e = targets.p_d - p
+    ev = targets.v_d - v
+    t0 = [t if st.t0_s is None else st.t0_s for st in states]
+    elapsed = [t - t0_j for t0_j in t0]
+    t_total = [pl.t_total_s for pl in plans]
+    xi = np.array([progress_factor(el, tt, m.trigger) for el, tt in zip(elapsed, t_total, strict=True)])[:, None]
+    obstacles, radii = batch.obstacles, batch.radii
+
+    def d_obs() -> Array:  # law_input's, per seed's obstacles
+        if not obstacles.shape[-2]:
+            return np.full(p.shape[:-1], np.inf)
+        diff = p[:, :, None, :] - obstacles[:, None, :, :]
+        return (np.sqrt(np.einsum("...i,...i->...", diff, diff)) - radii[:, None, :]).min(axis=-1)
+
+    ctrl, out = aetipc_step(batch.controller, e, ev, v, d_obs, t, xi, plan.params)
+    avoidance = cast(AvoidancePlan, plan.avoidance)
+    progress = np.array([el / tt for el, tt in zip(elapsed, t_total, strict=True)])[:, None]
+    sigma = cast(Array, targets.sigma)[:, None]
+    avoid, atick = avoidance_step(
+        batch.avoidance,
+        avoidance,
+        p,
+        v,
+        out.command_mps2,
+        closest,
+        progress,
+        sigma,
+        batch.transmission.held_mps2,
+        targets.p_d,
+        obstacles,
+    )
+    obs, tx, command = shape_command(
+        plan, batch.observer, batch.transmission, v, atick.command_mps2, out.fired, t, None, 1.0 - atick.rho_avoid
+    )
+    safety_state = batch.safety
+    urgent = atick.urgent
+    acted = unsafe = None
+    if plan.safety is not None:
+        safety_state, acted, unsafe, command = _safety_all(
+            seeds, safety_state, p, v, command, tx, obs, closest, radii, obstacles
+        )
+        urgent = urgent | unsafe
+    tx, sent = transmission_step(tx, command, out.fired, t, m.transmission, None, urgent)
+    # The goal and form-up tests and the reference's advance, per seed (floats); the record.
+    rows = active
+    for name, value in (
+        ("p", p),
+        ("v", v),
+        ("p_d", targets.p_d),
+        ("v_d", targets.v_d),
+        ("held", tx.held_mps2),
+        ("threshold", out.threshold_m),
+        ("fired", out.fired),
+        ("sent", sent),
+        ("t_star", closest.t),
+    ):
+        getattr(records, name)[rows, k] = value
+    records.t[rows, k] = t
+    if records.rho is not None:
+        records.rho[rows, k] = atick.rho_avoid
+    frame = atick.perceived
+    error = out.error_m
+    li = plan.leader
+    marked = np.zeros(len(seeds), bool)
+    if acted is not None and unsafe is not None:
+        marked = (acted | unsafe).any(axis=-1)
+    for j, f in enumerate(seeds):
+        st = states[j]
+        go, formup, goal_since, reached, ref = swarm_module.formation_progress(
+            plans[j], st, error[j], p[j, li], t, elapsed[j]
+        )
+        f.state = st._replace(reference=ref, go=go, formup_time_s=formup, goal_since_s=goal_since, t0_s=t0[j])
+        f.tr.length = k + 1
+        f.reached = bool(reached)
+        if f.avoid is not None:
+            if frame is not None:
+                f.avoid.record_frame(p[j], frame.d_obs_m[j], frame.field.trapped[j])
+            f.avoid.length = k + 1  # its rho row: records.rho
+        if marked[j] and acted is not None and unsafe is not None:
+            f.safety.record(acted[j], unsafe[j])
+    new = Batch(ctrl, obs, tx, avoid, safety_state, closest.t, targets.offsets, obstacles, radii, batch.goal)
+    return new, tx.held_mps2
