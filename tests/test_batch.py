@@ -65,7 +65,15 @@ def test_a_seed_that_finishes_early_leaves_the_others_to_the_bit(cut_short, monk
         early = t_s >= 0.6 and float(plan.world.obstacles.centres_m[0, 0]) < cut_x
         return go, formup, since, reached or early, ref
 
+    real_batch = swarm.formation_progress_batch
+
+    def forced_batch(plans, progress, error_m, p_leader, t_s, elapsed_s):  # the batch's goal test, forced alike
+        out, reached = real_batch(plans, progress, error_m, p_leader, t_s, elapsed_s)
+        early = np.array([t_s >= 0.6 and float(pl.world.obstacles.centres_m[0, 0]) < cut_x for pl in plans])
+        return out, reached | early
+
     monkeypatch.setattr(swarm, "formation_progress", forced)
+    monkeypatch.setattr(swarm, "formation_progress_batch", forced_batch)
     batch = simulate_batch(m, seeds)
     times = [b.metrics["mission_time_s"] for b in batch]
     assert min(times) < max(times)  # some left the batch early, some flew on

@@ -329,69 +329,157 @@ def formation_targets(
     return Targets(closest, p_d, v_d, offsets, float(sigma))
 
 
+class Progress(NamedTuple):
+    """The per-swarm floats of B swarms' :class:`SwarmState` as ``(B,)`` arrays (issue 13 part
+    4; NaN for None): the leader's reference, the form-up and goal clocks."""
+
+    s_m: Array  #: the reference's arc length, m
+    speed_mps: Array  #: its speed, m/s
+    go: NDArray[np.bool_]  #: form-up done
+    formup_time_s: Array  #: when form-up ended (NaN: not yet)
+    goal_since_s: Array  #: since when the goal is held (NaN: it is not)
+    t0_s: Array  #: the first step's time (NaN: before it)
+
+    @classmethod
+    def of(cls, states: Sequence[SwarmState]) -> Progress:
+        def nan(x: float | None) -> float:
+            return math.nan if x is None else x
+
+        return cls(
+            np.array([st.reference.s_m for st in states], float),
+            np.array([st.reference.speed_mps for st in states], float),
+            np.array([st.go for st in states], bool),
+            np.array([nan(st.formup_time_s) for st in states], float),
+            np.array([nan(st.goal_since_s) for st in states], float),
+            np.array([nan(st.t0_s) for st in states], float),
+        )
+
+    def into(self, state: SwarmState, j: int) -> SwarmState:
+        """Swarm ``j``'s floats written back into its ``state``."""
+
+        def opt(x: float) -> float | None:
+            return None if math.isnan(x) else float(x)
+
+        ref = ReferenceState(float(self.s_m[j]), float(self.speed_mps[j]))
+        return state._replace(
+            reference=ref,
+            go=bool(self.go[j]),
+            formup_time_s=opt(self.formup_time_s[j]),
+            goal_since_s=opt(self.goal_since_s[j]),
+            t0_s=opt(self.t0_s[j]),
+        )
+
+
+def same_formation(plans: Sequence[SwarmPlan]) -> bool:
+    """Whether :func:`formation_targets_batch` can fly these swarms as one: one leader, the same
+    slots, reference path, goal point and fit (the seeds of one mission draw only obstacles)."""
+    a = plans[0]
+
+    def same_fit(x: FitPlan | None, y: FitPlan | None) -> bool:
+        if x is None or y is None:
+            return x is y
+        return all(np.array_equal(getattr(x, n), getattr(y, n)) for n in ("t_tab", "sigma_fit", "spread_m", "ranks"))
+
+    return all(
+        b.leader == a.leader
+        and np.array_equal(b.slots, a.slots)
+        and np.array_equal(b.followers, a.followers)
+        and np.array_equal(b.path.s_m, a.path.s_m)
+        and np.array_equal(b.path.points_m, a.path.points_m)
+        and np.array_equal(b.path.tangents, a.path.tangents)
+        and np.array_equal(b.end_m, a.end_m)
+        and b.t_total_s == a.t_total_s
+        and same_fit(b.fit, a.fit)
+        for b in plans
+    )
+
+
+def _path_at(path: ReferencePath, s_m: Array) -> tuple[Array, Array]:
+    """:meth:`ReferencePath.at` of B arc lengths ``(B,)``: points and tangents ``(B, 3)``, each
+    row what ``at`` gives alone (the same lookup and the same operations, elementwise)."""
+    knots = path.s_m
+    s = np.minimum(np.maximum(s_m, 0.0), knots[-1])
+    k = np.minimum(np.maximum(np.searchsorted(knots, s, side="right") - 1, 0), len(knots) - 2)
+    w = (s - knots[k]) / (knots[k + 1] - knots[k])
+    u = (1.0 - w)[:, None]
+    w = w[:, None]
+    pts, tan = path.points_m, path.tangents
+    return pts[k] * u + pts[k + 1] * w, tan[k] * u + tan[k + 1] * w
+
+
+def _fit_rows(fit: FitPlan | None, t_leader: Array, sigma: Array, leader: int) -> tuple[Array, Array, Array | None]:
+    """:func:`~swarmgcs.core.fit.fit_at` of B swarms: ``(σ (B,), σ_standard (B,), axial (B, N)
+    or None)``, NaN rows of ``axial`` where a swarm has none."""
+    if fit is None:
+        return sigma, np.ones(sigma.shape), None
+    t = np.minimum(np.maximum(t_leader, 0.0), 1.0)
+    sigma_fit = np.interp(t, fit.t_tab, fit.sigma_fit)
+    spread = np.interp(t, fit.t_tab, fit.spread_m)
+    axial = None
+    if bool((spread > 0.0).any()):
+        axial = np.where((spread > 0.0)[:, None], -(fit.ranks - fit.ranks[leader]) * spread[:, None], np.nan)
+    as_is = np.isinf(sigma_fit) | ((sigma_fit >= sigma) & (sigma_fit >= 1.0))
+    return (
+        np.where(as_is, sigma, np.minimum(sigma, sigma_fit)),
+        np.where(as_is, 1.0, np.minimum(1.0, sigma_fit)),
+        axial,
+    )
+
+
 def formation_targets_batch(
     plans: Sequence[SwarmPlan],
-    states: Sequence[SwarmState],
+    progress: Progress,
     p: Array,
     v: Array,
     closest: Closest,
     offsets_prev: Array | None,
     goal_m: Array,
 ) -> Targets:
-    """:func:`formation_targets` of B swarms of one mission at once (issue 13 part 4), each to
-    the bit: ``p, v`` ``(B, N, 3)``, ``closest`` ``(B, N)``, last tick's offsets ``(B, N, 3)``
-    (None on the first tick), each swarm's goal slots ``goal_m`` ``(B, N, 3)``; returns the
-    targets as ``(B, N, ·)`` arrays, ``sigma`` ``(B,)``.
+    """:func:`formation_targets` of B swarms of one formation (:func:`same_formation`) at once
+    (issue 13 part 4), each to the bit: ``p, v`` ``(B, N, 3)``, ``closest`` ``(B, N)``, last
+    tick's offsets ``(B, N, 3)`` (None on the first tick), each swarm's goal slots ``goal_m``
+    ``(B, N, 3)``; returns the targets as ``(B, N, ·)`` arrays, ``sigma`` ``(B,)``.
 
-    What :func:`formation_targets` computes as floats for the swarm (the leader's speed and
-    heading, ``σ``, the fit, the stretch, the reference point) is computed here the same way,
-    swarm by swarm; what it computes on ``(N, ·)`` arrays is computed once on ``(B, N, ·)``
-    with each swarm's floats as a ``(B, 1)`` column (the same operations elementwise; a scale
-    of 1, an axial shift of None and a heading's ``cos``/``sin`` taken as they are alone).
-    Slots that follow the path (:func:`~swarmgcs.core.formation.along_path`) are moved swarm by
-    swarm, for the swarms that have any."""
+    What :func:`formation_targets` computes as floats for its swarm is computed here on
+    ``(B,)`` arrays by the same operations in the same order (IEEE arithmetic, ``min``/``max``,
+    ``np.interp`` and a correctly rounded square root give the same bits on arrays as on
+    floats), but for the two whose numpy forms differ from the float ones in the last bit on
+    this machine: the leader's ``v·v`` (BLAS's ``ddot``) and the heading's ``atan2``, with its
+    ``cos``/``sin``, are taken swarm by swarm as alone. What it computes on ``(N, ·)`` arrays is
+    computed once on ``(B, N, ·)`` with each swarm's floats as a ``(B, 1)`` column (a scale of
+    exactly 1 and an absent axial shift leave a slot as it is). Slots that follow the path
+    (:func:`~swarmgcs.core.formation.along_path`) are moved swarm by swarm, where any do."""
     plan = plans[0]
     m = plan.mission
     fc, lim = m.formation, m.limits
     li = plan.leader
     b = len(plans)
     tunnel = plan.world.tunnel
-    t_l = closest.t[:, li].tolist()
-    r_l = closest.radius[:, li]
-    cos_h, sin_h, sig, sig_std, stretch = (np.empty((b, 1)) for _ in range(5))
-    axial: Array | None = None
-    ref_points, ref_tangents = np.empty((b, 3)), np.empty((b, 3))
-    ref_speed = np.empty((b, 1))
-    sigmas = np.empty(b)
-    for j in range(b):
-        pl, st = plans[j], states[j]
+    t_l = closest.t[:, li]
+    speed = np.empty(b)
+    cos_h, sin_h = np.empty((b, 1)), np.empty((b, 1))
+    for j, t_j in enumerate(t_l.tolist()):
         v_l = v[j, li]
-        speed_l = math.sqrt(float(v_l @ v_l))
-        heading = tunnel.heading(float(t_l[j]))
-        sigma = elastic_factor(r_l[j], speed_l, fc, lim.v_max_mps)
-        sigma, sigma_std, ax = fit_at(pl.fit, float(t_l[j]), sigma, li)
+        speed[j] = math.sqrt(float(v_l @ v_l))
+        heading = tunnel.heading(t_j)
         cos_h[j, 0], sin_h[j, 0] = math.cos(heading), math.sin(heading)
-        sig[j, 0], sig_std[j, 0], stretch[j, 0] = sigma, sigma_std, stretch_factor(speed_l, fc)
-        sigmas[j] = sigma
-        if ax is not None:
-            if axial is None:
-                axial = np.full((b, len(pl.slots)), np.nan)
-            axial[j] = ax
-        ref = st.reference
-        point, tangent = pl.path.at(ref.s_m)
-        ref_points[j], ref_tangents[j] = point, tangent
-        ref_speed[j, 0] = ref.speed_mps
-    # follower_offsets(..., local=True) with each swarm's floats as columns
+    # elastic_factor, fit_at and stretch_factor of each swarm's floats
+    gamma = 1.0 + fc.beta_v * (speed / lim.v_max_mps - 0.5)
+    sigma = fc.sigma_base * np.minimum(closest.radius[:, li] / fc.ref_radius_m, 1.0) * gamma
+    sigma, sigma_std, axial = _fit_rows(plan.fit, t_l, sigma, li)
+    stretch = 1.0 + np.minimum(fc.stretch_spm * np.maximum(speed - fc.stretch_speed_mps, 0.0), fc.stretch_max)
+    sig, std, stretch_col = sigma[:, None], sigma_std[:, None], stretch[:, None]
+    # follower_offsets(..., local=True)
     base = plan.slots * fc.spacing_m
     lam = recovery_weight(p, goal_m, fc.recovery_distance_m)  # (B, N)
     dynamic = (1.0 - lam) * sig
-    standard = lam * sig_std  # a σ_standard of 1 leaves lam to the bit
+    standard = lam * std  # a σ_standard of 1 leaves lam to the bit
     local = base * (dynamic + standard)[..., None]
-    local[..., 0] = base[..., 0] * (dynamic * stretch + standard)
+    local[..., 0] = base[..., 0] * (dynamic * stretch_col + standard)
     if axial is not None:
-        shifted = ~np.isnan(axial[:, :1])
+        shifted = ~np.isnan(axial)
         local[..., 0] = np.where(shifted, local[..., 0] + np.where(shifted, axial, 0.0), local[..., 0])
-    # rotate_z with each swarm's heading (math.cos and math.sin, as alone)
+    # rotate_z by each swarm's heading
     offsets = np.empty(local.shape)
     x, y = local[..., 0], local[..., 1]
     offsets[..., 0] = cos_h * x - sin_h * y
@@ -399,14 +487,55 @@ def formation_targets_batch(
     offsets[..., 2] = local[..., 2]
     moving = (np.abs(local[..., 0]) > 1e-9).any(axis=-1)
     for j in np.flatnonzero(moving):
-        offsets[j] = along_path(offsets[j], local[j], plans[j].path, states[j].reference.s_m)
+        offsets[j] = along_path(offsets[j], local[j], plans[j].path, float(progress.s_m[j]))
     prev = offsets if offsets_prev is None else offsets_prev
-    p_l, v_l_all = p[:, li : li + 1], v[:, li : li + 1]
-    p_d = p_l + offsets
-    v_d = v_l_all + (offsets - prev) / plan.params.dt_s
-    p_d[:, li] = ref_points
-    v_d[:, li] = ref_speed * ref_tangents
-    return Targets(closest, p_d, v_d, offsets, cast(float, sigmas))
+    p_d = p[:, li : li + 1] + offsets
+    v_d = v[:, li : li + 1] + (offsets - prev) / plan.params.dt_s
+    ref_point, ref_tangent = _path_at(plan.path, progress.s_m)
+    p_d[:, li] = ref_point
+    v_d[:, li] = progress.speed_mps[:, None] * ref_tangent
+    return Targets(closest, p_d, v_d, offsets, cast(float, sigma))
+
+
+def formation_progress_batch(
+    plans: Sequence[SwarmPlan], progress: Progress, error_m: Array, p_leader: Array, t_s: float, elapsed_s: Array
+) -> tuple[Progress, NDArray[np.bool_]]:
+    """:func:`formation_progress` of B swarms of one formation (:func:`same_formation`) at
+    once, each to the bit: ``error_m`` ``(B, N)``, ``p_leader`` ``(B, 3)``, ``elapsed_s``
+    ``(B,)``; returns the new floats and who reached the goal ``(B,)``. Its float arithmetic on
+    ``(B,)`` arrays, the same operations in the same order (``leader_slowdown``'s and
+    ``leader_reference_step``'s)."""
+    plan = plans[0]
+    m = plan.mission
+    fc, ld = m.formation, m.leader
+    follower_err = error_m[:, plan.followers]
+    tol = m.control.goal_tolerance_m
+    length = plan.path.length_m
+    at_goal = (progress.s_m >= length) & (follower_err < tol).all(axis=-1)
+    for j in np.flatnonzero(at_goal):  # the leader's distance to P_e, as alone (BLAS's norm)
+        at_goal[j] = float(np.linalg.norm(p_leader[j] - plan.end_m)) < tol
+    goal_since = np.where(at_goal, np.where(np.isnan(progress.goal_since_s), t_s, progress.goal_since_s), np.nan)
+    reached = at_goal & (t_s - goal_since >= m.control.goal_hold_s)
+    go = progress.go
+    start = ~go & ((follower_err < fc.formup_tolerance_m).all(axis=-1) | (elapsed_s >= fc.formup_timeout_s))
+    formup = np.where(start, elapsed_s, progress.formup_time_s)
+    go = go | start
+    if len(plan.followers):
+        worst = follower_err.max(axis=-1)
+        eta = np.minimum(np.maximum(fc.spacing_m * fc.slowdown_alpha / np.maximum(worst, 1e-9), fc.slowdown_min), 1.0)
+    else:
+        eta = np.ones(go.shape)
+    # leader_reference_step
+    accel, dt_s = ld.accel_mps2, plan.params.dt_s
+    target = np.where(go, eta * ld.cruise_speed_mps, 0.0)
+    remaining = np.maximum(length - progress.s_m, 0.0)
+    half_step = 0.5 * accel * dt_s
+    target = np.minimum(target, np.sqrt(2.0 * accel * remaining + half_step**2) - half_step)
+    dv = np.minimum(np.maximum(target - progress.speed_mps, -accel * dt_s), accel * dt_s)
+    speed = np.maximum(progress.speed_mps + dv, 0.0)
+    s = np.minimum(progress.s_m + speed * dt_s, length)
+    speed = np.where(s >= length, np.maximum(progress.speed_mps - accel * dt_s, 0.0), speed)
+    return Progress(s, speed, go, formup, goal_since, progress.t0_s), reached
 
 
 def formation_progress(

@@ -60,6 +60,11 @@ class AvoidanceRecord:
             self.rho[self.length] = tick.rho_avoid
             self.length += 1
 
+    @property
+    def trapped_before(self) -> NDArray[np.bool_]:
+        """(N,) who was in a local minimum on the last frame recorded."""
+        return self._trapped
+
     def record_frame(self, p: Array, d_obs_m: Array, trapped: NDArray[Any]) -> None:
         """One perception frame of vehicles at ``p`` ``(N, 3)``: ``d_obs_m`` ``(N,)`` each one's
         nearest obstacle centre distance, ``trapped`` ``(N,)`` its local-minimum flag. Call it on

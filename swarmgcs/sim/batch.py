@@ -34,16 +34,17 @@ from swarmgcs.core.dynamics import PlantState
 from swarmgcs.core.observer import ObserverState
 from swarmgcs.core.safety import SafetyPlan, SafetyState, safety_check_batch, safety_filter, safety_init
 from swarmgcs.core.swarm import (
+    Progress,
     formation_targets_batch,
+    same_formation,
     shape_command,
     swarm_avoidance,
     swarm_finish,
     swarm_safety,
 )
 from swarmgcs.core.transmission import TransmissionState, transmission_step
-from swarmgcs.core.trigger import progress_factor
 from swarmgcs.mission.schema import Mission
-from swarmgcs.sim.avoidance_record import AvoidanceRecord
+from swarmgcs.sim.avoidance_record import NEAR_MISS_M, AvoidanceRecord
 from swarmgcs.sim.simulator import Flight, Policy, SimResult, start_flight
 from swarmgcs.world.tunnel import Closest, Tunnel
 
@@ -190,7 +191,7 @@ def uniform(flights: Sequence[Flight]) -> bool:
         and np.array_equal(f.plan.slots, first.plan.slots)
         and f.mission == m
         for f in flights
-    )
+    ) and same_formation([f.plan for f in flights])
 
 
 def _urgent(rows: Sequence[NDArray[np.bool_] | None]) -> NDArray[np.bool_] | None:
@@ -326,6 +327,7 @@ class Batch(NamedTuple):
     safety: SafetyState | None
     t_guess: Array | None  #: (B, N) last tick's closest-point parameters
     offsets_prev: Array | None  #: (B, N, 3) last tick's slot offsets
+    progress: Progress  #: (B,) the reference, the form-up and goal clocks
     obstacles: Array  #: (B, K, 3) every seed's obstacle centres, m
     radii: Array  #: (B, K) their radii, m
     goal: Array  #: (B, N, 3) every seed's goal slots, m
@@ -374,6 +376,7 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
     radii = np.stack([s.obstacle_radii_m for s in safety]) if safety[0] is not None else np.zeros((len(flights), 0))
     batch = Batch(
         *state,
+        Progress.of([f.state for f in flights]),
         np.stack([cast(AvoidancePlan, f.plan.avoidance).obstacles_m for f in flights]),
         radii,
         np.stack([f.plan.goal_m for f in flights]),
@@ -381,9 +384,11 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
     records = _records(flights)
     for k in range(first.max_ticks):
         t = k * dt_s
-        batch, held = _uniform_tick(flights, active, batch, records, body, t, k)
-        done = np.array([flights[i].reached for i in active])
+        batch, held, done = _uniform_tick(flights, active, batch, records, body, t, k)
         if done.any():
+            _leave(flights, active[done], batch.progress, np.flatnonzero(done), k)
+            for i in active[done]:
+                flights[i].reached = True
             keep = ~done
             active, body, held = active[keep], take_plants(body, keep), held[keep]
             batch = take_tree(batch, keep)
@@ -392,8 +397,23 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
             if not len(active):
                 break
         body = first.fly(body, held)
-    if progress is not None and len(active):
-        progress(len(flights), len(flights))
+    if len(active):
+        _leave(flights, active, batch.progress, np.arange(len(active)), first.max_ticks - 1)
+        if progress is not None:
+            progress(len(flights), len(flights))
+
+
+def _leave(
+    flights: Sequence[Flight], seeds: NDArray[np.int64], progress: Progress, rows: NDArray[np.int64], k: int
+) -> None:
+    """Seeds ``seeds`` (the batch's ``rows``) end their flight on tick ``k``: what they kept in
+    the batch (the per-swarm floats, the records' lengths) goes back into their own state."""
+    for i, j in zip(seeds.tolist(), rows.tolist(), strict=True):
+        f = flights[i]
+        f.state = progress.into(f.state, j)
+        f.tr.length = k + 1
+        if f.avoid is not None:
+            f.avoid.length = k + 1  # its ρ_avoid rows: the batch's records
 
 
 def _uniform_tick(
@@ -404,27 +424,28 @@ def _uniform_tick(
     body: PlantState,
     t: float,
     k: int,
-) -> tuple[Batch, Array]:
+) -> tuple[Batch, Array, NDArray[np.bool_]]:
     """One control tick of a :func:`uniform` batch, :func:`~swarmgcs.core.swarm.swarm_step`'s
     pieces in its order, each over ``(B, N, ·)``: the closest points, the formation targets
     (:func:`~swarmgcs.core.swarm.formation_targets_batch`), the composite law, avoidance, the
     observer and lead, the safety filter's test (its projection per seed where a command misses),
-    the transmission, the goal and form-up tests (per seed: floats) and the record. Returns the
-    new memory and what every vehicle holds ``(B, N, 3)``."""
+    the transmission, the goal and form-up tests (:func:`~swarmgcs.core.swarm.formation_progress_batch`)
+    and the record. Returns the new memory, what every vehicle holds ``(B, N, 3)`` and who
+    reached the goal ``(B,)``."""
     p, v = body.p, body.v
     seeds = [flights[i] for i in active]
     plans = [f.plan for f in seeds]
-    states = [f.state for f in seeds]
     plan = plans[0]
     m = plan.mission
     closest = cast(Tunnel, seeds[0].world.tunnel).closest(p, batch.t_guess)
-    targets = formation_targets_batch(plans, states, p, v, closest, batch.offsets_prev, batch.goal)
+    state = batch.progress
+    state = state._replace(t0_s=np.where(np.isnan(state.t0_s), t, state.t0_s))
+    targets = formation_targets_batch(plans, state, p, v, closest, batch.offsets_prev, batch.goal)
     e = targets.p_d - p
     ev = targets.v_d - v
-    t0 = [t if st.t0_s is None else st.t0_s for st in states]
-    elapsed = [t - t0_j for t0_j in t0]
-    t_total = [pl.t_total_s for pl in plans]
-    xi = np.array([progress_factor(el, tt, m.trigger) for el, tt in zip(elapsed, t_total, strict=True)])[:, None]
+    elapsed = t - state.t0_s
+    t_total = plan.t_total_s  # alike across the batch (same_formation)
+    xi = np.minimum(m.trigger.c_g * elapsed / t_total, 1.0)[:, None]  # progress_factor, per seed
     obstacles, radii = batch.obstacles, batch.radii
 
     def d_obs() -> Array:  # law_input's, per seed's obstacles
@@ -435,7 +456,6 @@ def _uniform_tick(
 
     ctrl, out = aetipc_step(batch.controller, e, ev, v, d_obs, t, xi, plan.params)
     avoidance = cast(AvoidancePlan, plan.avoidance)
-    progress = np.array([el / tt for el, tt in zip(elapsed, t_total, strict=True)])[:, None]
     sigma = cast(Array, targets.sigma)[:, None]
     avoid, atick = avoidance_step(
         batch.avoidance,
@@ -444,7 +464,7 @@ def _uniform_tick(
         v,
         out.command_mps2,
         closest,
-        progress,
+        (elapsed / t_total)[:, None],
         sigma,
         batch.transmission.held_mps2,
         targets.p_d,
@@ -455,15 +475,16 @@ def _uniform_tick(
     )
     safety_state = batch.safety
     urgent = atick.urgent
-    acted = unsafe = None
     if plan.safety is not None:
         safety_state, acted, unsafe, command = _safety_all(
             seeds, safety_state, p, v, command, tx, obs, closest, radii, obstacles
         )
         urgent = urgent | unsafe
+        for j in np.flatnonzero((acted | unsafe).any(axis=-1)):
+            seeds[j].safety.record(acted[j], unsafe[j])
     tx, sent = transmission_step(tx, command, out.fired, t, m.transmission, None, urgent)
-    # The goal and form-up tests and the reference's advance, per seed (floats); the record.
-    rows = active
+    state, reached = swarm_module.formation_progress_batch(plans, state, out.error_m, p[:, plan.leader], t, elapsed)
+    # The record: one assignment per array for every seed (their trajectories are views).
     for name, value in (
         ("p", p),
         ("v", v),
@@ -475,29 +496,22 @@ def _uniform_tick(
         ("sent", sent),
         ("t_star", closest.t),
     ):
-        getattr(records, name)[rows, k] = value
-    records.t[rows, k] = t
+        getattr(records, name)[active, k] = value
+    records.t[active, k] = t
     if records.rho is not None:
-        records.rho[rows, k] = atick.rho_avoid
+        records.rho[active, k] = atick.rho_avoid
     frame = atick.perceived
-    error = out.error_m
-    li = plan.leader
-    marked = np.zeros(len(seeds), bool)
-    if acted is not None and unsafe is not None:
-        marked = (acted | unsafe).any(axis=-1)
-    for j, f in enumerate(seeds):
-        st = states[j]
-        go, formup, goal_since, reached, ref = swarm_module.formation_progress(
-            plans[j], st, error[j], p[j, li], t, elapsed[j]
-        )
-        f.state = st._replace(reference=ref, go=go, formup_time_s=formup, goal_since_s=goal_since, t0_s=t0[j])
-        f.tr.length = k + 1
-        f.reached = bool(reached)
-        if f.avoid is not None:
-            if frame is not None:
-                f.avoid.record_frame(p[j], frame.d_obs_m[j], frame.field.trapped[j])
-            f.avoid.length = k + 1  # its rho row: records.rho
-        if marked[j] and acted is not None and unsafe is not None:
-            f.safety.record(acted[j], unsafe[j])
-    new = Batch(ctrl, obs, tx, avoid, safety_state, closest.t, targets.offsets, obstacles, radii, batch.goal)
-    return new, tx.held_mps2
+    if frame is not None:
+        _record_frames(seeds, p, frame.d_obs_m, frame.field.trapped)
+    new = Batch(ctrl, obs, tx, avoid, safety_state, closest.t, targets.offsets, state, obstacles, radii, batch.goal)
+    return new, tx.held_mps2, reached
+
+
+def _record_frames(seeds: Sequence[Flight], p: Array, d_obs_m: Array, trapped: NDArray[np.bool_]) -> None:
+    """:meth:`AvoidanceRecord.record_frame` of every seed, called only for the seeds whose frame
+    changes their record: a close pass, a vehicle trapped now or on the last frame."""
+    gaps = np.array([cast(AvoidanceRecord, f.avoid).gap_m for f in seeds])
+    near = (d_obs_m - gaps[:, None] < NEAR_MISS_M).any(axis=-1)
+    was = np.array([bool(cast(AvoidanceRecord, f.avoid).trapped_before.any()) for f in seeds])
+    for j in np.flatnonzero(near | trapped.any(axis=-1) | was):
+        cast(AvoidanceRecord, seeds[j].avoid).record_frame(p[j], d_obs_m[j], trapped[j])
