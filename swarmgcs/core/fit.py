@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -115,6 +116,10 @@ def taper_envelope(s_m: Array, values: Array, behind_m: float, ahead_m: float, t
     return (values[None, :] - taper * np.abs(ds)).max(axis=1)
 
 
+#: FitPlan.build's plans by their inputs (a few missions' worth).
+_BUILT: dict[Any, FitPlan] = {}
+
+
 @dataclass(frozen=True)
 class FitPlan:
     """The fit along the tunnel for one flight: per leader station ``t`` (the tunnel parameter),
@@ -134,7 +139,35 @@ class FitPlan:
         cfg: FormationConfig,
         limits: LimitsConfig,
     ) -> FitPlan:
-        """Tabulate the fit for ``slots`` ``(N, 3)`` (spacings) with vehicle ``leader`` leading."""
+        """Tabulate the fit for ``slots`` ``(N, 3)`` (spacings) with vehicle ``leader`` leading.
+
+        Built once per tunnel, slots and configuration and kept (read-only arrays): the seeds of
+        a mission draw only their obstacles, and a batch of them (issue 13 part 4) would
+        otherwise build the same 801 × 801 envelopes once a seed."""
+        slots = np.asarray(slots, float)
+        try:
+            key = (tunnel, slots.shape, slots.tobytes(), leader, cfg, limits)
+            built = _BUILT.get(key)
+        except TypeError:  # a tunnel without a hash (fitted to a mesh): build it every time
+            return cls._build(tunnel, slots, leader, cfg, limits)
+        if built is None:
+            built = cls._build(tunnel, slots, leader, cfg, limits)
+            for a in (built.t_tab, built.sigma_fit, built.spread_m, built.ranks):
+                a.flags.writeable = False
+            if len(_BUILT) >= 64:
+                _BUILT.pop(next(iter(_BUILT)))
+            _BUILT[key] = built
+        return built
+
+    @classmethod
+    def _build(
+        cls,
+        tunnel: TunnelGeometry,
+        slots: Array,
+        leader: int,
+        cfg: FormationConfig,
+        limits: LimitsConfig,
+    ) -> FitPlan:
         ranks = spread_ranks(slots, leader)
         s = np.linspace(0.0, tunnel.length_m, _TABLE_SAMPLES)
         t = np.asarray(tunnel.param_at(s), float)

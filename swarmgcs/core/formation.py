@@ -77,8 +77,7 @@ class ReferencePath:
         w = (s - s_list[k]) / (s_list[k + 1] - s_list[k])
         u = 1.0 - w
         # Two 3-vectors: float arithmetic (the same IEEE operations as the array form).
-        points, tangents = self._rows
-        (pa, pb), (ta, tb) = points[k : k + 2], tangents[k : k + 2]
+        (pa, pb), (ta, tb) = self.points_m[k : k + 2].tolist(), self.tangents[k : k + 2].tolist()
         point = [pa[0] * u + pb[0] * w, pa[1] * u + pb[1] * w, pa[2] * u + pb[2] * w]
         tangent = [ta[0] * u + tb[0] * w, ta[1] * u + tb[1] * w, ta[2] * u + tb[2] * w]
         return np.array(point), np.array(tangent)
@@ -100,15 +99,6 @@ class ReferencePath:
         if cached is None:
             cached = self.s_m.tolist()
             object.__setattr__(self, "_s_cache", cached)
-        return cached
-
-    @property
-    def _rows(self) -> tuple[list[list[float]], list[list[float]]]:
-        """``points_m`` and ``tangents`` as lists of rows, for :meth:`at`'s scalar lookup."""
-        cached = self.__dict__.get("_rows_cache")
-        if cached is None:
-            cached = (self.points_m.tolist(), self.tangents.tolist())
-            object.__setattr__(self, "_rows_cache", cached)
         return cached
 
 
