@@ -444,8 +444,9 @@ def formation_targets_batch(
     ``(B,)`` arrays by the same operations in the same order (IEEE arithmetic, ``min``/``max``,
     ``np.interp`` and a correctly rounded square root give the same bits on arrays as on
     floats), but for the two whose numpy forms differ from the float ones in the last bit on
-    this machine: the leader's ``v·v`` (BLAS's ``ddot``) and the heading's ``atan2``, with its
-    ``cos``/``sin``, are taken swarm by swarm as alone. What it computes on ``(N, ·)`` arrays is
+    this machine: the leader's ``v·v`` is BLAS's ``ddot`` as alone (through matmul's
+    vector-vector loop, not an einsum), and the heading's ``atan2``, with its ``cos``/``sin``,
+    is taken swarm by swarm by ``math`` as alone. What it computes on ``(N, ·)`` arrays is
     computed once on ``(B, N, ·)`` with each swarm's floats as a ``(B, 1)`` column (a scale of
     exactly 1 and an absent axial shift leave a slot as it is). Slots that follow the path
     (:func:`~swarmgcs.core.formation.along_path`) are moved swarm by swarm, where any do."""
@@ -453,16 +454,14 @@ def formation_targets_batch(
     m = plan.mission
     fc, lim = m.formation, m.limits
     li = plan.leader
-    b = len(plans)
     tunnel = plan.world.tunnel
     t_l = closest.t[:, li]
-    speed = np.empty(b)
-    cos_h, sin_h = np.empty((b, 1)), np.empty((b, 1))
-    for j, t_j in enumerate(t_l.tolist()):
-        v_l = v[j, li]
-        speed[j] = math.sqrt(float(v_l @ v_l))
-        heading = tunnel.heading(t_j)
-        cos_h[j, 0], sin_h[j, 0] = math.cos(heading), math.sin(heading)
+    v_l = v[:, li]
+    # v_l @ v_l of each swarm: matmul's vector-vector loop is the same BLAS ddot as ``@`` on 1-D
+    speed = np.sqrt(np.matmul(v_l[:, None, :], v_l[:, :, None])[:, 0, 0])
+    headings = [tunnel.heading(t_j) for t_j in t_l.tolist()]  # math.atan2, as alone
+    cos_h = np.array([math.cos(h) for h in headings])[:, None]
+    sin_h = np.array([math.sin(h) for h in headings])[:, None]
     # elastic_factor, fit_at and stretch_factor of each swarm's floats
     gamma = 1.0 + fc.beta_v * (speed / lim.v_max_mps - 0.5)
     sigma = fc.sigma_base * np.minimum(closest.radius[:, li] / fc.ref_radius_m, 1.0) * gamma

@@ -60,10 +60,13 @@ class AvoidanceRecord:
             self.rho[self.length] = tick.rho_avoid
             self.length += 1
 
-    @property
-    def trapped_before(self) -> NDArray[np.bool_]:
-        """(N,) who was in a local minimum on the last frame recorded."""
-        return self._trapped
+    def set_frames(self, trapped_ticks: int, trapped_events: int, trapped: NDArray[np.bool_]) -> None:
+        """The frame counts as recorded elsewhere (the batched simulator records every seed's
+        frames in arrays, its near-miss map a view of them): the local-minimum time in control
+        ticks, its events and who was in one on the last frame ``(N,)``."""
+        self.trapped_ticks = trapped_ticks
+        self.trapped_events = trapped_events
+        self._trapped = np.array(trapped, dtype=bool)
 
     def record_frame(self, p: Array, d_obs_m: Array, trapped: NDArray[Any]) -> None:
         """One perception frame of vehicles at ``p`` ``(N, 3)``: ``d_obs_m`` ``(N,)`` each one's

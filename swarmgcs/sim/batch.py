@@ -44,7 +44,7 @@ from swarmgcs.core.swarm import (
 )
 from swarmgcs.core.transmission import TransmissionState, transmission_step
 from swarmgcs.mission.schema import Mission
-from swarmgcs.sim.avoidance_record import NEAR_MISS_M, AvoidanceRecord
+from swarmgcs.sim.avoidance_record import NEAR_MISS_M, RISK_CELL_M, RISK_X_M, RISK_Y_M, AvoidanceRecord
 from swarmgcs.sim.simulator import Flight, Policy, SimResult, start_flight
 from swarmgcs.world.tunnel import Closest, Tunnel
 
@@ -334,8 +334,10 @@ class Batch(NamedTuple):
 
 
 class Records(NamedTuple):
-    """The batch's trajectories ``(B, T, N, ·)``: each seed's :class:`Trajectory` arrays are
-    views of its rows, so a tick is recorded for every seed by one assignment per array."""
+    """The batch's records ``(B, T, N, ·)``: each seed's :class:`Trajectory` arrays (and its
+    avoidance record's ρ_avoid and near-miss map) are views of its rows, so a tick is recorded
+    for every seed by one assignment per array; the frame counts are kept here and written back
+    when a seed leaves (:func:`_leave`)."""
 
     t: Array
     p: Array
@@ -347,22 +349,61 @@ class Records(NamedTuple):
     fired: NDArray[np.bool_]
     sent: NDArray[np.bool_]
     t_star: Array
-    rho: Array | None  #: (B, T, N) ρ_avoid (the seeds' AvoidanceRecord)
+    rho: Array | None  #: (B, T, N) ρ_avoid (None: no avoidance record)
+    near_miss: NDArray[np.int64] | None  #: (B, nx, ny) the near-miss maps
+    trapped_ticks: NDArray[np.int64]  #: (B,) local-minimum vehicle-ticks
+    trapped_events: NDArray[np.int64]  #: (B,) local-minimum entries
+    trapped: NDArray[np.bool_]  #: (B, N) who was trapped on the last frame
+    gap_m: Array  #: (B,) each seed's obstacle radius plus vehicle radius, m
+
+
+_TRAJECTORY = ("t", "p", "v", "p_d", "v_d", "held", "threshold", "fired", "sent", "t_star")
 
 
 def _records(flights: Sequence[Flight]) -> Records:
-    """Batch arrays for the flights' records, each flight's record made views of its rows."""
-    names = ("t", "p", "v", "p_d", "v_d", "held", "threshold", "fired", "sent", "t_star")
-    arrays = [np.stack([getattr(f.tr, name) for f in flights]) for name in names]
-    for j, f in enumerate(flights):
-        for name, array in zip(names, arrays, strict=True):
-            setattr(f.tr, name, array[j])
-    rho = None
-    if all(f.avoid is not None for f in flights):
-        rho = np.stack([cast(AvoidanceRecord, f.avoid).rho for f in flights])
+    """Batch arrays for the flights' records (fresh, as each flight's own are: zeros, NaN for
+    ``t_star``), each flight's record made views of its rows."""
+    b = len(flights)
+    arrays = []
+    for name in _TRAJECTORY:
+        one = getattr(flights[0].tr, name)
+        full = np.full((b,) + one.shape, np.nan) if name == "t_star" else np.zeros((b,) + one.shape, one.dtype)
         for j, f in enumerate(flights):
-            cast(AvoidanceRecord, f.avoid).rho = rho[j]
-    return Records(*arrays, rho)
+            setattr(f.tr, name, full[j])
+        arrays.append(full)
+    avoids = [f.avoid for f in flights]
+    rho = near = None
+    n = flights[0].tr.p.shape[-2]
+    gaps = np.zeros(b)
+    if all(a is not None for a in avoids):
+        recs = cast(list[AvoidanceRecord], avoids)
+        rho = np.zeros((b,) + recs[0].rho.shape)
+        near = np.zeros((b,) + recs[0].near_miss.shape, np.int64)
+        for j, a in enumerate(recs):
+            a.rho, a.near_miss = rho[j], near[j]
+        gaps = np.array([a.gap_m for a in recs])
+    zeros = np.zeros(b, np.int64)
+    return Records(*arrays, rho, near, zeros, zeros.copy(), np.zeros((b, n), bool), gaps)
+
+
+def _record_frames(
+    records: Records, rows: NDArray[np.int64], p: Array, d_obs_m: Array, trapped: NDArray[np.bool_], frame_ticks: int
+) -> None:
+    """:meth:`AvoidanceRecord.record_frame` of every seed at once (the batch's ``rows``): the
+    same cells (the same float arithmetic elementwise), integer counts."""
+    near_miss = records.near_miss
+    if near_miss is None:
+        return
+    near = d_obs_m - records.gap_m[rows][:, None] < NEAR_MISS_M
+    if np.count_nonzero(near):
+        b, n = np.nonzero(near)
+        ix = ((p[b, n, 0] - RISK_X_M[0]) / RISK_CELL_M).astype(int)
+        iy = ((p[b, n, 1] - RISK_Y_M[0]) / RISK_CELL_M).astype(int)
+        ok = (ix >= 0) & (ix < near_miss.shape[1]) & (iy >= 0) & (iy < near_miss.shape[2])
+        np.add.at(near_miss, (rows[b[ok]], ix[ok], iy[ok]), frame_ticks)
+    records.trapped_ticks[rows] += np.count_nonzero(trapped, axis=-1) * frame_ticks
+    records.trapped_events[rows] += np.count_nonzero(trapped & ~records.trapped[rows], axis=-1)
+    records.trapped[rows] = trapped
 
 
 def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable[[int, int], None] | None) -> None:
@@ -386,7 +427,7 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
         t = k * dt_s
         batch, held, done = _uniform_tick(flights, active, batch, records, body, t, k)
         if done.any():
-            _leave(flights, active[done], batch.progress, np.flatnonzero(done), k)
+            _leave(flights, active[done], batch.progress, np.flatnonzero(done), k, records)
             for i in active[done]:
                 flights[i].reached = True
             keep = ~done
@@ -398,22 +439,29 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
                 break
         body = first.fly(body, held)
     if len(active):
-        _leave(flights, active, batch.progress, np.arange(len(active)), first.max_ticks - 1)
+        _leave(flights, active, batch.progress, np.arange(len(active)), first.max_ticks - 1, records)
         if progress is not None:
             progress(len(flights), len(flights))
 
 
 def _leave(
-    flights: Sequence[Flight], seeds: NDArray[np.int64], progress: Progress, rows: NDArray[np.int64], k: int
+    flights: Sequence[Flight],
+    seeds: NDArray[np.int64],
+    progress: Progress,
+    rows: NDArray[np.int64],
+    k: int,
+    records: Records,
 ) -> None:
     """Seeds ``seeds`` (the batch's ``rows``) end their flight on tick ``k``: what they kept in
-    the batch (the per-swarm floats, the records' lengths) goes back into their own state."""
+    the batch (the per-swarm floats, the records' lengths and frame counts) goes back into their
+    own state and records."""
     for i, j in zip(seeds.tolist(), rows.tolist(), strict=True):
         f = flights[i]
         f.state = progress.into(f.state, j)
         f.tr.length = k + 1
         if f.avoid is not None:
-            f.avoid.length = k + 1  # its ρ_avoid rows: the batch's records
+            f.avoid.length = k + 1  # its ρ_avoid rows and near-miss map: views of the records
+            f.avoid.set_frames(int(records.trapped_ticks[i]), int(records.trapped_events[i]), records.trapped[i])
 
 
 def _uniform_tick(
@@ -502,16 +550,6 @@ def _uniform_tick(
         records.rho[active, k] = atick.rho_avoid
     frame = atick.perceived
     if frame is not None:
-        _record_frames(seeds, p, frame.d_obs_m, frame.field.trapped)
+        _record_frames(records, active, p, frame.d_obs_m, frame.field.trapped, avoidance.frame_ticks)
     new = Batch(ctrl, obs, tx, avoid, safety_state, closest.t, targets.offsets, state, obstacles, radii, batch.goal)
     return new, tx.held_mps2, reached
-
-
-def _record_frames(seeds: Sequence[Flight], p: Array, d_obs_m: Array, trapped: NDArray[np.bool_]) -> None:
-    """:meth:`AvoidanceRecord.record_frame` of every seed, called only for the seeds whose frame
-    changes their record: a close pass, a vehicle trapped now or on the last frame."""
-    gaps = np.array([cast(AvoidanceRecord, f.avoid).gap_m for f in seeds])
-    near = (d_obs_m - gaps[:, None] < NEAR_MISS_M).any(axis=-1)
-    was = np.array([bool(cast(AvoidanceRecord, f.avoid).trapped_before.any()) for f in seeds])
-    for j in np.flatnonzero(near | trapped.any(axis=-1) | was):
-        cast(AvoidanceRecord, seeds[j].avoid).record_frame(p[j], d_obs_m[j], trapped[j])
