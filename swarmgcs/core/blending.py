@@ -49,7 +49,7 @@ class BlendingParams:
             raise ValueError("lambda_obs_m2 and lambda_wall_m2 must be >= 0")
 
 
-def spatial_factor(tunnel_diameter_m: Array, formation_diameter_m: float) -> Array:
+def spatial_factor(tunnel_diameter_m: Array, formation_diameter_m: Array | float) -> Array:
     """§2.5.3 ``γ_spatial = min(1, 0.5 + 0.25·D_tunnel/D_formation)``, same shape as the input."""
     return np.minimum(1.0, 0.5 + 0.25 * np.asarray(tunnel_diameter_m) / formation_diameter_m)
 

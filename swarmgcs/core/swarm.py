@@ -485,7 +485,7 @@ def formation_targets_batch(
     offsets[..., 1] = sin_h * x + cos_h * y
     offsets[..., 2] = local[..., 2]
     moving = (np.abs(local[..., 0]) > 1e-9).any(axis=-1)
-    for j in np.flatnonzero(moving):
+    for j in np.flatnonzero(moving).tolist():
         offsets[j] = along_path(offsets[j], local[j], plans[j].path, float(progress.s_m[j]))
     prev = offsets if offsets_prev is None else offsets_prev
     p_d = p[:, li : li + 1] + offsets
@@ -511,7 +511,7 @@ def formation_progress_batch(
     tol = m.control.goal_tolerance_m
     length = plan.path.length_m
     at_goal = (progress.s_m >= length) & (follower_err < tol).all(axis=-1)
-    for j in np.flatnonzero(at_goal):  # the leader's distance to P_e, as alone (BLAS's norm)
+    for j in np.flatnonzero(at_goal).tolist():  # the leader's distance to P_e, as alone (BLAS's norm)
         at_goal[j] = float(np.linalg.norm(p_leader[j] - plan.end_m)) < tol
     goal_since = np.where(at_goal, np.where(np.isnan(progress.goal_since_s), t_s, progress.goal_since_s), np.nan)
     reached = at_goal & (t_s - goal_since >= m.control.goal_hold_s)

@@ -227,7 +227,7 @@ def _aetipc_tick(
     avoided = [swarm_avoidance(f.state, f.plan, p[j], v[j], laws[j], outs[j]) for j, f in enumerate(seeds)]
     command = np.stack([a.command for a in avoided])
     rho = [a.rho_form for a in avoided]
-    rho_form = None if rho[0] is None else np.stack(rho)
+    rho_form = None if rho[0] is None else np.stack(cast(list[Array], rho))
     obs, tx, command = shape_command(
         plan, memory.observer, memory.transmission, v, command, out.fired, t, None, rho_form
     )
@@ -298,7 +298,7 @@ def _safety_all(
     rows = np.flatnonzero(need.any(axis=-1))
     if len(rows):
         command = command.copy()
-        for j in rows:
+        for j in rows.tolist():
             f = seeds[j]
             _, out = safety_filter(
                 cast(SafetyPlan, f.plan.safety),
@@ -308,7 +308,7 @@ def _safety_all(
                 command[j],
                 held[j],
                 None if d_hat is None else d_hat[j],
-                take_tree(closest, int(j)),
+                take_tree(closest, j),
             )
             command[j] = out.command_mps2
     return check.state, need, check.unsafe_held, command
@@ -383,11 +383,29 @@ def _records(flights: Sequence[Flight]) -> Records:
             a.rho, a.near_miss = rho[j], near[j]
         gaps = np.array([a.gap_m for a in recs])
     zeros = np.zeros(b, np.int64)
-    return Records(*arrays, rho, near, zeros, zeros.copy(), np.zeros((b, n), bool), gaps)
+    t, p, v, p_d, v_d, held, threshold, fired, sent, t_star = arrays
+    return Records(
+        t,
+        p,
+        v,
+        p_d,
+        v_d,
+        held,
+        threshold,
+        fired,
+        sent,
+        t_star,
+        rho,
+        near,
+        zeros,
+        zeros.copy(),
+        np.zeros((b, n), bool),
+        gaps,
+    )
 
 
 def _record_frames(
-    records: Records, rows: NDArray[np.int64], p: Array, d_obs_m: Array, trapped: NDArray[np.bool_], frame_ticks: int
+    records: Records, rows: NDArray[np.int64], p: Array, d_obs_m: Array, trapped: NDArray[Any], frame_ticks: int
 ) -> None:
     """:meth:`AvoidanceRecord.record_frame` of every seed at once (the batch's ``rows``): the
     same cells (the same float arithmetic elementwise), integer counts."""
@@ -411,13 +429,20 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
     first = flights[0]
     dt_s = first.mission.dt_s
     active = np.arange(len(flights))
-    names = ("controller", "observer", "transmission", "avoidance", "safety", "t_guess", "offsets_prev")
-    state = [stack_tree([getattr(f.state, name) for f in flights]) for name in names]
+    states = [f.state for f in flights]
     safety = [f.plan.safety for f in flights]
-    radii = np.stack([s.obstacle_radii_m for s in safety]) if safety[0] is not None else np.zeros((len(flights), 0))
+    radii = np.zeros((len(flights), 0))
+    if safety[0] is not None:
+        radii = np.stack([cast(SafetyPlan, s).obstacle_radii_m for s in safety])
     batch = Batch(
-        *state,
-        Progress.of([f.state for f in flights]),
+        stack_tree([s.controller for s in states]),
+        stack_tree([s.observer for s in states]),
+        stack_tree([s.transmission for s in states]),
+        stack_tree([cast(AvoidanceState, s.avoidance) for s in states]),
+        stack_tree([s.safety for s in states]),
+        stack_tree([s.t_guess for s in states]),
+        stack_tree([s.offsets_prev for s in states]),
+        Progress.of(states),
         np.stack([cast(AvoidancePlan, f.plan.avoidance).obstacles_m for f in flights]),
         radii,
         np.stack([f.plan.goal_m for f in flights]),
@@ -533,6 +558,7 @@ def _uniform_tick(
     tx, sent = transmission_step(tx, command, out.fired, t, m.transmission, None, urgent)
     state, reached = swarm_module.formation_progress_batch(plans, state, out.error_m, p[:, plan.leader], t, elapsed)
     # The record: one assignment per array for every seed (their trajectories are views).
+    rows: NDArray[np.int64] | slice = slice(None) if len(active) == len(records.t) else active
     for name, value in (
         ("p", p),
         ("v", v),
@@ -544,10 +570,10 @@ def _uniform_tick(
         ("sent", sent),
         ("t_star", closest.t),
     ):
-        getattr(records, name)[active, k] = value
-    records.t[active, k] = t
+        getattr(records, name)[rows, k] = value
+    records.t[rows, k] = t
     if records.rho is not None:
-        records.rho[active, k] = atick.rho_avoid
+        records.rho[rows, k] = atick.rho_avoid
     frame = atick.perceived
     if frame is not None:
         _record_frames(records, active, p, frame.d_obs_m, frame.field.trapped, avoidance.frame_ticks)
