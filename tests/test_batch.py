@@ -93,3 +93,27 @@ def test_other_plant_and_policy_batched_to_the_bit(cut_short):
         assert _strip(a.metrics) == _strip(b.metrics)
         assert np.array_equal(a.trajectory.held, b.trajectory.held)
     assert batch[0].metrics["setpoint_rate_hz"] == pytest.approx(m.control.rate_hz)  # periodic: every tick
+
+
+def test_the_article_mission_flies_the_whole_tick_batched(cut_short):
+    """Every seed of the tunnel mission has the same vehicles, obstacle count and tunnel: the
+    batch is uniform (targets, avoidance, filter, goal test over (B, N, ·)), not the per-seed
+    fallback the tests above would pass on too."""
+    from swarmgcs.sim.batch import uniform
+    from swarmgcs.sim.simulator import start_flight
+
+    assert uniform([start_flight(cut_short, s)[0] for s in (3, 517, 998)])
+
+
+def test_the_filter_acting_in_a_batch_is_the_single_runs(cut_short):
+    """ArduPilot's plant through the first obstacles: training seeds 1 and 9 have the safety
+    filter project their commands (its per-seed path inside the batched test)."""
+    m = replace(cut_short, control=replace(cut_short.control, time_limit_s=36.0))
+    seeds = [1, 9]
+    batch = simulate_batch(m, seeds, plant="ardupilot")
+    for seed, b in zip(seeds, batch, strict=True):
+        a = simulate(m, seed, plant="ardupilot")
+        assert _strip(a.metrics) == _strip(b.metrics)
+        for name in ("p", "held", "sent"):
+            assert np.array_equal(getattr(a.trajectory, name), getattr(b.trajectory, name)), (seed, name)
+    assert all(b.metrics["safety"]["acted_ticks"] > 0 for b in batch)
