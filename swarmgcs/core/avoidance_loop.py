@@ -28,7 +28,7 @@ from swarmgcs.core.avoidance_command import AvoidanceCommand, avoidance_command
 from swarmgcs.core.blending import BlendingParams, blend
 from swarmgcs.core.perception import PerceptionParams
 from swarmgcs.mission.schema import Mission
-from swarmgcs.world.tunnel import Closest, TunnelGeometry
+from swarmgcs.world.tunnel import Closest, Tunnel, TunnelGeometry
 from swarmgcs.world.world import World
 
 Array = NDArray[np.float64]
@@ -200,15 +200,17 @@ def avoidance_step(
         plan.avoidance,
         plan.blending,
         plan.density_sigma_m,
-        slot_wall_stretch(plan, p_d),
+        slot_wall_stretch(plan, p_d, closest.t),
     )
     # R and T are broadcast for the next frame's cooperative term C.
     new_state = AvoidanceState(out.field.r, out.field.t, plan.frame_ticks - 1, out)
     return new_state, AvoidanceTick(out.u, _urgent(out.u, out.rho_avoid, held, plan), out.rho_avoid, out)
 
 
-def slot_wall_stretch(plan: AvoidancePlan, p_d: Array | None) -> Array | None:
+def slot_wall_stretch(plan: AvoidancePlan, p_d: Array | None, t_guess: Array | None = None) -> Array | None:
     """How much farther than it is each vehicle feels the wall, ``(N,)`` (None: as it is).
+    ``t_guess``: centreline parameters near the slots' (the vehicles'), for a cheap test that
+    no slot is near the wall (the answer unchanged to the bit, None).
 
     ``max(1, slot_wall_m / d_wall(slot))``, with the slot's wall distance measured from the
     bore's axis (:func:`bore_axis_point`). A formation fitted to a tight bore (issue 12) puts
@@ -220,6 +222,15 @@ def slot_wall_stretch(plan: AvoidancePlan, p_d: Array | None) -> Array | None:
     """
     if p_d is None or plan.slot_wall_m <= 0.0:
         return None
+    if isinstance(plan.tunnel, Tunnel) and t_guess is not None:
+        # Every slot far from the wall: none is stretched, so the answer is None, found without
+        # the cold search below. R(t) ≥ r_min everywhere and the closest point's axis distance
+        # is at most ‖p_d − C(t)‖ for any t (t* is the nearest centreline point; before the
+        # entrance or past the exit the axis point is nearer still), so the wall is at least
+        # r_min − ‖p_d − C(t_w)‖ away for the t_w a warm start from t_guess reaches.
+        warm = plan.tunnel.closest(p_d, t_guess)
+        if bool((plan.tunnel.min_radius_m - warm.d_tunnel >= plan.slot_wall_m + 1e-3).all()):
+            return None
     c = plan.tunnel.closest(p_d)
     axis = bore_axis_point(plan.tunnel, p_d, c)
     off = p_d - axis
