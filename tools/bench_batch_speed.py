@@ -6,8 +6,12 @@ Flies the same seeds twice in this one process (one core): one after another wit
 ``--batch``; reports runs per CPU second of each, their ratio, the minutes the measurement took,
 and whether every seed's metrics (all but ``wall_time_s``) came out identical. CPU time, not the
 wall clock: the box is shared, and a ratio measured in one run is what counts (rule 7).
+``--single K`` flies only K of the seeds (evenly spaced) single-run, for a big batch whose
+single-run half would take too long: the ratio is then of the two rates, runs per CPU second,
+and the identity is checked on those K seeds.
 
     python tools/bench_batch_speed.py missions/tunnel.yaml --seeds 10000:10016 --batch 16
+    python tools/bench_batch_speed.py missions/tunnel.yaml --seeds 10000:10064 --batch 64 --single 16
     python tools/bench_batch_speed.py --kernels   # the batched pieces alone, B = 1 ... 256
 """
 
@@ -71,6 +75,13 @@ def main() -> int:
     ap.add_argument("--seeds", default="10000:10008", help="half-open range A:B")
     ap.add_argument("--batch", type=int, default=None, help="seeds a batch (default: all of them)")
     ap.add_argument("--time-limit-s", type=float, default=None, help="cut every flight short (s)")
+    ap.add_argument(
+        "--single",
+        type=int,
+        default=None,
+        help="fly only this many of the seeds (evenly spaced) single-run: the single-run rate from "
+        "them, and the identity checked on them (default: all seeds)",
+    )
     ap.add_argument("--json", action="store_true")
     ap.add_argument(
         "--kernels",
@@ -100,36 +111,44 @@ def main() -> int:
     simulate(mission, seeds[0])  # warm-up: imports, caches
     wall0 = time.perf_counter()
     c0 = time.process_time()
-    single = [_strip(simulate(mission, s).metrics) for s in seeds]
+    count = len(seeds) if args.single is None else max(1, min(args.single, len(seeds)))
+    sampled = [seeds[round(i * (len(seeds) - 1) / max(count - 1, 1))] for i in range(count)] if count > 1 else seeds[:1]
+    sampled = sorted(set(sampled))
+    single = {s: _strip(simulate(mission, s).metrics) for s in sampled}
     c1 = time.process_time()
-    batched: list[dict[str, Any]] = []
+    batched: dict[int, dict[str, Any]] = {}
     for i in range(0, len(seeds), size):
-        batched += [_strip(r.metrics) for r in simulate_batch(mission, seeds[i : i + size])]
+        part = seeds[i : i + size]
+        batched.update({s: _strip(r.metrics) for s, r in zip(part, simulate_batch(mission, part), strict=True)})
     c2 = time.process_time()
-    differ = [s for s, x, y in zip(seeds, single, batched, strict=True) if x != y]
+    differ = [s for s in sampled if single[s] != batched[s]]
     single_cpu, batch_cpu = c1 - c0, c2 - c1
+    single_rate, batch_rate = len(sampled) / single_cpu, len(seeds) / batch_cpu
     out = {
         "mission": str(args.mission),
         "seeds": [a, b],
         "batch": size,
+        "single_seeds": len(sampled),
         "single_cpu_s": single_cpu,
         "batch_cpu_s": batch_cpu,
-        "single_runs_per_cpu_s": len(seeds) / single_cpu,
-        "batch_runs_per_cpu_s": len(seeds) / batch_cpu,
-        "ratio": single_cpu / batch_cpu,
+        "single_runs_per_cpu_s": single_rate,
+        "batch_runs_per_cpu_s": batch_rate,
+        "ratio": batch_rate / single_rate,
         "identical": not differ,
+        "compared": len(sampled),
         "differ": differ,
         "minutes": (time.perf_counter() - wall0) / 60.0,
         "machine": f"{platform.machine()} {platform.processor() or ''} python {platform.python_version()}".strip(),
     }
+    verdict = f"identical for all {len(sampled)} seeds flown both ways" if not differ else f"DIFFER for seeds {differ}"
     if args.json:
         print(json.dumps(out))
     else:
         print(
-            f"{len(seeds)} seeds {a}:{b}, batches of {size}: single-run {single_cpu:.1f} s CPU "
-            f"({out['single_runs_per_cpu_s']:.3f} runs/s), batched {batch_cpu:.1f} s CPU "
-            f"({out['batch_runs_per_cpu_s']:.3f} runs/s): {out['ratio']:.2f}x; metrics "
-            f"{'identical for every seed' if not differ else f'DIFFER for seeds {differ}'}; "
+            f"{len(seeds)} seeds {a}:{b}, batches of {size}: single-run {len(sampled)} seeds {single_cpu:.1f} s CPU "
+            f"({single_rate:.3f} runs/s), batched {len(seeds)} seeds {batch_cpu:.1f} s CPU "
+            f"({batch_rate:.3f} runs/s): {out['ratio']:.2f}x; metrics "
+            f"{verdict}; "
             f"{out['minutes']:.1f} min"
         )
     return 0 if not differ else 1
