@@ -430,10 +430,7 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
     dt_s = first.mission.dt_s
     active = np.arange(len(flights))
     states = [f.state for f in flights]
-    safety = [f.plan.safety for f in flights]
-    radii = np.zeros((len(flights), 0))
-    if safety[0] is not None:
-        radii = np.stack([cast(SafetyPlan, s).obstacle_radii_m for s in safety])
+    radii = np.stack([np.asarray(f.world.obstacles.radii_m, float) for f in flights])
     batch = Batch(
         stack_tree([s.controller for s in states]),
         stack_tree([s.observer for s in states]),
