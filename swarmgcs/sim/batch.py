@@ -1,22 +1,31 @@
 """The batched simulator (issue 13 part 4): many seeds flown in lock step, one set of arrays.
 
 Every seed is the single-run simulator's flight (:class:`~swarmgcs.sim.simulator.Flight`: its
-own world, plan, control-core state and records). Each tick runs the pieces of
-:func:`~swarmgcs.core.swarm.swarm_step` in its order: the tunnel's closest points of every seed
-in one query, each seed's targets and law input, the composite AETIPC law of all seeds as one
-:func:`~swarmgcs.core.aetipc.aetipc_step` over ``(B, N, ·)`` arrays, each seed's avoidance, the
-observer and lead of all (:func:`~swarmgcs.core.swarm.shape_command`), each seed's safety
-filter, the transmission of all, each seed's goal test and record; then all plants as one
-``(B, N, ·)`` state through :func:`~swarmgcs.core.dynamics.plant_step`: the leading batch axis
-the core allows. A seed that reaches its goal leaves the batch at that tick (its rows are
-dropped, the others' untouched), so each seed's result is the single-run ``sim``'s to the bit
-(``tests/test_batch.py``): the batched pieces are elementwise per vehicle (their only reductions
-are over a vehicle's own 3-vector or its own trigger window, or ``min``/``max``), and each seed's
-progress factor and obstacle distances are its own.
+own world, plan, records). When the seeds are **uniform** (:func:`uniform`: one tunnel, the
+same vehicles, slots, path and fit, the same number of obstacles, no consensus radio; every
+seed of the article's ``missions/tunnel.yaml``), the whole tick runs over ``(B, N, ·)`` arrays
+(:func:`_uniform_tick`, :func:`~swarmgcs.core.swarm.swarm_step`'s pieces in its order): the
+tunnel's closest points, the formation targets
+(:func:`~swarmgcs.core.swarm.formation_targets_batch`), the composite AETIPC law, perception and
+avoidance with each seed's obstacles ``(B, K, 3)``, the observer and lead, the safety filter's
+test (:func:`~swarmgcs.core.safety.safety_check_batch`; the projection, rare, by the seed's own
+filter), the transmission, the goal and form-up tests
+(:func:`~swarmgcs.core.swarm.formation_progress_batch`, the per-swarm floats as ``(B,)``
+arrays) and the record (each seed's trajectory a view of ``(B, T, N, ·)`` arrays); then all
+plants through :func:`~swarmgcs.core.dynamics.plant_step`. Otherwise the law, observer, lead,
+transmission and plants are batched and the rest is flown seed by seed (:func:`_aetipc_tick`);
+the APF-A* baseline's tick is flown seed by seed. A seed that reaches its goal leaves the batch
+at that tick (its rows are dropped, nothing is padded).
 
-What is still flown seed by seed (the formation targets, perception and avoidance, the safety
-filter with each seed's obstacles, the goal test) is most of a tick's CPU: see
-``docs/decisions.md`` (issue 13 part 4) for the measured ratio and what batching the rest takes.
+Each seed's result is the single-run ``sim``'s to the bit (``tests/test_batch.py``): what is
+batched is elementwise per vehicle, or a reduction over a vehicle's own 3-vector, its own
+targets or trigger window (the last axis, the same length in any batch), or ``min``/``max``;
+a gate the single run takes on its whole swarm (``if any: compute``) is taken per swarm
+(:func:`~swarmgcs.core.avoidance.per_swarm`, the safety filter's reach checks as ``(B,)``
+flags); the float arithmetic of a swarm's scalars is the same operations in the same order on
+``(B,)`` arrays, but for ``atan2`` and BLAS's ``ddot``, whose numpy forms differ from the float
+ones in the last bit, which are taken as the single run takes them. ``docs/decisions.md``
+(issue 13 part 4) has the reasoning piece by piece and the measured ratio.
 """
 
 from __future__ import annotations
