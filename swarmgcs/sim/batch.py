@@ -343,10 +343,10 @@ class Batch(NamedTuple):
 
 
 class Records(NamedTuple):
-    """The batch's records ``(B, T, N, ·)``: each seed's :class:`Trajectory` arrays (and its
-    avoidance record's ρ_avoid and near-miss map) are views of its rows, so a tick is recorded
-    for every seed by one assignment per array; the frame counts are kept here and written back
-    when a seed leaves (:func:`_leave`)."""
+    """The batch's records, tick first ``(T, B, N, ·)``: a tick is recorded for every seed by one
+    assignment per array; each seed's rows (and its frame counts, kept here) are written into
+    its own records when it leaves (:func:`_leave`). Its near-miss map is a view of its row of
+    ``near_miss``."""
 
     t: Array
     p: Array
@@ -358,7 +358,7 @@ class Records(NamedTuple):
     fired: NDArray[np.bool_]
     sent: NDArray[np.bool_]
     t_star: Array
-    rho: Array | None  #: (B, T, N) ρ_avoid (None: no avoidance record)
+    rho: Array | None  #: (T, B, N) ρ_avoid (None: no avoidance record)
     near_miss: NDArray[np.int64] | None  #: (B, nx, ny) the near-miss maps
     trapped_ticks: NDArray[np.int64]  #: (B,) local-minimum vehicle-ticks
     trapped_events: NDArray[np.int64]  #: (B,) local-minimum entries
@@ -370,46 +370,32 @@ _TRAJECTORY = ("t", "p", "v", "p_d", "v_d", "held", "threshold", "fired", "sent"
 
 
 def _records(flights: Sequence[Flight]) -> Records:
-    """Batch arrays for the flights' records (fresh, as each flight's own are: zeros, NaN for
-    ``t_star``), each flight's record made views of its rows."""
+    """Batch arrays for the flights' records, tick first ``(T, B, ·)`` (a tick's record is one
+    contiguous write); each flight's filled rows are copied into its own record when it leaves
+    (:func:`_leave`), so its arrays are laid out as the single run's. The near-miss maps are
+    views of ``(B, nx, ny)``."""
     b = len(flights)
     arrays = []
     for name in _TRAJECTORY:
         one = getattr(flights[0].tr, name)
-        full = np.full((b,) + one.shape, np.nan) if name == "t_star" else np.zeros((b,) + one.shape, one.dtype)
-        for j, f in enumerate(flights):
-            setattr(f.tr, name, full[j])
-        arrays.append(full)
+        arrays.append(np.zeros(one.shape[:1] + (b,) + one.shape[1:], one.dtype))
     avoids = [f.avoid for f in flights]
     rho = near = None
     n = flights[0].tr.p.shape[-2]
     gaps = np.zeros(b)
     if all(a is not None for a in avoids):
         recs = cast(list[AvoidanceRecord], avoids)
-        rho = np.zeros((b,) + recs[0].rho.shape)
+        one_rho = recs[0].rho
+        rho = np.zeros(one_rho.shape[:1] + (b,) + one_rho.shape[1:])
         near = np.zeros((b,) + recs[0].near_miss.shape, np.int64)
         for j, a in enumerate(recs):
-            a.rho, a.near_miss = rho[j], near[j]
+            a.near_miss = near[j]
         gaps = np.array([a.gap_m for a in recs])
     zeros = np.zeros(b, np.int64)
     t, p, v, p_d, v_d, held, threshold, fired, sent, t_star = arrays
+    trapped = np.zeros((b, n), bool)
     return Records(
-        t,
-        p,
-        v,
-        p_d,
-        v_d,
-        held,
-        threshold,
-        fired,
-        sent,
-        t_star,
-        rho,
-        near,
-        zeros,
-        zeros.copy(),
-        np.zeros((b, n), bool),
-        gaps,
+        t, p, v, p_d, v_d, held, threshold, fired, sent, t_star, rho, near, zeros, zeros.copy(), trapped, gaps
     )
 
 
@@ -486,12 +472,17 @@ def _leave(
     """Seeds ``seeds`` (the batch's ``rows``) end their flight on tick ``k``: what they kept in
     the batch (the per-swarm floats, the records' lengths and frame counts) goes back into their
     own state and records."""
+    length = k + 1
     for i, j in zip(seeds.tolist(), rows.tolist(), strict=True):
         f = flights[i]
         f.state = progress.into(f.state, j)
-        f.tr.length = k + 1
+        for name in _TRAJECTORY:
+            getattr(f.tr, name)[:length] = getattr(records, name)[:length, i]
+        f.tr.length = length
         if f.avoid is not None:
-            f.avoid.length = k + 1  # its ρ_avoid rows and near-miss map: views of the records
+            if records.rho is not None:
+                f.avoid.rho[:length] = records.rho[:length, i]
+            f.avoid.length = length  # its near-miss map: a view of the records'
             f.avoid.set_frames(int(records.trapped_ticks[i]), int(records.trapped_events[i]), records.trapped[i])
 
 
@@ -564,7 +555,7 @@ def _uniform_tick(
     tx, sent = transmission_step(tx, command, out.fired, t, m.transmission, None, urgent)
     state, reached = swarm_module.formation_progress_batch(plans, state, out.error_m, p[:, plan.leader], t, elapsed)
     # The record: one assignment per array for every seed (their trajectories are views).
-    rows: NDArray[np.int64] | slice = slice(None) if len(active) == len(records.t) else active
+    rows: NDArray[np.int64] | slice = slice(None) if len(active) == records.t.shape[1] else active
     for name, value in (
         ("p", p),
         ("v", v),
@@ -576,10 +567,10 @@ def _uniform_tick(
         ("sent", sent),
         ("t_star", closest.t),
     ):
-        getattr(records, name)[rows, k] = value
-    records.t[rows, k] = t
+        getattr(records, name)[k, rows] = value
+    records.t[k, rows] = t
     if records.rho is not None:
-        records.rho[rows, k] = atick.rho_avoid
+        records.rho[k, rows] = atick.rho_avoid
     frame = atick.perceived
     if frame is not None:
         _record_frames(records, active, p, frame.d_obs_m, frame.field.trapped, avoidance.frame_ticks)
