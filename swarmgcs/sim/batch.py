@@ -123,13 +123,13 @@ def simulate_batch(
     active = np.arange(len(flights))
     first = flights[0]
     dt_s = first.mission.dt_s
-    # AETIPC's law, observer, lead and transmission step every seed at once, their memory
-    # kept (B, N, ·) here; the baseline's step (issue 13) is flown seed by seed.
+    # A uniform batch (the article's mission): the whole tick over (B, N, ·).
     if first.baseline is None and uniform(flights):
         _fly_uniform(flights, body, progress)
         return [f.result() for f in flights]
-    # AETIPC's law, observer, lead and transmission step every seed at once, their memory
-    # kept (B, N, ·) here; the baseline's step (issue 13) is flown seed by seed.
+    # Otherwise AETIPC's law, observer, lead and transmission step every seed at once, their
+    # memory kept (B, N, ·) here, the rest seed by seed; the baseline's step (issue 13) is
+    # flown seed by seed.
     memory = None
     if first.baseline is None:
         memory = Memory(*(stack_tree([getattr(f.state, name) for f in flights]) for name in Memory._fields))
@@ -324,10 +324,10 @@ def _safety_all(
 
 
 class Batch(NamedTuple):
-    """A :func:`uniform` batch's whole control-core memory, ``(B, N, ·)`` (the fields of
-    :class:`~swarmgcs.core.swarm.SwarmState` that are arrays), and its seeds' worlds as arrays.
-    Each seed's :class:`~swarmgcs.core.swarm.SwarmState` keeps its per-swarm floats (the
-    reference, the form-up and goal clocks)."""
+    """A :func:`uniform` batch's whole control-core memory: the fields of
+    :class:`~swarmgcs.core.swarm.SwarmState`, arrays ``(B, N, ·)`` and its per-swarm floats
+    ``(B,)`` (:class:`~swarmgcs.core.swarm.Progress`, written back into each seed's state when
+    it leaves), and its seeds' worlds as arrays."""
 
     controller: ControllerState
     observer: ObserverState | None
@@ -550,11 +550,12 @@ def _uniform_tick(
             seeds, safety_state, p, v, command, tx, obs, closest, radii, obstacles
         )
         urgent = urgent | unsafe
-        for j in np.flatnonzero((acted | unsafe).any(axis=-1)):
+        for j in np.flatnonzero((acted | unsafe).any(axis=-1)).tolist():  # a seed's count moves only there
             seeds[j].safety.record(acted[j], unsafe[j])
     tx, sent = transmission_step(tx, command, out.fired, t, m.transmission, None, urgent)
     state, reached = swarm_module.formation_progress_batch(plans, state, out.error_m, p[:, plan.leader], t, elapsed)
-    # The record: one assignment per array for every seed (their trajectories are views).
+    # The record: one assignment per array for every seed (tick-first arrays, copied into each
+    # seed's own record when it leaves).
     rows: NDArray[np.int64] | slice = slice(None) if len(active) == records.t.shape[1] else active
     for name, value in (
         ("p", p),
