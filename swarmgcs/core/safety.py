@@ -474,8 +474,8 @@ def safety_check_batch(
     swarm's obstacles ``centres_m`` ``(B, M, 3)``, ``radii_m`` ``(B, M)``; ``plan``: one swarm's
     plan (its tunnel and parameters, alike across the batch). Each swarm's reach checks
     (:func:`constraints` with ``a_bound``) are its own, as ``(B,)`` flags: a class of hazards a
-    swarm leaves out alone is masked out of its rows (its bounds ``−inf``), so the worst miss of
-    every vehicle is the one it has alone (``max`` is exact in any order). Where ``need`` has a
+    swarm leaves out alone is not built for it, so the worst miss of every vehicle is the one it
+    has alone (``max`` is exact in any order). Where ``need`` has a
     vehicle, the caller runs that swarm's :func:`safety_filter` for the projection."""
     q = plan.params
     offset = np.zeros(p.shape) if offset_mps2 is None else offset_mps2
@@ -518,27 +518,37 @@ def safety_check_batch(
     worst_cmd = np.full(p.shape[:-1], -np.inf)
     worst_held = np.full(p.shape[:-1], -np.inf)
 
-    def count(normal: Array, bound: Array, rows: NDArray[np.bool_]) -> None:
-        """Add a class's worst miss ``(B, N)`` for the swarms ``rows`` that keep it."""
-        keep_rows = rows[:, None]
-        for u, worst in ((u_cmd, worst_cmd), (u_held, worst_held)):
-            miss = (bound - _dot(normal, u)).max(axis=-1)
-            np.maximum(worst, np.where(keep_rows, miss, -np.inf), out=worst)
+    def rows_of(near: NDArray[np.bool_]) -> NDArray[np.int64] | slice:
+        """The swarms that keep a class: all of them as a slice (no copies), else their indices."""
+        return slice(None) if bool(near.all()) else np.flatnonzero(near)
 
+    def count(normal: Array, bound: Array, rows: NDArray[np.int64] | slice) -> None:
+        """Add a class's worst miss, built for the swarms ``rows`` that keep it."""
+        for u, worst in ((u_cmd, worst_cmd), (u_held, worst_held)):
+            miss = (bound - _dot(normal, u[rows])).max(axis=-1)
+            worst[rows] = np.maximum(worst[rows], miss)
+
+    # Each class is built only for the swarms that keep it (the same rows, the same values).
     if plan.tunnel is not None and bool(near_wall.any()):
-        n_w, b_w = _wall(plan, p_hat, v_hat, c)
-        count(n_w[..., None, :], b_w[..., None], near_wall)
+        rows = rows_of(near_wall)
+        c_rows = Closest(c.t[rows], c.point[rows], c.d_tunnel[rows], c.d_wall[rows], c.radius[rows], c.in_section[rows])
+        n_w, b_w = _wall(plan, p_hat[rows], v_hat[rows], c_rows)
+        count(n_w[..., None, :], b_w[..., None], rows)
     if m and bool(near_obstacles.any()):
-        diff = p_hat[..., :, None, :] - centres_m[..., None, :, :]  # (B, N, M, 3)
+        rows = rows_of(near_obstacles)
+        ph, vh = p_hat[rows], v_hat[rows]
+        diff = ph[..., :, None, :] - centres_m[rows][..., None, :, :]  # (b, N, M, 3)
         dist = np.sqrt(np.maximum(_dot(diff, diff), _TINY))
         n_o = diff / dist[..., None]
-        d = dist - radii_m[..., None, :] - q.r_uav_m - q.margin_m
-        rate = _dot(n_o, v_hat[..., :, None, :])
-        tangential = np.maximum(_dot(v_hat, v_hat)[..., None] - rate * rate, 0.0) / dist
-        count(n_o, _bound(d, rate, tangential, q.brake_mps2, q.gamma_per_s, q.a_max_mps2), near_obstacles)
+        d = dist - radii_m[rows][..., None, :] - q.r_uav_m - q.margin_m
+        rate = _dot(n_o, vh[..., :, None, :])
+        tangential = np.maximum(_dot(vh, vh)[..., None] - rate * rate, 0.0) / dist
+        count(n_o, _bound(d, rate, tangential, q.brake_mps2, q.gamma_per_s, q.a_max_mps2), rows)
     if n_veh > 1 and bool(near_pairs.any()):
-        diff = p_hat[..., :, None, :] - p_hat[..., None, :, :]
-        dv = v_hat[..., :, None, :] - v_hat[..., None, :, :]
+        rows = rows_of(near_pairs)
+        ph, vh = p_hat[rows], v_hat[rows]
+        diff = ph[..., :, None, :] - ph[..., None, :, :]
+        dv = vh[..., :, None, :] - vh[..., None, :, :]
         sq = _dot(diff, diff)
         dist = np.sqrt(np.maximum(sq, _TINY))
         n_p = diff / dist[..., None]
@@ -548,7 +558,7 @@ def safety_check_batch(
         b = 0.5 * _bound(d, rate, tangential, 2.0 * q.brake_mps2, q.gamma_per_s, 2.0 * q.a_max_mps2)
         eye = np.eye(n_veh, dtype=bool)
         b = np.where(eye, -np.inf, b)
-        count(np.where(eye[..., None], 0.0, n_p), b, near_pairs)
+        count(np.where(eye[..., None], 0.0, n_p), b, rows)
     unsafe_held = worst_held > q.hold_tolerance_mps2
     need = worst_cmd > 0.0
     return BatchCheck(SafetyState(a_now), need, unsafe_held)
