@@ -28,7 +28,7 @@ from swarmgcs.core.avoidance_command import AvoidanceCommand, avoidance_command
 from swarmgcs.core.blending import BlendingParams, blend
 from swarmgcs.core.perception import PerceptionParams
 from swarmgcs.mission.schema import Mission
-from swarmgcs.world.tunnel import Closest, TunnelGeometry
+from swarmgcs.world.tunnel import Closest, Tunnel, TunnelGeometry
 from swarmgcs.world.world import World
 
 Array = NDArray[np.float64]
@@ -155,12 +155,18 @@ def avoidance_step(
     v: Array,
     u_track: Array,
     closest: Closest,
-    progress: float,
-    sigma: float,
+    progress: Array | float,
+    sigma: Array | float,
     held: Array,
     p_d: Array | None = None,
+    obstacles_m: Array | None = None,
 ) -> tuple[AvoidanceState, AvoidanceTick]:
     """Blend avoidance into ``u_track`` ``(N, 3)`` m/s² for vehicles at ``p, v`` ``(N, 3)``.
+
+    A batch of swarms (issue 13 part 4) passes ``(B, N, ·)`` arrays, a state whose arrays are
+    ``(B, N, ·)`` (its ``to_frame`` one for all: they fly in lock step), ``progress`` and
+    ``sigma`` as ``(B, 1)`` columns and each swarm's obstacle centres ``obstacles_m`` ``(B, K, 3)``
+    (default: the plan's); each swarm's bits are the ones it gets alone.
 
     ``closest``: this tick's closest-point query of ``p``; ``progress``: ``t/T_total``;
     ``sigma``: the formation's elastic factor (its diameter is ``2·spacing·σ``);
@@ -182,7 +188,7 @@ def avoidance_step(
         p,
         v,
         u_track,
-        plan.obstacles_m,
+        plan.obstacles_m if obstacles_m is None else obstacles_m,
         axis,
         closest.radius,
         look,
@@ -195,15 +201,17 @@ def avoidance_step(
         plan.avoidance,
         plan.blending,
         plan.density_sigma_m,
-        slot_wall_stretch(plan, p_d),
+        slot_wall_stretch(plan, p_d, closest.t),
     )
     # R and T are broadcast for the next frame's cooperative term C.
     new_state = AvoidanceState(out.field.r, out.field.t, plan.frame_ticks - 1, out)
     return new_state, AvoidanceTick(out.u, _urgent(out.u, out.rho_avoid, held, plan), out.rho_avoid, out)
 
 
-def slot_wall_stretch(plan: AvoidancePlan, p_d: Array | None) -> Array | None:
+def slot_wall_stretch(plan: AvoidancePlan, p_d: Array | None, t_guess: Array | None = None) -> Array | None:
     """How much farther than it is each vehicle feels the wall, ``(N,)`` (None: as it is).
+    ``t_guess``: centreline parameters near the slots' (the vehicles'), for a cheap test that
+    no slot is near the wall (the answer unchanged to the bit, None).
 
     ``max(1, slot_wall_m / d_wall(slot))``, with the slot's wall distance measured from the
     bore's axis (:func:`bore_axis_point`). A formation fitted to a tight bore (issue 12) puts
@@ -215,10 +223,19 @@ def slot_wall_stretch(plan: AvoidancePlan, p_d: Array | None) -> Array | None:
     """
     if p_d is None or plan.slot_wall_m <= 0.0:
         return None
+    if isinstance(plan.tunnel, Tunnel) and t_guess is not None:
+        # Every slot far from the wall: none is stretched, so the answer is None, found without
+        # the cold search below. R(t) ≥ r_min everywhere and the closest point's axis distance
+        # is at most ‖p_d − C(t)‖ for any t (t* is the nearest centreline point; before the
+        # entrance or past the exit the axis point is nearer still), so the wall is at least
+        # r_min − ‖p_d − C(t_w)‖ away for the t_w a warm start from t_guess reaches.
+        warm = plan.tunnel.closest(p_d, t_guess)
+        if bool((plan.tunnel.min_radius_m - warm.d_tunnel >= plan.slot_wall_m + 1e-3).all()):
+            return None
     c = plan.tunnel.closest(p_d)
     axis = bore_axis_point(plan.tunnel, p_d, c)
     off = p_d - axis
-    d_wall = c.radius - np.sqrt(np.einsum("ni,ni->n", off, off))
+    d_wall = c.radius - np.sqrt(np.einsum("...i,...i->...", off, off))
     stretch = plan.slot_wall_m / np.maximum(d_wall, 1e-3)
     if not np.count_nonzero(stretch > 1.0):
         return None
@@ -245,5 +262,5 @@ def _urgent(u: Array, rho_avoid: Array, held: Array, plan: AvoidancePlan) -> NDA
     urgent = rho_avoid >= plan.urgent_rho
     if np.count_nonzero(urgent):  # count_nonzero: a cheaper any() on (N,) masks
         moved = u - held
-        urgent &= np.einsum("ni,ni->n", moved, moved) > plan.urgent_tolerance_mps2**2
+        urgent &= np.einsum("...i,...i->...", moved, moved) > plan.urgent_tolerance_mps2**2
     return urgent

@@ -1,22 +1,31 @@
 """The batched simulator (issue 13 part 4): many seeds flown in lock step, one set of arrays.
 
 Every seed is the single-run simulator's flight (:class:`~swarmgcs.sim.simulator.Flight`: its
-own world, plan, control-core state and records). Each tick runs the pieces of
-:func:`~swarmgcs.core.swarm.swarm_step` in its order: the tunnel's closest points of every seed
-in one query, each seed's targets and law input, the composite AETIPC law of all seeds as one
-:func:`~swarmgcs.core.aetipc.aetipc_step` over ``(B, N, ·)`` arrays, each seed's avoidance, the
-observer and lead of all (:func:`~swarmgcs.core.swarm.shape_command`), each seed's safety
-filter, the transmission of all, each seed's goal test and record; then all plants as one
-``(B, N, ·)`` state through :func:`~swarmgcs.core.dynamics.plant_step`: the leading batch axis
-the core allows. A seed that reaches its goal leaves the batch at that tick (its rows are
-dropped, the others' untouched), so each seed's result is the single-run ``sim``'s to the bit
-(``tests/test_batch.py``): the batched pieces are elementwise per vehicle (their only reductions
-are over a vehicle's own 3-vector or its own trigger window, or ``min``/``max``), and each seed's
-progress factor and obstacle distances are its own.
+own world, plan, records). When the seeds are **uniform** (:func:`uniform`: one tunnel, the
+same vehicles, slots, path and fit, the same number of obstacles, no consensus radio; every
+seed of the article's ``missions/tunnel.yaml``), the whole tick runs over ``(B, N, ·)`` arrays
+(:func:`_uniform_tick`, :func:`~swarmgcs.core.swarm.swarm_step`'s pieces in its order): the
+tunnel's closest points, the formation targets
+(:func:`~swarmgcs.core.swarm.formation_targets_batch`), the composite AETIPC law, perception and
+avoidance with each seed's obstacles ``(B, K, 3)``, the observer and lead, the safety filter's
+test (:func:`~swarmgcs.core.safety.safety_check_batch`; the projection, rare, by the seed's own
+filter), the transmission, the goal and form-up tests
+(:func:`~swarmgcs.core.swarm.formation_progress_batch`, the per-swarm floats as ``(B,)``
+arrays) and the record (each seed's trajectory a view of ``(B, T, N, ·)`` arrays); then all
+plants through :func:`~swarmgcs.core.dynamics.plant_step`. Otherwise the law, observer, lead,
+transmission and plants are batched and the rest is flown seed by seed (:func:`_aetipc_tick`);
+the APF-A* baseline's tick is flown seed by seed. A seed that reaches its goal leaves the batch
+at that tick (its rows are dropped, nothing is padded).
 
-What is still flown seed by seed (the formation targets, perception and avoidance, the safety
-filter with each seed's obstacles, the goal test) is most of a tick's CPU: see
-``docs/decisions.md`` (issue 13 part 4) for the measured ratio and what batching the rest takes.
+Each seed's result is the single-run ``sim``'s to the bit (``tests/test_batch.py``): what is
+batched is elementwise per vehicle, or a reduction over a vehicle's own 3-vector, its own
+targets or trigger window (the last axis, the same length in any batch), or ``min``/``max``;
+a gate the single run takes on its whole swarm (``if any: compute``) is taken per swarm
+(:func:`~swarmgcs.core.avoidance.per_swarm`, the safety filter's reach checks as ``(B,)``
+flags); the float arithmetic of a swarm's scalars is the same operations in the same order on
+``(B,)`` arrays, but for ``atan2`` and BLAS's ``ddot``, whose numpy forms differ from the float
+ones in the last bit, which are taken as the single run takes them. ``docs/decisions.md``
+(issue 13 part 4) has the reasoning piece by piece and the measured ratio.
 """
 
 from __future__ import annotations
@@ -27,12 +36,24 @@ from typing import Any, NamedTuple, TypeVar, cast
 import numpy as np
 from numpy.typing import NDArray
 
+import swarmgcs.core.swarm as swarm_module
 from swarmgcs.core.aetipc import ControllerState, aetipc_step
+from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, avoidance_step
 from swarmgcs.core.dynamics import PlantState
 from swarmgcs.core.observer import ObserverState
-from swarmgcs.core.swarm import shape_command, swarm_avoidance, swarm_finish, swarm_safety
+from swarmgcs.core.safety import SafetyPlan, SafetyState, safety_check_batch, safety_filter, safety_init
+from swarmgcs.core.swarm import (
+    Progress,
+    formation_targets_batch,
+    same_formation,
+    shape_command,
+    swarm_avoidance,
+    swarm_finish,
+    swarm_safety,
+)
 from swarmgcs.core.transmission import TransmissionState, transmission_step
 from swarmgcs.mission.schema import Mission
+from swarmgcs.sim.avoidance_record import NEAR_MISS_M, RISK_CELL_M, RISK_X_M, RISK_Y_M, AvoidanceRecord
 from swarmgcs.sim.simulator import Flight, Policy, SimResult, start_flight
 from swarmgcs.world.tunnel import Closest, Tunnel
 
@@ -102,8 +123,13 @@ def simulate_batch(
     active = np.arange(len(flights))
     first = flights[0]
     dt_s = first.mission.dt_s
-    # AETIPC's law, observer, lead and transmission step every seed at once, their memory
-    # kept (B, N, ·) here; the baseline's step (issue 13) is flown seed by seed.
+    # A uniform batch (the article's mission): the whole tick over (B, N, ·).
+    if first.baseline is None and uniform(flights):
+        _fly_uniform(flights, body, progress)
+        return [f.result() for f in flights]
+    # Otherwise AETIPC's law, observer, lead and transmission step every seed at once, their
+    # memory kept (B, N, ·) here, the rest seed by seed; the baseline's step (issue 13) is
+    # flown seed by seed.
     memory = None
     if first.baseline is None:
         memory = Memory(*(stack_tree([getattr(f.state, name) for f in flights]) for name in Memory._fields))
@@ -137,17 +163,44 @@ class Memory(NamedTuple):
     transmission: TransmissionState
 
 
-def _closest(flights: Sequence[Flight], active: NDArray[np.int64], p: Array) -> list[Closest | None]:
+def _closest(
+    flights: Sequence[Flight], active: NDArray[np.int64], p: Array
+) -> tuple[Closest | None, list[Closest | None]]:
     """Every seed's closest points at once when the seeds share one tunnel (they draw only the
-    obstacles), from last tick's warm starts; else None for each (each seed asks its own)."""
+    obstacles), from last tick's warm starts: ``(the batch's (B, N), each seed's)``; else None
+    for each (each seed asks its own)."""
     tunnel = flights[active[0]].world.tunnel
     if isinstance(tunnel, Tunnel) and all(flights[i].world.tunnel == tunnel for i in active):
         guesses = [flights[i].state.t_guess for i in active]
         known = [g for g in guesses if g is not None]
         if not known or len(known) == len(guesses):  # the first tick's or warm starts: all alike
             both = tunnel.closest(p, np.stack(known) if known else None)
-            return [take_tree(both, j) for j in range(len(active))]
-    return [None] * len(active)
+            return both, [take_tree(both, j) for j in range(len(active))]
+    return None, [None] * len(active)
+
+
+def uniform(flights: Sequence[Flight]) -> bool:
+    """Whether the seeds' avoidance can step as one ``(B, N, ·)`` batch: one tunnel, the same
+    number of vehicles and of obstacles, avoidance on for all and the safety filter on for all
+    or none (the article's tunnel mission: every seed draws 15 obstacles in the one tunnel).
+    Else each seed's avoidance and filter step alone."""
+    first = flights[0]
+    plan = first.plan.avoidance
+    m = first.mission
+    if plan is None or not isinstance(first.world.tunnel, Tunnel) or m.gains.k_c > 0.0:
+        return False  # no consensus radio batched (issue 13 part 3): each seed's own
+    shape = plan.obstacles_m.shape
+    return all(
+        f.world.tunnel == first.world.tunnel
+        and f.plan.avoidance is not None
+        and f.plan.avoidance.obstacles_m.shape == shape
+        and f.tr.p.shape[1:] == first.tr.p.shape[1:]
+        and (f.plan.safety is None) == (first.plan.safety is None)
+        and f.plan.leader == first.plan.leader
+        and np.array_equal(f.plan.slots, first.plan.slots)
+        and f.mission == m
+        for f in flights
+    ) and same_formation([f.plan for f in flights])
 
 
 def _urgent(rows: Sequence[NDArray[np.bool_] | None]) -> NDArray[np.bool_] | None:
@@ -165,7 +218,7 @@ def _aetipc_tick(
     p, v = body.p, body.v
     seeds = [flights[i] for i in active]
     plan = seeds[0].plan
-    closest = _closest(flights, active, p)
+    _, closest = _closest(flights, active, p)
     laws = [f.law_input(p[j], v[j], t, closest[j]) for j, f in enumerate(seeds)]
     e = np.stack([law.e for law in laws])
     ev = np.stack([law.ev for law in laws])
@@ -183,7 +236,7 @@ def _aetipc_tick(
     avoided = [swarm_avoidance(f.state, f.plan, p[j], v[j], laws[j], outs[j]) for j, f in enumerate(seeds)]
     command = np.stack([a.command for a in avoided])
     rho = [a.rho_form for a in avoided]
-    rho_form = None if rho[0] is None else np.stack(rho)
+    rho_form = None if rho[0] is None else np.stack(cast(list[Array], rho))
     obs, tx, command = shape_command(
         plan, memory.observer, memory.transmission, v, command, out.fired, t, None, rho_form
     )
@@ -225,3 +278,302 @@ def _aetipc_tick(
         )
         held.append(f.record(p[j], v[j], t, tick))
     return Memory(ctrl, obs, tx), np.stack(held)
+
+
+def _safety_all(
+    seeds: Sequence[Flight],
+    state: SafetyState | None,
+    p: Array,
+    v: Array,
+    command: Array,
+    tx: TransmissionState,
+    obs: ObserverState | None,
+    closest: Closest,
+    radii: Array,
+    obstacles: Array,
+) -> tuple[SafetyState, NDArray[np.bool_], NDArray[np.bool_], Array]:
+    """:func:`~swarmgcs.core.swarm.swarm_safety` of every seed of a :func:`uniform` batch: the
+    test of all at once (:func:`~swarmgcs.core.safety.safety_check_batch`), the projection only
+    for the seeds with a vehicle whose command misses a constraint, each by its own
+    :func:`~swarmgcs.core.safety.safety_filter` (rare: seed 42 never needs one). Returns the
+    batch's filter state, where it acted and where a hold is unsafe ``(B, N)``, and the
+    commands ``(B, N, 3)``."""
+    plan = cast(SafetyPlan, seeds[0].plan.safety)
+    held = tx.held_mps2
+    state = safety_init(p, held) if state is None else state
+    d_hat = obs.d_hat if obs is not None else None
+    check = safety_check_batch(plan, state, p, v, command, held, d_hat, closest, obstacles, radii)
+    need = check.need
+    rows = np.flatnonzero(need.any(axis=-1))
+    if len(rows):
+        command = command.copy()
+        for j in rows.tolist():
+            f = seeds[j]
+            _, out = safety_filter(
+                cast(SafetyPlan, f.plan.safety),
+                SafetyState(state.a_est_mps2[j]),
+                p[j],
+                v[j],
+                command[j],
+                held[j],
+                None if d_hat is None else d_hat[j],
+                take_tree(closest, j),
+            )
+            command[j] = out.command_mps2
+    return check.state, need, check.unsafe_held, command
+
+
+class Batch(NamedTuple):
+    """A :func:`uniform` batch's whole control-core memory: the fields of
+    :class:`~swarmgcs.core.swarm.SwarmState`, arrays ``(B, N, ·)`` and its per-swarm floats
+    ``(B,)`` (:class:`~swarmgcs.core.swarm.Progress`, written back into each seed's state when
+    it leaves), and its seeds' worlds as arrays."""
+
+    controller: ControllerState
+    observer: ObserverState | None
+    transmission: TransmissionState
+    avoidance: AvoidanceState
+    safety: SafetyState | None
+    t_guess: Array | None  #: (B, N) last tick's closest-point parameters
+    offsets_prev: Array | None  #: (B, N, 3) last tick's slot offsets
+    progress: Progress  #: (B,) the reference, the form-up and goal clocks
+    obstacles: Array  #: (B, K, 3) every seed's obstacle centres, m
+    radii: Array  #: (B, K) their radii, m
+    goal: Array  #: (B, N, 3) every seed's goal slots, m
+
+
+class Records(NamedTuple):
+    """The batch's records, tick first ``(T, B, N, ·)``: a tick is recorded for every seed by one
+    assignment per array; each seed's rows (and its frame counts, kept here) are written into
+    its own records when it leaves (:func:`_leave`). Its near-miss map is a view of its row of
+    ``near_miss``."""
+
+    t: Array
+    p: Array
+    v: Array
+    p_d: Array
+    v_d: Array
+    held: Array
+    threshold: Array
+    fired: NDArray[np.bool_]
+    sent: NDArray[np.bool_]
+    t_star: Array
+    rho: Array | None  #: (T, B, N) ρ_avoid (None: no avoidance record)
+    near_miss: NDArray[np.int64] | None  #: (B, nx, ny) the near-miss maps
+    trapped_ticks: NDArray[np.int64]  #: (B,) local-minimum vehicle-ticks
+    trapped_events: NDArray[np.int64]  #: (B,) local-minimum entries
+    trapped: NDArray[np.bool_]  #: (B, N) who was trapped on the last frame
+    gap_m: Array  #: (B,) each seed's obstacle radius plus vehicle radius, m
+
+
+_TRAJECTORY = ("t", "p", "v", "p_d", "v_d", "held", "threshold", "fired", "sent", "t_star")
+
+
+def _records(flights: Sequence[Flight]) -> Records:
+    """Batch arrays for the flights' records, tick first ``(T, B, ·)`` (a tick's record is one
+    contiguous write); each flight's filled rows are copied into its own record when it leaves
+    (:func:`_leave`), so its arrays are laid out as the single run's. The near-miss maps are
+    views of ``(B, nx, ny)``."""
+    b = len(flights)
+    arrays = []
+    for name in _TRAJECTORY:
+        one = getattr(flights[0].tr, name)
+        arrays.append(np.zeros(one.shape[:1] + (b,) + one.shape[1:], one.dtype))
+    avoids = [f.avoid for f in flights]
+    rho = near = None
+    n = flights[0].tr.p.shape[-2]
+    gaps = np.zeros(b)
+    if all(a is not None for a in avoids):
+        recs = cast(list[AvoidanceRecord], avoids)
+        one_rho = recs[0].rho
+        rho = np.zeros(one_rho.shape[:1] + (b,) + one_rho.shape[1:])
+        near = np.zeros((b,) + recs[0].near_miss.shape, np.int64)
+        for j, a in enumerate(recs):
+            a.near_miss = near[j]
+        gaps = np.array([a.gap_m for a in recs])
+    zeros = np.zeros(b, np.int64)
+    t, p, v, p_d, v_d, held, threshold, fired, sent, t_star = arrays
+    trapped = np.zeros((b, n), bool)
+    return Records(
+        t, p, v, p_d, v_d, held, threshold, fired, sent, t_star, rho, near, zeros, zeros.copy(), trapped, gaps
+    )
+
+
+def _record_frames(
+    records: Records, rows: NDArray[np.int64], p: Array, d_obs_m: Array, trapped: NDArray[Any], frame_ticks: int
+) -> None:
+    """:meth:`AvoidanceRecord.record_frame` of every seed at once (the batch's ``rows``): the
+    same cells (the same float arithmetic elementwise), integer counts."""
+    near_miss = records.near_miss
+    if near_miss is None:
+        return
+    near = d_obs_m - records.gap_m[rows][:, None] < NEAR_MISS_M
+    if np.count_nonzero(near):
+        b, n = np.nonzero(near)
+        ix = ((p[b, n, 0] - RISK_X_M[0]) / RISK_CELL_M).astype(int)
+        iy = ((p[b, n, 1] - RISK_Y_M[0]) / RISK_CELL_M).astype(int)
+        ok = (ix >= 0) & (ix < near_miss.shape[1]) & (iy >= 0) & (iy < near_miss.shape[2])
+        np.add.at(near_miss, (rows[b[ok]], ix[ok], iy[ok]), frame_ticks)
+    records.trapped_ticks[rows] += np.count_nonzero(trapped, axis=-1) * frame_ticks
+    records.trapped_events[rows] += np.count_nonzero(trapped & ~records.trapped[rows], axis=-1)
+    records.trapped[rows] = trapped
+
+
+def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable[[int, int], None] | None) -> None:
+    """Fly a :func:`uniform` batch to the end: every piece of the tick over ``(B, N, ·)``."""
+    first = flights[0]
+    dt_s = first.mission.dt_s
+    active = np.arange(len(flights))
+    states = [f.state for f in flights]
+    radii = np.stack([np.asarray(f.world.obstacles.radii_m, float) for f in flights])
+    batch = Batch(
+        stack_tree([s.controller for s in states]),
+        stack_tree([s.observer for s in states]),
+        stack_tree([s.transmission for s in states]),
+        stack_tree([cast(AvoidanceState, s.avoidance) for s in states]),
+        stack_tree([s.safety for s in states]),
+        stack_tree([s.t_guess for s in states]),
+        stack_tree([s.offsets_prev for s in states]),
+        Progress.of(states),
+        np.stack([cast(AvoidancePlan, f.plan.avoidance).obstacles_m for f in flights]),
+        radii,
+        np.stack([f.plan.goal_m for f in flights]),
+    )
+    records = _records(flights)
+    for k in range(first.max_ticks):
+        t = k * dt_s
+        batch, held, done = _uniform_tick(flights, active, batch, records, body, t, k)
+        if done.any():
+            _leave(flights, active[done], batch.progress, np.flatnonzero(done), k, records)
+            for i in active[done]:
+                flights[i].reached = True
+            keep = ~done
+            active, body, held = active[keep], take_plants(body, keep), held[keep]
+            batch = take_tree(batch, keep)
+            if progress is not None:
+                progress(len(flights) - len(active), len(flights))
+            if not len(active):
+                break
+        body = first.fly(body, held)
+    if len(active):
+        _leave(flights, active, batch.progress, np.arange(len(active)), first.max_ticks - 1, records)
+        if progress is not None:
+            progress(len(flights), len(flights))
+
+
+def _leave(
+    flights: Sequence[Flight],
+    seeds: NDArray[np.int64],
+    progress: Progress,
+    rows: NDArray[np.int64],
+    k: int,
+    records: Records,
+) -> None:
+    """Seeds ``seeds`` (the batch's ``rows``) end their flight on tick ``k``: what they kept in
+    the batch (the per-swarm floats, the records' lengths and frame counts) goes back into their
+    own state and records."""
+    length = k + 1
+    for i, j in zip(seeds.tolist(), rows.tolist(), strict=True):
+        f = flights[i]
+        f.state = progress.into(f.state, j)
+        for name in _TRAJECTORY:
+            getattr(f.tr, name)[:length] = getattr(records, name)[:length, i]
+        f.tr.length = length
+        if f.avoid is not None:
+            if records.rho is not None:
+                f.avoid.rho[:length] = records.rho[:length, i]
+            f.avoid.length = length  # its near-miss map: a view of the records'
+            f.avoid.set_frames(int(records.trapped_ticks[i]), int(records.trapped_events[i]), records.trapped[i])
+
+
+def _uniform_tick(
+    flights: Sequence[Flight],
+    active: NDArray[np.int64],
+    batch: Batch,
+    records: Records,
+    body: PlantState,
+    t: float,
+    k: int,
+) -> tuple[Batch, Array, NDArray[np.bool_]]:
+    """One control tick of a :func:`uniform` batch, :func:`~swarmgcs.core.swarm.swarm_step`'s
+    pieces in its order, each over ``(B, N, ·)``: the closest points, the formation targets
+    (:func:`~swarmgcs.core.swarm.formation_targets_batch`), the composite law, avoidance, the
+    observer and lead, the safety filter's test (its projection per seed where a command misses),
+    the transmission, the goal and form-up tests (:func:`~swarmgcs.core.swarm.formation_progress_batch`)
+    and the record. Returns the new memory, what every vehicle holds ``(B, N, 3)`` and who
+    reached the goal ``(B,)``."""
+    p, v = body.p, body.v
+    seeds = [flights[i] for i in active]
+    plans = [f.plan for f in seeds]
+    plan = plans[0]
+    m = plan.mission
+    closest = cast(Tunnel, seeds[0].world.tunnel).closest(p, batch.t_guess)
+    state = batch.progress
+    state = state._replace(t0_s=np.where(np.isnan(state.t0_s), t, state.t0_s))
+    targets = formation_targets_batch(plans, state, p, v, closest, batch.offsets_prev, batch.goal)
+    e = targets.p_d - p
+    ev = targets.v_d - v
+    elapsed = t - state.t0_s
+    t_total = plan.t_total_s  # alike across the batch (same_formation)
+    xi = np.minimum(m.trigger.c_g * elapsed / t_total, 1.0)[:, None]  # progress_factor, per seed
+    obstacles, radii = batch.obstacles, batch.radii
+
+    def d_obs() -> Array:  # law_input's, per seed's obstacles
+        if not obstacles.shape[-2]:
+            return np.full(p.shape[:-1], np.inf)
+        diff = p[:, :, None, :] - obstacles[:, None, :, :]
+        return (np.sqrt(np.einsum("...i,...i->...", diff, diff)) - radii[:, None, :]).min(axis=-1)
+
+    ctrl, out = aetipc_step(batch.controller, e, ev, v, d_obs, t, xi, plan.params)
+    avoidance = cast(AvoidancePlan, plan.avoidance)
+    sigma = cast(Array, targets.sigma)[:, None]
+    avoid, atick = avoidance_step(
+        batch.avoidance,
+        avoidance,
+        p,
+        v,
+        out.command_mps2,
+        closest,
+        (elapsed / t_total)[:, None],
+        sigma,
+        batch.transmission.held_mps2,
+        targets.p_d,
+        obstacles,
+    )
+    obs, tx, command = shape_command(
+        plan, batch.observer, batch.transmission, v, atick.command_mps2, out.fired, t, None, 1.0 - atick.rho_avoid
+    )
+    safety_state = batch.safety
+    urgent = atick.urgent
+    if plan.safety is not None:
+        safety_state, acted, unsafe, command = _safety_all(
+            seeds, safety_state, p, v, command, tx, obs, closest, radii, obstacles
+        )
+        urgent = urgent | unsafe
+        for j in np.flatnonzero((acted | unsafe).any(axis=-1)).tolist():  # a seed's count moves only there
+            seeds[j].safety.record(acted[j], unsafe[j])
+    tx, sent = transmission_step(tx, command, out.fired, t, m.transmission, None, urgent)
+    state, reached = swarm_module.formation_progress_batch(plans, state, out.error_m, p[:, plan.leader], t, elapsed)
+    # The record: one assignment per array for every seed (tick-first arrays, copied into each
+    # seed's own record when it leaves).
+    rows: NDArray[np.int64] | slice = slice(None) if len(active) == records.t.shape[1] else active
+    for name, value in (
+        ("p", p),
+        ("v", v),
+        ("p_d", targets.p_d),
+        ("v_d", targets.v_d),
+        ("held", tx.held_mps2),
+        ("threshold", out.threshold_m),
+        ("fired", out.fired),
+        ("sent", sent),
+        ("t_star", closest.t),
+    ):
+        getattr(records, name)[k, rows] = value
+    records.t[k, rows] = t
+    if records.rho is not None:
+        records.rho[k, rows] = atick.rho_avoid
+    frame = atick.perceived
+    if frame is not None:
+        _record_frames(records, active, p, frame.d_obs_m, frame.field.trapped, avoidance.frame_ticks)
+    new = Batch(ctrl, obs, tx, avoid, safety_state, closest.t, targets.offsets, state, obstacles, radii, batch.goal)
+    return new, tx.held_mps2, reached
