@@ -246,14 +246,18 @@ def _rotational_relative(away: Array, d: Array, v_rel: Array, close: Mask, param
     dead = cn < params.dead_ahead_sin * dv
     active = close & (speed >= params.v_min_mps)
     mag = np.where(active, params.kappa_t_mps2 * np.exp(-d * (1.0 / params.r_rot_m)), 0.0)
-    any_dead = np.count_nonzero(dead & active)
-    side = np.einsum("...m,...mi->...i", mag * dead, _left_of(v_rel)) if any_dead else 0.0
+    turning = dead & active
+    side: Array | float = 0.0
+    if np.count_nonzero(turning):  # each swarm of a batch as alone (per_swarm)
+        side = per_swarm(np.einsum("...m,...mi->...i", mag * dead, _left_of(v_rel)), turning, 0.0)
     if params.rotation == "printed":
         coef = np.where(dead, 0.0, mag / np.maximum(cn, 1e-12))
-        return np.einsum("...m,...mi->...i", coef, _cross(away, v_rel)) + side
-    coef = np.where(dead, 0.0, mag / np.maximum(cn * d, 1e-12))
-    along = np.einsum("...m,...mi->...i", coef * d * d, v_rel)
-    return along - np.einsum("...m,...mi->...i", coef * av, away) + side
+        t = np.einsum("...m,...mi->...i", coef, _cross(away, v_rel)) + side
+    else:
+        coef = np.where(dead, 0.0, mag / np.maximum(cn * d, 1e-12))
+        along = np.einsum("...m,...mi->...i", coef * d * d, v_rel)
+        t = along - np.einsum("...m,...mi->...i", coef * av, away) + side
+    return per_swarm(t, close, 0.0)
 
 
 def rotational(p: Array, v: Array, tgt_p: Array, close: Mask, params: AvoidanceParams) -> Array:
