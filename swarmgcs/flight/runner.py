@@ -104,10 +104,13 @@ def landing_points(mission: Mission, tunnel: Any) -> Array:
     """Where each vehicle lands after the goal, ``(N, 3)`` mission frame.
 
     The homes' ground pattern (distinct points by construction: vehicles boot there), carried
-    from before the entrance to beyond the exit (as far past P_e on the exit's axis as the
-    leader's staging is before P_s, turned with the tunnel), each at its staging altitude: no
-    vehicle descends onto another or into the tunnel floor, and vehicles that fly above one
-    another keep their altitude apart until they are over distinct points.
+    from before the entrance to beyond the exit (its rearmost point as far past P_e on the exit's
+    axis as the leader's staging is before P_s, turned with the tunnel), each at its staging
+    altitude: no vehicle descends onto another or into the tunnel floor, and vehicles that fly
+    above one another keep their altitude apart until they are over distinct points. Carried by
+    the leader's point alone, a pattern reaching farther behind the leader than its staging
+    distance put a landing point inside the exit: a grid of 12 (family ``mixed``, seed 10033)
+    met the goal and then landed a vehicle onto the bore's floor, 2.7 m inside the exit plane.
     """
     from swarmgcs.core.formation import rotate_z
 
@@ -118,7 +121,9 @@ def landing_points(mission: Mission, tunnel: Any) -> Array:
     rel = homes - homes[li]
     rel[:, 2] = 0.0
     rel = rotate_z(rel, tunnel.heading(1.0) - tunnel.heading(0.0))
-    out = tunnel.centreline(1.0) + back * tunnel.tangent(1.0) + rel
+    tangent = tunnel.tangent(1.0)
+    behind = max(0.0, -float((rel @ tangent).min()))  # the pattern's reach behind the leader
+    out = tunnel.centreline(1.0) + (back + behind) * tangent + rel
     out[:, 2] = staging[:, 2]
     return out
 

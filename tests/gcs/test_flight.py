@@ -156,6 +156,36 @@ def _full_mission(personality):
     return m
 
 
+def test_every_landing_point_is_past_the_exit_when_the_homes_reach_far_back(clear_mission):
+    """A home pattern reaching farther behind the leader than its staging distance is still
+    carried wholly past the exit (family ``mixed`` seed 10033 landed a vehicle onto the bore's
+    floor): each landing point is outside the section, its rearmost point as far past the exit
+    as the leader stages before the entrance, and the pattern is kept (its differences)."""
+    from dataclasses import replace as with_
+
+    from swarmgcs.flight.runner import landing_points
+
+    m = clear_mission
+    li = m.leader_index
+    far = [
+        with_(v, home_m=(v.home_m[0] - 60.0, v.home_m[1], v.home_m[2])) if i == (li + 1) % len(m.vehicles) else v
+        for i, v in enumerate(m.vehicles)
+    ]
+    m = with_(m, vehicles=tuple(far))
+    tunnel = m.build_world(42).tunnel
+    land = landing_points(m, tunnel)
+    assert not tunnel.closest(land).in_section.any()
+    back = float(np.linalg.norm(np.asarray(m.vehicles[li].staging_m) - tunnel.centreline(0.0)))
+    past = (land - tunnel.centreline(1.0)) @ tunnel.tangent(1.0)
+    assert past.min() == pytest.approx(back)
+    homes = np.array([v.home_m for v in m.vehicles])
+    np.testing.assert_allclose(
+        np.linalg.norm(land[:, None, :2] - land[None, :, :2], axis=-1),
+        np.linalg.norm(homes[:, None, :2] - homes[None, :, :2], axis=-1),
+        atol=1e-9,
+    )
+
+
 def test_silent_url_fails_with_one_line_naming_it(clear_mission):
     f = InMemoryFlight(clear_mission)
     f.downlink_alive[2] = False
