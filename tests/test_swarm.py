@@ -107,4 +107,20 @@ def test_where_avoidance_dominates_the_drag_is_left_to_damp(mission):
     shared = _coast(mission, "formation", 0.1)
     assert full > 3.5  # the observer learns the drag and cancels it: the vehicle coasts
     assert shared < 1.0  # 90 % of the drag left: it slows as the plant's own drag would slow it
-    assert abs(_coast(mission, "formation", 1.0) - _coast(mission, "full", 1.0)) < 1e-12
+    # the formation at full weight: the same setpoint to the bit as full compensation
+    from swarmgcs.core.swarm import shape_command
+
+    world = mission.build_world(42)
+    p = np.array([v.staging_m for v in mission.vehicles], dtype=float)
+    outs = []
+    for compensate in ("full", "formation"):
+        m = replace(mission, observer=replace(mission.observer, compensate=compensate))
+        plan = SwarmPlan.build(m, world, p[m.leader_index])
+        state = swarm_init(len(p), plan)
+        obs = state.observer._replace(d_hat=np.random.default_rng(1).normal(0.0, 2.0, p.shape))
+        v = np.full(p.shape, 2.0)
+        fired = np.zeros(len(p), dtype=bool)
+        outs.append(
+            shape_command(plan, obs, state.transmission, v, np.ones(p.shape), fired, 0.0, None, np.ones(len(p)))[2]
+        )
+    assert np.array_equal(outs[0], outs[1]) and not np.array_equal(outs[0], np.ones(p.shape))
