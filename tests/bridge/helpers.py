@@ -15,8 +15,11 @@ ACCEL_ONLY = 0x0C3F  # 3135: ignore position, velocity, yaw, yaw rate
 
 
 def free_port_plan() -> PortPlan:
-    """Ports shifted to a random block clear of a real SITL and of other test runs."""
-    return PortPlan(offset=random.randrange(200, 400) * 100)
+    """Ports shifted to a random block clear of a real SITL and of other test runs: offsets
+    9100-14149, apart from the network tests' 5000-9098, and every port below Linux's ephemeral
+    range (32768 and up; with offsets of 20000-40000 the lock-step port once met a port the
+    kernel had just given another socket of the suite, EADDRINUSE)."""
+    return PortPlan(offset=random.randrange(91, 141) * 100 + random.randrange(0, 50))
 
 
 class Driver:
