@@ -212,11 +212,7 @@ def _rotational_close(
     if speed is None:
         speed = np.sqrt(np.einsum("...i,...i->...", v, v) if speed2 is None else speed2)
     av = np.einsum("...mi,...i->...m", away, v)
-    dv = d * speed[..., None]
-    cn = np.sqrt(np.maximum(dv * dv - av * av, 0.0))
-    dead = cn < params.dead_ahead_sin * dv
-    active = close & (speed[..., None] >= params.v_min_mps)
-    mag = np.where(active, params.kappa_t_mps2 * np.exp(-d * (1.0 / params.r_rot_m)), 0.0)
+    cn, dead, _active, mag = _turn_weights(d, speed[..., None], av, close, params)
     any_dead = np.count_nonzero(dead)
     side = per_swarm((mag * dead).sum(axis=-1)[..., None] * _left_of(v), dead, 0.0) if any_dead else 0.0
     if params.rotation == "printed":
@@ -232,6 +228,20 @@ def _rotational_close(
     return along - np.einsum("...m,...mi->...i", coef * av, away) + side
 
 
+def _turn_weights(
+    d: Array, speed: Array, av: Array, close: Mask, params: AvoidanceParams
+) -> tuple[Array, Array, Mask, Array]:
+    """Per target ``(..., N, M)``: ``‖a × v‖``, dead ahead or behind, turning at all, and
+    ``κ_t·e^(−d/r_rot)`` where it turns; ``speed`` the turned velocity's norm, ``(..., N, 1)``
+    or ``(..., N, M)``, ``av`` its dot product with the offset ``a``."""
+    dv = d * speed
+    cn = np.sqrt(np.maximum(dv * dv - av * av, 0.0))
+    dead = cn < params.dead_ahead_sin * dv
+    active = close & (speed >= params.v_min_mps)
+    mag = np.where(active, params.kappa_t_mps2 * np.exp(-d * (1.0 / params.r_rot_m)), 0.0)
+    return cn, dead, active, mag
+
+
 def _rotational_relative(away: Array, d: Array, v_rel: Array, close: Mask, params: AvoidanceParams) -> Array:
     """:func:`_rotational_from` with each target's own relative velocity ``v_rel`` ``(..., N, M, 3)``
     (``v_i − v_j``; ``v_i`` for a still obstacle) in place of the vehicle's ``v``: the same
@@ -241,11 +251,7 @@ def _rotational_relative(away: Array, d: Array, v_rel: Array, close: Mask, param
     speed2 = np.einsum("...mi,...mi->...m", v_rel, v_rel)
     speed = np.sqrt(speed2)
     av = np.einsum("...mi,...mi->...m", away, v_rel)
-    dv = d * speed
-    cn = np.sqrt(np.maximum(dv * dv - av * av, 0.0))
-    dead = cn < params.dead_ahead_sin * dv
-    active = close & (speed >= params.v_min_mps)
-    mag = np.where(active, params.kappa_t_mps2 * np.exp(-d * (1.0 / params.r_rot_m)), 0.0)
+    cn, dead, active, mag = _turn_weights(d, speed, av, close, params)
     turning = dead & active
     side: Array | float = 0.0
     if np.count_nonzero(turning):  # each swarm of a batch as alone (per_swarm)
