@@ -230,7 +230,7 @@ def _rotational_close(
 
 def _turn_weights(
     d: Array, speed: Array, av: Array, close: Mask, params: AvoidanceParams
-) -> tuple[Array, Array, Mask, Array]:
+) -> tuple[Array, Mask, Mask, Array]:
     """Per target ``(..., N, M)``: ``‖a × v‖``, dead ahead or behind, turning at all, and
     ``κ_t·e^(−d/r_rot)`` where it turns; ``speed`` the turned velocity's norm, ``(..., N, 1)``
     or ``(..., N, M)``, ``av`` its dot product with the offset ``a``."""
