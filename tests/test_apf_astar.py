@@ -46,7 +46,7 @@ def test_the_grid_blocks_the_rock_and_the_inflated_obstacles_and_frees_the_bore(
 def test_a_planned_path_runs_from_the_vehicle_to_its_goal_through_free_cells(planned):
     plan, staging = planned
     sp = plan.swarm
-    path = plan_path(plan, staging[0], sp.goal_m[0])
+    path = plan_path(plan, 0, staging[0])
     np.testing.assert_allclose(path[0], staging[0])
     np.testing.assert_allclose(path[-1], sp.goal_m[0])
     c = sp.world.tunnel.closest(path)

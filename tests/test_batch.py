@@ -117,3 +117,22 @@ def test_the_filter_acting_in_a_batch_is_the_single_runs(cut_short):
         for name in ("p", "held", "sent"):
             assert np.array_equal(getattr(a.trajectory, name), getattr(b.trajectory, name)), (seed, name)
     assert all(b.metrics["safety"]["acted_ticks"] > 0 for b in batch)
+
+
+def test_the_baseline_batched_is_its_single_run_to_the_bit(cut_short):
+    """The APF-A* baseline (issue 13) over (B, N, ·): its replanning at 0 s and 5 s, the forces
+    with each seed's obstacles and the local-minimum record are each seed's single run."""
+    from swarmgcs.sim.batch import uniform
+    from swarmgcs.sim.simulator import start_flight
+
+    m = replace(cut_short, control=replace(cut_short.control, method="apf_astar", time_limit_s=12.0))
+    seeds = [4, 600, 10001]
+    assert uniform([start_flight(m, s)[0] for s in seeds])
+    batch = simulate_batch(m, seeds)
+    for seed, b in zip(seeds, batch, strict=True):
+        a = simulate(m, seed)
+        assert _strip(a.metrics) == _strip(b.metrics)
+        for name in ("p", "v", "p_d", "held", "sent"):
+            assert np.array_equal(getattr(a.trajectory, name), getattr(b.trajectory, name)), (seed, name)
+    assert all(b.metrics["setpoint_rate_hz"] == pytest.approx(m.control.rate_hz) for b in batch)
+    assert not np.array_equal(batch[0].trajectory.p, batch[1].trajectory.p)

@@ -57,7 +57,7 @@ def test_compare_writes_both_methods_table_json_and_figures(tmp_path, capsys):
         assert (out / name).stat().st_size > 10_000, name
 
 
-def test_a_local_minimum_event_is_an_entry_into_the_state(world):
+def test_a_local_minimum_entry_is_a_flag_going_from_clear_to_set(world):
     rec = AvoidanceRecord(world, 2, 10, frame_ticks=5)
     far = np.full(2, 1e3)  # no close pass
     frames = [[True, False], [True, False], [False, False], [True, True], [True, True], [False, True], [True, False]]
@@ -65,10 +65,42 @@ def test_a_local_minimum_event_is_an_entry_into_the_state(world):
         rec.record_frame(np.zeros((2, 3)), far, np.array(trapped))
     m = rec.metrics(0.02, weights=False)
     # vehicle 0 enters on frames 0, 3 and 6; vehicle 1 once, on frame 3
-    assert m["local_minimum_events"] == 4
+    assert m["local_minimum_entries"] == 4
+    assert m["local_minimum_events"] == 4  # a dwell of one frame: every entry off target is one
     assert m["local_minimum_time_s"] == pytest.approx(8 * 5 * 0.02)  # vehicle-frames set × 5 ticks
     assert "avoidance_weight_mean" not in m and m["near_miss_cells"] == []
     assert local_minimum_rate({"local_minimum_events": 4, "mission_time_s": 120.0}) == pytest.approx(2.0)
+    assert local_minimum_rate({"local_minimum_entries": 6, "mission_time_s": 60.0}, "local_minimum_entries") == 6.0
+
+
+def test_a_local_minimum_event_is_a_stay_of_a_second_off_target_in_the_bore(world):
+    """The table's events (issue 13): a stay in the state of ``dwell`` frames or more, counted
+    once, while the vehicle is in the bore and off its target; a shorter stay, or one on the
+    target or outside the bore, is an entry only."""
+    from swarmgcs.sim.avoidance_record import dwell_frames
+
+    assert dwell_frames(0.02, 2) == 25  # 1 s of 25 Hz frames
+    rec = AvoidanceRecord(world, 3, 10, frame_ticks=1, dwell_frames=3)
+    far = np.full(3, 1e3)
+    # vehicle 0: a stay of 5 frames, off target: one event, on its 3rd frame
+    # vehicle 1: stays of 2 frames, off target: entries, no event
+    # vehicle 2: a stay of 5 frames, but on target (or outside the bore) until its 5th frame
+    frames = [
+        ([True, True, True], [True, True, False]),
+        ([True, True, True], [True, True, False]),
+        ([True, False, True], [True, True, False]),
+        ([True, True, True], [True, True, False]),
+        ([True, True, True], [True, True, True]),
+        ([False, False, False], [True, True, True]),
+    ]
+    events = []
+    for trapped, off in frames:
+        rec.record_frame(np.zeros((3, 3)), far, np.array(trapped), np.array(off))
+        events.append(rec.trapped_events)
+    m = rec.metrics(0.02, weights=False)
+    assert events == [0, 0, 1, 1, 2, 2]  # vehicle 0 on frame 3, vehicle 2 once it is off, frame 5
+    assert m["local_minimum_events"] == 2
+    assert m["local_minimum_entries"] == 4  # 0 once, 1 twice, 2 once
 
 
 def test_the_baselines_local_minimum_flag_is_its_repulsion_against_the_motion():

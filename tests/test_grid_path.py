@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from swarmgcs.core.grid_path import NoPath, astar, path_length, smooth_path
+from swarmgcs.core.grid_path import NoPath, astar, descend, goal_fields, path_length, smooth_path
 
 
 def _wall_grid() -> np.ndarray:
@@ -30,6 +30,32 @@ def test_astar_finds_the_known_shortest_path_around_a_wall():
     # down again: 2·(3·√2 + 2) cells.
     assert path_length(path) == pytest.approx(2 * (3 * math.sqrt(2) + 2))
     assert (3, 5, 0) in path
+
+
+def test_the_goal_field_gives_astars_shortest_path_from_any_start():
+    """The replanning reads the shortest path off one backward search per goal (issue 13): from
+    every free cell, a path of A*'s length, of free 26-connected moves, ending at the goal."""
+    free = _wall_grid()
+    field = goal_fields(free, [(6, 0, 0)])[0]
+    for start in map(tuple, np.argwhere(free)):
+        start = tuple(int(x) for x in start)
+        path = descend(free, field, start)
+        assert path[0] == start and path[-1] == (6, 0, 0) and all(free[c] for c in path)
+        assert (np.abs(np.diff(np.array(path), axis=0)) <= 1).all()
+        assert path_length(path) == pytest.approx(path_length(astar(free, start, (6, 0, 0))))
+    rng = np.random.default_rng(0)  # and on random 3-D clutter, cut-off cells included
+    for _ in range(20):
+        free = rng.random((9, 7, 5)) > 0.35
+        cells = [tuple(int(x) for x in c) for c in np.argwhere(free)]
+        goal, start = cells[0], cells[-1]
+        field = goal_fields(free, [goal])[0]
+        try:
+            want = path_length(astar(free, start, goal))
+        except NoPath:
+            with pytest.raises(NoPath):
+                descend(free, field, start)
+            continue
+        assert path_length(descend(free, field, start)) == pytest.approx(want)
 
 
 def test_astar_goes_straight_on_an_open_grid_and_diagonally_in_3d():

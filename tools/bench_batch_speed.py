@@ -12,6 +12,7 @@ and the identity is checked on those K seeds.
 
     python tools/bench_batch_speed.py missions/tunnel.yaml --seeds 10000:10016 --batch 16
     python tools/bench_batch_speed.py missions/tunnel.yaml --seeds 10000:10064 --batch 64 --single 16
+    python tools/bench_batch_speed.py missions/tunnel.yaml --seeds 10000:10032 --batch 32 --single 4 --method apf-astar
     python tools/bench_batch_speed.py --kernels   # the batched pieces alone, B = 1 ... 256
 """
 
@@ -76,6 +77,9 @@ def main() -> int:
     ap.add_argument("--batch", type=int, default=None, help="seeds a batch (default: all of them)")
     ap.add_argument("--time-limit-s", type=float, default=None, help="cut every flight short (s)")
     ap.add_argument(
+        "--method", choices=["aetipc", "apf-astar"], default=None, help="the method flown (default: the mission's)"
+    )
+    ap.add_argument(
         "--single",
         type=int,
         default=None,
@@ -92,10 +96,12 @@ def main() -> int:
     a, b = (int(x) for x in args.seeds.split(":"))
     seeds = list(range(a, b))
     mission = load_mission(args.mission)
-    if args.time_limit_s is not None:
-        from dataclasses import replace
+    from dataclasses import replace
 
+    if args.time_limit_s is not None:
         mission = replace(mission, control=replace(mission.control, time_limit_s=args.time_limit_s))
+    if args.method is not None:
+        mission = replace(mission, control=replace(mission.control, method=args.method.replace("-", "_")))
     if args.kernels:
         rows = kernels(mission, [1, 8, 64, 256])
         for r in rows:
@@ -126,6 +132,7 @@ def main() -> int:
     single_rate, batch_rate = len(sampled) / single_cpu, len(seeds) / batch_cpu
     out = {
         "mission": str(args.mission),
+        "method": mission.control.method,
         "seeds": [a, b],
         "batch": size,
         "single_seeds": len(sampled),

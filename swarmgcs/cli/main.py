@@ -10,6 +10,11 @@ from typing import Any
 
 from swarmgcs.errors import InfeasibleMission, SwarmgcsError, UsageError
 
+#: `compare`'s seeds per batch. Reason: the batch's per-seed cost falls little beyond 32 seeds
+#: (tools/bench_batch_speed.py) while its records grow with it (about 0.5 GB a process at 32 for
+#: the baseline's 240 s flights).
+COMPARE_BATCH = 32
+
 
 def _seed_range(text: str) -> range:
     try:
@@ -256,6 +261,13 @@ def _parser() -> argparse.ArgumentParser:
         help="the plant flown (default: the mission's plant.model)",
     )
     cmp_.add_argument("--jobs", type=int, default=None, help="parallel processes (default: all cores)")
+    cmp_.add_argument(
+        "--batch",
+        type=int,
+        default=COMPARE_BATCH,
+        help=f"seeds flown at a time through the batched simulator, each seed's flight the same "
+        f"(default {COMPARE_BATCH}; 1: one at a time)",
+    )
     cmp_.add_argument("--out", type=Path, required=True, help="folder for compare.json, compare.md, runs, figures")
 
     fam = sub.add_parser("family", help="write the mission a scenario family draws for a seed (issue 12)")
@@ -505,18 +517,22 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     seeds = _seed_range(args.seeds)
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs: must be >= 1, got {args.jobs}")
+    if args.batch < 1:
+        raise UsageError(f"--batch: must be >= 1, got {args.batch}")
     mission = _load_mission(args.mission)
     step = max(1, len(seeds) // 10)
     tty = sys.stderr.isatty()
+    shown: dict[str, int] = {}  # tenths printed per method (a batch finishes several runs at once)
 
     def progress(method: str, done: int, total: int) -> None:
         text = f"compare: {LABELS[method]} {done}/{total} runs"
         if tty:
             print(f"\r{text}", end="" if done < total else "\n", file=sys.stderr, flush=True)
-        elif done % step == 0 or done == total:
+        elif done // step > shown.get(method, 0) or done == total:
+            shown[method] = done // step
             print(text, file=sys.stderr, flush=True)
 
-    comparison, runs = compare(mission, seeds, args.jobs, progress, args.plant)
+    comparison, runs = compare(mission, seeds, args.jobs, progress, args.plant, args.batch)
     write_comparison(comparison, runs, mission, args.out)
     print(markdown_table(comparison), end="")
     print(f"(seeds {seeds.start}:{seeds.stop}, {comparison['wall_time_s']:.0f} s; written to {args.out}/)")

@@ -43,15 +43,17 @@ class ApfParams:
 
 
 def _unit(x: Array) -> Array:
-    n = np.linalg.norm(x, axis=-1, keepdims=True)
-    return np.divide(x, n, out=np.zeros_like(x), where=n > 1e-12)
+    """``x/‖x‖`` over the last axis, 0 where ``‖x‖ ≤ 1e-12``."""
+    n = np.sqrt(np.einsum("...i,...i->...", x, x))[..., None]
+    return np.where(n > 1e-12, x / np.where(n > 1e-12, n, 1.0), 0.0)
 
 
-def _repulsion(d: Array, away: Array, k: float, d0: float) -> Array:
-    """``Σ_j k·(1/d − 1/d0)²·away_j^`` over the last-but-one axis, for ``0 < d < d0``."""
-    near = (d > 1e-9) & (d < d0)
-    mag = np.where(near, k * (1.0 / np.where(near, d, 1.0) - 1.0 / d0) ** 2, 0.0)
-    return np.einsum("...j,...ji->...i", mag, _unit(away))
+def _repulsion(d: Array, away: Array, length: Array, k: float, d0: float) -> Array:
+    """``Σ_j k·(1/d − 1/d0)²·away_j^`` over the last-but-one axis, for ``0 < d < d0``;
+    ``length`` is ``‖away_j‖`` (0 where ``away_j`` is: no direction, no force)."""
+    near = (d > 1e-9) & (d < d0) & (length > 1e-12)
+    mag = np.where(near, k * (1.0 / np.where(near, d, 1.0) - 1.0 / d0) ** 2 / np.where(near, length, 1.0), 0.0)
+    return np.einsum("...j,...ji->...i", mag, away)
 
 
 def apf_forces(
@@ -68,20 +70,23 @@ def apf_forces(
     """Each term of ``F_apf`` for positions ``p_m`` ``(..., N, 3)``: ``att``, ``rep_obs``,
     ``rep_uav``, ``follow`` (zero for the leader) and ``tunnel``, each ``(..., N, 3)``.
 
-    ``goal_m`` ``(..., N, 3)`` or ``(3,)``; obstacles ``(M, 3)`` and ``(M,)``; ``centreline_m`` the
+    ``goal_m`` ``(..., N, 3)`` or ``(3,)``; obstacles ``(M, 3)`` and ``(M,)``, or each swarm's of a
+    batch ``(..., M, 3)`` and ``(..., M)``; ``centreline_m`` the
     closest centreline point ``C(t*)`` ``(..., N, 3)``, ``d_tunnel_m`` and ``radius_m`` ``(..., N)``.
     """
     p = np.asarray(p_m, dtype=float)
     n = p.shape[-2]
     att = params.k_att * _unit(np.asarray(goal_m, dtype=float) - p)
-    c = np.asarray(obstacle_centres_m, dtype=float).reshape(-1, 3)
-    diff_obs = p[..., :, None, :] - c  # (..., N, M, 3)
-    d_obs = np.linalg.norm(diff_obs, axis=-1) - np.asarray(obstacle_radii_m, dtype=float)
-    rep_obs = _repulsion(d_obs, diff_obs, params.k_rep_obs, params.d0_obs_m)
+    c = np.asarray(obstacle_centres_m, dtype=float)
+    c = c.reshape(-1, 3) if c.ndim < 2 else c
+    diff_obs = p[..., :, None, :] - c[..., None, :, :]  # (..., N, M, 3)
+    centre_obs = np.sqrt(np.einsum("...i,...i->...", diff_obs, diff_obs))
+    d_obs = centre_obs - np.asarray(obstacle_radii_m, dtype=float)[..., None, :]
+    rep_obs = _repulsion(d_obs, diff_obs, centre_obs, params.k_rep_obs, params.d0_obs_m)
     diff_uav = p[..., :, None, :] - p[..., None, :, :]  # (..., N, N, 3): i from j
-    d_uav = np.linalg.norm(diff_uav, axis=-1)
-    d_uav = np.where(np.eye(n, dtype=bool), np.inf, d_uav)
-    rep_uav = _repulsion(d_uav, diff_uav, params.k_rep_uav, params.d0_uav_m)
+    length_uav = np.sqrt(np.einsum("...i,...i->...", diff_uav, diff_uav))
+    d_uav = np.where(np.eye(n, dtype=bool), np.inf, length_uav)
+    rep_uav = _repulsion(d_uav, diff_uav, length_uav, params.k_rep_uav, params.d0_uav_m)
     beta = np.ones(n)
     beta[leader_index] = 0.0
     follow = beta[:, None] * params.k_follow * _unit(p[..., leader_index : leader_index + 1, :] - p)

@@ -38,6 +38,8 @@ from numpy.typing import NDArray
 
 import swarmgcs.core.swarm as swarm_module
 from swarmgcs.core.aetipc import ControllerState, aetipc_step
+from swarmgcs.core.apf_astar import ApfPlan, apf_command, pack_paths, plan_path
+from swarmgcs.core.avoidance import nearest_distance
 from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, avoidance_step
 from swarmgcs.core.dynamics import PlantState
 from swarmgcs.core.observer import ObserverState
@@ -53,7 +55,15 @@ from swarmgcs.core.swarm import (
 )
 from swarmgcs.core.transmission import TransmissionState, transmission_step
 from swarmgcs.mission.schema import Mission
-from swarmgcs.sim.avoidance_record import NEAR_MISS_M, RISK_CELL_M, RISK_X_M, RISK_Y_M, AvoidanceRecord
+from swarmgcs.sim.avoidance_record import (
+    NEAR_MISS_M,
+    RISK_CELL_M,
+    RISK_X_M,
+    RISK_Y_M,
+    AvoidanceRecord,
+    off_target,
+    stays,
+)
 from swarmgcs.sim.simulator import Flight, Policy, SimResult, start_flight
 from swarmgcs.world.tunnel import Closest, Tunnel
 
@@ -123,9 +133,9 @@ def simulate_batch(
     active = np.arange(len(flights))
     first = flights[0]
     dt_s = first.mission.dt_s
-    # A uniform batch (the article's mission): the whole tick over (B, N, ·).
-    if first.baseline is None and uniform(flights):
-        _fly_uniform(flights, body, progress)
+    # A uniform batch (the article's mission): the whole tick over (B, N, ·), either method.
+    if uniform(flights):
+        (_fly_uniform if first.baseline is None else _fly_uniform_apf)(flights, body, progress)
         return [f.result() for f in flights]
     # Otherwise AETIPC's law, observer, lead and transmission step every seed at once, their
     # memory kept (B, N, ·) here, the rest seed by seed; the baseline's step (issue 13) is
@@ -180,27 +190,39 @@ def _closest(
 
 
 def uniform(flights: Sequence[Flight]) -> bool:
-    """Whether the seeds' avoidance can step as one ``(B, N, ·)`` batch: one tunnel, the same
-    number of vehicles and of obstacles, avoidance on for all and the safety filter on for all
-    or none (the article's tunnel mission: every seed draws 15 obstacles in the one tunnel).
-    Else each seed's avoidance and filter step alone."""
+    """Whether the seeds can step as one ``(B, N, ·)`` batch: one tunnel, the same vehicles,
+    slots and formation, the same number of obstacles, no consensus radio; for AETIPC also
+    avoidance on for all and the safety filter on for all or none (the article's tunnel mission:
+    every seed draws 15 obstacles in the one tunnel). Else each seed's avoidance, filter or
+    baseline step alone."""
     first = flights[0]
-    plan = first.plan.avoidance
     m = first.mission
-    if plan is None or not isinstance(first.world.tunnel, Tunnel) or m.gains.k_c > 0.0:
+    if not isinstance(first.world.tunnel, Tunnel) or m.gains.k_c > 0.0:
         return False  # no consensus radio batched (issue 13 part 3): each seed's own
-    shape = plan.obstacles_m.shape
-    return all(
+    count = len(first.world.obstacles)
+    alike = all(
         f.world.tunnel == first.world.tunnel
-        and f.plan.avoidance is not None
-        and f.plan.avoidance.obstacles_m.shape == shape
+        and len(f.world.obstacles) == count
         and f.tr.p.shape[1:] == first.tr.p.shape[1:]
-        and (f.plan.safety is None) == (first.plan.safety is None)
         and f.plan.leader == first.plan.leader
         and np.array_equal(f.plan.slots, first.plan.slots)
         and f.mission == m
         for f in flights
-    ) and same_formation([f.plan for f in flights])
+    )
+    if not alike or not same_formation([f.plan for f in flights]):
+        return False
+    if first.baseline is not None:
+        return True
+    plan = first.plan.avoidance
+    if plan is None:
+        return False
+    shape = plan.obstacles_m.shape
+    return all(
+        f.plan.avoidance is not None
+        and f.plan.avoidance.obstacles_m.shape == shape
+        and (f.plan.safety is None) == (first.plan.safety is None)
+        for f in flights
+    )
 
 
 def _urgent(rows: Sequence[NDArray[np.bool_] | None]) -> NDArray[np.bool_] | None:
@@ -361,19 +383,23 @@ class Records(NamedTuple):
     rho: Array | None  #: (T, B, N) ρ_avoid (None: no avoidance record)
     near_miss: NDArray[np.int64] | None  #: (B, nx, ny) the near-miss maps
     trapped_ticks: NDArray[np.int64]  #: (B,) local-minimum vehicle-ticks
-    trapped_events: NDArray[np.int64]  #: (B,) local-minimum entries
+    trapped_entries: NDArray[np.int64]  #: (B,) local-minimum entries
+    trapped_events: NDArray[np.int64]  #: (B,) local-minimum events (stays of the dwell)
     trapped: NDArray[np.bool_]  #: (B, N) who was trapped on the last frame
+    run: NDArray[np.int64]  #: (B, N) each vehicle's frames in its current stay
+    counted: NDArray[np.bool_]  #: (B, N) that stay is counted as an event
     gap_m: Array  #: (B,) each seed's obstacle radius plus vehicle radius, m
+    dwell: int  #: frames a stay in a local minimum lasts to be an event (the records')
 
 
 _TRAJECTORY = ("t", "p", "v", "p_d", "v_d", "held", "threshold", "fired", "sent", "t_star")
 
 
-def _records(flights: Sequence[Flight]) -> Records:
+def _records(flights: Sequence[Flight], weights: bool = True) -> Records:
     """Batch arrays for the flights' records, tick first ``(T, B, ·)`` (a tick's record is one
     contiguous write); each flight's filled rows are copied into its own record when it leaves
     (:func:`_leave`), so its arrays are laid out as the single run's. The near-miss maps are
-    views of ``(B, nx, ny)``."""
+    views of ``(B, nx, ny)``. ``weights``: record ρ_avoid (the APF-A* baseline has none)."""
     b = len(flights)
     arrays = []
     for name in _TRAJECTORY:
@@ -383,24 +409,49 @@ def _records(flights: Sequence[Flight]) -> Records:
     rho = near = None
     n = flights[0].tr.p.shape[-2]
     gaps = np.zeros(b)
+    dwell = 1
     if all(a is not None for a in avoids):
         recs = cast(list[AvoidanceRecord], avoids)
         one_rho = recs[0].rho
-        rho = np.zeros(one_rho.shape[:1] + (b,) + one_rho.shape[1:])
+        rho = np.zeros(one_rho.shape[:1] + (b,) + one_rho.shape[1:]) if weights else None
         near = np.zeros((b,) + recs[0].near_miss.shape, np.int64)
         for j, a in enumerate(recs):
             a.near_miss = near[j]
         gaps = np.array([a.gap_m for a in recs])
-    zeros = np.zeros(b, np.int64)
+        dwell = recs[0].dwell_frames
     t, p, v, p_d, v_d, held, threshold, fired, sent, t_star = arrays
-    trapped = np.zeros((b, n), bool)
     return Records(
-        t, p, v, p_d, v_d, held, threshold, fired, sent, t_star, rho, near, zeros, zeros.copy(), trapped, gaps
+        t,
+        p,
+        v,
+        p_d,
+        v_d,
+        held,
+        threshold,
+        fired,
+        sent,
+        t_star,
+        rho,
+        near,
+        trapped_ticks=np.zeros(b, np.int64),
+        trapped_entries=np.zeros(b, np.int64),
+        trapped_events=np.zeros(b, np.int64),
+        trapped=np.zeros((b, n), bool),
+        run=np.zeros((b, n), np.int64),
+        counted=np.zeros((b, n), bool),
+        gap_m=gaps,
+        dwell=dwell,
     )
 
 
 def _record_frames(
-    records: Records, rows: NDArray[np.int64], p: Array, d_obs_m: Array, trapped: NDArray[Any], frame_ticks: int
+    records: Records,
+    rows: NDArray[np.int64],
+    p: Array,
+    d_obs_m: Array,
+    trapped: NDArray[Any],
+    frame_ticks: int,
+    off: NDArray[np.bool_],
 ) -> None:
     """:meth:`AvoidanceRecord.record_frame` of every seed at once (the batch's ``rows``): the
     same cells (the same float arithmetic elementwise), integer counts."""
@@ -415,7 +466,11 @@ def _record_frames(
         ok = (ix >= 0) & (ix < near_miss.shape[1]) & (iy >= 0) & (iy < near_miss.shape[2])
         np.add.at(near_miss, (rows[b[ok]], ix[ok], iy[ok]), frame_ticks)
     records.trapped_ticks[rows] += np.count_nonzero(trapped, axis=-1) * frame_ticks
-    records.trapped_events[rows] += np.count_nonzero(trapped & ~records.trapped[rows], axis=-1)
+    records.trapped_entries[rows] += np.count_nonzero(trapped & ~records.trapped[rows], axis=-1)
+    run, counted, new = stays(records.run[rows], records.counted[rows], trapped, off, records.dwell)
+    records.trapped_events[rows] += np.count_nonzero(new, axis=-1)
+    records.run[rows] = run
+    records.counted[rows] = counted
     records.trapped[rows] = trapped
 
 
@@ -482,8 +537,9 @@ def _leave(
         if f.avoid is not None:
             if records.rho is not None:
                 f.avoid.rho[:length] = records.rho[:length, i]
-            f.avoid.length = length  # its near-miss map: a view of the records'
-            f.avoid.set_frames(int(records.trapped_ticks[i]), int(records.trapped_events[i]), records.trapped[i])
+                f.avoid.length = length  # its near-miss map: a view of the records'
+            counts = (int(records.trapped_ticks[i]), int(records.trapped_entries[i]), int(records.trapped_events[i]))
+            f.avoid.set_frames(*counts, records.run[i], records.counted[i])
 
 
 def _uniform_tick(
@@ -574,6 +630,124 @@ def _uniform_tick(
         records.rho[k, rows] = atick.rho_avoid
     frame = atick.perceived
     if frame is not None:
-        _record_frames(records, active, p, frame.d_obs_m, frame.field.trapped, avoidance.frame_ticks)
+        off = off_target(closest.in_section, out.error_m, m.control.goal_tolerance_m)
+        _record_frames(records, active, p, frame.d_obs_m, frame.field.trapped, avoidance.frame_ticks, off)
     new = Batch(ctrl, obs, tx, avoid, safety_state, closest.t, targets.offsets, state, obstacles, radii, batch.goal)
     return new, tx.held_mps2, reached
+
+
+class ApfBatch(NamedTuple):
+    """A :func:`uniform` batch of APF-A* flights' memory: the fields of
+    :class:`~swarmgcs.core.apf_astar.ApfState` its tick reads, ``(B, N, ·)``, and the per-swarm
+    floats and worlds as :class:`Batch` keeps them."""
+
+    t_guess: Array | None  #: (B, N) last tick's closest-point parameters
+    offsets_prev: Array | None  #: (B, N, 3) last tick's slot offsets
+    progress: Progress  #: (B,) the reference, the form-up and goal clocks
+    obstacles: Array  #: (B, M, 3) every seed's obstacle centres, m
+    radii: Array  #: (B, M) their radii, m
+    goal: Array  #: (B, N, 3) every seed's goal slots, m
+    paths: Array  #: (B, N, K, 3) every vehicle's smoothed path, padded (pack_paths)
+    path_len: NDArray[np.int64]  #: (B, N) each path's own length
+    next_plan_s: float  #: when the paths are planned again (the same tick for every seed)
+
+
+def _fly_uniform_apf(flights: Sequence[Flight], body: PlantState, progress: Callable[[int, int], None] | None) -> None:
+    """Fly a :func:`uniform` batch of APF-A* flights to the end, every piece of
+    :func:`~swarmgcs.core.apf_astar.apf_step` over ``(B, N, ·)`` but the replanning, which is
+    each vehicle's own search of its own world."""
+    first = flights[0]
+    dt_s = first.mission.dt_s
+    active = np.arange(len(flights))
+    states = [f.state for f in flights]
+    n = first.tr.p.shape[1]
+    batch = ApfBatch(
+        stack_tree([s.t_guess for s in states]),
+        stack_tree([s.offsets_prev for s in states]),
+        Progress.of(states),
+        np.stack([np.asarray(f.world.obstacles.centres_m, float).reshape(-1, 3) for f in flights]),
+        np.stack([np.asarray(f.world.obstacles.radii_m, float) for f in flights]),
+        np.stack([f.plan.goal_m for f in flights]),
+        np.zeros((len(flights), n, 1, 3)),
+        np.ones((len(flights), n), np.int64),
+        -np.inf,
+    )
+    records = _records(flights, weights=False)
+    for k in range(first.max_ticks):
+        batch, held, done = _apf_tick(flights, active, batch, records, body, k * dt_s, k)
+        if done.any():
+            _leave(flights, active[done], batch.progress, np.flatnonzero(done), k, records)
+            for i in active[done]:
+                flights[i].reached = True
+            keep = ~done
+            active, body, held = active[keep], take_plants(body, keep), held[keep]
+            batch = take_tree(batch, keep)
+            if progress is not None:
+                progress(len(flights) - len(active), len(flights))
+            if not len(active):
+                break
+        body = first.fly(body, held)
+    if len(active):
+        _leave(flights, active, batch.progress, np.arange(len(active)), first.max_ticks - 1, records)
+        if progress is not None:
+            progress(len(flights), len(flights))
+
+
+def _apf_tick(
+    flights: Sequence[Flight],
+    active: NDArray[np.int64],
+    batch: ApfBatch,
+    records: Records,
+    body: PlantState,
+    t: float,
+    k: int,
+) -> tuple[ApfBatch, Array, NDArray[np.bool_]]:
+    """One tick of a :func:`uniform` APF-A* batch in :func:`~swarmgcs.core.apf_astar.apf_step`'s
+    order: the closest points, the formation targets, the replanning when due, the command
+    (:func:`~swarmgcs.core.apf_astar.apf_command`), the goal and form-up tests and the record
+    (the frame's close passes and local minima on AETIPC's perception-frame ticks, as
+    :meth:`~swarmgcs.sim.simulator.Flight.control` records them). Returns the new memory, the
+    commands ``(B, N, 3)`` and who reached the goal ``(B,)``."""
+    p, v = body.p, body.v
+    seeds = [flights[i] for i in active]
+    plans = [f.plan for f in seeds]
+    plan = plans[0]
+    closest = cast(Tunnel, seeds[0].world.tunnel).closest(p, batch.t_guess)
+    state = batch.progress
+    state = state._replace(t0_s=np.where(np.isnan(state.t0_s), t, state.t0_s))
+    targets = formation_targets_batch(plans, state, p, v, closest, batch.offsets_prev, batch.goal)
+    paths, path_len, next_plan = batch.paths, batch.path_len, batch.next_plan_s
+    if t >= next_plan:
+        own = [
+            pack_paths([plan_path(cast(ApfPlan, f.baseline), i, p[j, i]) for i in range(p.shape[1])])
+            for j, f in enumerate(seeds)
+        ]
+        longest = max(x.shape[1] for x, _ in own)
+        paths = np.stack([pack_paths(list(x), longest)[0] for x, _ in own])
+        path_len = np.stack([lengths for _, lengths in own])
+        next_plan = t + cast(ApfPlan, seeds[0].baseline).replan_s
+    command, trapped = apf_command(
+        cast(ApfPlan, seeds[0].baseline), p, v, closest, batch.obstacles, batch.radii, batch.goal, paths, path_len
+    )
+    error = np.sqrt(((targets.p_d - p) ** 2).sum(axis=-1))
+    state, reached = swarm_module.formation_progress_batch(plans, state, error, p[:, plan.leader], t, t - state.t0_s)
+    rows: NDArray[np.int64] | slice = slice(None) if len(active) == records.t.shape[1] else active
+    for name, value in (
+        ("p", p),
+        ("v", v),
+        ("p_d", targets.p_d),
+        ("v_d", targets.v_d),
+        ("held", command),
+        ("sent", True),
+        ("t_star", closest.t),
+    ):
+        getattr(records, name)[k, rows] = value
+    records.t[k, rows] = t
+    frame_ticks = plan.mission.perception_frame_ticks
+    if k % frame_ticks == 0:
+        off = off_target(closest.in_section, error, plan.mission.control.goal_tolerance_m)
+        _record_frames(records, active, p, nearest_distance(p, batch.obstacles), trapped, frame_ticks, off)
+    new = ApfBatch(
+        closest.t, targets.offsets, state, batch.obstacles, batch.radii, batch.goal, paths, path_len, next_plan
+    )
+    return new, command, reached

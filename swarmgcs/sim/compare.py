@@ -50,7 +50,8 @@ ROWS: tuple[tuple[str, str, str], ...] = (
     ("lyapunov_exponent_median", "Lyapunov exponent λ, first 20 s, median over runs (1/s)", "{:.4f}"),
     ("tau_c_s", "τ_c = −1/λ of that median (s)", "{:.2f}"),
     ("lyapunov_exponent_flight_median", "λ fitted over the whole flight, median over runs (1/s)", "{:.4f}"),
-    ("local_minimum_per_min_mean", "local-minimum events per minute, mean over runs", "{:.2f}"),
+    ("local_minimum_per_min_mean", "local-minimum events (stays ≥ 1 s) per minute, mean over runs", "{:.2f}"),
+    ("local_minimum_entries_per_min_mean", "entries into the local-minimum state per minute, mean", "{:.2f}"),
     ("follower_p50_median_m", "follower error p50, median over runs (m)", "{:.2f}"),
     ("follower_p90_median_m", "follower error p90, median over runs (m)", "{:.2f}"),
     ("reached_goal_pct", "runs that reached the goal (%)", "{:.1f}"),
@@ -70,6 +71,7 @@ PER_RUN_KEYS = (
     "lyapunov_exponent",
     "lyapunov_exponent_initial",
     "local_minimum_events",
+    "local_minimum_entries",
     "setpoint_rate_hz",
 )
 
@@ -84,10 +86,11 @@ def _median(x: np.ndarray) -> float | None:
     return float(np.median(x)) if x.size else None
 
 
-def local_minimum_rate(run: dict[str, Any]) -> float | None:
-    """A run's local-minimum events per minute of its mission time (None if it flew none)."""
+def local_minimum_rate(run: dict[str, Any], key: str = "local_minimum_events") -> float | None:
+    """A run's local-minimum events (or ``key``: ``local_minimum_entries``) per minute of its
+    mission time (None if it flew none)."""
     t = run.get("mission_time_s") or 0.0
-    return 60.0 * run["local_minimum_events"] / t if t > 0 and "local_minimum_events" in run else None
+    return 60.0 * run[key] / t if t > 0 and key in run else None
 
 
 def table_figures(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -99,6 +102,8 @@ def table_figures(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     clearance = _defined(runs, "min_obstacle_clearance_m")
     lam = _median(_defined(runs, "lyapunov_exponent_initial"))
     rates = np.array([x for x in map(local_minimum_rate, runs) if x is not None], dtype=float)
+    entries = [local_minimum_rate(r, "local_minimum_entries") for r in runs]
+    entry_rates = np.array([x for x in entries if x is not None], dtype=float)
     pct = (lambda k: 100.0 * k / n) if n else (lambda k: None)
     return {
         "runs_flown": n,
@@ -112,6 +117,7 @@ def table_figures(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "tau_c_s": -1.0 / lam if lam is not None and lam < 0 else None,
         "lyapunov_exponent_flight_median": _median(_defined(runs, "lyapunov_exponent")),
         "local_minimum_per_min_mean": float(rates.mean()) if rates.size else None,
+        "local_minimum_entries_per_min_mean": float(entry_rates.mean()) if entry_rates.size else None,
         "follower_p50_median_m": _median(_defined(runs, "formation_error_p50_m")),
         "follower_p90_median_m": _median(_defined(runs, "formation_error_p90_m")),
         "reached_goal_pct": pct(sum(1 for r in runs if r["reached_goal"])),
@@ -147,9 +153,11 @@ def compare(
     jobs: int | None = None,
     progress: Progress | None = None,
     plant: str | None = None,
+    batch: int | None = None,
 ) -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
     """Fly every seed with each of :data:`METHODS` (the bench's runs and pool); returns
-    ``(comparison, runs by method)``. ``plant``: flown instead of the mission's ``plant.model``.
+    ``(comparison, runs by method)``. ``plant``: flown instead of the mission's ``plant.model``;
+    ``batch``: seeds flown at a time by the batched simulator (the same runs, issue 13 part 4).
     ``progress(method, done, total)`` as each method's runs finish."""
     if plant is not None:
         mission = replace(mission, plant=replace(mission.plant, model=cast(Any, plant)))
@@ -159,7 +167,7 @@ def compare(
     for method in METHODS:
         m = replace(mission, control=replace(mission.control, method=cast(Any, method)))
         report = (lambda d, t, name=method: progress(name, d, t)) if progress else None
-        summary, runs[method] = run_bench(m, seeds, None, jobs, report)
+        summary, runs[method] = run_bench(m, seeds, None, jobs, report, batch)
         flown = [r for r in runs[method] if "refused" not in r]
         out["methods"][method] = {
             "table": table_figures(flown),

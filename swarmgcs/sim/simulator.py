@@ -33,7 +33,7 @@ from swarmgcs.core.swarm import (
 from swarmgcs.mission.schema import Mission
 from swarmgcs.record.safety import SafetyCount
 from swarmgcs.record.trajectory import Trajectory
-from swarmgcs.sim.avoidance_record import AvoidanceRecord
+from swarmgcs.sim.avoidance_record import AvoidanceRecord, dwell_frames, off_target
 from swarmgcs.sim.metrics import flight_metrics
 from swarmgcs.world.tunnel import Closest
 from swarmgcs.world.world import World
@@ -119,7 +119,8 @@ class Flight:
             self.state = self.apf.swarm
             if self.avoid is not None and self.tr.length % self.mission.perception_frame_ticks == 0:
                 # on AETIPC's frame ticks (issue 13 part 2)
-                self.avoid.record_frame(p, nearest_distance(p, self.world.obstacles.centres_m), self.apf.trapped)
+                d_obs = nearest_distance(p, self.world.obstacles.centres_m)
+                self.avoid.record_frame(p, d_obs, self.apf.trapped, self._off_target(tick))
         else:
             self.state, tick = swarm_step(self.state, self.plan, p, v, t)
         return self.record(p, v, t, tick)
@@ -134,12 +135,16 @@ class Flight:
         if tick.safety is not None:
             self.safety.record(tick.safety.acted, tick.safety.unsafe_held)
         if self.avoid is not None and tick.avoidance is not None:
-            self.avoid.record(p, tick.avoidance)
+            self.avoid.record(p, tick.avoidance, self._off_target(tick))
         self.tr.record(
             t, p, v, tick.p_d, tick.v_d, tick.held_mps2, tick.threshold_m, tick.fired, tick.sent, tick.closest.t
         )
         self.reached = bool(tick.reached)
         return tick.held_mps2
+
+    def _off_target(self, tick: SwarmTick) -> NDArray[np.bool_]:
+        """Who may be in a local-minimum event this tick (:func:`~swarmgcs.sim.avoidance_record.off_target`)."""
+        return off_target(tick.closest.in_section, tick.error_m, self.mission.control.goal_tolerance_m)
 
     def fly(self, body: PlantState, held: Array) -> PlantState:
         """The plant over one control tick under ``held`` (any leading batch axes)."""
@@ -185,7 +190,8 @@ def start_flight(
     apf = apf_init(len(p), baseline) if baseline is not None else None
     # The baseline's record has no ρ_avoid; its frames come from apf_step (issue 13 part 2).
     recorded = plan.avoidance is not None or baseline is not None
-    avoid = AvoidanceRecord(world, len(p), max_ticks, m.perception_frame_ticks) if recorded else None
+    frames = m.perception_frame_ticks
+    avoid = AvoidanceRecord(world, len(p), max_ticks, frames, dwell_frames(m.dt_s, frames)) if recorded else None
     flight = Flight(m, world, model, plan, state, baseline, apf, tr, avoid, SafetyCount(len(p)), max_ticks)
     return flight, body
 
