@@ -1,5 +1,5 @@
 """The APF-A* baseline's composite force (article §3.1.3, spec `AETIPC.md` §3.1.3; issue 13
-part 1), vectorised over ``(..., N, 3)``. Not yet flown by ``sim`` (issue 13 is open).
+part 1), vectorised over ``(..., N, 3)``, a batch of swarms alike.
 
     a = w_path·F_path + w_apf·F_apf + w_damp·F_damp
     F_apf = F_att + F_rep,obs + F_rep,uav + β_i·F_follow + F_tunnel

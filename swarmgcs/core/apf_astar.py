@@ -1,15 +1,17 @@
 """The APF-A* baseline flown (article §3.1.3, spec ``AETIPC.md`` §3.1.3; issue 13 part 1).
 
-Each vehicle plans an A* path on a 2 m occupancy grid of the world (:func:`occupancy_grid`) from
-where it is to its goal slot at the tunnel's end, smoothed by a cubic spline
-(:mod:`swarmgcs.core.grid_path`), replanned every ``replan_s`` (Table 1: 5 s); every tick it flies
+Each vehicle plans a shortest path on a 2 m occupancy grid of the world (:func:`occupancy_grid`)
+from where it is to its goal slot at the tunnel's end (A*'s length, read off one backward search
+per goal made when the flight is planned: the grid and the goals never change), smoothed by a
+cubic spline (:mod:`swarmgcs.core.grid_path`), replanned every ``replan_s`` (Table 1: 5 s); every tick it flies
 the composite force of :mod:`swarmgcs.core.apf` toward the next waypoint, saturated at ``a_max``
 and sent every tick (the baseline has no event trigger). Formation error, the goal and the
 leader's reference are measured exactly as for AETIPC (:func:`~swarmgcs.core.swarm.formation_targets`,
 :func:`~swarmgcs.core.swarm.formation_progress`), so the two methods' metrics compare like for like.
 
 Pure: :func:`apf_step` takes a state and returns a new one with a
-:class:`~swarmgcs.core.swarm.SwarmTick`, the same tick the simulator records for AETIPC.
+:class:`~swarmgcs.core.swarm.SwarmTick`, the same tick the simulator records for AETIPC; its
+command (:func:`apf_command`) takes one swarm or a batch of them.
 """
 
 from __future__ import annotations

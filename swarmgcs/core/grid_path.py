@@ -1,15 +1,18 @@
-"""The APF-A* baseline's path planner (article §3.1.3; issue 13 part 1): A* on a 3-D occupancy
-grid and the cubic spline that smooths its path. Not yet flown by ``sim`` (issue 13 is open).
+"""The APF-A* baseline's path planner (article §3.1.3; issue 13 part 1): shortest paths on a 3-D
+occupancy grid and the cubic spline that smooths them.
 
 - :func:`astar` searches a boolean grid (True = free) with 26-connected moves, each costing its
   Euclidean length in cells, and the Euclidean distance to the goal as heuristic (the article's
   ``‖p_n − p_goal‖``). The heuristic is consistent, so the path is a shortest one on the grid.
+- :func:`goal_fields` (one backward Dijkstra per goal, :class:`GridGraph`) and :func:`descend`
+  give a path of A*'s length from any start: what the baseline flies (issue 13, session 10),
+  since its grid and goals never change in a flight, so every replan reads the one search.
 - :func:`smooth_path` fits a cubic B-spline through the waypoints (scipy's
   ``make_interp_spline``, parameterised by chord length) and samples it every ``spacing_m``:
   it passes through every waypoint, as the article's "smoothed by a cubic B-spline" path must to
   stay in the cells A* found free.
 
-Pure functions: arrays in, arrays out, no state. The grid itself (2 m cells, obstacles inflated
+Pure functions (and an immutable graph): arrays in, arrays out, no state. The grid itself (2 m cells, obstacles inflated
 by 1.5·r_o) is built by the caller from the world.
 """
 
