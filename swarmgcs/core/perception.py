@@ -227,27 +227,62 @@ def perceive_from_geometry(
     visible = valid & (dist > params.r_blind_m) & (dist <= params.r_sense_m)
     visible &= cos_axis >= cos_fov * dist
 
-    n_s = params.n_sectors
-    theta = np.arctan2(rel[..., 1], rel[..., 0])
-    theta -= yaw[..., None]
-    theta += np.pi
-    theta %= 2.0 * np.pi
-    sector = np.minimum(theta // (2.0 * np.pi / n_s), n_s - 1).astype(np.int64)
+    sector = _sectors(np.arctan2(rel[..., 1], rel[..., 0]), yaw, params.n_sectors)
 
     # Occlusion: j is hidden when a closer target l, visible and in j's sector, lies within
     # acos γ_occ of its bearing. Zeroing the unit vectors of invisible targets makes their cosines
     # 0 < γ_occ, so they neither hide nor are hidden.
     unit = rel * (inv_d * visible)[..., None]
-    hides = (unit @ np.swapaxes(unit, -1, -2)) > params.gamma_occ
-    hides &= sector[..., :, None] == sector[..., None, :]
-    hides &= dist[..., None, :] < dist[..., :, None]
-    occluded = np.logical_or.reduce(hides, axis=-1)  # hides.any(-1) without its Python wrapper
+    occluded = _occluded((unit @ np.swapaxes(unit, -1, -2)) > params.gamma_occ, sector, dist)
 
     w = visible / (1.0 + (dist * (1.0 / params.w_ref_m)) ** 2)
     w *= 1.0 - params.gamma_occ * occluded
     gain = w * np.exp(-params.alpha_d_per_m * dist) * inv_d * inv_d
     of = np.einsum("...m,...mi->...i", _beta(params)[sector] * gain, dv)
     return Perception(rel, dist, visible, sector, occluded, w, gain, dv, of)
+
+
+# A quotient within this many sectors of a sector edge takes the exact wrap and floor division
+# (float ``%`` and ``//``); elsewhere the product's rounding (a few ulp of at most ~12 sectors,
+# ~1e-15) cannot move it across an edge.
+_EDGE_SECTORS = 1e-9
+
+
+def _sectors(theta: Array, yaw: Array, n_s: int) -> NDArray[np.int64]:
+    """Sector of each target, ``min((θ − ψ + π) mod 2π // (2π/n_s), n_s − 1)`` to the bit.
+
+    ``θ − ψ + π`` lies in ``[−π, 3π]`` (two ``atan2``'s); away from an edge the sector is the
+    floor of its product with ``n_s/2π``, wrapped by integer ``mod n_s``; within
+    :data:`_EDGE_SECTORS` of one it is the float ``%`` and ``//`` the formula names (the slow
+    ufuncs, so only there)."""
+    th = theta - yaw[..., None]
+    th += np.pi
+    q = th * (n_s / (2.0 * np.pi))
+    floor = np.floor(q)
+    frac = q - floor
+    edge = (frac < _EDGE_SECTORS) | (frac > 1.0 - _EDGE_SECTORS)
+    sector = floor.astype(np.int64)
+    sector %= n_s
+    if np.count_nonzero(edge):
+        exact = th[edge]
+        exact %= 2.0 * np.pi
+        sector[edge] = np.minimum(exact // (2.0 * np.pi / n_s), n_s - 1)
+    return sector
+
+
+def _occluded(close: Mask, sector: NDArray[np.int64], dist: Array) -> Mask:
+    """``(..., N, M)``: whether some target ``l`` with ``close[..., j, l]`` (within acos γ_occ of
+    ``j``'s bearing, both visible) is in ``j``'s sector and nearer. ``close`` is sparse (a
+    target's own entry and a few neighbours), so the two tests run on its True entries only."""
+    m = close.shape[-1]
+    flat = np.flatnonzero(close)
+    row = flat // m  # the entry j, flat over (..., N, M)
+    other = row - row % m + flat % m  # the entry l of the same vehicle
+    s, d = sector.reshape(-1), dist.reshape(-1)
+    hides = (s[row] == s[other]) & (d[other] < d[row])
+    occluded = np.zeros(dist.shape, dtype=bool)
+    occluded.reshape(-1)[row[hides]] = True
+    return occluded
 
 
 def optical_flow(p: Array, v: Array, tgt_p: Array, tgt_v: Array, valid: Mask, params: PerceptionParams) -> Array:
