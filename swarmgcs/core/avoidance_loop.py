@@ -230,16 +230,29 @@ def slot_wall_stretch(plan: AvoidancePlan, p_d: Array | None, t_guess: Array | N
         # entrance or past the exit the axis point is nearer still), so the wall is at least
         # r_min − ‖p_d − C(t_w)‖ away for the t_w a warm start from t_guess reaches.
         warm = plan.tunnel.closest(p_d, t_guess)
-        if bool((plan.tunnel.min_radius_m - warm.d_tunnel >= plan.slot_wall_m + 1e-3).all()):
+        far = (plan.tunnel.min_radius_m - warm.d_tunnel >= plan.slot_wall_m + 1e-3).all(axis=-1)
+        if bool(far.all()):
             return None
+        if far.ndim:  # a batch of swarms (issue 13 part 4): the cold search for those near the wall
+            # A far swarm's answer alone is None, which avoidance_command reads as a stretch of 1.
+            near = ~far
+            stretch = np.ones(p_d.shape[:-1])
+            stretch[near] = _cold_stretch(plan, p_d[near])
+            return np.maximum(stretch, 1.0) if np.count_nonzero(stretch > 1.0) else None
+    stretch = _cold_stretch(plan, p_d)
+    if not np.count_nonzero(stretch > 1.0):
+        return None
+    return np.maximum(stretch, 1.0)
+
+
+def _cold_stretch(plan: AvoidancePlan, p_d: Array) -> Array:
+    """``slot_wall_m / d_wall(slot)`` of :func:`slot_wall_stretch` from a cold closest-point search
+    of the slots ``p_d`` ``(..., N, 3)`` (each point's own: any rows of a batch give their bits)."""
     c = plan.tunnel.closest(p_d)
     axis = bore_axis_point(plan.tunnel, p_d, c)
     off = p_d - axis
     d_wall = c.radius - np.sqrt(np.einsum("...i,...i->...", off, off))
-    stretch = plan.slot_wall_m / np.maximum(d_wall, 1e-3)
-    if not np.count_nonzero(stretch > 1.0):
-        return None
-    return np.maximum(stretch, 1.0)
+    return plan.slot_wall_m / np.maximum(d_wall, 1e-3)
 
 
 def bore_axis_point(tunnel: TunnelGeometry, p: Array, closest: Closest) -> Array:
