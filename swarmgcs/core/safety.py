@@ -134,6 +134,35 @@ def _dot(a: Array, b: Array) -> Array:
     return np.einsum("...i,...i->...", a, b)
 
 
+def pairwise_offsets(a: Array, b: Array) -> Array:
+    """``a_i − b_j`` for points ``a`` ``(..., N, 3)`` and ``b`` ``(..., M, 3)``: ``(..., N, M, 3)``,
+    C-contiguous. Built one coordinate at a time: the same subtractions as the broadcast
+    ``a[..., :, None, :] − b[..., None, :, :]``, whose inner loop (the 3-vector) is the slow one
+    on a batch's arrays."""
+    shape = np.broadcast_shapes(a.shape[:-2], b.shape[:-2]) + (a.shape[-2], b.shape[-2], 3)
+    out = np.empty(shape)
+    for i in range(3):
+        np.subtract(a[..., :, None, i], b[..., None, :, i], out=out[..., i])
+    return out
+
+
+def _unit(diff: Array, dist: Array) -> Array:
+    """``diff / dist[..., None]`` one coordinate at a time (the same divisions)."""
+    out = np.empty(diff.shape)
+    for i in range(3):
+        np.divide(diff[..., i], dist, out=out[..., i])
+    return out
+
+
+def obstacle_gaps(p: Array, centres_m: Array, radii_m: Array) -> Array:
+    """Surface gap ``‖p_i − c_j‖ − r_j`` of every vehicle to every obstacle, ``(..., N, M)`` m, for
+    ``p`` ``(..., N, 3)``, ``centres_m`` ``(..., M, 3)``, ``radii_m`` ``(..., M)``: the floats of
+    the composite law's ``d_obs`` and of the safety filter's reach check, so a batch computes them
+    once a tick."""
+    diff = pairwise_offsets(p, centres_m)
+    return np.sqrt(_dot(diff, diff)) - radii_m[..., None, :]
+
+
 def _bound(d: Array, d_rate: Array, curvature: Array, brake: float, gamma: float, limit: float) -> Array:
     """``b`` of ``n·a ≥ b`` for barriers at distance ``d`` closing at ``−d_rate``.
 
@@ -466,6 +495,7 @@ def safety_check_batch(
     closest: Closest,
     centres_m: Array,
     radii_m: Array,
+    gap_m: Array | None = None,
 ) -> BatchCheck:
     """The safety filter's test of B swarms at once (issue 13 part 4): for each swarm, what
     :func:`safety_filter` decides before it projects anything, to the bit.
@@ -476,7 +506,8 @@ def safety_check_batch(
     (:func:`constraints` with ``a_bound``) are its own, as ``(B,)`` flags: a class of hazards a
     swarm leaves out alone is not built for it, so the worst miss of every vehicle is the one it
     has alone (``max`` is exact in any order). Where ``need`` has a
-    vehicle, the caller runs that swarm's :func:`safety_filter` for the projection."""
+    vehicle, the caller runs that swarm's :func:`safety_filter` for the projection.
+    ``gap_m``: :func:`obstacle_gaps` of ``p`` if the caller has them (else computed here)."""
     q = plan.params
     offset = np.zeros(p.shape) if offset_mps2 is None else offset_mps2
     flown, flown_held = command_mps2 + offset, held_mps2 + offset
@@ -502,12 +533,12 @@ def safety_check_batch(
     n_veh = p.shape[-2]
     near_obstacles = np.zeros(speed.shape, bool)
     if m:
-        diff = p[..., :, None, :] - centres_m[..., None, :, :]
-        gap = (np.sqrt(_dot(diff, diff)) - radii_m[..., None, :]).min(axis=(-2, -1))
+        gaps = obstacle_gaps(p, centres_m, radii_m) if gap_m is None else gap_m
+        gap = gaps.min(axis=(-2, -1))
         near_obstacles = gap - keep <= _reach_rows(w, a_top, brake, gamma, 0.0)
     near_pairs = np.zeros(speed.shape, bool)
     if n_veh > 1:
-        diff = p[..., :, None, :] - p[..., None, :, :]
+        diff = pairwise_offsets(p, p)
         sq = _dot(diff, diff)
         sq[..., np.arange(n_veh), np.arange(n_veh)] = np.inf
         sep = np.sqrt(sq.min(axis=(-2, -1)))
@@ -537,9 +568,9 @@ def safety_check_batch(
     if m and bool(near_obstacles.any()):
         rows = rows_of(near_obstacles)
         ph, vh = p_hat[rows], v_hat[rows]
-        diff = ph[..., :, None, :] - centres_m[rows][..., None, :, :]  # (b, N, M, 3)
+        diff = pairwise_offsets(ph, centres_m[rows])  # (b, N, M, 3)
         dist = np.sqrt(np.maximum(_dot(diff, diff), _TINY))
-        n_o = diff / dist[..., None]
+        n_o = _unit(diff, dist)
         d = dist - radii_m[rows][..., None, :] - q.r_uav_m - q.margin_m
         rate = _dot(n_o, vh[..., :, None, :])
         tangential = np.maximum(_dot(vh, vh)[..., None] - rate * rate, 0.0) / dist
@@ -547,11 +578,11 @@ def safety_check_batch(
     if n_veh > 1 and bool(near_pairs.any()):
         rows = rows_of(near_pairs)
         ph, vh = p_hat[rows], v_hat[rows]
-        diff = ph[..., :, None, :] - ph[..., None, :, :]
-        dv = vh[..., :, None, :] - vh[..., None, :, :]
+        diff = pairwise_offsets(ph, ph)
+        dv = pairwise_offsets(vh, vh)
         sq = _dot(diff, diff)
         dist = np.sqrt(np.maximum(sq, _TINY))
-        n_p = diff / dist[..., None]
+        n_p = _unit(diff, dist)
         d = dist - 2.0 * q.r_uav_m - q.margin_m
         rate = _dot(n_p, dv)
         tangential = np.maximum(_dot(dv, dv) - rate * rate, 0.0) / dist

@@ -43,7 +43,14 @@ from swarmgcs.core.avoidance import nearest_distance
 from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, avoidance_step
 from swarmgcs.core.dynamics import PlantState
 from swarmgcs.core.observer import ObserverState
-from swarmgcs.core.safety import SafetyPlan, SafetyState, safety_check_batch, safety_filter, safety_init
+from swarmgcs.core.safety import (
+    SafetyPlan,
+    SafetyState,
+    obstacle_gaps,
+    safety_check_batch,
+    safety_filter,
+    safety_init,
+)
 from swarmgcs.core.swarm import (
     Progress,
     formation_targets_batch,
@@ -313,6 +320,7 @@ def _safety_all(
     closest: Closest,
     radii: Array,
     obstacles: Array,
+    gaps: Array | None = None,
 ) -> tuple[SafetyState, NDArray[np.bool_], NDArray[np.bool_], Array]:
     """:func:`~swarmgcs.core.swarm.swarm_safety` of every seed of a :func:`uniform` batch: the
     test of all at once (:func:`~swarmgcs.core.safety.safety_check_batch`), the projection only
@@ -324,7 +332,7 @@ def _safety_all(
     held = tx.held_mps2
     state = safety_init(p, held) if state is None else state
     d_hat = obs.d_hat if obs is not None else None
-    check = safety_check_batch(plan, state, p, v, command, held, d_hat, closest, obstacles, radii)
+    check = safety_check_batch(plan, state, p, v, command, held, d_hat, closest, obstacles, radii, gaps)
     need = check.need
     rows = np.flatnonzero(need.any(axis=-1))
     if len(rows):
@@ -574,11 +582,12 @@ def _uniform_tick(
     xi = np.minimum(m.trigger.c_g * elapsed / t_total, 1.0)[:, None]  # progress_factor, per seed
     obstacles, radii = batch.obstacles, batch.radii
 
+    # Every vehicle's gap to every obstacle: the law's d_obs and the safety filter's reach check
+    # take the same floats, computed once.
+    gaps = obstacle_gaps(p, obstacles, radii) if obstacles.shape[-2] else None
+
     def d_obs() -> Array:  # law_input's, per seed's obstacles
-        if not obstacles.shape[-2]:
-            return np.full(p.shape[:-1], np.inf)
-        diff = p[:, :, None, :] - obstacles[:, None, :, :]
-        return (np.sqrt(np.einsum("...i,...i->...", diff, diff)) - radii[:, None, :]).min(axis=-1)
+        return np.full(p.shape[:-1], np.inf) if gaps is None else gaps.min(axis=-1)
 
     ctrl, out = aetipc_step(batch.controller, e, ev, v, d_obs, t, xi, plan.params)
     avoidance = cast(AvoidancePlan, plan.avoidance)
@@ -603,7 +612,7 @@ def _uniform_tick(
     urgent = atick.urgent
     if plan.safety is not None:
         safety_state, acted, unsafe, command = _safety_all(
-            seeds, safety_state, p, v, command, tx, obs, closest, radii, obstacles
+            seeds, safety_state, p, v, command, tx, obs, closest, radii, obstacles, gaps
         )
         urgent = urgent | unsafe
         for j in np.flatnonzero((acted | unsafe).any(axis=-1)).tolist():  # a seed's count moves only there
