@@ -53,6 +53,26 @@ def _repel_mask(n: int, k: int) -> NDArray[np.bool_]:
     return mask
 
 
+def _fill_relative(rel: Array, dv: Array, p: Array, v: Array, obstacle_centres: Array) -> None:
+    """Write ``p_j − p_i`` and ``c_j − p_i`` into ``rel`` (all but its wall column) and
+    ``v_j − v_i``, ``−v_i`` into ``dv`` (the layout of :func:`gather_targets`). A batch of swarms
+    writes them a coordinate at a time: the same subtractions, without a broadcast whose inner
+    loop is the 3-vector (the slow one on ``(B, N, M, 3)``)."""
+    n, k = p.shape[-2], obstacle_centres.shape[-2]
+    if p.ndim == 2:
+        rel[..., :n, :] = p[..., None, :, :] - p[..., :, None, :]
+        rel[..., n : n + k, :] = obstacle_centres[..., None, :, :] - p[..., :, None, :]
+        dv[..., :n, :] = v[..., None, :, :] - v[..., :, None, :]
+        dv[..., n:, :] = -v[..., :, None, :]
+        return
+    for i in range(3):
+        p_i, v_i = p[..., i], v[..., i]
+        np.subtract(p_i[..., None, :], p_i[..., :, None], out=rel[..., :n, i])
+        np.subtract(obstacle_centres[..., None, :, i], p_i[..., :, None], out=rel[..., n : n + k, i])
+        np.subtract(v_i[..., None, :], v_i[..., :, None], out=dv[..., :n, i])
+        np.negative(v_i[..., :, None], out=dv[..., n:, i])
+
+
 class AvoidanceCommand(NamedTuple):
     """Result of :func:`avoidance_command`.
 
@@ -116,8 +136,8 @@ def avoidance_command(
     from_axis = p - closest
     d_tunnel = np.sqrt(np.einsum("...i,...i->...", from_axis, from_axis))
     rel = np.empty(batch + (n, n + k + 1, 3))
-    rel[..., :n, :] = p[..., None, :, :] - p[..., :, None, :]
-    rel[..., n : n + k, :] = obstacle_centres[..., None, :, :] - p[..., :, None, :]
+    dv = np.empty(rel.shape)
+    _fill_relative(rel, dv, p, v, obstacle_centres)
     # Nearest wall point minus p: (p − C)·(R/d_tunnel − 1); +y on the centreline (wall_points).
     on_axis = d_tunnel < 1e-9
     if np.count_nonzero(on_axis):
@@ -128,9 +148,6 @@ def avoidance_command(
         rel[..., -1, :] = wall
     else:
         rel[..., -1, :] = from_axis * (radius_m / d_tunnel - 1.0)[..., None]
-    dv = np.empty(rel.shape)
-    dv[..., :n, :] = v[..., None, :, :] - v[..., :, None, :]
-    dv[..., n:, :] = -v[..., :, None, :]
     valid = valid_mask(n, n + k + 1)
     if batch:
         valid = np.broadcast_to(valid, batch + valid.shape)
