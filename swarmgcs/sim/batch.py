@@ -53,6 +53,7 @@ from swarmgcs.core.safety import (
 )
 from swarmgcs.core.swarm import (
     Progress,
+    SwarmPlan,
     formation_targets_batch,
     same_formation,
     shape_command,
@@ -503,9 +504,11 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
         np.stack([f.plan.goal_m for f in flights]),
     )
     records = _records(flights)
+    seeds = list(flights)  # the active seeds in the batch's row order, and their plans
+    plans = [f.plan for f in seeds]
     for k in range(first.max_ticks):
         t = k * dt_s
-        batch, held, done = _uniform_tick(flights, active, batch, records, body, t, k)
+        batch, held, done = _uniform_tick(seeds, plans, active, batch, records, body, t, k)
         if done.any():
             _leave(flights, active[done], batch.progress, np.flatnonzero(done), k, records)
             for i in active[done]:
@@ -513,6 +516,8 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
             keep = ~done
             active, body, held = active[keep], take_plants(body, keep), held[keep]
             batch = take_tree(batch, keep)
+            seeds = [flights[i] for i in active]
+            plans = [f.plan for f in seeds]
             if progress is not None:
                 progress(len(flights) - len(active), len(flights))
             if not len(active):
@@ -551,7 +556,8 @@ def _leave(
 
 
 def _uniform_tick(
-    flights: Sequence[Flight],
+    seeds: Sequence[Flight],
+    plans: Sequence[SwarmPlan],
     active: NDArray[np.int64],
     batch: Batch,
     records: Records,
@@ -564,11 +570,10 @@ def _uniform_tick(
     (:func:`~swarmgcs.core.swarm.formation_targets_batch`), the composite law, avoidance, the
     observer and lead, the safety filter's test (its projection per seed where a command misses),
     the transmission, the goal and form-up tests (:func:`~swarmgcs.core.swarm.formation_progress_batch`)
-    and the record. Returns the new memory, what every vehicle holds ``(B, N, 3)`` and who
-    reached the goal ``(B,)``."""
+    and the record. ``seeds``: the flights of the batch's rows (``active``), ``plans`` theirs.
+    Returns the new memory, what every vehicle holds ``(B, N, 3)`` and who reached the goal
+    ``(B,)``."""
     p, v = body.p, body.v
-    seeds = [flights[i] for i in active]
-    plans = [f.plan for f in seeds]
     plan = plans[0]
     m = plan.mission
     closest = cast(Tunnel, seeds[0].world.tunnel).closest(p, batch.t_guess)

@@ -38,7 +38,13 @@ class Obstacles:
 
     def centre_distances(self, p: ArrayLike) -> Array:
         """Centre distances ``‖p_i − c_j‖``, ``(..., N, M)`` for ``p`` ``(..., N, 3)``."""
-        diff = np.asarray(p, float)[..., :, None, :] - self.centres_m
+        p = np.asarray(p, float)
+        c = self.centres_m
+        # p − c written a coordinate at a time: the broadcast's subtractions, C-contiguous as
+        # the broadcast's, without its slow inner loop over the 3-vector (a flight's metrics).
+        diff = np.empty(np.broadcast_shapes(p.shape[:-1] + (1,), c.shape[:-1]) + (3,))
+        for i in range(3):
+            np.subtract(p[..., :, None, i], c[..., i], out=diff[..., i])
         return np.sqrt(np.einsum("...i,...i->...", diff, diff))
 
     def density(self, x: ArrayLike, sigma_m: float) -> Array:
