@@ -476,6 +476,40 @@ def _reach_rows(w: Array, a: Array, brake: Array | float, gamma: float, curvatur
     return x * x / (2.0 * brake)
 
 
+# An obstacle beyond the reach of a command this much stronger than any the swarm has (and
+# farther than _PRUNE_SCALE times that reach plus _PRUNE_EXTRA_M) misses its bound by at least
+# this much: rounding (~1e-15 relative) cannot bring it near 0. Reason: a margin of its own
+# scale, so that leaving such obstacles out provably changes no test of safety_check_batch.
+_PRUNE_MISS_MPS2 = 1.0
+_PRUNE_SCALE = 1.5  # Reason: a further margin on the reach itself (a distance of ~metres)
+_PRUNE_EXTRA_M = 1.0  # Reason: and one of a vehicle's size, against any rounding of the gaps
+
+
+def _within_reach(
+    plan: SafetyPlan, gaps: Array, keep: Array, reach: Array, centres_m: Array, radii_m: Array
+) -> tuple[Array, Array]:
+    """The obstacles of each swarm ``(b, M', ·)`` whose bound may be missed by a command, in
+    their order, padded by repeating the first (a repeat leaves a ``max`` as it is).
+
+    For an obstacle whose every vehicle is farther than ``reach`` (:func:`reach_m` of a command
+    ``_PRUNE_MISS_MPS2`` stronger than any the swarm's), :func:`_bound` gives
+    ``b ≤ −(a + _PRUNE_MISS_MPS2)`` for every closing speed up to ``w``, so its miss
+    ``b − n·u ≤ −_PRUNE_MISS_MPS2`` for every command ``‖u‖ ≤ a``: it can make neither test
+    (``miss > 0``, ``miss > hold_tolerance ≥ 0``) true, and the others' misses are the same
+    floats. ``gaps`` ``(b, N, M)``: each vehicle's surface gap; ``keep``: the prediction's reach
+    and the margins ``(b,)``, as the reach check takes them."""
+    if plan.params.hold_tolerance_mps2 < 0.0:
+        return centres_m, radii_m
+    near = gaps.min(axis=-2) - keep[:, None] <= (_PRUNE_SCALE * reach + _PRUNE_EXTRA_M)[:, None]
+    count = np.count_nonzero(near, axis=-1)
+    k = int(count.max())
+    if k == near.shape[-1] or not k:
+        return centres_m, radii_m
+    order = np.argsort(~near, axis=-1, kind="stable")[:, :k]
+    order = np.where(np.arange(k) < count[:, None], order, order[:, :1])
+    return np.take_along_axis(centres_m, order[..., None], axis=-2), np.take_along_axis(radii_m, order, axis=-1)
+
+
 class BatchCheck(NamedTuple):
     """:func:`safety_check_batch`'s answer for a batch of swarms ``(B, N, ·)``."""
 
@@ -568,10 +602,12 @@ def safety_check_batch(
     if m and bool(near_obstacles.any()):
         rows = rows_of(near_obstacles)
         ph, vh = p_hat[rows], v_hat[rows]
-        diff = pairwise_offsets(ph, centres_m[rows])  # (b, N, M, 3)
+        reach = _reach_rows(w[rows], a_top[rows] + _PRUNE_MISS_MPS2, brake, gamma, 0.0)
+        centres, radii = _within_reach(plan, gaps[rows], keep[rows], reach, centres_m[rows], radii_m[rows])
+        diff = pairwise_offsets(ph, centres)  # (b, N, M', 3)
         dist = np.sqrt(np.maximum(_dot(diff, diff), _TINY))
         n_o = _unit(diff, dist)
-        d = dist - radii_m[rows][..., None, :] - q.r_uav_m - q.margin_m
+        d = dist - radii[..., None, :] - q.r_uav_m - q.margin_m
         rate = _dot(n_o, vh[..., :, None, :])
         tangential = np.maximum(_dot(vh, vh)[..., None] - rate * rate, 0.0) / dist
         count(n_o, _bound(d, rate, tangential, q.brake_mps2, q.gamma_per_s, q.a_max_mps2), rows)
