@@ -232,8 +232,11 @@ def perceive_from_geometry(
     # Occlusion: j is hidden when a closer target l, visible and in j's sector, lies within
     # acos γ_occ of its bearing. Zeroing the unit vectors of invisible targets makes their cosines
     # 0 < γ_occ, so they neither hide nor are hidden.
-    unit = rel * (inv_d * visible)[..., None]
-    occluded = _occluded((unit @ np.swapaxes(unit, -1, -2)) > params.gamma_occ, sector, dist)
+    if rel.ndim > 3:  # a batch of swarms: only the pairs in one sector (the same booleans)
+        occluded = _occluded_pairs(rel, inv_d, visible, sector, dist, params)
+    else:
+        unit = rel * (inv_d * visible)[..., None]
+        occluded = _occluded((unit @ np.swapaxes(unit, -1, -2)) > params.gamma_occ, sector, dist)
 
     w = visible / (1.0 + (dist * (1.0 / params.w_ref_m)) ** 2)
     w *= 1.0 - params.gamma_occ * occluded
@@ -283,6 +286,59 @@ def _occluded(close: Mask, sector: NDArray[np.int64], dist: Array) -> Mask:
     occluded = np.zeros(dist.shape, dtype=bool)
     occluded.reshape(-1)[row[hides]] = True
     return occluded
+
+
+# A pair whose cosine, summed in another order than BLAS's (a few ulp of 1 apart, ~1e-15), lies
+# this near γ_occ takes BLAS's own (the single swarm's product); elsewhere the order cannot
+# move it across γ_occ.
+_EDGE_COS = 1e-12
+
+
+def _occluded_pairs(
+    rel: Array, inv_d: Array, visible: Mask, sector: NDArray[np.int64], dist: Array, params: PerceptionParams
+) -> Mask:
+    """:func:`_occluded` of the unit-vector product, for a batch ``(..., N, M, ·)``, from the pairs
+    that can hide at all: both visible, in one vehicle's one sector, the hider nearer. Each
+    cosine is ``u_j·u_l`` written out; within :data:`_EDGE_COS` of ``γ_occ`` it is taken from
+    ``unit @ unitᵀ`` of that swarm, the matmul (BLAS) the swarm computes alone."""
+    m, n_s = dist.shape[-1], params.n_sectors
+    flat = np.flatnonzero(visible)
+    key = (flat // m) * n_s + sector.reshape(-1)[flat]
+    order = np.argsort(key, kind="stable")
+    entry, key = flat[order], key[order]  # visible targets, grouped by vehicle and sector
+    first = np.empty(len(key), dtype=bool)
+    first[:1] = True
+    np.not_equal(key[1:], key[:-1], out=first[1:])
+    start = np.flatnonzero(first)
+    group = np.cumsum(first) - 1
+    size = np.diff(np.append(start, len(key)))[group]  # each entry's group size
+    hid = np.repeat(np.arange(len(entry)), size)  # every ordered pair of a group
+    by = np.arange(len(hid)) - np.repeat(np.cumsum(size) - size - start[group], size)
+    d = dist.reshape(-1)[entry]
+    nearer = d[by] < d[hid]
+    hid, by = hid[nearer], by[nearer]
+    unit = rel.reshape(-1, 3)[entry] * inv_d.reshape(-1)[entry][:, None]
+    a, b = unit[hid], unit[by]
+    cos = a[:, 0] * b[:, 0]
+    cos += a[:, 1] * b[:, 1]
+    cos += a[:, 2] * b[:, 2]
+    hides = cos > params.gamma_occ
+    for x in np.flatnonzero(np.abs(cos - params.gamma_occ) < _EDGE_COS).tolist():
+        hides[x] = _blas_cos(rel, inv_d, visible, int(entry[hid[x]]), int(entry[by[x]])) > params.gamma_occ
+    occluded = np.zeros(dist.shape, dtype=bool)
+    occluded.reshape(-1)[entry[hid[hides]]] = True
+    return occluded
+
+
+def _blas_cos(rel: Array, inv_d: Array, visible: Mask, hidden: int, hider: int) -> float:
+    """The cosine of two targets (flat entries of ``(..., N, M)``, one vehicle's) as the swarm's
+    own ``unit @ unitᵀ`` gives it: the product of its ``(N, M, 3)`` unit vectors."""
+    n, m = rel.shape[-3], rel.shape[-2]
+    swarm, rest = divmod(hidden, n * m)
+    i, col = divmod(rest, m)
+    rel_s, inv_s = rel.reshape((-1, n, m, 3))[swarm], inv_d.reshape((-1, n, m))[swarm]
+    unit = rel_s * (inv_s * visible.reshape((-1, n, m))[swarm])[..., None]
+    return float((unit @ np.swapaxes(unit, -1, -2))[i, col, hider % m])
 
 
 def optical_flow(p: Array, v: Array, tgt_p: Array, tgt_v: Array, valid: Mask, params: PerceptionParams) -> Array:
