@@ -225,12 +225,13 @@ def slot_wall_stretch(plan: AvoidancePlan, p_d: Array | None, t_guess: Array | N
         return None
     if isinstance(plan.tunnel, Tunnel) and t_guess is not None:
         # Every slot far from the wall: none is stretched, so the answer is None, found without
-        # the cold search below. R(t) ≥ r_min everywhere and the closest point's axis distance
-        # is at most ‖p_d − C(t)‖ for any t (t* is the nearest centreline point; before the
-        # entrance or past the exit the axis point is nearer still), so the wall is at least
-        # r_min − ‖p_d − C(t_w)‖ away for the t_w a warm start from t_guess reaches.
+        # the cold search below. The closest point's axis distance is at most ‖p_d − C(t)‖ for
+        # any t (t* is the nearest centreline point; before the entrance or past the exit the
+        # axis point is nearer still) and R(t*) ≥ Tunnel.radius_floor (≥ r_min), so the wall is
+        # at least that floor less ‖p_d − C(t_w)‖ away for the t_w a warm start from t_guess reaches.
         warm = plan.tunnel.closest(p_d, t_guess)
-        far = (plan.tunnel.min_radius_m - warm.d_tunnel >= plan.slot_wall_m + 1e-3).all(axis=-1)
+        floor = plan.tunnel.radius_floor(p_d, warm.d_tunnel)
+        far = (floor - warm.d_tunnel >= plan.slot_wall_m + 1e-3).all(axis=-1)
         if bool(far.all()):
             return None
         if far.ndim:  # a batch of swarms (issue 13 part 4): the cold search for those near the wall

@@ -129,6 +129,22 @@ class Tunnel:
         up = np.cross(tan, lat)
         return tan, lat, up
 
+    def radius_floor(self, p: ArrayLike, d_m: ArrayLike) -> Array:
+        """A floor under ``R(t*)``, ``t*`` the closest centreline parameter of points ``p``
+        ``(..., 3)`` that have a centreline point within ``d_m`` ``(...)``: ``C(t*)`` is within
+        ``d_m`` too, and ``C_x`` is linear in ``t``, so ``t*`` lies within ``(d_m + 1 m)/|Δ_x|`` of
+        the parameter of ``p``'s own ``x`` (the metre for a search's convergence); over that
+        interval ``R`` is least at the point nearest ``t = 1/2`` (it falls as ``sin²(πt)`` grows)."""
+        p = np.asarray(p, dtype=float)
+        d_m = np.asarray(d_m, dtype=float)
+        dx = self._d_floats[0]
+        if self.radius_variation < 0.0 or dx == 0.0:
+            return np.full(np.broadcast_shapes(p.shape[:-1], d_m.shape), self.min_radius_m)
+        t_x = (p[..., 0] - self.start_m[0]) / dx
+        half = (d_m + 1.0) / abs(dx)
+        worst = np.minimum(np.maximum(0.5, t_x - half), t_x + half)
+        return self.radius(np.minimum(np.maximum(worst, 0.0), 1.0))
+
     def radius(self, t: ArrayLike) -> Array:
         """``R(t) = max(r_min, R_b·(1 − α_r·sin²(πt)))`` (§2.2.1, Table 1), m."""
         t = np.asarray(t, dtype=float)
