@@ -516,7 +516,7 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
             keep = ~done
             active, body, held = active[keep], take_plants(body, keep), held[keep]
             batch = take_tree(batch, keep)
-            seeds = [flights[i] for i in active]
+            seeds = [flights[i] for i in active.tolist()]
             plans = [f.plan for f in seeds]
             if progress is not None:
                 progress(len(flights) - len(active), len(flights))
