@@ -134,6 +134,35 @@ def _dot(a: Array, b: Array) -> Array:
     return np.einsum("...i,...i->...", a, b)
 
 
+def pairwise_offsets(a: Array, b: Array) -> Array:
+    """``a_i − b_j`` for points ``a`` ``(..., N, 3)`` and ``b`` ``(..., M, 3)``: ``(..., N, M, 3)``,
+    C-contiguous. Built one coordinate at a time: the same subtractions as the broadcast
+    ``a[..., :, None, :] − b[..., None, :, :]``, whose inner loop (the 3-vector) is the slow one
+    on a batch's arrays."""
+    shape = np.broadcast_shapes(a.shape[:-2], b.shape[:-2]) + (a.shape[-2], b.shape[-2], 3)
+    out = np.empty(shape)
+    for i in range(3):
+        np.subtract(a[..., :, None, i], b[..., None, :, i], out=out[..., i])
+    return out
+
+
+def _unit(diff: Array, dist: Array) -> Array:
+    """``diff / dist[..., None]`` one coordinate at a time (the same divisions)."""
+    out = np.empty(diff.shape)
+    for i in range(3):
+        np.divide(diff[..., i], dist, out=out[..., i])
+    return out
+
+
+def obstacle_gaps(p: Array, centres_m: Array, radii_m: Array) -> Array:
+    """Surface gap ``‖p_i − c_j‖ − r_j`` of every vehicle to every obstacle, ``(..., N, M)`` m, for
+    ``p`` ``(..., N, 3)``, ``centres_m`` ``(..., M, 3)``, ``radii_m`` ``(..., M)``: the floats of
+    the composite law's ``d_obs`` and of the safety filter's reach check, so a batch computes them
+    once a tick."""
+    diff = pairwise_offsets(p, centres_m)
+    return np.sqrt(_dot(diff, diff)) - radii_m[..., None, :]
+
+
 def _bound(d: Array, d_rate: Array, curvature: Array, brake: float, gamma: float, limit: float) -> Array:
     """``b`` of ``n·a ≥ b`` for barriers at distance ``d`` closing at ``−d_rate``.
 
@@ -447,6 +476,40 @@ def _reach_rows(w: Array, a: Array, brake: Array | float, gamma: float, curvatur
     return x * x / (2.0 * brake)
 
 
+# An obstacle beyond the reach of a command this much stronger than any the swarm has (and
+# farther than _PRUNE_SCALE times that reach plus _PRUNE_EXTRA_M) misses its bound by at least
+# this much: rounding (~1e-15 relative) cannot bring it near 0. Reason: a margin of its own
+# scale, so that leaving such obstacles out provably changes no test of safety_check_batch.
+_PRUNE_MISS_MPS2 = 1.0
+_PRUNE_SCALE = 1.5  # Reason: a further margin on the reach itself (a distance of ~metres)
+_PRUNE_EXTRA_M = 1.0  # Reason: and one of a vehicle's size, against any rounding of the gaps
+
+
+def _within_reach(
+    plan: SafetyPlan, gaps: Array, keep: Array, reach: Array, centres_m: Array, radii_m: Array
+) -> tuple[Array, Array]:
+    """The obstacles of each swarm ``(b, M', ·)`` whose bound may be missed by a command, in
+    their order, padded by repeating the first (a repeat leaves a ``max`` as it is).
+
+    For an obstacle whose every vehicle is farther than ``reach`` (:func:`reach_m` of a command
+    ``_PRUNE_MISS_MPS2`` stronger than any the swarm's), :func:`_bound` gives
+    ``b ≤ −(a + _PRUNE_MISS_MPS2)`` for every closing speed up to ``w``, so its miss
+    ``b − n·u ≤ −_PRUNE_MISS_MPS2`` for every command ``‖u‖ ≤ a``: it can make neither test
+    (``miss > 0``, ``miss > hold_tolerance ≥ 0``) true, and the others' misses are the same
+    floats. ``gaps`` ``(b, N, M)``: each vehicle's surface gap; ``keep``: the prediction's reach
+    and the margins ``(b,)``, as the reach check takes them."""
+    if plan.params.hold_tolerance_mps2 < 0.0:
+        return centres_m, radii_m
+    near = gaps.min(axis=-2) - keep[:, None] <= (_PRUNE_SCALE * reach + _PRUNE_EXTRA_M)[:, None]
+    count = np.count_nonzero(near, axis=-1)
+    k = int(count.max())
+    if k == near.shape[-1] or not k:
+        return centres_m, radii_m
+    order = np.argsort(~near, axis=-1, kind="stable")[:, :k]
+    order = np.where(np.arange(k) < count[:, None], order, order[:, :1])
+    return np.take_along_axis(centres_m, order[..., None], axis=-2), np.take_along_axis(radii_m, order, axis=-1)
+
+
 class BatchCheck(NamedTuple):
     """:func:`safety_check_batch`'s answer for a batch of swarms ``(B, N, ·)``."""
 
@@ -466,6 +529,7 @@ def safety_check_batch(
     closest: Closest,
     centres_m: Array,
     radii_m: Array,
+    gap_m: Array | None = None,
 ) -> BatchCheck:
     """The safety filter's test of B swarms at once (issue 13 part 4): for each swarm, what
     :func:`safety_filter` decides before it projects anything, to the bit.
@@ -476,7 +540,8 @@ def safety_check_batch(
     (:func:`constraints` with ``a_bound``) are its own, as ``(B,)`` flags: a class of hazards a
     swarm leaves out alone is not built for it, so the worst miss of every vehicle is the one it
     has alone (``max`` is exact in any order). Where ``need`` has a
-    vehicle, the caller runs that swarm's :func:`safety_filter` for the projection."""
+    vehicle, the caller runs that swarm's :func:`safety_filter` for the projection.
+    ``gap_m``: :func:`obstacle_gaps` of ``p`` if the caller has them (else computed here)."""
     q = plan.params
     offset = np.zeros(p.shape) if offset_mps2 is None else offset_mps2
     flown, flown_held = command_mps2 + offset, held_mps2 + offset
@@ -502,12 +567,12 @@ def safety_check_batch(
     n_veh = p.shape[-2]
     near_obstacles = np.zeros(speed.shape, bool)
     if m:
-        diff = p[..., :, None, :] - centres_m[..., None, :, :]
-        gap = (np.sqrt(_dot(diff, diff)) - radii_m[..., None, :]).min(axis=(-2, -1))
+        gaps = obstacle_gaps(p, centres_m, radii_m) if gap_m is None else gap_m
+        gap = gaps.min(axis=(-2, -1))
         near_obstacles = gap - keep <= _reach_rows(w, a_top, brake, gamma, 0.0)
     near_pairs = np.zeros(speed.shape, bool)
     if n_veh > 1:
-        diff = p[..., :, None, :] - p[..., None, :, :]
+        diff = pairwise_offsets(p, p)
         sq = _dot(diff, diff)
         sq[..., np.arange(n_veh), np.arange(n_veh)] = np.inf
         sep = np.sqrt(sq.min(axis=(-2, -1)))
@@ -537,21 +602,23 @@ def safety_check_batch(
     if m and bool(near_obstacles.any()):
         rows = rows_of(near_obstacles)
         ph, vh = p_hat[rows], v_hat[rows]
-        diff = ph[..., :, None, :] - centres_m[rows][..., None, :, :]  # (b, N, M, 3)
+        reach = _reach_rows(w[rows], a_top[rows] + _PRUNE_MISS_MPS2, brake, gamma, 0.0)
+        centres, radii = _within_reach(plan, gaps[rows], keep[rows], reach, centres_m[rows], radii_m[rows])
+        diff = pairwise_offsets(ph, centres)  # (b, N, M', 3)
         dist = np.sqrt(np.maximum(_dot(diff, diff), _TINY))
-        n_o = diff / dist[..., None]
-        d = dist - radii_m[rows][..., None, :] - q.r_uav_m - q.margin_m
+        n_o = _unit(diff, dist)
+        d = dist - radii[..., None, :] - q.r_uav_m - q.margin_m
         rate = _dot(n_o, vh[..., :, None, :])
         tangential = np.maximum(_dot(vh, vh)[..., None] - rate * rate, 0.0) / dist
         count(n_o, _bound(d, rate, tangential, q.brake_mps2, q.gamma_per_s, q.a_max_mps2), rows)
     if n_veh > 1 and bool(near_pairs.any()):
         rows = rows_of(near_pairs)
         ph, vh = p_hat[rows], v_hat[rows]
-        diff = ph[..., :, None, :] - ph[..., None, :, :]
-        dv = vh[..., :, None, :] - vh[..., None, :, :]
+        diff = pairwise_offsets(ph, ph)
+        dv = pairwise_offsets(vh, vh)
         sq = _dot(diff, diff)
         dist = np.sqrt(np.maximum(sq, _TINY))
-        n_p = diff / dist[..., None]
+        n_p = _unit(diff, dist)
         d = dist - 2.0 * q.r_uav_m - q.margin_m
         rate = _dot(n_p, dv)
         tangential = np.maximum(_dot(dv, dv) - rate * rate, 0.0) / dist

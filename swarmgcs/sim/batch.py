@@ -43,9 +43,17 @@ from swarmgcs.core.avoidance import nearest_distance
 from swarmgcs.core.avoidance_loop import AvoidancePlan, AvoidanceState, avoidance_step
 from swarmgcs.core.dynamics import PlantState
 from swarmgcs.core.observer import ObserverState
-from swarmgcs.core.safety import SafetyPlan, SafetyState, safety_check_batch, safety_filter, safety_init
+from swarmgcs.core.safety import (
+    SafetyPlan,
+    SafetyState,
+    obstacle_gaps,
+    safety_check_batch,
+    safety_filter,
+    safety_init,
+)
 from swarmgcs.core.swarm import (
     Progress,
+    SwarmPlan,
     formation_targets_batch,
     same_formation,
     shape_command,
@@ -313,6 +321,7 @@ def _safety_all(
     closest: Closest,
     radii: Array,
     obstacles: Array,
+    gaps: Array | None = None,
 ) -> tuple[SafetyState, NDArray[np.bool_], NDArray[np.bool_], Array]:
     """:func:`~swarmgcs.core.swarm.swarm_safety` of every seed of a :func:`uniform` batch: the
     test of all at once (:func:`~swarmgcs.core.safety.safety_check_batch`), the projection only
@@ -324,7 +333,7 @@ def _safety_all(
     held = tx.held_mps2
     state = safety_init(p, held) if state is None else state
     d_hat = obs.d_hat if obs is not None else None
-    check = safety_check_batch(plan, state, p, v, command, held, d_hat, closest, obstacles, radii)
+    check = safety_check_batch(plan, state, p, v, command, held, d_hat, closest, obstacles, radii, gaps)
     need = check.need
     rows = np.flatnonzero(need.any(axis=-1))
     if len(rows):
@@ -495,9 +504,11 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
         np.stack([f.plan.goal_m for f in flights]),
     )
     records = _records(flights)
+    seeds = list(flights)  # the active seeds in the batch's row order, and their plans
+    plans = [f.plan for f in seeds]
     for k in range(first.max_ticks):
         t = k * dt_s
-        batch, held, done = _uniform_tick(flights, active, batch, records, body, t, k)
+        batch, held, done = _uniform_tick(seeds, plans, active, batch, records, body, t, k)
         if done.any():
             _leave(flights, active[done], batch.progress, np.flatnonzero(done), k, records)
             for i in active[done]:
@@ -505,6 +516,8 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
             keep = ~done
             active, body, held = active[keep], take_plants(body, keep), held[keep]
             batch = take_tree(batch, keep)
+            seeds = [flights[i] for i in active.tolist()]
+            plans = [f.plan for f in seeds]
             if progress is not None:
                 progress(len(flights) - len(active), len(flights))
             if not len(active):
@@ -543,7 +556,8 @@ def _leave(
 
 
 def _uniform_tick(
-    flights: Sequence[Flight],
+    seeds: Sequence[Flight],
+    plans: Sequence[SwarmPlan],
     active: NDArray[np.int64],
     batch: Batch,
     records: Records,
@@ -556,11 +570,10 @@ def _uniform_tick(
     (:func:`~swarmgcs.core.swarm.formation_targets_batch`), the composite law, avoidance, the
     observer and lead, the safety filter's test (its projection per seed where a command misses),
     the transmission, the goal and form-up tests (:func:`~swarmgcs.core.swarm.formation_progress_batch`)
-    and the record. Returns the new memory, what every vehicle holds ``(B, N, 3)`` and who
-    reached the goal ``(B,)``."""
+    and the record. ``seeds``: the flights of the batch's rows (``active``), ``plans`` theirs.
+    Returns the new memory, what every vehicle holds ``(B, N, 3)`` and who reached the goal
+    ``(B,)``."""
     p, v = body.p, body.v
-    seeds = [flights[i] for i in active]
-    plans = [f.plan for f in seeds]
     plan = plans[0]
     m = plan.mission
     closest = cast(Tunnel, seeds[0].world.tunnel).closest(p, batch.t_guess)
@@ -574,11 +587,12 @@ def _uniform_tick(
     xi = np.minimum(m.trigger.c_g * elapsed / t_total, 1.0)[:, None]  # progress_factor, per seed
     obstacles, radii = batch.obstacles, batch.radii
 
+    # Every vehicle's gap to every obstacle: the law's d_obs and the safety filter's reach check
+    # take the same floats, computed once.
+    gaps = obstacle_gaps(p, obstacles, radii) if obstacles.shape[-2] else None
+
     def d_obs() -> Array:  # law_input's, per seed's obstacles
-        if not obstacles.shape[-2]:
-            return np.full(p.shape[:-1], np.inf)
-        diff = p[:, :, None, :] - obstacles[:, None, :, :]
-        return (np.sqrt(np.einsum("...i,...i->...", diff, diff)) - radii[:, None, :]).min(axis=-1)
+        return np.full(p.shape[:-1], np.inf) if gaps is None else gaps.min(axis=-1)
 
     ctrl, out = aetipc_step(batch.controller, e, ev, v, d_obs, t, xi, plan.params)
     avoidance = cast(AvoidancePlan, plan.avoidance)
@@ -603,7 +617,7 @@ def _uniform_tick(
     urgent = atick.urgent
     if plan.safety is not None:
         safety_state, acted, unsafe, command = _safety_all(
-            seeds, safety_state, p, v, command, tx, obs, closest, radii, obstacles
+            seeds, safety_state, p, v, command, tx, obs, closest, radii, obstacles, gaps
         )
         urgent = urgent | unsafe
         for j in np.flatnonzero((acted | unsafe).any(axis=-1)).tolist():  # a seed's count moves only there
