@@ -10,10 +10,10 @@ from typing import Any
 
 from swarmgcs.errors import InfeasibleMission, SwarmgcsError, UsageError
 
-#: `compare`'s seeds per batch. Reason: the batch's per-seed cost falls little beyond 32 seeds
-#: (tools/bench_batch_speed.py) while its records grow with it (about 0.5 GB a process at 32 for
-#: the baseline's 240 s flights).
-COMPARE_BATCH = 32
+#: `compare`'s seeds per batch. Reason: the batch's throughput against the single run climbs to
+#: ~21× at 128 seeds and only to ~23× at 256 (tools/bench_batch_speed.py, session 10), while its
+#: records grow with it: at 128 a worker holds ~1 GB for AETIPC, 2.7 GB for the baseline's 240 s.
+COMPARE_BATCH = 128
 
 
 def _seed_range(text: str) -> range:
