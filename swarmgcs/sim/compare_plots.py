@@ -123,7 +123,7 @@ def plot_local_minimum_rate(runs: Runs, path: Path) -> None:
         if rates[m].size:
             ax.hist(rates[m], bins=bins, color=COLOURS[m], alpha=0.6, label=f"{LABELS[m]} (mean {rates[m].mean():.2f})")
         ax.axvline(ARTICLE["local_minimum_per_min_mean"][k], color=COLOURS[m], linestyle=":", linewidth=1.5)
-    ax.set_xlabel("local-minimum events per minute (stays ≥ 1 s in λ_i > λ_th, off target in the bore); dotted: the article")
+    ax.set_xlabel("local-minimum events per minute (stays ≥ 1 s off target in the bore); dotted: the article")
     ax.set_ylabel("runs")
     ax.set_title("Local-minimum events per minute over runs")
     ax.legend(loc="upper right")
