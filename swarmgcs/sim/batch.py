@@ -485,9 +485,6 @@ def _record_frames(
 
 def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable[[int, int], None] | None) -> None:
     """Fly a :func:`uniform` batch to the end: every piece of the tick over ``(B, N, ·)``."""
-    first = flights[0]
-    dt_s = first.mission.dt_s
-    active = np.arange(len(flights))
     states = [f.state for f in flights]
     radii = np.stack([np.asarray(f.world.obstacles.radii_m, float) for f in flights])
     batch = Batch(
@@ -504,11 +501,34 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
         np.stack([f.plan.goal_m for f in flights]),
     )
     records = _records(flights)
-    seeds = list(flights)  # the active seeds in the batch's row order, and their plans
-    plans = [f.plan for f in seeds]
+    rows: list[Any] = [None, [], []]  # the active rows last seen, their flights and plans
+
+    def step(active: NDArray[np.int64], batch: Batch, body: PlantState, t: float, k: int) -> Any:
+        if rows[0] is not active:  # the seeds' and plans' lists kept between leavings
+            rows[:] = [active, [flights[i] for i in active.tolist()], []]
+            rows[2] = [f.plan for f in rows[1]]
+        return _uniform_tick(rows[1], rows[2], active, batch, records, body, t, k)
+
+    _lockstep(flights, body, batch, records, step, progress)
+
+
+def _lockstep(
+    flights: Sequence[Flight],
+    body: PlantState,
+    batch: Any,
+    records: Records,
+    step: Callable[[NDArray[np.int64], Any, PlantState, float, int], tuple[Any, Array, NDArray[np.bool_]]],
+    progress: Callable[[int, int], None] | None,
+) -> None:
+    """Fly a :func:`uniform` batch to the end, either method: each tick ``step(active, batch,
+    body, t, k)`` gives the new memory (a NamedTuple with a ``progress``), what every vehicle
+    holds and who reached the goal; the seeds that did leave the batch (:func:`_leave`), the
+    rest fly on through the plant."""
+    first = flights[0]
+    dt_s = first.mission.dt_s
+    active = np.arange(len(flights))
     for k in range(first.max_ticks):
-        t = k * dt_s
-        batch, held, done = _uniform_tick(seeds, plans, active, batch, records, body, t, k)
+        batch, held, done = step(active, batch, body, k * dt_s, k)
         if done.any():
             _leave(flights, active[done], batch.progress, np.flatnonzero(done), k, records)
             for i in active[done]:
@@ -516,8 +536,6 @@ def _fly_uniform(flights: Sequence[Flight], body: PlantState, progress: Callable
             keep = ~done
             active, body, held = active[keep], take_plants(body, keep), held[keep]
             batch = take_tree(batch, keep)
-            seeds = [flights[i] for i in active.tolist()]
-            plans = [f.plan for f in seeds]
             if progress is not None:
                 progress(len(flights) - len(active), len(flights))
             if not len(active):
@@ -671,8 +689,6 @@ def _fly_uniform_apf(flights: Sequence[Flight], body: PlantState, progress: Call
     :func:`~swarmgcs.core.apf_astar.apf_step` over ``(B, N, ·)`` but the replanning, which is
     each vehicle's own search of its own world."""
     first = flights[0]
-    dt_s = first.mission.dt_s
-    active = np.arange(len(flights))
     states = [f.state for f in flights]
     n = first.tr.p.shape[1]
     batch = ApfBatch(
@@ -687,24 +703,11 @@ def _fly_uniform_apf(flights: Sequence[Flight], body: PlantState, progress: Call
         -np.inf,
     )
     records = _records(flights, weights=False)
-    for k in range(first.max_ticks):
-        batch, held, done = _apf_tick(flights, active, batch, records, body, k * dt_s, k)
-        if done.any():
-            _leave(flights, active[done], batch.progress, np.flatnonzero(done), k, records)
-            for i in active[done]:
-                flights[i].reached = True
-            keep = ~done
-            active, body, held = active[keep], take_plants(body, keep), held[keep]
-            batch = take_tree(batch, keep)
-            if progress is not None:
-                progress(len(flights) - len(active), len(flights))
-            if not len(active):
-                break
-        body = first.fly(body, held)
-    if len(active):
-        _leave(flights, active, batch.progress, np.arange(len(active)), first.max_ticks - 1, records)
-        if progress is not None:
-            progress(len(flights), len(flights))
+
+    def step(active: NDArray[np.int64], batch: ApfBatch, body: PlantState, t: float, k: int) -> Any:
+        return _apf_tick(flights, active, batch, records, body, t, k)
+
+    _lockstep(flights, body, batch, records, step, progress)
 
 
 def _apf_tick(
